@@ -1,0 +1,104 @@
+"""What a basis holds: energy per light, dead lights, near-duplicates, rank and conditioning.
+
+The Gram matrix ``G_ij = I_i · I_j`` (paper §7: the sum over all pixels and bands of the
+pointwise product) is accumulated in float64 in one chunked pass. Scaling it to unit diagonal
+gives the matrix of cosines between lights; its eigenvalues give the rank and the condition
+number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the numbers that say how well a
+fit against this basis is posed (issue: inverse problems) and whether two lights are the same
+light twice.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["gram_matrix", "space_report", "DEAD_TOLERANCE", "DUPLICATE_COSINE"]
+
+#: A light whose largest |value| is at most this fraction of the basis maximum is dead.
+DEAD_TOLERANCE = 1e-7
+#: Two lights whose images have cosine similarity at least this are near-duplicates.
+DUPLICATE_COSINE = 0.999
+
+
+def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
+    """Gram matrix of the basis images, float64.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) array_like
+    chunk_values : int, optional
+        Values per light converted to float64 at a time (bounds the extra memory).
+
+    Returns
+    -------
+    (N, N) ndarray of float64
+        ``G[i, j] = Σ_{pixels, bands} B_i · B_j``.
+    """
+    flat = np.asarray(images).reshape(np.shape(images)[0], -1)
+    N, L = flat.shape
+    G = np.zeros((N, N))
+    for j in range(0, L, chunk_values):
+        X = flat[:, j:j + chunk_values].astype(np.float64)
+        G += X @ X.T
+    return G
+
+
+def _spectrum(G: np.ndarray, live: np.ndarray):
+    idx = np.flatnonzero(live)
+    if idx.size == 0:
+        return 0, float("inf"), np.zeros((0, 0))
+    d = np.sqrt(np.diag(G)[idx])
+    Cos = G[np.ix_(idx, idx)] / np.outer(d, d)
+    lam = np.clip(np.linalg.eigvalsh(Cos), 0.0, None)
+    tol = lam.max() * len(idx) * np.finfo(np.float64).eps
+    rank = int(np.count_nonzero(lam > tol))
+    cond = float(np.sqrt(lam.max() / lam.min())) if lam.min() > 0 else float("inf")
+    return rank, cond, Cos
+
+
+def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
+                 duplicate_cosine: float = DUPLICATE_COSINE) -> dict:
+    """Summary of a rendering space for ``rendspace info``.
+
+    Returns
+    -------
+    dict
+        ``lights`` (per light: name, kind, mean per band, max, energy share), ``dead`` (names),
+        ``near_duplicates`` (pairs with their cosine), ``rank``, ``condition`` (of the
+        column-scaled basis without dead lights; inf when rank-deficient), and size facts.
+    """
+    imgs = space.images
+    N = space.n_lights
+    G = gram_matrix(imgs)
+    maxabs = np.array([float(np.max(np.abs(imgs[n]))) for n in range(N)])
+    means = np.stack([imgs[n].reshape(-1, space.n_bands).astype(np.float64).mean(axis=0)
+                      for n in range(N)])
+    top = maxabs.max() if N else 0.0
+    dead = maxabs <= dead_tolerance * top if top > 0 else np.ones(N, bool)
+    live = ~dead
+    rank, cond, Cos = _spectrum(G, live)
+    idx = np.flatnonzero(live)
+    dups = []
+    for a in range(len(idx)):
+        for b in range(a + 1, len(idx)):
+            c = float(Cos[a, b])
+            if c >= duplicate_cosine:
+                dups.append({"a": space.names[idx[a]], "b": space.names[idx[b]], "cosine": c})
+    sums = np.array([float(m.sum()) for m in means])
+    total = float(np.abs(sums).sum()) or 1.0
+    lights = []
+    for n in range(N):
+        lights.append({
+            "name": space.names[n], "kind": space.kinds[n],
+            "mean": [float(x) for x in means[n]], "max": float(maxabs[n]),
+            "energy_share": float(abs(sums[n]) / total), "dead": bool(dead[n]),
+        })
+    H, W = space.shape
+    return {
+        "n_lights": N, "width": W, "height": H, "bands": list(space.bands),
+        "colour_space": space.colour_space, "linear": True, "storage": space.storage,
+        "lights": lights,
+        "dead": [space.names[n] for n in range(N) if dead[n]],
+        "near_duplicates": dups,
+        "rank": rank, "condition": cond,
+        "provenance": space.provenance,
+    }

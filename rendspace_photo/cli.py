@@ -1,0 +1,283 @@
+"""``rendspace`` command line: one library call per command.
+
+Results go to stdout (``--json`` for machine-readable output), progress and warnings to stderr.
+Errors are one line ``error: …`` on stderr with exit status 2 for bad input or usage and 1 for
+anything else; ``--debug`` shows the traceback instead.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .errors import InputError, RendspaceError
+
+__all__ = ["main", "build_parser"]
+
+
+class _UsageError(InputError):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit status 2 through main()
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
+def _emit(args, result: dict, text: str) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(result, indent=2, sort_keys=False, default=_json_default))
+    else:
+        print(text)
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _progress(quiet: bool):
+    if quiet:
+        return None
+
+    def report(i, n, name):
+        print(f"[{i}/{n}] {name}", file=sys.stderr, flush=True)
+    return report
+
+
+# --- commands -------------------------------------------------------------------------------
+def _cmd_ingest(args) -> int:
+    from .ingest import ingest_files, parse_light_args
+    from .io.atomic import check_not_input, check_output
+
+    items = parse_light_args(args.files)
+    check_output(args.output, force=args.force)
+    check_not_input(args.output, [p for _, p in items])
+    t0 = time.perf_counter()
+    space = ingest_files(items, ambient=args.ambient or (), colour_space=args.colour_space,
+                         allow_nonfinite=args.allow_nonfinite,
+                         progress=_progress(args.json or len(items) < 2))
+    rep = space.save(args.output, storage="float" if args.float else "half", force=args.force)
+    result = {"output": str(args.output), "lights": list(space.names), "kinds": list(space.kinds),
+              "width": space.shape[1], "height": space.shape[0], "bands": list(space.bands),
+              "colour_space": space.colour_space, "nonfinite_replaced": space.nonfinite_count,
+              "seconds": time.perf_counter() - t0, **{k: v for k, v in rep.items() if k != "path"}}
+    text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
+            f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
+    if "half" in rep:
+        text += f", half max relative error {rep['half']['max_relative_error']:.2e}"
+    if space.nonfinite_count:
+        text += f", {space.nonfinite_count} NaN/Inf values replaced by 0"
+    _emit(args, result, text)
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from .analysis import space_report
+    from .io.store import load_space
+
+    space = load_space(args.space, allow_nonfinite=True)
+    rep = space_report(space)
+    rep["path"] = str(args.space)
+    lines = [f"{args.space}: {rep['n_lights']} lights, {rep['width']}×{rep['height']} px, "
+             f"bands {','.join(rep['bands'])}, {rep['colour_space']} (linear), {rep['storage']}"]
+    lines.append(f"{'light':<16} {'kind':<8} {'energy':>7} {'max':>10}  mean per band")
+    for li in rep["lights"]:
+        mean = ", ".join(f"{x:.4g}" for x in li["mean"])
+        flag = "  DEAD" if li["dead"] else ""
+        lines.append(f"{li['name']:<16} {li['kind']:<8} {100 * li['energy_share']:6.1f}% "
+                     f"{li['max']:10.4g}  {mean}{flag}")
+    lines.append(f"rank {rep['rank']} of {rep['n_lights']}, condition number "
+                 f"{rep['condition']:.3g} (column-scaled)")
+    if rep["dead"]:
+        lines.append(f"dead (all ~0): {', '.join(rep['dead'])}")
+    for d in rep["near_duplicates"]:
+        lines.append(f"near-duplicate: {d['a']} ~ {d['b']} (cosine {d['cosine']:.6f})")
+    _emit(args, rep, "\n".join(lines))
+    return 0
+
+
+def _parse_sets(pairs):
+    from .relight.weights import parse_value
+
+    out = {}
+    for item in pairs or ():
+        if "=" not in item:
+            raise InputError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        name = name.strip()
+        if name in out:
+            raise InputError(f"--set gives light {name!r} twice")
+        out[name] = parse_value(value)
+    return out
+
+
+def _cmd_relight(args) -> int:
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+    from .relight import load_look, relight
+
+    check_output(args.output, force=args.force)
+    inputs = [args.space] + ([args.look] if args.look else [])
+    check_not_input(args.output, inputs)
+    look = load_look(args.look) if args.look else None
+    space = load_space(args.space)
+    weights = dict(look.weights) if look else {}
+    weights.update(_parse_sets(args.set))
+    only = args.only.split(",") if args.only else (list(look.only) if look and look.only else None)
+    exposure = (look.exposure if look else 0.0) + args.exposure
+    t0 = time.perf_counter()
+    image = relight(space, weights, only=only, exposure=exposure,
+                    output_matrix=look.output_matrix if look else None)
+    t_relight = time.perf_counter() - t0
+    out_cs = (look.output_colour_space if look and look.output_colour_space else
+              (space.colour_space if image.shape[2] == space.n_bands else "linear-srgb"))
+    bands = space.bands if image.shape[2] == space.n_bands else None
+    rep = write_image(args.output, image, colour_space=out_cs, bands=bands, half=args.half,
+                      display=args.display, force=args.force,
+                      metadata={"rendspace/source": str(args.space)})
+    rep.update({"space": str(args.space), "relight_seconds": t_relight, "exposure": exposure,
+                "weights": {k: v for k, v in weights.items()}, "only": only,
+                "colour_space": out_cs})
+    text = f"wrote {args.output} ({rep['format']}, {rep['width']}×{rep['height']}"
+    if rep.get("clipped"):
+        c = rep["clipped"]
+        text += (f", {c['display']}" if "display" in c else f", {rep['display']}")
+        text += f"; clipped: {100 * c['over_fraction']:.2f}% over, {100 * c['under_fraction']:.2f}% under"
+    text += f") in {t_relight * 1000:.1f} ms"
+    _emit(args, rep, text)
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    result = run_demo(args.output, force=args.force, width=args.width, height=args.height,
+                      progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+    text = "\n".join([f"demo written to {result['directory']}:"]
+                     + [f"  {k:<14} {v}" for k, v in result["files"].items()]
+                     + [f"  relit 'as shot' vs single-pass all-on render: max error "
+                        f"{result['check']['max_rel_error']:.2e} of the image max"])
+    _emit(args, result, text)
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    from .bench import run_bench, format_bench
+
+    result = run_bench(quick=args.quick, lights=args.lights, megapixels=args.megapixels,
+                       repeats=args.repeats,
+                       progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+    _emit(args, result, format_bench(result))
+    return 0
+
+
+# --- parser ---------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", help="show tracebacks")
+    common.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+
+    p = _Parser(prog="rendspace", description="Relight a photographed scene after the fact.",
+                parents=[common])
+    sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+
+    s = sub.add_parser("ingest", parents=[common], help="linear frames → a rendering space EXR",
+                       description="Build a rendering space from one linear EXR/TIFF per light.")
+    s.add_argument("files", nargs="+", metavar="[NAME=]FILE")
+    s.add_argument("-o", "--output", required=True, metavar="SPACE.exr")
+    s.add_argument("--float", action="store_true", help="store float32 (default half)")
+    s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")
+    s.add_argument("--colour-space", default="linear-srgb", help="working space of the inputs")
+    s.add_argument("--allow-nonfinite", action="store_true",
+                   help="replace NaN/Inf by 0 and count them instead of refusing")
+    s.add_argument("--force", action="store_true", help="replace an existing output")
+    s.set_defaults(func=_cmd_ingest)
+
+    s = sub.add_parser("info", parents=[common], help="describe a rendering space",
+                       description="Lights, size, bands, energy, dead and duplicate lights, rank.")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.set_defaults(func=_cmd_info)
+
+    s = sub.add_parser("relight", parents=[common], help="weighted sum of the basis → image",
+                       description="Relight: every light keeps weight 1 unless set; "
+                       "VALUE is 1.5, 0.5,0.4,0.3, 3200K, +1ev, D65, or factors joined by '*'.")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.(exr|png|jpg|tif)")
+    s.add_argument("--set", action="append", metavar="NAME=VALUE", help="weight of one light")
+    s.add_argument("--look", metavar="LOOK.json", help='{"weights": {...}} file')
+    s.add_argument("--only", metavar="N1,N2", help="keep only these lights")
+    s.add_argument("--exposure", type=float, default=0.0, metavar="EV",
+                   help="global exposure in stops (use --exposure=-1 for negatives)")
+    s.add_argument("--half", action="store_true", help="EXR output as half floats")
+    s.add_argument("--display", default="srgb", choices=["srgb", "display-p3"],
+                   help="display encoding of PNG/JPEG/TIFF output")
+    s.add_argument("--force", action="store_true", help="replace an existing output")
+    s.set_defaults(func=_cmd_relight)
+
+    s = sub.add_parser("demo", parents=[common], help="the main job on the synthetic room",
+                       description="Render (or reuse) synthetic captures of a room, build the "
+                       "space, write relit looks and a contact sheet.")
+    s.add_argument("-o", "--output", default="demo_out", metavar="DIR")
+    s.add_argument("--width", type=int, default=480)
+    s.add_argument("--height", type=int, default=360)
+    s.add_argument("--force", action="store_true", help="replace existing demo files")
+    s.set_defaults(func=_cmd_demo)
+
+    s = sub.add_parser("bench", parents=[common], help="run time against error",
+                       description="Relight timed against numpy, OpenCV, OpenImageIO and the "
+                       "memory-read bound, with errors against a float64 reference.")
+    s.add_argument("--quick", action="store_true", help="small sizes (CI)")
+    s.add_argument("--lights", type=int, default=None, help="basis size N (default 16)")
+    s.add_argument("--megapixels", type=float, default=None, help="image size (default 4)")
+    s.add_argument("--repeats", type=int, default=None, help="timing repeats (best is kept)")
+    s.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``rendspace`` console script; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            parser.print_help(sys.stderr)
+            raise _UsageError("a command is required")
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        if debug:
+            raise
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except (RendspaceError, OSError, MemoryError) as exc:
+        if debug:
+            raise
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # a bug: say so in one line, the traceback is behind --debug
+        if debug:
+            raise
+        print(f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun with "
+              "--debug", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

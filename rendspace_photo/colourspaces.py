@@ -1,0 +1,88 @@
+"""Named linear colour spaces of a rendering space, backed by colour-science.
+
+A rendering space records the name of its working colour space; every value in it is linear and
+scene-referred. RGB spaces with known primaries convert colours given as chromaticities (a colour
+temperature, a CIE illuminant) into their own RGB; ``camera`` and spectral bases cannot.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+__all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "xy_to_rgb", "luminance_weights"]
+
+#: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
+COLOUR_SPACES: dict[str, str | None] = {
+    "linear-srgb": "sRGB",          # linear Rec.709 / sRGB primaries, D65
+    "linear-p3": "Display P3",      # linear Display P3 primaries, D65
+    "linear-rec2020": "ITU-R BT.2020",
+    "acescg": "ACEScg",             # AP1 primaries, ~D60
+    "aces2065-1": "ACES2065-1",     # AP0 primaries
+    "camera": None,                 # camera RGB, primaries unknown
+    "spectral": None,               # N spectral bands
+}
+
+
+def _check(name: str) -> str:
+    if name not in COLOUR_SPACES:
+        raise InputError(
+            f"unknown colour space {name!r}; valid: {', '.join(sorted(COLOUR_SPACES))}"
+        )
+    return name
+
+
+def is_rgb_space(name: str) -> bool:
+    """Whether ``name`` is a linear RGB space with known primaries."""
+    return COLOUR_SPACES[_check(name)] is not None
+
+
+def colourspace(name: str):
+    """The :class:`colour.RGB_Colourspace` of a working-space name.
+
+    Raises
+    ------
+    InputError
+        For an unknown name, or a space without known primaries (``camera``, ``spectral``).
+    """
+    import colour
+
+    key = COLOUR_SPACES[_check(name)]
+    if key is None:
+        raise InputError(
+            f"colour space {name!r} has no known primaries: colour temperatures, illuminants and "
+            "display encodings need an RGB space such as linear-srgb or acescg"
+        )
+    return colour.RGB_COLOURSPACES[key]
+
+
+def xy_to_rgb(xy, name: str) -> np.ndarray:
+    """Linear RGB of a chromaticity, scaled to unit luminance, in working space ``name``.
+
+    No chromatic adaptation is applied: a 3200 K lamp in a D65 space stays warm, which is what a
+    fixed camera white balance records.
+
+    Parameters
+    ----------
+    xy : (2,) array_like
+        CIE 1931 chromaticity coordinates.
+    name : str
+        Working colour space (see :data:`COLOUR_SPACES`).
+
+    Returns
+    -------
+    (3,) ndarray of float64
+        RGB with luminance ``Y = 1``.
+    """
+    import colour
+
+    cs = colourspace(name)
+    XYZ = colour.xy_to_XYZ(np.asarray(xy, dtype=np.float64))  # Y = 1
+    return np.asarray(cs.matrix_XYZ_to_RGB, dtype=np.float64) @ XYZ
+
+
+def luminance_weights(name: str) -> np.ndarray:
+    """The row of the RGB→XYZ matrix that gives luminance Y, shape (3,); equal thirds otherwise."""
+    if not is_rgb_space(name):
+        return np.full(3, 1.0 / 3.0)
+    return np.asarray(colourspace(name).matrix_RGB_to_XYZ, dtype=np.float64)[1]

@@ -1,0 +1,140 @@
+"""``rendspace demo``: the main job on the embedded synthetic room.
+
+Renders (or reuses from the fixture cache) linear captures of a room lit by key, fill, rim and
+lamp lights plus ambient, builds and saves the rendering space, writes relit looks — as shot,
+one light removed, coloured lights, an evening mood — as PNG (and the as-shot one as EXR), the
+look files themselves, and a labelled contact sheet; then checks the relit 'as shot' image against
+a single-pass render of all lights on.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .colourspaces import luminance_weights
+from .errors import InputError
+from .io.atomic import atomic_output
+from .io.images import write_image
+from .relight import relight
+from .space import LightInfo, RenderingSpace
+
+__all__ = ["run_demo", "DEMO_LOOKS", "contact_sheet"]
+
+#: The looks the demo writes (look-file ``weights`` objects).
+DEMO_LOOKS: dict[str, dict] = {
+    "as_shot": {},
+    "key_removed": {"key": 0.0},
+    "coloured": {"key": {"kelvin": 3200, "intensity": 1.5}, "fill": [0.25, 0.45, 1.0],
+                 "rim": {"kelvin": 9000, "intensity": 2.0}, "lamp": {"illuminant": "A"}},
+    "evening": {"key": 0.15, "fill": {"rgb": [0.3, 0.4, 0.9], "ev": -2}, "rim": 0.0,
+                "lamp": {"kelvin": 2700, "intensity": 6.0}, "ambient": 0.5},
+    "key_negative": {"key": -0.4, "fill": {"ev": 1}},
+}
+
+
+def _label(tile: np.ndarray, text: str) -> np.ndarray:
+    import cv2
+
+    out = tile.copy()
+    h = max(14, tile.shape[0] // 14)
+    out[:h] *= 0.35
+    scale = h / 30.0
+    mask = np.zeros(out.shape[:2], np.uint8)  # OpenCV draws text on 8-bit images only
+    cv2.putText(mask, text, (4, int(h * 0.78)), cv2.FONT_HERSHEY_SIMPLEX, scale, 255,
+                max(1, int(round(scale * 1.5))), cv2.LINE_AA)
+    a = (mask.astype(np.float32) / 255.0)[:, :, None]
+    return out * (1.0 - a) + a  # white text, anti-aliased
+
+
+def contact_sheet(tiles: list[tuple[str, np.ndarray]], *, columns: int,
+                  gap: int = 4) -> np.ndarray:
+    """Labelled grid of linear ``(H, W, 3)`` images, linear (encode it for display)."""
+    H, W, _ = tiles[0][1].shape
+    rows = -(-len(tiles) // columns)
+    sheet = np.zeros((rows * H + (rows + 1) * gap, columns * W + (columns + 1) * gap, 3),
+                     np.float32)
+    for i, (name, img) in enumerate(tiles):
+        r, c = divmod(i, columns)
+        y, x = gap + r * (H + gap), gap + c * (W + gap)
+        sheet[y:y + H, x:x + W] = _label(np.asarray(img, np.float32), name)
+    return sheet
+
+
+def _auto_exposure(img: np.ndarray, colour_space: str) -> float:
+    """Stops that put the 99.5th percentile of luminance at 0.9 (display only, reported)."""
+    Y = img.reshape(-1, 3) @ luminance_weights(colour_space)
+    p = float(np.percentile(Y, 99.5))
+    return float(np.log2(0.9 / p)) if p > 0 else 0.0
+
+
+def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, height: int = 360,
+             progress=None) -> dict:
+    """Run the demo, writing into ``directory`` (created if missing).
+
+    Returns
+    -------
+    dict
+        ``directory``, ``files`` (role → path), ``display_exposure`` [stops] and ``check``
+        (errors of the relit 'as shot' image against the single-pass all-on render).
+    """
+    from synthetic_fixtures import render_room
+
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        raise InputError("demo size must be between 16 and 4096 pixels per side")
+    say = progress or (lambda m: None)
+    out = Path(directory)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{str(out)!r} exists and is not a directory")
+    targets = (["space.exr", "as_shot.exr", "contact_sheet.png"] + [f"{k}.png" for k in DEMO_LOOKS]
+               + [f"looks/{k}.json" for k in DEMO_LOOKS])
+    if out.is_dir() and not force:
+        clash = [t for t in targets if (out / t).exists()]
+        if clash:
+            raise InputError(f"{str(out / clash[0])!r} exists (use --force to replace the demo)")
+    out.mkdir(parents=True, exist_ok=True)
+
+    say(f"rendering the synthetic room at {width}×{height} (cached after the first run)…")
+    room = render_room(width=width, height=height)
+    lights = [LightInfo(kind=k) for k in room.kinds]
+    space = RenderingSpace(room.images, room.names, lights=lights, colour_space="linear-srgb",
+                           provenance={"source": "synthetic_fixtures.render_room",
+                                       "params": room.params})
+    files: dict[str, str] = {}
+    rep = space.save(out / "space.exr", storage="half", force=force)
+    files["space"] = str(out / "space.exr")
+
+    as_shot = relight(space)
+    ev = _auto_exposure(as_shot, space.colour_space)
+    looks_dir = out / "looks"
+    looks_dir.mkdir(exist_ok=True)
+    rendered = {}
+    for name, weights in DEMO_LOOKS.items():
+        say(f"look {name}")
+        img = relight(space, weights)
+        rendered[name] = img
+        write_image(out / f"{name}.png", img, colour_space=space.colour_space, exposure=ev,
+                    force=force)
+        files[name] = str(out / f"{name}.png")
+        with atomic_output(looks_dir / f"{name}.json", force=force) as tmp:
+            tmp.write_text(json.dumps({"weights": weights, "exposure": 0.0}, indent=2))
+    write_image(out / "as_shot.exr", as_shot, colour_space=space.colour_space, force=force)
+    files["as_shot_exr"] = str(out / "as_shot.exr")
+
+    scale = 2.0 ** ev
+    tiles = [(f"{n} ({k})", space.images[i].astype(np.float32) * scale)
+             for i, (n, k) in enumerate(zip(space.names, space.kinds))]
+    tiles += [(f"look: {n}", img * scale) for n, img in rendered.items()]
+    sheet = contact_sheet(tiles, columns=max(len(space.names), 5))
+    write_image(out / "contact_sheet.png", sheet, colour_space=space.colour_space, force=force)
+    files["contact_sheet"] = str(out / "contact_sheet.png")
+
+    ref = room.all_on.astype(np.float64)
+    err = np.abs(as_shot.astype(np.float64) - ref)
+    check = {"max_rel_error": float(err.max() / np.abs(ref).max()),
+             "rms_rel_error": float(np.sqrt(np.mean(err ** 2)) / np.abs(ref).max()),
+             "storage": rep["storage"],
+             "half_relative_error_bound": rep.get("half", {}).get("relative_error_bound")}
+    return {"directory": str(out), "files": files, "display_exposure": ev, "check": check,
+            "lights": list(space.names)}

@@ -1,0 +1,88 @@
+"""Display-referred output: view transforms (colour-science) and a report of what was clipped.
+
+The relit image is linear and scene-referred in the space's working colour space. For a display
+file it is converted (3×3 matrix, no chromatic adaptation: both displays are D65) to the
+display's primaries, clipped to [0, 1] — the clipped fraction is reported, never hidden — and
+encoded with the display's transfer function:
+
+* ``srgb``: sRGB primaries, IEC 61966-2-1 piecewise transfer (``colour.cctf_encoding``);
+* ``display-p3``: Display P3 primaries, the same sRGB transfer function.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .colourspaces import colourspace, is_rgb_space
+from .errors import InputError
+
+__all__ = ["DISPLAYS", "ClipReport", "to_display"]
+
+#: Display name → (colour-science colourspace, transfer function name).
+DISPLAYS = {"srgb": ("sRGB", "sRGB"), "display-p3": ("Display P3", "sRGB")}
+
+
+@dataclass(frozen=True)
+class ClipReport:
+    """Pixels that did not fit the display range (any channel), as counts and fractions."""
+
+    pixels: int
+    over: int
+    under: int
+    over_fraction: float
+    under_fraction: float
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def _display_matrix(colour_space: str, display: str) -> np.ndarray:
+    import colour
+
+    if display not in DISPLAYS:
+        raise InputError(f"unknown display {display!r}; valid: {', '.join(DISPLAYS)}")
+    if not is_rgb_space(colour_space):
+        raise InputError(f"a {colour_space!r} image cannot be shown on a display without known "
+                         "primaries: write EXR, or relight with an output_matrix to an RGB space")
+    src = colourspace(colour_space)
+    dst = colour.RGB_COLOURSPACES[DISPLAYS[display][0]]
+    return np.asarray(colour.matrix_RGB_to_RGB(src, dst, chromatic_adaptation_transform=None),
+                      dtype=np.float64)
+
+
+def to_display(image, *, colour_space: str, display: str = "srgb",
+               exposure: float = 0.0) -> tuple[np.ndarray, ClipReport]:
+    """Encode a linear image for a display.
+
+    Parameters
+    ----------
+    image : (H, W, 3) array_like, linear
+        In working colour space ``colour_space``.
+    colour_space : str
+        Working space of ``image``.
+    display : {'srgb', 'display-p3'}, optional
+    exposure : float, optional
+        Extra exposure [stops] applied before clipping.
+
+    Returns
+    -------
+    encoded : (H, W, 3) ndarray of float32 in [0, 1]
+        Non-linear display code values, before quantisation.
+    report : ClipReport
+    """
+    import colour
+
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"a display image needs 3 bands, got shape {img.shape}")
+    M = _display_matrix(colour_space, display) * (2.0 ** float(exposure))
+    lin = img.reshape(-1, 3) @ M.T.astype(np.float32)
+    over = int(np.count_nonzero(np.any(lin > 1.0, axis=1)))
+    under = int(np.count_nonzero(np.any(lin < 0.0, axis=1)))
+    n = lin.shape[0]
+    np.clip(lin, 0.0, 1.0, out=lin)
+    enc = np.asarray(colour.cctf_encoding(lin, function=DISPLAYS[display][1]), dtype=np.float32)
+    report = ClipReport(pixels=n, over=over, under=under, over_fraction=over / n,
+                        under_fraction=under / n)
+    return enc.reshape(img.shape), report

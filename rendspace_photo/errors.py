@@ -1,0 +1,59 @@
+"""Exception tree of rendspace_photo.
+
+Every error a user can cause by what they pass in derives from :class:`InputError`; the command line
+turns those into one ``error: …`` line on stderr and exit status 2.
+"""
+from __future__ import annotations
+
+__all__ = [
+    "RendspaceError",
+    "InputError",
+    "FormatError",
+    "ShapeError",
+    "NonFiniteError",
+    "WeightError",
+    "OutputExistsError",
+]
+
+
+class RendspaceError(Exception):
+    """Base class of every error raised on purpose by rendspace_photo."""
+
+
+class InputError(RendspaceError, ValueError):
+    """Bad input or usage: the caller can fix it (CLI exit status 2)."""
+
+
+class FormatError(InputError):
+    """A file is missing, unreadable, corrupt, or not what it claims to be."""
+
+
+class ShapeError(InputError):
+    """Arrays do not have the shapes they must have.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong.
+    expected, actual : tuple of int or str, optional
+        The shape that was needed and the one that was given, appended to the message.
+    """
+
+    def __init__(self, message: str, *, expected=None, actual=None):
+        if expected is not None or actual is not None:
+            message = f"{message} (expected {expected}, got {actual})"
+        super().__init__(message)
+        self.expected = expected
+        self.actual = actual
+
+
+class NonFiniteError(InputError):
+    """An image holds NaN or infinite values where finite ones are required."""
+
+
+class WeightError(InputError):
+    """A module weight or look file is malformed or does not fit the rendering space."""
+
+
+class OutputExistsError(InputError):
+    """An output file exists and ``force`` was not given."""

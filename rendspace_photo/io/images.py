@@ -1,0 +1,195 @@
+"""Image files through OpenImageIO: read linear frames, write relit results.
+
+Reading (:func:`read_linear`) accepts scene-referred float files — OpenEXR (half/float) and
+floating-point TIFF — as linear, as their formats define. Integer-coded files (8/16-bit TIFF,
+PNG, JPEG) are display-referred and need linearisation, which the ingest pipeline of issue 3
+adds; until then they are refused with a message rather than guessed at.
+
+Writing (:func:`write_image`) picks the format from the extension: ``.exr`` linear (float32 or
+half), ``.png``/``.jpg`` 8-bit and ``.tif`` 16-bit display-referred (see
+:mod:`rendspace_photo.display`). Every write is atomic.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..colourspaces import colourspace, is_rgb_space
+from ..display import DISPLAYS, to_display
+from ..errors import FormatError, InputError
+from ..space import HALF_MAX
+from .atomic import atomic_output
+
+__all__ = ["read_linear", "write_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
+
+#: Output extension → (OpenImageIO pixel type name, linear?).
+OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
+                  ".jpeg": ("uint8", False), ".tif": ("uint16", False), ".tiff": ("uint16", False)}
+LINEAR_INPUTS = (".exr", ".tif", ".tiff")
+
+
+def _oiio():
+    import OpenImageIO as oiio
+
+    return oiio
+
+
+def read_linear(path) -> tuple[np.ndarray, dict]:
+    """Read a linear float image.
+
+    Parameters
+    ----------
+    path : path-like
+        An OpenEXR or floating-point TIFF file with R, G, B channels (alpha and other channels
+        are ignored), or a single-channel file (returned with one band).
+
+    Returns
+    -------
+    image : (H, W, C) ndarray of float32
+    info : dict
+        ``path``, ``format``, ``pixel_type``, ``channels`` (the ones used), ``colour_space``
+        (the file's ``oiio:ColorSpace`` attribute, if any).
+
+    Raises
+    ------
+    FormatError
+        Missing, unreadable or corrupt file; integer-coded (display-referred) data; no RGB.
+    """
+    oiio = _oiio()
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(f"{str(p)!r} does not exist")
+    if p.is_dir():
+        raise FormatError(f"{str(p)!r} is a directory")
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        msg = oiio.geterror().strip().splitlines()
+        raise FormatError(f"cannot read {str(p)!r}: {msg[0] if msg else 'unknown format'}")
+    try:
+        spec = inp.spec()
+        fmt = inp.format_name()
+        base = str(spec.format)
+        types = {str(t) for t in spec.channelformats} or {base}
+        if not types <= {"half", "float", "double"}:
+            raise FormatError(
+                f"{str(p)!r} holds integer ({', '.join(sorted(types))}) pixels, which are "
+                "display-referred; this ingest takes linear float EXR/TIFF (linearisation of "
+                "8/16-bit files comes with the RAW/JPEG ingest)"
+            )
+        names = list(spec.channelnames)
+        if all(c in names for c in ("R", "G", "B")):
+            used = ["R", "G", "B"]
+        elif spec.nchannels == 1:
+            used = [names[0]]
+        elif spec.nchannels in (3, 4) and fmt == "tiff":
+            used = names[:3]
+        else:
+            raise FormatError(
+                f"{str(p)!r} has channels {', '.join(names[:8])}: expected R, G, B "
+                "(multi-layer light-group EXRs are not a single frame)"
+            )
+        data = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        if data is None:
+            raise FormatError(f"cannot read pixels of {str(p)!r}: {inp.geterror()}")
+        err = inp.geterror()
+        if err:
+            raise FormatError(f"{str(p)!r} is corrupt or truncated: {err.splitlines()[0]}")
+    finally:
+        inp.close()
+    data = np.asarray(data, dtype=np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    idx = [names.index(c) for c in used]
+    img = np.ascontiguousarray(data[:, :, idx])
+    info = {"path": str(p), "format": fmt, "pixel_type": base, "channels": used,
+            "colour_space": spec.getattribute("oiio:ColorSpace")}
+    return img, info
+
+
+def write_image(path, image, *, colour_space: str, bands=None, half: bool = False,
+                display: str = "srgb", exposure: float = 0.0, force: bool = False,
+                metadata: dict | None = None) -> dict:
+    """Write a relit image, format chosen by extension.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.exr`` (linear), ``.png``/``.jpg`` (8-bit) or ``.tif`` (16-bit) display-referred.
+    image : (H, W, M) ndarray of float32, linear
+    colour_space : str
+        Working space of ``image``.
+    bands : sequence of str, optional
+        Channel names for EXR, default R, G, B for 3 bands.
+    half : bool, optional
+        EXR only: store half floats (values above 65504 are an error).
+    display : {'srgb', 'display-p3'}, optional
+        Display encoding for PNG/JPEG/TIFF.
+    exposure : float, optional
+        Extra exposure [stops] for display output only.
+    force : bool, optional
+        Replace an existing file.
+    metadata : dict, optional
+        String attributes to store in the file header.
+
+    Returns
+    -------
+    dict
+        ``path``, ``format``, ``linear`` and, for display files, the clip report.
+    """
+    oiio = _oiio()
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext not in OUTPUT_FORMATS:
+        raise InputError(f"unknown output format {p.suffix or '(none)'!r}; use one of "
+                         f"{', '.join(sorted(OUTPUT_FORMATS))}")
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    H, W, M = img.shape
+    report: dict = {"path": str(p), "format": ext.lstrip("."), "width": W, "height": H}
+    attrs = dict(metadata or {})
+    if ext == ".exr":
+        if bands is None:
+            bands = ("R", "G", "B") if M == 3 else tuple(f"b{i}" for i in range(M))
+        if half:
+            amax = float(np.max(np.abs(img))) if img.size else 0.0
+            if amax > HALF_MAX:
+                raise InputError(f"value {amax:.6g} exceeds the half-float maximum {HALF_MAX:g}; "
+                                 "write float32 (omit --half) or lower the exposure")
+        pixel = oiio.HALF if half else oiio.FLOAT
+        spec = oiio.ImageSpec(W, H, M, pixel)
+        spec.channelnames = tuple(bands)
+        spec.attribute("compression", "zip")
+        if M == 3 and is_rgb_space(colour_space):
+            cs = colourspace(colour_space)
+            prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
+            spec.attribute("chromaticities", "float[8]",
+                           tuple(prim + np.asarray(cs.whitepoint, dtype=np.float64).tolist()))
+        attrs.setdefault("rendspace/colour_space", colour_space)
+        attrs.setdefault("rendspace/linear", "true")
+        data = img.astype(np.float16) if half else img
+        report.update({"linear": True, "pixel_type": "half" if half else "float"})
+    else:
+        enc, clip = to_display(img, colour_space=colour_space, display=display,
+                               exposure=exposure)
+        dtype = OUTPUT_FORMATS[ext][0]
+        top = 255.0 if dtype == "uint8" else 65535.0
+        data = np.round(enc * top).astype(np.uint8 if dtype == "uint8" else np.uint16)
+        pixel = oiio.UINT8 if dtype == "uint8" else oiio.UINT16
+        spec = oiio.ImageSpec(W, H, 3, pixel)
+        spec.attribute("oiio:ColorSpace", DISPLAYS[display][0])
+        if ext in (".jpg", ".jpeg"):
+            spec.attribute("Compression", "jpeg:95")
+        report.update({"linear": False, "display": display, "bits": 8 if top == 255 else 16,
+                       "clipped": clip.to_json()})
+    for k, v in attrs.items():
+        spec.attribute(str(k), str(v))
+    with atomic_output(p, force=force) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror() or out.geterror()}")
+        ok = out.write_image(np.ascontiguousarray(data))
+        msg = out.geterror()
+        out.close()
+        if not ok:
+            raise OSError(f"cannot write {str(p)!r}: {msg}")
+    return report

@@ -1,0 +1,231 @@
+"""The rendering-space file: one multi-layer OpenEXR, one layer per light.
+
+Layout
+------
+* channels ``<light>.<band>`` (``key.R``, ``key.G``, ``key.B``; spectral ``sky.b0`` …), one layer
+  per light, readable as ordinary layers by any EXR tool (Nuke, Blender, ``oiiotool``);
+* a string header attribute ``rendspace/space`` holding JSON: the light order (EXR sorts channels
+  by name, so the order must be recorded), per-light metadata, colour space, band names,
+  storage and provenance — see :func:`header`;
+* the standard ``chromaticities`` attribute for RGB spaces with known primaries;
+* pixel type half (default) or float. Half keeps 11 significant bits: relative rounding error
+  ≤ 2⁻¹¹ ≈ 4.9e-4 for |x| ≥ 2⁻¹⁴ ≈ 6.1e-5, absolute error ≤ 2⁻²⁵ below that, and values above
+  65504 cannot be stored (an error: use float). Float round-trips exactly.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..colourspaces import colourspace, is_rgb_space
+from ..errors import FormatError, InputError
+from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
+from .atomic import atomic_output
+
+__all__ = ["save_space", "load_space", "read_header", "HEADER_KEY", "FORMAT_VERSION"]
+
+HEADER_KEY = "rendspace/space"
+FORMAT_NAME = "rendspace-space"
+FORMAT_VERSION = 1
+_STORAGES = ("half", "float")
+
+
+def _oiio():
+    import OpenImageIO as oiio
+
+    return oiio
+
+
+def _half_report(images: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Convert to float16 and measure what was lost (chunked: bounded extra memory)."""
+    amax = float(np.max(np.abs(images))) if images.size else 0.0
+    if amax > HALF_MAX:
+        raise InputError(
+            f"basis value {amax:.6g} exceeds the half-float maximum {HALF_MAX:g}: save with "
+            "storage='float' (--float), or normalise the exposure to a smaller scale"
+        )
+    out = np.empty(images.shape, np.float16)
+    worst_rel = 0.0
+    worst_abs_small = 0.0
+    flushed = 0
+    for n in range(images.shape[0]):
+        src = images[n]
+        h = src.astype(np.float16)
+        out[n] = h
+        if src.dtype == np.float16:
+            continue
+        back = h.astype(np.float32)
+        err = np.abs(back - src)
+        normal = np.abs(src) >= 2.0 ** -14
+        if normal.any():
+            worst_rel = max(worst_rel, float(np.max(err[normal] / np.abs(src[normal]))))
+        if (~normal).any():
+            worst_abs_small = max(worst_abs_small, float(np.max(err[~normal])))
+        flushed += int(np.count_nonzero((h == 0) & (src != 0)))
+    return out, {
+        "relative_error_bound": HALF_RELATIVE_ERROR,
+        "max_relative_error": worst_rel,
+        "max_abs_error_below_2^-14": worst_abs_small,
+        "values_flushed_to_zero": flushed,
+    }
+
+
+def header(space: RenderingSpace, storage: str) -> dict:
+    """The JSON object stored in the ``rendspace/space`` header attribute."""
+    meta = space.metadata()
+    meta.update({"format": FORMAT_NAME, "version": FORMAT_VERSION, "storage": storage,
+                 "channels": [f"{n}.{b}" for n in space.names for b in space.bands]})
+    return meta
+
+
+def save_space(space: RenderingSpace, path, *, storage: str = "half", force: bool = False) -> dict:
+    """Write ``space`` to ``path`` as one multi-layer OpenEXR file, atomically.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+    path : path-like
+        Destination, must end in ``.exr``.
+    storage : {'half', 'float'}, optional
+        Pixel type. Half halves the file and the memory traffic of relighting; its error is
+        reported (see module docstring).
+    force : bool, optional
+        Replace an existing file.
+
+    Returns
+    -------
+    dict
+        ``path``, ``storage``, ``bytes`` and, for half, the measured conversion error.
+    """
+    oiio = _oiio()
+    if storage not in _STORAGES:
+        raise InputError(f"unknown storage {storage!r}; valid: {', '.join(_STORAGES)}")
+    p = Path(path)
+    if p.suffix.lower() != ".exr":
+        raise InputError(f"a rendering space is stored as .exr, got {str(p)!r}")
+    N = space.n_lights
+    H, W = space.shape
+    C = space.n_bands
+    report: dict = {"path": str(p), "storage": storage}
+    if storage == "half":
+        data, err = _half_report(space.images)
+        report["half"] = err
+        fmt = oiio.HALF
+    else:
+        data = space.images.astype(np.float32, copy=False)
+        fmt = oiio.FLOAT
+    # (N, H, W, C) → (H, W, N·C) interleaved, channel k = n·C + c
+    inter = np.ascontiguousarray(np.moveaxis(data, 0, 2).reshape(H, W, N * C))
+    spec = oiio.ImageSpec(W, H, N * C, fmt)
+    spec.channelnames = tuple(f"{n}.{b}" for n in space.names for b in space.bands)
+    spec.attribute("compression", "zip")
+    spec.attribute(HEADER_KEY, json.dumps(header(space, storage), sort_keys=True))
+    if is_rgb_space(space.colour_space):
+        cs = colourspace(space.colour_space)
+        prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
+        wp = np.asarray(cs.whitepoint, dtype=np.float64).tolist()
+        spec.attribute("chromaticities", "float[8]", tuple(prim + wp))
+    with atomic_output(p, force=force) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror() or out.geterror()}")
+        ok = out.write_image(inter)
+        msg = out.geterror()
+        out.close()
+        if not ok:
+            raise OSError(f"cannot write {str(p)!r}: {msg}")
+    report["bytes"] = p.stat().st_size
+    return report
+
+
+def _open(path):
+    oiio = _oiio()
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(f"{str(p)!r} does not exist")
+    if p.is_dir():
+        raise FormatError(f"{str(p)!r} is a directory")
+    inp = oiio.ImageInput.open(str(p))
+    if inp is None:
+        msg = oiio.geterror().strip().splitlines()
+        raise FormatError(f"cannot read {str(p)!r}: {msg[0] if msg else 'unknown format'}")
+    return inp
+
+
+def read_header(path) -> dict:
+    """The ``rendspace/space`` header of a space file, validated; raises FormatError otherwise."""
+    inp = _open(path)
+    try:
+        return _parse_header(inp.spec(), path)
+    finally:
+        inp.close()
+
+
+def _parse_header(spec, path) -> dict:
+    raw = spec.getattribute(HEADER_KEY)
+    if raw is None:
+        raise FormatError(
+            f"{str(path)!r} is not a rendering space (no {HEADER_KEY} header); make one with "
+            "'rendspace ingest'"
+        )
+    try:
+        meta = json.loads(raw)
+    except (TypeError, json.JSONDecodeError) as exc:
+        raise FormatError(f"{str(path)!r}: corrupt {HEADER_KEY} header ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise FormatError(f"{str(path)!r}: {HEADER_KEY} header is not a rendspace space")
+    if meta.get("version") != FORMAT_VERSION:
+        raise FormatError(f"{str(path)!r}: unsupported space format version {meta.get('version')!r}")
+    for key in ("names", "bands", "lights", "colour_space", "storage"):
+        if key not in meta:
+            raise FormatError(f"{str(path)!r}: {HEADER_KEY} header lacks {key!r}")
+    return meta
+
+
+def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
+    """Read a rendering space written by :func:`save_space`.
+
+    Parameters
+    ----------
+    path : path-like
+    allow_nonfinite : bool, optional
+        Replace NaN/Inf by 0 instead of refusing the file.
+
+    Returns
+    -------
+    RenderingSpace
+        With ``images`` float16 for half files and float32 for float files, as stored.
+    """
+    oiio = _oiio()
+    inp = _open(path)
+    try:
+        spec = inp.spec()
+        meta = _parse_header(spec, path)
+        names, bands = list(meta["names"]), list(meta["bands"])
+        file_channels = list(spec.channelnames)
+        pos = {c: i for i, c in enumerate(file_channels)}
+        want = [f"{n}.{b}" for n in names for b in bands]
+        missing = [c for c in want if c not in pos]
+        if missing:
+            raise FormatError(f"{str(path)!r}: channel(s) {', '.join(missing[:6])} listed in the "
+                              "header are missing")
+        half = meta["storage"] == "half"
+        fmt = oiio.HALF if half else oiio.FLOAT
+        data = inp.read_image(0, 0, 0, spec.nchannels, fmt)
+        if data is None:
+            raise FormatError(f"cannot read pixels of {str(path)!r}: {inp.geterror()}")
+    finally:
+        inp.close()
+    H, W = spec.height, spec.width
+    data = np.asarray(data).reshape(H, W, spec.nchannels)
+    N, C = len(names), len(bands)
+    order = np.array([pos[c] for c in want])
+    images = np.empty((N, H, W, C), np.float16 if half else np.float32)
+    for n in range(N):
+        images[n] = data[:, :, order[n * C:(n + 1) * C]]
+    del data
+    return RenderingSpace(images, names, lights=meta["lights"], colour_space=meta["colour_space"],
+                          bands=bands, provenance=meta.get("provenance"),
+                          allow_nonfinite=allow_nonfinite)

@@ -1,0 +1,64 @@
+"""Relighting: module weights (paper §5.3) and the weighted-sum kernel (paper eq. 4)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .kernel import TILE_PIXELS, tile_activity, tile_layout, weighted_sum
+from .look import Look, load_look, parse_look
+from .weights import parse_value, resolve_weights, weight_matrix
+
+__all__ = [
+    "relight",
+    "resolve_for",
+    "weighted_sum",
+    "tile_activity",
+    "tile_layout",
+    "TILE_PIXELS",
+    "parse_value",
+    "resolve_weights",
+    "weight_matrix",
+    "Look",
+    "load_look",
+    "parse_look",
+]
+
+
+def resolve_for(space, weights=None, *, only=None, exposure: float = 0.0,
+                output_matrix=None) -> np.ndarray:
+    """The ``(N, M, C)`` float64 weight matrices of ``weights`` for ``space``."""
+    return resolve_weights(weights, space.names, n_bands=space.n_bands,
+                           colour_space=space.colour_space, only=only, exposure=exposure,
+                           output_matrix=output_matrix)
+
+
+def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_matrix=None,
+            skip_empty_tiles: bool = True) -> np.ndarray:
+    """Relit image of a rendering space.
+
+    .. math::  I = 2^{E} \\sum_n W_n B_n  \\qquad \\text{(paper eq. 4, §5.3)}
+
+    Parameters
+    ----------
+    space : RenderingSpace
+    weights : mapping of str to weight, optional
+        The ``"weights"`` object of a look file: a scalar, a per-band list, ``{"matrix": …}``,
+        ``{"kelvin": K}``, ``{"illuminant": name}``, each with optional ``intensity``/``ev``
+        (see :mod:`rendspace_photo.relight.weights`). Lights not mentioned keep weight 1.
+    only : sequence of str, optional
+        Keep only these lights (the others get weight 0).
+    exposure : float, optional
+        Global exposure ``E`` [stops].
+    output_matrix : (M, C) array_like, optional
+        Applied after every light's weight (e.g. spectral bands → XYZ).
+    skip_empty_tiles : bool, optional
+        Skip tiles where a light is exactly zero (default True). Only the order of the
+        float32 additions changes, so results agree to rounding (≤ N·2⁻²⁴ relative).
+
+    Returns
+    -------
+    (H, W, M) ndarray of float32
+        Linear, in the space's colour space (``M = C`` unless matrices change it).
+    """
+    W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
+    activity = tile_activity(space.images) if skip_empty_tiles else None
+    return weighted_sum(space.images, W, activity=activity)

@@ -1,0 +1,295 @@
+"""The weighted-sum kernel: ``out = Σ_n W_n · B_n`` over a basis, chunked, threaded, tile-skipping.
+
+The basis ``B`` is ``(N, H, W, C)`` float32 or float16. The kernel walks the image in tiles of
+contiguous pixels, and inside a tile in blocks of ~96 values that live in L1 cache; for every
+block it adds the contributions of the lights four at a time (four input streams per pass keep the
+memory system busy, the accumulator stays in cache) and writes the block once. Nothing of size
+``N × H × W`` is ever allocated: the memory beyond the output is a few kilobytes per thread.
+
+Half-float bases are converted in the kernel with the CPU's ``vcvtph2ps`` (F16C) instruction,
+emitted through an LLVM ``fpext half → float``, so half storage reads half the bytes at nearly the
+same throughput per byte (numpy's own float16 conversion runs at ~1 GB/s on these machines).
+
+Work a scene does not need is skipped: lights whose weight is zero, and for each tile the lights
+that are exactly zero there (a spot lamp lights only part of the room); see :func:`tile_activity`.
+
+Accumulation is in float32; with ``N`` lights the relative error against a float64 reference is
+below ``N · 2⁻²⁴`` of the output's magnitude (measured by ``rendspace bench``).
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic, overload
+
+from ..errors import ShapeError
+
+__all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
+
+#: Pixels per tile: the granularity of tile skipping.
+TILE_PIXELS = 2048
+#: Values per inner block (held in L1 with its four scratch rows).
+_BLOCK = 96
+# Reassociation and contraction (FMA) only: inputs are finite (validated by RenderingSpace).
+_FASTMATH = {"reassoc", "contract", "nsz"}
+import os as _os
+_CACHE = _os.environ.get("RENDSPACE_NO_JIT_CACHE") is None
+
+
+@intrinsic
+def _half_bits_to_f32(typingctx, h):
+    """float32 of a binary16 value given by its bits (uint16): LLVM fpext → vcvtph2ps."""
+    sig = types.float32(types.uint16)
+
+    def codegen(context, builder, signature, args):
+        return builder.fpext(builder.bitcast(args[0], ir.HalfType()), ir.FloatType())
+
+    return sig, codegen
+
+
+def _to_f32(x):  # pragma: no cover - replaced by the overloads below
+    raise NotImplementedError
+
+
+@overload(_to_f32, inline="always")
+def _to_f32_impl(x):
+    if x == types.uint16:
+        return lambda x: _half_bits_to_f32(x)
+    return lambda x: np.float32(x)
+
+
+def tile_layout(n_bands: int, n_values: int) -> tuple[int, int, int]:
+    """Block and tile sizes (in values) for a basis whose images hold ``n_values`` values.
+
+    Returns
+    -------
+    block, tile, n_tiles : int
+        ``block`` (the matrix kernel's block) is a multiple of ``n_bands``; ``tile`` is a
+        multiple of ``block`` and of the per-band kernel's 96-value block.
+    """
+    C = int(n_bands)
+    block = C * max(1, _BLOCK // C)
+    tile = block * _BLOCK * max(1, -(-TILE_PIXELS * C // (block * _BLOCK)))
+    return block, tile, max(1, -(-int(n_values) // tile))
+
+
+@nb.njit(parallel=True, cache=_CACHE)
+def _activity_bits(B, mask, tile, n_tiles):
+    N, L = B.shape
+    act = np.zeros((N, n_tiles), np.bool_)
+    for t in nb.prange(n_tiles):
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        for n in range(N):
+            row = B[n]
+            hit = False
+            for j in range(j0, j1):
+                if row[j] & mask:
+                    hit = True
+                    break
+            act[n, t] = hit
+    return act
+
+
+def tile_activity(images: np.ndarray) -> np.ndarray:
+    """Which tiles of which lights hold any non-zero value.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) ndarray of float32 or float16
+
+    Returns
+    -------
+    (N, n_tiles) ndarray of bool
+        ``False`` where light ``n`` is exactly zero (±0) over tile ``t`` (see :func:`tile_layout`),
+        so the kernel can skip it there.
+    """
+    N = images.shape[0]
+    flat = np.ascontiguousarray(images).reshape(N, -1)
+    _, tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
+    if flat.dtype == np.float16:
+        return _activity_bits(flat.view(np.uint16), np.uint16(0x7FFF), tile, n_tiles)
+    return _activity_bits(flat.view(np.uint32), np.uint32(0x7FFFFFFF), tile, n_tiles)
+
+
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _diag_kernel(B, wrep, active, C, tile, out):
+    """out[j] = Σ_n d[n, j % C] · B[n, j] with ``wrep[n, i] = d[n, i % C]`` (per-band weights).
+
+    Inner loops index 1-D contiguous slices only: that is what lets LLVM vectorise them.
+    """
+    N, L = B.shape
+    n_tiles = active.shape[1]
+    for t in nb.prange(n_tiles):
+        idx = np.empty(N, np.int64)
+        m = 0
+        for n in range(N):
+            if active[n, t]:
+                idx[m] = n
+                m += 1
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        if m == 0:
+            for j in range(j0, j1):
+                out[j] = 0.0
+            continue
+        acc = np.empty(_BLOCK, np.float32)
+        sc = np.empty((4, _BLOCK), np.float32)
+        s0, s1, s2, s3 = sc[0], sc[1], sc[2], sc[3]
+        n_full = (j1 - j0) // _BLOCK
+        for q in range(n_full):
+            base = j0 + q * _BLOCK
+            ph = base % C
+            for k in range(_BLOCK):
+                acc[k] = 0.0
+            i = 0
+            while i + 4 <= m:
+                for r in range(4):
+                    src = B[idx[i + r], base:base + _BLOCK]
+                    dst = sc[r]
+                    for k in range(_BLOCK):
+                        dst[k] = _to_f32(src[k])
+                wa = wrep[idx[i], ph:ph + _BLOCK]
+                wb = wrep[idx[i + 1], ph:ph + _BLOCK]
+                wc = wrep[idx[i + 2], ph:ph + _BLOCK]
+                wd = wrep[idx[i + 3], ph:ph + _BLOCK]
+                for k in range(_BLOCK):
+                    acc[k] += (wa[k] * s0[k] + wb[k] * s1[k]) + (wc[k] * s2[k] + wd[k] * s3[k])
+                i += 4
+            while i < m:
+                src = B[idx[i], base:base + _BLOCK]
+                wa = wrep[idx[i], ph:ph + _BLOCK]
+                for k in range(_BLOCK):
+                    acc[k] += wa[k] * _to_f32(src[k])
+                i += 1
+            dst = out[base:base + _BLOCK]
+            for k in range(_BLOCK):
+                dst[k] = acc[k]
+        for j in range(j0 + n_full * _BLOCK, j1):  # tail of the last tile
+            s = np.float32(0.0)
+            for i in range(m):
+                s += wrep[idx[i], j % C] * _to_f32(B[idx[i], j])
+            out[j] = s
+
+
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _matrix_kernel(B, W, active, C, block, tile, out):
+    """out[p, m] = Σ_n Σ_c W[n, m·C + c] · B[n, p·C + c] (general (M, C) module weights).
+
+    Each light's tile is converted and de-interleaved into planes (one per band, in L2 cache) so
+    that the M × C multiply-adds run over contiguous pixels; the result is interleaved once.
+    """
+    N, L = B.shape
+    MC = W.shape[1]
+    M = MC // C
+    n_tiles = active.shape[1]
+    for t in nb.prange(n_tiles):
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        p0 = j0 // C
+        n_px = (j1 - j0) // C
+        bp = n_px
+        acc = np.zeros((M, n_px), np.float32)
+        sc = np.empty(bp * C, np.float32)
+        pl = np.empty((C, bp), np.float32)
+        for n in range(N):
+            if not active[n, t]:
+                continue
+            Wn = W[n]
+            for pb in range(0, n_px, bp):
+                npb = min(bp, n_px - pb)
+                src = B[n, j0 + pb * C:j0 + (pb + npb) * C]
+                for k in range(npb * C):
+                    sc[k] = _to_f32(src[k])
+                for c in range(C):
+                    plc = pl[c]
+                    for p in range(npb):
+                        plc[p] = sc[p * C + c]
+                for mm in range(M):
+                    am = acc[mm, pb:pb + npb]
+                    for c in range(C):
+                        w = Wn[mm * C + c]
+                        if w != 0:
+                            plc = pl[c]
+                            for p in range(npb):
+                                am[p] += w * plc[p]
+        dst = out[p0 * M:(p0 + n_px) * M]
+        for p in range(n_px):
+            for mm in range(M):
+                dst[p * M + mm] = acc[mm, p]
+
+
+def _as_kernel_input(images: np.ndarray) -> np.ndarray:
+    if images.ndim != 4:
+        raise ShapeError("basis must be (N, H, W, C)", expected="(N, H, W, C)",
+                         actual=images.shape)
+    if images.dtype not in (np.float32, np.float16):
+        raise ShapeError("basis must be float32 or float16", expected="float32|float16",
+                         actual=str(images.dtype))
+    flat = np.ascontiguousarray(images).reshape(images.shape[0], -1)
+    return flat.view(np.uint16) if flat.dtype == np.float16 else flat
+
+
+def weighted_sum(
+    images: np.ndarray,
+    weights: np.ndarray,
+    *,
+    activity: np.ndarray | None = None,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Relit image ``Σ_n W_n · B_n`` (paper eq. 4 over the ring of matrices, §5.3).
+
+    Parameters
+    ----------
+    images : (N, H, W, C) ndarray of float32 or float16
+        The basis, linear.
+    weights : (N, M, C) array_like
+        One ``(M, C)`` matrix per light; scalars and RGB triples are (scaled) diagonal matrices
+        and take a faster per-band path.
+    activity : (N, n_tiles) ndarray of bool, optional
+        From :func:`tile_activity`; tiles marked ``False`` are skipped for that light. It must
+        describe ``images`` exactly (a stale map gives wrong results).
+    out : (H, W, M) ndarray of float32, optional
+        Where to write the result.
+
+    Returns
+    -------
+    (H, W, M) ndarray of float32
+    """
+    B = _as_kernel_input(images)
+    N, H, Wd, C = images.shape
+    Wt = np.asarray(weights, dtype=np.float64)
+    if Wt.ndim != 3 or Wt.shape[0] != N or Wt.shape[2] != C:
+        raise ShapeError("weights must be (N, M, C)", expected=(N, "M", C), actual=Wt.shape)
+    if not np.all(np.isfinite(Wt)):
+        raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
+    M = Wt.shape[1]
+    block, tile, n_tiles = tile_layout(C, B.shape[1])
+    if activity is None:
+        active = np.ones((N, n_tiles), np.bool_)
+    else:
+        if activity.shape != (N, n_tiles):
+            raise ShapeError("activity map does not match the basis", expected=(N, n_tiles),
+                             actual=activity.shape)
+        active = np.array(activity, dtype=np.bool_, copy=True)
+    live = np.any(Wt != 0, axis=(1, 2))
+    active &= live[:, None]
+    if out is None:
+        out = np.empty((H, Wd, M), np.float32)
+    elif out.shape != (H, Wd, M) or out.dtype != np.float32 or not out.flags.c_contiguous:
+        raise ShapeError("out must be C-contiguous float32", expected=(H, Wd, M),
+                         actual=(out.shape, str(out.dtype)))
+    flat_out = out.reshape(-1)
+    W32 = Wt.astype(np.float32)
+    diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
+    if diagonal:
+        d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2))  # (N, C)
+        reps = -(-(_BLOCK + C) // C)
+        wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
+        _diag_kernel(B, wrep, active, C, tile, flat_out)
+    else:
+        _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, block, tile,
+                       flat_out)
+    return out

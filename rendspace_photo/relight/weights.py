@@ -1,0 +1,327 @@
+"""Module weights: parse, validate and expand per-light weights to matrices (paper §5.3).
+
+A rendering space over the ring of matrices: each light's weight is a scalar, an RGB triple, a
+3×3 colour matrix or an M×N spectral matrix. Every form is expanded to an ``(M, C)`` matrix that
+maps the light's ``C`` bands to the ``M`` output bands, so the relit image is
+
+.. math::
+
+    I = 2^{E} \\sum_n W_n \\, B_n \\qquad \\text{(paper eq. 4, with module weights } W_n\\text{)}
+
+where :math:`E` is the global exposure in stops.
+
+Accepted forms of one weight (a look file's ``"weights"`` values)::
+
+    1.5                                   scalar (negative removes light)
+    [0.5, 0.4, 0.3]                       one factor per band (C values)
+    {"matrix": [[...], ...]}              (M, C) matrix: colour crosstalk or spectral → RGB
+    {"kelvin": 3200, "intensity": 2.0}    colour temperature, unit luminance × intensity
+    {"illuminant": "A"}                   CIE illuminant chromaticity, unit luminance
+    {"rgb": [...], "ev": -1}              any of scale/rgb/matrix/kelvin/illuminant, with
+                                          optional "intensity" (factor) and "ev" (stops)
+"""
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..colourspaces import xy_to_rgb
+from ..errors import WeightError
+
+__all__ = [
+    "parse_value",
+    "weight_matrix",
+    "resolve_weights",
+    "kelvin_xy",
+    "illuminant_xy",
+    "KELVIN_RANGE",
+]
+
+#: Colour temperatures accepted, [K] (Ohno 2013 Planckian locus is tabulated over this range).
+KELVIN_RANGE = (1000.0, 25000.0)
+
+_COLOUR_KEYS = ("scale", "rgb", "matrix", "kelvin", "illuminant")
+_MODIFIER_KEYS = ("intensity", "ev")
+
+
+def kelvin_xy(kelvin: float) -> np.ndarray:
+    """CIE 1931 xy of a Planckian radiator at ``kelvin`` [K] (colour-science, Ohno 2013)."""
+    from colour import UCS_uv_to_xy
+    from colour.temperature import CCT_to_uv_Ohno2013
+
+    k = float(kelvin)
+    if not (KELVIN_RANGE[0] <= k <= KELVIN_RANGE[1]):
+        raise WeightError(
+            f"colour temperature {k:g} K is outside {KELVIN_RANGE[0]:g}–{KELVIN_RANGE[1]:g} K"
+        )
+    return np.asarray(UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([k, 0.0]))), dtype=np.float64)
+
+
+def illuminant_xy(name: str) -> np.ndarray:
+    """CIE 1931 xy of a named CIE illuminant (``"A"``, ``"D50"``, ``"D65"``, ``"FL2"``, …)."""
+    from colour import CCS_ILLUMINANTS
+
+    table = CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]
+    for key in table:
+        if key.lower() == str(name).lower():
+            return np.asarray(table[key], dtype=np.float64)
+    raise WeightError(
+        f"unknown CIE illuminant {name!r}; valid: {', '.join(sorted(table))}"
+    )
+
+
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+
+
+def _parse_token(token: str, value: str) -> dict:
+    t = token.strip()
+    if re.fullmatch(_NUMBER, t):
+        return {"intensity": float(t)}
+    m = re.fullmatch(rf"({_NUMBER})\s*[kK]", t)
+    if m:
+        return {"kelvin": float(m.group(1))}
+    m = re.fullmatch(rf"({_NUMBER})\s*(?:ev|EV|Ev|stops?)", t)
+    if m:
+        return {"ev": float(m.group(1))}
+    if "," in t:
+        parts = t.split(",")
+        if all(re.fullmatch(_NUMBER, p.strip()) for p in parts):
+            return {"rgb": [float(p) for p in parts]}
+    if re.fullmatch(r"[A-Za-z][A-Za-z0-9.]*", t):
+        illuminant_xy(t)  # validates the name
+        return {"illuminant": t}
+    raise WeightError(
+        f"malformed weight value {value!r}: expected a number (1.5), a triple (0.5,0.4,0.3), "
+        "a colour temperature (3200K), stops (+1ev), a CIE illuminant (D65), or several joined by '*'"
+    )
+
+
+def parse_value(value: str) -> dict | float:
+    """Parse a command-line weight VALUE into the look-file form.
+
+    Parameters
+    ----------
+    value : str
+        ``1.5``, ``0.5,0.4,0.3``, ``3200K``, ``+1ev``, ``D65``, or tokens joined by ``*`` such as
+        ``3200K*2`` (colour temperature at twice unit luminance) or ``0.5,0.4,0.3*-1ev``.
+
+    Returns
+    -------
+    float or dict
+        A plain float for a lone number, else a weight object (see module docstring).
+    """
+    text = str(value).strip()
+    if not text:
+        raise WeightError("empty weight value")
+    tokens = text.split("*")
+    if any(not tok.strip() for tok in tokens):
+        raise WeightError(f"malformed weight value {value!r}: empty factor around '*'")
+    spec: dict = {}
+    for tok in tokens:
+        part = _parse_token(tok, value)
+        for key, val in part.items():
+            if key in spec and key in ("intensity", "ev"):
+                spec[key] = spec[key] * val if key == "intensity" else spec[key] + val
+            elif key in spec or (key in _COLOUR_KEYS and any(k in spec for k in _COLOUR_KEYS)):
+                raise WeightError(f"malformed weight value {value!r}: more than one colour given")
+            else:
+                spec[key] = val
+    if set(spec) == {"intensity"}:
+        return spec["intensity"]
+    return spec
+
+
+def _finite_number(x, what: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise WeightError(f"{what} must be a number, got {x!r}")
+    v = float(x)
+    if not math.isfinite(v):
+        raise WeightError(f"{what} must be finite, got {v}")
+    return v
+
+
+def _matrix(rows, what: str) -> np.ndarray:
+    if isinstance(rows, np.ndarray):
+        rows = rows.tolist()
+    if not isinstance(rows, Sequence) or isinstance(rows, str) or not rows:
+        raise WeightError(f"{what} must be a non-empty list of rows")
+    out = []
+    for r in rows:
+        if not isinstance(r, Sequence) or isinstance(r, str) or not r:
+            raise WeightError(f"{what} must be a list of rows of numbers")
+        out.append([_finite_number(x, what) for x in r])
+    if len({len(r) for r in out}) != 1:
+        raise WeightError(f"{what} has rows of different lengths")
+    return np.asarray(out, dtype=np.float64)
+
+
+def weight_matrix(spec, *, n_bands: int, colour_space: str, name: str = "?") -> np.ndarray:
+    """Expand one weight to its ``(M, C)`` matrix.
+
+    Parameters
+    ----------
+    spec : float, sequence of float, or mapping
+        One weight in any form of the module docstring.
+    n_bands : int
+        ``C``, the number of bands of the basis images.
+    colour_space : str
+        The space's working colour space (needed for ``kelvin`` and ``illuminant``).
+    name : str, optional
+        Light name, used in error messages.
+
+    Returns
+    -------
+    (M, C) ndarray of float64
+        ``M = C`` for every form except an explicit non-square ``matrix``.
+    """
+    what = f"weight of light {name!r}"
+    C = n_bands
+    if isinstance(spec, np.ndarray):
+        spec = spec.tolist()
+    if isinstance(spec, Mapping):
+        unknown = set(spec) - set(_COLOUR_KEYS) - set(_MODIFIER_KEYS)
+        if unknown:
+            raise WeightError(
+                f"{what}: unknown key(s) {', '.join(sorted(map(str, unknown)))}; valid: "
+                f"{', '.join(_COLOUR_KEYS + _MODIFIER_KEYS)}"
+            )
+        colours = [k for k in _COLOUR_KEYS if k in spec]
+        if len(colours) > 1:
+            raise WeightError(f"{what}: give only one of {', '.join(colours)}")
+        factor = 1.0
+        if "intensity" in spec:
+            factor *= _finite_number(spec["intensity"], f"{what}: intensity")
+        if "ev" in spec:
+            ev = _finite_number(spec["ev"], f"{what}: ev")
+            if abs(ev) > 64:
+                raise WeightError(f"{what}: ev {ev:g} is outside ±64 stops")
+            factor *= 2.0 ** ev
+        kind = colours[0] if colours else "scale"
+        if kind == "scale":
+            base = _finite_number(spec.get("scale", 1.0), f"{what}: scale") * np.eye(C)
+        elif kind == "rgb":
+            rgb = spec["rgb"]
+            if isinstance(rgb, Mapping) or not isinstance(rgb, (Sequence, np.ndarray)) or \
+                    isinstance(rgb, str):
+                raise WeightError(f"{what}: rgb must be a list of {C} numbers")
+            base = weight_matrix(rgb, n_bands=C, colour_space=colour_space, name=name)
+        elif kind == "matrix":
+            base = _matrix(spec["matrix"], f"{what}: matrix")
+            if base.shape[1] != C:
+                raise WeightError(
+                    f"{what}: matrix has {base.shape[1]} columns but the space has {C} bands"
+                )
+        else:
+            if C != 3:
+                raise WeightError(f"{what}: {kind} needs an RGB space, this one has {C} bands")
+            xy = (kelvin_xy(_finite_number(spec["kelvin"], f"{what}: kelvin"))
+                  if kind == "kelvin" else illuminant_xy(spec["illuminant"]))
+            try:
+                base = np.diag(xy_to_rgb(xy, colour_space))
+            except Exception as exc:  # InputError from colourspaces
+                raise WeightError(f"{what}: {exc}") from None
+        return factor * base
+    if isinstance(spec, Sequence) and not isinstance(spec, str):
+        vals = [_finite_number(x, what) for x in spec]
+        if len(vals) != C:
+            raise WeightError(f"{what}: {len(vals)} values given but the space has {C} bands")
+        return np.diag(np.asarray(vals, dtype=np.float64))
+    return _finite_number(spec, what) * np.eye(C)
+
+
+def resolve_weights(
+    weights: Mapping | None,
+    names: Sequence[str],
+    *,
+    n_bands: int,
+    colour_space: str,
+    only: Sequence[str] | None = None,
+    exposure: float = 0.0,
+    output_matrix=None,
+) -> np.ndarray:
+    """Expand a weights mapping to the stacked ``(N, M, C)`` matrices of every light.
+
+    Parameters
+    ----------
+    weights : mapping of str to weight, or None
+        Per-light weights (see module docstring). Lights not mentioned keep weight 1 (the scene
+        as shot) unless ``only`` is given, in which case they are off.
+    names : sequence of str
+        The space's light names, in order.
+    n_bands : int
+        ``C``.
+    colour_space : str
+        Working colour space of the space.
+    only : sequence of str, optional
+        Lights to keep; every other light gets weight 0.
+    exposure : float, optional
+        Global exposure [EV, stops]; every matrix is multiplied by ``2**exposure``.
+    output_matrix : (M, C) array_like, optional
+        Applied after every light's weight, ``W_n ← output_matrix @ W_n`` (e.g. spectral → XYZ).
+
+    Returns
+    -------
+    (N, M, C) ndarray of float64
+    """
+    weights = {} if weights is None else weights
+    if not isinstance(weights, Mapping):
+        raise WeightError("weights must be a mapping of light name to weight")
+    index = {n: i for i, n in enumerate(names)}
+
+    def _known(n, where):
+        if n not in index:
+            import difflib
+
+            near = difflib.get_close_matches(str(n), list(names), n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise WeightError(
+                f"unknown light {n!r} in {where}{hint}; lights: {', '.join(names)}"
+            )
+
+    for n in weights:
+        _known(n, "weights")
+    keep = None
+    if only is not None:
+        only = list(only)
+        if not only:
+            raise WeightError("--only needs at least one light name")
+        if len(set(only)) != len(only):
+            raise WeightError("--only names a light twice")
+        for n in only:
+            _known(n, "--only")
+        keep = set(only)
+        stray = [n for n in weights if n not in keep]
+        if stray:
+            raise WeightError(f"light(s) {', '.join(stray)} given a weight but not listed in --only")
+    ev = _finite_number(exposure, "exposure")
+    if abs(ev) > 64:
+        raise WeightError(f"exposure {ev:g} EV is outside ±64 stops")
+
+    mats = []
+    for n in names:
+        if n in weights:
+            mats.append(weight_matrix(weights[n], n_bands=n_bands, colour_space=colour_space,
+                                      name=n))
+        elif keep is not None and n not in keep:
+            mats.append(np.zeros((n_bands, n_bands)))
+        else:
+            mats.append(np.eye(n_bands))
+    rows = {m.shape[0] for m in mats}
+    if len(rows) != 1:
+        raise WeightError(
+            "weights map to different numbers of output bands "
+            f"({sorted(rows)}): give every light a matrix with the same number of rows, "
+            "or use output_matrix"
+        )
+    W = np.stack(mats)
+    if output_matrix is not None:
+        om = _matrix(output_matrix, "output_matrix")
+        if om.shape[1] != W.shape[1]:
+            raise WeightError(
+                f"output_matrix has {om.shape[1]} columns but the weights give {W.shape[1]} bands"
+            )
+        W = np.einsum("mk,nkc->nmc", om, W)
+    return W * (2.0 ** ev)

@@ -1,0 +1,136 @@
+"""The weighted-sum kernel against a float64 numpy reference, for every path and edge."""
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rendspace_photo.errors import ShapeError
+from rendspace_photo.relight.kernel import tile_activity, tile_layout, weighted_sum
+
+RTOL = 1e-5
+
+
+def reference(B, W):
+    return np.einsum("nhwc,nmc->hwm", B.astype(np.float64), np.asarray(W, np.float64))
+
+
+def rel_err(a, ref):
+    return float(np.max(np.abs(a - ref)) / max(np.max(np.abs(ref)), 1e-300))
+
+
+def diag(w):
+    return np.stack([np.diag(x) for x in np.atleast_2d(w)])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+@pytest.mark.parametrize("shape", [(5, 37, 53, 3), (16, 64, 96, 3), (1, 1, 1, 3), (3, 7, 11, 1),
+                                   (4, 9, 13, 7)])
+def test_per_band_weights_match_float64(rng, dtype, shape):
+    N, H, W, C = shape
+    B = (rng.standard_normal(shape) * 3).astype(dtype)
+    w = rng.uniform(-2, 2, (N, C))
+    out = weighted_sum(B, diag(w))
+    assert out.dtype == np.float32 and out.shape == (H, W, C)
+    assert rel_err(out, reference(B, diag(w))) < RTOL
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+@pytest.mark.parametrize("M", [3, 1, 4])
+def test_matrix_weights_match_float64(rng, dtype, M):
+    N, H, W, C = 6, 33, 41, 3
+    B = rng.random((N, H, W, C)).astype(dtype)
+    Wt = rng.uniform(-1, 1, (N, M, C))
+    out = weighted_sum(B, Wt)
+    assert out.shape == (H, W, M)
+    assert rel_err(out, reference(B, Wt)) < RTOL
+
+
+def test_spectral_to_rgb(rng):
+    """N-band basis to M-band output with M×N matrices (paper §5.3)."""
+    B = rng.random((4, 20, 30, 31)).astype(np.float32)
+    Wt = rng.random((4, 3, 31))
+    assert rel_err(weighted_sum(B, Wt), reference(B, Wt)) < RTOL
+
+
+def test_tile_skipping_changes_nothing_but_rounding(rng):
+    N, H, W, C = 5, 70, 90, 3
+    B = rng.random((N, H, W, C)).astype(np.float32)
+    B[1, :40] = 0.0          # a light that is dark over most tiles
+    B[2] = 0.0               # a dead light
+    B[3, :, :, :] *= -0.0    # signed zeros count as zero
+    act = tile_activity(B)
+    assert not act[2].any() and not act[3].any() and act[1].any() and not act[1].all()
+    w = rng.uniform(-1, 1, (N, C))
+    for Wt in (diag(w), rng.uniform(-1, 1, (N, 3, C))):
+        a = weighted_sum(B, Wt, activity=act)
+        b = weighted_sum(B, Wt)
+        ref = reference(B, Wt)
+        assert rel_err(a, ref) < RTOL and rel_err(b, ref) < RTOL
+        np.testing.assert_allclose(a, b, rtol=0, atol=RTOL * np.abs(ref).max())
+
+
+def test_zero_weights_and_all_zero_output(rng):
+    B = rng.random((3, 10, 10, 3)).astype(np.float32)
+    out = weighted_sum(B, np.zeros((3, 3, 3)))
+    assert np.all(out == 0)
+
+
+def test_negative_weight_removes_a_light(rng):
+    B = rng.random((2, 16, 16, 3)).astype(np.float32)
+    both = B[0] + B[1]
+    space = np.stack([both, B[1]])
+    out = weighted_sum(space, diag([[1, 1, 1], [-1, -1, -1]]))
+    np.testing.assert_allclose(out, B[0], rtol=0, atol=1e-6)
+
+
+def test_half_conversion_covers_subnormals_and_large_values():
+    vals = np.array([0.0, -0.0, 6e-8, 2.0 ** -24, 2.0 ** -14, 1.0, -3.5, 65504.0, -65504.0],
+                    np.float16)
+    B = np.broadcast_to(vals[None, None, :, None], (1, 1, vals.size, 3)).astype(np.float16)
+    out = weighted_sum(np.ascontiguousarray(B), diag([[1, 1, 1]]))
+    np.testing.assert_array_equal(out[0, :, 0], vals.astype(np.float32))
+
+
+def test_output_buffer_and_bad_shapes(rng):
+    B = rng.random((2, 5, 6, 3)).astype(np.float32)
+    out = np.empty((5, 6, 3), np.float32)
+    res = weighted_sum(B, diag(np.ones((2, 3))), out=out)
+    assert res is out
+    with pytest.raises(ShapeError):
+        weighted_sum(B, np.ones((3, 3, 3)))
+    with pytest.raises(ShapeError):
+        weighted_sum(B, np.full((2, 3, 3), np.nan))
+    with pytest.raises(ShapeError):
+        weighted_sum(B.astype(np.float64), diag(np.ones((2, 3))))
+    with pytest.raises(ShapeError):
+        weighted_sum(B, diag(np.ones((2, 3))), out=np.empty((5, 6, 3), np.float64))
+    with pytest.raises(ShapeError):
+        weighted_sum(B, diag(np.ones((2, 3))), activity=np.ones((2, 99), bool))
+
+
+def test_tile_layout_is_consistent():
+    for C in (1, 3, 4, 7, 31):
+        block, tile, n = tile_layout(C, 10_000_000)
+        assert block % C == 0 and tile % block == 0 and tile % 96 == 0 and n * tile >= 10_000_000
+
+
+def test_magnitudes_1e_minus8_to_1e8(rng):
+    B = rng.random((3, 12, 12, 3)).astype(np.float32)
+    B[0] *= 1e-8
+    B[1] *= 1e8
+    Wt = diag(rng.uniform(0.5, 2, (3, 3)))
+    out = weighted_sum(B, Wt)
+    assert np.all(np.isfinite(out))
+    assert rel_err(out, reference(B, Wt)) < RTOL
+
+
+@settings(max_examples=25, deadline=None)
+@given(n=st.integers(1, 9), h=st.integers(1, 40), w=st.integers(1, 40), c=st.sampled_from([1, 3, 5]),
+       matrix=st.booleans(), half=st.booleans(), seed=st.integers(0, 2**31 - 1))
+def test_random_shapes_property(n, h, w, c, matrix, half, seed):
+    r = np.random.default_rng(seed)
+    B = r.uniform(-4, 4, (n, h, w, c)).astype(np.float16 if half else np.float32)
+    Wt = r.uniform(-2, 2, (n, c, c)) if matrix else diag(r.uniform(-2, 2, (n, c)))
+    ref = reference(B, Wt)
+    scale = np.abs(B.astype(np.float64)).max() * np.abs(Wt).sum(axis=(0, 2)).max()
+    assert np.max(np.abs(weighted_sum(B, Wt) - ref)) <= RTOL * max(scale, 1e-30)
