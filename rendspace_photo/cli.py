@@ -48,7 +48,8 @@ def _json_default(o):
 
 
 def _progress(quiet: bool):
-    if quiet:
+    # Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
+    if quiet or not sys.stderr.isatty():
         return None
 
     def report(i, n, name):
@@ -168,8 +169,10 @@ def _cmd_demo(args) -> int:
                       progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
     text = "\n".join([f"demo written to {result['directory']}:"]
                      + [f"  {k:<14} {v}" for k, v in result["files"].items()]
-                     + [f"  relit 'as shot' vs single-pass all-on render: max error "
-                        f"{result['check']['max_rel_error']:.2e} of the image max"])
+                     + [f"  relit 'as shot' vs a single-pass render of all lights on: max error "
+                        f"{result['check']['max_rel_error']:.2e} of the image max from the half "
+                        f"file, {result['check']['max_rel_error_float32_basis']:.2e} from the "
+                        "float32 basis"])
     _emit(args, result, text)
     return 0
 

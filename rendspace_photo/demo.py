@@ -17,6 +17,7 @@ from .colourspaces import luminance_weights
 from .errors import InputError
 from .io.atomic import atomic_output
 from .io.images import write_image
+from .io.store import load_space
 from .relight import relight
 from .space import LightInfo, RenderingSpace
 
@@ -104,6 +105,8 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
     files: dict[str, str] = {}
     rep = space.save(out / "space.exr", storage="half", force=force)
     files["space"] = str(out / "space.exr")
+    exact = relight(space)  # float32 basis in memory, before half storage
+    space = load_space(out / "space.exr")  # relight what a user has: the half-float file
 
     as_shot = relight(space)
     ev = _auto_exposure(as_shot, space.colour_space)
@@ -131,9 +134,12 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
     files["contact_sheet"] = str(out / "contact_sheet.png")
 
     ref = room.all_on.astype(np.float64)
+    top = float(np.abs(ref).max())
     err = np.abs(as_shot.astype(np.float64) - ref)
-    check = {"max_rel_error": float(err.max() / np.abs(ref).max()),
-             "rms_rel_error": float(np.sqrt(np.mean(err ** 2)) / np.abs(ref).max()),
+    check = {"reference": "single-pass render with every light on",
+             "max_rel_error": float(err.max() / top),
+             "rms_rel_error": float(np.sqrt(np.mean(err ** 2)) / top),
+             "max_rel_error_float32_basis": float(np.abs(exact - ref).max() / top),
              "storage": rep["storage"],
              "half_relative_error_bound": rep.get("half", {}).get("relative_error_bound")}
     return {"directory": str(out), "files": files, "display_exposure": ev, "check": check,

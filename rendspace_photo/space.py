@@ -117,7 +117,8 @@ class RenderingSpace:
         Linear, scene-referred, exposure-normalised basis images. float64 input is converted to
         float32 (an error if a value overflows); integer input is refused (it would need a
         scale). The array is used without a copy when it is already float32/float16 and
-        C-contiguous, and is then marked read-only.
+        C-contiguous; the space exposes it read-only, and the caller must not change it
+        afterwards (derived data such as the tile-activity map is cached).
     names : sequence of str
         Unique light names, in basis order. No ``.`` (the EXR layer separator).
     lights : sequence of LightInfo or mapping, optional
@@ -205,6 +206,7 @@ class RenderingSpace:
             arr = np.where(finite, arr, arr.dtype.type(0))
         del finite
         self.nonfinite_count = bad
+        arr = arr.view()  # a read-only view: the caller's array keeps its own flags
         arr.flags.writeable = False
         self._images = arr
 

@@ -10,6 +10,7 @@ from .weights import parse_value, resolve_weights, weight_matrix
 __all__ = [
     "relight",
     "resolve_for",
+    "space_activity",
     "weighted_sum",
     "tile_activity",
     "tile_layout",
@@ -21,6 +22,15 @@ __all__ = [
     "load_look",
     "parse_look",
 ]
+
+
+def space_activity(space) -> np.ndarray:
+    """The tile-activity map of a space, computed once and kept with it (its basis is read-only)."""
+    act = getattr(space, "_activity", None)
+    if act is None:
+        act = tile_activity(space.images)
+        space._activity = act
+    return act
 
 
 def resolve_for(space, weights=None, *, only=None, exposure: float = 0.0,
@@ -60,5 +70,5 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
         Linear, in the space's colour space (``M = C`` unless matrices change it).
     """
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
-    activity = tile_activity(space.images) if skip_empty_tiles else None
+    activity = space_activity(space) if skip_empty_tiles else None
     return weighted_sum(space.images, W, activity=activity)

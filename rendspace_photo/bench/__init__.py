@@ -1,0 +1,136 @@
+"""``rendspace bench``: run time against error, side by side with what a user would write instead.
+
+The harness is a registry: each capability adds an entry (a function returning rows) with
+:func:`register`. A row is a dict with at least ``bench``, ``case``, ``method``, ``seconds``
+and ``max_rel_error`` (``max |out − ref| / max |ref|`` against a float64 reference); relight rows
+also carry ``gb_per_s`` and ``fraction_of_bound``. Timings are the best of ``repeats`` runs after
+one warm-up run (JIT compilation excluded). Tests check the errors; nothing asserts a time.
+"""
+from __future__ import annotations
+
+import os
+import platform
+import time
+from dataclasses import dataclass
+
+__all__ = ["BenchConfig", "register", "run_bench", "format_bench", "best_time", "BENCHES"]
+
+#: name → function(config, progress) -> list of row dicts.
+BENCHES: dict = {}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Sizes of one bench run."""
+
+    quick: bool = False
+    lights: int = 16
+    megapixels: float = 4.0
+    repeats: int = 5
+    seed: int = 20261213
+
+
+def register(name: str):
+    """Decorator adding a bench entry under ``name``."""
+    def deco(fn):
+        BENCHES[name] = fn
+        return fn
+    return deco
+
+
+def best_time(fn, repeats: int) -> float:
+    """Best wall-clock time [s] of ``repeats`` calls of ``fn`` after one warm-up call."""
+    fn()
+    best = float("inf")
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _machine() -> dict:
+    import numba
+    import numpy as np
+
+    info = {"python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "cpus": os.cpu_count(),
+            "numba_threads": numba.get_num_threads(), "processor": platform.processor(),
+            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE")}
+    try:
+        from threadpoolctl import threadpool_info
+
+        info["blas"] = [{k: d.get(k) for k in ("internal_api", "version", "num_threads",
+                                                "architecture")} for d in threadpool_info()]
+    except ImportError:  # optional
+        pass
+    return info
+
+
+def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: float | None = None,
+              repeats: int | None = None, only=None, progress=None) -> dict:
+    """Run the registered benches.
+
+    Parameters
+    ----------
+    quick : bool, optional
+        Small sizes (8 lights × 0.25 MP, 3 repeats) for CI.
+    lights, megapixels, repeats : optional
+        Override the sizes (defaults 16 lights × 4 MP, 5 repeats).
+    only : sequence of str, optional
+        Names of the benches to run (default all).
+    progress : callable, optional
+        Receives one-line progress messages.
+
+    Returns
+    -------
+    dict
+        ``config``, ``machine`` and ``rows``.
+    """
+    from ..errors import InputError
+    from . import relight as _relight  # noqa: F401  (registers its entries)
+
+    cfg = BenchConfig(
+        quick=quick,
+        lights=lights if lights is not None else (8 if quick else 16),
+        megapixels=megapixels if megapixels is not None else (0.25 if quick else 4.0),
+        repeats=repeats if repeats is not None else (3 if quick else 5),
+    )
+    if cfg.lights < 1 or cfg.megapixels <= 0 or cfg.repeats < 1:
+        raise InputError("bench sizes must be positive")
+    names = list(BENCHES) if only is None else list(only)
+    unknown = [n for n in names if n not in BENCHES]
+    if unknown:
+        raise InputError(f"unknown bench(es) {', '.join(unknown)}; valid: {', '.join(BENCHES)}")
+    say = progress or (lambda m: None)
+    rows = []
+    for name in names:
+        say(f"bench {name} …")
+        rows.extend(BENCHES[name](cfg, say))
+    return {"config": cfg.__dict__, "machine": _machine(), "rows": rows}
+
+
+def _fmt(v, spec):
+    return "—" if v is None else format(v, spec)
+
+
+def format_bench(result: dict) -> str:
+    """Plain-text table of a bench result."""
+    cfg = result["config"]
+    lines = [f"rendspace bench: {cfg['lights']} lights × {cfg['megapixels']:g} MP, best of "
+             f"{cfg['repeats']} (machine: {result['machine']['cpus']} CPUs, numba "
+             f"{result['machine']['numba_threads']} threads)"]
+    head = (f"{'bench':<9} {'case':<22} {'storage':<8} {'method':<30} {'seconds':>9} "
+            f"{'GB/s':>6} {'of bound':>8} {'max rel err':>11}")
+    lines += [head, "-" * len(head)]
+    for r in result["rows"]:
+        lines.append(
+            f"{r['bench']:<9} {r['case']:<22} {r.get('storage', ''):<8} {r['method']:<30} "
+            f"{_fmt(r.get('seconds'), '9.4f')} {_fmt(r.get('gb_per_s'), '6.1f')} "
+            f"{_fmt(r.get('fraction_of_bound'), '8.2f')} {_fmt(r.get('max_rel_error'), '11.2e')}"
+        )
+    notes = [r["note"] for r in result["rows"] if r.get("note")]
+    if notes:
+        lines.append("")
+        lines += [f"note: {n}" for n in dict.fromkeys(notes)]
+    return "\n".join(lines)

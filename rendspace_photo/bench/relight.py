@@ -1,0 +1,265 @@
+"""Relight benchmarks: the kernel against numpy, OpenCV, OpenImageIO and the memory-read bound.
+
+For each storage (float32, half) the basis is read once by the fastest plain reader available
+in the same run — a threaded numba sum over the same bytes, numpy's ``sum`` and (float32) a
+BLAS ``gemv`` with unit weights, whichever is fastest: that time is the *bound*, and
+``fraction_of_bound = bound_seconds / seconds``. Errors are against a float64 reference of the
+stored values (``max_rel_error``) and, for half, also against the float32 original
+(``error_vs_float32_source``: half rounding included).
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ..relight.kernel import tile_activity, weighted_sum
+from . import BenchConfig, best_time, register
+
+__all__ = ["read_bound", "make_basis"]
+
+_BLK = 96
+
+
+@nb.njit(parallel=True, cache=True)
+def _sum_f32(B):
+    N, L = B.shape
+    n_tiles = (L + 9216 - 1) // 9216
+    part = np.zeros(n_tiles, np.float64)
+    for t in nb.prange(n_tiles):
+        j0 = t * 9216
+        j1 = min(L, j0 + 9216)
+        acc = np.zeros(_BLK, np.float32)
+        for base in range(j0, j1 - _BLK + 1, _BLK):
+            n = 0
+            while n + 4 <= N:
+                a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
+                    B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
+                for k in range(_BLK):
+                    acc[k] += (a[k] + b[k]) + (c[k] + d[k])
+                n += 4
+            while n < N:
+                a = B[n, base:base + _BLK]
+                for k in range(_BLK):
+                    acc[k] += a[k]
+                n += 1
+        part[t] = acc.sum()
+    return part.sum()
+
+
+@nb.njit(parallel=True, cache=True)
+def _sum_u16(B):
+    N, L = B.shape
+    n_tiles = (L + 9216 - 1) // 9216
+    part = np.zeros(n_tiles, np.uint64)
+    for t in nb.prange(n_tiles):
+        j0 = t * 9216
+        j1 = min(L, j0 + 9216)
+        acc = np.zeros(_BLK, np.uint32)
+        for base in range(j0, j1 - _BLK + 1, _BLK):
+            n = 0
+            while n + 4 <= N:
+                a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
+                    B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
+                for k in range(_BLK):
+                    acc[k] += (np.uint32(a[k]) + np.uint32(b[k])) + (np.uint32(c[k]) + np.uint32(d[k]))
+                n += 4
+            while n < N:
+                a = B[n, base:base + _BLK]
+                for k in range(_BLK):
+                    acc[k] += np.uint32(a[k])
+                n += 1
+        s = np.uint64(0)
+        for k in range(_BLK):
+            s += np.uint64(acc[k])
+        part[t] = s
+    return part.sum()
+
+
+def read_bound(B: np.ndarray, repeats: int) -> tuple[float, str]:
+    """Fastest time [s] to read every byte of ``B`` once, and which reader achieved it."""
+    flat = B.reshape(B.shape[0], -1)
+    cands = {}
+    if B.dtype == np.float32:
+        ones = np.ones(B.shape[0], np.float32)
+        cands["numba threaded sum"] = best_time(lambda: _sum_f32(flat), repeats)
+        cands["numpy sum"] = best_time(lambda: flat.sum(), repeats)
+        cands["BLAS gemv (unit weights)"] = best_time(lambda: ones @ flat, repeats)
+    else:
+        u = flat.view(np.uint16)
+        cands["numba threaded sum"] = best_time(lambda: _sum_u16(u), repeats)
+    name = min(cands, key=cands.get)
+    return cands[name], name
+
+
+def make_basis(cfg: BenchConfig, *, sparse: bool = False) -> np.ndarray:
+    """A smooth positive random basis ``(N, H, W, 3)`` float32 of ``cfg`` size.
+
+    With ``sparse`` each light is a soft spot lighting a disc of ~1/5 of the frame and exactly
+    zero elsewhere, like real one-light-per-frame captures of lamps.
+    """
+    rng = np.random.default_rng(cfg.seed)
+    W = int(round(np.sqrt(cfg.megapixels * 1e6 * 4 / 3)))
+    H = int(round(cfg.megapixels * 1e6 / W))
+    N = cfg.lights
+    B = np.empty((N, H, W, 3), np.float32)
+    y = np.linspace(-1, 1, H, dtype=np.float32)[:, None]
+    x = np.linspace(-1, 1, W, dtype=np.float32)[None, :]
+    for n in range(N):
+        cx, cy = rng.uniform(-0.7, 0.7, 2)
+        r2 = (x - cx) ** 2 + (y - cy) ** 2
+        base = np.float32(rng.uniform(0.2, 2.0)) / (1 + 4 * r2)
+        if sparse:
+            base = np.where(r2 < 0.35, base * (1 - r2 / 0.35), np.float32(0))
+        noise = rng.random((H, W, 3), dtype=np.float32) * np.float32(0.1)
+        B[n] = base[:, :, None] * (np.float32(0.9) + noise) * rng.uniform(0.5, 1.0, 3).astype(np.float32)
+        if sparse:
+            B[n][base == 0] = 0
+    return B
+
+
+def _reference(B: np.ndarray, Wt: np.ndarray, rows: int = 64) -> np.ndarray:
+    N, H, W, C = B.shape
+    M = Wt.shape[1]
+    out = np.empty((H, W, M))
+    for y in range(0, H, rows):
+        out[y:y + rows] = np.einsum("nhwc,nmc->hwm", B[:, y:y + rows].astype(np.float64), Wt)
+    return out
+
+
+def _err(out, ref) -> float:
+    return float(np.max(np.abs(np.asarray(out, np.float64) - ref)) / np.max(np.abs(ref)))
+
+
+def _numpy_loop(B, w):
+    out = np.zeros(B.shape[1:], np.float32)
+    for n in range(B.shape[0]):
+        out += B[n] * w[n].astype(np.float32)
+    return out
+
+
+def _opencv_chain(B, w, scalar: bool):
+    import cv2
+
+    conv = (lambda a: a) if B.dtype == np.float32 else (lambda a: a.astype(np.float32))
+    if scalar:
+        acc = cv2.addWeighted(conv(B[0]), float(w[0, 0]), conv(B[1]), float(w[1, 0]), 0.0)
+        for n in range(2, B.shape[0]):
+            acc = cv2.addWeighted(acc, 1.0, conv(B[n]), float(w[n, 0]), 0.0)
+        return acc
+    acc = cv2.multiply(conv(B[0]), tuple(float(v) for v in w[0]) + (0.0,))
+    for n in range(1, B.shape[0]):
+        acc = cv2.add(acc, cv2.multiply(conv(B[n]), tuple(float(v) for v in w[n]) + (0.0,)))
+    return acc
+
+
+def _oiio_chain(bufs, w, shape):
+    import OpenImageIO as oiio
+
+    acc = oiio.ImageBuf(np.zeros(shape, np.float32))
+    for n, b in enumerate(bufs):
+        oiio.ImageBufAlgo.mad(acc, b, tuple(float(v) for v in w[n]), acc)
+    return acc
+
+
+def _row(case, storage, method, seconds, nbytes, bound, err, **extra):
+    row = {"bench": "relight", "case": case, "storage": storage, "method": method,
+           "seconds": seconds, "gb_per_s": nbytes / seconds / 1e9,
+           "fraction_of_bound": bound / seconds, "max_rel_error": err}
+    row.update(extra)
+    return row
+
+
+@register("relight")
+def bench_relight(cfg: BenchConfig, say) -> list[dict]:
+    """Per-band (RGB), scalar and 3×3 weights on float32 and half bases, plus tile skipping."""
+    import OpenImageIO as oiio
+
+    rng = np.random.default_rng(cfg.seed + 1)
+    B32 = make_basis(cfg)
+    N, H, W, C = B32.shape
+    B16 = B32.astype(np.float16)
+    w_rgb = rng.uniform(-0.5, 1.5, (N, 3))
+    w_sc = np.repeat(rng.uniform(-0.5, 1.5, (N, 1)), 3, axis=1)
+    W_rgb = np.stack([np.diag(x) for x in w_rgb])
+    W_sc = np.stack([np.diag(x) for x in w_sc])
+    W_mat = rng.uniform(-0.3, 1.0, (N, 3, 3))
+    rows: list[dict] = []
+    R = cfg.repeats
+    mp = f"{N}×{W * H / 1e6:.2f}MP"
+    for storage, B in (("float32", B32), ("half", B16)):
+        say(f"  {storage}: read bound …")
+        bound, bound_by = read_bound(B, R)
+        nbytes = B.nbytes
+        rows.append({"bench": "relight", "case": f"read bound {mp}", "storage": storage,
+                     "method": bound_by, "seconds": bound, "gb_per_s": nbytes / bound / 1e9,
+                     "fraction_of_bound": 1.0, "max_rel_error": None})
+        ref_src = {}
+        for case, Wt, w in (("rgb weights", W_rgb, w_rgb), ("scalar weights", W_sc, w_sc),
+                            ("3x3 matrix weights", W_mat, None)):
+            say(f"  {storage}: {case} …")
+            ref = _reference(B, Wt)
+            if storage == "half":
+                ref_src[case] = _reference(B32, Wt)
+            out = np.empty((H, W, Wt.shape[1]), np.float32)
+            t = best_time(lambda: weighted_sum(B, Wt, out=out), R)
+            extra = {}
+            if storage == "half":
+                extra["error_vs_float32_source"] = _err(out, ref_src[case])
+            rows.append(_row(case, storage, "rendspace kernel", t, nbytes, bound, _err(out, ref),
+                             **extra))
+            slow = max(1, min(R, 2))
+            if w is not None and case == "rgb weights":
+                res = {}
+                t = best_time(lambda: res.setdefault("o", np.einsum(
+                    "nhwc,nc->hwc", B, w.astype(np.float32), dtype=np.float32)), slow)
+                rows.append(_row(case, storage, "numpy einsum", t, nbytes, bound,
+                                 _err(res["o"], ref)))
+                res.clear()
+                t = best_time(lambda: res.__setitem__("o", _numpy_loop(B, w)), slow)
+                rows.append(_row(case, storage, "numpy loop out += w*B[n]", t, nbytes, bound,
+                                 _err(res["o"], ref)))
+                t = best_time(lambda: res.__setitem__("o", _opencv_chain(B, w, False)), slow)
+                rows.append(_row(case, storage, "OpenCV multiply+add chain", t, nbytes, bound,
+                                 _err(res["o"], ref)))
+                bufs = [oiio.ImageBuf(np.ascontiguousarray(B[n])) for n in range(N)]
+                t = best_time(lambda: res.__setitem__("o", _oiio_chain(bufs, w, (H, W, 3))), slow)
+                rows.append(_row(case, storage, "OpenImageIO mad chain", t, nbytes, bound,
+                                 _err(res["o"].get_pixels(oiio.FLOAT), ref)))
+                del bufs
+            if case == "scalar weights":
+                res = {}
+                flat = B.reshape(N, -1)
+                ws = w[:, 0].astype(np.float32)
+                t = best_time(lambda: res.__setitem__("o", np.tensordot(ws, flat, axes=1)), slow)
+                rows.append(_row(case, storage, "numpy tensordot", t, nbytes, bound,
+                                 _err(res["o"].reshape(H, W, C), ref)))
+                t = best_time(lambda: res.__setitem__("o", _opencv_chain(B, w, True)), slow)
+                rows.append(_row(case, storage, "OpenCV addWeighted chain", t, nbytes, bound,
+                                 _err(res["o"], ref)))
+            if case == "3x3 matrix weights":
+                res = {}
+                t = best_time(lambda: res.__setitem__("o", np.einsum(
+                    "nhwc,nmc->hwm", B, Wt.astype(np.float32), dtype=np.float32)), slow)
+                rows.append(_row(case, storage, "numpy einsum", t, nbytes, bound,
+                                 _err(res["o"], ref)))
+        del ref_src
+
+    say("  sparse lights: tile skipping …")
+    Bs = make_basis(cfg, sparse=True).astype(np.float16)
+    act = tile_activity(Bs)
+    ref = _reference(Bs, W_rgb)
+    out = np.empty((H, W, 3), np.float32)
+    bound, _ = read_bound(Bs, R)
+    t_full = best_time(lambda: weighted_sum(Bs, W_rgb, out=out), R)
+    e_full = _err(out, ref)
+    t_act = best_time(lambda: tile_activity(Bs), R)
+    t_skip = best_time(lambda: weighted_sum(Bs, W_rgb, activity=act, out=out), R)
+    frac = float(act.mean())
+    rows.append(_row("sparse rgb (spots)", "half", "rendspace kernel, no skipping", t_full,
+                     Bs.nbytes, bound, e_full))
+    rows.append(_row("sparse rgb (spots)", "half", "rendspace kernel, tile skipping",
+                     t_skip, Bs.nbytes, bound, _err(out, ref), active_tiles=frac,
+                     activity_seconds=t_act,
+                     note=f"tile skipping: {100 * frac:.0f}% of (light, tile) pairs active; the "
+                          f"activity map is built once per space ({t_act:.4f} s here)"))
+    return rows

@@ -1,0 +1,37 @@
+"""The bench harness runs and its accuracy figures are right (times are reported, not tested)."""
+import pytest
+
+from rendspace_photo.bench import format_bench, run_bench
+from rendspace_photo.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def result():
+    return run_bench(quick=True, lights=5, megapixels=0.05, repeats=1)
+
+
+def test_rows_and_errors(result):
+    rows = result["rows"]
+    kernel = [r for r in rows if r["method"].startswith("rendspace kernel")]
+    assert {r["storage"] for r in kernel} == {"float32", "half"}
+    for r in kernel:
+        assert r["max_rel_error"] < 1e-5          # float32 accumulation vs float64 reference
+        assert r["seconds"] > 0 and r["gb_per_s"] > 0 and r["fraction_of_bound"] > 0
+    half_rgb = next(r for r in kernel if r["storage"] == "half" and r["case"] == "rgb weights")
+    assert half_rgb["error_vs_float32_source"] <= 1e-3   # the issue's half-storage target
+    methods = {r["method"] for r in rows}
+    assert {"numpy einsum", "numpy tensordot", "OpenCV addWeighted chain",
+            "OpenImageIO mad chain"} <= methods
+    for r in rows:
+        if r["max_rel_error"] is not None:
+            assert r["max_rel_error"] < 1e-5, r
+
+
+def test_format_and_config(result):
+    text = format_bench(result)
+    assert "read bound" in text and "rendspace kernel" in text
+    assert result["config"]["lights"] == 5
+    with pytest.raises(InputError):
+        run_bench(only=["nope"])
+    with pytest.raises(InputError):
+        run_bench(lights=0)
