@@ -30,9 +30,23 @@ def _one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
+def _finite_json(o):
+    """Strict JSON: non-finite floats (an infinite condition number) become null."""
+    import math
+
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: _finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite_json(v) for v in o]
+    return o
+
+
 def _emit(args, result: dict, text: str) -> None:
     if getattr(args, "json", False):
-        print(json.dumps(result, indent=2, sort_keys=False, default=_json_default))
+        clean = _finite_json(json.loads(json.dumps(result, default=_json_default)))
+        print(json.dumps(clean, indent=2, allow_nan=False))
     else:
         print(text)
 
@@ -120,7 +134,10 @@ def _parse_sets(pairs):
         name = name.strip()
         if name in out:
             raise InputError(f"--set gives light {name!r} twice")
-        out[name] = parse_value(value)
+        try:
+            out[name] = parse_value(value)
+        except InputError as exc:
+            raise type(exc)(f"--set {name}: {exc}") from None
     return out
 
 
@@ -258,8 +275,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            parser.print_help(sys.stderr)
-            raise _UsageError("a command is required")
+            raise _UsageError("a command is required: ingest, info, relight, demo or bench "
+                              "(see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

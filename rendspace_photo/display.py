@@ -47,8 +47,15 @@ def _display_matrix(colour_space: str, display: str) -> np.ndarray:
                          "primaries: write EXR, or relight with an output_matrix to an RGB space")
     src = colourspace(colour_space)
     dst = colour.RGB_COLOURSPACES[DISPLAYS[display][0]]
-    return np.asarray(colour.matrix_RGB_to_RGB(src, dst, chromatic_adaptation_transform=None),
-                      dtype=np.float64)
+    if src.name == dst.name:
+        return np.eye(3)
+    # Both matrices from primaries and white points (colour-science's sRGB XYZ→RGB matrix is the
+    # rounded IEC one: mixing it with the derived RGB→XYZ misses the identity by ~4e-5 and maps
+    # white to 1.00013, which the clip report then counts as over-range).
+    npm = colour.normalised_primary_matrix
+    M = np.linalg.solve(npm(dst.primaries, dst.whitepoint), npm(src.primaries, src.whitepoint))
+    M[np.abs(M) < 1e-12] = 0.0  # shared primaries (sRGB/P3 blue): exact zeros, not -6e-17
+    return M
 
 
 def to_display(image, *, colour_space: str, display: str = "srgb",

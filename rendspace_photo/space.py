@@ -56,7 +56,10 @@ class LightInfo:
             d = np.asarray(self.direction, dtype=np.float64)
             if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
                 raise InputError(f"sun direction must be a finite non-zero 3-vector, got {self.direction!r}")
-            object.__setattr__(self, "direction", tuple(float(x) for x in d / np.linalg.norm(d)))
+            norm = np.linalg.norm(d)
+            if abs(norm - 1.0) > 8 * np.finfo(np.float64).eps:  # keep unit vectors bit-exact
+                d = d / norm
+            object.__setattr__(self, "direction", tuple(float(x) for x in d))
         if self.kind != "sun" and (self.direction is not None or self.time is not None):
             raise InputError(f"only 'sun' lights carry a direction or time (kind {self.kind!r})")
 

@@ -532,6 +532,22 @@ def _case_relight(kind, tmp_path, space, rng):
     if kind == "plain_rgb_exr":
         plain = write_exr(tmp_path / "plain.exr", rng.uniform(0, 1, (H, W, 3)))
         return [plain, "-o", out], "not a rendering space", out
+    if kind == "space_duplicate_names":
+        import OpenImageIO as oiio
+
+        from rendspace_photo.io.store import FORMAT_VERSION, HEADER_KEY
+
+        p = tmp_path / "dups.exr"
+        spec = oiio.ImageSpec(W, H, 3, oiio.FLOAT)
+        spec.channelnames = ("a.R", "a.G", "a.B")
+        spec.attribute(HEADER_KEY, json.dumps({
+            "format": "rendspace-space", "version": FORMAT_VERSION, "names": ["a", "a"],
+            "bands": ["R", "G", "B"], "lights": [{}, {}], "colour_space": "linear-srgb",
+            "storage": "float"}))
+        o = oiio.ImageOutput.create(str(p))
+        assert o.open(str(p), spec) and o.write_image(np.ones((H, W, 3), np.float32))
+        o.close()
+        return [p, "-o", out], "duplicate light name", out
     if kind == "unknown_light":
         return base + ["--set", "zzz=1"], "'zzz'", out
     if kind == "misspelt_light":
@@ -610,7 +626,8 @@ def _case_relight(kind, tmp_path, space, rng):
 
 
 RELIGHT_CASES = [
-    "missing_space", "truncated_space", "text_as_exr", "plain_rgb_exr", "unknown_light",
+    "missing_space", "truncated_space", "text_as_exr", "plain_rgb_exr", "space_duplicate_names",
+    "unknown_light",
     "misspelt_light", "value_abc", "value_pair", "value_kk", "value_empty", "value_inf",
     "value_two_colours", "set_without_equals", "set_twice", "only_unknown",
     "exposure_not_number", "exposure_too_large", "unknown_display", "look_invalid_json",

@@ -74,6 +74,7 @@ def test_images_read_only_and_not_copied(images):
     with pytest.raises(ValueError):
         sp.images[0, 0, 0, 0] = 5.0
     assert np.shares_memory(sp.images, images)  # documented: used without a copy
+    assert images.flags.writeable  # the caller's array keeps its own flags
     assert sp.images.flags.c_contiguous
 
 
@@ -168,6 +169,15 @@ def test_sun_direction_normalised():
     assert li.direction == pytest.approx((0.0, 0.6, 0.8))
     assert all(isinstance(x, float) for x in li.direction)
     assert LightInfo.from_json(li.to_json()) == li
+
+
+def test_sun_direction_normalisation_is_idempotent(rng):
+    for d in rng.normal(size=(50, 3)):
+        li = LightInfo(kind="sun", direction=tuple(d))
+        assert np.linalg.norm(li.direction) == pytest.approx(1.0, abs=1e-15)
+        again = LightInfo(kind="sun", direction=li.direction)
+        assert again.direction == li.direction  # bit-exact: metadata survives save/load
+        assert LightInfo.from_json(json.loads(json.dumps(li.to_json()))) == li
 
 
 def test_lightinfo_from_json_validation():

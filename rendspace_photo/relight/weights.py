@@ -68,8 +68,10 @@ def illuminant_xy(name: str) -> np.ndarray:
     for key in table:
         if key.lower() == str(name).lower():
             return np.asarray(table[key], dtype=np.float64)
+    common = [k for k in ("A", "D50", "D55", "D65", "D75", "E", "FL2", "FL11") if k in table]
     raise WeightError(
-        f"unknown CIE illuminant {name!r}; valid: {', '.join(sorted(table))}"
+        f"unknown CIE illuminant {name!r}; e.g. {', '.join(common)} "
+        f"({len(table)} names, those of colour.CCS_ILLUMINANTS)"
     )
 
 
