@@ -10,7 +10,8 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "xy_to_rgb", "luminance_weights"]
+__all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
+           "luminance_weights"]
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -56,6 +57,19 @@ def colourspace(name: str):
     return colour.RGB_COLOURSPACES[key]
 
 
+def rgb_to_xyz(name: str) -> np.ndarray:
+    """RGB→XYZ matrix (3, 3) of working space ``name``, derived from its primaries and white.
+
+    Derived rather than tabulated: colour-science stores sRGB's XYZ→RGB as the rounded IEC
+    matrix, whose product with the derived inverse misses the identity by ~4e-5.
+    """
+    import colour
+
+    cs = colourspace(name)
+    return np.asarray(colour.normalised_primary_matrix(cs.primaries, cs.whitepoint),
+                      dtype=np.float64)
+
+
 def xy_to_rgb(xy, name: str) -> np.ndarray:
     """Linear RGB of a chromaticity, scaled to unit luminance, in working space ``name``.
 
@@ -76,13 +90,12 @@ def xy_to_rgb(xy, name: str) -> np.ndarray:
     """
     import colour
 
-    cs = colourspace(name)
     XYZ = colour.xy_to_XYZ(np.asarray(xy, dtype=np.float64))  # Y = 1
-    return np.asarray(cs.matrix_XYZ_to_RGB, dtype=np.float64) @ XYZ
+    return np.linalg.solve(rgb_to_xyz(name), XYZ)
 
 
 def luminance_weights(name: str) -> np.ndarray:
     """The row of the RGB→XYZ matrix that gives luminance Y, shape (3,); equal thirds otherwise."""
     if not is_rgb_space(name):
         return np.full(3, 1.0 / 3.0)
-    return np.asarray(colourspace(name).matrix_RGB_to_XYZ, dtype=np.float64)[1]
+    return rgb_to_xyz(name)[1]

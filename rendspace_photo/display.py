@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .colourspaces import colourspace, is_rgb_space
+from .colourspaces import colourspace, is_rgb_space, rgb_to_xyz
 from .errors import InputError
 
 __all__ = ["DISPLAYS", "ClipReport", "to_display"]
@@ -49,11 +49,10 @@ def _display_matrix(colour_space: str, display: str) -> np.ndarray:
     dst = colour.RGB_COLOURSPACES[DISPLAYS[display][0]]
     if src.name == dst.name:
         return np.eye(3)
-    # Both matrices from primaries and white points (colour-science's sRGB XYZ→RGB matrix is the
-    # rounded IEC one: mixing it with the derived RGB→XYZ misses the identity by ~4e-5 and maps
-    # white to 1.00013, which the clip report then counts as over-range).
+    # Both matrices from primaries and white points (see colourspaces.rgb_to_xyz: mixing the
+    # tabulated sRGB matrix with a derived one maps white to 1.00013, counted as over-range).
     npm = colour.normalised_primary_matrix
-    M = np.linalg.solve(npm(dst.primaries, dst.whitepoint), npm(src.primaries, src.whitepoint))
+    M = np.linalg.solve(npm(dst.primaries, dst.whitepoint), rgb_to_xyz(colour_space))
     M[np.abs(M) < 1e-12] = 0.0  # shared primaries (sRGB/P3 blue): exact zeros, not -6e-17
     return M
 
