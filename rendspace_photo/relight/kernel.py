@@ -18,6 +18,8 @@ below ``N · 2⁻²⁴`` of the output's magnitude (measured by ``rendspace benc
 """
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 from llvmlite import ir
@@ -60,19 +62,19 @@ def _to_f32_impl(x):
     return lambda x: np.float32(x)
 
 
-def tile_layout(n_bands: int, n_values: int) -> tuple[int, int, int]:
-    """Block and tile sizes (in values) for a basis whose images hold ``n_values`` values.
+def tile_layout(n_bands: int, n_values: int) -> tuple[int, int]:
+    """Tile size (in values) and tile count for images of ``n_values`` values and ``n_bands`` bands.
 
     Returns
     -------
-    block, tile, n_tiles : int
-        ``block`` (the matrix kernel's block) is a multiple of ``n_bands``; ``tile`` is a
-        multiple of ``block`` and of the per-band kernel's 96-value block.
+    tile, n_tiles : int
+        ``tile`` is a multiple of ``n_bands`` (whole pixels) and of the 96-value block, and holds
+        at least :data:`TILE_PIXELS` pixels.
     """
     C = int(n_bands)
-    block = C * max(1, _BLOCK // C)
-    tile = block * _BLOCK * max(1, -(-TILE_PIXELS * C // (block * _BLOCK)))
-    return block, tile, max(1, -(-int(n_values) // tile))
+    unit = C * _BLOCK // math.gcd(C, _BLOCK)
+    tile = unit * max(1, -(-TILE_PIXELS * C // unit))
+    return tile, max(1, -(-int(n_values) // tile))
 
 
 @nb.njit(parallel=True, cache=_CACHE)
@@ -108,7 +110,7 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     """
     N = images.shape[0]
     flat = np.ascontiguousarray(images).reshape(N, -1)
-    _, tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
+    tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
     if flat.dtype == np.float16:
         return _activity_bits(flat.view(np.uint16), np.uint16(0x7FFF), tile, n_tiles)
     return _activity_bits(flat.view(np.uint32), np.uint32(0x7FFFFFFF), tile, n_tiles)
@@ -175,7 +177,7 @@ def _diag_kernel(B, wrep, active, C, tile, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _matrix_kernel(B, W, active, C, block, tile, out):
+def _matrix_kernel(B, W, active, C, tile, out):
     """out[p, m] = Σ_n Σ_c W[n, m·C + c] · B[n, p·C + c] (general (M, C) module weights).
 
     Each light's tile is converted and de-interleaved into planes (one per band, in L2 cache) so
@@ -266,7 +268,7 @@ def weighted_sum(
     if not np.all(np.isfinite(Wt)):
         raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
     M = Wt.shape[1]
-    block, tile, n_tiles = tile_layout(C, B.shape[1])
+    tile, n_tiles = tile_layout(C, B.shape[1])
     if activity is None:
         active = np.ones((N, n_tiles), np.bool_)
     else:
@@ -290,6 +292,5 @@ def weighted_sum(
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, flat_out)
     else:
-        _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, block, tile,
-                       flat_out)
+        _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out

@@ -110,8 +110,9 @@ def test_output_buffer_and_bad_shapes(rng):
 
 def test_tile_layout_is_consistent():
     for C in (1, 3, 4, 7, 31):
-        block, tile, n = tile_layout(C, 10_000_000)
-        assert block % C == 0 and tile % block == 0 and tile % 96 == 0 and n * tile >= 10_000_000
+        tile, n = tile_layout(C, 10_000_000)
+        assert tile % C == 0 and tile % 96 == 0 and tile >= 2048 * C
+        assert n * tile >= 10_000_000 > (n - 1) * tile
 
 
 def test_magnitudes_1e_minus8_to_1e8(rng):
