@@ -77,6 +77,8 @@ def _cmd_ingest(args) -> int:
     from .io.atomic import check_not_input, check_output
 
     items = parse_light_args(args.files)
+    if Path(args.output).suffix.lower() != ".exr":
+        raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
     check_output(args.output, force=args.force)
     check_not_input(args.output, [p for _, p in items])
     t0 = time.perf_counter()
@@ -148,6 +150,11 @@ def _cmd_relight(args) -> int:
     from .relight import load_look, relight
 
     check_output(args.output, force=args.force)
+    is_exr = Path(args.output).suffix.lower() == ".exr"
+    if args.half and not is_exr:
+        raise InputError("--half applies to EXR output only")
+    if args.display is not None and is_exr:
+        raise InputError("--display applies to PNG/JPEG/TIFF output; EXR stays linear")
     inputs = [args.space] + ([args.look] if args.look else [])
     check_not_input(args.output, inputs)
     look = load_look(args.look) if args.look else None
@@ -160,11 +167,12 @@ def _cmd_relight(args) -> int:
     image = relight(space, weights, only=only, exposure=exposure,
                     output_matrix=look.output_matrix if look else None)
     t_relight = time.perf_counter() - t0
+    same_bands = image.shape[2] == space.n_bands and (look is None or look.output_matrix is None)
     out_cs = (look.output_colour_space if look and look.output_colour_space else
-              (space.colour_space if image.shape[2] == space.n_bands else "linear-srgb"))
-    bands = space.bands if image.shape[2] == space.n_bands else None
+              (space.colour_space if same_bands else None))
+    bands = space.bands if same_bands else None
     rep = write_image(args.output, image, colour_space=out_cs, bands=bands, half=args.half,
-                      display=args.display, force=args.force,
+                      display=args.display or "srgb", force=args.force,
                       metadata={"rendspace/source": str(args.space)})
     rep.update({"space": str(args.space), "relight_seconds": t_relight, "exposure": exposure,
                 "weights": {k: v for k, v in weights.items()}, "only": only,
@@ -206,12 +214,20 @@ def _cmd_bench(args) -> int:
 
 # --- parser ---------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
+    # --json/--debug work before or after the command: the sub-parsers' copies default to
+    # SUPPRESS so they do not overwrite a value the main parser already set.
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--debug", action="store_true", help="show tracebacks")
-    common.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks")
+    common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
+                        help="machine-readable output on stdout")
 
-    p = _Parser(prog="rendspace", description="Relight a photographed scene after the fact.",
-                parents=[common])
+    from . import __version__
+
+    p = _Parser(prog="rendspace", description="Relight a photographed scene after the fact.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("--json", action="store_true", help="machine-readable output on stdout")
+    p.add_argument("--version", action="version", version=f"rendspace {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
     s = sub.add_parser("ingest", parents=[common], help="linear frames → a rendering space EXR",
@@ -242,8 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--exposure", type=float, default=0.0, metavar="EV",
                    help="global exposure in stops (use --exposure=-1 for negatives)")
     s.add_argument("--half", action="store_true", help="EXR output as half floats")
-    s.add_argument("--display", default="srgb", choices=["srgb", "display-p3"],
-                   help="display encoding of PNG/JPEG/TIFF output")
+    s.add_argument("--display", default=None, choices=["srgb", "display-p3"],
+                   help="display encoding of PNG/JPEG/TIFF output (default srgb)")
     s.add_argument("--force", action="store_true", help="replace an existing output")
     s.set_defaults(func=_cmd_relight)
 
@@ -286,6 +302,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `rendspace info … | head`: the reader left, nothing to report
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (RendspaceError, OSError, MemoryError) as exc:
         if debug:
             raise

@@ -17,10 +17,13 @@ import numpy as np
 from .colourspaces import colourspace, is_rgb_space, rgb_to_xyz
 from .errors import InputError
 
-__all__ = ["DISPLAYS", "ClipReport", "to_display"]
+__all__ = ["DISPLAYS", "OIIO_COLOUR_SPACE", "ClipReport", "to_display"]
 
 #: Display name → (colour-science colourspace, transfer function name).
 DISPLAYS = {"srgb": ("sRGB", "sRGB"), "display-p3": ("Display P3", "sRGB")}
+#: Display name → OpenImageIO colour-space name written into the file (it reads back as
+#: ``srgb_rec709_scene`` / ``srgb_p3d65_scene``).
+OIIO_COLOUR_SPACE = {"srgb": "sRGB Encoded Rec.709 (sRGB)", "display-p3": "sRGB Encoded P3-D65"}
 
 
 @dataclass(frozen=True)

@@ -724,3 +724,65 @@ def test_console_script_debug_shows_traceback(tmp_path, rng):
     assert "Traceback" in proc.stderr
     assert "FormatError" in proc.stderr
     assert not (tmp_path / "o.exr").exists()
+
+
+# --- option placement, output-kind checks, labels ------------------------------------------------
+def test_json_and_debug_before_the_command(cli, space):
+    res = cli("--json", "info", space)
+    assert res.code == 0
+    assert json.loads(res.out)["n_lights"] == 3
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--half"], "--half applies to EXR"),
+    (["--display", "srgb"], None),
+])
+def test_output_options_must_fit_the_format(tmp_path, cli, space, argv, needle):
+    png = tmp_path / "o.png"
+    exr = tmp_path / "o.exr"
+    if needle:
+        before = snapshot(tmp_path)
+        assert_clean_error(cli("relight", space, "-o", png, *argv), contains=needle)
+        assert_untouched(tmp_path, before)
+    else:
+        before = snapshot(tmp_path)
+        assert_clean_error(cli("relight", space, "-o", exr, *argv), contains="EXR stays linear")
+        assert_untouched(tmp_path, before)
+        assert cli("relight", space, "-o", png, *argv).code == 0
+
+
+def test_ingest_rejects_a_non_exr_output_before_reading(tmp_path, cli):
+    res = cli("ingest", tmp_path / "missing.exr", "-o", tmp_path / "space.tif")
+    assert_clean_error(res, contains=".exr")
+
+
+def test_display_p3_png_is_labelled_p3(tmp_path, cli, space):
+    import OpenImageIO as oiio
+
+    out = tmp_path / "p3.png"
+    assert cli("relight", space, "-o", out, "--display", "display-p3").code == 0
+    inp = oiio.ImageInput.open(str(out))
+    assert "p3" in inp.spec().getattribute("oiio:ColorSpace").lower()
+    inp.close()
+
+
+def test_band_changing_look_needs_an_output_colour_space_for_display(tmp_path, cli, space):
+    look = tmp_path / "mono.json"
+    look.write_text(json.dumps({"weights": {}, "output_matrix": [[0.2, 0.7, 0.1]]}))
+    before = snapshot(tmp_path)
+    assert_clean_error(cli("relight", space, "--look", look, "-o", tmp_path / "m.png"),
+                       contains="output_colour_space")
+    assert_untouched(tmp_path, before)
+    assert cli("relight", space, "--look", look, "-o", tmp_path / "m.exr").code == 0
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(tmp_path / "m.exr"))
+    assert inp.spec().nchannels == 1
+    assert inp.spec().getattribute("rendspace/colour_space") == "unspecified"
+    inp.close()
+
+
+def test_version(cli, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli("--version")
+    assert exc.value.code == 0

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
-from ..display import DISPLAYS, to_display
+from ..display import OIIO_COLOUR_SPACE, to_display
 from ..errors import FormatError, InputError
 from ..space import HALF_MAX
 from .atomic import atomic_output
@@ -105,7 +105,7 @@ def read_linear(path) -> tuple[np.ndarray, dict]:
     return img, info
 
 
-def write_image(path, image, *, colour_space: str, bands=None, half: bool = False,
+def write_image(path, image, *, colour_space: str | None, bands=None, half: bool = False,
                 display: str = "srgb", exposure: float = 0.0, force: bool = False,
                 metadata: dict | None = None) -> dict:
     """Write a relit image, format chosen by extension.
@@ -115,8 +115,9 @@ def write_image(path, image, *, colour_space: str, bands=None, half: bool = Fals
     path : path-like
         ``.exr`` (linear), ``.png``/``.jpg`` (8-bit) or ``.tif`` (16-bit) display-referred.
     image : (H, W, M) ndarray of float32, linear
-    colour_space : str
-        Working space of ``image``.
+    colour_space : str or None
+        Working space of ``image``; None when it is not known (e.g. bands changed by matrix
+        weights without an ``output_colour_space``): EXR only, recorded as ``unspecified``.
     bands : sequence of str, optional
         Channel names for EXR, default R, G, B for 3 bands.
     half : bool, optional
@@ -159,16 +160,19 @@ def write_image(path, image, *, colour_space: str, bands=None, half: bool = Fals
         spec = oiio.ImageSpec(W, H, M, pixel)
         spec.channelnames = tuple(bands)
         spec.attribute("compression", "zip")
-        if M == 3 and is_rgb_space(colour_space):
+        if M == 3 and colour_space is not None and is_rgb_space(colour_space):
             cs = colourspace(colour_space)
             prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
             spec.attribute("chromaticities", "float[8]",
                            tuple(prim + np.asarray(cs.whitepoint, dtype=np.float64).tolist()))
-        attrs.setdefault("rendspace/colour_space", colour_space)
+        attrs.setdefault("rendspace/colour_space", colour_space or "unspecified")
         attrs.setdefault("rendspace/linear", "true")
         data = img.astype(np.float16) if half else img
         report.update({"linear": True, "pixel_type": "half" if half else "float"})
     else:
+        if colour_space is None:
+            raise InputError("the output's colour space is not known (its bands differ from the "
+                             "space's): set output_colour_space in the look file, or write EXR")
         enc, clip = to_display(img, colour_space=colour_space, display=display,
                                exposure=exposure)
         dtype = OUTPUT_FORMATS[ext][0]
@@ -176,7 +180,7 @@ def write_image(path, image, *, colour_space: str, bands=None, half: bool = Fals
         data = np.round(enc * top).astype(np.uint8 if dtype == "uint8" else np.uint16)
         pixel = oiio.UINT8 if dtype == "uint8" else oiio.UINT16
         spec = oiio.ImageSpec(W, H, 3, pixel)
-        spec.attribute("oiio:ColorSpace", DISPLAYS[display][0])
+        spec.attribute("oiio:ColorSpace", OIIO_COLOUR_SPACE[display])
         if ext in (".jpg", ".jpeg"):
             spec.attribute("Compression", "jpeg:95")
         report.update({"linear": False, "display": display, "bits": 8 if top == 255 else 16,

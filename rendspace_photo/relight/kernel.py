@@ -1,9 +1,11 @@
 """The weighted-sum kernel: ``out = Σ_n W_n · B_n`` over a basis, chunked, threaded, tile-skipping.
 
 The basis ``B`` is ``(N, H, W, C)`` float32 or float16. The kernel walks the image in tiles of
-contiguous pixels, and inside a tile in blocks of ~96 values that live in L1 cache; for every
-block it adds the contributions of the lights four at a time (four input streams per pass keep the
-memory system busy, the accumulator stays in cache) and writes the block once. Nothing of size
+contiguous pixels. Per-band weights (scalars, RGB triples): inside a tile, blocks of 96 values
+live in L1 cache and take the contributions of the lights four at a time (four input streams per
+pass keep the memory system busy), then are written once. Matrix weights (3×3, M×N): each light's
+tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
+contiguous pixels. Nothing of size
 ``N × H × W`` is ever allocated: the memory beyond the output is a few kilobytes per thread.
 
 Half-float bases are converted in the kernel with the CPU's ``vcvtph2ps`` (F16C) instruction,
