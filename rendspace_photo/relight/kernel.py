@@ -118,6 +118,100 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     return _activity_bits(flat.view(np.uint32), np.uint32(0x7FFFFFFF), tile, n_tiles)
 
 
+@nb.njit(inline="always")
+def _active_lights(active, t, idx):
+    m = 0
+    for n in range(active.shape[0]):
+        if active[n, t]:
+            idx[m] = n
+            m += 1
+    return m
+
+
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _scalar_kernel(B, ws, active, tile, out):
+    """out[j] = Σ_n ws[n] · B[n, j] (one scalar per light, held in a register)."""
+    N, L = B.shape
+    for t in nb.prange(active.shape[1]):
+        idx = np.empty(N, np.int64)
+        m = _active_lights(active, t, idx)
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        acc = np.zeros(_BLOCK, np.float32)
+        n_full = (j1 - j0) // _BLOCK
+        for q in range(n_full if m else 0):
+            base = j0 + q * _BLOCK
+            for k in range(_BLOCK):
+                acc[k] = 0.0
+            i = 0
+            while i + 4 <= m:
+                a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
+                c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
+                wa, wb, wc, wd = ws[idx[i]], ws[idx[i + 1]], ws[idx[i + 2]], ws[idx[i + 3]]
+                for k in range(_BLOCK):
+                    acc[k] += ((wa * _to_f32(a[k]) + wb * _to_f32(b[k]))
+                               + (wc * _to_f32(c[k]) + wd * _to_f32(d[k])))
+                i += 4
+            while i < m:
+                a = B[idx[i], base:base + _BLOCK]
+                wa = ws[idx[i]]
+                for k in range(_BLOCK):
+                    acc[k] += wa * _to_f32(a[k])
+                i += 1
+            dst = out[base:base + _BLOCK]
+            for k in range(_BLOCK):
+                dst[k] = acc[k]
+        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
+            v = np.float32(0.0)
+            for i in range(m):
+                v += ws[idx[i]] * _to_f32(B[idx[i], j])
+            out[j] = v
+
+
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _rgb_kernel(B, w3, active, tile, out):
+    """out[3p + c] = Σ_n w3[n, c] · B[n, 3p + c] (three bands, weights read per pixel group)."""
+    N, L = B.shape
+    for t in nb.prange(active.shape[1]):
+        idx = np.empty(N, np.int64)
+        m = _active_lights(active, t, idx)
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        acc = np.zeros(_BLOCK, np.float32)
+        n_full = (j1 - j0) // _BLOCK
+        for q in range(n_full if m else 0):
+            base = j0 + q * _BLOCK
+            for k in range(_BLOCK):
+                acc[k] = 0.0
+            i = 0
+            while i + 4 <= m:
+                na, nb_, nc, nd = idx[i], idx[i + 1], idx[i + 2], idx[i + 3]
+                a, b = B[na, base:base + _BLOCK], B[nb_, base:base + _BLOCK]
+                c, d = B[nc, base:base + _BLOCK], B[nd, base:base + _BLOCK]
+                for p in range(_BLOCK // 3):
+                    for ch in range(3):
+                        k = 3 * p + ch
+                        acc[k] += ((w3[na, ch] * _to_f32(a[k]) + w3[nb_, ch] * _to_f32(b[k]))
+                                   + (w3[nc, ch] * _to_f32(c[k]) + w3[nd, ch] * _to_f32(d[k])))
+                i += 4
+            while i < m:
+                na = idx[i]
+                a = B[na, base:base + _BLOCK]
+                for p in range(_BLOCK // 3):
+                    for ch in range(3):
+                        k = 3 * p + ch
+                        acc[k] += w3[na, ch] * _to_f32(a[k])
+                i += 1
+            dst = out[base:base + _BLOCK]
+            for k in range(_BLOCK):
+                dst[k] = acc[k]
+        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):
+            v = np.float32(0.0)
+            for i in range(m):
+                v += w3[idx[i], j % 3] * _to_f32(B[idx[i], j])
+            out[j] = v
+
+
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
 def _diag_kernel(B, wrep, active, C, tile, out):
     """out[j] = Σ_n d[n, j % C] · B[n, j] with ``wrep[n, i] = d[n, i % C]`` (per-band weights).
@@ -288,8 +382,15 @@ def weighted_sum(
     flat_out = out.reshape(-1)
     W32 = Wt.astype(np.float32)
     diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
-    if diagonal:
-        d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2))  # (N, C)
+    d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2)) if diagonal else None  # (N, C)
+    if diagonal and np.all(d == d[:, :1]):
+        # scalars: a register per light (measured 0.93 of the read bound for float32)
+        _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, flat_out)
+    elif diagonal and C == 3 and B.dtype == np.float32:
+        # RGB triples on float32: weights per pixel group (0.85 of the bound, against 0.73 for
+        # the general per-band kernel; on half the conversion dominates and that one is faster)
+        _rgb_kernel(B, d, active, tile, flat_out)
+    elif diagonal:
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, flat_out)

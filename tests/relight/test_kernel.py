@@ -22,13 +22,15 @@ def diag(w):
     return np.stack([np.diag(x) for x in np.atleast_2d(w)])
 
 
+@pytest.mark.parametrize("scalar", [False, True], ids=["per-band", "scalar"])
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("shape", [(5, 37, 53, 3), (16, 64, 96, 3), (1, 1, 1, 3), (3, 7, 11, 1),
-                                   (4, 9, 13, 7)])
-def test_per_band_weights_match_float64(rng, dtype, shape):
+                                   (4, 9, 13, 7), (7, 50, 70, 3)])
+def test_per_band_weights_match_float64(rng, dtype, shape, scalar):
+    """Scalar, RGB and general per-band kernels, with tails and light counts not a multiple of 4."""
     N, H, W, C = shape
     B = (rng.standard_normal(shape) * 3).astype(dtype)
-    w = rng.uniform(-2, 2, (N, C))
+    w = rng.uniform(-2, 2, (N, 1 if scalar else C)) * np.ones((1, C))
     out = weighted_sum(B, diag(w))
     assert out.dtype == np.float32 and out.shape == (H, W, C)
     assert rel_err(out, reference(B, diag(w))) < RTOL
@@ -61,7 +63,7 @@ def test_tile_skipping_changes_nothing_but_rounding(rng):
     act = tile_activity(B)
     assert not act[2].any() and not act[3].any() and act[1].any() and not act[1].all()
     w = rng.uniform(-1, 1, (N, C))
-    for Wt in (diag(w), rng.uniform(-1, 1, (N, 3, C))):
+    for Wt in (diag(w), diag(w[:, :1] * np.ones((1, C))), rng.uniform(-1, 1, (N, 3, C))):
         a = weighted_sum(B, Wt, activity=act)
         b = weighted_sum(B, Wt)
         ref = reference(B, Wt)
@@ -127,11 +129,16 @@ def test_magnitudes_1e_minus8_to_1e8(rng):
 
 @settings(max_examples=25, deadline=None)
 @given(n=st.integers(1, 9), h=st.integers(1, 40), w=st.integers(1, 40), c=st.sampled_from([1, 3, 5]),
-       matrix=st.booleans(), half=st.booleans(), seed=st.integers(0, 2**31 - 1))
-def test_random_shapes_property(n, h, w, c, matrix, half, seed):
+       kind=st.sampled_from(["scalar", "per-band", "matrix"]), half=st.booleans(),
+       seed=st.integers(0, 2**31 - 1))
+def test_random_shapes_property(n, h, w, c, kind, half, seed):
     r = np.random.default_rng(seed)
     B = r.uniform(-4, 4, (n, h, w, c)).astype(np.float16 if half else np.float32)
-    Wt = r.uniform(-2, 2, (n, c, c)) if matrix else diag(r.uniform(-2, 2, (n, c)))
+    if kind == "matrix":
+        Wt = r.uniform(-2, 2, (n, c, c))
+    else:
+        Wt = diag(r.uniform(-2, 2, (n, 1 if kind == "scalar" else c)) * np.ones((1, c)))
+    act = tile_activity(B) if r.random() < 0.5 else None
     ref = reference(B, Wt)
     scale = np.abs(B.astype(np.float64)).max() * np.abs(Wt).sum(axis=(0, 2)).max()
-    assert np.max(np.abs(weighted_sum(B, Wt) - ref)) <= RTOL * max(scale, 1e-30)
+    assert np.max(np.abs(weighted_sum(B, Wt, activity=act) - ref)) <= RTOL * max(scale, 1e-30)
