@@ -219,57 +219,44 @@ def _diag_kernel(B, wrep, active, C, tile, out):
     Inner loops index 1-D contiguous slices only: that is what lets LLVM vectorise them.
     """
     N, L = B.shape
-    n_tiles = active.shape[1]
-    for t in nb.prange(n_tiles):
+    for t in nb.prange(active.shape[1]):
         idx = np.empty(N, np.int64)
-        m = 0
-        for n in range(N):
-            if active[n, t]:
-                idx[m] = n
-                m += 1
+        m = _active_lights(active, t, idx)
         j0 = t * tile
         j1 = min(L, j0 + tile)
-        if m == 0:
-            for j in range(j0, j1):
-                out[j] = 0.0
-            continue
-        acc = np.empty(_BLOCK, np.float32)
-        sc = np.empty((4, _BLOCK), np.float32)
-        s0, s1, s2, s3 = sc[0], sc[1], sc[2], sc[3]
+        acc = np.zeros(_BLOCK, np.float32)
         n_full = (j1 - j0) // _BLOCK
-        for q in range(n_full):
+        for q in range(n_full if m else 0):
             base = j0 + q * _BLOCK
             ph = base % C
             for k in range(_BLOCK):
                 acc[k] = 0.0
             i = 0
             while i + 4 <= m:
-                for r in range(4):
-                    src = B[idx[i + r], base:base + _BLOCK]
-                    dst = sc[r]
-                    for k in range(_BLOCK):
-                        dst[k] = _to_f32(src[k])
+                a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
+                c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
                 wa = wrep[idx[i], ph:ph + _BLOCK]
                 wb = wrep[idx[i + 1], ph:ph + _BLOCK]
                 wc = wrep[idx[i + 2], ph:ph + _BLOCK]
                 wd = wrep[idx[i + 3], ph:ph + _BLOCK]
                 for k in range(_BLOCK):
-                    acc[k] += (wa[k] * s0[k] + wb[k] * s1[k]) + (wc[k] * s2[k] + wd[k] * s3[k])
+                    acc[k] += ((wa[k] * _to_f32(a[k]) + wb[k] * _to_f32(b[k]))
+                               + (wc[k] * _to_f32(c[k]) + wd[k] * _to_f32(d[k])))
                 i += 4
             while i < m:
-                src = B[idx[i], base:base + _BLOCK]
+                a = B[idx[i], base:base + _BLOCK]
                 wa = wrep[idx[i], ph:ph + _BLOCK]
                 for k in range(_BLOCK):
-                    acc[k] += wa[k] * _to_f32(src[k])
+                    acc[k] += wa[k] * _to_f32(a[k])
                 i += 1
             dst = out[base:base + _BLOCK]
             for k in range(_BLOCK):
                 dst[k] = acc[k]
-        for j in range(j0 + n_full * _BLOCK, j1):  # tail of the last tile
-            s = np.float32(0.0)
+        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
+            v = np.float32(0.0)
             for i in range(m):
-                s += wrep[idx[i], j % C] * _to_f32(B[idx[i], j])
-            out[j] = s
+                v += wrep[idx[i], j % C] * _to_f32(B[idx[i], j])
+            out[j] = v
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
