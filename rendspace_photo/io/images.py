@@ -20,6 +20,7 @@ from ..display import OIIO_COLOUR_SPACE, to_display
 from ..errors import FormatError, InputError
 from ..space import HALF_MAX
 from .atomic import atomic_output
+from .oiio_files import open_input, write_pixels
 
 __all__ = ["read_linear", "write_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
 
@@ -56,16 +57,8 @@ def read_linear(path) -> tuple[np.ndarray, dict]:
     FormatError
         Missing, unreadable or corrupt file; integer-coded (display-referred) data; no RGB.
     """
-    oiio = _oiio()
     p = Path(path)
-    if not p.exists():
-        raise FormatError(f"{str(p)!r} does not exist")
-    if p.is_dir():
-        raise FormatError(f"{str(p)!r} is a directory")
-    inp = oiio.ImageInput.open(str(p))
-    if inp is None:
-        msg = oiio.geterror().strip().splitlines()
-        raise FormatError(f"cannot read {str(p)!r}: {msg[0] if msg else 'unknown format'}")
+    inp = open_input(p)
     try:
         spec = inp.spec()
         fmt = inp.format_name()
@@ -188,12 +181,5 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
     for k, v in attrs.items():
         spec.attribute(str(k), str(v))
     with atomic_output(p, force=force) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
-            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror() or out.geterror()}")
-        ok = out.write_image(np.ascontiguousarray(data))
-        msg = out.geterror()
-        out.close()
-        if not ok:
-            raise OSError(f"cannot write {str(p)!r}: {msg}")
+        write_pixels(tmp, spec, data, final=p)
     return report

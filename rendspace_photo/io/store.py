@@ -23,6 +23,7 @@ from ..colourspaces import colourspace, is_rgb_space
 from ..errors import FormatError, InputError
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
+from .oiio_files import open_input, write_pixels
 
 __all__ = ["save_space", "load_space", "read_header", "HEADER_KEY", "FORMAT_VERSION"]
 
@@ -128,35 +129,14 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
         wp = np.asarray(cs.whitepoint, dtype=np.float64).tolist()
         spec.attribute("chromaticities", "float[8]", tuple(prim + wp))
     with atomic_output(p, force=force) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
-            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror() or out.geterror()}")
-        ok = out.write_image(inter)
-        msg = out.geterror()
-        out.close()
-        if not ok:
-            raise OSError(f"cannot write {str(p)!r}: {msg}")
+        write_pixels(tmp, spec, inter, final=p)
     report["bytes"] = p.stat().st_size
     return report
 
 
-def _open(path):
-    oiio = _oiio()
-    p = Path(path)
-    if not p.exists():
-        raise FormatError(f"{str(p)!r} does not exist")
-    if p.is_dir():
-        raise FormatError(f"{str(p)!r} is a directory")
-    inp = oiio.ImageInput.open(str(p))
-    if inp is None:
-        msg = oiio.geterror().strip().splitlines()
-        raise FormatError(f"cannot read {str(p)!r}: {msg[0] if msg else 'unknown format'}")
-    return inp
-
-
 def read_header(path) -> dict:
     """The ``rendspace/space`` header of a space file, validated; raises FormatError otherwise."""
-    inp = _open(path)
+    inp = open_input(path)
     try:
         return _parse_header(inp.spec(), path)
     finally:
@@ -199,7 +179,7 @@ def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
         With ``images`` float16 for half files and float32 for float files, as stored.
     """
     oiio = _oiio()
-    inp = _open(path)
+    inp = open_input(path)
     try:
         spec = inp.spec()
         meta = _parse_header(spec, path)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from rendspace_photo.io import oiio_files
+
 from rendspace_photo import InputError
 from rendspace_photo.errors import FormatError, OutputExistsError
 from rendspace_photo.io import images as images_mod
@@ -286,6 +288,7 @@ def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
         ImageSpec=oiio.ImageSpec, geterror=oiio.geterror,
         ImageOutput=types.SimpleNamespace(create=lambda p: Failing(oiio.ImageOutput.create(p))))
     monkeypatch.setattr(images_mod, "_oiio", lambda: fake)
+    monkeypatch.setattr(oiio_files, "_oiio", lambda: fake)  # the writer
     for name in ("o.exr", "o.png"):
         with pytest.raises(OSError, match="simulated"):
             write_image(tmp_path / name, np.ones((H, W, 3), np.float32),

@@ -6,6 +6,8 @@ import json
 import numpy as np
 import pytest
 
+from rendspace_photo.io import oiio_files
+
 from rendspace_photo import InputError, LightInfo, RenderingSpace, load_space, save_space
 from rendspace_photo.errors import FormatError, OutputExistsError
 from rendspace_photo.io import store
@@ -306,6 +308,7 @@ def test_failed_save_leaves_no_partial_file(tmp_path, rich_space, monkeypatch, m
                                  geterror=oiio.geterror,
                                  ImageOutput=types.SimpleNamespace(create=create))
     monkeypatch.setattr(store, "_oiio", lambda: fake)
+    monkeypatch.setattr(oiio_files, "_oiio", lambda: fake)  # the writer
     p = tmp_path / "s.exr"
     with pytest.raises(RuntimeError if mode == "raise" else OSError):
         save_space(rich_space, p, storage="float")
@@ -326,6 +329,7 @@ def test_failed_save_keeps_existing_file(tmp_path, rich_space, monkeypatch):
         ImageOutput=types.SimpleNamespace(
             create=lambda path: _FailingOutput(oiio.ImageOutput.create(path), "false")))
     monkeypatch.setattr(store, "_oiio", lambda: fake)
+    monkeypatch.setattr(oiio_files, "_oiio", lambda: fake)  # the writer
     with pytest.raises(OSError):
         save_space(rich_space, p, storage="float", force=True)
     assert sha(p) == before
