@@ -1,12 +1,14 @@
 """The weighted-sum kernel: ``out = Σ_n W_n · B_n`` over a basis, chunked, threaded, tile-skipping.
 
-The basis ``B`` is ``(N, H, W, C)`` float32 or float16. The kernel walks the image in tiles of
-contiguous pixels. Per-band weights (scalars, RGB triples): inside a tile, blocks of 96 values
-live in L1 cache and take the contributions of the lights four at a time (four input streams per
-pass keep the memory system busy), then are written once. Matrix weights (3×3, M×N): each light's
+The basis ``B`` is ``(N, H, W, C)`` float32 or float16. The kernels walk the image in tiles of
+contiguous pixels, spread over threads. Diagonal weights (scalars, RGB triples, colour
+temperatures) take one of three per-band kernels — scalars held in registers, RGB weights read
+per pixel group, or a weight row replicated along the block — in which blocks of 96 values live
+in L1 cache and take the contributions of the lights four at a time (four input streams per pass
+keep the memory system busy), then are written once. Matrix weights (3×3, M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
-contiguous pixels. Nothing of size
-``N × H × W`` is ever allocated: the memory beyond the output is a few kilobytes per thread.
+contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
+is at most a few tile-sized planes per thread.
 
 Half-float bases are converted in the kernel with the CPU's ``vcvtph2ps`` (F16C) instruction,
 emitted through an LLVM ``fpext half → float``, so half storage reads half the bytes at nearly the
@@ -21,6 +23,7 @@ below ``N · 2⁻²⁴`` of the output's magnitude (measured by ``rendspace benc
 from __future__ import annotations
 
 import math
+import os
 
 import numba as nb
 import numpy as np
@@ -34,12 +37,13 @@ __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
 
 #: Pixels per tile: the granularity of tile skipping.
 TILE_PIXELS = 2048
-#: Values per inner block (held in L1 with its four scratch rows).
+#: Values per inner block (its float32 accumulator stays in L1 cache).
 _BLOCK = 96
 # Reassociation and contraction (FMA) only: inputs are finite (validated by RenderingSpace).
 _FASTMATH = {"reassoc", "contract", "nsz"}
-import os as _os
-_CACHE = _os.environ.get("RENDSPACE_NO_JIT_CACHE") is None
+# Compiled kernels are cached on disk next to this file; RENDSPACE_NO_JIT_CACHE=1 turns that off
+# (needed to inspect the generated assembly).
+_CACHE = os.environ.get("RENDSPACE_NO_JIT_CACHE") is None
 
 
 @intrinsic
@@ -371,11 +375,11 @@ def weighted_sum(
     diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
     d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2)) if diagonal else None  # (N, C)
     if diagonal and np.all(d == d[:, :1]):
-        # scalars: a register per light (measured 0.93 of the read bound for float32)
+        # scalars: one register per light (the fastest path; figures in `rendspace bench`)
         _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, flat_out)
     elif diagonal and C == 3 and B.dtype == np.float32:
-        # RGB triples on float32: weights per pixel group (0.85 of the bound, against 0.73 for
-        # the general per-band kernel; on half the conversion dominates and that one is faster)
+        # RGB triples on float32: weights read per pixel group, faster here than the replicated
+        # row; on half the conversion dominates and the replicated row measured faster
         _rgb_kernel(B, d, active, tile, flat_out)
     elif diagonal:
         reps = -(-(_BLOCK + C) // C)
