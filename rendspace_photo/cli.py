@@ -187,6 +187,97 @@ def _cmd_relight(args) -> int:
     return 0
 
 
+_TARGET_EXTS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
+
+
+def _parse_bounds(text):
+    if text is None:
+        return None
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise InputError(f"--bounds expects LO,HI, got {text!r}")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--bounds expects two numbers LO,HI, got {text!r}") from None
+    if lo > hi:
+        raise InputError(f"--bounds needs LO ≤ HI, got {lo:g} > {hi:g}")
+    return lo, hi
+
+
+def _write_json(path, obj, *, force):
+    from .io.atomic import atomic_output
+
+    clean = _finite_json(json.loads(json.dumps(obj, default=_json_default)))
+    with atomic_output(path, force=force) as tmp:
+        tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def _cmd_fit(args) -> int:
+    from .inverse import fit
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+
+    if args.sun:
+        raise InputError("--sun needs daylight steering (sun captures and their expansion), "
+                         "which is not built yet; fit artificial-light weights without --sun")
+    bounds = _parse_bounds(args.bounds)
+    if args.ridge < 0:
+        raise InputError(f"--ridge must be ≥ 0, got {args.ridge:g}")
+    target = Path(args.target)
+    many = target.is_dir()
+    if many:
+        targets = sorted(p for p in target.iterdir() if p.suffix.lower() in _TARGET_EXTS)
+        if not targets:
+            raise InputError(f"no image files ({', '.join(_TARGET_EXTS)}) in {str(target)!r}")
+        outdir = Path(args.output)
+        if not outdir.is_dir():
+            raise InputError("with a directory of targets, -o must be an existing directory")
+        outs = [outdir / f"{t.stem}.fit.json" for t in targets]
+        if args.image or args.residual:
+            raise InputError("--image/--residual take a single target")
+    else:
+        targets, outs = [target], [Path(args.output)]
+    extra = [Path(p) for p in (args.image, args.residual) if p]
+    for o in outs + extra:
+        check_output(o, force=args.force)
+        check_not_input(o, [args.space, *targets] + ([args.mask] if args.mask else []))
+    space = load_space(args.space)
+    results = []
+    for t, o in zip(targets, outs):
+        t0 = time.perf_counter()
+        res = fit(space, t, mode=args.mode, nonneg=args.nonneg, bounds=bounds, ridge=args.ridge,
+                  mask=args.mask, robust=args.robust)
+        secs = time.perf_counter() - t0
+        obj = res.to_json()
+        obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
+        for w in res.warnings:
+            print(f"warning: {t.name}: {w}", file=sys.stderr)
+        _write_json(o, obj, force=args.force)
+        results.append((o, obj, res))
+    if not many:
+        o, obj, res = results[0]
+        if args.image:
+            write_image(args.image, res.image, colour_space=space.colour_space, force=args.force)
+        if args.residual:
+            import numpy as np
+
+            r = res.residual if Path(args.residual).suffix.lower() == ".exr" else np.abs(res.residual)
+            write_image(args.residual, r, colour_space=space.colour_space, force=args.force)
+        text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
+                f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
+                f"{obj['condition']:.3g} ({obj['solver']}) in {obj['seconds'] * 1000:.0f} ms")
+        _emit(args, obj, text)
+    else:
+        summary = [{"target": obj["target"], "output": str(o),
+                    "relative_residual": obj["relative_residual"]} for o, obj, _ in results]
+        _emit(args, {"fits": summary},
+              "\n".join(f"wrote {s['output']}: relative residual {s['relative_residual']:.3e}"
+                        for s in summary))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -263,6 +354,28 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace an existing output")
     s.set_defaults(func=_cmd_relight)
 
+    s = sub.add_parser("fit", parents=[common], help="fit weights to a target image",
+                       description="Least-squares module weights that make the basis match a "
+                       "target (paper §7); FIT.json is a look file for 'relight --look'.")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.add_argument("target", metavar="TARGET", help="image file, or a directory of them")
+    s.add_argument("-o", "--output", required=True, metavar="FIT.json",
+                   help="output file (a directory for a directory of targets)")
+    s.add_argument("--mode", default="scalar", choices=["scalar", "rgb", "matrix"])
+    s.add_argument("--nonneg", action="store_true", help="weights ≥ 0")
+    s.add_argument("--bounds", metavar="LO,HI", help="box bounds (use --bounds=-1,2 for "
+                   "negative values)")
+    s.add_argument("--ridge", type=float, default=0.0, metavar="LAMBDA",
+                   help="ridge λ relative to the Gram's mean diagonal")
+    s.add_argument("--mask", metavar="M.png", help="fit where white, ignore where black")
+    s.add_argument("--robust", choices=["huber"], help="IRLS against outliers")
+    s.add_argument("--image", metavar="OUT", help="also write the fitted image")
+    s.add_argument("--residual", metavar="OUT", help="also write the residual (|r| for PNG)")
+    s.add_argument("--sun", action="store_true", help="recover the sun direction (needs "
+                   "daylight steering: not built yet)")
+    s.add_argument("--force", action="store_true", help="replace existing outputs")
+    s.set_defaults(func=_cmd_fit)
+
     s = sub.add_parser("demo", parents=[common], help="the main job on the synthetic room",
                        description="Render (or reuse) synthetic captures of a room, build the "
                        "space, write relit looks and a contact sheet.")
@@ -291,8 +404,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, demo or bench "
-                              "(see 'rendspace --help')")
+            raise _UsageError("a command is required: ingest, info, relight, fit, demo or "
+                              "bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

@@ -36,7 +36,7 @@ def _oiio():
     return oiio
 
 
-def read_linear(path) -> tuple[np.ndarray, dict]:
+def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, dict]:
     """Read a linear float image.
 
     Parameters
@@ -44,6 +44,11 @@ def read_linear(path) -> tuple[np.ndarray, dict]:
     path : path-like
         An OpenEXR or floating-point TIFF file with R, G, B channels (alpha and other channels
         are ignored), or a single-channel file (returned with one band).
+    display_referred : {'refuse', 'srgb'}, optional
+        What to do with integer-coded (8/16-bit PNG, JPEG, TIFF) files: refuse them (default), or
+        decode their normalised code values ``v / (2^bits − 1)`` with the sRGB EOTF
+        (IEC 61966-2-1, colour-science) into linear values in sRGB primaries — for targets such
+        as paint-overs, whose absolute scale is arbitrary anyway.
 
     Returns
     -------
@@ -64,7 +69,10 @@ def read_linear(path) -> tuple[np.ndarray, dict]:
         fmt = inp.format_name()
         base = str(spec.format)
         types = {str(t) for t in spec.channelformats} or {base}
-        if not types <= {"half", "float", "double"}:
+        integer = not types <= {"half", "float", "double"}
+        if display_referred not in ("refuse", "srgb"):
+            raise ValueError(f"display_referred must be 'refuse' or 'srgb', got {display_referred!r}")
+        if integer and display_referred == "refuse":
             raise FormatError(
                 f"{str(p)!r} holds integer ({', '.join(sorted(types))}) pixels, which are "
                 "display-referred; this ingest takes linear float EXR/TIFF (linearisation of "
@@ -94,7 +102,12 @@ def read_linear(path) -> tuple[np.ndarray, dict]:
     idx = [names.index(c) for c in used]
     img = np.ascontiguousarray(data[:, :, idx])
     info = {"path": str(p), "format": fmt, "pixel_type": base, "channels": used,
-            "colour_space": spec.getattribute("oiio:ColorSpace")}
+            "colour_space": spec.getattribute("oiio:ColorSpace"), "decoded": None}
+    if integer:
+        import colour
+
+        img = np.asarray(colour.cctf_decoding(img, function="sRGB"), dtype=np.float32)
+        info.update({"decoded": "sRGB EOTF", "colour_space": "linear-srgb"})
     return img, info
 
 

@@ -1,0 +1,326 @@
+"""Fit module weights so that the basis matches a target image (paper §7; Schoeneman et al. 1993).
+
+.. math::
+
+    \\hat x = \\arg\\min_x \\sum_p w_p \\Big\\| T_p - \\sum_n W_n(x) B_{n,p} \\Big\\|^2
+    \\quad\\text{(optionally } x \\ge 0,\\ lo \\le x \\le hi,\\ + \\lambda\\|x\\|^2)
+
+solved through the Gram matrix ``G_ij = I_i · I_j`` and ``c_i = I · I_i`` (paper §7,
+``β = B⁻¹ c``), column-scaled, with a QR fallback for ill-conditioned bases (see
+:mod:`rendspace_photo.inverse.solve`). The result's ``weights`` use the look-file schema, so
+``rendspace relight SPACE --look FIT.json`` reproduces the fitted image.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, ShapeError
+from ..relight.kernel import weighted_sum
+from .normal import MODES, gram_pass, qr_pass
+from .solve import Constraints, solve_problem
+
+__all__ = ["FitResult", "fit", "read_target", "read_mask", "HUBER_K"]
+
+#: Huber threshold in units of the robust residual scale (95% efficiency for Gaussian noise).
+HUBER_K = 1.345
+_ROBUST = ("huber",)
+
+
+@dataclass
+class FitResult:
+    """Fitted weights and diagnostics.
+
+    Attributes
+    ----------
+    weights : dict
+        Look-file mapping, every light listed (scalar, per-band list or ``{"matrix": …}``).
+    matrices : (N, M, C) ndarray
+        The same weights as matrices.
+    image : (H, W, M) ndarray of float32
+        The fitted image ``Σ W_n B_n``.
+    residual : (H, W, M) ndarray of float32
+        ``target − image`` (0 where the target is NaN/Inf).
+    residual_rms : float
+        ``√(Σ w_p ‖r_p‖² / (M Σ w_p))`` in the target's units.
+    relative_residual : float
+        ``‖r‖_w / ‖T‖_w``.
+    rank, condition : int, float
+        Of the column-scaled design (worst sub-problem for ``rgb``).
+    contribution : dict
+        Per light, its share ``⟨W_n B_n, fit⟩_w / ‖fit‖²_w`` of the fitted image (sums to 1).
+    """
+
+    weights: dict
+    matrices: np.ndarray
+    image: np.ndarray
+    residual: np.ndarray
+    mode: str
+    constraints: Constraints
+    residual_rms: float
+    relative_residual: float
+    rank: int
+    condition: float
+    contribution: dict
+    dead: list
+    path: str
+    ridge_abs: float
+    pixels_used: int
+    nonfinite_target_pixels: int
+    robust: dict | None = None
+    warnings: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        """FIT.json: a look file (``weights``) plus the diagnostics."""
+        return {
+            "weights": self.weights, "mode": self.mode,
+            "constraints": self.constraints.to_json(),
+            "residual_rms": self.residual_rms, "relative_residual": self.relative_residual,
+            "rank": self.rank, "condition": self.condition, "solver": self.path,
+            "ridge_absolute": self.ridge_abs, "contribution": self.contribution,
+            "dead": self.dead, "pixels_used": self.pixels_used,
+            "nonfinite_target_pixels": self.nonfinite_target_pixels, "robust": self.robust,
+            "warnings": self.warnings,
+        }
+
+
+def read_target(path, *, colour_space: str) -> tuple[np.ndarray, dict]:
+    """A target image as linear values in ``colour_space``.
+
+    Linear float files are taken as they are; 8/16-bit display-referred files (a paint-over, a
+    JPEG) are decoded with the sRGB EOTF and converted from sRGB primaries to ``colour_space``.
+    """
+    from ..colourspaces import is_rgb_space, rgb_to_xyz
+    from ..io.images import read_linear
+
+    p = Path(path)
+    if p.suffix.lower() in (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2"):
+        raise InputError(f"{str(p)!r}: RAW targets are read by the RAW ingest, which is not "
+                         "built yet; convert it to a linear EXR/TIFF first")
+    img, info = read_linear(p, display_referred="srgb")
+    if info["decoded"] and colour_space != "linear-srgb":
+        if not is_rgb_space(colour_space):
+            raise InputError(f"{str(p)!r} is display-referred sRGB; a {colour_space!r} space "
+                             "needs a linear target in its own bands")
+        M = np.linalg.solve(rgb_to_xyz(colour_space), rgb_to_xyz("linear-srgb"))
+        img = (img.reshape(-1, 3) @ M.T.astype(np.float32)).reshape(img.shape)
+        info["converted_to"] = colour_space
+    return img, info
+
+
+def read_mask(path) -> np.ndarray:
+    """Per-pixel weights from a mask image: white (1) fits, black (0) is ignored, grey weighs.
+
+    Integer files give ``code / (2^bits − 1)`` (no transfer function: a mask is not a picture);
+    several channels are averaged.
+    """
+    from ..io.oiio_files import open_input
+
+    inp = open_input(path)
+    try:
+        spec = inp.spec()
+        data = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        if data is None:
+            raise InputError(f"cannot read mask {str(path)!r}: {inp.geterror()}")
+    finally:
+        inp.close()
+    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    ch = [i for i, c in enumerate(spec.channelnames) if c not in ("A", "alpha")] or [0]
+    return data[:, :, ch].mean(axis=2)
+
+
+def _pixel_weights(space, target, mask):
+    H, W = space.shape
+    finite = np.all(np.isfinite(target), axis=2)
+    bad = int(finite.size - np.count_nonzero(finite))
+    w = finite.astype(np.float64)
+    if mask is not None:
+        m = np.asarray(mask, dtype=np.float64)
+        if m.ndim == 3:
+            m = m.mean(axis=2)
+        if m.shape != (H, W):
+            raise ShapeError("mask size differs from the space", expected=(H, W), actual=m.shape)
+        if not np.all(np.isfinite(m)) or m.min() < 0:
+            raise InputError("mask weights must be finite and ≥ 0")
+        w *= m
+    if not np.any(w > 0):
+        raise InputError("the mask (with the target's NaN/Inf pixels removed) selects no pixel")
+    return w, bad
+
+
+def _matrices(mode, sols, N, C):
+    M = C
+    W = np.zeros((N, M, C))
+    if mode == "scalar":
+        for n in range(N):
+            W[n] = sols[0].x[n, 0] * np.eye(C)
+    elif mode == "rgb":
+        for c, s in enumerate(sols):
+            W[:, c, c] = s.x[:, 0]
+    else:
+        x = sols[0].x  # (N·C, M): W_n[m, c] = x[n·C + c, m]
+        for n in range(N):
+            W[n] = x[n * C:(n + 1) * C, :].T
+    return W
+
+
+def _look_weights(mode, W, names):
+    out = {}
+    for n, name in enumerate(names):
+        if mode == "scalar":
+            out[name] = float(W[n, 0, 0])
+        elif mode == "rgb":
+            out[name] = [float(v) for v in np.diag(W[n])]
+        else:
+            out[name] = {"matrix": W[n].tolist()}
+    return out
+
+
+def _solve_all(space, mode, target, w, cons, gram):
+    names = list(space.names)
+    N, C = space.n_lights, space.n_bands
+    probs = gram_pass(mode, space.images, target, w, gram=gram)
+    col_names = names if mode != "matrix" else [f"{n}.{b}" for n in names for b in space.bands]
+    sols = []
+    for i, prob in enumerate(probs):
+        def factory(scale, i=i):
+            return qr_pass(mode, space.images, target, w, scale=[scale] * len(probs), only=i)[i]
+        sols.append(solve_problem(prob, cons, qr_factory=factory, names=col_names))
+    return probs, sols, _matrices(mode, sols, N, C)
+
+
+def _residual(space, W, target, w):
+    """Fitted image, residual, per-pixel squared residual norm (float64) and ‖T‖²_w."""
+    img = weighted_sum(space.images, W.astype(np.float64))
+    r = target.astype(np.float64) - img
+    rr = np.sum(r ** 2, axis=2)
+    return img, r.astype(np.float32), rr, float(np.sum(w * np.sum(target.astype(np.float64) ** 2,
+                                                                   axis=2)))
+
+
+def _cached_gram(space, mode):
+    cache = getattr(space, "_gram_cache", None)
+    if cache is None:
+        cache = {}
+        space._gram_cache = cache
+    if mode not in cache:
+        cache[mode] = [p.G for p in gram_pass(mode, space.images, None)]
+    return cache[mode]
+
+
+def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=None,
+        ridge: float = 0.0, mask=None, robust: str | None = None, max_iter: int = 20,
+        tol: float = 1e-6) -> FitResult:
+    """Fit module weights of ``space`` to a target image.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+    target : (H, W, C) array_like or path-like
+        Linear target in the space's colour space (a path is read with :func:`read_target`).
+        NaN/Inf pixels are left out of the fit and counted.
+    mode : {'scalar', 'rgb', 'matrix'}, optional
+        One weight per light; one per light and band; or a 3×3 matrix per light (RGB spaces).
+    nonneg : bool, optional
+        Non-negative weights (lights cannot emit negative light).
+    bounds : (float, float), optional
+        Box bounds on every weight.
+    ridge : float, optional
+        Ridge parameter ``λ`` relative to the Gram's scale (mean of its diagonal); ≥ 0.
+    mask : (H, W) array_like or path-like, optional
+        Per-pixel weights ≥ 0 (white fits, black ignores).
+    robust : {'huber'}, optional
+        Iteratively reweighted least squares with Huber weights on the per-pixel residual norm,
+        threshold :data:`HUBER_K` × 1.4826 × MAD: pixels that moved between frames stop pulling.
+    max_iter, tol : optional
+        IRLS iterations and the relative weight-change that stops them.
+
+    Returns
+    -------
+    FitResult
+    """
+    if mode not in MODES:
+        raise InputError(f"unknown fit mode {mode!r}; valid: {', '.join(MODES)}")
+    if robust is not None and robust not in _ROBUST:
+        raise InputError(f"unknown robust loss {robust!r}; valid: {', '.join(_ROBUST)}")
+    cons = Constraints(nonneg=nonneg, bounds=None if bounds is None else tuple(bounds),
+                       ridge=ridge)
+    N, C = space.n_lights, space.n_bands
+    H, Wd = space.shape
+    if mode == "matrix" and C != 3:
+        raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
+                         f"one has {C} bands (use scalar or rgb)")
+    info = None
+    if isinstance(target, (str, Path)):
+        target, info = read_target(target, colour_space=space.colour_space)
+    target = np.asarray(target, dtype=np.float32)
+    if target.ndim == 2:
+        target = target[:, :, None]
+    if target.shape[:2] != (H, Wd):
+        raise ShapeError("target size differs from the space", expected=(H, Wd),
+                         actual=target.shape[:2])
+    if target.shape[2] != C:
+        raise ShapeError("target bands differ from the space's", expected=C,
+                         actual=target.shape[2])
+    if isinstance(mask, (str, Path)):
+        mask = read_mask(mask)
+    w, bad = _pixel_weights(space, target, mask)
+    warnings = []
+    if bad:
+        warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")
+    tclean = np.where(np.isfinite(target), target, 0.0).astype(np.float32)
+    plain = mask is None and bad == 0
+    wpass = None if plain else w
+    gram = _cached_gram(space, mode) if plain else None
+    probs, sols, W = _solve_all(space, mode, tclean, wpass, cons, gram)
+    img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+    robust_info = None
+    if robust == "huber":
+        base = w
+        it = 0
+        for it in range(1, max_iter + 1):
+            r = np.sqrt(rr)
+            sel = base > 0
+            scale = 1.4826 * float(np.median(np.abs(r[sel] - np.median(r[sel]))))
+            scale = scale if scale > 0 else float(np.sqrt(np.mean(rr[sel]))) or 1.0
+            hub = np.minimum(1.0, HUBER_K * scale / np.maximum(r, 1e-300))
+            w_new = base * hub
+            change = float(np.abs(w_new - w).max() / max(w.max(), 1e-300))
+            w = w_new
+            probs, sols, W = _solve_all(space, mode, tclean, w, cons, None)
+            img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+            if change < tol:
+                break
+        robust_info = {"loss": "huber", "k": HUBER_K, "iterations": it, "scale": scale,
+                       "downweighted_pixels": int(np.count_nonzero(w < base * (1 - 1e-12)))}
+    wsum = float(w.sum())
+    res2 = float(np.sum(w * rr))
+    residual_rms = float(np.sqrt(res2 / (wsum * C)))
+    relative = float(np.sqrt(res2 / tnorm)) if tnorm > 0 else float("inf")
+    # contributions from the Gram: share_n = x_nᵀ (G x)_n / xᵀ G x, summed over sub-problems
+    shares = np.zeros(N)
+    total = 0.0
+    for prob, sol in zip(probs, sols):
+        Gx = prob.G @ sol.x
+        per = np.sum(sol.x * Gx, axis=1)
+        if mode == "matrix":
+            per = per.reshape(N, C).sum(axis=1)
+        shares += per
+        total += float(np.sum(per))
+    contribution = {n: float(shares[i] / total) if total > 0 else 0.0
+                    for i, n in enumerate(space.names)}
+    dead = sorted({space.names[i // (C if mode == "matrix" else 1)]
+                   for s in sols for i in np.flatnonzero(s.dead)})
+    for s in sols:
+        warnings.extend(x for x in s.warnings if x not in warnings)
+    worst = max(sols, key=lambda s: s.condition)
+    return FitResult(
+        weights=_look_weights(mode, W, space.names), matrices=W, image=img,
+        residual=np.where(np.isfinite(target), res_img, 0.0).astype(np.float32), mode=mode,
+        constraints=cons, residual_rms=residual_rms, relative_residual=relative,
+        rank=min(s.rank for s in sols), condition=worst.condition, contribution=contribution,
+        dead=dead, path="qr" if any(s.path == "qr" for s in sols) else "gram",
+        ridge_abs=max(s.ridge_abs for s in sols), pixels_used=int(np.count_nonzero(w > 0)),
+        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings)

@@ -1,0 +1,160 @@
+"""Least-squares problems against a basis, compressed in one chunked float64 pass (paper §7).
+
+A fit asks for module weights ``x`` that minimise ``Σ_p w_p ‖T_p − Σ_n W_n B_n,p‖²`` (pixel
+weights ``w_p`` from a mask or robust reweighting). The design depends on the mode:
+
+* ``scalar`` — one unknown per light; rows are (pixel, band) pairs, columns are lights;
+* ``rgb`` — one unknown per light and band; ``C`` independent problems, rows are pixels;
+* ``matrix`` — a ``(M, C)`` matrix per light (colour crosstalk); columns are (light, band) pairs,
+  one right-hand side per output band, all sharing one design.
+
+Each problem is reduced, in one pass over the basis, to ``k × k`` quantities (``k`` = unknowns):
+either the Gram matrix ``G = AᵀWA`` with ``b = AᵀWt`` and ``tᵀWt`` (paper §7: ``B_ij = I_i · I_j``,
+``c_i = I · I_i``), or — when the problem is ill-conditioned — the ``R`` factor of a streaming QR
+factorisation of ``[A | t]``, which does not square the condition number.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "qr_pass", "CHUNK_PIXELS"]
+
+MODES = ("scalar", "rgb", "matrix")
+#: Pixels per chunk of the float64 passes (bounds the extra memory to a few MB per light).
+CHUNK_PIXELS = 16384
+
+
+def unknowns(mode: str, N: int, C: int) -> tuple[int, int, int]:
+    """(number of sub-problems, unknowns per sub-problem, right-hand sides per sub-problem)."""
+    if mode == "scalar":
+        return 1, N, 1
+    if mode == "rgb":
+        return C, N, 1
+    if mode == "matrix":
+        return 1, N * C, C
+    raise InputError(f"unknown fit mode {mode!r}; valid: {', '.join(MODES)}")
+
+
+def _chunks(images, target, weights):
+    """Yield float64 design blocks per sub-problem layout for consecutive pixel chunks."""
+    N = images.shape[0]
+    C = images.shape[-1]
+    flat = images.reshape(N, -1, C)
+    tflat = target.reshape(-1, target.shape[-1])
+    wflat = None if weights is None else weights.reshape(-1)
+    P = flat.shape[1]
+    for p0 in range(0, P, CHUNK_PIXELS):
+        X = flat[:, p0:p0 + CHUNK_PIXELS].astype(np.float64)          # (N, p, C)
+        T = tflat[p0:p0 + CHUNK_PIXELS].astype(np.float64)            # (p, M)
+        w = None if wflat is None else wflat[p0:p0 + CHUNK_PIXELS].astype(np.float64)
+        yield X, T, w
+
+
+def _designs(mode, X, T, w):
+    """Per sub-problem: (A (rows, k), t (rows, r), row weights or None)."""
+    N, p, C = X.shape
+    if mode == "scalar":
+        A = X.reshape(N, p * C).T
+        t = T.reshape(p * C, 1)
+        ww = None if w is None else np.repeat(w, C)
+        return [(A, t, ww)]
+    if mode == "rgb":
+        return [(X[:, :, c].T, T[:, c:c + 1], w) for c in range(C)]
+    A = X.transpose(1, 0, 2).reshape(p, N * C)                        # column n·C + c
+    return [(A, T, w)]
+
+
+@dataclass
+class Problem:
+    """One compressed least-squares problem ``min ‖A x − t‖²_W``.
+
+    Attributes
+    ----------
+    G : (k, k) ndarray of float64
+        ``AᵀWA`` (Gram path) — or ``RᵀR`` reconstructed from the QR factor (QR path).
+    b : (k, r) ndarray
+        ``AᵀWt``.
+    tt : (r,) ndarray
+        ``tᵀWt`` per right-hand side.
+    R, q : ndarray or None
+        QR path only: ``R`` (k, k) upper triangular and ``q = Qᵀt`` (k, r), with
+        ``‖A x − t‖² = ‖R x − q‖² + rho2``.
+    rho2 : (r,) ndarray or None
+        QR path only: the squared residual of the best unconstrained fit.
+    """
+
+    G: np.ndarray
+    b: np.ndarray
+    tt: np.ndarray
+    R: np.ndarray | None = None
+    q: np.ndarray | None = None
+    rho2: np.ndarray | None = None
+
+
+def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Problem]:
+    """Normal equations of every sub-problem in one chunked float64 pass.
+
+    Parameters
+    ----------
+    mode : {'scalar', 'rgb', 'matrix'}
+    images : (N, H, W, C) ndarray
+    target : (H, W, M) ndarray (``M = C``), or None for the Gram matrices only
+    weights : (H, W) ndarray, optional
+        Per-pixel weights ≥ 0 (mask); None means 1 everywhere.
+    gram : list of (k, k) ndarray, optional
+        Gram matrices already known for these ``weights`` (cached): only ``b`` and ``tt`` are
+        accumulated.
+    """
+    n_sub, k, r = unknowns(mode, images.shape[0], images.shape[-1])
+    if target is None:
+        target = np.zeros(images.shape[1:3] + (images.shape[-1],), np.float32)
+    G = [np.zeros((k, k)) for _ in range(n_sub)] if gram is None else [g.copy() for g in gram]
+    b = [np.zeros((k, r)) for _ in range(n_sub)]
+    tt = [np.zeros(r) for _ in range(n_sub)]
+    for X, T, w in _chunks(images, target, weights):
+        for i, (A, t, ww) in enumerate(_designs(mode, X, T, w)):
+            Aw = A if ww is None else A * ww[:, None]
+            if gram is None:
+                G[i] += A.T @ Aw
+            b[i] += Aw.T @ t
+            tw = t if ww is None else t * ww[:, None]
+            tt[i] += np.einsum("ij,ij->j", t, tw)
+    return [Problem(G=G[i], b=b[i], tt=tt[i]) for i in range(n_sub)]
+
+
+def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -> list[Problem]:
+    """Streaming QR of ``[A D⁻¹ | t]`` (rows scaled by √w) in one chunked pass.
+
+    Stable where the Gram matrix is not: the condition number is not squared. ``scale`` holds the
+    column scales ``D`` per sub-problem (``None``: unscaled); the returned ``R`` is of the scaled
+    design, ``G`` and ``b`` of the unscaled one. ``only`` restricts the pass to one sub-problem
+    (the others come back as None).
+    """
+    n_sub, k, r = unknowns(mode, images.shape[0], images.shape[-1])
+    Rs = [np.zeros((0, k + r)) for _ in range(n_sub)]
+    for X, T, w in _chunks(images, target, weights):
+        for i, (A, t, ww) in enumerate(_designs(mode, X, T, w)):
+            if only is not None and i != only:
+                continue
+            M = np.hstack([A if scale is None else A / scale[i], t])
+            if ww is not None:
+                M = M * np.sqrt(ww)[:, None]
+            Rs[i] = np.linalg.qr(np.vstack([Rs[i], M]), mode="r")
+    out = []
+    for i in range(n_sub):
+        if only is not None and i != only:
+            out.append(None)
+            continue
+        Rf = np.zeros((k + r, k + r))
+        Rf[:Rs[i].shape[0]] = Rs[i][:k + r]
+        R, q, S = Rf[:k, :k], Rf[:k, k:], Rf[k:, k:]
+        rho2 = np.sum(S ** 2, axis=0)
+        d = np.ones(k) if scale is None else scale[i]
+        Ru = R * d[None, :]
+        out.append(Problem(G=Ru.T @ Ru, b=Ru.T @ q, tt=np.sum(q ** 2, axis=0) + rho2,
+                           R=R, q=q, rho2=rho2))
+    return out

@@ -1,0 +1,195 @@
+"""Solve a compressed least-squares problem with constraints, honestly about its conditioning.
+
+Every problem ``min ‖A x − t‖²`` is first *column-scaled*: ``D = √diag(G)``, so each light's
+column has unit norm and the condition number measures the geometry of the basis, not the
+brightness of its lights. Columns with ``D ≈ 0`` (dead lights) are dropped (weight 0, reported).
+
+The scaled problem is turned into an equivalent small one ``min ‖R y − q‖`` with ``y = D x``:
+
+* Gram path (fast, from the cached Gram): the eigen-decomposition ``Gₛ = V Λ Vᵀ`` gives
+  ``R = Λ^{1/2} Vᵀ``, ``q = Λ^{-1/2} Vᵀ bₛ`` over the eigenvalues above the rank tolerance;
+* QR path (stable, one more pass): ``R`` and ``q`` of a streaming QR (see
+  :func:`rendspace_photo.inverse.normal.qr_pass`), used when ``κ(Aₛ) = √(λmax/λmin)`` exceeds
+  :data:`GRAM_CONDITION_LIMIT`, since the Gram squares the condition number.
+
+Constraints then act on the small problem, which has the same minimiser and the same residual
+up to a constant: unconstrained (minimum-norm ``lstsq`` with a rank tolerance, so near-duplicate
+lights share weight instead of cancelling), non-negative (``scipy.optimize.nnls``), bounded
+(``scipy.optimize.lsq_linear``, BVLS), and ridge ``λ‖x‖²`` by stacking ``√λ D⁻¹`` rows.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["Constraints", "Solution", "solve_problem", "GRAM_CONDITION_LIMIT", "RANK_RTOL",
+           "DEAD_RTOL"]
+
+#: Above this condition number of the scaled design the Gram path is replaced by the QR path.
+GRAM_CONDITION_LIMIT = 1e5
+#: Singular values of the scaled design below this fraction of the largest are treated as zero.
+RANK_RTOL = 1e-10
+#: A column whose norm is below this fraction of the largest column norm is a dead light.
+DEAD_RTOL = 1e-7
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Constraints on the weights.
+
+    Parameters
+    ----------
+    nonneg : bool
+        Every weight ≥ 0.
+    bounds : (float, float), optional
+        Box ``lo ≤ x ≤ hi`` on every weight (``lo ≤ hi``); combines with ``nonneg`` as
+        ``max(lo, 0)``.
+    ridge : float
+        Ridge parameter relative to the Gram's scale: the penalty is ``λ · mean(diag G) · ‖x‖²``.
+    """
+
+    nonneg: bool = False
+    bounds: tuple[float, float] | None = None
+    ridge: float = 0.0
+
+    def __post_init__(self):
+        if self.bounds is not None:
+            lo, hi = (float(v) for v in self.bounds)
+            if np.isnan(lo) or np.isnan(hi):
+                raise InputError("bounds must be numbers")
+            if lo > hi:
+                raise InputError(f"bounds must satisfy LO ≤ HI, got {lo:g} > {hi:g}")
+            object.__setattr__(self, "bounds", (lo, hi))
+        r = float(self.ridge)
+        if not np.isfinite(r) or r < 0:
+            raise InputError(f"ridge must be a finite number ≥ 0, got {self.ridge!r}")
+        object.__setattr__(self, "ridge", r)
+
+    @property
+    def box(self) -> tuple[float, float]:
+        lo, hi = self.bounds if self.bounds is not None else (-np.inf, np.inf)
+        if self.nonneg:
+            lo = max(lo, 0.0)
+            hi = max(hi, 0.0)
+        return lo, hi
+
+    def to_json(self) -> dict:
+        return {"nonneg": self.nonneg, "bounds": None if self.bounds is None else list(self.bounds),
+                "ridge": self.ridge}
+
+
+@dataclass
+class Solution:
+    """Weights of one sub-problem and what the solve found out."""
+
+    x: np.ndarray                 # (k, r) unscaled weights
+    rank: int
+    condition: float              # of the scaled design, live columns
+    path: str                     # 'gram' or 'qr'
+    dead: np.ndarray              # (k,) bool
+    ridge_abs: float = 0.0
+    warnings: list = field(default_factory=list)
+
+
+def _spectrum(Gs):
+    lam, V = np.linalg.eigh(Gs)
+    lam = np.clip(lam, 0.0, None)
+    return lam, V
+
+
+def _small_from_gram(Gs, bs, lam, V):
+    keep = lam > lam.max() * RANK_RTOL ** 2
+    L = np.sqrt(lam[keep])
+    R = (L[:, None] * V[:, keep].T)
+    q = (V[:, keep].T @ bs) / L[:, None]
+    return R, q
+
+
+def _solve_small(R, q, box, ridge_rows):
+    """min ‖R y − q‖² (+ ridge) subject to a box, per right-hand side column."""
+    from scipy.optimize import lsq_linear, nnls
+
+    k = R.shape[1]
+    if ridge_rows is not None:
+        R = np.vstack([R, ridge_rows])
+        q = np.vstack([q, np.zeros((ridge_rows.shape[0], q.shape[1]))])
+    lo, hi = box
+    out = np.zeros((k, q.shape[1]))
+    for j in range(q.shape[1]):
+        if np.isneginf(lo).all() and np.isposinf(hi).all():
+            y, *_ = np.linalg.lstsq(R, q[:, j], rcond=RANK_RTOL)
+        elif np.all(lo == 0) and np.isposinf(hi).all():
+            y, _ = nnls(R, q[:, j], maxiter=50 * k)
+        else:
+            y = lsq_linear(R, q[:, j], bounds=(lo, hi), method="bvls", tol=1e-12).x
+        out[:, j] = y
+    return out
+
+
+def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None) -> Solution:
+    """Solve one compressed problem (see module docstring).
+
+    Parameters
+    ----------
+    prob : Problem
+        From :func:`~rendspace_photo.inverse.normal.gram_pass`.
+    constraints : Constraints
+    qr_factory : callable, optional
+        ``qr_factory(scale)`` returns the QR-path Problem for column scales ``scale`` (one more
+        pass over the data); called only when the Gram path is too ill-conditioned.
+    names : sequence of str, optional
+        Column names for warnings.
+    """
+    G, b = prob.G, prob.b
+    k = G.shape[0]
+    names = list(names) if names is not None else [str(i) for i in range(k)]
+    diag = np.clip(np.diag(G), 0.0, None)
+    dnorm = np.sqrt(diag)
+    dead = dnorm <= DEAD_RTOL * (dnorm.max() if dnorm.size else 0.0)
+    if dnorm.max() == 0:
+        dead[:] = True
+    warnings = []
+    if dead.any():
+        warnings.append(f"dead (all ~0, weight set to 0): {', '.join(np.array(names)[dead])}")
+    live = ~dead
+    x = np.zeros((k, b.shape[1]))
+    if not live.any():
+        return Solution(x=x, rank=0, condition=float("inf"), path="gram", dead=dead,
+                        warnings=warnings)
+    d = dnorm[live]
+    Gs = G[np.ix_(live, live)] / np.outer(d, d)
+    bs = b[live] / d[:, None]
+    lam, V = _spectrum(Gs)
+    lam_max = lam.max()
+    cond = float(np.sqrt(lam_max / lam.min())) if lam.min() > 0 else float("inf")
+    path = "gram"
+    if cond > GRAM_CONDITION_LIMIT and qr_factory is not None:
+        scale = np.ones(k)
+        scale[live] = d
+        qprob = qr_factory(scale)
+        # selecting the live columns of R is selecting them in A (R is an orthogonal image of A)
+        R, qv = qprob.R[:, live], qprob.q
+        sv = np.linalg.svd(R, compute_uv=False)
+        cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+        rank = int(np.count_nonzero(sv > sv[0] * RANK_RTOL))
+        small_R, small_q = R, qv
+        path = "qr"
+    else:
+        rank = int(np.count_nonzero(lam > lam_max * RANK_RTOL ** 2))
+        small_R, small_q = _small_from_gram(Gs, bs, lam, V)
+    if rank < int(live.sum()):
+        warnings.append(f"rank {rank} < {int(live.sum())} live lights: near-duplicate lights share "
+                        "weight (minimum-norm solution)")
+    ridge_abs = constraints.ridge * float(np.mean(diag[live]))
+    ridge_rows = None
+    if ridge_abs > 0:
+        ridge_rows = np.diag(np.sqrt(ridge_abs) / d)
+    lo, hi = constraints.box
+    box = (np.full(d.size, lo) * d, np.full(d.size, hi) * d)  # bounds on y = D x
+    y = _solve_small(small_R, small_q, box, ridge_rows)
+    x[live] = y / d[:, None]
+    return Solution(x=x, rank=rank, condition=cond, path=path, dead=dead, ridge_abs=ridge_abs,
+                    warnings=warnings)
