@@ -400,6 +400,12 @@ def main(argv=None) -> int:
     """Entry point of the ``rendspace`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
+    import warnings
+
+    def _show(message, category, filename, lineno, file=None, line=None):
+        print(f"warning: {_one_line(message)}", file=sys.stderr)
+
+    warnings.showwarning = _show
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -8,6 +8,8 @@ Layout
   by name, so the order must be recorded), per-light metadata, colour space, band names,
   storage and provenance — see :func:`header`;
 * the standard ``chromaticities`` attribute for RGB spaces with known primaries;
+* in the same JSON, under ``gram``, the cross-band Gram matrix of the stored values (for
+  ``N·C ≤ 192``), so fits need one pass instead of two (see :mod:`rendspace_photo.inverse.cache`);
 * pixel type half (default) or float. Half keeps 11 significant bits: relative rounding error
   ≤ 2⁻¹¹ ≈ 4.9e-4 for |x| ≥ 2⁻¹⁴ ≈ 6.1e-5, absolute error ≤ 2⁻²⁵ below that, and values above
   65504 cannot be stored (an error: use float). Float round-trips exactly.
@@ -15,11 +17,13 @@ Layout
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
+from ..inverse.cache import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
 from ..errors import FormatError, InputError
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
@@ -122,7 +126,10 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
     spec = oiio.ImageSpec(W, H, N * C, fmt)
     spec.channelnames = tuple(f"{n}.{b}" for n in space.names for b in space.bands)
     spec.attribute("compression", "zip")
-    spec.attribute(HEADER_KEY, json.dumps(header(space, storage), sort_keys=True))
+    meta = header(space, storage)
+    if N * C <= MAX_STORED_UNKNOWNS:  # the fit's Gram matrix, of the values as stored
+        meta["gram"] = encode_gram(cross_gram(data))
+    spec.attribute(HEADER_KEY, json.dumps(meta, sort_keys=True))
     if is_rgb_space(space.colour_space):
         cs = colourspace(space.colour_space)
         prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
@@ -206,6 +213,13 @@ def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
     for n in range(N):
         images[n] = data[:, :, order[n * C:(n + 1) * C]]
     del data
-    return RenderingSpace(images, names, lights=meta["lights"], colour_space=meta["colour_space"],
-                          bands=bands, provenance=meta.get("provenance"),
-                          allow_nonfinite=allow_nonfinite)
+    space = RenderingSpace(images, names, lights=meta["lights"],
+                           colour_space=meta["colour_space"], bands=bands,
+                           provenance=meta.get("provenance"), allow_nonfinite=allow_nonfinite)
+    if "gram" in meta and not space.nonfinite_count:
+        F = decode_gram(meta["gram"], N * C)
+        if F is None or not attach_gram(space, F):
+            warnings.warn(f"{str(path)!r}: the stored Gram matrix does not match the pixels (was "
+                          "the file edited?); fits will recompute it", RuntimeWarning,
+                          stacklevel=2)
+    return space

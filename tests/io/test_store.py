@@ -334,3 +334,41 @@ def test_failed_save_keeps_existing_file(tmp_path, rich_space, monkeypatch):
         save_space(rich_space, p, storage="float", force=True)
     assert sha(p) == before
     assert [x.name for x in tmp_path.iterdir()] == ["s.exr"]
+
+
+# --- the fit's Gram matrix, stored with the space --------------------------------------------
+@pytest.mark.parametrize("storage", ["half", "float"])
+def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage):
+    from rendspace_photo.inverse.cache import cross_gram, grams_from_cross
+
+    B = rng.random((3, 10, 12, 3)).astype(np.float32)
+    p = tmp_path / "g.exr"
+    RenderingSpace(B, ["a", "b", "c"]).save(p, storage=storage)
+    meta = read_header(p)
+    assert meta["gram"]["shape"] == [9, 9]
+    sp = load_space(p)
+    fresh = grams_from_cross(cross_gram(sp.images), 3)
+    for mode in ("scalar", "rgb", "matrix"):
+        for g, f in zip(sp._gram_cache[mode], fresh[mode]):
+            np.testing.assert_allclose(g, f, rtol=1e-12)
+
+
+def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
+    import OpenImageIO as oiio
+
+    B = rng.random((2, 8, 8, 3)).astype(np.float32)
+    p = tmp_path / "g.exr"
+    RenderingSpace(B, ["a", "b"]).save(p, storage="float")
+    inp = oiio.ImageInput.open(str(p))
+    spec = inp.spec()
+    px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    inp.close()
+    px[0, 0, 0] += 5.0                      # another tool edits a pixel, keeps the header
+    q = tmp_path / "edited.exr"
+    out = oiio.ImageOutput.create(str(q))
+    assert out.open(str(q), spec)
+    assert out.write_image(px)
+    out.close()
+    with pytest.warns(RuntimeWarning, match="Gram"):
+        sp = load_space(q)
+    assert getattr(sp, "_gram_cache", None) is None
