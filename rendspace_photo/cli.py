@@ -278,6 +278,22 @@ def _cmd_fit(args) -> int:
     return 0
 
 
+def _cmd_sun(args) -> int:
+    from .daylight import Site, sun_position
+
+    site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation,
+                pressure=args.pressure, temperature=args.temperature)
+    pos = sun_position(args.time, site, delta_t=args.delta_t).to_json()
+    lines = []
+    for p in pos:
+        d = ", ".join(f"{v:+.6f}" for v in p["direction"])
+        note = "" if p["above_horizon"] else "  (below the horizon)"
+        lines.append(f"{p['time']}: zenith {p['zenith']:.5f}°, azimuth {p['azimuth']:.5f}°, "
+                     f"direction ({d}){note}")
+    _emit(args, pos[0] if len(pos) == 1 else {"positions": pos}, "\n".join(lines))
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -376,6 +392,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     s.set_defaults(func=_cmd_fit)
 
+    s = sub.add_parser("sun", parents=[common], help="sun position for a site and time",
+                       description="Apparent sun zenith, azimuth (clockwise from north) and the "
+                       "direction towards the sun (x east, y north, z up), NREL SPA via pvlib.")
+    s.add_argument("--lat", type=float, required=True, help="latitude [°], north positive")
+    s.add_argument("--lon", type=float, required=True, help="longitude [°], east positive")
+    s.add_argument("--time", action="append", required=True, metavar="ISO",
+                   help="ISO 8601 time with UTC offset (repeatable)")
+    s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
+    s.add_argument("--pressure", type=float, default=None, help="air pressure [hPa] "
+                   "(default: standard atmosphere at the elevation)")
+    s.add_argument("--temperature", type=float, default=12.0, help="air temperature [°C]")
+    s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
+    s.set_defaults(func=_cmd_sun)
+
     s = sub.add_parser("demo", parents=[common], help="the main job on the synthetic room",
                        description="Render (or reuse) synthetic captures of a room, build the "
                        "space, write relit looks and a contact sheet.")
@@ -410,8 +440,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, fit, demo or "
-                              "bench (see 'rendspace --help')")
+            raise _UsageError("a command is required: ingest, info, relight, fit, sun, demo "
+                              "or bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

@@ -1,0 +1,161 @@
+"""Sun position from a site and a time zone-aware instant (NREL SPA through pvlib).
+
+Directions are unit vectors *towards* the sun in the scene frame: x east, y north, z up;
+azimuth is measured clockwise from north, zenith from the vertical:
+
+.. math::
+
+    \\hat s = (\\sin\\theta \\sin\\phi,\\ \\sin\\theta \\cos\\phi,\\ \\cos\\theta)
+
+with θ the apparent (refraction-corrected) topocentric zenith angle — where the sun is seen,
+which is what lights the scene — and φ the azimuth. pvlib's ``spa_python`` implements the NREL
+Solar Position Algorithm (Reda & Andreas 2004, doi:10.1016/j.solener.2003.12.003, ±0.0003°).
+
+Naive timestamps are refused: a time without its UTC offset is ambiguous by up to a day's
+worth of sun positions (pvlib would silently take it as UTC).
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["Site", "SunPosition", "parse_time", "sun_position", "direction_from_angles",
+           "angles_from_direction"]
+
+
+@dataclass(frozen=True)
+class Site:
+    """Where the scene is.
+
+    Parameters
+    ----------
+    latitude, longitude : float
+        [°], north and east positive.
+    elevation : float
+        Height above sea level [m].
+    pressure : float, optional
+        Mean air pressure [hPa]; default from the elevation (ISA: ``pvlib.atmosphere.alt2pres``).
+    temperature : float
+        Mean air temperature [°C] (refraction).
+    """
+
+    latitude: float
+    longitude: float
+    elevation: float = 0.0
+    pressure: float | None = None
+    temperature: float = 12.0
+
+    def __post_init__(self):
+        for name in ("latitude", "longitude", "elevation", "temperature"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not np.isfinite(float(v)):
+                raise InputError(f"site {name} must be a finite number, got {v!r}")
+        if not -90 <= self.latitude <= 90:
+            raise InputError(f"latitude {self.latitude:g}° is outside [-90, 90]")
+        if not -180 <= self.longitude <= 360:
+            raise InputError(f"longitude {self.longitude:g}° is outside [-180, 360]")
+        if self.pressure is not None and not (0 < float(self.pressure) < 2000):
+            raise InputError(f"pressure {self.pressure!r} hPa is not a plausible air pressure")
+
+    @property
+    def pressure_pa(self) -> float:
+        if self.pressure is not None:
+            return float(self.pressure) * 100.0
+        from pvlib.atmosphere import alt2pres
+
+        return float(alt2pres(self.elevation))
+
+
+@dataclass(frozen=True)
+class SunPosition:
+    """Sun positions for one site at several instants (arrays of shape (T,))."""
+
+    times: tuple[str, ...]
+    zenith: np.ndarray            # apparent (refracted) topocentric zenith [°]
+    azimuth: np.ndarray           # [°] clockwise from north
+    zenith_geometric: np.ndarray  # without refraction [°]
+    direction: np.ndarray         # (T, 3) unit vectors, scene frame
+
+    def to_json(self) -> list[dict]:
+        return [{"time": t, "zenith": float(z), "azimuth": float(a),
+                 "zenith_geometric": float(g), "elevation": float(90 - z),
+                 "direction": [float(v) for v in d], "above_horizon": bool(z < 90)}
+                for t, z, a, g, d in zip(self.times, self.zenith, self.azimuth,
+                                         self.zenith_geometric, self.direction)]
+
+
+def parse_time(text) -> datetime:
+    """An ISO 8601 instant with its UTC offset (``2026-06-21T09:00:00+02:00``, or ``…Z``)."""
+    if isinstance(text, datetime):
+        t = text
+    else:
+        s = str(text).strip()
+        if s.endswith(("Z", "z")):
+            s = s[:-1] + "+00:00"
+        try:
+            t = datetime.fromisoformat(s)
+        except ValueError:
+            raise InputError(f"cannot read time {text!r}: expected ISO 8601 such as "
+                             "2026-06-21T09:00:00+02:00") from None
+    if t.tzinfo is None or t.utcoffset() is None:
+        raise InputError(f"time {str(text)!r} has no UTC offset: give one (e.g. +02:00 or Z); "
+                         "naive times are ambiguous")
+    return t
+
+
+def direction_from_angles(zenith, azimuth) -> np.ndarray:
+    """Unit vectors (…, 3) towards the sun from zenith and azimuth angles [°]."""
+    th = np.radians(np.asarray(zenith, dtype=np.float64))
+    ph = np.radians(np.asarray(azimuth, dtype=np.float64))
+    return np.stack([np.sin(th) * np.sin(ph), np.sin(th) * np.cos(ph), np.cos(th)], axis=-1)
+
+
+def angles_from_direction(direction) -> tuple[np.ndarray, np.ndarray]:
+    """Zenith and azimuth [°] of unit vectors (…, 3); azimuth in [0, 360), 0 at the zenith.
+
+    ``arccos`` is guarded: a normalised vector whose z rounds to 1 + ε gives zenith 0, not NaN.
+    """
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    zen = np.degrees(np.arccos(np.clip(d[..., 2], -1.0, 1.0)))
+    az = np.degrees(np.arctan2(d[..., 0], d[..., 1])) % 360.0
+    return zen, az
+
+
+def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) -> SunPosition:
+    """Sun position at each instant (vectorised).
+
+    Parameters
+    ----------
+    times : str, datetime, or sequence of them
+        Zone-aware instants (see :func:`parse_time`).
+    site : Site
+    delta_t : float, optional
+        TT − UT1 [s] for the SPA (67 s is the 2003 value of the SPA worked example; ~69 s in
+        the 2020s; it moves the sun by ~0.004° per second of error only in longitude).
+
+    Returns
+    -------
+    SunPosition
+    """
+    import pandas as pd
+    from pvlib.solarposition import spa_python
+
+    if isinstance(times, (str, datetime)):
+        times = [times]
+    parsed = [parse_time(t) for t in times]
+    if not parsed:
+        raise InputError("no time given")
+    idx = pd.DatetimeIndex([pd.Timestamp(t).tz_convert("UTC") for t in parsed])
+    sp = spa_python(idx, site.latitude, site.longitude, altitude=site.elevation,
+                    pressure=site.pressure_pa, temperature=site.temperature, delta_t=delta_t)
+    zen = sp["apparent_zenith"].to_numpy(dtype=np.float64)
+    az = sp["azimuth"].to_numpy(dtype=np.float64)
+    return SunPosition(times=tuple(t.isoformat() for t in parsed), zenith=zen, azimuth=az,
+                       zenith_geometric=sp["zenith"].to_numpy(dtype=np.float64),
+                       direction=direction_from_angles(zen, az))
