@@ -1,7 +1,8 @@
-"""Natural light (paper §6): sun position and sky models; steering arrives with the daylight issue."""
+"""Natural light (paper §6): sun position, sky models, steering of any order, eq. 11 relighting."""
+from .relight import DaylightWeights, daylight_weights
 from .sky import CIE_SKIES, SKY_NAMES, SkyModel, get_sky
 from .sun import (Site, SunPosition, angles_from_direction, direction_from_angles, parse_time,
                   sun_position)
 
-__all__ = ["SkyModel", "get_sky", "SKY_NAMES", "CIE_SKIES", "Site", "SunPosition", "sun_position", "parse_time", "direction_from_angles",
+__all__ = ["daylight_weights", "DaylightWeights", "SkyModel", "get_sky", "SKY_NAMES", "CIE_SKIES", "Site", "SunPosition", "sun_position", "parse_time", "direction_from_angles",
            "angles_from_direction"]
