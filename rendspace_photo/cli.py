@@ -235,6 +235,11 @@ def _cmd_fit(args) -> int:
         if not outdir.is_dir():
             raise InputError("with a directory of targets, -o must be an existing directory")
         outs = [outdir / f"{t.stem}.fit.json" for t in targets]
+        stems = [t.stem for t in targets]
+        twins = sorted({s for s in stems if stems.count(s) > 1})
+        if twins:
+            raise InputError(f"targets {', '.join(twins)} appear with several extensions and "
+                             "would write the same <stem>.fit.json")
         if args.image or args.residual:
             raise InputError("--image/--residual take a single target")
     else:
@@ -244,6 +249,17 @@ def _cmd_fit(args) -> int:
         check_output(o, force=args.force)
         check_not_input(o, [args.space, *targets] + ([args.mask] if args.mask else []))
     space = load_space(args.space)
+    from .colourspaces import is_rgb_space
+    from .io.images import OUTPUT_FORMATS
+
+    for p in extra:  # refuse before anything is written (FIT.json is written first)
+        ext = p.suffix.lower()
+        if ext not in OUTPUT_FORMATS:
+            raise InputError(f"unknown output format {p.suffix or '(none)'!r} for {str(p)!r}; "
+                             f"use one of {', '.join(sorted(OUTPUT_FORMATS))}")
+        if ext != ".exr" and not is_rgb_space(space.colour_space):
+            raise InputError(f"a {space.colour_space!r} image cannot be written as "
+                             f"{p.suffix}: write EXR")
     results = []
     for t, o in zip(targets, outs):
         t0 = time.perf_counter()
@@ -252,10 +268,13 @@ def _cmd_fit(args) -> int:
         secs = time.perf_counter() - t0
         obj = res.to_json()
         obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
-        for w in res.warnings:
+        results.append((t, o, obj, res if not many else None))
+    # every target fitted: only now write (a bad target leaves no outputs behind)
+    for t, o, obj, _ in results:
+        for w in obj["warnings"]:
             print(f"warning: {t.name}: {w}", file=sys.stderr)
         _write_json(o, obj, force=args.force)
-        results.append((o, obj, res))
+    results = [(o, obj, res) for _, o, obj, res in results]
     if not many:
         o, obj, res = results[0]
         if args.image:

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
 from .normal import MODES, gram_pass, qr_pass
-from .solve import Constraints, solve_problem
+from .solve import RANK_RTOL, Constraints, solve_problem
 
 __all__ = ["FitResult", "fit", "read_target", "read_mask", "HUBER_K"]
 
@@ -183,11 +183,14 @@ def _solve_all(space, mode, target, w, cons, gram):
     N, C = space.n_lights, space.n_bands
     probs = gram_pass(mode, space.images, target, w, gram=gram)
     col_names = names if mode != "matrix" else [f"{n}.{b}" for n in names for b in space.bands]
+    # a singular value below the storage's epsilon (relative) is rounding, not a distinct light
+    rtol = max(RANK_RTOL, float(np.finfo(space.images.dtype).eps))
     sols = []
     for i, prob in enumerate(probs):
         def factory(scale, i=i):
             return qr_pass(mode, space.images, target, w, scale=[scale] * len(probs), only=i)[i]
-        sols.append(solve_problem(prob, cons, qr_factory=factory, names=col_names))
+        sols.append(solve_problem(prob, cons, qr_factory=factory, names=col_names,
+                                  rank_rtol=rtol))
     return probs, sols, _matrices(mode, sols, N, C)
 
 

@@ -30,7 +30,8 @@ __all__ = ["Constraints", "Solution", "solve_problem", "GRAM_CONDITION_LIMIT", "
 
 #: Above this condition number of the scaled design the Gram path is replaced by the QR path.
 GRAM_CONDITION_LIMIT = 1e5
-#: Singular values of the scaled design below this fraction of the largest are treated as zero.
+#: Singular values of the scaled design below this fraction of the largest are treated as zero
+#: (``fit`` uses at least the basis storage's machine epsilon: 2⁻²³ float32, 2⁻¹⁰ half).
 RANK_RTOL = 1e-10
 #: A column whose norm is below this fraction of the largest column norm is a dead light.
 DEAD_RTOL = 1e-7
@@ -62,6 +63,8 @@ class Constraints:
                 raise InputError("bounds must be numbers")
             if lo > hi:
                 raise InputError(f"bounds must satisfy LO ≤ HI, got {lo:g} > {hi:g}")
+            if lo == np.inf or hi == -np.inf:
+                raise InputError(f"bounds {lo:g},{hi:g} leave no finite weight")
             object.__setattr__(self, "bounds", (lo, hi))
         r = float(self.ridge)
         if not np.isfinite(r) or r < 0:
@@ -100,15 +103,15 @@ def _spectrum(Gs):
     return lam, V
 
 
-def _small_from_gram(Gs, bs, lam, V):
-    keep = lam > lam.max() * RANK_RTOL ** 2
+def _small_from_gram(Gs, bs, lam, V, rtol=RANK_RTOL):
+    keep = lam > lam.max() * rtol ** 2
     L = np.sqrt(lam[keep])
     R = (L[:, None] * V[:, keep].T)
     q = (V[:, keep].T @ bs) / L[:, None]
     return R, q
 
 
-def _solve_small(R, q, box, ridge_rows):
+def _solve_small(R, q, box, ridge_rows, rtol=RANK_RTOL):
     """min ‖R y − q‖² (+ ridge) subject to a box, per right-hand side column."""
     from scipy.optimize import lsq_linear, nnls
 
@@ -119,8 +122,10 @@ def _solve_small(R, q, box, ridge_rows):
     lo, hi = box
     out = np.zeros((k, q.shape[1]))
     for j in range(q.shape[1]):
-        if np.isneginf(lo).all() and np.isposinf(hi).all():
-            y, *_ = np.linalg.lstsq(R, q[:, j], rcond=RANK_RTOL)
+        if np.all(lo == hi):  # a box of one point (LO = HI, or nonneg with HI ≤ 0)
+            y = np.asarray(lo, dtype=np.float64).copy()
+        elif np.isneginf(lo).all() and np.isposinf(hi).all():
+            y, *_ = np.linalg.lstsq(R, q[:, j], rcond=rtol)
         elif np.all(lo == 0) and np.isposinf(hi).all():
             y, _ = nnls(R, q[:, j], maxiter=50 * k)
         else:
@@ -129,7 +134,8 @@ def _solve_small(R, q, box, ridge_rows):
     return out
 
 
-def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None) -> Solution:
+def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None,
+                  rank_rtol: float = RANK_RTOL) -> Solution:
     """Solve one compressed problem (see module docstring).
 
     Parameters
@@ -142,6 +148,10 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
         pass over the data); called only when the Gram path is too ill-conditioned.
     names : sequence of str, optional
         Column names for warnings.
+    rank_rtol : float, optional
+        Relative rank tolerance on the scaled design's singular values (default
+        :data:`RANK_RTOL`; :func:`~rendspace_photo.inverse.fit` raises it to the basis storage's
+        machine epsilon, below which a difference between lights is rounding).
     """
     G, b = prob.G, prob.b
     k = G.shape[0]
@@ -174,12 +184,12 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
         R, qv = qprob.R[:, live], qprob.q
         sv = np.linalg.svd(R, compute_uv=False)
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-        rank = int(np.count_nonzero(sv > sv[0] * RANK_RTOL))
+        rank = int(np.count_nonzero(sv > sv[0] * rank_rtol))
         small_R, small_q = R, qv
         path = "qr"
     else:
-        rank = int(np.count_nonzero(lam > lam_max * RANK_RTOL ** 2))
-        small_R, small_q = _small_from_gram(Gs, bs, lam, V)
+        rank = int(np.count_nonzero(lam > lam_max * rank_rtol ** 2))
+        small_R, small_q = _small_from_gram(Gs, bs, lam, V, rank_rtol)
     if rank < int(live.sum()):
         warnings.append(f"rank {rank} < {int(live.sum())} live lights: near-duplicate lights share "
                         "weight (minimum-norm solution)")
@@ -189,7 +199,7 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
         ridge_rows = np.diag(np.sqrt(ridge_abs) / d)
     lo, hi = constraints.box
     box = (np.full(d.size, lo) * d, np.full(d.size, hi) * d)  # bounds on y = D x
-    y = _solve_small(small_R, small_q, box, ridge_rows)
+    y = _solve_small(small_R, small_q, box, ridge_rows, rank_rtol)
     x[live] = y / d[:, None]
     return Solution(x=x, rank=rank, condition=cond, path=path, dead=dead, ridge_abs=ridge_abs,
                     warnings=warnings)
