@@ -81,8 +81,15 @@ def _cmd_ingest(args) -> int:
         raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
     check_output(args.output, force=args.force)
     check_not_input(args.output, [p for _, p in items])
+    suns = {}
+    for item in args.sun or ():
+        name, sep, vec = item.partition("=")
+        if not sep:
+            raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
+        suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
     t0 = time.perf_counter()
-    space = ingest_files(items, ambient=args.ambient or (), colour_space=args.colour_space,
+    space = ingest_files(items, ambient=args.ambient or (), suns=suns,
+                         colour_space=args.colour_space,
                          allow_nonfinite=args.allow_nonfinite,
                          progress=_progress(args.json or len(items) < 2))
     rep = space.save(args.output, storage="float" if args.float else "half", force=args.force)
@@ -313,6 +320,69 @@ def _cmd_sun(args) -> int:
     return 0
 
 
+def _parse_vector(text, what):
+    parts = str(text).split(",")
+    try:
+        v = [float(p) for p in parts]
+    except ValueError:
+        v = []
+    if len(v) != 3:
+        raise InputError(f"{what} expects X,Y,Z, got {text!r}")
+    return v
+
+
+def _cmd_daylight(args) -> int:
+    from .daylight import Site, daylight_weights, direction_from_angles, sun_position
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+    from .relight import relight
+
+    given = [args.direction is not None, args.time is not None,
+             args.zenith is not None or args.azimuth is not None]
+    if sum(given) != 1:
+        raise InputError("give the sun as one of --direction X,Y,Z, --time ISO (with --lat and "
+                         "--lon), or --zenith Z --azimuth A")
+    check_output(args.output, force=args.force)
+    check_not_input(args.output, [args.space])
+    if args.direction is not None:
+        s = _parse_vector(args.direction, "--direction")
+        sun = {"direction": s}
+    elif args.time is not None:
+        if args.lat is None or args.lon is None:
+            raise InputError("--time needs the site: --lat and --lon")
+        pos = sun_position([args.time], Site(latitude=args.lat, longitude=args.lon,
+                                             elevation=args.elevation)).to_json()[0]
+        s = pos["direction"]
+        sun = pos
+    else:
+        if args.zenith is None or args.azimuth is None:
+            raise InputError("--zenith and --azimuth go together")
+        s = direction_from_angles(args.zenith, args.azimuth).tolist()
+        sun = {"zenith": args.zenith, "azimuth": args.azimuth, "direction": s}
+    space = load_space(args.space)
+    dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis)
+    sets = _parse_sets(args.set)
+    steered = [k for k in sets if k in dw.weights]
+    if steered:
+        raise InputError(f"{', '.join(steered)}: sun captures are steered, --set takes the "
+                         "artificial lights")
+    weights = {**dw.weights, **sets}
+    only = list(weights)
+    for w in dw.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    image = relight(space, weights, only=only, exposure=args.exposure)
+    rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
+    rep.update({"sun": sun, "steering": dw.design, "sky": dw.sky,
+                "outside_span": dw.outside_span, "weights": weights,
+                "warnings": list(dw.warnings)})
+    text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in dw.direction)}), "
+            f"{dw.sky} sky, order {dw.design['order']} ({dw.design['basis']}), rank "
+            f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
+    _emit(args, rep, text)
+    return 0
+
+
 def _cmd_demo(args) -> int:
     from .demo import run_demo
 
@@ -362,6 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", required=True, metavar="SPACE.exr")
     s.add_argument("--float", action="store_true", help="store float32 (default half)")
     s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")
+    s.add_argument("--sun", action="append", metavar="NAME=X,Y,Z",
+                   help="mark a sun capture and its sun direction (x east, y north, z up)")
     s.add_argument("--colour-space", default="linear-srgb", help="working space of the inputs")
     s.add_argument("--allow-nonfinite", action="store_true",
                    help="replace NaN/Inf by 0 and count them instead of refusing")
@@ -425,6 +497,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
     s.set_defaults(func=_cmd_sun)
 
+    s = sub.add_parser("daylight", parents=[common], help="steer sun captures to a sun position",
+                       description="Relight a space of sun captures for another sun direction "
+                       "(paper eq. 11): artificial lights stay off unless set with --set.")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.(exr|png|jpg|tif)")
+    s.add_argument("--direction", metavar="X,Y,Z", help="towards the sun, x east, y north, z up "
+                   "(use --direction=-0.3,0.2,0.9 for negative values)")
+    s.add_argument("--time", metavar="ISO", help="ISO 8601 time with UTC offset")
+    s.add_argument("--lat", type=float, help="site latitude [°] (with --time)")
+    s.add_argument("--lon", type=float, help="site longitude [°] (with --time)")
+    s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
+    s.add_argument("--zenith", type=float, help="sun zenith angle [°]")
+    s.add_argument("--azimuth", type=float, help="sun azimuth [°], clockwise from north")
+    s.add_argument("--sky", default="clear", help="clear, overcast or cie:1 … cie:15 (its L1 "
+                   "normalises the captures)")
+    s.add_argument("--order", type=int, default=2, help="steering order K")
+    s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
+    s.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="mix in an artificial light")
+    s.add_argument("--exposure", type=float, default=0.0, metavar="EV")
+    s.add_argument("--force", action="store_true", help="replace an existing output")
+    s.set_defaults(func=_cmd_daylight)
+
     s = sub.add_parser("demo", parents=[common], help="the main job on the synthetic room",
                        description="Render (or reuse) synthetic captures of a room, build the "
                        "space, write relit looks and a contact sheet.")
@@ -459,8 +554,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, fit, sun, demo "
-                              "or bench (see 'rendspace --help')")
+            raise _UsageError("a command is required: ingest, info, relight, fit, sun, "
+                              "daylight, demo or bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

@@ -37,7 +37,7 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (),
-                 colour_space: str = "linear-srgb", allow_nonfinite: bool = False,
+                 suns=None, colour_space: str = "linear-srgb", allow_nonfinite: bool = False,
                  progress=None) -> RenderingSpace:
     """Read one linear frame per light and stack them into a :class:`RenderingSpace`.
 
@@ -47,6 +47,8 @@ def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (
         Light name and its file, in basis order.
     ambient : sequence of str, optional
         Names of ambient frames (kind ``ambient``).
+    suns : mapping of str to (3,) direction, optional
+        Sun captures (kind ``sun``) and the direction towards the sun of each.
     colour_space : str, optional
         Working colour space the frames are in (they are linear already; nothing is converted).
     allow_nonfinite : bool, optional
@@ -67,10 +69,15 @@ def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (
     dups = sorted({n for n in names if n in seen or seen.add(n)})
     if dups:
         raise InputError(f"duplicate light name(s) {', '.join(dups)}: name files with NAME=FILE")
-    unknown = [a for a in ambient if a not in names]
-    if unknown:
-        raise InputError(f"--ambient names unknown light(s) {', '.join(unknown)}; lights: "
-                         f"{', '.join(names)}")
+    suns = dict(suns or {})
+    for flag, given in (("--ambient", list(ambient)), ("--sun", list(suns))):
+        unknown = [a for a in given if a not in names]
+        if unknown:
+            raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "
+                             f"{', '.join(names)}")
+    both = sorted(set(ambient) & set(suns))
+    if both:
+        raise InputError(f"{', '.join(both)}: a frame is ambient or a sun capture, not both")
     images = None
     files = []
     for i, (name, path) in enumerate(items):
@@ -85,8 +92,9 @@ def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (
                       "pixel_type": info["pixel_type"], "file_colour_space": info["colour_space"]})
         if progress is not None:
             progress(i + 1, len(items), name)
-    lights = [LightInfo(kind="ambient" if n in ambient else "light",
-                        extra={"file": str(p)}) for n, p in items]
+    lights = [LightInfo(kind="sun", direction=tuple(suns[n]), extra={"file": str(p)}) if n in suns
+              else LightInfo(kind="ambient" if n in ambient else "light", extra={"file": str(p)})
+              for n, p in items]
     return RenderingSpace(images, names, lights=lights, colour_space=colour_space,
                           provenance={"ingest": "linear", "files": files},
                           allow_nonfinite=allow_nonfinite)

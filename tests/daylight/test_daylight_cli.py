@@ -1,0 +1,89 @@
+"""`rendspace ingest --sun` and `rendspace daylight`: steered images from the command line."""
+import json
+
+import numpy as np
+import pytest
+
+from rendspace_photo.daylight.sky import get_sky
+from tests.conftest import assert_clean_error, sha, write_exr
+from tests.daylight.test_daylight_relight import _sky_images
+from tests.daylight.test_steer import _fib, _scene
+
+
+@pytest.fixture
+def sun_space(tmp_path, rng, cli):
+    u, T = _scene(rng)
+    caps = _fib(12)
+    sky = get_sky("clear")
+    imgs = _sky_images(u, T, caps, sky).reshape(12, 20, 20, 1).repeat(3, axis=3)
+    args = []
+    for i, (img, c) in enumerate(zip(imgs, caps)):
+        write_exr(tmp_path / f"s{i}.exr", img)
+        args += [f"--sun=s{i}={c[0]:.12f},{c[1]:.12f},{c[2]:.12f}"]
+    lamp = write_exr(tmp_path / "lamp.exr", np.full((20, 20, 3), 0.25, np.float32))
+    res = cli("ingest", *[tmp_path / f"s{i}.exr" for i in range(12)], lamp, *args,
+              "--float", "-o", tmp_path / "sun.exr")
+    assert res.code == 0, res.err
+    return tmp_path / "sun.exr", (u, T, sky)
+
+
+def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):
+    space, (u, T, sky) = sun_space
+    out = tmp_path / "d.exr"
+    s = np.array([0.2, -0.3, 0.9])
+    s /= np.linalg.norm(s)
+    res = cli("daylight", space, f"--direction={s[0]},{s[1]},{s[2]}", "-o", out, "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["steering"]["rank"] == 9 and rep["sky"] == "clear"
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(out))
+    img = inp.read_image("float")[:, :, 0]
+    inp.close()
+    truth = (T @ sky.radiance(u, s)).reshape(20, 20)
+    assert np.sqrt(np.mean((img - truth) ** 2)) / np.sqrt(np.mean(truth ** 2)) < 0.05
+    assert cli("daylight", space, "--zenith", "30", "--azimuth", "120", "-o",
+               tmp_path / "z.png").code == 0
+    res = cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
+              "--lon", "2.35", "--set", "lamp=2", "-o", tmp_path / "t.exr", "--json")
+    assert res.code == 0, res.err
+    assert json.loads(res.out)["weights"]["lamp"] == 2.0
+
+
+@pytest.mark.parametrize("argv,needle", [
+    ([], "one of --direction"),
+    (["--direction=0,0,1", "--zenith", "10", "--azimuth", "0"], "one of --direction"),
+    (["--direction=0,0"], "X,Y,Z"),
+    (["--time", "2026-06-21T12:00:00+02:00"], "--lat"),
+    (["--time", "2026-06-21T12:00:00", "--lat", "1", "--lon", "2"], "UTC offset"),
+    (["--zenith", "10"], "together"),
+    (["--direction=0,0,1", "--sky", "sunny"], "unknown sky"),
+    (["--direction=0,0,1", "--order", "3"], "at least 16"),
+    (["--direction=0,0,1", "--set", "s0=2"], "steered"),
+])
+def test_daylight_bad_input(tmp_path, cli, sun_space, argv, needle):
+    space, _ = sun_space
+    before = sha(space)
+    out = tmp_path / "bad.exr"
+    assert_clean_error(cli("daylight", space, *argv, "-o", out), contains=needle)
+    assert not out.exists() and sha(space) == before
+
+
+def test_daylight_needs_sun_captures(tmp_path, cli):
+    write_exr(tmp_path / "a.exr", np.ones((4, 4, 3), np.float32))
+    assert cli("ingest", tmp_path / "a.exr", "-o", tmp_path / "s.exr").code == 0
+    assert_clean_error(cli("daylight", tmp_path / "s.exr", "--direction=0,0,1", "-o",
+                           tmp_path / "o.exr"), contains="no sun")
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--sun", "a"], "NAME=X,Y,Z"), (["--sun", "zz=0,0,1"], "unknown"),
+    (["--sun", "a=0,0"], "X,Y,Z"), (["--sun", "a=0,0,0"], "non-zero"),
+    (["--sun", "a=0,0,1", "--ambient", "a"], "not both"),
+])
+def test_ingest_sun_bad_input(tmp_path, cli, argv, needle):
+    write_exr(tmp_path / "a.exr", np.ones((4, 4, 3), np.float32))
+    assert_clean_error(cli("ingest", tmp_path / "a.exr", *argv, "-o", tmp_path / "s.exr"),
+                       contains=needle)
+    assert not (tmp_path / "s.exr").exists()
