@@ -11,10 +11,17 @@ It writes
 
 * ``docs/images/contact_sheet.png``, ``as_shot.png``, ``coloured.png`` — from ``rendspace demo``
   run into a temporary directory (a file over 500 KB is shrunk with OpenCV);
+* ``docs/images/fit_match.png`` — the "match a reference" figure of ``docs/match-reference.md``:
+  a target made from the demo's ``evening`` look plus a painted glow, fitted with ``scalar``,
+  ``rgb`` and ``rgb`` + Huber weights, shown as target | fitted | ``|residual|`` (×4);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
 * ``docs/images/bench_relight.json`` — the bench result the figure and table were made from;
-* ``docs/bench_table.md`` — the table, also inserted into ``docs/benchmarks.md`` between
-  ``<!-- bench-table:start -->`` and ``<!-- bench-table:end -->``.
+* ``docs/bench_table.md`` — the tables (relight rows, then fit rows when the result has them),
+  also inserted into ``docs/benchmarks.md`` between ``<!-- bench-table:start -->`` and
+  ``<!-- bench-table:end -->``.
+
+``--skip-demo`` keeps the demo pictures and the fit figure as they are; ``--figures-only`` makes
+them and leaves the bench figure and tables alone.
 
 Nothing here types a number in: every value in the figure and the table comes from the bench
 result.
@@ -37,6 +44,7 @@ TABLE_MD = DOCS / "bench_table.md"
 START, END = "<!-- bench-table:start -->", "<!-- bench-table:end -->"
 MAX_BYTES = 500_000
 DEMO_PICTURES = ("contact_sheet.png", "as_shot.png", "coloured.png")
+FIT_PICTURE = "fit_match.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -54,8 +62,11 @@ def _shrink_png(path: Path, max_bytes: int = MAX_BYTES) -> None:
         cv2.imwrite(str(path), small, [cv2.IMWRITE_PNG_COMPRESSION, 9])
 
 
-def demo_pictures() -> dict:
-    """Run the demo in a temporary directory and copy its pictures into docs/images/."""
+def demo_pictures(fit_path: Path | None = IMAGES / FIT_PICTURE) -> dict:
+    """Run the demo in a temporary directory and copy its pictures into docs/images/.
+
+    With ``fit_path`` the "match a reference" figure is made from the same demo space.
+    """
     from rendspace_photo.demo import run_demo
 
     IMAGES.mkdir(parents=True, exist_ok=True)
@@ -68,7 +79,73 @@ def demo_pictures() -> dict:
                 _shrink_png(dst)
             print(f"wrote {dst.relative_to(DOCS.parent)} ({dst.stat().st_size} bytes)",
                   file=sys.stderr)
+        if fit_path is not None:
+            result["fit_figure"] = fit_figure(Path(tmp) / "demo" / "space.exr",
+                                              result["display_exposure"], fit_path)
     return result
+
+
+# --- (a2) the "match a reference" figure ----------------------------------------------------
+def fit_target(space):
+    """The guide's target: the demo's ``evening`` look plus a warm glow painted on the room.
+
+    The glow is a soft elliptical spot no combination of the lights makes, so the fit leaves it
+    in the residual; the rest of the target is in the span (per band) of the basis.
+    """
+    import numpy as np
+
+    from rendspace_photo.demo import DEMO_LOOKS
+    from rendspace_photo.relight import relight
+
+    evening = relight(space, DEMO_LOOKS["evening"])
+    H, W = space.shape
+    y, x = np.mgrid[0:H, 0:W].astype(np.float32)
+    spot = np.exp(-(((x - 0.72 * W) / (0.09 * W)) ** 2 + ((y - 0.32 * H) / (0.12 * H)) ** 2))
+    level = float(np.percentile(evening, 99))
+    glow = spot[:, :, None] * np.float32(0.5 * level) * np.array([1.0, 0.55, 0.2], np.float32)
+    return (evening + glow).astype(np.float32)
+
+
+def fit_figure(space_path: Path, exposure: float, path: Path, *, tile_width: int = 320) -> dict:
+    """Target | fitted | ``|residual|`` (×4) for ``scalar``, ``rgb`` and robust ``rgb`` fits."""
+    import cv2
+    import numpy as np
+
+    from rendspace_photo.demo import contact_sheet
+    from rendspace_photo.inverse import fit
+    from rendspace_photo.io.images import write_image
+    from rendspace_photo.io.store import load_space
+
+    space = load_space(space_path)
+    target = fit_target(space)
+    H, W = space.shape
+    size = (tile_width, int(round(H * tile_width / W)))
+
+    def small(img):
+        return cv2.resize(np.ascontiguousarray(img, np.float32), size,
+                          interpolation=cv2.INTER_AREA)
+
+    scale = np.float32(2.0 ** exposure)
+    tnorm = float(np.linalg.norm(target.astype(np.float64)))
+    tiles, stats = [], {}
+    for label, kw in (("scalar", {"mode": "scalar"}), ("rgb", {"mode": "rgb"}),
+                      ("rgb huber", {"mode": "rgb", "robust": "huber"})):
+        res = fit(space, target, **kw)
+        # unweighted ‖T − fit‖ / ‖T‖ (a robust fit's own relative_residual is Huber-weighted)
+        rel = float(np.linalg.norm(res.residual.astype(np.float64))) / tnorm
+        stats[label] = {"relative_residual": rel, "rank": res.rank, "condition": res.condition,
+                        "solver": res.path, "weights": res.weights, "robust": res.robust}
+        tiles += [("target: evening + glow", small(target) * scale),
+                  (f"{label} fit, rel. residual {rel:.3f}", small(res.image) * scale),
+                  (f"|residual| x4 ({label})", small(np.abs(res.residual)) * scale * 4)]
+    sheet = contact_sheet(tiles, columns=3)
+    write_image(path, sheet, colour_space=space.colour_space, force=True)
+    if path.stat().st_size > MAX_BYTES:
+        _shrink_png(path)
+    print(f"wrote {path.relative_to(DOCS.parent)} ({path.stat().st_size} bytes); relative "
+          "residual " + ", ".join(f"{m} {v['relative_residual']:.3f}" for m, v in stats.items()),
+          file=sys.stderr)
+    return stats
 
 
 # --- (b) bench figure -----------------------------------------------------------------------
@@ -161,9 +238,36 @@ def _f(v, spec: str) -> str:
     return "—" if v is None else format(v, spec)
 
 
+def _notes(rows) -> list[str]:
+    notes = list(dict.fromkeys(r["note"] for r in rows if r.get("note")))
+    if not notes:
+        return []
+    return [""] + [f"Note: {n}." if not n.endswith(".") else f"Note: {n}" for n in notes]
+
+
+def fit_table(rows) -> list[str]:
+    """Markdown lines of the ``fit`` rows (their columns differ from the relight rows')."""
+    out = ["| case | method | seconds [s] | speed-up | max rel error (weights vs reference) "
+           "| residual rel. diff | relative residual | error vs true weights |",
+           "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        out.append(
+            f"| {r['case']} | {r['method']} | {_f(r.get('seconds'), '.3g')} "
+            f"| {_f(r.get('speedup'), '.3g')}{'×' if r.get('speedup') is not None else ''} "
+            f"| {_f(r.get('max_rel_error'), '.2e')} | {_f(r.get('residual_rel_diff'), '.1e')} "
+            f"| {_f(r.get('relative_residual'), '.4g')} "
+            f"| {_f(r.get('weight_error_vs_true'), '.2e')} |")
+    summaries = list(dict.fromkeys(r["note"] for r in rows if r.get("note")))
+    if summaries:
+        out += ["", "Summary:", ""] + [f"- {n}" for n in summaries]
+    return out
+
+
 def bench_table(result: dict, *, source: str) -> str:
-    """Markdown table of every bench row, with the configuration and the machine."""
+    """Markdown tables of the bench rows (relight, then fit), with the configuration and machine."""
     cfg, mach = result["config"], result["machine"]
+    fit_rows = [r for r in result["rows"] if r.get("bench") == "fit"]
+    rows = [r for r in result["rows"] if r.get("bench") != "fit"]
     out = [f"Source: {source}.", "",
            f"Configuration: {cfg['lights']} lights × {cfg['megapixels']:g} MP, best of "
            f"{cfg['repeats']} runs after one warm-up, quick={cfg['quick']}, seed {cfg['seed']}.",
@@ -171,15 +275,16 @@ def bench_table(result: dict, *, source: str) -> str:
            "| case | storage | method | seconds [s] | GB/s | fraction of bound | max rel error "
            "| vs float32 source |",
            "|---|---|---|---:|---:|---:|---:|---:|"]
-    for r in result["rows"]:
+    for r in rows:
         out.append(
             f"| {r['case']} | {r.get('storage', '')} | {r['method']} | {_f(r.get('seconds'), '.3g')} "
             f"| {_f(r.get('gb_per_s'), '.3g')} | {_f(r.get('fraction_of_bound'), '.2g')} "
             f"| {_f(r.get('max_rel_error'), '.2e')} | {_f(r.get('error_vs_float32_source'), '.2e')} |")
-    notes = list(dict.fromkeys(r["note"] for r in result["rows"] if r.get("note")))
-    if notes:
-        out.append("")
-        out += [f"Note: {n}." if not n.endswith(".") else f"Note: {n}" for n in notes]
+    out += _notes(rows)
+    if fit_rows:
+        out += ["", f"Fit rows (`bench fit`; the image size is in the case name, {cfg['lights']} "
+                "lights; float32 basis; the references on the full float64 design):", ""]
+        out += fit_table(fit_rows)
     out += ["", "Machine (from the bench result):", ""]
     for key in ("python", "numpy", "numba", "cpus", "numba_threads", "processor",
                 "OPENBLAS_CORETYPE"):
@@ -219,11 +324,16 @@ def main(argv=None) -> int:
                     help="a result of 'rendspace bench --json' (default: run the bench here)")
     ap.add_argument("--quick", action="store_true",
                     help="run the quick bench (ignored with --bench-json)")
-    ap.add_argument("--skip-demo", action="store_true", help="keep the demo pictures as they are")
+    ap.add_argument("--skip-demo", action="store_true",
+                    help="keep the demo pictures and the fit figure as they are")
+    ap.add_argument("--figures-only", action="store_true",
+                    help="only the demo pictures and the fit figure (no bench, no tables)")
     args = ap.parse_args(argv)
 
     if not args.skip_demo:
         demo_pictures()
+    if args.figures_only:
+        return 0
 
     if args.bench_json:
         result = json.loads(Path(args.bench_json).read_text(encoding="utf-8"))

@@ -531,7 +531,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("bench", parents=[common], help="run time against error",
                        description="Relight timed against numpy, OpenCV, OpenImageIO and the "
-                       "memory-read bound, with errors against a float64 reference.")
+                       "memory-read bound; fits against numpy lstsq and scipy NNLS; with errors "
+                       "against float64 references.")
     s.add_argument("--quick", action="store_true", help="small sizes (CI)")
     s.add_argument("--lights", type=int, default=None, help="basis size N (default 16)")
     s.add_argument("--megapixels", type=float, default=None, help="image size (default 4)")

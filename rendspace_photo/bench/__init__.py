@@ -89,6 +89,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     """
     from ..errors import InputError
     from . import relight as _relight  # noqa: F401  (registers its entries)
+    from . import fit as _fit  # noqa: F401  (registers its entries)
 
     cfg = BenchConfig(
         quick=quick,
@@ -111,7 +112,10 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
 
 
 def _fmt(v, spec):
-    return "—" if v is None else format(v, spec)
+    if v is None:
+        width = "".join(ch for ch in spec.split(".")[0] if ch.isdigit())
+        return "—".rjust(int(width or 1))
+    return format(v, spec)
 
 
 def format_bench(result: dict) -> str:

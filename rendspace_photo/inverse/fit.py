@@ -236,7 +236,9 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         Per-pixel weights ≥ 0 (white fits, black ignores).
     robust : {'huber'}, optional
         Iteratively reweighted least squares with Huber weights on the per-pixel residual norm,
-        threshold :data:`HUBER_K` × 1.4826 × MAD: pixels that moved between frames stop pulling.
+        threshold ``HUBER_K · √C · σ̂`` with the per-band noise ``σ̂² = median(‖r_p‖²) / median(χ²_C)``
+        (classical Huber for one band): pixels that moved between frames stop pulling. The
+        reported residuals are then the Huber-weighted ones.
     max_iter, tol : optional
         IRLS iterations and the relative weight-change that stops them.
 
@@ -281,22 +283,31 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     img, res_img, rr, tnorm = _residual(space, W, tclean, w)
     robust_info = None
     if robust == "huber":
+        from scipy.stats import chi2
+
         base = w
-        it = 0
+        it, converged = 0, False
+        chi_med = float(chi2.ppf(0.5, C))
         for it in range(1, max_iter + 1):
-            r = np.sqrt(rr)
             sel = base > 0
-            scale = 1.4826 * float(np.median(np.abs(r[sel] - np.median(r[sel]))))
-            scale = scale if scale > 0 else float(np.sqrt(np.mean(rr[sel]))) or 1.0
-            hub = np.minimum(1.0, HUBER_K * scale / np.maximum(r, 1e-300))
+            # per-band noise σ from the median squared residual norm (χ²_C for Gaussian noise)
+            sigma = float(np.sqrt(np.median(rr[sel]) / chi_med))
+            sigma = sigma if sigma > 0 else float(np.sqrt(np.mean(rr[sel]) / C)) or 1.0
+            thresh = HUBER_K * np.sqrt(C) * sigma
+            hub = np.minimum(1.0, thresh / np.maximum(np.sqrt(rr), 1e-300))
             w_new = base * hub
             change = float(np.abs(w_new - w).max() / max(w.max(), 1e-300))
             w = w_new
             probs, sols, W = _solve_all(space, mode, tclean, w, cons, None)
             img, res_img, rr, tnorm = _residual(space, W, tclean, w)
             if change < tol:
+                converged = True
                 break
-        robust_info = {"loss": "huber", "k": HUBER_K, "iterations": it, "scale": scale,
+        if not converged:
+            warnings.append(f"robust fit stopped after {max_iter} iterations without converging "
+                            f"(last relative weight change {change:.2e})")
+        robust_info = {"loss": "huber", "k": HUBER_K, "iterations": it, "converged": converged,
+                       "sigma": sigma, "threshold": float(thresh),
                        "downweighted_pixels": int(np.count_nonzero(w < base * (1 - 1e-12)))}
     wsum = float(w.sum())
     res2 = float(np.sum(w * rr))

@@ -268,7 +268,8 @@ def test_robust_huber_beats_plain_on_outliers(room, mode):
     assert rob.robust["downweighted_pixels"] >= int(bad.sum())
     assert plain.robust is None
     json = rob.to_json()["robust"]
-    assert set(json) >= {"loss", "k", "iterations", "scale", "downweighted_pixels"}
+    assert set(json) >= {"loss", "k", "iterations", "sigma", "threshold", "converged",
+                         "downweighted_pixels"}
 
 
 def test_robust_on_clean_data_changes_little(noisy):
