@@ -40,9 +40,9 @@ class FitResult:
     matrices : (N, M, C) ndarray
         The same weights as matrices.
     image : (H, W, M) ndarray of float32
-        The fitted image ``Σ W_n B_n``.
+        The fitted image ``Σ W_n B_n`` (computed on first access).
     residual : (H, W, M) ndarray of float32
-        ``target − image`` (0 where the target is NaN/Inf).
+        ``target − image`` (0 where the target is NaN/Inf; computed on first access).
     residual_rms : float
         ``√(Σ w_p ‖r_p‖² / (M Σ w_p))`` in the target's units.
     relative_residual : float
@@ -55,8 +55,6 @@ class FitResult:
 
     weights: dict
     matrices: np.ndarray
-    image: np.ndarray
-    residual: np.ndarray
     mode: str
     constraints: Constraints
     residual_rms: float
@@ -71,6 +69,20 @@ class FitResult:
     nonfinite_target_pixels: int
     robust: dict | None = None
     warnings: list = field(default_factory=list)
+    _space: object = field(default=None, repr=False)
+    _target: np.ndarray | None = field(default=None, repr=False)
+    _image: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def image(self) -> np.ndarray:
+        if self._image is None:
+            self._image = weighted_sum(self._space.images, self.matrices)
+        return self._image
+
+    @property
+    def residual(self) -> np.ndarray:
+        r = self._target - self.image
+        return np.where(np.isfinite(self._target), r, 0.0).astype(np.float32)
 
     def to_json(self) -> dict:
         """FIT.json: a look file (``weights``) plus the diagnostics."""
@@ -194,6 +206,20 @@ def _solve_all(space, mode, target, w, cons, gram):
     return probs, sols, _matrices(mode, sols, N, C)
 
 
+#: Below this ``‖r‖²/‖T‖²`` the residual from the normal equations is recomputed from the pixels.
+_NORMAL_RESIDUAL_MIN = 1e-8
+
+
+def _normal_residual(probs, sols) -> tuple[float, float]:
+    """``‖r‖²_w = tᵀWt − 2 xᵀb + xᵀGx`` and ``‖T‖²_w`` from the compressed problems."""
+    res2 = tnorm = 0.0
+    for p, sol in zip(probs, sols):
+        x = sol.x
+        res2 += float(np.sum(p.tt) - 2 * np.sum(x * p.b) + np.sum(x * (p.G @ x)))
+        tnorm += float(np.sum(p.tt))
+    return max(res2, 0.0), tnorm
+
+
 def _residual(space, W, target, w):
     """Fitted image, residual, per-pixel squared residual norm (float64) and ‖T‖²_w."""
     img = weighted_sum(space.images, W.astype(np.float64))
@@ -280,7 +306,13 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     wpass = None if plain else w
     gram = _cached_gram(space, mode) if plain else None
     probs, sols, W = _solve_all(space, mode, tclean, wpass, cons, gram)
-    img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+    img = None
+    res2, tnorm = _normal_residual(probs, sols)
+    if robust is not None or not res2 > _NORMAL_RESIDUAL_MIN * tnorm:
+        # robust weights need per-pixel residuals; a near-perfect fit loses the residual to
+        # cancellation in tᵀt − 2xᵀb + xᵀGx: both take one explicit pass
+        img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+        res2 = float(np.sum(w * rr))
     robust_info = None
     if robust == "huber":
         from scipy.stats import chi2
@@ -300,6 +332,7 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
             w = w_new
             probs, sols, W = _solve_all(space, mode, tclean, w, cons, None)
             img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+            res2 = float(np.sum(w * rr))
             if change < tol:
                 converged = True
                 break
@@ -310,7 +343,6 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
                        "sigma": sigma, "threshold": float(thresh),
                        "downweighted_pixels": int(np.count_nonzero(w < base * (1 - 1e-12)))}
     wsum = float(w.sum())
-    res2 = float(np.sum(w * rr))
     residual_rms = float(np.sqrt(res2 / (wsum * C)))
     relative = float(np.sqrt(res2 / tnorm)) if tnorm > 0 else float("inf")
     # contributions from the Gram: share_n = x_nᵀ (G x)_n / xᵀ G x, summed over sub-problems
@@ -331,10 +363,10 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         warnings.extend(x for x in s.warnings if x not in warnings)
     worst = max(sols, key=lambda s: s.condition)
     return FitResult(
-        weights=_look_weights(mode, W, space.names), matrices=W, image=img,
-        residual=np.where(np.isfinite(target), res_img, 0.0).astype(np.float32), mode=mode,
+        weights=_look_weights(mode, W, space.names), matrices=W, mode=mode,
         constraints=cons, residual_rms=residual_rms, relative_residual=relative,
         rank=min(s.rank for s in sols), condition=worst.condition, contribution=contribution,
         dead=dead, path="qr" if any(s.path == "qr" for s in sols) else "gram",
         ridge_abs=max(s.ridge_abs for s in sols), pixels_used=int(np.count_nonzero(w > 0)),
-        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings)
+        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings, _space=space,
+        _target=target, _image=img)

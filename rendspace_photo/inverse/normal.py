@@ -17,11 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from ..errors import InputError
+from ..relight.kernel import _to_f32
 
-__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "qr_pass", "CHUNK_PIXELS"]
+__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS"]
 
 MODES = ("scalar", "rgb", "matrix")
 #: Pixels per chunk of the float64 passes (bounds the extra memory to a few MB per light).
@@ -110,6 +112,9 @@ def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Pro
         accumulated.
     """
     n_sub, k, r = unknowns(mode, images.shape[0], images.shape[-1])
+    if gram is not None and target is not None:  # cached Gram: the right-hand sides only
+        b, tt = rhs_pass(mode, images, target, weights)
+        return [Problem(G=g.copy(), b=b[i], tt=tt[i]) for i, g in enumerate(gram)]
     if target is None:
         target = np.zeros(images.shape[1:3] + (images.shape[-1],), np.float32)
     G = [np.zeros((k, k)) for _ in range(n_sub)] if gram is None else [g.copy() for g in gram]
@@ -124,6 +129,54 @@ def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Pro
             tw = t if ww is None else t * ww[:, None]
             tt[i] += np.einsum("ij,ij->j", t, tw)
     return [Problem(G=G[i], b=b[i], tt=tt[i]) for i in range(n_sub)]
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def _rhs_kernel(B, T, w, C, cross, n_chunks):
+    """Partial sums of Σ_p w_p B_n[p, c] T[p, m] over pixel chunks, float64 accumulators."""
+    N = B.shape[0]
+    P, M = T.shape
+    part = np.zeros((n_chunks, N, C, M))
+    step = (P + n_chunks - 1) // n_chunks
+    for k in nb.prange(n_chunks):
+        p0 = k * step
+        p1 = min(P, p0 + step)
+        acc = part[k]
+        for n in range(N):
+            row = B[n]
+            a = acc[n]
+            for p in range(p0, p1):
+                wp = w[p]
+                for c in range(C):
+                    v = np.float64(_to_f32(row[p * C + c])) * wp
+                    if cross:
+                        for m in range(M):
+                            a[c, m] += v * T[p, m]
+                    else:
+                        a[c, c] += v * T[p, c]
+    return part.sum(axis=0)
+
+
+def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
+    """``b = AᵀWt`` and ``tᵀWt`` of every sub-problem, reading the basis as stored (one pass).
+
+    A threaded kernel with float64 accumulators reads float32 or half values directly: the
+    per-target cost of a fit whose Gram matrix is cached.
+    """
+    N, C = images.shape[0], images.shape[-1]
+    flat = np.ascontiguousarray(images).reshape(N, -1)
+    B = flat.view(np.uint16) if flat.dtype == np.float16 else flat
+    T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
+    w = (np.ones(T.shape[0]) if weights is None
+         else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
+    R = _rhs_kernel(B, T, w, C, mode == "matrix", 64)            # (N, C, M)
+    Tw = T.astype(np.float64) ** 2 * w[:, None]
+    tt_band = Tw.sum(axis=0)                                     # (M,)
+    if mode == "scalar":
+        return [np.einsum("ncc->n", R)[:, None]], [np.array([tt_band.sum()])]
+    if mode == "rgb":
+        return [R[:, c, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
+    return [R.reshape(N * C, -1)], [tt_band]
 
 
 def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -> list[Problem]:
