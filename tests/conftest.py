@@ -40,6 +40,18 @@ def sha(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def snapshot(root) -> dict:
+    """Every file under ``root`` with its sha256: equal snapshots mean nothing written or changed."""
+    return {str(p.relative_to(root)): sha(p) for p in sorted(Path(root).rglob("*")) if p.is_file()}
+
+
+def assert_untouched(root, before: dict) -> None:
+    """No file created, removed or changed under ``root`` since ``before``, no partial file."""
+    after = snapshot(root)
+    assert not [p for p in after if ".partial" in p], after
+    assert after == before, (sorted(set(after) ^ set(before)), "files created, removed or changed")
+
+
 class CliResult:
     def __init__(self, code, out, err):
         self.code, self.out, self.err = code, out, err

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, sha, write_exr
+from tests.conftest import (HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, sha,
+                            snapshot, write_exr)
 
 H, W = 12, 16
 NAMES = ("key", "fill", "amb")
@@ -25,17 +26,6 @@ SCRIPT = Path(sys.executable).parent / "rendspace"
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def snapshot(root) -> dict:
-    """Every file under ``root`` with its sha256: equal snapshots mean nothing written or changed."""
-    return {str(p.relative_to(root)): sha(p) for p in sorted(Path(root).rglob("*")) if p.is_file()}
-
-
-def assert_untouched(root, before: dict) -> None:
-    after = snapshot(root)
-    assert not [p for p in after if ".partial" in p], after
-    assert after == before, (sorted(set(after) ^ set(before)), "files created, removed or changed")
-
-
 def read_pixels(path):
     import OpenImageIO as oiio
 

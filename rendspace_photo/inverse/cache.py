@@ -81,7 +81,7 @@ def decode_gram(obj, k: int) -> np.ndarray | None:
 
 def attach_gram(space, F: np.ndarray, *, rtol: float = 1e-9) -> bool:
     """Keep ``F`` with ``space`` for later fits if its diagonal matches the pixels."""
-    N, C = space.n_lights, space.n_bands
+    C = space.n_bands
     e = band_energy(space.images).reshape(-1)
     d = np.diag(F)
     if not np.allclose(d, e, rtol=rtol, atol=rtol * max(float(e.max(initial=0.0)), 1e-300)):

@@ -14,7 +14,8 @@ import pytest
 
 from rendspace_photo import RenderingSpace, load_space
 from rendspace_photo.inverse import fit
-from tests.conftest import RTOL_FLOAT32_SUM, assert_clean_error, sha, write_exr
+from tests.conftest import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, snapshot,
+                            write_exr)
 
 H, W = 48, 64
 FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual", "rank",
@@ -22,16 +23,6 @@ FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def snapshot(root) -> dict:
-    return {str(p.relative_to(root)): sha(p) for p in sorted(Path(root).rglob("*")) if p.is_file()}
-
-
-def assert_untouched(root, before: dict) -> None:
-    after = snapshot(root)
-    assert not [p for p in after if ".partial" in p], after
-    assert after == before, (sorted(set(after) ^ set(before)), "files created, removed or changed")
-
-
 def read_pixels(path):
     import OpenImageIO as oiio
 
