@@ -2,8 +2,9 @@
 
 The Gram matrix ``G_ij = I_i · I_j`` (paper §7: the sum over all pixels and bands of the
 pointwise product) is accumulated in float64 in one chunked pass. Scaling it to unit diagonal
-gives the matrix of cosines between lights; its eigenvalues give the rank and the condition
-number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the numbers that say how well a
+gives the matrix of cosines between lights; its eigenvalues give the rank (singular values
+below the storage's machine epsilon, relative, count as zero — the tolerance ``rendspace fit``
+uses) and the condition number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the numbers that say how well a
 fit against this basis is posed (issue: inverse problems) and whether two lights are the same
 light twice.
 """
@@ -42,14 +43,14 @@ def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
     return G
 
 
-def _spectrum(G: np.ndarray, live: np.ndarray):
+def _spectrum(G: np.ndarray, live: np.ndarray, rtol: float):
     idx = np.flatnonzero(live)
     if idx.size == 0:
         return 0, float("inf"), np.zeros((0, 0))
     d = np.sqrt(np.diag(G)[idx])
     Cos = G[np.ix_(idx, idx)] / np.outer(d, d)
     lam = np.clip(np.linalg.eigvalsh(Cos), 0.0, None)
-    tol = lam.max() * len(idx) * np.finfo(np.float64).eps
+    tol = lam.max() * rtol ** 2  # eigenvalues of the Gram are squared singular values
     rank = int(np.count_nonzero(lam > tol))
     cond = float(np.sqrt(lam.max() / lam.min())) if lam.min() > 0 else float("inf")
     return rank, cond, Cos
@@ -75,7 +76,10 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
     top = maxabs.max() if N else 0.0
     dead = maxabs <= dead_tolerance * top if top > 0 else np.ones(N, bool)
     live = ~dead
-    rank, cond, Cos = _spectrum(G, live)
+    # the same tolerance as the fit: a singular value below the storage's epsilon is rounding
+    from .inverse.solve import RANK_RTOL
+
+    rank, cond, Cos = _spectrum(G, live, max(RANK_RTOL, float(np.finfo(imgs.dtype).eps)))
     idx = np.flatnonzero(live)
     dups = []
     for a in range(len(idx)):
