@@ -226,9 +226,15 @@ def _cmd_fit(args) -> int:
     from .io.images import write_image
     from .io.store import load_space
 
-    if args.sun:
-        raise InputError("--sun needs daylight steering (sun captures and their expansion), "
-                         "which is not built yet; fit artificial-light weights without --sun")
+    site = None
+    if args.date is not None:
+        if not args.sun:
+            raise InputError("--date goes with --sun")
+        if args.lat is None or args.lon is None or args.utc_offset is None:
+            raise InputError("--date needs the site and zone: --lat, --lon and --utc-offset")
+        from .daylight import Site
+
+        site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
     bounds = _parse_bounds(args.bounds)
     if args.ridge < 0:
         raise InputError(f"--ridge must be ≥ 0, got {args.ridge:g}")
@@ -272,8 +278,19 @@ def _cmd_fit(args) -> int:
         t0 = time.perf_counter()
         res = fit(space, t, mode=args.mode, nonneg=args.nonneg, bounds=bounds, ridge=args.ridge,
                   mask=args.mask, robust=args.robust)
-        secs = time.perf_counter() - t0
         obj = res.to_json()
+        if args.sun:
+            from .inverse.sun import recover_sun, sun_times
+
+            sf = recover_sun(space, t, sky=args.sky, order=args.order, basis=args.basis,
+                             mask=args.mask)
+            if site is not None:
+                sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
+                                     uncertainty_deg=sf.uncertainty_deg)
+            obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
+                                         "order": args.order, "basis": args.basis}
+            obj["warnings"] = obj["warnings"] + sf.warnings
+        secs = time.perf_counter() - t0
         obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
         results.append((t, o, obj, res if not many else None))
     # every target fitted: only now write (a bad target leaves no outputs behind)
@@ -294,6 +311,13 @@ def _cmd_fit(args) -> int:
         text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
                 f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
                 f"{obj['condition']:.3g} ({obj['solver']}) in {obj['seconds'] * 1000:.0f} ms")
+        if "sun" in obj:
+            sun = obj["sun"]
+            text += (f"\nsun: zenith {sun['zenith']:.3f}°, azimuth {sun['azimuth']:.3f}° "
+                     f"(± {sun['uncertainty_deg']:.3f}°), direction "
+                     f"({', '.join(f'{v:+.5f}' for v in sun['direction'])})")
+            for tm in sun["times"]:
+                text += f"\n  at {tm['time']} (mismatch {tm['mismatch_deg']:.3f}°)"
         _emit(args, obj, text)
     else:
         summary = [{"target": obj["target"], "output": str(o),
@@ -478,8 +502,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--robust", choices=["huber"], help="IRLS against outliers")
     s.add_argument("--image", metavar="OUT", help="also write the fitted image")
     s.add_argument("--residual", metavar="OUT", help="also write the residual (|r| for PNG)")
-    s.add_argument("--sun", action="store_true", help="recover the sun direction (needs "
-                   "daylight steering: not built yet)")
+    s.add_argument("--sun", action="store_true", help="also recover the sun direction of a "
+                   "space of sun captures (paper §7)")
+    s.add_argument("--date", metavar="YYYY-MM-DD", help="with --sun: the day, to find the "
+                   "time(s) that put the sun there")
+    s.add_argument("--utc-offset", metavar="±HH:MM", help="the zone of --date")
+    s.add_argument("--lat", type=float, help="site latitude [°] (with --date)")
+    s.add_argument("--lon", type=float, help="site longitude [°] (with --date)")
+    s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
+    s.add_argument("--sky", default="clear", help="sky model of the steering (with --sun)")
+    s.add_argument("--order", type=int, default=2, help="steering order K (with --sun)")
+    s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     s.set_defaults(func=_cmd_fit)
 

@@ -335,7 +335,7 @@ def _case(kind, d, sp_path, tpath, rng):
             d / "spectral.exr", storage="float")
         return [d / "spectral.exr", tpath, "-o", out, "--mode", "matrix"], "3-band", out
     if kind == "sun":
-        return base + ["--sun"], "not built yet", out
+        return base + ["--sun"], "sun captures", out
     if kind == "bounds_reversed":
         return base + ["--bounds=2,1"], "LO ≤ HI", out
     if kind.startswith("bounds_malformed"):
