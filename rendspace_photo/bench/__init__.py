@@ -89,6 +89,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     """
     from ..errors import InputError
     from . import relight as _relight  # noqa: F401  (registers its entries)
+    from . import sun as _sun  # noqa: F401
     from . import fit as _fit  # noqa: F401  (registers its entries)
 
     cfg = BenchConfig(

@@ -1,6 +1,7 @@
 """Steering: exact for polynomial skies, bases agree, honest rank for same-day captures."""
 import numpy as np
 import pytest
+from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
 from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.steer import basis_functions, basis_size, design
@@ -11,24 +12,13 @@ EXACT = 1e-9   # steering of an exactly polynomial sky, relative to the image ma
 
 def _fib(n):
     """n points on the upper hemisphere (Fibonacci spiral), a well-spread capture set."""
-    i = np.arange(n) + 0.5
-    z = 1 - i / n
-    r = np.sqrt(1 - z ** 2)
-    a = np.pi * (3 - np.sqrt(5)) * i
-    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
+    return fibonacci_hemisphere(n)
 
 
 def _scene(rng, n_px=400, n_dirs=1500):
     """Lambertian points with random normals and random occluders, lit by a sky dome."""
-    u = rng.normal(size=(n_dirs, 3))
-    u[:, 2] = np.abs(u[:, 2])
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    normals = rng.normal(size=(n_px, 3))
-    normals[:, 2] = np.abs(normals[:, 2])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    vis = rng.random((n_px, n_dirs)) > 0.3
-    transport = np.clip(normals @ u.T, 0, None) * vis * (2 * np.pi / n_dirs)   # (px, dirs)
-    return u, transport
+    sc = make_sky_scene(rng, n_px=n_px, n_dirs=n_dirs)
+    return sc.u, sc.transport
 
 
 def _render(u, transport, s, coeffs):

@@ -1,0 +1,61 @@
+"""Sun recovery benchmark: angular error of the recovered sun against noise, with run time.
+
+The ground truth is the analytic sky scene (``synthetic_fixtures.analytic_sky``): 400 Lambertian
+points under the clear sky of paper eq. 6 on a 3000-direction dome, 25 sun captures on a
+Fibonacci spiral, order-3 steering (16 captures gave up to 1.03° here); targets are the exact image for a held-out sun times an
+unknown exposure (2.5) plus Gaussian noise of the given fraction of the mean. ``max_rel_error``
+is left empty; ``angle_error_deg`` is the angle between the recovered and the true direction
+and ``uncertainty_deg`` what the fit estimated.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import BenchConfig, register
+
+__all__ = ["bench_sun"]
+
+
+@register("sun")
+def bench_sun(cfg: BenchConfig, say) -> list[dict]:
+    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+
+    from ..daylight import Site, sun_position
+    from ..daylight.sky import get_sky
+    from ..inverse.sun import recover_sun
+    from ..space import LightInfo, RenderingSpace
+
+    rng = np.random.default_rng(cfg.seed + 3)
+    scene = make_sky_scene(rng, n_px=400, n_dirs=3000)
+    sky = get_sky("clear")
+    n_caps = 25
+    caps = fibonacci_hemisphere(n_caps)
+    imgs = scene.under(sky, caps).reshape(n_caps, 20, 20, 1).repeat(3, axis=3).astype(np.float32)
+    space = RenderingSpace(imgs, [f"sun{i}" for i in range(n_caps)],
+                           lights=[LightInfo(kind="sun", direction=tuple(c)) for c in caps])
+    site = Site(latitude=48.85, longitude=2.35)
+    times = ["2026-06-21T09:10:00+02:00", "2026-06-21T15:20:00+02:00",
+             "2026-12-21T12:30:00+01:00"]
+    suns = sun_position(times, site).direction
+    rows = []
+    for noise in ((0.0, 0.01) if cfg.quick else (0.0, 0.01, 0.03, 0.1)):
+        errs, uncs, secs = [], [], []
+        for s in suns:
+            truth = scene.image(sky.radiance(scene.u, s)).reshape(20, 20, 1).repeat(3, axis=2)
+            tgt = 2.5 * truth + rng.normal(0, noise * 2.5 * truth.mean(), truth.shape)
+            t0 = time.perf_counter()
+            r = recover_sun(space, tgt.astype(np.float32), order=3)
+            secs.append(time.perf_counter() - t0)
+            errs.append(float(np.degrees(np.arccos(np.clip(np.dot(r.direction, s), -1, 1)))))
+            uncs.append(r.uncertainty_deg)
+        say(f"  sun recovery, noise {noise:g}: worst error {max(errs):.3f}°")
+        rows.append({"bench": "sun", "case": f"noise {100 * noise:g}% of mean", "storage": "float32",
+                     "method": f"recover_sun (order 3, {n_caps} captures)", "seconds": float(np.mean(secs)),
+                     "max_rel_error": None, "angle_error_deg": max(errs),
+                     "uncertainty_deg": max(uncs),
+                     "note": f"sun recovery at noise {100 * noise:g}%: worst angle error "
+                             f"{max(errs):.3f}° over {len(suns)} suns (estimated ±{max(uncs):.3f}°), "
+                             f"{np.mean(secs):.2f} s per target"})
+    return rows
