@@ -1,0 +1,214 @@
+"""The ``fit``, ``sun`` and ``daylight`` commands (inverse problems and natural light)."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from .cli import _emit, _finite_json, _json_default, _parse_sets, _parse_vector
+from .errors import InputError
+
+__all__ = ["cmd_fit", "cmd_sun", "cmd_daylight"]
+
+
+_TARGET_EXTS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
+
+
+def _parse_bounds(text):
+    if text is None:
+        return None
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise InputError(f"--bounds expects LO,HI, got {text!r}")
+    try:
+        lo, hi = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--bounds expects two numbers LO,HI, got {text!r}") from None
+    if lo > hi:
+        raise InputError(f"--bounds needs LO ≤ HI, got {lo:g} > {hi:g}")
+    return lo, hi
+
+
+def _write_json(path, obj, *, force):
+    from .io.atomic import atomic_output
+
+    clean = _finite_json(json.loads(json.dumps(obj, default=_json_default)))
+    with atomic_output(path, force=force) as tmp:
+        tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def cmd_fit(args) -> int:
+    from .inverse import fit
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+
+    site = None
+    if args.date is not None:
+        if not args.sun:
+            raise InputError("--date goes with --sun")
+        if args.lat is None or args.lon is None or args.utc_offset is None:
+            raise InputError("--date needs the site and zone: --lat, --lon and --utc-offset")
+        from .daylight import Site
+
+        site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
+    bounds = _parse_bounds(args.bounds)
+    if args.ridge < 0:
+        raise InputError(f"--ridge must be ≥ 0, got {args.ridge:g}")
+    target = Path(args.target)
+    many = target.is_dir()
+    if many:
+        targets = sorted(p for p in target.iterdir() if p.suffix.lower() in _TARGET_EXTS)
+        if not targets:
+            raise InputError(f"no image files ({', '.join(_TARGET_EXTS)}) in {str(target)!r}")
+        outdir = Path(args.output)
+        if not outdir.is_dir():
+            raise InputError("with a directory of targets, -o must be an existing directory")
+        outs = [outdir / f"{t.stem}.fit.json" for t in targets]
+        stems = [t.stem for t in targets]
+        twins = sorted({s for s in stems if stems.count(s) > 1})
+        if twins:
+            raise InputError(f"targets {', '.join(twins)} appear with several extensions and "
+                             "would write the same <stem>.fit.json")
+        if args.image or args.residual:
+            raise InputError("--image/--residual take a single target")
+    else:
+        targets, outs = [target], [Path(args.output)]
+    extra = [Path(p) for p in (args.image, args.residual) if p]
+    for o in outs + extra:
+        check_output(o, force=args.force)
+        check_not_input(o, [args.space, *targets] + ([args.mask] if args.mask else []))
+    space = load_space(args.space)
+    from .colourspaces import is_rgb_space
+    from .io.images import OUTPUT_FORMATS
+
+    for p in extra:  # refuse before anything is written (FIT.json is written first)
+        ext = p.suffix.lower()
+        if ext not in OUTPUT_FORMATS:
+            raise InputError(f"unknown output format {p.suffix or '(none)'!r} for {str(p)!r}; "
+                             f"use one of {', '.join(sorted(OUTPUT_FORMATS))}")
+        if ext != ".exr" and not is_rgb_space(space.colour_space):
+            raise InputError(f"a {space.colour_space!r} image cannot be written as "
+                             f"{p.suffix}: write EXR")
+    results = []
+    for t, o in zip(targets, outs):
+        t0 = time.perf_counter()
+        res = fit(space, t, mode=args.mode, nonneg=args.nonneg, bounds=bounds, ridge=args.ridge,
+                  mask=args.mask, robust=args.robust)
+        obj = res.to_json()
+        if args.sun:
+            from .inverse.sun import recover_sun, sun_times
+
+            sf = recover_sun(space, t, sky=args.sky, order=args.order, basis=args.basis,
+                             mask=args.mask)
+            if site is not None:
+                sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
+                                     uncertainty_deg=sf.uncertainty_deg)
+            obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
+                                         "order": args.order, "basis": args.basis}
+            obj["warnings"] = obj["warnings"] + sf.warnings
+        secs = time.perf_counter() - t0
+        obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
+        results.append((t, o, obj, res if not many else None))
+    # every target fitted: only now write (a bad target leaves no outputs behind)
+    for t, o, obj, _ in results:
+        for w in obj["warnings"]:
+            print(f"warning: {t.name}: {w}", file=sys.stderr)
+        _write_json(o, obj, force=args.force)
+    results = [(o, obj, res) for _, o, obj, res in results]
+    if not many:
+        o, obj, res = results[0]
+        if args.image:
+            write_image(args.image, res.image, colour_space=space.colour_space, force=args.force)
+        if args.residual:
+            import numpy as np
+
+            r = res.residual if Path(args.residual).suffix.lower() == ".exr" else np.abs(res.residual)
+            write_image(args.residual, r, colour_space=space.colour_space, force=args.force)
+        text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
+                f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
+                f"{obj['condition']:.3g} ({obj['solver']}) in {obj['seconds'] * 1000:.0f} ms")
+        if "sun" in obj:
+            sun = obj["sun"]
+            text += (f"\nsun: zenith {sun['zenith']:.3f}°, azimuth {sun['azimuth']:.3f}° "
+                     f"(± {sun['uncertainty_deg']:.3f}°), direction "
+                     f"({', '.join(f'{v:+.5f}' for v in sun['direction'])})")
+            for tm in sun["times"]:
+                text += f"\n  at {tm['time']} (mismatch {tm['mismatch_deg']:.3f}°)"
+        _emit(args, obj, text)
+    else:
+        summary = [{"target": obj["target"], "output": str(o),
+                    "relative_residual": obj["relative_residual"]} for o, obj, _ in results]
+        _emit(args, {"fits": summary},
+              "\n".join(f"wrote {s['output']}: relative residual {s['relative_residual']:.3e}"
+                        for s in summary))
+    return 0
+
+
+def cmd_sun(args) -> int:
+    from .daylight import Site, sun_position
+
+    site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation,
+                pressure=args.pressure, temperature=args.temperature)
+    pos = sun_position(args.time, site, delta_t=args.delta_t).to_json()
+    lines = []
+    for p in pos:
+        d = ", ".join(f"{v:+.6f}" for v in p["direction"])
+        note = "" if p["above_horizon"] else "  (below the horizon)"
+        lines.append(f"{p['time']}: zenith {p['zenith']:.5f}°, azimuth {p['azimuth']:.5f}°, "
+                     f"direction ({d}){note}")
+    _emit(args, pos[0] if len(pos) == 1 else {"positions": pos}, "\n".join(lines))
+    return 0
+
+
+def cmd_daylight(args) -> int:
+    from .daylight import Site, daylight_weights, direction_from_angles, sun_position
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+    from .relight import relight
+
+    given = [args.direction is not None, args.time is not None,
+             args.zenith is not None or args.azimuth is not None]
+    if sum(given) != 1:
+        raise InputError("give the sun as one of --direction X,Y,Z, --time ISO (with --lat and "
+                         "--lon), or --zenith Z --azimuth A")
+    check_output(args.output, force=args.force)
+    check_not_input(args.output, [args.space])
+    if args.direction is not None:
+        s = _parse_vector(args.direction, "--direction")
+        sun = {"direction": s}
+    elif args.time is not None:
+        if args.lat is None or args.lon is None:
+            raise InputError("--time needs the site: --lat and --lon")
+        pos = sun_position([args.time], Site(latitude=args.lat, longitude=args.lon,
+                                             elevation=args.elevation)).to_json()[0]
+        s = pos["direction"]
+        sun = pos
+    else:
+        if args.zenith is None or args.azimuth is None:
+            raise InputError("--zenith and --azimuth go together")
+        s = direction_from_angles(args.zenith, args.azimuth).tolist()
+        sun = {"zenith": args.zenith, "azimuth": args.azimuth, "direction": s}
+    space = load_space(args.space)
+    dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis)
+    sets = _parse_sets(args.set)
+    steered = [k for k in sets if k in dw.weights]
+    if steered:
+        raise InputError(f"{', '.join(steered)}: sun captures are steered, --set takes the "
+                         "artificial lights")
+    weights = {**dw.weights, **sets}
+    only = list(weights)
+    for w in dw.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    image = relight(space, weights, only=only, exposure=args.exposure)
+    rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
+    rep.update({"sun": sun, "steering": dw.design, "sky": dw.sky,
+                "outside_span": dw.outside_span, "weights": weights,
+                "warnings": list(dw.warnings)})
+    text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in dw.direction)}), "
+            f"{dw.sky} sky, order {dw.design['order']} ({dw.design['basis']}), rank "
+            f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
+    _emit(args, rep, text)
+    return 0
