@@ -157,6 +157,46 @@ def _rhs_kernel(B, T, w, C, cross, n_chunks):
     return part.sum(axis=0)
 
 
+_RB = 96  # values per block of the per-band right-hand-side kernel
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def _rhs_band_kernel(B, T, wv, C, use_w, n_chunks):
+    """Σ_j w_j B_n[j] T[j] split by band j mod C (per-band modes), float64, over 1-D slices.
+
+    Blocks are a multiple of C values long, so offset q in every block has band q mod C.
+    """
+    N, L = B.shape
+    rb = C * max(1, _RB // C)
+    part = np.zeros((n_chunks, N, C))
+    step = ((L + n_chunks - 1) // n_chunks + rb - 1) // rb * rb
+    for k in nb.prange(n_chunks):
+        j0 = k * step
+        j1 = min(L, j0 + step)
+        acc = np.zeros(rb)
+        for n in range(N):
+            for q in range(rb):
+                acc[q] = 0.0
+            base = j0
+            while base + rb <= j1:
+                b = B[n, base:base + rb]
+                t = T[base:base + rb]
+                if use_w:
+                    ww = wv[base:base + rb]
+                    for q in range(rb):
+                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q]) * ww[q]
+                else:
+                    for q in range(rb):
+                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q])
+                base += rb
+            for q in range(rb):
+                part[k, n, q % C] += acc[q]
+            for j in range(base, j1):
+                v = np.float64(_to_f32(B[n, j])) * np.float64(T[j])
+                part[k, n, j % C] += v * wv[j] if use_w else v
+    return part.sum(axis=0)
+
+
 def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     """``b = AᵀWt`` and ``tᵀWt`` of every sub-problem, reading the basis as stored (one pass).
 
@@ -169,14 +209,19 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
     w = (np.ones(T.shape[0]) if weights is None
          else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
-    R = _rhs_kernel(B, T, w, C, mode == "matrix", 64)            # (N, C, M)
-    Tw = T.astype(np.float64) ** 2 * w[:, None]
-    tt_band = Tw.sum(axis=0)                                     # (M,)
+    if weights is None:
+        tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy of T
+    else:
+        tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
+    if mode == "matrix":
+        R = _rhs_kernel(B, T, w, C, True, 64)                    # (N, C, M)
+        return [R.reshape(N * C, -1)], [tt_band]
+    use_w = weights is not None
+    wv = np.repeat(w, C) if use_w else np.zeros(1)
+    D = _rhs_band_kernel(B, T.reshape(-1), wv, C, use_w, 64)      # (N, C)
     if mode == "scalar":
-        return [np.einsum("ncc->n", R)[:, None]], [np.array([tt_band.sum()])]
-    if mode == "rgb":
-        return [R[:, c, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
-    return [R.reshape(N * C, -1)], [tt_band]
+        return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
+    return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
 
 
 def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -> list[Problem]:
