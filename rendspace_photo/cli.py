@@ -354,6 +354,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "normalises the captures)")
     s.add_argument("--order", type=int, default=2, help="steering order K")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
+    s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),
+                   help="a day animation: ISO times with offsets and a step in minutes (15, "
+                   "15m, 1h); -o is then a directory of frames plus day.mp4")
+    s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
+    s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="mix in an artificial light")
     s.add_argument("--exposure", type=float, default=0.0, metavar="EV")

@@ -169,6 +169,8 @@ def cmd_daylight(args) -> int:
     from .io.store import load_space
     from .relight import relight
 
+    if args.frames is not None:
+        return _day_animation(args)
     given = [args.direction is not None, args.time is not None,
              args.zenith is not None or args.azimuth is not None]
     if sum(given) != 1:
@@ -211,4 +213,103 @@ def cmd_daylight(args) -> int:
             f"{dw.sky} sky, order {dw.design['order']} ({dw.design['basis']}), rank "
             f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
     _emit(args, rep, text)
+    return 0
+
+
+def _parse_step(text) -> float:
+    t = str(text).strip().lower()
+    scale = 60.0 if t.endswith("h") else 1.0
+    t = t.rstrip("hm").rstrip("mi")
+    try:
+        v = float(t) * scale
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v != v:
+        raise InputError(f"--frames STEP must be a positive number of minutes (15, 15m, 1h), "
+                         f"got {text!r}")
+    return v
+
+
+def _day_animation(args) -> int:
+    """``daylight --frames START END STEP``: PNG/EXR frames and an MP4 of a day."""
+    from datetime import timedelta
+
+    import numpy as np
+
+    from .daylight import Site, sun_position
+    from .daylight.animate import day_frames, steering_matrix
+    from .daylight.sun import parse_time
+    from .display import to_display
+    from .io.atomic import atomic_output
+    from .io.images import write_image
+    from .io.store import load_space
+
+    if args.direction is not None or args.time is not None or args.zenith is not None:
+        raise InputError("--frames replaces --direction/--time/--zenith")
+    if args.lat is None or args.lon is None:
+        raise InputError("--frames needs the site: --lat and --lon")
+    start, end = parse_time(args.frames[0]), parse_time(args.frames[1])
+    step = _parse_step(args.frames[2])
+    if end < start:
+        raise InputError("--frames END is before START")
+    n = int((end - start).total_seconds() // (60 * step)) + 1
+    if n > 10000:
+        raise InputError(f"--frames would make {n} frames; at most 10000")
+    outdir = Path(args.output)
+    if outdir.exists() and not outdir.is_dir():
+        raise InputError(f"with --frames, -o is a directory; {str(outdir)!r} is a file")
+    if not outdir.parent.is_dir():
+        raise InputError(f"output directory {str(outdir.parent)!r} does not exist")
+    fmt = args.frame_format
+    times = [start + timedelta(minutes=step * i) for i in range(n)]
+    site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
+    pos = sun_position(times, site)
+    up = pos.zenith < 90.0
+    if not up.any():
+        raise InputError("the sun is below the horizon at every requested time")
+    names = [f"frame_{i:04d}.{fmt}" for i in range(int(up.sum()))] + ["day.mp4"]
+    if outdir.is_dir() and not args.force:
+        clash = [nm for nm in names if (outdir / nm).exists()]
+        if clash:
+            raise InputError(f"{str(outdir / clash[0])!r} exists (use --force to replace)")
+    space = load_space(args.space)
+    W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
+                               basis=args.basis)
+    sets = _parse_sets(args.set)
+    for name, value in sets.items():
+        from .relight.weights import weight_matrix
+
+        m = weight_matrix(value, n_bands=space.n_bands, colour_space=space.colour_space, name=name)
+        if not np.allclose(m, m[0, 0] * np.eye(space.n_bands)):
+            raise InputError(f"--set {name}: animations take scalar weights for artificial lights")
+        W[:, space.index(name)] = m[0, 0]
+    W *= 2.0 ** args.exposure
+    outdir.mkdir(exist_ok=True)
+    import cv2
+
+    H, Wd = space.shape
+    mp4 = outdir / "day.mp4"
+    with atomic_output(mp4, force=args.force) as tmp:
+        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(args.fps),
+                                (Wd, H))
+        if not video.isOpened():
+            raise OSError("OpenCV cannot write MP4 here")
+        t0 = time.perf_counter()
+        for i, frame in enumerate(day_frames(space, W)):
+            write_image(outdir / names[i], frame, colour_space=space.colour_space,
+                        force=args.force)
+            enc, _ = to_display(frame, colour_space=space.colour_space)
+            video.write(np.ascontiguousarray((np.round(enc * 255).astype(np.uint8))[:, :, ::-1]))
+        secs = time.perf_counter() - t0
+        video.release()
+    skipped = [t.isoformat() for t, u in zip(times, up) if not u]
+    warned = sorted({w for ws in notes for w in ws})
+    for w in warned:
+        print(f"warning: {w}", file=sys.stderr)
+    rep = {"directory": str(outdir), "frames": int(up.sum()), "video": str(mp4),
+           "skipped_below_horizon": skipped, "seconds": secs,
+           "frames_per_second": float(up.sum()) / secs if secs > 0 else None,
+           "warnings": warned}
+    _emit(args, rep, f"wrote {rep['frames']} frames and {mp4} into {outdir} "
+                     f"({len(skipped)} times below the horizon skipped)")
     return 0

@@ -87,3 +87,60 @@ def test_ingest_sun_bad_input(tmp_path, cli, argv, needle):
     assert_clean_error(cli("ingest", tmp_path / "a.exr", *argv, "-o", tmp_path / "s.exr"),
                        contains=needle)
     assert not (tmp_path / "s.exr").exists()
+
+
+def test_day_animation(tmp_path, cli, sun_space):
+    import cv2
+
+    space, (u, T, sky) = sun_space
+    out = tmp_path / "day"
+    res = cli("daylight", space, "--frames", "2026-06-21T04:00:00+02:00",
+              "2026-06-21T23:00:00+02:00", "1h", "--lat", "48.85", "--lon", "2.35",
+              "-o", out, "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["frames"] + len(rep["skipped_below_horizon"]) == 20
+    pngs = sorted(out.glob("frame_*.png"))
+    assert len(pngs) == rep["frames"] > 10
+    cap = cv2.VideoCapture(str(out / "day.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    assert n == rep["frames"]
+    # the frames are the steered images: compare one EXR frame with a single relight
+    res = cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
+              "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
+              "--frame-format", "exr", "-o", tmp_path / "one")
+    assert res.code == 0, res.err
+    single = tmp_path / "single.exr"
+    assert cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
+               "--lon", "2.35", "-o", single).code == 0
+    import OpenImageIO as oiio
+
+    def px(p):
+        inp = oiio.ImageInput.open(str(p))
+        a = inp.read_image("float")
+        inp.close()
+        return a
+    np.testing.assert_allclose(px(tmp_path / "one" / "frame_0000.exr"), px(single), rtol=1e-5,
+                               atol=1e-6)
+    # existing frames are not overwritten without --force
+    assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
+                           "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
+                           "--frame-format", "exr", "-o", tmp_path / "one"), contains="--force")
+
+
+@pytest.mark.parametrize("frames,needle", [
+    (["2026-06-21T12:00:00+02:00", "2026-06-21T10:00:00+02:00", "1h"], "before START"),
+    (["2026-06-21T12:00:00", "2026-06-21T13:00:00+02:00", "1h"], "UTC offset"),
+    (["2026-06-21T12:00:00+02:00", "2026-06-21T13:00:00+02:00", "x"], "STEP"),
+    (["2026-06-21T12:00:00+02:00", "2026-06-21T13:00:00+02:00", "-5"], "STEP"),
+    (["2026-06-21T23:00:00+02:00", "2026-06-21T23:30:00+02:00", "10"], "below the horizon"),
+])
+def test_day_animation_bad_input(tmp_path, cli, sun_space, frames, needle):
+    space, _ = sun_space
+    res = cli("daylight", space, "--frames", *frames, "--lat", "48.85", "--lon", "2.35",
+              "-o", tmp_path / "anim")
+    assert_clean_error(res, contains=needle)
+    assert not (tmp_path / "anim").exists()
