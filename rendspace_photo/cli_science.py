@@ -122,9 +122,9 @@ def cmd_fit(args) -> int:
         if args.image:
             write_image(args.image, res.image, colour_space=space.colour_space, force=args.force)
         if args.residual:
-            import numpy as np
-
-            r = res.residual if Path(args.residual).suffix.lower() == ".exr" else np.abs(res.residual)
+            r = res.residual
+            if Path(args.residual).suffix.lower() != ".exr":
+                r = abs(r)  # display files show |r|
             write_image(args.residual, r, colour_space=space.colour_space, force=args.force)
         text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
                 f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "

@@ -81,6 +81,22 @@ def assert_clean_error(res, *, contains: str | None = None):
         assert contains.lower() in lines[0].lower(), lines[0]
 
 
+def read_pixels(path):
+    """Pixels (H, W, C) in the file's own type, and the format, channels and attributes."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    assert inp is not None, oiio.geterror()
+    try:
+        spec = inp.spec()
+        data = inp.read_image(0, 0, 0, spec.nchannels, spec.format)
+        info = {"format": str(spec.format), "channels": list(spec.channelnames),
+                "attrs": {a.name: a.value for a in spec.extra_attribs}}
+    finally:
+        inp.close()
+    return np.asarray(data).reshape(spec.height, spec.width, spec.nchannels), info
+
+
 def write_exr(path, img, *, channels=None, pixel="float"):
     """Write an (H, W, C) float image as a plain EXR (test inputs)."""
     import OpenImageIO as oiio

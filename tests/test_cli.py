@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import (HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, sha,
-                            snapshot, write_exr)
+from tests.conftest import (HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched,
+                            read_pixels, sha, snapshot, write_exr)
 
 H, W = 12, 16
 NAMES = ("key", "fill", "amb")
@@ -26,21 +26,6 @@ SCRIPT = Path(sys.executable).parent / "rendspace"
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def read_pixels(path):
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    assert inp is not None, oiio.geterror()
-    try:
-        spec = inp.spec()
-        data = inp.read_image(0, 0, 0, spec.nchannels, spec.format)
-        info = {"format": str(spec.format), "channels": list(spec.channelnames),
-                "attrs": {a.name: a.value for a in spec.extra_attribs}}
-    finally:
-        inp.close()
-    return np.asarray(data).reshape(spec.height, spec.width, spec.nchannels), info
-
-
 def reference(imgs: dict, mats: dict, exposure: float = 0.0) -> np.ndarray:
     """float64 ``2**E · Σ_n W_n B_n`` with per-light 3×3 matrices (missing lights: identity)."""
     out = np.zeros((H, W, 3))

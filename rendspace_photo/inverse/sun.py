@@ -96,10 +96,6 @@ def _objective_factory(space, G, b, tt, sky, order, basis):
     return solve, solve_many, dsg
 
 
-def _angles_to_dir(z, a):
-    return direction_from_angles(z, a)
-
-
 def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str = "sh",
                 mask=None, grid_deg: float = 1.0) -> SunFit:
     """Sun direction (and intensity) whose steered image best matches ``target``.
@@ -149,7 +145,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
         n_az = max(4, int(round(360.0 * np.sin(np.radians(z)) / grid_deg)))
         grid += [(z, a) for a in np.arange(n_az) * (360.0 / n_az)]
     grid = np.array(grid)
-    f_grid = np.concatenate([solve_many(_angles_to_dir(g[:, 0], g[:, 1]))[0]
+    f_grid = np.concatenate([solve_many(direction_from_angles(g[:, 0], g[:, 1]))[0]
                              for g in np.array_split(grid, max(1, len(grid) // 2000))])
     k = int(np.argmin(f_grid))
     best = (float(f_grid[k]), float(grid[k, 0]), float(grid[k, 1]))
@@ -159,12 +155,12 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
         z = abs(z) % 180.0
         if z > 90.0:
             return 1e300
-        return solve(_angles_to_dir(z, a))[0]
+        return solve(direction_from_angles(z, a))[0]
 
     res = minimize(f_angles, x0=[best[1], best[2]], method="Nelder-Mead",
                    options={"xatol": 1e-6, "fatol": 1e-12 * max(tt, 1e-300), "maxiter": 2000})
     z, a = abs(res.x[0]) % 180.0, res.x[1] % 360.0
-    s = _angles_to_dir(z, a)
+    s = direction_from_angles(z, a)
     fmin, theta, x = solve(s)
     # uncertainty from the curvature in a local tangent frame (degrees along two great circles)
     e1 = np.cross(s, [0.0, 0.0, 1.0]) if abs(s[2]) < 0.999 else np.array([1.0, 0.0, 0.0])

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rendspace_photo.daylight.sky import get_sky
-from tests.conftest import assert_clean_error, sha, write_exr
+from tests.conftest import assert_clean_error, read_pixels, sha, write_exr
 from tests.daylight.test_daylight_relight import _sky_images
 from tests.daylight.test_steer import _fib, _scene
 
@@ -116,15 +116,8 @@ def test_day_animation(tmp_path, cli, sun_space):
     single = tmp_path / "single.exr"
     assert cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
                "--lon", "2.35", "-o", single).code == 0
-    import OpenImageIO as oiio
-
-    def px(p):
-        inp = oiio.ImageInput.open(str(p))
-        a = inp.read_image("float")
-        inp.close()
-        return a
-    np.testing.assert_allclose(px(tmp_path / "one" / "frame_0000.exr"), px(single), rtol=1e-5,
-                               atol=1e-6)
+    np.testing.assert_allclose(read_pixels(tmp_path / "one" / "frame_0000.exr")[0],
+                               read_pixels(single)[0], rtol=1e-5, atol=1e-6)
     # existing frames are not overwritten without --force
     assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
                            "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",

@@ -14,8 +14,8 @@ import pytest
 
 from rendspace_photo import RenderingSpace, load_space
 from rendspace_photo.inverse import fit
-from tests.conftest import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, snapshot,
-                            write_exr)
+from tests.conftest import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, read_pixels,
+                            snapshot, write_exr)
 
 H, W = 48, 64
 FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual", "rank",
@@ -23,19 +23,6 @@ FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def read_pixels(path):
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    assert inp is not None, oiio.geterror()
-    try:
-        spec = inp.spec()
-        data = inp.read_image(0, 0, 0, spec.nchannels, spec.format)
-    finally:
-        inp.close()
-    return np.asarray(data).reshape(spec.height, spec.width, spec.nchannels)
-
-
 def write_png(path, code):
     import OpenImageIO as oiio
 
@@ -120,7 +107,7 @@ def test_fit_json_relights_to_the_target(work, cli, mode):
     # the look file relights to the target
     r2 = cli("relight", sp_path, "--look", d / "FIT.json", "-o", d / "relit.exr")
     assert r2.code == 0, r2.err
-    relit = read_pixels(d / "relit.exr").astype(np.float64)
+    relit = read_pixels(d / "relit.exr")[0].astype(np.float64)
     assert np.max(np.abs(relit - img)) <= 10 * RTOL_FLOAT32_SUM * np.abs(img).max()
 
 
@@ -143,22 +130,22 @@ def test_image_and_residual_are_written(work, cli, target):
     res = cli("fit", sp_path, tpath, "-o", d / "FIT.json", "--image", d / "fit.exr",
               "--residual", d / "res.exr", "--mode", "rgb")
     assert res.code == 0, res.err
-    fitted = read_pixels(d / "fit.exr").astype(np.float64)
-    resid = read_pixels(d / "res.exr").astype(np.float64)
+    fitted = read_pixels(d / "fit.exr")[0].astype(np.float64)
+    resid = read_pixels(d / "res.exr")[0].astype(np.float64)
     np.testing.assert_allclose(resid, timg - fitted, rtol=0, atol=1e-6)
     obj = json.loads((d / "FIT.json").read_text())
     assert np.sqrt(np.mean(resid ** 2)) == pytest.approx(obj["residual_rms"], rel=1e-4)
     # relighting with FIT.json reproduces the fitted image
     assert cli("relight", sp_path, "--look", d / "FIT.json", "-o", d / "relit.exr").code == 0
-    relit = read_pixels(d / "relit.exr").astype(np.float64)
+    relit = read_pixels(d / "relit.exr")[0].astype(np.float64)
     np.testing.assert_allclose(relit, fitted, rtol=0,
                                atol=RTOL_FLOAT32_SUM * np.abs(fitted).max())
     # display-referred residual: |r| as 8-bit
     res = cli("fit", sp_path, tpath, "-o", d / "F2.json", "--residual", d / "res.png",
               "--image", d / "fit.png")
     assert res.code == 0, res.err
-    assert read_pixels(d / "res.png").dtype == np.uint8
-    assert read_pixels(d / "fit.png").shape == (H, W, 3)
+    assert read_pixels(d / "res.png")[0].dtype == np.uint8
+    assert read_pixels(d / "fit.png")[0].shape == (H, W, 3)
 
 
 def test_directory_of_targets(work, cli):
