@@ -275,10 +275,10 @@ def _day_animation(args) -> int:
     space = load_space(args.space)
     W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
                                basis=args.basis)
+    from .relight.weights import weight_matrix
+
     sets = _parse_sets(args.set)
     for name, value in sets.items():
-        from .relight.weights import weight_matrix
-
         m = weight_matrix(value, n_bands=space.n_bands, colour_space=space.colour_space, name=name)
         if not np.allclose(m, m[0, 0] * np.eye(space.n_bands)):
             raise InputError(f"--set {name}: animations take scalar weights for artificial lights")

@@ -221,12 +221,11 @@ def _normal_residual(probs, sols) -> tuple[float, float]:
 
 
 def _residual(space, W, target, w):
-    """Fitted image, residual, per-pixel squared residual norm (float64) and ‖T‖²_w."""
+    """Fitted image, per-pixel squared residual norm (float64) and ‖T‖²_w."""
     img = weighted_sum(space.images, W.astype(np.float64))
-    r = target.astype(np.float64) - img
-    rr = np.sum(r ** 2, axis=2)
-    return img, r.astype(np.float32), rr, float(np.sum(w * np.sum(target.astype(np.float64) ** 2,
-                                                                   axis=2)))
+    t64 = target.astype(np.float64)
+    rr = np.sum((t64 - img) ** 2, axis=2)
+    return img, rr, float(np.sum(w * np.sum(t64 ** 2, axis=2)))
 
 
 def _cached_gram(space, mode):
@@ -283,9 +282,8 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     if mode == "matrix" and C != 3:
         raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
                          f"one has {C} bands (use scalar or rgb)")
-    info = None
     if isinstance(target, (str, Path)):
-        target, info = read_target(target, colour_space=space.colour_space)
+        target, _ = read_target(target, colour_space=space.colour_space)
     target = np.asarray(target, dtype=np.float32)
     if target.ndim == 2:
         target = target[:, :, None]
@@ -311,7 +309,7 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     if robust is not None or not res2 > _NORMAL_RESIDUAL_MIN * tnorm:
         # robust weights need per-pixel residuals; a near-perfect fit loses the residual to
         # cancellation in tᵀt − 2xᵀb + xᵀGx: both take one explicit pass
-        img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+        img, rr, tnorm = _residual(space, W, tclean, w)
         res2 = float(np.sum(w * rr))
     robust_info = None
     if robust == "huber":
@@ -331,7 +329,7 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
             change = float(np.abs(w_new - w).max() / max(w.max(), 1e-300))
             w = w_new
             probs, sols, W = _solve_all(space, mode, tclean, w, cons, None)
-            img, res_img, rr, tnorm = _residual(space, W, tclean, w)
+            img, rr, tnorm = _residual(space, W, tclean, w)
             res2 = float(np.sum(w * rr))
             if change < tol:
                 converged = True
