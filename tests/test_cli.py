@@ -404,12 +404,17 @@ def _case_ingest(kind, tmp_path, paths, rng):
     if kind == "directory_input":
         (d / "sub.exr").mkdir()
         return [k, d / "sub.exr", "-o", out], "directory", out
-    if kind == "integer_png":
+    if kind == "exposure_missing_beside_exif":
+        # An 8-bit frame with EXIF exposure beside a linear frame with none: no common scale.
         import OpenImageIO as oiio
 
-        buf = oiio.ImageBuf(oiio.ImageSpec(W, H, 3, oiio.UINT8))
-        assert buf.write(str(d / "photo.png"))
-        return [k, d / "photo.png", "-o", out], "integer", out
+        spec = oiio.ImageSpec(W, H, 3, oiio.UINT8)
+        spec.attribute("ExposureTime", 0.01)
+        spec.attribute("FNumber", 8.0)
+        spec.attribute("Exif:PhotographicSensitivity", 100)
+        buf = oiio.ImageBuf(spec)
+        assert buf.write(str(d / "photo.jpg"))
+        return [k, d / "photo.jpg", "-o", out], "key.exr': no ExposureTime, FNumber, ISO", out
     if kind == "sizes_differ":
         small = write_exr(d / "small.exr", rng.uniform(0.1, 1, (H // 2, W, 3)))
         return [k, small, "-o", out], "different size", out
@@ -424,7 +429,8 @@ def _case_ingest(kind, tmp_path, paths, rng):
         twin = write_exr(tmp_path / "other" / "key.exr", rng.uniform(0.1, 1, (H, W, 3)))
         return [k, twin, "-o", out], "duplicate light name(s) key", out
     if kind == "duplicate_names":
-        return [f"a={k}", f"a={f}", "-o", out], "duplicate light name(s) a", out
+        # The same NAME= twice is a bracket, and linear frames without exposures cannot merge.
+        return [f"a={k}", f"a={f}", "-o", out], "no ExposureTime", out
     if kind == "bad_name":
         return [f"key.light={k}", "-o", out], "key.light", out
     if kind == "unknown_ambient":
@@ -452,13 +458,14 @@ def _case_ingest(kind, tmp_path, paths, rng):
         out.mkdir()
         return [k, f, "-o", out, "--force"], "directory", out
     if kind == "no_files":
-        return ["-o", out], "required", out
+        return ["-o", out], "--manifest", out
     if kind == "unknown_option":
         return [k, "-o", out, "--frobnicate"], "frobnicate", out
     raise AssertionError(kind)
 
 
-INGEST_CASES = ["missing", "truncated", "text_as_exr", "directory_input", "integer_png",
+INGEST_CASES = ["missing", "truncated", "text_as_exr", "directory_input",
+                "exposure_missing_beside_exif",
                 "sizes_differ", "nonfinite", "duplicate_stems", "duplicate_names", "bad_name",
                 "unknown_ambient", "unknown_colour_space", "half_overflow", "output_dir_missing",
                 "output_exists", "output_is_input", "output_is_input_other_spelling",

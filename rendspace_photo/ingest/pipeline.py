@@ -1,24 +1,46 @@
-"""Build a rendering space from linear frames, one file per light.
+"""Build a rendering space from captures: decode → normalise → merge → align → subtract → stack.
 
-At this stage inputs are linear float EXR/TIFF (see :func:`rendspace_photo.io.images.read_linear`):
-each becomes one basis image as it is — no rescaling, no clamping. RAW decoding, display-referred
-inputs, exposure normalisation, brackets and alignment extend this pipeline.
+Every frame is brought to the same linear, scene-referred units and registered to the same
+pixels, because the paper's linear algebra holds only then:
+
+1. **decode** — RAW through rawpy with one set of white-balance multipliers for the whole space
+   (:mod:`.raw`); 8/16-bit files through the camera response (:mod:`.response`: a recovered or
+   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; light-group layers of
+   multi-layer EXRs as one light each (:mod:`.layers`);
+2. **normalise** exposure — ``signal · E_ref / E`` with ``E = t·ISO/100/N²`` from EXIF or the
+   manifest (:mod:`.metadata`); ``E_ref`` is the reference light's exposure, so 1.0 is the
+   sensor's full scale at that exposure;
+3. **merge** brackets (several files of one light) in the linear domain, excluding clipped and
+   near-black pixels (:mod:`.merge`), optionally correcting aperture flicker first;
+4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); a
+   frame whose motion is below the threshold is not resampled;
+5. **subtract** the ambient frame from every light frame (``role = "ambient"``), keeping small
+   negative noise and reporting it;
+6. stack into a :class:`~rendspace_photo.space.RenderingSpace` whose provenance records all of it.
 """
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError
-from ..io.images import read_linear
+from ..errors import FormatError, InputError, ShapeError
 from ..space import LightInfo, RenderingSpace
+from .manifest import IngestPlan, LightPlan
+from .metadata import Exposure, capture_time, read_metadata, resolve_exposure
+from .raw import decode_raw, is_raw, raw_metadata, raw_white_balance
 
-__all__ = ["ingest_files", "parse_light_args"]
+__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
 
 _NAME_ARG = re.compile(r"^([^=/\\]+)=(.+)$")
+#: The timed stages of an ingest, in order (``report["seconds"]``).
+STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stack")
+#: 8/16-bit pixels at or above this fraction of the top code count as clipped.
+DISPLAY_CLIP = 0.985
 
 
 def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
@@ -36,65 +58,457 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
     return out
 
 
-def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (),
-                 suns=None, colour_space: str = "linear-srgb", allow_nonfinite: bool = False,
-                 progress=None) -> RenderingSpace:
-    """Read one linear frame per light and stack them into a :class:`RenderingSpace`.
+def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=None,
+                   **options) -> IngestPlan:
+    """An :class:`IngestPlan` from CLI-style ``[NAME=]FILE`` arguments.
 
-    Parameters
-    ----------
-    items : sequence of (name, path)
-        Light name and its file, in basis order.
-    ambient : sequence of str, optional
-        Names of ambient frames (kind ``ambient``).
-    suns : mapping of str to (3,) direction, optional
-        Sun captures (kind ``sun``) and the direction towards the sun of each.
-    colour_space : str, optional
-        Working colour space the frames are in (they are linear already; nothing is converted).
-    allow_nonfinite : bool, optional
-        Replace NaN/Inf by 0 (counted) instead of refusing.
-    progress : callable, optional
-        Called as ``progress(i, n, name)`` after each file.
-
-    Raises
-    ------
-    InputError
-        Duplicate names, unknown ambient names, frames of different sizes or band counts, and
-        every error of :func:`read_linear`.
+    Files given the same explicit ``NAME=`` form one bracket; plain paths with the same stem are
+    an error (a bracket must be named). A multi-layer EXR of light groups given as a plain path
+    becomes one light per layer (``NAME=`` prefixes the layer names as ``NAME-layer``).
     """
-    if not items:
-        raise InputError("no input files")
-    names = [n for n, _ in items]
-    seen: set[str] = set()
-    dups = sorted({n for n in names if n in seen or seen.add(n)})
-    if dups:
-        raise InputError(f"duplicate light name(s) {', '.join(dups)}: name files with NAME=FILE")
+    from .layers import light_layers
+
+    lights: dict[str, LightPlan] = {}
+    order: list[str] = []
+    stems: set[str] = set()
+    for a in args:
+        m = _NAME_ARG.match(a)
+        named = bool(m and not Path(a).exists())
+        name, path = (m.group(1), m.group(2)) if named else (Path(a).stem, a)
+        layers = light_layers(path) if Path(path).is_file() else {}
+        if layers:
+            for lname, chans in layers.items():
+                full = f"{name}-{lname}" if named else lname
+                if full in lights:
+                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash")
+                lights[full] = LightPlan(name=full, files=[Path(path)], layer=chans)
+                order.append(full)
+            continue
+        if name in lights:
+            if not named or name in stems:
+                raise InputError(f"duplicate light name(s) {name}: name files with NAME=FILE "
+                                 "(the same NAME= on several files makes them one bracket)")
+            if lights[name].layer is not None:
+                raise InputError(f"duplicate light name(s) {name}: a layer cannot be bracketed")
+            lights[name].files.append(Path(path))
+            lights[name].exposures.append(None)
+        else:
+            if not named:
+                stems.add(name)
+            lights[name] = LightPlan(name=name, files=[Path(path)])
+            order.append(name)
     suns = dict(suns or {})
     for flag, given in (("--ambient", list(ambient)), ("--sun", list(suns))):
-        unknown = [a for a in given if a not in names]
+        unknown = [a for a in given if a not in lights]
         if unknown:
             raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "
-                             f"{', '.join(names)}")
+                             f"{', '.join(order)}")
     both = sorted(set(ambient) & set(suns))
     if both:
         raise InputError(f"{', '.join(both)}: a frame is ambient or a sun capture, not both")
-    images = None
-    files = []
-    for i, (name, path) in enumerate(items):
-        img, info = read_linear(path)
-        if images is None:
-            images = np.empty((len(items),) + img.shape, np.float32)
-        elif img.shape != images.shape[1:]:
-            raise ShapeError(f"{path!r} has a different size or band count than "
-                             f"{items[0][1]!r}", expected=images.shape[1:], actual=img.shape)
-        images[i] = img
-        files.append({"name": name, "path": str(path), "format": info["format"],
-                      "pixel_type": info["pixel_type"], "file_colour_space": info["colour_space"]})
-        if progress is not None:
-            progress(i + 1, len(items), name)
-    lights = [LightInfo(kind="sun", direction=tuple(suns[n]), extra={"file": str(p)}) if n in suns
-              else LightInfo(kind="ambient" if n in ambient else "light", extra={"file": str(p)})
-              for n, p in items]
-    return RenderingSpace(images, names, lights=lights, colour_space=colour_space,
-                          provenance={"ingest": "linear", "files": files},
-                          allow_nonfinite=allow_nonfinite)
+    for n in ambient:
+        lights[n].role = "ambient"
+    for n, d in suns.items():
+        lights[n].role = "sun"
+        lights[n].sun = {"direction": tuple(d)}
+    plan = IngestPlan(lights=[lights[n] for n in order], **options)
+    return plan
+
+
+# --- frames -----------------------------------------------------------------------------------
+@dataclass
+class _Frame:
+    image: np.ndarray                 # (H, W, 3) float32 linear, working space, not normalised
+    level: np.ndarray | None          # (H, W) fraction of full scale (None: unknown, float file)
+    clipped: np.ndarray | None        # (H, W) bool
+    kind: str                         # raw | display | linear
+    info: dict
+
+
+def _read_codes(path) -> tuple[np.ndarray, int, dict]:
+    """Integer code values (H, W, 3) of an 8/16-bit file, its top code, and file info."""
+    from ..io.oiio_files import open_input
+
+    p = Path(path)
+    inp = open_input(p)
+    try:
+        spec = inp.spec()
+        fmt = str(spec.format)
+        if fmt not in ("uint8", "uint16"):
+            raise FormatError(f"{str(p)!r}: {fmt} pixels are neither linear float nor 8/16-bit")
+        if spec.nchannels < 3:
+            raise FormatError(f"{str(p)!r} has {spec.nchannels} channel(s); RGB is needed")
+        data = inp.read_image(0, 0, 0, 3, fmt)
+        if data is None or inp.geterror():
+            raise FormatError(f"{str(p)!r} is corrupt or truncated: {inp.geterror()}")
+        info = {"format": inp.format_name(), "pixel_type": fmt,
+                "file_colour_space": spec.getattribute("oiio:ColorSpace")}
+    finally:
+        inp.close()
+    codes = np.asarray(data).reshape(spec.height, spec.width, 3)
+    return codes, (255 if fmt == "uint8" else 65535), info
+
+
+def _is_display(path) -> bool:
+    ext = Path(path).suffix.lower()
+    if ext in (".png", ".jpg", ".jpeg"):
+        return True
+    if ext in (".tif", ".tiff"):
+        from ..io.oiio_files import open_input
+
+        inp = open_input(Path(path))
+        try:
+            return str(inp.spec().format) in ("uint8", "uint16")
+        finally:
+            inp.close()
+    return False
+
+
+def _srgb_to(colour_space: str, img: np.ndarray) -> np.ndarray:
+    if colour_space == "linear-srgb":
+        return img
+    if colour_space == "camera":
+        raise InputError("colour space 'camera' needs RAW files: 8-bit files are in sRGB primaries")
+    import colour
+
+    from ..colourspaces import colourspace
+
+    m = colour.matrix_RGB_to_RGB(colour.RGB_COLOURSPACES["sRGB"], colourspace(colour_space),
+                                 chromatic_adaptation_transform="Bradford").astype(np.float32)
+    return (img.reshape(-1, 3) @ m.T).reshape(img.shape)
+
+
+def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response) -> _Frame:
+    if light.layer is not None:
+        from .layers import read_layer
+
+        img = read_layer(path, light.layer)
+        return _Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
+    if is_raw(path):
+        f = decode_raw(path, white_balance=wb, colour_space=plan.colour_space,
+                       half_size=plan.half_size)
+        lvl = np.where(f.clipped, np.float32(1.0), f.level)
+        return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
+    if _is_display(path):
+        codes, top, info = _read_codes(path)
+        if response is not None:
+            img = response.linearise(codes)
+            info["decoded"] = f"response curve ({response.method})"
+        else:
+            import colour
+
+            img = np.asarray(colour.cctf_decoding(codes.astype(np.float32) / top,
+                                                  function="sRGB"), np.float32)
+            info["decoded"] = "sRGB EOTF"
+        level = codes.max(axis=2).astype(np.float32) / top
+        clipped = level >= DISPLAY_CLIP
+        return _Frame(_srgb_to(plan.colour_space, np.asarray(img, np.float32)), level, clipped,
+                      "display", info)
+    from ..io.images import read_linear
+
+    img, info = read_linear(path)
+    if img.shape[2] != 3:
+        raise FormatError(f"{str(path)!r} has {img.shape[2]} band(s); RGB frames are needed")
+    return _Frame(img, None, None, "linear", {k: info[k] for k in ("format", "pixel_type")})
+
+
+# --- stages -----------------------------------------------------------------------------------
+def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
+    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded."""
+    metas: dict = {}
+    exposures: dict = {}
+    for li in plan.lights:
+        for f, override in zip(li.files, li.exposures):
+            key = (li.name, str(f))
+            if li.layer is not None:
+                meta = {}
+            elif is_raw(f):
+                meta = read_metadata(f, raw_meta=raw_metadata(f))
+            else:
+                meta = read_metadata(f)
+            metas[key] = meta
+            exposures[key] = resolve_exposure(f, meta, override,
+                                              required=is_raw(f) or len(li.files) > 1)
+    known = [k for k, e in exposures.items() if e is not None]
+    if known and len(known) != len(exposures):
+        name, path = next(k for k, e in exposures.items() if e is None)
+        # Some frames have exposures and this one has none: it cannot be put on their scale.
+        resolve_exposure(path, metas[(name, path)], None, required=True)
+    return metas, exposures
+
+
+def _white_balance(plan: IngestPlan):
+    wb = plan.white_balance
+    if not isinstance(wb, str):
+        w = np.asarray(wb, float).reshape(3)
+        if not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise InputError(f"white-balance multipliers must be positive, got {list(wb)}")
+        return w / w[1], "given"
+    order = sorted(plan.lights, key=lambda li: li.name != plan.reference_name)
+    raws = [f for li in order for f in li.files if is_raw(f)]
+    if not raws:
+        return None, None
+    return raw_white_balance(raws[0], source=wb), f"{wb} of {raws[0].name}"
+
+
+def _response(plan: IngestPlan, exposures: dict):
+    from . import response as resp
+
+    if plan.response is not None:
+        return resp.load_response(plan.response), f"file {plan.response}"
+    for li in plan.lights:
+        disp = [f for f in li.files if _is_display(f)]
+        if len(disp) >= 2 and len(disp) == len(li.files):
+            codes = [_read_codes(f)[0] for f in disp]
+            exps = [exposures[(li.name, str(f))] for f in disp]
+            if any(e.time is None for e in exps):
+                raise InputError(f"light {li.name!r}: response recovery needs exposure times")
+            times = [e.value for e in exps]
+            curve = resp.recover_response([c.astype(np.uint8) if c.dtype != np.uint8 else c
+                                           for c in codes], times)
+            return curve, f"recovered from the bracket of {li.name!r} ({curve.method})"
+    return None, None
+
+
+def _flicker(frames, levels, *, lo=0.05, hi=0.9) -> list[float]:
+    """Robust gain of each bracket frame against the best-exposed one (median ratio)."""
+    counts = [np.count_nonzero((lv > lo) & (lv < hi)) for lv in levels]
+    ref = int(np.argmax(counts))
+    gains = []
+    for i, (f, lv) in enumerate(zip(frames, levels)):
+        if i == ref:
+            gains.append(1.0)
+            continue
+        ok = (lv > lo) & (lv < hi) & (levels[ref] > lo) & (levels[ref] < hi)
+        a, b = f[ok].mean(axis=-1), frames[ref][ok].mean(axis=-1)
+        good = a > 0
+        gains.append(float(np.median(b[good] / a[good])) if np.count_nonzero(good) > 100 else 1.0)
+    return gains
+
+
+def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
+    from ..daylight import Site, parse_time, sun_position
+
+    sun = light.sun or {}
+    if "direction" in sun:
+        d = np.asarray(sun["direction"], float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+            raise InputError(f"light {light.name!r}: sun direction must be three numbers")
+        if d[2] / np.linalg.norm(d) <= 0:
+            raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
+                             "horizon")
+        return tuple(d / np.linalg.norm(d)), None, "given"
+    if "time" in sun:
+        when, source = parse_time(sun["time"]), "manifest"
+    else:
+        when, source = capture_time(meta, path=light.files[0]), "exif"
+        if when is None:
+            raise InputError(f"light {light.name!r}: a sun capture needs sun = {{ direction = "
+                             "[x, y, z] } or { time = … }, or a capture time in its EXIF")
+    site = plan.site or meta.get("gps")
+    if site is None:
+        raise InputError(f"light {light.name!r}: its sun time needs a site: [site] latitude/"
+                         "longitude in the manifest (or GPS in the EXIF)")
+    pos = sun_position([when], Site(**site))
+    if pos.zenith[0] >= 90:
+        raise InputError(f"light {light.name!r}: the sun is below the horizon at "
+                         f"{when.isoformat()} (zenith {pos.zenith[0]:.2f}°)")
+    return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
+
+
+def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
+           warn=None) -> tuple[RenderingSpace, dict]:
+    """Run the ingest pipeline of an :class:`IngestPlan`.
+
+    Parameters
+    ----------
+    plan : IngestPlan
+        From :func:`~rendspace_photo.ingest.manifest.load_manifest` or :func:`plan_from_args`.
+    allow_nonfinite : bool, optional
+        Replace NaN/Inf by 0 (counted) instead of refusing.
+    progress : callable, optional
+        ``progress(i, n, what)`` after each file.
+    warn : callable, optional
+        ``warn(message)`` for things the user should know (heavy clipping, negative ambient
+        residue, alignment residuals); default: no warnings.
+
+    Returns
+    -------
+    space : RenderingSpace
+    report : dict
+        Per light: files, exposure used, scale, clipped fraction, merge report, alignment
+        (transform, residual, skipped), negative fraction after ambient subtraction; the
+        reference exposure, white balance, response; ``seconds`` per stage (:data:`STAGES`).
+
+    Raises
+    ------
+    InputError, FormatError, ShapeError
+        Bad manifests and files (see the module doc); every message names the file or light.
+    """
+    plan.validate()
+    warn = warn or (lambda msg: None)
+    secs = dict.fromkeys(STAGES, 0.0)
+    t = time.perf_counter()
+    metas, exposures = _metadata(plan)
+    wb, wb_source = _white_balance(plan)
+    response, response_source = _response(plan, exposures)
+    ref_name = plan.reference_name
+    ref_light = next(li for li in plan.lights if li.name == ref_name)
+    ref_exp = exposures[(ref_name, str(ref_light.files[0]))]
+    secs["metadata"] = time.perf_counter() - t
+    n_files = sum(len(li.files) for li in plan.lights)
+    done = 0
+    images: dict[str, np.ndarray] = {}
+    report_lights = []
+    shape = None
+    for li in plan.lights:
+        frames, levels, exps, infos = [], [], [], []
+        for f in li.files:
+            t = time.perf_counter()
+            fr = _decode(li, f, plan=plan, wb=wb, response=response)
+            secs["decode"] += time.perf_counter() - t
+            t = time.perf_counter()
+            if shape is None:
+                shape, shape_from = fr.image.shape, f
+            elif fr.image.shape != shape:
+                raise ShapeError(f"{str(f)!r} decodes to a different size than "
+                                 f"{str(shape_from)!r}", expected=shape, actual=fr.image.shape)
+            e = exposures[(li.name, str(f))]
+            scale = 1.0 if e is None else ref_exp.value / e.value
+            img = fr.image if scale == 1.0 else fr.image * np.float32(scale)
+            secs["normalise"] += time.perf_counter() - t
+            frames.append(img)
+            levels.append(fr.level)
+            exps.append(e)
+            infos.append({"path": str(f), "kind": fr.kind, "scale": scale,
+                          "exposure": None if e is None else e.to_json(),
+                          "clipped_fraction": (None if fr.clipped is None
+                                               else float(fr.clipped.mean())), **fr.info})
+            done += 1
+            if progress is not None:
+                progress(done, n_files, f"{li.name}: {Path(f).name}")
+        t = time.perf_counter()
+        entry = {"name": li.name, "role": li.role, "files": infos}
+        if len(frames) > 1:
+            if any(lv is None for lv in levels):
+                raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
+                                 "(linear float files carry no clipping level)")
+            if plan.flicker:
+                gains = _flicker(frames, levels)
+                frames = [f * np.float32(g) if g != 1.0 else f for f, g in zip(frames, gains)]
+                entry["flicker_gains"] = gains
+            from .merge import merge_bracket
+
+            merged, mrep = merge_bracket(frames, levels, [e.value for e in exps])
+            entry["merge"] = mrep.to_json()
+            clipped = entry["merge"].get("unrecovered_fraction")
+            images[li.name] = merged
+        else:
+            images[li.name] = frames[0]
+            clipped = infos[0]["clipped_fraction"]
+        entry["clipped_fraction"] = clipped
+        if clipped is not None and clipped > 0.01:
+            warn(f"light {li.name!r}: {100 * clipped:.1f}% of pixels are clipped"
+                 + ("" if len(frames) > 1 else "; bracket it with a shorter exposure"))
+        secs["merge"] += time.perf_counter() - t
+        report_lights.append(entry)
+    by_name = {e["name"]: e for e in report_lights}
+    # Alignment to the reference light.
+    t = time.perf_counter()
+    if plan.align != "off" and len(plan.lights) > 1:
+        from ..errors import AlignmentError
+        from .align import apply_alignment, estimate_alignment
+
+        ref_img = images[ref_name]
+        for li in plan.lights:
+            if li.name == ref_name:
+                by_name[li.name]["alignment"] = {"reference": True}
+                continue
+            try:
+                al = estimate_alignment(ref_img, images[li.name], model=plan.align,
+                                        skip_below_px=plan.align_threshold_px)
+            except AlignmentError as exc:
+                raise AlignmentError(f"light {li.name!r}: alignment to {ref_name!r} failed: "
+                                     f"{exc}") from None
+            rep = al.to_json()
+            if not al.skipped:
+                warped, valid = apply_alignment(images[li.name], al)
+                images[li.name] = warped
+                rep["invalid_fraction"] = float(1.0 - valid.mean())
+            by_name[li.name]["alignment"] = rep
+    secs["align"] = time.perf_counter() - t
+    # Ambient subtraction.
+    t = time.perf_counter()
+    ambients = [li.name for li in plan.lights if li.role == "ambient"]
+    if plan.subtract_ambient:
+        if len(ambients) != 1:
+            raise InputError(f"subtracting the ambient needs exactly one ambient frame, got "
+                             f"{len(ambients)} ({', '.join(ambients)})")
+        amb = images[ambients[0]]
+        for li in plan.lights:
+            if li.role != "light":
+                continue
+            img = images[li.name] - amb
+            neg = img < 0
+            pos_energy = float(np.sum(img, where=~neg, dtype=np.float64))
+            neg_energy = float(-np.sum(img, where=neg, dtype=np.float64))
+            by_name[li.name]["ambient_subtracted"] = {
+                "ambient": ambients[0], "negative_fraction": float(neg.mean()),
+                "negative_energy_ratio": neg_energy / pos_energy if pos_energy > 0 else None}
+            images[li.name] = img
+    secs["subtract"] = time.perf_counter() - t
+    # Stack.
+    t = time.perf_counter()
+    lights = []
+    for li in plan.lights:
+        entry = by_name[li.name]
+        extra = {"files": [i["path"] for i in entry["files"]]}
+        if li.role == "sun":
+            direction, when, source = _sun(li, plan, metas[(li.name, str(li.files[0]))])
+            entry["sun"] = {"direction": list(direction), "time": when, "source": source}
+            lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
+        else:
+            lights.append(LightInfo(kind=li.role, extra=extra))
+    stack = np.empty((len(plan.lights),) + shape, np.float32)
+    for i, li in enumerate(plan.lights):
+        stack[i] = images.pop(li.name)
+    provenance = {
+        "ingest": plan.source,
+        "reference": ref_name,
+        "reference_exposure": None if ref_exp is None else ref_exp.to_json(),
+        "scale": ("1.0 = sensor full scale at the reference exposure" if ref_exp is not None
+                  else "as read (no exposure metadata)"),
+        "white_balance": None if wb is None else {"multipliers": wb.tolist(),
+                                                  "source": wb_source},
+        "response": response_source,
+        "align": plan.align, "subtract_ambient": plan.subtract_ambient,
+        "half_size": plan.half_size,
+        "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
+                                         ("path", "format", "pixel_type", "scale")}}
+                  for e in report_lights for f in e["files"]],
+    }
+    space = RenderingSpace(stack, [li.name for li in plan.lights], lights=lights,
+                           colour_space=plan.colour_space, provenance=provenance,
+                           allow_nonfinite=allow_nonfinite)
+    secs["stack"] = time.perf_counter() - t
+    report = {"lights": report_lights, "reference": ref_name,
+              "reference_exposure": provenance["reference_exposure"],
+              "white_balance": provenance["white_balance"], "response": response_source,
+              "seconds": secs}
+    return space, report
+
+
+def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (),
+                 suns=None, colour_space: str = "linear-srgb", allow_nonfinite: bool = False,
+                 progress=None) -> RenderingSpace:
+    """One frame per light, no alignment or subtraction: ``(name, path)`` pairs → a space.
+
+    The simple form of :func:`ingest` for files that are already one linear frame per light.
+    """
+    args = [f"{n}={p}" for n, p in items]
+    names = [n for n, _ in items]
+    dups = sorted({n for n in names if names.count(n) > 1})
+    if dups:
+        raise InputError(f"duplicate light name(s) {', '.join(dups)}: name files with NAME=FILE")
+    plan = plan_from_args(args, ambient=ambient, suns=suns, colour_space=colour_space)
+    return ingest(plan, allow_nonfinite=allow_nonfinite, progress=progress)[0]

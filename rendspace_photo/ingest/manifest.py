@@ -1,0 +1,250 @@
+"""The ingest plan: what to read for each light, and how — from a TOML manifest or the CLI.
+
+A manifest (``rendspace ingest --manifest M.toml``)::
+
+    [space]
+    reference = "key"            # alignment and white-balance reference (default: first light)
+    colour_space = "linear-srgb" # working space: linear-srgb, acescg, …, or camera
+    white_balance = "daylight"   # daylight | camera (the reference's as-shot) | [r, g, b]
+    align = "auto"               # off | auto | translation | euclidean | affine | homography
+    subtract_ambient = true      # subtract role="ambient" frames from the light frames
+    flicker = false              # robust gain correction between the frames of a bracket
+    response = "curve.json"      # camera response for 8-bit files (else sRGB decoding)
+    half_size = false            # RAW half-size preview decode
+
+    [site]                       # for sun captures given by time
+    latitude = 48.85
+    longitude = 2.35
+
+    [[light]]
+    name = "key"
+    files = ["key_-2.dng", "key_0.dng", "key_+2.dng"]   # several files: a bracket
+    [[light]]
+    name = "lamp"
+    files = ["lamp.jpg"]
+    exposure = { time = 0.01, f_number = 8.0, iso = 100 }  # fill or replace EXIF
+    [[light]]
+    name = "noon"
+    files = ["noon.dng"]
+    role = "sun"
+    sun = { time = "2026-06-21T12:00:00+02:00" }    # or { direction = [x, y, z] }
+
+Relative paths are relative to the manifest's folder. Unknown keys, missing files, duplicate
+names and wrong types are errors that name the key and the file.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import FormatError, InputError
+
+__all__ = ["LightPlan", "IngestPlan", "load_manifest", "ALIGN_MODES", "ROLES"]
+
+ROLES = ("light", "ambient", "sun")
+ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
+_SPACE_KEYS = {"reference", "colour_space", "white_balance", "align", "subtract_ambient",
+               "flicker", "response", "half_size", "align_threshold_px"}
+_SITE_KEYS = {"latitude", "longitude", "elevation", "pressure", "temperature"}
+_LIGHT_KEYS = {"name", "files", "file", "role", "exposure", "sun", "layer"}
+_SUN_KEYS = {"time", "direction"}
+
+
+@dataclass
+class LightPlan:
+    """One light of the space: its files (several = a bracket), role, overrides and sun."""
+
+    name: str
+    files: list[Path]
+    role: str = "light"
+    exposures: list[dict | None] = field(default_factory=list)   # one override per file
+    sun: dict | None = None          # {"time": …} or {"direction": (x, y, z)}
+    layer: list[str] | None = None   # R, G, B channel names inside a multi-layer EXR
+
+    def __post_init__(self):
+        if not self.exposures:
+            self.exposures = [None] * len(self.files)
+
+
+@dataclass
+class IngestPlan:
+    """Everything :func:`rendspace_photo.ingest.ingest` needs."""
+
+    lights: list[LightPlan]
+    reference: str | None = None
+    colour_space: str = "linear-srgb"
+    white_balance: object = "daylight"       # 'daylight' | 'camera' | (r, g, b)
+    align: str = "off"
+    align_threshold_px: float = 0.05
+    subtract_ambient: bool = False
+    flicker: bool = False
+    response: Path | None = None
+    half_size: bool = False
+    site: dict | None = None
+    source: str = "cli"
+
+    def validate(self) -> None:
+        """Check names, roles, files and options (before any pixel is read)."""
+        if not self.lights:
+            raise InputError("no input files")
+        names = [li.name for li in self.lights]
+        seen: set[str] = set()
+        dups = sorted({n for n in names if n in seen or seen.add(n)})
+        if dups:
+            raise InputError(f"duplicate light name(s) {', '.join(dups)}: give each light one "
+                             "name (several files of one light form a bracket)")
+        for li in self.lights:
+            if li.role not in ROLES:
+                raise InputError(f"light {li.name!r}: unknown role {li.role!r}; valid: "
+                                 f"{', '.join(ROLES)}")
+            if not li.files:
+                raise InputError(f"light {li.name!r} has no files")
+            if len(li.exposures) != len(li.files):
+                raise InputError(f"light {li.name!r}: {len(li.exposures)} exposure overrides for "
+                                 f"{len(li.files)} files")
+            for f in li.files:
+                if Path(f).is_dir():
+                    raise InputError(f"light {li.name!r}: {str(f)!r} is a directory, not a file")
+                if not Path(f).is_file():
+                    raise InputError(f"light {li.name!r}: file {str(f)!r} does not exist")
+            if li.sun is not None and li.role != "sun":
+                raise InputError(f"light {li.name!r} has a sun entry but role {li.role!r}; use "
+                                 "role = \"sun\"")
+        if self.reference is not None and self.reference not in names:
+            raise InputError(f"reference {self.reference!r} is not a light; lights: "
+                             f"{', '.join(names)}")
+        if self.align not in ALIGN_MODES:
+            raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
+        if self.response is not None and not Path(self.response).is_file():
+            raise InputError(f"response file {str(self.response)!r} does not exist")
+        if self.subtract_ambient and not any(li.role == "ambient" for li in self.lights):
+            raise InputError("subtract_ambient needs a light with role \"ambient\"")
+
+    @property
+    def reference_name(self) -> str:
+        return self.reference or self.lights[0].name
+
+
+def _check_keys(table: dict, allowed: set, where: str, path) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise InputError(f"{str(path)!r}: unknown key(s) {', '.join(unknown)} in {where}; valid: "
+                         f"{', '.join(sorted(allowed))}")
+
+
+def _typed(value, types, what, path):
+    types = types if isinstance(types, tuple) else (types,)
+    if not isinstance(value, types) or (isinstance(value, bool) and bool not in types):
+        raise InputError(f"{str(path)!r}: {what} has the wrong type ({type(value).__name__})")
+    return value
+
+
+def _layer_channels(paths, layer: str, where: str, path) -> list[str]:
+    from .layers import light_layers
+
+    if len(paths) != 1 or not paths[0].is_file():
+        raise InputError(f"{str(path)!r}: {where} layer needs exactly one existing EXR file")
+    layers = light_layers(paths[0])
+    if layer not in layers:
+        raise InputError(f"{str(path)!r}: {where}: no layer {layer!r} in {str(paths[0])!r}; "
+                         f"layers: {', '.join(layers) or 'none'}")
+    return layers[layer]
+
+
+def load_manifest(path) -> IngestPlan:
+    """Read and validate a TOML manifest.
+
+    Raises
+    ------
+    FormatError
+        Missing or unparsable file.
+    InputError
+        Unknown keys, wrong types, missing files, duplicate names, bad roles or modes.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FormatError(f"manifest {str(p)!r}: no such file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(f"manifest {str(p)!r} is not valid TOML: {exc}") from None
+    _check_keys(data, {"space", "site", "light"}, "the top level", p)
+    base = p.parent
+    space = _typed(data.get("space", {}), dict, "[space]", p)
+    _check_keys(space, _SPACE_KEYS, "[space]", p)
+    site = data.get("site")
+    if site is not None:
+        _typed(site, dict, "[site]", p)
+        _check_keys(site, _SITE_KEYS, "[site]", p)
+        for k in ("latitude", "longitude"):
+            if k not in site:
+                raise InputError(f"{str(p)!r}: [site] needs {k}")
+        for k, v in site.items():
+            _typed(v, (int, float), f"[site] {k}", p)
+    lights_raw = _typed(data.get("light", []), list, "[[light]]", p)
+    if not lights_raw:
+        raise InputError(f"{str(p)!r}: no [[light]] entries")
+    lights = []
+    for i, li in enumerate(lights_raw):
+        where = f"[[light]] #{i + 1}"
+        _typed(li, dict, where, p)
+        _check_keys(li, _LIGHT_KEYS, where, p)
+        if "name" not in li:
+            raise InputError(f"{str(p)!r}: {where} has no name")
+        name = _typed(li["name"], str, f"{where} name", p)
+        where = f"light {name!r}"
+        if "file" in li and "files" in li:
+            raise InputError(f"{str(p)!r}: {where} has both file and files")
+        files = li.get("files", li.get("file"))
+        if files is None:
+            raise InputError(f"{str(p)!r}: {where} has no files")
+        files = [files] if isinstance(files, str) else _typed(files, list, f"{where} files", p)
+        paths = [base / _typed(f, str, f"{where} files", p) for f in files]
+        exp = li.get("exposure")
+        if exp is None:
+            exposures = [None] * len(paths)
+        elif isinstance(exp, dict):
+            exposures = [dict(exp)] * len(paths)
+        elif isinstance(exp, list) and all(isinstance(e, dict) for e in exp):
+            if len(exp) != len(paths):
+                raise InputError(f"{str(p)!r}: {where} has {len(exp)} exposure tables for "
+                                 f"{len(paths)} files")
+            exposures = [dict(e) for e in exp]
+        else:
+            raise InputError(f"{str(p)!r}: {where} exposure must be a table or a list of tables")
+        sun = li.get("sun")
+        if sun is not None:
+            _typed(sun, dict, f"{where} sun", p)
+            _check_keys(sun, _SUN_KEYS, f"{where} sun", p)
+            if len(sun) != 1:
+                raise InputError(f"{str(p)!r}: {where} sun needs exactly one of time, direction")
+        role = li.get("role", "sun" if sun is not None else "light")
+        layer = None
+        if "layer" in li:
+            layer = _layer_channels(paths, _typed(li["layer"], str, f"{where} layer", p), where, p)
+        lights.append(LightPlan(name=name, files=paths, role=_typed(role, str, f"{where} role", p),
+                                exposures=exposures, sun=sun, layer=layer))
+    wb = space.get("white_balance", "daylight")
+    if isinstance(wb, list):
+        if len(wb) != 3 or not all(isinstance(v, (int, float)) for v in wb):
+            raise InputError(f"{str(p)!r}: white_balance must be daylight, camera or [r, g, b]")
+        wb = tuple(float(v) for v in wb)
+    response = space.get("response")
+    plan = IngestPlan(
+        lights=lights,
+        reference=space.get("reference"),
+        colour_space=_typed(space.get("colour_space", "linear-srgb"), str, "colour_space", p),
+        white_balance=wb,
+        align=_typed(space.get("align", "auto"), str, "align", p),
+        align_threshold_px=float(_typed(space.get("align_threshold_px", 0.05), (int, float),
+                                        "align_threshold_px", p)),
+        subtract_ambient=_typed(space.get("subtract_ambient",
+                                          any(li.role == "ambient" for li in lights)), bool,
+                                "subtract_ambient", p),
+        flicker=_typed(space.get("flicker", False), bool, "flicker", p),
+        response=None if response is None else base / _typed(response, str, "response", p),
+        half_size=_typed(space.get("half_size", False), bool, "half_size", p),
+        site=site, source=str(p))
+    plan.validate()
+    return plan

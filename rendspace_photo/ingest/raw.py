@@ -1,0 +1,231 @@
+"""Linear RAW decoding through rawpy (LibRaw), with fixed white balance and a clip mask.
+
+LibRaw is asked for as little as possible: black subtraction, scaling to the white level and
+demosaicing, in camera RGB, with gamma 1, no auto-brightening, unit white-balance multipliers and
+``adjust_maximum_thr=0`` (LibRaw's default 0.75 rescales each frame by its own maximum, which
+breaks the comparison between frames; see ``shared/notes/raw.md``). The white balance (one set of
+multipliers for every frame of a space) and the camera → working-space matrix are applied here in
+float, so nothing clips at the 16-bit ceiling.
+
+.. math:: \\rho_{work} = M_{work \\leftarrow sRGB}\\, M_{sRGB \\leftarrow cam}\\,
+   \\operatorname{diag}(w)\\, \\frac{c - b}{w_l - b}
+
+with ``c`` the raw counts, ``b``/``w_l`` the black and white levels, ``w`` the multipliers
+(green = 1) and ``M_{sRGB←cam}`` LibRaw's ``rgb_cam`` (derived from the camera's XYZ matrix).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError, InputError
+
+__all__ = ["RAW_EXTENSIONS", "RawFrame", "decode_raw", "raw_metadata", "raw_white_balance",
+           "is_raw"]
+
+#: File extensions decoded through rawpy.
+RAW_EXTENSIONS = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".raf", ".orf",
+                  ".rw2", ".pef", ".srw", ".x3f", ".3fr", ".iiq", ".rwl", ".erf", ".mrw", ".kdc")
+#: Raw counts at or above ``white − CLIP_MARGIN·(white − black)`` count as clipped.
+CLIP_MARGIN = 0.002
+_WB_CHOICES = ("daylight", "camera")
+
+
+def is_raw(path) -> bool:
+    """Whether ``path`` is decoded as a camera RAW (by extension)."""
+    return Path(path).suffix.lower() in RAW_EXTENSIONS
+
+
+@dataclass
+class RawFrame:
+    """One decoded RAW frame.
+
+    Attributes
+    ----------
+    image : (H, W, 3) ndarray of float32
+        Linear, in the requested working space, as a fraction of the sensor's full scale (before
+        exposure normalisation): 1 is the white level for a neutral with unit multipliers.
+    level : (H, W) ndarray of float32
+        Largest camera channel (before white balance) as a fraction of full scale — what the
+        bracket merge weighs exposures by.
+    clipped : (H, W) ndarray of bool
+        Pixels whose neighbourhood holds a photosite at the white level (dilated by the
+        demosaicing footprint).
+    meta : dict
+        ``black``, ``white``, ``white_balance`` (used), ``camera_white_balance``,
+        ``daylight_white_balance``, ``rgb_cam`` (3×3), ``exposure_time``, ``f_number``, ``iso``
+        (``None`` when LibRaw reports 0), ``timestamp`` (naive local ISO string or ``None``),
+        ``size`` (sensor width, height), ``half_size``.
+    """
+
+    image: np.ndarray
+    level: np.ndarray
+    clipped: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+
+def _open(path):
+    import rawpy
+
+    p = Path(path)
+    if not p.is_file():
+        raise FormatError(f"{str(p)!r}: no such file")
+    try:
+        return rawpy.imread(str(p))
+    except (rawpy.LibRawError, OSError, ValueError) as exc:
+        raise FormatError(f"{str(p)!r} could not be read as a RAW file ({type(exc).__name__}: "
+                          f"{exc})") from None
+
+
+def _normalised_wb(values) -> np.ndarray | None:
+    w = np.asarray(values, float)[:3]
+    if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+        return None
+    return w / w[1]
+
+
+def raw_white_balance(path, *, source: str = "daylight") -> np.ndarray:
+    """White-balance multipliers (R, G, B), green = 1, of a RAW file.
+
+    Parameters
+    ----------
+    path : path-like
+        The reference frame.
+    source : {'daylight', 'camera'}
+        LibRaw's daylight multipliers (from the camera matrix) or the camera's as-shot ones.
+
+    Raises
+    ------
+    InputError
+        Unknown ``source``, or the file holds no usable multipliers of that kind.
+    """
+    if source not in _WB_CHOICES:
+        raise InputError(f"unknown white balance {source!r}; valid: {', '.join(_WB_CHOICES)} "
+                         "or three multipliers R,G,B")
+    with _open(path) as raw:
+        vals = raw.daylight_whitebalance if source == "daylight" else raw.camera_whitebalance
+    w = _normalised_wb(vals)
+    if w is None:
+        raise InputError(f"{str(path)!r} holds no {source} white balance; give the multipliers "
+                         "(white_balance = [r, g, b])")
+    return w
+
+
+def _working_matrix(colour_space: str, rgb_cam: np.ndarray) -> np.ndarray:
+    """(3, 3) white-balanced camera RGB → working space."""
+    if colour_space == "camera":
+        return np.eye(3)
+    import colour
+
+    from ..colourspaces import colourspace
+
+    work = colourspace(colour_space)
+    if work.name == "sRGB":
+        return rgb_cam
+    srgb = colour.RGB_COLOURSPACES["sRGB"]
+    # Bradford adaptation from D65 to the working white, as OCIO's ACES configs do: a neutral
+    # under the white balance stays neutral in the working space.
+    m = colour.matrix_RGB_to_RGB(srgb, work, chromatic_adaptation_transform="Bradford")
+    return m @ rgb_cam
+
+
+def _meta(raw) -> dict:
+    other = raw.other
+    return {
+        "black": float(np.mean(raw.black_level_per_channel)), "white": float(raw.white_level),
+        "camera_white_balance": _list_or_none(_normalised_wb(raw.camera_whitebalance)),
+        "daylight_white_balance": _list_or_none(_normalised_wb(raw.daylight_whitebalance)),
+        "rgb_cam": np.asarray(raw.color_matrix, float)[:, :3].tolist(),
+        "exposure_time": _positive_or_none(other.shutter_speed),
+        "f_number": _positive_or_none(other.aperture),
+        "iso": _positive_or_none(other.iso_speed),
+        "timestamp": (None if other.timestamp is None or other.timestamp.year < 1980
+                      else other.timestamp.isoformat()),
+        "size": [int(raw.sizes.width), int(raw.sizes.height)],
+    }
+
+
+def raw_metadata(path) -> dict:
+    """LibRaw's metadata of a RAW file without decoding its pixels (see :attr:`RawFrame.meta`)."""
+    import rawpy
+
+    with _open(path) as raw:
+        try:
+            return _meta(raw)
+        except rawpy.LibRawError as exc:
+            raise FormatError(f"{str(path)!r}: LibRaw could not read it ({type(exc).__name__}: "
+                              f"{exc})") from None
+
+
+def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
+               half_size: bool = False) -> RawFrame:
+    """Decode a RAW file to linear float in the working space.
+
+    Parameters
+    ----------
+    path : path-like
+        A camera RAW or DNG file.
+    white_balance : (3,) array_like
+        Multipliers (R, G, B), the same for every frame of a space (see
+        :func:`raw_white_balance`).
+    colour_space : str, optional
+        Working space: a linear RGB space name (``'linear-srgb'``, ``'acescg'`` …) or
+        ``'camera'`` (white-balanced camera RGB, no matrix).
+    half_size : bool, optional
+        LibRaw's half-size decode (one pixel per 2×2 CFA tile, no demosaicing): a quarter of the
+        pixels, for previews.
+
+    Raises
+    ------
+    FormatError
+        Missing, unreadable, truncated or unsupported files, and LibRaw errors during decoding.
+    """
+    import rawpy
+
+    wb = np.asarray(white_balance, float).reshape(3)
+    if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
+        raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
+    p = Path(path)
+    with _open(p) as raw:
+        try:
+            black = float(np.mean(raw.black_level_per_channel))
+            white = float(raw.white_level)
+            rgb_cam = np.asarray(raw.color_matrix, float)[:, :3]
+            counts = raw.raw_image_visible
+            clip_at = white - CLIP_MARGIN * (white - black)
+            mosaic_clip = counts >= clip_at
+            rgb = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
+                                  user_wb=[1.0, 1.0, 1.0, 1.0], output_color=rawpy.ColorSpace.raw,
+                                  adjust_maximum_thr=0.0, half_size=half_size, user_flip=0,
+                                  four_color_rgb=False)
+            meta = {**_meta(raw), "white_balance": wb.tolist(), "half_size": bool(half_size)}
+        except rawpy.LibRawError as exc:
+            raise FormatError(f"{str(p)!r}: LibRaw could not decode it ({type(exc).__name__}: "
+                              f"{exc})") from None
+    if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
+        raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
+    cam = rgb.astype(np.float32) * np.float32(1.0 / 65535.0)
+    level = cam.max(axis=2)
+    if half_size:
+        h, w = cam.shape[:2]
+        clip = mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
+    else:
+        import cv2
+
+        # Demosaicing spreads a clipped photosite into its 3×3 neighbourhood.
+        clip = cv2.dilate(mosaic_clip.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        clip = clip[: cam.shape[0], : cam.shape[1]]
+    m = (_working_matrix(colour_space, rgb_cam) * wb[None, :]).astype(np.float32)
+    image = cam.reshape(-1, 3) @ m.T
+    return RawFrame(image=image.reshape(cam.shape), level=level, clipped=clip, meta=meta)
+
+
+def _positive_or_none(v):
+    v = float(v)
+    return v if np.isfinite(v) and v > 0 else None
+
+
+def _list_or_none(a):
+    return None if a is None else a.tolist()
