@@ -72,37 +72,85 @@ def _progress(quiet: bool):
 
 
 # --- commands -------------------------------------------------------------------------------
+_INGEST_DEFAULTS = {"colour_space": "linear-srgb", "align": "off"}
+
+
 def _cmd_ingest(args) -> int:
-    from .ingest import ingest_files, parse_light_args
+    from .ingest import ingest, load_manifest, plan_from_args
     from .io.atomic import check_not_input, check_output
 
-    items = parse_light_args(args.files)
     if Path(args.output).suffix.lower() != ".exr":
         raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
+    if bool(args.manifest) == bool(args.files):
+        raise _UsageError("give input files or --manifest M.toml (one of them)")
     check_output(args.output, force=args.force)
-    check_not_input(args.output, [p for _, p in items])
-    suns = {}
-    for item in args.sun or ():
-        name, sep, vec = item.partition("=")
-        if not sep:
-            raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
-        suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
+    options = {k: v for k, v in (
+        ("colour_space", args.colour_space), ("align", args.align),
+        ("align_threshold_px", args.align_threshold), ("white_balance", args.white_balance),
+        ("response", args.response), ("half_size", args.half_size or None),
+        ("flicker", args.flicker or None), ("subtract_ambient", args.subtract_ambient or None),
+        ("reference", args.reference)) if v is not None}
+    if "white_balance" in options and "," in options["white_balance"]:
+        options["white_balance"] = tuple(_parse_vector(options["white_balance"],
+                                                       "--white-balance"))
+    if "response" in options:
+        options["response"] = Path(options["response"])
+    if args.manifest:
+        if args.ambient or args.sun:
+            raise _UsageError("--ambient and --sun go into the manifest (role, sun) with "
+                              "--manifest")
+        plan = load_manifest(args.manifest)
+        for k, v in options.items():  # command-line options override the manifest's [space]
+            if k in ("colour_space", "align") and v == _INGEST_DEFAULTS[k]:
+                continue
+            setattr(plan, k, v)
+        plan.validate()
+    else:
+        suns = {}
+        for item in args.sun or ():
+            name, sep, vec = item.partition("=")
+            if not sep:
+                raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
+            suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
+        plan = plan_from_args(args.files, ambient=args.ambient or (), suns=suns, **options)
+        plan.validate()
+    inputs = [p for li in plan.lights for p in li.files]
+    if plan.response is not None:
+        inputs.append(plan.response)
+    if args.manifest:
+        inputs.append(Path(args.manifest))
+    check_not_input(args.output, inputs)
+    warned: list[str] = []
     t0 = time.perf_counter()
-    space = ingest_files(items, ambient=args.ambient or (), suns=suns,
-                         colour_space=args.colour_space,
-                         allow_nonfinite=args.allow_nonfinite,
-                         progress=_progress(args.json or len(items) < 2))
+    space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite, warn=warned.append,
+                           progress=_progress(args.json or len(inputs) < 2))
+    t = time.perf_counter()
     rep = space.save(args.output, storage="float" if args.float else "half", force=args.force)
+    report["seconds"]["write"] = time.perf_counter() - t
+    for w in warned:
+        print(f"warning: {_one_line(w)}", file=sys.stderr)
     result = {"output": str(args.output), "lights": list(space.names), "kinds": list(space.kinds),
               "width": space.shape[1], "height": space.shape[0], "bands": list(space.bands),
               "colour_space": space.colour_space, "nonfinite_replaced": space.nonfinite_count,
-              "seconds": time.perf_counter() - t0, **{k: v for k, v in rep.items() if k != "path"}}
+              "seconds": time.perf_counter() - t0, "stages": report["seconds"],
+              "reference": report["reference"], "reference_exposure": report["reference_exposure"],
+              "white_balance": report["white_balance"], "response": report["response"],
+              "light_reports": report["lights"], "warnings": warned,
+              **{k: v for k, v in rep.items() if k != "path"}}
     text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
             f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
     if "half" in rep:
         text += f", half max relative error {rep['half']['max_relative_error']:.2e}"
     if space.nonfinite_count:
         text += f", {space.nonfinite_count} NaN/Inf values replaced by 0"
+    aligned = [e["name"] for e in report["lights"]
+               if e.get("alignment") and not e["alignment"].get("reference")
+               and not e["alignment"].get("skipped")]
+    if plan.align != "off":
+        text += f"; aligned {len(aligned)} of {space.n_lights - 1} frames to {report['reference']}"
+    brackets = [e["name"] for e in report["lights"] if "merge" in e]
+    if brackets:
+        text += f"; merged brackets: {', '.join(brackets)}"
     _emit(args, result, text)
     return 0
 
@@ -257,15 +305,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"rendspace {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
 
-    s = sub.add_parser("ingest", parents=[common], help="linear frames → a rendering space EXR",
-                       description="Build a rendering space from one linear EXR/TIFF per light.")
-    s.add_argument("files", nargs="+", metavar="[NAME=]FILE")
+    s = sub.add_parser("ingest", parents=[common], help="captures → a rendering space EXR",
+                       description="Build a rendering space: RAW, EXR, TIFF, PNG or JPEG frames, "
+                       "one light per file (the same NAME= on several files makes a bracket), "
+                       "or a TOML manifest. Frames are linearised, exposure-normalised, merged "
+                       "and aligned.")
+    s.add_argument("files", nargs="*", metavar="[NAME=]FILE")
     s.add_argument("-o", "--output", required=True, metavar="SPACE.exr")
+    s.add_argument("--manifest", metavar="M.toml", help="read the lights from a TOML manifest")
     s.add_argument("--float", action="store_true", help="store float32 (default half)")
     s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")
+    s.add_argument("--subtract-ambient", action="store_true",
+                   help="subtract the ambient frame from every light frame")
     s.add_argument("--sun", action="append", metavar="NAME=X,Y,Z",
                    help="mark a sun capture and its sun direction (x east, y north, z up)")
-    s.add_argument("--colour-space", default="linear-srgb", help="working space of the inputs")
+    s.add_argument("--colour-space", default=_INGEST_DEFAULTS["colour_space"],
+                   help="working space (RAW and 8-bit files are converted into it; linear "
+                   "files are in it already): linear-srgb, acescg, …, camera")
+    s.add_argument("--white-balance", default=None, metavar="daylight|camera|R,G,B",
+                   help="RAW white balance shared by every frame (default daylight)")
+    s.add_argument("--reference", default=None, metavar="NAME",
+                   help="alignment and white-balance reference (default the first light)")
+    s.add_argument("--align", default=_INGEST_DEFAULTS["align"],
+                   choices=["off", "auto", "translation", "euclidean", "affine", "homography"],
+                   help="register frames to the reference (default off)")
+    s.add_argument("--align-threshold", type=float, default=None, metavar="PX",
+                   help="motion below this is not resampled (default 0.05 px)")
+    s.add_argument("--response", default=None, metavar="CURVE.json",
+                   help="camera response for 8/16-bit files (default: recovered from a "
+                   "bracket, else sRGB decoding)")
+    s.add_argument("--flicker", action="store_true",
+                   help="correct exposure flicker between the frames of a bracket")
+    s.add_argument("--half-size", action="store_true", help="RAW half-size decode (preview)")
     s.add_argument("--allow-nonfinite", action="store_true",
                    help="replace NaN/Inf by 0 and count them instead of refusing")
     s.add_argument("--force", action="store_true", help="replace an existing output")
@@ -320,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sky", default="clear", help="sky model of the steering (with --sun)")
     s.add_argument("--order", type=int, default=2, help="steering order K (with --sun)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
+    s.add_argument("--cloudiness", metavar="fit|B", help="with --sun: 'fit' to recover the "
+                   "cloudiness too, or a fixed B in [0, 1] (0 clear, 1 overcast; default 0)")
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     s.set_defaults(func=_later("cmd_fit"))
 
@@ -357,6 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),
                    help="a day animation: ISO times with offsets and a step in minutes (15, "
                    "15m, 1h); -o is then a directory of frames plus day.mp4")
+    s.add_argument("--cloudiness", metavar="B", default="0", help="partly cloudy sky (paper "
+                   "§6.7): 0 clear (default) … 1 overcast, a linear blend of the steering")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",
@@ -364,6 +439,26 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--exposure", type=float, default=0.0, metavar="EV")
     s.add_argument("--force", action="store_true", help="replace an existing output")
     s.set_defaults(func=_later("cmd_daylight"))
+
+    s = sub.add_parser("plan", parents=[common], help="when to photograph sun captures",
+                       description="Choose capture times on a date (range) whose sun directions "
+                       "steer best to every sun of the same dates (minimax Lebesgue constant of "
+                       "the steering; NREL SPA via pvlib).")
+    s.add_argument("--lat", type=float, required=True, help="latitude [°], north positive")
+    s.add_argument("--lon", type=float, required=True, help="longitude [°], east positive")
+    s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
+    s.add_argument("--date", required=True, metavar="YYYY-MM-DD", help="first day (local)")
+    s.add_argument("--until", metavar="YYYY-MM-DD", help="last day (default: --date)")
+    s.add_argument("--utc-offset", metavar="±HH:MM", help="fixed zone of the dates and times")
+    s.add_argument("--tz", metavar="NAME", help="IANA zone instead (Europe/Paris; follows DST)")
+    s.add_argument("--order", type=int, default=2, help="steering order K")
+    s.add_argument("--count", type=int, default=None, help="captures (default (K+1)² + 1)")
+    s.add_argument("--min-altitude", type=float, default=5.0, metavar="DEG",
+                   help="lowest sun elevation for captures and targets [°]")
+    s.add_argument("--step", type=float, default=10.0, metavar="MIN",
+                   help="time grid of candidates and targets [min]")
+    s.add_argument("--sky", default="clear", help="sky model of the sky-error estimate")
+    s.set_defaults(func=_later("cmd_plan"))
 
     s = sub.add_parser("demo", parents=[common], help="the main job on the synthetic room",
                        description="Render (or reuse) synthetic captures of a room, build the "

@@ -1,0 +1,156 @@
+"""`rendspace ingest` with RAW files, manifests, brackets and layers: results and the error contract."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rendspace_photo.ingest import load_manifest
+from rendspace_photo.ingest.layers import light_layers
+from synthetic_fixtures.dng import write_dng
+from tests.conftest import assert_clean_error, assert_untouched, snapshot, write_exr
+
+H, W = 32, 48
+
+
+@pytest.fixture
+def shots(tmp_path, rng):
+    """Three DNGs of a smooth scene at different exposures, and a manifest naming them."""
+    d = tmp_path / "card"
+    d.mkdir()
+    yy, xx = np.mgrid[0:H, 0:W] / max(H, W)
+    base = np.stack([0.2 + 0.2 * xx, 0.15 + 0.1 * yy, 0.1 + 0.05 * xx * yy], axis=2)
+    for name, t, f, scale in (("key", 1 / 60, 8, 1.0), ("fill", 1 / 30, 8, 0.5),
+                              ("amb", 1 / 8, 8, 0.1)):
+        write_dng(d / f"{name}.dng", base * scale, time=t, f_number=f, iso=100, rng=rng)
+    (d / "m.toml").write_text(
+        '[space]\nalign = "off"\n'
+        '[[light]]\nname = "key"\nfiles = ["key.dng"]\n'
+        '[[light]]\nname = "fill"\nfiles = ["fill.dng"]\n'
+        '[[light]]\nname = "amb"\nfiles = ["amb.dng"]\nrole = "ambient"\n')
+    return d, base
+
+
+def test_manifest_ingest_writes_a_space_and_a_json_summary(shots, tmp_path, cli):
+    d, base = shots
+    out = tmp_path / "space.exr"
+    res = cli("ingest", "--manifest", d / "m.toml", "-o", out, "--json", "--float")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["lights"] == ["key", "fill", "amb"] and rep["kinds"] == ["light", "light", "ambient"]
+    assert set(rep["stages"]) >= {"decode", "normalise", "merge", "align", "subtract", "write"}
+    key = rep["light_reports"][0]
+    assert key["files"][0]["exposure"]["time"] == pytest.approx(1 / 60)
+    assert "ambient_subtracted" in key and key["clipped_fraction"] == 0.0
+    from rendspace_photo.io.store import load_space
+
+    space = load_space(out)
+    # fill = 0.5·base shot at twice the exposure normalises to 0.5·base, minus the ambient.
+    got = space.images[1].astype(float)
+    np.testing.assert_allclose(np.median(got / (0.4 * base)), 1.0, rtol=0.01)
+    assert space.provenance["reference"] == "key"
+
+
+def test_same_name_on_several_files_is_a_bracket(shots, tmp_path, cli, rng):
+    d, base = shots
+    for i, t in enumerate((1 / 250, 1 / 60, 1 / 15)):
+        write_dng(d / f"b{i}.dng", base * 4, time=t, f_number=8, iso=100, rng=rng)
+    out = tmp_path / "b.exr"
+    res = cli("ingest", *[f"key={d / f'b{i}.dng'}" for i in range(3)], "-o", out, "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["lights"] == ["key"]
+    assert len(rep["light_reports"][0]["files"]) == 3 and "merge" in rep["light_reports"][0]
+
+
+def test_multi_layer_light_group_exr_becomes_one_light_per_layer(tmp_path, cli, rng):
+    imgs = rng.uniform(0.1, 1, (3, H, W, 3)).astype(np.float32)
+    chans, data = [], []
+    for g, im in zip(("Key", "Fill", "Rim"), imgs):
+        chans += [f"ViewLayer.Combined_{g}.{b}" for b in "RGB"]
+        data.append(im)
+    chans += [f"ViewLayer.Combined.{b}" for b in "RGB"] + ["ViewLayer.Depth.Z"]
+    data += [imgs.sum(axis=0), np.ones((H, W, 1), np.float32)]
+    p = write_exr(tmp_path / "groups.exr", np.concatenate(data, axis=2), channels=chans)
+    assert list(light_layers(p)) == ["Fill", "Key", "Rim"]     # EXR sorts channels by name
+    out = tmp_path / "s.exr"
+    res = cli("ingest", p, "-o", out, "--json", "--float")
+    assert res.code == 0, res.err
+    from rendspace_photo.io.store import load_space
+
+    space = load_space(out)
+    assert space.names == ("Fill", "Key", "Rim")
+    np.testing.assert_array_equal(space.images[1], imgs[0])
+    # A manifest can pick one layer.
+    (tmp_path / "m.toml").write_text('[[light]]\nname = "k"\nfiles = ["groups.exr"]\n'
+                                     'layer = "Key"\n')
+    assert load_manifest(tmp_path / "m.toml").lights[0].layer == [
+        f"ViewLayer.Combined_Key.{b}" for b in "RGB"]
+
+
+def _bad(kind, d, tmp_path, rng):
+    out = tmp_path / "out.exr"
+    key = d / "key.dng"
+    m = tmp_path / "bad.toml"
+    if kind == "truncated_raw":
+        data = key.read_bytes()
+        (d / "cut.dng").write_bytes(data[: len(data) // 3])
+        return ["ingest", key, d / "cut.dng", "-o", out], "cut.dng"
+    if kind == "not_a_raw":
+        (d / "junk.dng").write_bytes(b"II*\x00" + bytes(rng.integers(0, 255, 4000, np.uint8)))
+        return ["ingest", key, d / "junk.dng", "-o", out], "junk.dng"
+    if kind == "sizes_differ":
+        write_dng(d / "small.dng", np.full((H, W - 8, 3), 0.2), time=1 / 60, rng=rng)
+        return ["ingest", key, d / "small.dng", "-o", out], "different size"
+    if kind == "missing_exposure":
+        write_dng(d / "noiso.dng", np.full((H, W, 3), 0.2), time=1 / 60, rng=rng, iso_tag=False)
+        return ["ingest", key, d / "noiso.dng", "-o", out], "noiso.dng': no ISO"
+    if kind == "unknown_key":
+        m.write_text(f'[space]\nalignment = "auto"\n[[light]]\nname = "k"\nfiles = ["{key}"]\n')
+        return ["ingest", "--manifest", m, "-o", out], "unknown key(s) alignment in [space]"
+    if kind == "unknown_light_key":
+        m.write_text(f'[[light]]\nname = "k"\nfiles = ["{key}"]\nexposure_time = 0.1\n')
+        return ["ingest", "--manifest", m, "-o", out], "exposure_time"
+    if kind == "missing_file":
+        m.write_text('[[light]]\nname = "k"\nfiles = ["nosuch.dng"]\n')
+        return ["ingest", "--manifest", m, "-o", out], "nosuch.dng"
+    if kind == "duplicate_names":
+        m.write_text(f'[[light]]\nname = "k"\nfiles = ["{key}"]\n'
+                     f'[[light]]\nname = "k"\nfiles = ["{key}"]\n')
+        return ["ingest", "--manifest", m, "-o", out], "duplicate light name(s) k"
+    if kind == "bad_toml":
+        m.write_text("[[light]\nname = 'k'\n")
+        return ["ingest", "--manifest", m, "-o", out], "not valid TOML"
+    if kind == "bad_role":
+        m.write_text(f'[[light]]\nname = "k"\nfiles = ["{key}"]\nrole = "lamp"\n')
+        return ["ingest", "--manifest", m, "-o", out], "unknown role 'lamp'"
+    if kind == "all_clipped_bracket":
+        for i, t in enumerate((1 / 30, 1 / 15)):
+            write_dng(d / f"hot{i}.dng", np.full((H, W, 3), 50.0), time=t, rng=rng)
+        return ["ingest", f"k={d / 'hot0.dng'}", f"k={d / 'hot1.dng'}", "-o", out], "clipped"
+    if kind == "files_and_manifest":
+        return ["ingest", key, "--manifest", d / "m.toml", "-o", out], "one of them"
+    if kind == "bad_white_balance":
+        return ["ingest", key, "--white-balance", "tungsten", "-o", out], "tungsten"
+    if kind == "camera_space_with_jpeg":
+        import OpenImageIO as oiio
+
+        assert oiio.ImageBuf(oiio.ImageSpec(W, H, 3, oiio.UINT8)).write(str(d / "p.png"))
+        return ["ingest", d / "p.png", "--colour-space", "camera", "-o", out], "needs RAW"
+    raise AssertionError(kind)
+
+
+BAD = ["truncated_raw", "not_a_raw", "sizes_differ", "missing_exposure", "unknown_key",
+       "unknown_light_key", "missing_file", "duplicate_names", "bad_toml", "bad_role",
+       "all_clipped_bracket", "files_and_manifest", "bad_white_balance", "camera_space_with_jpeg"]
+
+
+@pytest.mark.parametrize("kind", BAD)
+def test_bad_input_is_one_error_line_and_writes_nothing(kind, shots, tmp_path, cli, rng):
+    d, _ = shots
+    argv, fragment = _bad(kind, d, tmp_path, rng)
+    before = snapshot(tmp_path)
+    res = cli(*argv)
+    assert_clean_error(res, contains=fragment)
+    assert_untouched(tmp_path, before)
