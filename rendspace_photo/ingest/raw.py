@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numba as nb
 import numpy as np
 
 from ..errors import FormatError, InputError
@@ -206,20 +207,37 @@ def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
                               f"{exc})") from None
     if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
         raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
-    cam = rgb.astype(np.float32) * np.float32(1.0 / 65535.0)
-    level = cam.max(axis=2)
+    m = (_working_matrix(colour_space, rgb_cam) * wb[None, :] / 65535.0).astype(np.float32)
+    image = np.empty(rgb.shape, np.float32)
+    level = np.empty(rgb.shape[:2], np.float32)
+    _camera_to_working(np.ascontiguousarray(rgb), m, image, level)
     if half_size:
-        h, w = cam.shape[:2]
+        h, w = image.shape[:2]
         clip = mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
     else:
         import cv2
 
         # Demosaicing spreads a clipped photosite into its 3×3 neighbourhood.
         clip = cv2.dilate(mosaic_clip.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        clip = clip[: cam.shape[0], : cam.shape[1]]
-    m = (_working_matrix(colour_space, rgb_cam) * wb[None, :]).astype(np.float32)
-    image = cam.reshape(-1, 3) @ m.T
-    return RawFrame(image=image.reshape(cam.shape), level=level, clipped=clip, meta=meta)
+        clip = clip[: image.shape[0], : image.shape[1]]
+    return RawFrame(image=image, level=level, clipped=clip, meta=meta)
+
+
+@nb.njit(parallel=True, cache=True)
+def _camera_to_working(rgb, m, out, level):  # pragma: no cover (compiled)
+    """One pass over the 16-bit camera image: ``out = m · rgb`` per pixel (``m`` includes the
+    white balance and 1/65535) and ``level = max(rgb)/65535`` (before white balance)."""
+    H, W = rgb.shape[0], rgb.shape[1]
+    inv = np.float32(1.0 / 65535.0)
+    for y in nb.prange(H):
+        for x in range(W):
+            r = np.float32(rgb[y, x, 0])
+            g = np.float32(rgb[y, x, 1])
+            b = np.float32(rgb[y, x, 2])
+            out[y, x, 0] = m[0, 0] * r + m[0, 1] * g + m[0, 2] * b
+            out[y, x, 1] = m[1, 0] * r + m[1, 1] * g + m[1, 2] * b
+            out[y, x, 2] = m[2, 0] * r + m[2, 1] * g + m[2, 2] * b
+            level[y, x] = max(r, g, b) * inv
 
 
 def _positive_or_none(v):

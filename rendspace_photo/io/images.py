@@ -104,9 +104,9 @@ def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, 
     info = {"path": str(p), "format": fmt, "pixel_type": base, "channels": used,
             "colour_space": spec.getattribute("oiio:ColorSpace"), "decoded": None}
     if integer:
-        import colour
+        from ..ingest.response import srgb_eotf  # lazy: ingest imports this module
 
-        img = np.asarray(colour.cctf_decoding(img, function="sRGB"), dtype=np.float32)
+        img = srgb_eotf(img)
         info.update({"decoded": "sRGB EOTF", "colour_space": "linear-srgb"})
     return img, info
 
