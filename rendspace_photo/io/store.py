@@ -44,36 +44,27 @@ def _oiio():
 
 
 def _half_report(images: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Convert to float16 and measure what was lost (chunked: bounded extra memory)."""
-    amax = float(np.max(np.abs(images))) if images.size else 0.0
-    if amax > HALF_MAX:
+    """Half-float interleaved ``(H, W, N·C)`` pixels and the measured rounding error."""
+    if images.dtype == np.float16:   # already half: nothing is rounded
+        N, H, W, C = images.shape
+        inter = np.ascontiguousarray(np.moveaxis(images, 0, 2).reshape(H, W, N * C))
+        st = {"max_abs": float(np.max(np.abs(images))) if images.size else 0.0,
+              "max_relative_error": 0.0, "max_abs_error_below_2^-14": 0.0,
+              "values_flushed_to_zero": 0}
+    else:
+        from .halfconv import to_half_interleaved
+
+        inter, st = to_half_interleaved(images)
+    if st["max_abs"] > HALF_MAX:
         raise InputError(
-            f"basis value {amax:.6g} exceeds the half-float maximum {HALF_MAX:g}: save with "
-            "storage='float' (--float), or normalise the exposure to a smaller scale"
+            f"basis value {st['max_abs']:.6g} exceeds the half-float maximum {HALF_MAX:g}: save "
+            "with storage='float' (--float), or normalise the exposure to a smaller scale"
         )
-    out = np.empty(images.shape, np.float16)
-    worst_rel = 0.0
-    worst_abs_small = 0.0
-    flushed = 0
-    for n in range(images.shape[0]):
-        src = images[n]
-        h = src.astype(np.float16)
-        out[n] = h
-        if src.dtype == np.float16:
-            continue
-        back = h.astype(np.float32)
-        err = np.abs(back - src)
-        normal = np.abs(src) >= 2.0 ** -14
-        if normal.any():
-            worst_rel = max(worst_rel, float(np.max(err[normal] / np.abs(src[normal]))))
-        if (~normal).any():
-            worst_abs_small = max(worst_abs_small, float(np.max(err[~normal])))
-        flushed += int(np.count_nonzero((h == 0) & (src != 0)))
-    return out, {
+    return inter, {
         "relative_error_bound": HALF_RELATIVE_ERROR,
-        "max_relative_error": worst_rel,
-        "max_abs_error_below_2^-14": worst_abs_small,
-        "values_flushed_to_zero": flushed,
+        "max_relative_error": st["max_relative_error"],
+        "max_abs_error_below_2^-14": st["max_abs_error_below_2^-14"],
+        "values_flushed_to_zero": st["values_flushed_to_zero"],
     }
 
 
@@ -114,15 +105,16 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
     H, W = space.shape
     C = space.n_bands
     report: dict = {"path": str(p), "storage": storage}
+    # (N, H, W, C) → (H, W, N·C) interleaved, channel k = n·C + c
     if storage == "half":
-        data, err = _half_report(space.images)
+        inter, err = _half_report(space.images)
         report["half"] = err
         fmt = oiio.HALF
     else:
-        data = space.images.astype(np.float32, copy=False)
+        inter = np.ascontiguousarray(np.moveaxis(space.images.astype(np.float32, copy=False),
+                                                 0, 2).reshape(H, W, N * C))
         fmt = oiio.FLOAT
-    # (N, H, W, C) → (H, W, N·C) interleaved, channel k = n·C + c
-    inter = np.ascontiguousarray(np.moveaxis(data, 0, 2).reshape(H, W, N * C))
+    data = inter.reshape(H, W, N, C).transpose(2, 0, 1, 3)   # the stored values, (N, H, W, C)
     spec = oiio.ImageSpec(W, H, N * C, fmt)
     spec.channelnames = tuple(f"{n}.{b}" for n in space.names for b in space.bands)
     # PIZ (lossless wavelet): on noisy photographic bases it wrote 1.9× faster than ZIP and 12%

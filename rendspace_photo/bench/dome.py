@@ -1,0 +1,195 @@
+"""Daylight against the dome ground truth: steering error vs order, the oracle, coefficients, fps.
+
+The truth is ``synthetic_fixtures.dome``: an outdoor scene rendered once per Tregenza patch
+(145 shadowed directional lights, 96×72), so the exact image under any sky is a matrix–vector
+product. Rows:
+
+* ``steer K=k`` — eq. 11 steering of order k from 25 sun captures on a Fibonacci spiral (each
+  capture the dome under the clear sky for that sun) at held-out suns: the relative RMS image
+  error (``rel_rms_median`` / ``rel_rms_worst``), ``oracle_ratio`` = median over the suns of
+  steering error / oracle error, and the time per frame (``daylight_weights`` + ``relight``);
+* ``oracle`` — the best combination of the same 25 captures (least squares against the truth
+  image, possible only on a fixture): the floor any weights from those captures can reach;
+* ``coefficients`` — the daylight-coefficient relight (``relight_sky``, float32 kernel over the
+  145 patch images) against the float64 dome truth, over every sky of ``SKY_NAMES``: the one
+  row here with ``max_rel_error`` (rounding only);
+* ``animation`` — frames per second of a day (48 instants, Paris midsummer, the sun above the
+  horizon) by steering (``steering_matrix`` + ``day_frames``) and by daylight coefficients
+  (``sky_patch_weights`` for all frames + ``day_frames`` over the patch basis);
+* ``dome render`` — rendering the 145 patches (or loading them from the fixture cache).
+
+Steering errors leave ``max_rel_error`` empty (they are approximation errors, not rounding).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import BenchConfig, best_time, register
+
+__all__ = ["bench_dome", "steering_vs_dome", "N_CAPTURES", "DOME_SIZE"]
+
+#: Sun captures on a Fibonacci spiral (enough for order 4: (4 + 1)² = 25).
+N_CAPTURES = 25
+#: Dome image size (width, height) [px]; the tests use the same, so the cache is shared.
+DOME_SIZE = (96, 72)
+
+
+def _rel_rms(a, b):
+    """Relative RMS error per row of (T, L) arrays."""
+    return np.sqrt(((a - b) ** 2).mean(axis=1)) / np.sqrt((b ** 2).mean(axis=1))
+
+
+def held_out_suns(n: int) -> np.ndarray:
+    """``n``-point Fibonacci spiral mirrored north–south, kept above 6° altitude: suns that are
+    not capture directions."""
+    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+
+    d = fibonacci_hemisphere(n) @ np.diag([1.0, -1.0, 1.0])
+    return d[d[:, 2] > np.sin(np.radians(6.0))]
+
+
+def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, suns=None,
+                     basis="sh") -> dict:
+    """Steering error against the dome truth at held-out suns, per order, and the oracle's.
+
+    Parameters
+    ----------
+    dome : synthetic_fixtures.dome.Dome
+    sky : str
+    orders : sequence of int
+    captures : (n, 3) array_like, optional
+        Capture suns (default 25 on a Fibonacci spiral).
+    suns : (T, 3) array_like, optional
+        Held-out suns (default :func:`held_out_suns` (40)).
+
+    Returns
+    -------
+    dict
+        ``captures`` (n, 3), ``suns`` (T, 3), ``truth`` (T, H, W, 3) float64, ``oracle`` and
+        ``steered[k]`` (T, H, W, 3), ``oracle_error`` (T,) and ``error[k]`` (T,) relative RMS.
+    """
+    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+    from synthetic_fixtures.dome import sun_capture_space
+
+    from ..daylight.animate import steering_matrix
+
+    caps = fibonacci_hemisphere(N_CAPTURES) if captures is None else np.asarray(captures, float)
+    suns = held_out_suns(40) if suns is None else np.atleast_2d(np.asarray(suns, float))
+    space = sun_capture_space(dome, caps, sky=sky)
+    truth = dome.under(sky, suns)
+    T = len(suns)
+    C = space.images.reshape(len(caps), -1).astype(np.float64)
+    tr = truth.reshape(T, -1)
+    coef, *_ = np.linalg.lstsq(C.T, tr.T, rcond=None)
+    oracle = coef.T @ C
+    out = {"captures": caps, "suns": suns, "truth": truth, "space": space,
+           "oracle": oracle.reshape(truth.shape), "oracle_error": _rel_rms(oracle, tr),
+           "steered": {}, "error": {}}
+    for k in orders:
+        W, _ = steering_matrix(space, suns, sky=sky, order=k, basis=basis)
+        st = W @ C
+        out["steered"][k] = st.reshape(truth.shape)
+        out["error"][k] = _rel_rms(st, tr)
+    return out
+
+
+@register("dome")
+def bench_dome(cfg: BenchConfig, say) -> list[dict]:
+    from synthetic_fixtures import cache as fixture_cache
+    from synthetic_fixtures.dome import dome_params, patch_space, render_dome
+
+    from ..daylight import Site, daylight_weights, sun_position
+    from ..daylight.animate import day_frames, steering_matrix
+    from ..daylight.coefficients import relight_sky, sky_patch_weights
+    from ..daylight.sky import SKY_NAMES
+    from ..relight import relight
+
+    rows = []
+    w, h = DOME_SIZE
+    # the full run renders afresh (to time it); the quick one takes the cached dome if there is one
+    cached = cfg.quick and fixture_cache.cache_path(dome_params(width=w, height=h)).is_file()
+    t0 = time.perf_counter()
+    dome = render_dome(width=w, height=h, cache=cfg.quick)
+    t_render = time.perf_counter() - t0
+    P = len(dome.names)
+    rows.append({"bench": "dome", "case": "dome render", "storage": "float32",
+                 "method": f"render_dome, {P} × {w}×{h}", "seconds": t_render,
+                 "max_rel_error": None,
+                 "note": f"dome: {P} shadowed directional-light renders at {w}×{h} "
+                         f"{'loaded from the fixture cache' if cached else 'rendered'} in "
+                         f"{t_render:.2f} s"})
+
+    sky = "clear"
+    suns = held_out_suns(16 if cfg.quick else 60)
+    say(f"  steering vs dome: {N_CAPTURES} captures, {len(suns)} held-out suns")
+    res = steering_vs_dome(dome, sky=sky, suns=suns)
+    space = res["space"]
+    eo = res["oracle_error"]
+    C = space.images.reshape(N_CAPTURES, -1).T.astype(np.float64)
+    t_or = best_time(lambda: np.linalg.lstsq(C, res["truth"][0].reshape(-1), rcond=None),
+                     cfg.repeats)
+    rows.append({"bench": "dome", "case": "oracle", "storage": "float32",
+                 "method": f"lstsq vs truth ({N_CAPTURES} caps)", "seconds": t_or,
+                 "max_rel_error": None, "rel_rms_median": float(np.median(eo)),
+                 "rel_rms_worst": float(eo.max()),
+                 "note": f"oracle (least squares of the {N_CAPTURES} captures against the truth, "
+                         f"{sky} sky): relative RMS median {100 * np.median(eo):.2f}%, worst "
+                         f"{100 * eo.max():.2f}%"})
+    s0 = suns[0]
+    for k in (1, 2, 3, 4):
+        e = res["error"][k]
+        ratio = e / eo
+        def steer_one():
+            return relight(space, daylight_weights(space, s0, sky=sky, order=k).weights)
+
+        t_k = best_time(steer_one, cfg.repeats)
+        rows.append({"bench": "dome", "case": f"steer K={k}", "storage": "float32",
+                     "method": "daylight_weights + relight", "seconds": t_k,
+                     "max_rel_error": None, "rel_rms_median": float(np.median(e)),
+                     "rel_rms_worst": float(e.max()), "oracle_ratio": float(np.median(ratio)),
+                     "note": f"steering order {k} vs dome truth ({sky} sky, {len(suns)} held-out "
+                             f"suns): relative RMS median {100 * np.median(e):.2f}%, worst "
+                             f"{100 * e.max():.2f}%; steering/oracle median "
+                             f"{np.median(ratio):.2f}×"})
+        say(f"  order {k}: median {100 * np.median(e):.2f}% (oracle ×{np.median(ratio):.2f})")
+
+    pspace = patch_space(dome)
+    skies = ("clear", "overcast", "cie:1", "cie:15") if cfg.quick else SKY_NAMES
+    worst = 0.0
+    for name in skies:
+        for s in suns[:: 4 if cfg.quick else 2]:
+            ref = dome.under(name, s)
+            out = relight_sky(pspace, name, s)
+            worst = max(worst, float(np.abs(out - ref).max() / np.abs(ref).max()))
+    t_dc = best_time(lambda: relight_sky(pspace, sky, s0), cfg.repeats)
+    rows.append({"bench": "dome", "case": "coefficients", "storage": "float32",
+                 "method": f"relight_sky ({P} patches)", "seconds": t_dc, "max_rel_error": worst,
+                 "note": f"daylight coefficients vs dome truth over {len(skies)} skies: max "
+                         f"relative error {worst:.1e} (float32 kernel over {P} images)"})
+
+    times = [f"2026-06-21T{h_:02d}:{m_:02d}:00+02:00" for h_ in range(5, 23) for m_ in (0, 20, 40)]
+    pos = sun_position(times, Site(latitude=48.85, longitude=2.35))
+    day = pos.direction[pos.direction[:, 2] > 0][:48]
+    n = len(day)
+
+    def steer_day():
+        W, _ = steering_matrix(space, day, sky=sky, order=3)
+        for _f in day_frames(space, W):
+            pass
+
+    def coeff_day():
+        W = sky_patch_weights(sky, day)
+        for _f in day_frames(pspace, W):
+            pass
+
+    for label, short, fn, nb in (("steering order 3", "steer K=3", steer_day, N_CAPTURES),
+                              ("daylight coefficients", "coefficients", coeff_day, P)):
+        t = best_time(fn, max(1, cfg.repeats // 2))
+        rows.append({"bench": "dome", "case": f"animation {n} frames", "storage": "float32",
+                     "method": f"{short} + day_frames", "seconds": t, "max_rel_error": None,
+                     "fps": n / t,
+                     "note": f"day animation by {label} ({nb} basis images, {w}×{h}): "
+                             f"{n / t:.0f} frames/s"})
+    return rows

@@ -1,0 +1,92 @@
+"""float32 → half conversion for the space file, fused with interleaving and error measurement.
+
+Saving a half space needs three things of every value: its binary16 bits (LLVM ``fptrunc``,
+round to nearest even — ``vcvtps2ph``), its place in the EXR's interleaved ``(H, W, N·C)``
+buffer, and the rounding error it suffered (reported by the store). numpy does these as three
+passes at about 1 GB/s for float16 (``shared/notes/raw.md``); this kernel does them as one.
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+from ..relight.kernel import _half_bits_to_f32
+
+__all__ = ["to_half_interleaved"]
+
+_SMALLEST_NORMAL = np.float32(2.0 ** -14)
+
+
+@intrinsic
+def _f32_to_half_bits(typingctx, x):
+    """Bits (uint16) of the binary16 nearest to a float32: LLVM fptrunc → vcvtps2ph."""
+    sig = types.uint16(types.float32)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(builder.fptrunc(args[0], ir.HalfType()), ir.IntType(16))
+
+    return sig, codegen
+
+
+@nb.njit(parallel=True, cache=True)
+def _kernel(images, out, stats):  # pragma: no cover (compiled)
+    N, H, W, C = images.shape
+    for y in nb.prange(H):
+        amax = np.float32(0.0)
+        rel = np.float32(0.0)
+        small = np.float32(0.0)
+        flushed = 0
+        row = out[y]
+        for n in range(N):
+            src = images[n, y]
+            for x in range(W):
+                for c in range(C):
+                    v = src[x, c]
+                    h = _f32_to_half_bits(v)
+                    row[x, n * C + c] = h
+                    a = abs(v)
+                    amax = max(amax, a)
+                    e = abs(_half_bits_to_f32(h) - v)
+                    if a >= _SMALLEST_NORMAL:
+                        rel = max(rel, e / a)
+                    else:
+                        small = max(small, e)
+                        if (h & np.uint16(0x7FFF)) == 0 and v != 0:
+                            flushed += 1
+        stats[y, 0] = amax
+        stats[y, 1] = rel
+        stats[y, 2] = small
+        stats[y, 3] = flushed
+
+
+def to_half_interleaved(images: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Half-float, EXR-interleaved copy of a float32 basis, and what the rounding cost.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) ndarray of float32
+        Finite values.
+
+    Returns
+    -------
+    inter : (H, W, N·C) ndarray of float16
+        Channel ``n·C + c`` of pixel ``(y, x)`` is ``images[n, y, x, c]`` rounded to nearest even.
+    stats : dict
+        ``max_abs`` (largest |value| before rounding), ``max_relative_error`` (values ≥ 2⁻¹⁴),
+        ``max_abs_error_below_2^-14`` and ``values_flushed_to_zero``.
+    """
+    imgs = np.ascontiguousarray(images, dtype=np.float32)
+    N, H, W, C = imgs.shape
+    bits = np.empty((H, W, N * C), np.uint16)
+    stats = np.zeros((max(H, 1), 4), np.float64)
+    if imgs.size:
+        _kernel(imgs, bits, stats)
+    return bits.view(np.float16), {
+        "max_abs": float(stats[:, 0].max()),
+        "max_relative_error": float(stats[:, 1].max()),
+        "max_abs_error_below_2^-14": float(stats[:, 2].max()),
+        "values_flushed_to_zero": int(stats[:, 3].sum()),
+    }
