@@ -14,6 +14,8 @@ It writes
 * ``docs/images/fit_match.png`` — the "match a reference" figure of ``docs/match-reference.md``:
   a target made from the demo's ``evening`` look plus a painted glow, fitted with ``scalar``,
   ``rgb`` and ``rgb`` + Huber weights, shown as target | fitted | ``|residual|`` (×4);
+* ``docs/images/daylight_dome.png`` — steering error vs order against the dome ground truth
+  and the oracle, and the truth vs steered images for one sun (``docs/daylight.md``);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
 * ``docs/images/bench_relight.json`` — the bench result the figure and table were made from;
 * ``docs/bench_table.md`` — the tables (relight rows, then fit rows when the result has them),
@@ -45,6 +47,7 @@ START, END = "<!-- bench-table:start -->", "<!-- bench-table:end -->"
 MAX_BYTES = 500_000
 DEMO_PICTURES = ("contact_sheet.png", "as_shot.png", "coloured.png")
 FIT_PICTURE = "fit_match.png"
+DOME_PICTURE = "daylight_dome.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -146,6 +149,81 @@ def fit_figure(space_path: Path, exposure: float, path: Path, *, tile_width: int
           "residual " + ", ".join(f"{m} {v['relative_residual']:.3f}" for m, v in stats.items()),
           file=sys.stderr)
     return stats
+
+
+# --- (a2) daylight against the dome ---------------------------------------------------------
+def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
+    """Steering error vs order against the dome truth and the oracle; truth vs steered images.
+
+    The dome (``synthetic_fixtures.dome``, 145 Tregenza patches at 96×72, cached) under the clear
+    sky; 25 sun captures on a Fibonacci spiral; held-out suns from
+    :func:`rendspace_photo.bench.dome.held_out_suns`. The images are for the held-out sun whose
+    order-2 error is the median one.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from synthetic_fixtures.dome import render_dome
+
+    from rendspace_photo.bench.dome import DOME_SIZE, steering_vs_dome
+    from rendspace_photo.daylight import angles_from_direction
+    from rendspace_photo.display import to_display
+
+    w, h = DOME_SIZE
+    res = steering_vs_dome(render_dome(width=w, height=h), sky="clear")
+    orders = sorted(res["error"])
+    med = [100 * float(np.median(res["error"][k])) for k in orders]
+    worst = [100 * float(res["error"][k].max()) for k in orders]
+    orc = res["oracle_error"]
+    e2 = res["error"][2]
+    t = int(np.argsort(e2)[len(e2) // 2])
+    zen, az = angles_from_direction(res["suns"][t])
+    truth = res["truth"][t]
+    exposure = -float(np.log2(np.percentile(truth, 99.5)))
+
+    def show(ax, img, title):
+        enc, _ = to_display(img.astype(np.float32), colour_space="linear-srgb", exposure=exposure)
+        ax.imshow(enc, interpolation="nearest")
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+
+    fig = plt.figure(figsize=(12, 5.6))
+    gs = fig.add_gridspec(2, 3, width_ratios=[1.3, 1, 1])
+    ax = fig.add_subplot(gs[:, 0])
+    ax.semilogy(orders, med, "o-", color="tab:blue", label="steering, median")
+    ax.semilogy(orders, worst, "v--", color="tab:blue", alpha=0.6, label="steering, worst")
+    ax.axhline(100 * float(np.median(orc)), color="tab:green", linestyle=":",
+               label="oracle: least squares of the\nsame captures, median")
+    for k, m in zip(orders, med):
+        ratio = float(np.median(res["error"][k] / orc))
+        ax.annotate(f"{ratio:.1f}× oracle", (k, m), textcoords="offset points", xytext=(4, 6),
+                    fontsize=8)
+    ax.set_ylim(0.5 * 100 * float(np.median(orc)), 2 * max(worst))
+    ax.set_xticks(orders)
+    ax.set_xlabel("steering order K")
+    ax.set_ylabel("relative RMS image error [%]")
+    ax.set_title(f"{len(res['captures'])} sun captures vs dome truth (clear sky),\n"
+                 f"{len(res['suns'])} held-out suns", fontsize=9)
+    ax.grid(which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    show(fig.add_subplot(gs[0, 1]), truth,
+         f"dome truth: sun zenith {float(zen):.0f}°, azimuth {float(az):.0f}°")
+    show(fig.add_subplot(gs[0, 2]), res["steered"][2][t], f"steered, K = 2 ({100 * e2[t]:.1f}%)")
+    show(fig.add_subplot(gs[1, 1]), res["steered"][4][t],
+         f"steered, K = 4 ({100 * res['error'][4][t]:.1f}%)")
+    show(fig.add_subplot(gs[1, 2]), 10 * np.abs(res["steered"][2][t] - truth),
+         "|K = 2 − truth| × 10")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"wrote {path.relative_to(DOCS.parent)}; steering median error "
+          + ", ".join(f"K={k} {m:.2f}%" for k, m in zip(orders, med))
+          + f"; oracle {100 * float(np.median(orc)):.2f}%", file=sys.stderr)
+    return {"orders": orders, "median_percent": med, "worst_percent": worst,
+            "oracle_median_percent": 100 * float(np.median(orc))}
 
 
 # --- (b) bench figure -----------------------------------------------------------------------
@@ -332,6 +410,7 @@ def main(argv=None) -> int:
 
     if not args.skip_demo:
         demo_pictures()
+    dome_figure()
     if args.figures_only:
         return 0
 

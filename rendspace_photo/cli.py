@@ -330,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=["off", "auto", "translation", "euclidean", "affine", "homography"],
                    help="register frames to the reference (default off)")
     s.add_argument("--align-threshold", type=float, default=None, metavar="PX",
-                   help="motion below this is not resampled (default 0.05 px)")
+                   help="motion below this is not resampled (default 0.1 px: below what alignment can measure)")
     s.add_argument("--response", default=None, metavar="CURVE.json",
                    help="camera response for 8/16-bit files (default: recovered from a "
                    "bracket, else sRGB decoding)")

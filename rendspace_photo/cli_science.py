@@ -1,4 +1,4 @@
-"""The ``fit``, ``sun`` and ``daylight`` commands (inverse problems and natural light)."""
+"""The ``fit``, ``sun``, ``daylight`` and ``plan`` commands (inverse problems and natural light)."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 from .cli import _emit, _finite_json, _json_default, _parse_sets, _parse_vector
 from .errors import InputError
 
-__all__ = ["cmd_fit", "cmd_sun", "cmd_daylight"]
+__all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]
 
 
 _TARGET_EXTS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
@@ -28,6 +28,27 @@ def _parse_bounds(text):
     if lo > hi:
         raise InputError(f"--bounds needs LO ≤ HI, got {lo:g} > {hi:g}")
     return lo, hi
+
+
+def _parse_cloudiness(text, *, allow_fit=False):
+    """``--cloudiness``: a number in [0, 1] (or ``fit`` where fitting is offered)."""
+    from .daylight.relight import check_cloudiness
+
+    if text is None:
+        return None
+    t = str(text).strip().lower()
+    if allow_fit and t == "fit":
+        return "fit"
+    try:
+        value = float(t)
+    except ValueError:
+        raise InputError(f"--cloudiness expects {'fit or ' if allow_fit else ''}a number in "
+                         f"[0, 1], got {text!r}") from None
+    try:
+        return check_cloudiness(value)
+    except InputError:
+        raise InputError(f"--cloudiness must be in [0, 1] (0 clear, 1 overcast), got {text!r}"
+                         ) from None
 
 
 def _write_json(path, obj, *, force):
@@ -53,6 +74,9 @@ def cmd_fit(args) -> int:
         from .daylight import Site
 
         site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
+    if args.cloudiness is not None and not args.sun:
+        raise InputError("--cloudiness goes with --sun")
+    cloudiness = _parse_cloudiness(args.cloudiness, allow_fit=True)
     bounds = _parse_bounds(args.bounds)
     if args.ridge < 0:
         raise InputError(f"--ridge must be ≥ 0, got {args.ridge:g}")
@@ -101,7 +125,7 @@ def cmd_fit(args) -> int:
             from .inverse.sun import recover_sun, sun_times
 
             sf = recover_sun(space, t, sky=args.sky, order=args.order, basis=args.basis,
-                             mask=args.mask)
+                             mask=args.mask, cloudiness=cloudiness)
             if site is not None:
                 sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
                                      uncertainty_deg=sf.uncertainty_deg)
@@ -134,6 +158,10 @@ def cmd_fit(args) -> int:
             text += (f"\nsun: zenith {sun['zenith']:.3f}°, azimuth {sun['azimuth']:.3f}° "
                      f"(± {sun['uncertainty_deg']:.3f}°), direction "
                      f"({', '.join(f'{v:+.5f}' for v in sun['direction'])})")
+            if sun["cloudiness_fitted"]:
+                text += f", cloudiness {sun['cloudiness']:.3f}"
+                if sun["cloudiness_uncertainty"] is not None:
+                    text += f" (± {sun['cloudiness_uncertainty']:.3f})"
             for tm in sun["times"]:
                 text += f"\n  at {tm['time']} (mismatch {tm['mismatch_deg']:.3f}°)"
         _emit(args, obj, text)
@@ -169,8 +197,9 @@ def cmd_daylight(args) -> int:
     from .io.store import load_space
     from .relight import relight
 
+    cloudiness = _parse_cloudiness(args.cloudiness)
     if args.frames is not None:
-        return _day_animation(args)
+        return _day_animation(args, cloudiness)
     given = [args.direction is not None, args.time is not None,
              args.zenith is not None or args.azimuth is not None]
     if sum(given) != 1:
@@ -194,7 +223,8 @@ def cmd_daylight(args) -> int:
         s = direction_from_angles(args.zenith, args.azimuth).tolist()
         sun = {"zenith": args.zenith, "azimuth": args.azimuth, "direction": s}
     space = load_space(args.space)
-    dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis)
+    dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis,
+                          cloudiness=cloudiness)
     sets = _parse_sets(args.set)
     steered = [k for k in sets if k in dw.weights]
     if steered:
@@ -207,10 +237,11 @@ def cmd_daylight(args) -> int:
     image = relight(space, weights, only=only, exposure=args.exposure)
     rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
     rep.update({"sun": sun, "steering": dw.design, "sky": dw.sky,
-                "outside_span": dw.outside_span, "weights": weights,
+                "cloudiness": dw.cloudiness, "outside_span": dw.outside_span, "weights": weights,
                 "warnings": list(dw.warnings)})
     text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in dw.direction)}), "
-            f"{dw.sky} sky, order {dw.design['order']} ({dw.design['basis']}), rank "
+            f"{dw.sky} sky{f', cloudiness {dw.cloudiness:g}' if dw.cloudiness else ''}, "
+            f"order {dw.design['order']} ({dw.design['basis']}), rank "
             f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
     _emit(args, rep, text)
     return 0
@@ -230,7 +261,7 @@ def _parse_step(text) -> float:
     return v
 
 
-def _day_animation(args) -> int:
+def _day_animation(args, cloudiness) -> int:
     """``daylight --frames START END STEP``: PNG/EXR frames and an MP4 of a day."""
     from datetime import timedelta
 
@@ -274,7 +305,7 @@ def _day_animation(args) -> int:
             raise InputError(f"{str(outdir / clash[0])!r} exists (use --force to replace)")
     space = load_space(args.space)
     W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
-                               basis=args.basis)
+                               basis=args.basis, cloudiness=cloudiness)
     from .relight.weights import weight_matrix
 
     sets = _parse_sets(args.set)
@@ -307,9 +338,47 @@ def _day_animation(args) -> int:
     for w in warned:
         print(f"warning: {w}", file=sys.stderr)
     rep = {"directory": str(outdir), "frames": int(up.sum()), "video": str(mp4),
+           "sky": args.sky, "cloudiness": cloudiness,
            "skipped_below_horizon": skipped, "seconds": secs,
            "frames_per_second": float(up.sum()) / secs if secs > 0 else None,
            "warnings": warned}
     _emit(args, rep, f"wrote {rep['frames']} frames and {mp4} into {outdir} "
                      f"({len(skipped)} times below the horizon skipped)")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    """``plan``: capture times that steer best over a date range."""
+    from .daylight import Site
+    from .daylight.plan import parse_zone, plan_captures
+
+    zone = parse_zone(utc_offset=args.utc_offset, tz=args.tz)
+    site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
+    t0 = time.perf_counter()
+    plan = plan_captures(site, args.date, until=args.until, zone=zone, order=args.order,
+                         count=args.count, min_altitude=args.min_altitude,
+                         step_minutes=args.step, sky=args.sky)
+    rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
+    for w in plan.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    q, b, dsg = plan.quality, plan.baseline, plan.quality["design"]
+    lines = [f"{len(plan.times)} captures for order {plan.order} on {plan.dates[0]}"
+             + (f" … {plan.dates[1]}" if plan.dates[1] != plan.dates[0] else "")
+             + f" ({plan.candidates} daylight times, {plan.targets} target suns of rank "
+             f"{plan.target_rank}):"]
+    for c in rep["captures"]:
+        d = ", ".join(f"{v:+.4f}" for v in c["direction"])
+        lines.append(f"  {c['time']}  zenith {c['zenith']:6.2f}°  azimuth {c['azimuth']:6.2f}°  "
+                     f"direction ({d})")
+    lines.append(f"design rank {dsg['rank']}/{dsg['needed']}, condition {dsg['condition']:.3g}; "
+                 f"at the targets: Lebesgue max {q['lebesgue_max']:.3g}, noise gain max "
+                 f"{q['noise_gain_max']:.3g} (median {q['noise_gain_median']:.3g}), outside span "
+                 f"max {q['outside_span_max']:.2e}, sky error worst {100 * q['sky_error_worst']:.1f}% "
+                 f"(median {100 * q['sky_error_median']:.1f}%)")
+    if "lebesgue_max" in b:
+        lines.append(f"uniform in time instead: condition {b['design']['condition']:.3g}, "
+                     f"Lebesgue max {b['lebesgue_max']:.3g}, noise gain max "
+                     f"{b['noise_gain_max']:.3g}, sky error worst "
+                     f"{100 * b['sky_error_worst']:.1f}% (median {100 * b['sky_error_median']:.1f}%)")
+    _emit(args, rep, "\n".join(lines))
     return 0

@@ -13,6 +13,7 @@ __all__ = [
     "NonFiniteError",
     "WeightError",
     "OutputExistsError",
+    "AlignmentError",
 ]
 
 
@@ -57,3 +58,7 @@ class WeightError(InputError):
 
 class OutputExistsError(InputError):
     """An output file exists and ``force`` was not given."""
+
+
+class AlignmentError(InputError):
+    """A frame cannot be aligned to the reference with a transform that can be trusted."""

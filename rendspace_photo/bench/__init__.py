@@ -90,7 +90,10 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from ..errors import InputError
     from . import relight as _relight  # noqa: F401  (registers its entries)
     from . import sun as _sun  # noqa: F401
+    from . import plan as _plan  # noqa: F401
     from . import fit as _fit  # noqa: F401  (registers its entries)
+    from . import dome as _dome  # noqa: F401
+    from . import ingest as _ingest  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

@@ -12,7 +12,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from ..errors import InputError
-from .relight import daylight_weights
+from .relight import check_cloudiness, daylight_weights
 
 __all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES"]
 
@@ -21,11 +21,24 @@ FRAME_BUDGET_BYTES = 512 * 1024 ** 2
 _CHUNK_VALUES = 1 << 20
 
 
-def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh"):
-    """``Ω`` (T, N) — every light's weight per frame — and the per-frame warnings."""
+def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh", cloudiness=0.0):
+    """``Ω`` (T, N) — every light's weight per frame — and the per-frame warnings.
+
+    ``cloudiness`` is one value in [0, 1] or one per frame (T,): the weights are linear in it
+    (paper §6.7, :func:`~.relight.daylight_weights`), so the overcast end, which does not depend
+    on the sun, is computed once and blended in.
+    """
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
     if d.shape[0] == 0:
         raise InputError("no frames")
+    c = np.asarray(cloudiness, dtype=object)
+    if c.ndim == 0:
+        c = np.full(d.shape[0], check_cloudiness(cloudiness))
+    elif c.shape != (d.shape[0],):
+        raise InputError(f"cloudiness must be one value or one per frame ({d.shape[0]}), "
+                         f"got shape {c.shape}")
+    else:
+        c = np.array([check_cloudiness(v) for v in c])
     W = np.zeros((d.shape[0], space.n_lights))
     notes = []
     index = {n: i for i, n in enumerate(space.names)}
@@ -34,6 +47,12 @@ def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh"):
         for name, w in dw.weights.items():
             W[t, index[name]] = w
         notes.append(dw.warnings)
+    if np.any(c > 0):
+        ov = daylight_weights(space, d[0], sky=sky, order=order, basis=basis, cloudiness=1.0)
+        W1 = np.zeros(space.n_lights)
+        for name, w in ov.weights.items():
+            W1[index[name]] = w
+        W = (1.0 - c)[:, None] * W + c[:, None] * W1[None, :]
     return W, notes
 
 

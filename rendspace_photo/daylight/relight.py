@@ -1,4 +1,4 @@
-"""Daylight relighting from sun captures (paper eq. 11).
+"""Daylight relighting from sun captures (paper eq. 11), with the partly cloudy blend (§6.7).
 
 .. math::
 
@@ -8,6 +8,27 @@ The sun-dependent normalisation ``L1`` of the sky model is divided out of every 
 interpolation and multiplied back for the requested sun: the daylight notes measured 8% image
 error without it against 2% with it (order 2, 10 captures). Artificial lights of the same space
 can be mixed in with ordinary module weights.
+
+**Cloudiness** (paper §6.7). The paper blends two steering vectors, ``v(s, b) = (1 − b) v₀ +
+b v₁(s)`` with its ``b`` the *brightness* (1 sunny, 0 cloudy), ``v₁(s)`` the clear-sky vector of
+eq. 12 and ``v₀ = (β₁, 0, 0, β₂, 0, …, β₃)`` a fixed vector whose steered illuminant is the
+overcast sky of eq. 5. Here ``cloudiness = 1 − b`` (0 clear, 1 overcast) and the weights are
+
+.. math::
+
+    w_n(s, c) = \\frac{(1 - c)\\, L_1(s)\\, \\alpha_n(s) + c\\, \\alpha^{ov}_n}{L_1(s_n)}
+
+— linear in ``c``. Both endpoints are relative to their own zenith luminance (the CIE
+convention of :mod:`.sky`: the overcast sky of eq. 5 is 1 at the zenith), so ``L1(s)`` of eq. 11
+multiplies the clear part only. Read literally, §6.7 puts eq. 11's ``L1(s)`` in front of the blend;
+then the overcast image would scale with ``L1(s)``, which runs from 0.32 (sun at the zenith) to
+3.65 (sun on the horizon) — an overcast sky that brightens elevenfold at sunset. ``α^ov`` (the
+paper's ``v₀ M^#``) is fitted rather than chosen: the least-squares combination, in the row space
+of ``M^#``, of the captures' own normalised illuminants ``L2(u) L3(u·s_n)`` that best matches
+``(1 + 2u_z)/3`` over the upper hemisphere (:func:`overcast_alpha`). The paper restricts ``v₀`` to
+the zonal terms ``1, s_z, s_z²``; the full row space is basis-independent and measured better
+(relative RMS image error of the steered overcast on the analytic scene: 4.7% against 5.5% at
+order 2 with 10 captures, 1.7% against 2.5% at order 3 with 16).
 """
 from __future__ import annotations
 
@@ -19,10 +40,14 @@ from ..errors import InputError
 from .sky import get_sky
 from .steer import design
 
-__all__ = ["DaylightWeights", "daylight_weights", "SPAN_WARNING"]
+__all__ = ["DaylightWeights", "daylight_weights", "overcast_alpha", "check_cloudiness",
+           "SPAN_WARNING", "OVERCAST_SKY"]
 
 #: Warn when the requested sun's basis vector lies this far (relative) outside the captures' span.
 SPAN_WARNING = 1e-2
+#: The overcast end of the cloudiness blend (paper eq. 5).
+OVERCAST_SKY = "overcast"
+_HEMISPHERE_POINTS = 2048
 
 
 @dataclass(frozen=True)
@@ -35,10 +60,58 @@ class DaylightWeights:
     design: dict
     sky: str
     warnings: tuple
+    cloudiness: float = 0.0
+
+
+def check_cloudiness(value) -> float:
+    """``value`` as a float in [0, 1] (0 clear, 1 overcast), or :class:`InputError`."""
+    try:
+        c = float(value) if not isinstance(value, (bool, str)) else float("nan")
+    except (TypeError, ValueError):
+        c = float("nan")
+    if not 0.0 <= c <= 1.0:
+        raise InputError(f"cloudiness must be a number in [0, 1] (0 clear, 1 overcast), "
+                         f"got {value!r}")
+    return c
+
+
+def _hemisphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - i / n
+    r = np.sqrt(1 - z ** 2)
+    a = np.pi * (3 - np.sqrt(5)) * i
+    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
+
+
+def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
+    """Weights ``α^ov`` (n,) of the *normalised* captures ``I(s_n)/L1(s_n)`` for the overcast sky.
+
+    Least squares over the upper hemisphere (uniform in solid angle, 2048 Fibonacci directions)
+    of ``Σ_n α_n L2(u) L3(u·s_n) − (1 + 2u_z)/3``, with ``α`` in the row space of the design's
+    pseudo-inverse (what any steering vector ``v M^#`` can reach).
+
+    Parameters
+    ----------
+    captures : (n, 3) ndarray
+        Capture sun directions.
+    dsg : SteeringDesign
+        Their design (:func:`.steer.design`).
+    sky : str or SkyModel
+        The captures' sky.
+    """
+    model = get_sky(sky) if isinstance(sky, str) else sky
+    u = _hemisphere(_HEMISPHERE_POINTS)
+    caps = np.asarray(captures, dtype=np.float64)
+    E = model.gradation(u[:, 2])[None, :] * model.indicatrix(caps @ u.T)       # (n, D)
+    target = get_sky(OVERCAST_SKY).radiance(u, np.array([0.0, 0.0, 1.0]))
+    _, S, Vt = np.linalg.svd(dsg.pinv, full_matrices=False)
+    Q = Vt[: dsg.rank]                                                        # (r, n)
+    y = np.linalg.lstsq((Q @ E).T, target, rcond=None)[0]
+    return y @ Q
 
 
 def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
-                     basis: str = "sh") -> DaylightWeights:
+                     basis: str = "sh", cloudiness: float = 0.0) -> DaylightWeights:
     """Weights of the ``sun`` lights of ``space`` that steer them to sun ``direction``.
 
     Parameters
@@ -51,12 +124,16 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
         Sky model whose ``L1`` normalises the captures (see :func:`~.sky.get_sky`).
     order, basis : optional
         Steering order K and basis (``sh`` or ``monomial``).
+    cloudiness : float, optional
+        In [0, 1]: 0 the captures' (clear) sky, 1 the overcast sky of eq. 5, linear blend of the
+        steering weights in between (paper §6.7, module docstring).
 
     Returns
     -------
     DaylightWeights
         ``weights`` is a look-file mapping for :func:`rendspace_photo.relight`.
     """
+    c = check_cloudiness(cloudiness)
     idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
     if not idx:
         raise InputError("the space has no sun captures (lights of kind 'sun' with a direction)")
@@ -67,18 +144,21 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     s = s / np.linalg.norm(s)
     model = get_sky(sky)
     d = design(caps, order=order, basis=basis)
-    alpha = d.alpha(s)
-    w = model.l1(s) * alpha / model.l1(caps)
+    alpha = model.l1(s) * d.alpha(s)
+    if c > 0:
+        alpha = (1.0 - c) * alpha + c * overcast_alpha(caps, d, sky=model)
+    w = alpha / model.l1(caps)
     out = float(d.outside_span(s))
     warnings = []
     if not d.full_rank:
         warnings.append(f"the {len(idx)} sun captures span rank {d.rank} of the {d.needed} "
                         f"dimensions order {order} needs (e.g. all from one day)")
-    if out > SPAN_WARNING:
+    if out > SPAN_WARNING and c < 1:
         warnings.append(f"the requested sun lies {100 * out:.1f}% outside what the captures "
                         "span: the steered image is unreliable there")
     if s[2] <= 0:
         warnings.append("the requested sun is below the horizon")
     return DaylightWeights(weights={space.names[i]: float(w[k]) for k, i in enumerate(idx)},
                            direction=tuple(float(v) for v in s), outside_span=out,
-                           design=d.to_json(), sky=model.name, warnings=tuple(warnings))
+                           design=d.to_json(), sky=model.name, warnings=tuple(warnings),
+                           cloudiness=c)

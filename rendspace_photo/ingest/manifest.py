@@ -76,7 +76,7 @@ class IngestPlan:
     colour_space: str = "linear-srgb"
     white_balance: object = "daylight"       # 'daylight' | 'camera' | (r, g, b)
     align: str = "off"
-    align_threshold_px: float = 0.05
+    align_threshold_px: float = 0.1
     subtract_ambient: bool = False
     flicker: bool = False
     response: Path | None = None
@@ -237,7 +237,7 @@ def load_manifest(path) -> IngestPlan:
         colour_space=_typed(space.get("colour_space", "linear-srgb"), str, "colour_space", p),
         white_balance=wb,
         align=_typed(space.get("align", "auto"), str, "align", p),
-        align_threshold_px=float(_typed(space.get("align_threshold_px", 0.05), (int, float),
+        align_threshold_px=float(_typed(space.get("align_threshold_px", 0.1), (int, float),
                                         "align_threshold_px", p)),
         subtract_ambient=_typed(space.get("subtract_ambient",
                                           any(li.role == "ambient" for li in lights)), bool,

@@ -293,7 +293,8 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
     if "direction" in sun:
         d = np.asarray(sun["direction"], float)
         if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            raise InputError(f"light {light.name!r}: sun direction must be three numbers")
+            raise InputError(f"light {light.name!r}: sun direction must be a finite non-zero "
+                             f"3-vector, got {sun['direction']!r}")
         if d[2] / np.linalg.norm(d) <= 0:
             raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
                              "horizon")

@@ -22,8 +22,18 @@ refined with Nelder–Mead; no image pass is needed after the one that computes 
 angular uncertainty comes from the curvature of ``f`` at the minimum with the noise variance
 estimated from the residual: ``cov = 2 σ² H⁻¹``. It treats the residual as white noise, so the
 steering's own approximation error (about 1% of the image at order 3) biases the direction by a
-few tenths of a degree beyond it (measured in ``tests/inverse/test_sun.py``). Cloudiness is not
-fitted (b = 1: the captures' own sky).
+few tenths of a degree beyond it (measured in ``tests/inverse/test_sun.py``).
+
+**Cloudiness** (paper §6.7). The steered sun weights blend linearly between the clear sky and the
+overcast sky of eq. 5, ``w(s, c) = (1 − c) w_cl(s) + c w_ov`` (``c`` = cloudiness, the paper's
+``1 − b``; see :mod:`rendspace_photo.daylight.relight` for the normalisation). With the unknown
+exposure ``k`` the sun term ``k w(s, c) = c_cl w_cl(s) + c_ov w_ov`` is *linear* in
+``(c_cl, c_ov) = k (1 − c, c)``: fitting the cloudiness adds a second linear coefficient to the
+variable projection, not a nonlinear parameter, and ``c = c_ov / (c_cl + c_ov)``,
+``k = c_cl + c_ov``. The bound ``c ∈ [0, 1]`` (with ``k ≥ 0``) is ``c_cl, c_ov ≥ 0``, enforced
+exactly by active sets. This holds because ``L1(s)`` multiplies the clear part only; a nonlinear
+search over ``c`` would find the same minimum, slower. The direction stays a 2-D search; near
+``c = 1`` the overcast part does not depend on the sun and the direction is weakly determined.
 """
 from __future__ import annotations
 
@@ -31,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..daylight.relight import check_cloudiness, overcast_alpha
 from ..daylight.sky import get_sky
 from ..daylight.steer import design
 from ..daylight.sun import angles_from_direction, direction_from_angles
@@ -53,16 +64,29 @@ class SunFit:
     times: list
     warnings: list
     weights: dict
+    cloudiness: float | None = None
+    cloudiness_fitted: bool = False
+    cloudiness_uncertainty: float | None = None
 
     def to_json(self) -> dict:
         return {"direction": list(self.direction), "zenith": self.zenith,
                 "azimuth": self.azimuth, "uncertainty_deg": self.uncertainty_deg,
                 "intensity": self.intensity, "relative_residual": self.relative_residual,
-                "outside_span": self.outside_span, "cloudiness": None, "times": self.times,
+                "outside_span": self.outside_span, "cloudiness": self.cloudiness,
+                "cloudiness_fitted": self.cloudiness_fitted,
+                "cloudiness_uncertainty": self.cloudiness_uncertainty, "times": self.times,
                 "warnings": self.warnings}
 
 
-def _objective_factory(space, G, b, tt, sky, order, basis):
+def _objective_factory(space, G, b, tt, sky, order, basis, cloudiness):
+    """Variable-projection objective over the sun direction.
+
+    The sun part of the model is ``A_sun (c_cl w_cl(s) + c_ov w_ov)`` with the clear and overcast
+    steering weights of :func:`~rendspace_photo.daylight.relight.daylight_weights`: linear in
+    ``(c_cl, c_ov) = k (1 − c, c)``. A fixed cloudiness gives one column ``(1 − c) w_cl + c w_ov``;
+    ``'fit'`` gives both, constrained to ``c_cl, c_ov ≥ 0`` (``c ∈ [0, 1]`` with ``k ≥ 0``) by
+    trying the active sets {both, clear only, overcast only} and keeping the best feasible one.
+    """
     sun_idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
     art_idx = [i for i, k in enumerate(space.kinds) if k != "sun"]
     caps = np.array([space.lights[i].direction for i in sun_idx])
@@ -70,34 +94,83 @@ def _objective_factory(space, G, b, tt, sky, order, basis):
     dsg = design(caps, order=order, basis=basis)
     l1_caps = model.l1(caps)
     N = len(space.names)
+    fit_c = cloudiness == "fit"
+    c_fixed = 0.0 if cloudiness is None or fit_c else float(cloudiness)
+    w_ov = overcast_alpha(caps, dsg, sky=model) / l1_caps if (fit_c or c_fixed > 0) else None
+    n_sun = 2 if fit_c else 1
+    n_art = len(art_idx)
 
-    def weights(s):
-        return model.l1(s)[..., None] * dsg.alpha(s) / l1_caps
+    def clear_weights(S):
+        return model.l1(S)[..., None] * dsg.alpha(S) / l1_caps
 
-    def solve_many(S):
-        """f(s), θ for directions S (T, 3), batched."""
-        S = np.atleast_2d(S)
-        M = np.zeros((len(S), N, 1 + len(art_idx)))
-        M[:, sun_idx, 0] = weights(S)
-        for j, i in enumerate(art_idx):
-            M[:, i, 1 + j] = 1.0
+    def sun_columns(S):
+        """(T, n_sun_lights, n_sun) steering columns."""
+        wc = clear_weights(S)
+        if fit_c:
+            return np.stack([wc, np.broadcast_to(w_ov, wc.shape)], axis=-1)
+        if c_fixed > 0:
+            wc = (1.0 - c_fixed) * wc + c_fixed * w_ov
+        return wc[..., None]
+
+    def _lsq(M):
         GM = np.einsum("tnk,nm,tml->tkl", M, G, M)
         Mb = np.einsum("tnk,n->tk", M, b)
         theta = np.einsum("tkl,tl->tk", np.linalg.pinv(GM, rcond=1e-12), Mb)
         return tt - np.einsum("tk,tk->t", Mb, theta), theta
 
+    def solve_many(S):
+        """f(s) and θ = (sun coefficients…, artificial β…) for directions S (T, 3), batched."""
+        S = np.atleast_2d(S)
+        cols = sun_columns(S)
+        M = np.zeros((len(S), N, n_sun + n_art))
+        M[:, sun_idx, :n_sun] = cols
+        for j, i in enumerate(art_idx):
+            M[:, i, n_sun + j] = 1.0
+        f, theta = _lsq(M)
+        if not fit_c:
+            return f, theta
+        # active sets: both coefficients free, or one of them pinned to 0
+        best_f = np.where(np.all(theta[:, :2] >= 0, axis=1), f, np.inf)
+        best = theta.copy()
+        for keep in (0, 1):
+            sub = np.delete(M, 1 - keep, axis=2)
+            fk, tk = _lsq(sub)
+            ok = (tk[:, 0] >= 0) & (fk < best_f)
+            full = np.insert(tk, 1 - keep, 0.0, axis=1)
+            best_f = np.where(ok, fk, best_f)
+            best[ok] = full[ok]
+        # nothing feasible (a negative exposure either way): sun off, artificial lights only
+        none = ~np.isfinite(best_f)
+        if np.any(none):
+            best[none] = 0.0
+            if n_art:
+                f0, t0 = _lsq(M[none][:, :, 2:])
+                best_f[none] = f0
+                best[np.flatnonzero(none)[:, None], 2 + np.arange(n_art)] = t0
+            else:
+                best_f[none] = tt
+        return best_f, best
+
+    def gram(s):
+        """``Mᵀ G M`` at one direction (for the covariance of the linear coefficients)."""
+        M = np.zeros((N, n_sun + n_art))
+        M[sun_idx, :n_sun] = sun_columns(np.atleast_2d(s))[0]
+        for j, i in enumerate(art_idx):
+            M[i, n_sun + j] = 1.0
+        return M.T @ G @ M
+
     def solve(s):
         f, theta = solve_many(s)
         x = np.zeros(N)
-        x[sun_idx] = theta[0][0] * weights(np.atleast_2d(s))[0]
-        x[art_idx] = theta[0][1:]
+        x[sun_idx] = sun_columns(np.atleast_2d(s))[0] @ theta[0][:n_sun]
+        x[art_idx] = theta[0][n_sun:]
         return float(f[0]), theta[0], x
 
-    return solve, solve_many, dsg
+    return solve, solve_many, dsg, n_sun, gram
 
 
 def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str = "sh",
-                mask=None, grid_deg: float = 1.0) -> SunFit:
+                mask=None, grid_deg: float = 1.0, cloudiness=None) -> SunFit:
     """Sun direction (and intensity) whose steered image best matches ``target``.
 
     Parameters
@@ -111,6 +184,9 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
         Per-pixel weights (see :func:`rendspace_photo.inverse.fit`).
     grid_deg : float, optional
         Spacing [°] of the global search before refinement.
+    cloudiness : None, float or 'fit', optional
+        ``None`` (default): the captures' clear sky (cloudiness 0, not modelled); a number in
+        [0, 1]: that fixed blend with the overcast sky; ``'fit'``: recovered with the direction.
 
     Returns
     -------
@@ -121,6 +197,8 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     from .fit import _pixel_weights, read_target
     from .normal import gram_pass
 
+    if cloudiness is not None and not (isinstance(cloudiness, str) and cloudiness == "fit"):
+        cloudiness = check_cloudiness(cloudiness)
     if not any(k == "sun" for k in space.kinds):
         raise InputError("--sun needs a space with sun captures (lights of kind 'sun' with a "
                          "direction; see 'rendspace ingest --sun')")
@@ -137,7 +215,8 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     plain = mask is None and _bad == 0
     prob = gram_pass("scalar", space.images, Tc, None if plain else w)[0]
     G, b, tt = prob.G, prob.b[:, 0], float(prob.tt[0])
-    solve, solve_many, dsg = _objective_factory(space, G, b, tt, sky, order, basis)
+    solve, solve_many, dsg, n_sun, gram = _objective_factory(space, G, b, tt, sky, order, basis,
+                                                       cloudiness)
 
     # global search on a zenith/azimuth grid over the upper hemisphere, then Nelder–Mead
     grid = []
@@ -191,12 +270,28 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     out = float(dsg.outside_span(s))
     if out > 1e-2:
         warnings.append(f"the recovered sun lies {100 * out:.1f}% outside what the captures span")
+    intensity, cloud, cloud_unc = float(theta[0]), cloudiness, None
+    if n_sun == 2:
+        c_cl, c_ov = float(theta[0]), float(theta[1])
+        intensity = c_cl + c_ov
+        cloud = c_ov / intensity if intensity > 0 else float("nan")
+        if intensity > 0:
+            cov = sigma2 * np.linalg.pinv(gram(s), rcond=1e-12)[:2, :2]
+            g = np.array([-c_ov, c_cl]) / intensity ** 2
+            cloud_unc = float(np.sqrt(max(g @ cov @ g, 0.0)))
+        else:
+            warnings.append("the fit gives the sun no weight: the cloudiness is undetermined")
+        if cloud > 0.95:
+            warnings.append(f"cloudiness {cloud:.2f}: the sky is nearly overcast, which does not "
+                            "depend on the sun; the direction is weakly determined")
     zen, az = angles_from_direction(s)
     return SunFit(direction=tuple(float(v) for v in s), zenith=float(zen), azimuth=float(az),
-                  uncertainty_deg=unc, intensity=float(theta[0]),
+                  uncertainty_deg=unc, intensity=intensity,
                   relative_residual=float(np.sqrt(max(fmin, 0.0) / tt)) if tt > 0 else float("inf"),
                   outside_span=out, times=[], warnings=warnings,
-                  weights={n: float(v) for n, v in zip(space.names, x)})
+                  weights={n: float(v) for n, v in zip(space.names, x)},
+                  cloudiness=cloud, cloudiness_fitted=n_sun == 2,
+                  cloudiness_uncertainty=cloud_unc)
 
 
 def sun_times(direction, date: str, site, *, utc_offset: str, uncertainty_deg: float = 0.0,

@@ -91,3 +91,63 @@ def test_fit_cli_sun(tmp_path, cli, scene):
         assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
                                *argv), contains=needle)
         assert not (tmp_path / "f2.json").exists()
+
+
+CLOUD_TOL = 0.05   # recovered cloudiness (the tolerance)
+
+
+def _cloudy_truth(s, b):
+    rng = np.random.default_rng(7)
+    u, T = _scene(rng, n_dirs=3000)
+    img = (1 - b) * (T @ get_sky("clear").radiance(u, s)) + b * (T @ get_sky("overcast")
+                                                                 .radiance(u, s))
+    return img.reshape(20, 20, 1).repeat(3, axis=2)
+
+
+@pytest.mark.parametrize("b", [0.3, 0.6])
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_cloudiness_and_direction_recovered(scene, b, noise):
+    space, s, _ = scene
+    truth = _cloudy_truth(s, b)
+    rng = np.random.default_rng(2)
+    tgt = 2.5 * truth + rng.normal(0, noise * 2.5 * truth.mean(), truth.shape)
+    r = recover_sun(space, tgt.astype(np.float32), order=3, cloudiness="fit")
+    assert r.cloudiness_fitted and abs(r.cloudiness - b) < CLOUD_TOL
+    assert _angle(r.direction, s) < ANGLE_TOL
+    assert r.intensity == pytest.approx(2.5, rel=0.05)
+    assert 0 < r.cloudiness_uncertainty < CLOUD_TOL
+
+
+def test_cloudiness_fit_stays_in_bounds_and_fixed_value(scene):
+    space, s, truth = scene
+    r = recover_sun(space, truth.astype(np.float32), order=3, cloudiness="fit")
+    assert 0.0 <= r.cloudiness < CLOUD_TOL                       # a clear target
+    cloudy = _cloudy_truth(s, 0.5)
+    fixed = recover_sun(space, cloudy.astype(np.float32), order=3, cloudiness=0.5)
+    assert fixed.cloudiness == 0.5 and not fixed.cloudiness_fitted
+    assert _angle(fixed.direction, s) < ANGLE_TOL
+    wrong = recover_sun(space, cloudy.astype(np.float32), order=3)
+    assert fixed.relative_residual < wrong.relative_residual
+    for bad in (-0.2, 1.5, "cloudy"):
+        with pytest.raises(InputError, match="cloudiness"):
+            recover_sun(space, truth, cloudiness=bad)
+
+
+def test_fit_cli_cloudiness(tmp_path, cli, scene):
+    space, s, _ = scene
+    space.save(tmp_path / "sun.exr", storage="float")
+    tgt = write_exr(tmp_path / "t.exr", _cloudy_truth(s, 0.4))
+    res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "fit.json", "--sun",
+              "--order", "3", "--cloudiness", "fit", "--json")
+    assert res.code == 0, res.err
+    sun = json.loads((tmp_path / "fit.json").read_text())["sun"]
+    assert sun["cloudiness_fitted"] and abs(sun["cloudiness"] - 0.4) < CLOUD_TOL
+    res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f1.json", "--sun",
+              "--order", "3", "--cloudiness", "0.4", "--json")
+    assert res.code == 0 and json.loads(res.out)["sun"]["cloudiness"] == 0.4
+    for argv, needle in ((["--sun", "--cloudiness", "2"], "[0, 1]"),
+                         (["--sun", "--cloudiness", "some"], "fit or"),
+                         (["--cloudiness", "fit"], "goes with --sun")):
+        assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
+                               *argv), contains=needle)
+        assert not (tmp_path / "f2.json").exists()

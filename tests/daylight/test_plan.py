@@ -1,0 +1,111 @@
+"""Capture planning: better steering than a uniform spread in time, honest rank, clean errors."""
+import json
+from datetime import datetime, timedelta
+
+import numpy as np
+import pytest
+from synthetic_fixtures.analytic_sky import make_sky_scene
+
+from rendspace_photo.bench.plan import steering_errors
+from rendspace_photo.daylight import Site, sun_position
+from rendspace_photo.daylight.plan import (candidate_times, parse_zone, plan_captures,
+                                           select_captures, uniform_in_time)
+from rendspace_photo.daylight.sky import get_sky
+from rendspace_photo.errors import InputError
+from tests.conftest import assert_clean_error
+
+PARIS = Site(latitude=48.85, longitude=2.35)
+ZONE = parse_zone(tz="Europe/Paris")
+STEP = 30.0   # [min] a coarse grid keeps the tests quick
+
+
+@pytest.fixture(scope="module")
+def season():
+    """A plan for March–September and held-out suns of those dates, off the grid."""
+    plan = plan_captures(PARIS, "2026-03-01", until="2026-09-30", zone=ZONE, count=10,
+                         step_minutes=STEP)
+    times, pos = candidate_times(PARIS, "2026-03-01", "2026-09-30", zone=ZONE,
+                                 step_minutes=STEP)
+    rng = np.random.default_rng(4)
+    picks = rng.choice(len(times), 80, replace=False)
+    held = sun_position([times[i] + timedelta(minutes=11) for i in picks], PARIS)
+    return plan, pos, held.direction[held.zenith < 85]
+
+
+def test_plan_beats_uniform_in_time_on_the_analytic_scene(season):
+    plan, pos, targets = season
+    scene = make_sky_scene(np.random.default_rng(9), n_px=300, n_dirs=2000)
+    sky = get_sky("clear")
+    mine = steering_errors(scene, sky, plan.direction, targets)
+    naive = steering_errors(scene, sky, pos.direction[uniform_in_time(len(pos.zenith), 10)],
+                            targets)
+    assert mine["worst"] < naive["worst"] and mine["worst"] < 0.1
+    assert plan.quality["lebesgue_max"] < plan.baseline["lebesgue_max"]
+    assert plan.quality["design"]["rank"] == 9 and plan.target_rank == 9
+
+
+def test_one_day_spans_rank_5_and_says_so():
+    plan = plan_captures(PARIS, "2026-06-21", zone=ZONE, step_minutes=STEP)
+    assert len(plan.times) == 10 and plan.target_rank == 5
+    assert plan.quality["design"]["rank"] == 5
+    assert plan.quality["outside_span_max"] < 1e-2
+    assert any("rank 5 of the 9" in w for w in plan.warnings)
+    # every time is on that day, zone-aware, with the sun above the minimum altitude
+    for t, z in zip(plan.times, plan.zenith):
+        dt = datetime.fromisoformat(t)
+        assert dt.utcoffset() == timedelta(hours=2) and dt.date().isoformat() == "2026-06-21"
+        assert 90 - z >= 5.0
+
+
+def test_select_captures_on_plain_arrays(rng):
+    cand = rng.normal(size=(200, 3))
+    cand[:, 2] = np.abs(cand[:, 2])
+    cand /= np.linalg.norm(cand, axis=1, keepdims=True)
+    idx = select_captures(cand, cand, count=9, order=2)
+    assert len(set(idx.tolist())) == 9
+    with pytest.raises(InputError, match="at least 9"):
+        select_captures(cand, cand, count=8, order=2)
+
+
+def test_cli_plan_json(cli):
+    res = cli("plan", "--lat", "48.85", "--lon", "2.35", "--date", "2026-06-21", "--until",
+              "2026-07-05", "--utc-offset", "+02:00", "--step", "30", "--order", "1",
+              "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["count"] == 5 and len(rep["captures"]) == 5
+    assert set(rep["captures"][0]) == {"time", "zenith", "azimuth", "elevation", "direction"}
+    assert {"design", "lebesgue_max", "noise_gain_max", "noise_gain_median",
+            "outside_span_max", "sky_error_worst", "sky_error_median", "baseline_uniform_time",
+            "target_rank", "candidates", "targets", "dates", "site", "warnings"} <= set(rep)
+    assert rep["design"]["rank"] == rep["target_rank"] == 4
+    assert rep["dates"] == ["2026-06-21", "2026-07-05"]
+    res = cli("plan", "--lat", "48.85", "--lon", "2.35", "--date", "2026-06-21", "--tz",
+              "Europe/Paris", "--step", "30")
+    assert res.code == 0, res.err
+    assert "+02:00" in res.out and "uniform in time" in res.out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["--lat", "48", "--lon", "2", "--date", "21/06/2026", "--utc-offset", "+02:00"],
+     "YYYY-MM-DD"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--until", "2026-06-01",
+      "--utc-offset", "+02:00"], "before"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--count", "5",
+      "--utc-offset", "+02:00"], "at least 9"),
+    (["--lon", "2", "--date", "2026-06-21", "--utc-offset", "+02:00"], "--lat"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21"], "--utc-offset"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--tz", "Mars/Olympus"],
+     "unknown time zone"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--utc-offset", "2h"], "offset"),
+    (["--lat", "80", "--lon", "15", "--date", "2026-12-21", "--utc-offset", "+01:00"],
+     "polar night"),
+    (["--lat", "95", "--lon", "15", "--date", "2026-12-21", "--utc-offset", "+01:00"],
+     "latitude"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--utc-offset", "+02:00",
+      "--step", "0"], "--step"),
+    (["--lat", "48", "--lon", "2", "--date", "2026-06-21", "--utc-offset", "+02:00",
+      "--order", "-1"], "--order"),
+])
+def test_cli_plan_errors(cli, argv, needle):
+    assert_clean_error(cli("plan", *argv), contains=needle)
