@@ -325,7 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--white-balance", default=None, metavar="daylight|camera|R,G,B",
                    help="RAW white balance shared by every frame (default daylight)")
     s.add_argument("--reference", default=None, metavar="NAME",
-                   help="alignment and white-balance reference (default the first light)")
+                   help="exposure, white-balance and alignment reference (default: the first "
+                   "light; for alignment the most broadly lit light)")
     s.add_argument("--align", default=_INGEST_DEFAULTS["align"],
                    choices=["off", "auto", "translation", "euclidean", "affine", "homography"],
                    help="register frames to the reference (default off)")

@@ -3,7 +3,8 @@
 A manifest (``rendspace ingest --manifest M.toml``)::
 
     [space]
-    reference = "key"            # alignment and white-balance reference (default: first light)
+    reference = "key"            # exposure, white-balance and alignment reference (default: the
+                                 # first light; for alignment the most broadly lit one)
     colour_space = "linear-srgb" # working space: linear-srgb, acescg, …, or camera
     white_balance = "daylight"   # daylight | camera (the reference's as-shot) | [r, g, b]
     align = "auto"               # off | auto | translation | euclidean | affine | homography

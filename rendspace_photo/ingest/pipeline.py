@@ -317,6 +317,16 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
     return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
 
 
+def _broadest(images: dict) -> str:
+    """The light that lights the largest part of the frame: the default alignment reference
+    (a spot that lights a fifth of the frame constrains rotation poorly)."""
+    def lit(img):
+        lum = img.mean(axis=2)
+        top = np.percentile(lum, 99.5)
+        return np.count_nonzero(lum > 0.05 * top) if top > 0 else 0
+    return max(images, key=lambda n: lit(images[n]))
+
+
 def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
            warn=None) -> tuple[RenderingSpace, dict]:
     """Run the ingest pipeline of an :class:`IngestPlan`.
@@ -416,20 +426,22 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     by_name = {e["name"]: e for e in report_lights}
     # Alignment to the reference light.
     t = time.perf_counter()
+    align_ref = ref_name
     if plan.align != "off" and len(plan.lights) > 1:
         from ..errors import AlignmentError
         from .align import apply_alignment, estimate_alignment
 
-        ref_img = images[ref_name]
+        align_ref = plan.reference or _broadest(images)
+        ref_img = images[align_ref]
         for li in plan.lights:
-            if li.name == ref_name:
+            if li.name == align_ref:
                 by_name[li.name]["alignment"] = {"reference": True}
                 continue
             try:
                 al = estimate_alignment(ref_img, images[li.name], model=plan.align,
                                         skip_below_px=plan.align_threshold_px)
             except AlignmentError as exc:
-                raise AlignmentError(f"light {li.name!r}: alignment to {ref_name!r} failed: "
+                raise AlignmentError(f"light {li.name!r}: alignment to {align_ref!r} failed: "
                                      f"{exc}") from None
             rep = al.to_json()
             if not al.skipped:
@@ -493,6 +505,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                            allow_nonfinite=allow_nonfinite)
     secs["stack"] = time.perf_counter() - t
     report = {"lights": report_lights, "reference": ref_name,
+              "alignment_reference": None if plan.align == "off" else align_ref,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,
               "seconds": secs}

@@ -1,0 +1,64 @@
+"""Alignment inside the ingest pipeline: RAW frames of differently lit lights, known motion."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rendspace_photo.errors import AlignmentError
+from rendspace_photo.ingest import ingest, plan_from_args
+from synthetic_fixtures.dng import write_dng
+from synthetic_fixtures.motion import albedo_texture, corner_error_px, euclidean_matrix, moved_pair
+
+#: Issue 3: known shifts and rotations recovered within 0.1 px (corners) and 0.05°.
+TOL_PX = 0.1
+TOL_DEG = 0.05
+
+
+@pytest.fixture(scope="module")
+def lit():
+    from synthetic_fixtures import render_room
+
+    room = render_room(width=256, height=192)
+    frames = dict(zip(room.names, room.images))
+    k = 0.5 / max(float(f.max()) for f in frames.values())
+    return {n: f * k for n, f in frames.items()}, albedo_texture((192, 256), seed=1)
+
+
+def _write(tmp_path, name, img, rng, t=1 / 60):
+    p = tmp_path / f"{name}.dng"
+    write_dng(p, img, time=t, f_number=8, iso=100, rng=rng)
+    return f"{name}={p}"
+
+
+def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit, rng):
+    frames, tex = lit
+    truth = euclidean_matrix(angle_deg=0.6, shift=(1.35, -0.8), centre=(112, 80))
+    moved = moved_pair(frames["ambient"] * 4, frames["fill"], truth, texture=tex)
+    static = moved_pair(frames["ambient"] * 4, frames["key"], np.eye(3), texture=tex)
+    args = [_write(tmp_path, "key", static.moving, rng),
+            _write(tmp_path, "fill", moved.moving, rng),
+            _write(tmp_path, "ambient", moved.reference, rng, t=1 / 15)]
+    space, rep = ingest(plan_from_args(args, align="auto"))
+    # The ambient lights most of the frame: it is the default alignment reference.
+    assert rep["alignment_reference"] == "ambient"
+    fill = rep["lights"][1]["alignment"]
+    assert not fill["skipped"]
+    assert corner_error_px(np.asarray(fill["matrix"]), truth, space.shape) < TOL_PX
+    assert abs(fill["rotation_deg"] - 0.6) < TOL_DEG
+    # The key spot lights a fifth of the frame; with shot noise its static estimate is
+    # 0.04–0.095 px over seeds, under the 0.1 px threshold.
+    assert rep["lights"][0]["alignment"]["skipped"]
+    # The static frame's pixels are the decoded ones, untouched by resampling.
+    from rendspace_photo.ingest.raw import decode_raw, raw_white_balance
+
+    raw = decode_raw(tmp_path / "key.dng", white_balance=raw_white_balance(tmp_path / "key.dng"))
+    np.testing.assert_array_equal(space.images[0], raw.image)
+
+
+def test_alignment_failure_names_the_frame(tmp_path, lit, rng):
+    frames, tex = lit
+    noise = rng.uniform(0.05, 0.3, frames["fill"].shape)
+    args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
+            _write(tmp_path, "junk", noise, rng)]
+    with pytest.raises(AlignmentError, match="light 'junk': alignment to 'fill' failed"):
+        ingest(plan_from_args(args, align="auto", reference="fill"))
