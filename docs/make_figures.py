@@ -16,6 +16,8 @@ It writes
   ``rgb`` and ``rgb`` + Huber weights, shown as target | fitted | ``|residual|`` (×4);
 * ``docs/images/daylight_dome.png`` — steering error vs order against the dome ground truth
   and the oracle, and the truth vs steered images for one sun (``docs/daylight.md``);
+* ``docs/images/ingest_align_merge.png`` — alignment and bracket merge of synthetic RAW captures
+  through ``rendspace_photo.ingest`` (``docs/capture.md``);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
 * ``docs/images/bench_relight.json`` — the bench result the figure and table were made from;
 * ``docs/bench_table.md`` — the tables (relight rows, then fit rows when the result has them),
@@ -48,6 +50,7 @@ MAX_BYTES = 500_000
 DEMO_PICTURES = ("contact_sheet.png", "as_shot.png", "coloured.png")
 FIT_PICTURE = "fit_match.png"
 DOME_PICTURE = "daylight_dome.png"
+INGEST_PICTURE = "ingest_align_merge.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -224,6 +227,105 @@ def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
           + f"; oracle {100 * float(np.median(orc)):.2f}%", file=sys.stderr)
     return {"orders": orders, "median_percent": med, "worst_percent": worst,
             "oracle_median_percent": 100 * float(np.median(orc))}
+
+
+# --- (a3) ingest: alignment and bracket merge -----------------------------------------------
+def ingest_figure(path: Path = IMAGES / INGEST_PICTURE) -> dict:
+    """Alignment and bracket merge of synthetic DNGs, through the real ingest pipeline.
+
+    Top: the room at 256×192 with a known albedo texture, the ``fill`` frame moved by 0.6° and
+    (1.35, −0.8) px against the ``ambient`` frame (the default reference: it lights most of the
+    frame); the lighting-robust images the aligner compares, and their difference before and
+    after the estimated warp. Bottom: ``key`` shot at 1/250, 1/60 and 1/15 s (the longest clips),
+    and the relative error of the merged radiance (channel mean) where the longest one clipped.
+    """
+    import tempfile
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from synthetic_fixtures import render_room
+    from synthetic_fixtures.dng import write_dng
+    from synthetic_fixtures.motion import (albedo_texture, corner_error_px, euclidean_matrix,
+                                           moved_pair)
+
+    from rendspace_photo.display import to_display
+    from rendspace_photo.ingest import ingest, plan_from_args
+    from rendspace_photo.ingest.align import apply_alignment, estimate_alignment, \
+        lighting_robust_image
+
+    room = render_room(width=256, height=192)
+    frames = dict(zip(room.names, room.images))
+    k = 0.5 / max(float(f.max()) for f in frames.values())
+    tex = albedo_texture((192, 256), seed=1)
+    truth_m = euclidean_matrix(angle_deg=0.6, shift=(1.35, -0.8), centre=(112, 80))
+    pair = moved_pair(frames["ambient"] * 4 * k, frames["fill"] * k, truth_m, texture=tex)
+    key = moved_pair(frames["ambient"] * 4 * k, frames["key"] * 3 * k, np.eye(3), texture=tex)
+    rng = np.random.default_rng(7)
+    times = (1 / 250, 1 / 60, 1 / 15)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        write_dng(d / "amb.dng", pair.reference, time=1 / 30, rng=rng)
+        write_dng(d / "fill.dng", pair.moving, time=1 / 60, rng=rng)
+        args = [f"ambient={d / 'amb.dng'}", f"fill={d / 'fill.dng'}"]
+        for j, t in enumerate(times):
+            write_dng(d / f"key{j}.dng", key.moving, time=t, rng=rng)
+            args.append(f"key={d / f'key{j}.dng'}")
+        space, rep = ingest(plan_from_args(args, align="auto"))
+        singles, _ = ingest(plan_from_args([f"k{j}={d / f'key{j}.dng'}" for j in range(3)]))
+    amb, fill, merged = (space.images[space.names.index(n)] for n in ("ambient", "fill", "key"))
+    al = rep["lights"][space.names.index("fill")]["alignment"]
+    err_px = corner_error_px(np.asarray(al["matrix"]), truth_m, space.shape)
+    # Robust images before and after (the pipeline warped 'fill'; redo it on the raw frame).
+    raw_fill = pair.moving * (1 / 30) / (1 / 60)
+    r_ref, ok_ref = lighting_robust_image(amb)
+    r_mov, _ = lighting_robust_image(raw_fill)
+    est = estimate_alignment(amb, raw_fill, model="auto")
+    warped, valid = apply_alignment(raw_fill, est)
+    r_aft, _ = lighting_robust_image(warped)
+    # Merge error: the space unit is full scale at the reference exposure (ambient, 1/30 s);
+    # the DNG radiance unit is full scale at 1/60 s. Relative error of the luminance-like mean.
+    truth_key = key.moving * (1 / 30) / (1 / 60)
+    clipped = key.moving.max(axis=2) * 4 > 0.9
+    rel = np.abs(merged.mean(axis=2) - truth_key.mean(axis=2)) / np.maximum(
+        truth_key.mean(axis=2), 1e-3)
+    med_clip = float(np.median(rel[clipped]))
+    exp_ev = -float(np.log2(np.percentile(merged, 99.5)))
+
+    def show(ax, img, title, *, ev=exp_ev):
+        enc, _ = to_display(np.ascontiguousarray(img, np.float32), colour_space="linear-srgb",
+                            exposure=ev)
+        ax.imshow(enc, interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+        ax.axis("off")
+
+    def grey(ax, img, title, vmax):
+        ax.imshow(img, cmap="magma", vmin=0, vmax=vmax, interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+        ax.axis("off")
+
+    fig, axes = plt.subplots(2, 4, figsize=(13, 5.4))
+    show(axes[0, 0], amb, "reference: ambient (broadest light)")
+    show(axes[0, 1], raw_fill, "fill, moved 0.6° and (1.35, −0.8) px")
+    vmax = float(np.percentile(np.abs(r_ref - r_mov)[ok_ref], 99))
+    grey(axes[0, 2], np.where(ok_ref, np.abs(r_ref - r_mov), 0),
+         "|robust ref − robust fill| before", vmax)
+    grey(axes[0, 3], np.where(ok_ref & valid, np.abs(r_ref - r_aft), 0),
+         f"after alignment (corner error {err_px:.3f} px)", vmax)
+    for j, t in enumerate(times):
+        show(axes[1, j], singles.images[j], f"key at 1/{round(1 / t)} s (own exposure)",
+             ev=exp_ev + np.log2(t / times[0]))
+    grey(axes[1, 3], np.where(clipped, rel, 0),
+         f"merged: |error| in the clipped area, median {100 * med_clip:.2f}%", 0.05)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    print(f"wrote {path.relative_to(DOCS.parent)}; alignment corner error {err_px:.3f} px, "
+          f"merge median error {100 * med_clip:.2f}% where 1/15 s clipped", file=sys.stderr)
+    return {"alignment_corner_error_px": err_px, "merge_median_error_clipped": med_clip}
 
 
 # --- (b) bench figure -----------------------------------------------------------------------
@@ -411,6 +513,7 @@ def main(argv=None) -> int:
     if not args.skip_demo:
         demo_pictures()
     dome_figure()
+    ingest_figure()
     if args.figures_only:
         return 0
 

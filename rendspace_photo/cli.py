@@ -72,6 +72,7 @@ def _progress(quiet: bool):
 
 
 # --- commands -------------------------------------------------------------------------------
+#: Ingest options of files given on the command line (a manifest has its own defaults).
 _INGEST_DEFAULTS = {"colour_space": "linear-srgb", "align": "off"}
 
 
@@ -101,8 +102,6 @@ def _cmd_ingest(args) -> int:
                               "--manifest")
         plan = load_manifest(args.manifest)
         for k, v in options.items():  # command-line options override the manifest's [space]
-            if k in ("colour_space", "align") and v == _INGEST_DEFAULTS[k]:
-                continue
             setattr(plan, k, v)
         plan.validate()
     else:
@@ -112,7 +111,8 @@ def _cmd_ingest(args) -> int:
             if not sep:
                 raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
             suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
-        plan = plan_from_args(args.files, ambient=args.ambient or (), suns=suns, **options)
+        plan = plan_from_args(args.files, ambient=args.ambient or (), suns=suns,
+                              **{**_INGEST_DEFAULTS, **options})
         plan.validate()
     inputs = [p for li in plan.lights for p in li.files]
     if plan.response is not None:
@@ -319,17 +319,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="subtract the ambient frame from every light frame")
     s.add_argument("--sun", action="append", metavar="NAME=X,Y,Z",
                    help="mark a sun capture and its sun direction (x east, y north, z up)")
-    s.add_argument("--colour-space", default=_INGEST_DEFAULTS["colour_space"],
+    s.add_argument("--colour-space", default=None,
                    help="working space (RAW and 8-bit files are converted into it; linear "
-                   "files are in it already): linear-srgb, acescg, …, camera")
+                   "files are in it already): linear-srgb (default), acescg, …, camera")
     s.add_argument("--white-balance", default=None, metavar="daylight|camera|R,G,B",
                    help="RAW white balance shared by every frame (default daylight)")
     s.add_argument("--reference", default=None, metavar="NAME",
                    help="exposure, white-balance and alignment reference (default: the first "
                    "light; for alignment the most broadly lit light)")
-    s.add_argument("--align", default=_INGEST_DEFAULTS["align"],
+    s.add_argument("--align", default=None,
                    choices=["off", "auto", "translation", "euclidean", "affine", "homography"],
-                   help="register frames to the reference (default off)")
+                   help="register frames to the reference (default: off for files, the "
+                   "manifest's align, 'auto', with --manifest)")
     s.add_argument("--align-threshold", type=float, default=None, metavar="PX",
                    help="motion below this is not resampled (default 0.1 px: below what alignment can measure)")
     s.add_argument("--response", default=None, metavar="CURVE.json",
@@ -368,9 +369,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Least-squares module weights that make the basis match a "
                        "target (paper §7); FIT.json is a look file for 'relight --look'.")
     s.add_argument("space", metavar="SPACE.exr")
-    s.add_argument("target", metavar="TARGET", help="image file, or a directory of them")
+    s.add_argument("target", metavar="TARGET", help="image or camera RAW file, a directory of "
+                   "them, or a video (MP4, MOV, AVI …): one fit per frame")
     s.add_argument("-o", "--output", required=True, metavar="FIT.json",
-                   help="output file (a directory for a directory of targets)")
+                   help="output file (a directory for a directory of targets or a video)")
     s.add_argument("--mode", default="scalar", choices=["scalar", "rgb", "matrix"])
     s.add_argument("--nonneg", action="store_true", help="weights ≥ 0")
     s.add_argument("--bounds", metavar="LO,HI", help="box bounds (use --bounds=-1,2 for "
@@ -394,6 +396,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--cloudiness", metavar="fit|B", help="with --sun: 'fit' to recover the "
                    "cloudiness too, or a fixed B in [0, 1] (0 clear, 1 overcast; default 0)")
+    s.add_argument("--frame-step", type=int, metavar="N", help="video target: fit every N-th "
+                   "frame (default 1)")
+    s.add_argument("--max-frames", type=int, metavar="M", help="video target: at most M frames")
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     s.set_defaults(func=_later("cmd_fit"))
 

@@ -271,7 +271,12 @@ def _response(plan: IngestPlan, exposures: dict):
 
 
 def _flicker(frames, levels, *, lo=0.05, hi=0.9) -> list[float]:
-    """Robust gain of each bracket frame against the best-exposed one (median ratio)."""
+    """Flicker gains of the frames of a bracket.
+
+    The gain of each frame against the best-exposed one is the median ratio on pixels well
+    exposed in both; which frame got its nominal exposure is unknowable, so the gains are
+    divided by their median (one frame off is corrected, the bracket's scale kept).
+    """
     counts = [np.count_nonzero((lv > lo) & (lv < hi)) for lv in levels]
     ref = int(np.argmax(counts))
     gains = []
@@ -283,7 +288,8 @@ def _flicker(frames, levels, *, lo=0.05, hi=0.9) -> list[float]:
         a, b = f[ok].mean(axis=-1), frames[ref][ok].mean(axis=-1)
         good = a > 0
         gains.append(float(np.median(b[good] / a[good])) if np.count_nonzero(good) > 100 else 1.0)
-    return gains
+    mid = float(np.median(gains))
+    return [g / mid for g in gains]
 
 
 def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
@@ -406,7 +412,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                                  "(linear float files carry no clipping level)")
             if plan.flicker:
                 gains = _flicker(frames, levels)
-                frames = [f * np.float32(g) if g != 1.0 else f for f, g in zip(frames, gains)]
+                frames = [f * np.float32(g) for f, g in zip(frames, gains)]
                 entry["flicker_gains"] = gains
             from .merge import merge_bracket
 

@@ -133,6 +133,10 @@ def _bad(kind, d, tmp_path, rng):
         return ["ingest", key, "--manifest", d / "m.toml", "-o", out], "one of them"
     if kind == "bad_white_balance":
         return ["ingest", key, "--white-balance", "tungsten", "-o", out], "tungsten"
+    if kind == "alignment_fails":
+        write_dng(d / "noise.dng", rng.uniform(0.05, 0.4, (H, W, 3)), time=1 / 60, rng=rng)
+        return ["ingest", key, d / "noise.dng", "--align", "auto", "--reference", "key", "-o",
+                out], "light 'noise': alignment to 'key' failed"
     if kind == "camera_space_with_jpeg":
         import OpenImageIO as oiio
 
@@ -143,7 +147,8 @@ def _bad(kind, d, tmp_path, rng):
 
 BAD = ["truncated_raw", "not_a_raw", "sizes_differ", "missing_exposure", "unknown_key",
        "unknown_light_key", "missing_file", "duplicate_names", "bad_toml", "bad_role",
-       "all_clipped_bracket", "files_and_manifest", "bad_white_balance", "camera_space_with_jpeg"]
+       "all_clipped_bracket", "files_and_manifest", "bad_white_balance", "camera_space_with_jpeg",
+       "alignment_fails"]
 
 
 @pytest.mark.parametrize("kind", BAD)
@@ -154,3 +159,20 @@ def test_bad_input_is_one_error_line_and_writes_nothing(kind, shots, tmp_path, c
     res = cli(*argv)
     assert_clean_error(res, contains=fragment)
     assert_untouched(tmp_path, before)
+
+
+def test_flicker_correction_removes_a_gain_error_within_a_bracket(shots, tmp_path, rng):
+    """Aperture flicker: one frame of a bracket got 4% less light than its EXIF says."""
+    from rendspace_photo.ingest import ingest, plan_from_args
+
+    d, base = shots
+    for i, (t, gain) in enumerate(((1 / 120, 1.0), (1 / 60, 0.96), (1 / 30, 1.0))):
+        write_dng(d / f"f{i}.dng", base * 2 * gain, time=t, rng=rng, noise=False)
+    args = [f"k={d / f'f{i}.dng'}" for i in range(3)]
+    plain, _ = ingest(plan_from_args(args))
+    fixed, rep = ingest(plan_from_args(args, flicker=True))
+    assert rep["lights"][0]["flicker_gains"] == pytest.approx([1, 1 / 0.96, 1], rel=2e-3)
+    truth = base * 2 * (1 / 120) / (1 / 60)   # space unit: full scale at 1/120 s
+    err_plain = abs(np.median(plain.images[0] / truth) - 1)
+    err_fixed = abs(np.median(fixed.images[0] / truth) - 1)
+    assert err_fixed < 2e-3 < err_plain
