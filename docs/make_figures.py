@@ -16,6 +16,8 @@ It writes
   ``rgb`` and ``rgb`` + Huber weights, shown as target | fitted | ``|residual|`` (×4);
 * ``docs/images/daylight_dome.png`` — steering error vs order against the dome ground truth
   and the oracle, and the truth vs steered images for one sun (``docs/daylight.md``);
+* ``docs/images/daylight_day.png`` — a summer day in Paris steered from 25 dome captures,
+  against the dome truth, and noon from clear to overcast (``docs/daylight.md``);
 * ``docs/images/ingest_align_merge.png`` — alignment and bracket merge of synthetic RAW captures
   through ``rendspace_photo.ingest`` (``docs/capture.md``);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
@@ -51,6 +53,7 @@ DEMO_PICTURES = ("contact_sheet.png", "as_shot.png", "coloured.png")
 FIT_PICTURE = "fit_match.png"
 DOME_PICTURE = "daylight_dome.png"
 INGEST_PICTURE = "ingest_align_merge.png"
+DAY_PICTURE = "daylight_day.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -227,6 +230,77 @@ def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
           + f"; oracle {100 * float(np.median(orc)):.2f}%", file=sys.stderr)
     return {"orders": orders, "median_percent": med, "worst_percent": worst,
             "oracle_median_percent": 100 * float(np.median(orc))}
+
+
+# --- (a2b) a day of daylight ------------------------------------------------------------------
+def day_figure(path: Path = IMAGES / DAY_PICTURE, *, order: int = 3) -> dict:
+    """A day's frames steered from sun captures, the dome truth beneath, and cloudiness at noon.
+
+    The dome (``synthetic_fixtures.dome``, cached) gives 25 sun captures on a Fibonacci spiral
+    under the clear sky; the frames are 21 June 2026 in Paris every two hours from 06:00 to
+    20:00 (CEST) by order-``order`` steering (paper eq. 11), one matrix product for the day
+    (``daylight.animate.steering_matrix``); the truth row is the dome under the same suns; the
+    last row is 14:00 with cloudiness 0 … 1 (§6.7 blend). One display exposure for all.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from synthetic_fixtures.dome import render_dome
+
+    from rendspace_photo.bench.dome import DOME_SIZE, steering_vs_dome
+    from rendspace_photo.daylight import Site, sun_position
+    from rendspace_photo.daylight.animate import steering_matrix
+    from rendspace_photo.display import to_display
+
+    w, h = DOME_SIZE
+    dome = render_dome(width=w, height=h)
+    hours = list(range(6, 21, 2))
+    times = [f"2026-06-21T{hh:02d}:00:00+02:00" for hh in hours]
+    pos = sun_position(times, Site(latitude=48.85, longitude=2.35))
+    up = pos.zenith < 88
+    hours = [hh for hh, u in zip(hours, up) if u]
+    suns = pos.direction[up]
+    res = steering_vs_dome(dome, sky="clear", orders=(order,), suns=suns)
+    space = res["space"]
+    clouds = (0.0, 0.25, 0.5, 0.75, 1.0)
+    noon = sun_position(["2026-06-21T14:00:00+02:00"], Site(latitude=48.85,
+                                                            longitude=2.35)).direction[0]
+    W, _ = steering_matrix(space, np.repeat(noon[None], len(clouds), axis=0), sky="clear",
+                           order=order, cloudiness=np.array(clouds))
+    C = space.images.reshape(space.n_lights, -1).astype(np.float64)
+    cloudy = (W @ C).reshape((len(clouds),) + space.images.shape[1:])
+    exposure = -float(np.log2(np.percentile(res["truth"], 99.5)))
+    ncol = len(hours)
+    fig, axes = plt.subplots(3, ncol, figsize=(1.7 * ncol, 4.4))
+
+    def show(ax, img, title):
+        enc, _ = to_display(np.ascontiguousarray(img, np.float32), colour_space="linear-srgb",
+                            exposure=exposure)
+        ax.imshow(enc, interpolation="nearest")
+        ax.set_title(title, fontsize=7)
+        ax.axis("off")
+
+    for j, hh in enumerate(hours):
+        show(axes[0, j], res["steered"][order][j],
+             f"{hh:02d}:00 steered ({100 * res['error'][order][j]:.1f}%)")
+        show(axes[1, j], res["truth"][j], f"{hh:02d}:00 dome truth")
+    for j in range(ncol):
+        if j < len(clouds):
+            show(axes[2, j], cloudy[j], f"14:00, cloudiness {clouds[j]:g}")
+        else:
+            axes[2, j].axis("off")
+    fig.suptitle(f"21 June 2026, Paris: order-{order} steering from 25 sun captures "
+                 "(relative RMS error vs the dome truth)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    errs = [float(e) for e in res["error"][order]]
+    print(f"wrote {path.relative_to(DOCS.parent)}; day errors "
+          + ", ".join(f"{hh:02d}h {100 * e:.1f}%" for hh, e in zip(hours, errs)), file=sys.stderr)
+    return {"hours": hours, "error": errs}
 
 
 # --- (a3) ingest: alignment and bracket merge -----------------------------------------------
@@ -513,6 +587,7 @@ def main(argv=None) -> int:
     if not args.skip_demo:
         demo_pictures()
     dome_figure()
+    day_figure()
     ingest_figure()
     if args.figures_only:
         return 0

@@ -67,14 +67,19 @@ class RawFrame:
     meta: dict = field(default_factory=dict)
 
 
-def _open(path):
+def _open(path, *, unpack: bool = True):
+    """A LibRaw handle; without ``unpack`` only the metadata is parsed (no pixel data read)."""
     import rawpy
 
     p = Path(path)
     if not p.is_file():
         raise FormatError(f"{str(p)!r}: no such file")
     try:
-        return rawpy.imread(str(p))
+        if unpack:
+            return rawpy.imread(str(p))
+        raw = rawpy.RawPy()
+        raw.open_file(str(p))
+        return raw
     except (rawpy.LibRawError, OSError, ValueError) as exc:
         raise FormatError(f"{str(p)!r} could not be read as a RAW file ({type(exc).__name__}: "
                           f"{exc})") from None
@@ -105,7 +110,7 @@ def raw_white_balance(path, *, source: str = "daylight") -> np.ndarray:
     if source not in _WB_CHOICES:
         raise InputError(f"unknown white balance {source!r}; valid: {', '.join(_WB_CHOICES)} "
                          "or three multipliers R,G,B")
-    with _open(path) as raw:
+    with _open(path, unpack=False) as raw:
         vals = raw.daylight_whitebalance if source == "daylight" else raw.camera_whitebalance
     w = _normalised_wb(vals)
     if w is None:
@@ -152,7 +157,7 @@ def raw_metadata(path) -> dict:
     """LibRaw's metadata of a RAW file without decoding its pixels (see :attr:`RawFrame.meta`)."""
     import rawpy
 
-    with _open(path) as raw:
+    with _open(path, unpack=False) as raw:
         try:
             return _meta(raw)
         except rawpy.LibRawError as exc:
