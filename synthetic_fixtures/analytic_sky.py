@@ -14,16 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rendspace_photo.daylight.patches import fibonacci_hemisphere
+
 __all__ = ["SkyScene", "make_sky_scene", "fibonacci_hemisphere"]
 
-
-def fibonacci_hemisphere(n: int) -> np.ndarray:
-    """``n`` well-spread unit directions on the upper hemisphere (Fibonacci spiral), (n, 3)."""
-    i = np.arange(n) + 0.5
-    z = 1 - i / n
-    r = np.sqrt(1 - z ** 2)
-    a = np.pi * (3 - np.sqrt(5)) * i
-    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
 
 
 @dataclass(frozen=True)

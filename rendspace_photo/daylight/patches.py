@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Subdivision", "get_subdivision", "SUBDIVISIONS", "TREGENZA_ROW_PATCHES",
-           "MAX_MF", "patch_index"]
+           "MAX_MF", "patch_index", "fibonacci_hemisphere"]
 
 #: Patches per altitude band of Tregenza's sky, from the horizon up (the zenith cap not counted).
 TREGENZA_ROW_PATCHES = (30, 30, 24, 24, 18, 12, 6)
@@ -224,3 +224,16 @@ def patch_index(directions, subdivision="tregenza") -> np.ndarray:
     az = np.arctan2(d[..., 0], d[..., 1])                  # from north towards east
     col = np.floor(az / (2 * np.pi / n) + 0.5).astype(np.int64) % n
     return sub.row_start[row] + col
+
+
+def fibonacci_hemisphere(n: int) -> np.ndarray:
+    """``n`` well-spread unit directions on the upper hemisphere (a Fibonacci spiral), (n, 3).
+
+    Equal-area in ``z`` (``z_i = 1 − (i + ½)/n``) with the golden-angle azimuth step: the
+    quadrature points of hemisphere fits and the naive capture spread the planner is compared with.
+    """
+    i = np.arange(n) + 0.5
+    z = 1 - i / n
+    r = np.sqrt(1 - z ** 2)
+    a = np.pi * (3 - np.sqrt(5)) * i
+    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)

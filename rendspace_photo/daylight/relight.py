@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .patches import fibonacci_hemisphere
 from .sky import get_sky
 from .steer import design
 
@@ -75,14 +76,6 @@ def check_cloudiness(value) -> float:
     return c
 
 
-def _hemisphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    z = 1 - i / n
-    r = np.sqrt(1 - z ** 2)
-    a = np.pi * (3 - np.sqrt(5)) * i
-    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
-
-
 def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
     """Weights ``α^ov`` (n,) of the *normalised* captures ``I(s_n)/L1(s_n)`` for the overcast sky.
 
@@ -100,7 +93,7 @@ def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
         The captures' sky.
     """
     model = get_sky(sky) if isinstance(sky, str) else sky
-    u = _hemisphere(_HEMISPHERE_POINTS)
+    u = fibonacci_hemisphere(_HEMISPHERE_POINTS)
     caps = np.asarray(captures, dtype=np.float64)
     E = model.gradation(u[:, 2])[None, :] * model.indicatrix(caps @ u.T)       # (n, D)
     target = get_sky(OVERCAST_SKY).radiance(u, np.array([0.0, 0.0, 1.0]))
