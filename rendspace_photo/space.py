@@ -196,6 +196,7 @@ class RenderingSpace:
             raise InputError(f"colour space {colour_space!r} needs 3 bands, the basis has {C}")
         self._colour_space = colour_space
         self._provenance = dict(provenance or {})
+        self._derived: dict = {}
 
         arr = np.ascontiguousarray(arr)
         finite = np.isfinite(arr)
@@ -243,6 +244,14 @@ class RenderingSpace:
     def colour_space(self) -> str:
         """Name of the linear working colour space."""
         return self._colour_space
+
+    @property
+    def derived(self) -> dict:
+        """Cache of data derived from the (read-only) basis alone, filled by the functions that
+        need it: ``tile_activity`` (relight's tile-activity map) and ``gram`` (the fit's Gram
+        matrices per mode, from the file or one pass). Nothing that depends on other arguments
+        goes here; a new space starts empty."""
+        return self._derived
 
     @property
     def provenance(self) -> dict:

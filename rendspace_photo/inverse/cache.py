@@ -86,5 +86,5 @@ def attach_gram(space, F: np.ndarray, *, rtol: float = 1e-9) -> bool:
     d = np.diag(F)
     if not np.allclose(d, e, rtol=rtol, atol=rtol * max(float(e.max(initial=0.0)), 1e-300)):
         return False
-    space._gram_cache = grams_from_cross(np.asarray(F), C)
+    space.derived["gram"] = grams_from_cross(np.asarray(F), C)
     return True

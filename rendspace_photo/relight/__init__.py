@@ -26,10 +26,9 @@ __all__ = [
 
 def space_activity(space) -> np.ndarray:
     """The tile-activity map of a space, computed once and kept with it (its basis is read-only)."""
-    act = getattr(space, "_activity", None)
+    act = space.derived.get("tile_activity")
     if act is None:
-        act = tile_activity(space.images)
-        space._activity = act
+        act = space.derived["tile_activity"] = tile_activity(space.images)
     return act
 
 

@@ -349,7 +349,7 @@ def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage):
     sp = load_space(p)
     fresh = grams_from_cross(cross_gram(sp.images), 3)
     for mode in ("scalar", "rgb", "matrix"):
-        for g, f in zip(sp._gram_cache[mode], fresh[mode]):
+        for g, f in zip(sp.derived["gram"][mode], fresh[mode]):
             np.testing.assert_allclose(g, f, rtol=1e-12)
 
 
@@ -371,4 +371,4 @@ def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
     out.close()
     with pytest.warns(RuntimeWarning, match="Gram"):
         sp = load_space(q)
-    assert getattr(sp, "_gram_cache", None) is None
+    assert "gram" not in sp.derived
