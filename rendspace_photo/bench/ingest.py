@@ -52,7 +52,7 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
     from ..ingest import ingest, plan_from_args
     from ..ingest.raw import raw_white_balance
 
-    rng = np.random.default_rng(cfg.seed + 5)
+    rng = np.random.default_rng(cfg.seed + 11)
     mp = min(cfg.megapixels, 2.0)
     width = int(np.sqrt(mp * 1e6 * 4 / 3)) // 2 * 2
     height = int(width * 3 / 4) // 2 * 2
@@ -67,11 +67,11 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
             t, f, iso = settings[i]
             write_dng(d / f"l{i}.dng", rad[i], time=t, f_number=f, iso=iso, rng=rng)
             args.append(f"l{i}={d / f'l{i}.dng'}")
-        amb = 0.05 * rad[0]
+        amb = 0.05 * rad[0]               # what is there with the key off, in every key frame
         write_dng(d / "amb.dng", amb, time=1 / 8, f_number=8, iso=100, rng=rng)
         bracket = 6.0 * rad[1]            # clips at 1/15 s, not at 1/250 s
         for j, t in enumerate((1 / 250, 1 / 60, 1 / 15)):
-            write_dng(d / f"b{j}.dng", bracket, time=t, f_number=8, iso=100, rng=rng)
+            write_dng(d / f"b{j}.dng", bracket + amb, time=t, f_number=8, iso=100, rng=rng)
         files = [d / f"l{i}.dng" for i in range(n)]
         wb = raw_white_balance(files[0])
         say(f"  ingest: {n} frames × {width * height / 1e6:.2f} MP")
@@ -140,10 +140,10 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
         bsp, brep = ingest(plan_from_args(bargs, ambient=["amb"], align="off",
                                           subtract_ambient=True))
         t_b = time.perf_counter() - t0
-        clipped = bracket.max(axis=2) * (1 / 15) / (1 / 60) > 0.9     # clipped at 1/15 s
+        clipped = (bracket + amb).max(axis=2) * (1 / 15) / (1 / 60) > 0.9  # clipped at 1/15 s
         # The space's unit is full scale at the reference (first, 1/250 s) exposure; the DNG
-        # model's radiance unit is full scale at 1/60 s.
-        truth_b = (bracket - amb) * (60 / 250)
+        # model's radiance unit is full scale at 1/60 s. Subtracting the ambient leaves the key.
+        truth_b = bracket * (60 / 250)
         okb = clipped & (truth_b.max(axis=2) > 0.02)
         err_b = _median_rel(bsp.images[0], truth_b, okb)
         rows.append({"bench": "ingest", "case": "3-shot bracket + ambient", "storage": "half",

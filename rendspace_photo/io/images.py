@@ -2,8 +2,8 @@
 
 Reading (:func:`read_linear`) accepts scene-referred float files — OpenEXR (half/float) and
 floating-point TIFF — as linear, as their formats define. Integer-coded files (8/16-bit TIFF,
-PNG, JPEG) are display-referred and need linearisation, which the ingest pipeline of issue 3
-adds; until then they are refused with a message rather than guessed at.
+PNG, JPEG) are display-referred: refused here unless sRGB decoding is asked for; the ingest
+pipeline linearises them through a camera response (:mod:`rendspace_photo.ingest.response`).
 
 Writing (:func:`write_image`) picks the format from the extension: ``.exr`` linear (float32 or
 half), ``.png``/``.jpg`` 8-bit and ``.tif`` 16-bit display-referred (see
@@ -75,8 +75,8 @@ def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, 
         if integer and display_referred == "refuse":
             raise FormatError(
                 f"{str(p)!r} holds integer ({', '.join(sorted(types))}) pixels, which are "
-                "display-referred; this ingest takes linear float EXR/TIFF (linearisation of "
-                "8/16-bit files comes with the RAW/JPEG ingest)"
+                "display-referred; read_linear takes linear float EXR/TIFF (rendspace ingest "
+                "linearises 8/16-bit files)"
             )
         names = list(spec.channelnames)
         if all(c in names for c in ("R", "G", "B")):
