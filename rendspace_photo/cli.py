@@ -134,6 +134,7 @@ def _cmd_ingest(args) -> int:
               "colour_space": space.colour_space, "nonfinite_replaced": space.nonfinite_count,
               "seconds": time.perf_counter() - t0, "stages": report["seconds"],
               "reference": report["reference"], "reference_exposure": report["reference_exposure"],
+              "alignment_reference": report["alignment_reference"],
               "white_balance": report["white_balance"], "response": report["response"],
               "light_reports": report["lights"], "warnings": warned,
               **{k: v for k, v in rep.items() if k != "path"}}
@@ -147,7 +148,8 @@ def _cmd_ingest(args) -> int:
                if e.get("alignment") and not e["alignment"].get("reference")
                and not e["alignment"].get("skipped")]
     if plan.align != "off":
-        text += f"; aligned {len(aligned)} of {space.n_lights - 1} frames to {report['reference']}"
+        text += (f"; aligned {len(aligned)} of {space.n_lights - 1} frames to "
+                 f"{report['alignment_reference']}")
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
@@ -476,9 +478,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=_cmd_demo)
 
     s = sub.add_parser("bench", parents=[common], help="run time against error",
-                       description="Relight timed against numpy, OpenCV, OpenImageIO and the "
-                       "memory-read bound; fits against numpy lstsq and scipy NNLS; with errors "
-                       "against float64 references.")
+                       description="Run time against error for every capability: relight "
+                       "against numpy, OpenCV, OpenImageIO and the memory-read bound; fits "
+                       "against numpy lstsq and scipy NNLS; sun recovery against noise; "
+                       "steering and daylight coefficients against the dome truth; the capture "
+                       "planner against naive spreads; ingest against LibRaw's own decode.")
     s.add_argument("--quick", action="store_true", help="small sizes (CI)")
     s.add_argument("--lights", type=int, default=None, help="basis size N (default 16)")
     s.add_argument("--megapixels", type=float, default=None, help="image size (default 4)")
