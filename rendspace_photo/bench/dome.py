@@ -51,7 +51,7 @@ def held_out_suns(n: int) -> np.ndarray:
 
 
 def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, suns=None,
-                     basis="sh") -> dict:
+                     basis="sh", truth=None) -> dict:
     """Steering error against the dome truth at held-out suns, per order, and the oracle's.
 
     Parameters
@@ -63,6 +63,8 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
         Capture suns (default 25 on a Fibonacci spiral).
     suns : (T, 3) array_like, optional
         Held-out suns (default :func:`held_out_suns` (40)).
+    truth : (T, H, W, 3) ndarray, optional
+        ``dome.under(sky, suns)`` when already computed (several capture sets, the same suns).
 
     Returns
     -------
@@ -78,7 +80,7 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
     caps = fibonacci_hemisphere(N_CAPTURES) if captures is None else np.asarray(captures, float)
     suns = held_out_suns(40) if suns is None else np.atleast_2d(np.asarray(suns, float))
     space = sun_capture_space(dome, caps, sky=sky)
-    truth = dome.under(sky, suns)
+    truth = dome.under(sky, suns) if truth is None else truth
     T = len(suns)
     C = space.images.reshape(len(caps), -1).astype(np.float64)
     tr = truth.reshape(T, -1)

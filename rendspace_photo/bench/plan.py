@@ -1,19 +1,31 @@
-"""Capture-planner benchmark: planned sun captures against naive spreads, on the analytic sky.
+"""Capture-planner benchmark: planned sun captures against naive spreads, on two scenes.
 
-Scene: ``synthetic_fixtures.analytic_sky`` (400 Lambertian points with random normals and
-occluders, clear sky of paper eq. 6 on a dome). Site Paris (48.85° N, 2.35° E, Europe/Paris).
-Ten captures, order-2 steering, chosen by
+Site Paris (48.85° N, 2.35° E, Europe/Paris); date ranges: the year 2026, March–September 2026
+(full run only) and the single day 2026-06-21. Ten captures, order-2 steering (the full run adds
+order 3 with 17 captures, ``(K+1)² + 1``), chosen by
 
 * ``plan_captures`` (minimax Lebesgue constant over the targets of the date range),
 * uniform in time over the daylight grid of the same dates,
 * a Fibonacci spiral on the hemisphere (the spread of the daylight notes; directions the sun may
-  never reach there — a rendered basis could use them, a photographed one cannot).
+  never reach there — a rendered basis could use them, a photographed one cannot; the lowest
+  point is at 2.9° altitude),
+* the same spiral made reachable: each point replaced by the nearest sun of the planning grid
+  not taken yet (:func:`fibonacci_reachable`). On one day every point lands on that day's arc,
+  where the points of the spiral nearest to it are: a naive spread a photographer could follow.
 
-Held-out targets are sun positions at random instants (off the planning grid) of the same dates.
+Held-out targets are sun positions at random instants (off the planning grid, at least 5° up)
+of the same dates. Each set of captures is evaluated on two scenes:
+
+* ``analytic`` — ``synthetic_fixtures.analytic_sky`` (400 Lambertian points with random normals
+  and occluders, clear sky of paper eq. 6 on a dome of directions), :func:`steering_errors`;
+* ``dome`` — the pyrender dome ground truth (``synthetic_fixtures.dome``, 145 shadowed patch
+  renders at :data:`.dome.DOME_SIZE`, clear sky; loaded from the fixture cache, rendered once
+  if absent), :func:`dome_steering_errors` through :func:`.dome.steering_vs_dome`.
+
 For every target the relative RMS image error of eq. 11 is compared with the *oracle*: the
-least-squares best combination of the same ten capture images against the true image (known on
-the analytic fixture). Rows give the worst and median error and their ratios to the oracle's
-worst and median; ``seconds`` is the planning time (``plan_captures``), 0 for the fixed spreads.
+least-squares best combination of the same capture images against the true image (known on a
+fixture). Rows give the worst and median error and their ratios to the oracle's worst and
+median; ``seconds`` is the planning time (``plan_captures``), 0 for the fixed spreads.
 """
 from __future__ import annotations
 
@@ -24,52 +36,103 @@ import numpy as np
 
 from . import BenchConfig, register
 
-__all__ = ["bench_plan", "steering_errors"]
+__all__ = ["bench_plan", "steering_errors", "dome_steering_errors", "error_summary",
+           "fibonacci_reachable", "CASES"]
 
 N_CAPTURES = 10
 ORDER = 2
+#: (name, first day, last day or None); the quick run takes the first and the last.
+CASES = (("year 2026", "2026-01-01", "2026-12-31"),
+         ("March–September 2026", "2026-03-01", "2026-09-30"),
+         ("one day 2026-06-21", "2026-06-21", None))
 
 
-def steering_errors(scene, sky, captures, targets, *, order: int = ORDER) -> dict:
+def error_summary(error, oracle_error) -> dict:
+    """Worst and median of per-target relative errors (T,) and of the oracle's, and the ratios.
+
+    Returns ``worst``, ``median``, ``oracle_worst``, ``oracle_median``, ``worst_vs_oracle``,
+    ``median_vs_oracle``.
+    """
+    e, o = np.asarray(error, float), np.asarray(oracle_error, float)
+    out = {"worst": float(e.max()), "median": float(np.median(e)),
+           "oracle_worst": float(o.max()), "oracle_median": float(np.median(o))}
+    out["worst_vs_oracle"] = out["worst"] / out["oracle_worst"]
+    out["median_vs_oracle"] = out["median"] / out["oracle_median"]
+    return out
+
+
+def steering_errors(scene, sky, captures, targets, *, order: int = ORDER, truth=None) -> dict:
     """Eq. 11 image errors at ``targets`` from ``captures`` on an analytic scene, and the oracle.
 
-    Returns ``worst``, ``median`` (relative RMS per target), ``oracle_worst``,
-    ``oracle_median``, and the ratios ``worst_vs_oracle``, ``median_vs_oracle``.
+    ``truth`` is ``scene.under(sky, targets)`` when already computed. Returns
+    :func:`error_summary` of the relative RMS error per target.
     """
     from ..daylight.steer import design
 
     caps = np.asarray(captures, dtype=np.float64)
     d = design(caps, order=order)
     imgs = scene.under(sky, caps)                                  # (n, P)
-    truth = scene.under(sky, targets)                              # (T, P)
+    truth = scene.under(sky, targets) if truth is None else truth  # (T, P)
     w = sky.l1(targets)[:, None] * d.alpha(targets) / sky.l1(caps)[None, :]
     rms = np.sqrt(np.mean(truth ** 2, axis=1))
     err = np.sqrt(np.mean((w @ imgs - truth) ** 2, axis=1)) / rms
     best = np.linalg.lstsq(imgs.T, truth.T, rcond=None)[0].T       # oracle weights (T, n)
     orc = np.sqrt(np.mean((best @ imgs - truth) ** 2, axis=1)) / rms
-    out = {"worst": float(err.max()), "median": float(np.median(err)),
-           "oracle_worst": float(orc.max()), "oracle_median": float(np.median(orc))}
-    out["worst_vs_oracle"] = out["worst"] / out["oracle_worst"]
-    out["median_vs_oracle"] = out["median"] / out["oracle_median"]
-    return out
+    return error_summary(err, orc)
+
+
+def dome_steering_errors(dome, captures, targets, *, sky="clear", order: int = ORDER,
+                         truth=None) -> dict:
+    """The same on the dome ground truth (:func:`.dome.steering_vs_dome`).
+
+    ``truth`` is ``dome.under(sky, targets)`` when already computed. Returns
+    :func:`error_summary` of the relative RMS image error per target.
+    """
+    from .dome import steering_vs_dome
+
+    res = steering_vs_dome(dome, sky=sky, orders=(order,), captures=captures, suns=targets,
+                           truth=truth)
+    return error_summary(res["error"][order], res["oracle_error"])
+
+
+def fibonacci_reachable(directions, count: int) -> np.ndarray:
+    """Indices of ``count`` distinct ``directions`` (C, 3) nearest to the points of a
+    ``count``-point Fibonacci spiral on the hemisphere, taken in the spiral's order (each point
+    gets the nearest direction not taken by an earlier one)."""
+    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+
+    D = np.asarray(directions, dtype=np.float64)
+    taken = np.zeros(len(D), bool)
+    idx = []
+    for f in fibonacci_hemisphere(count):
+        c = D @ f
+        c[taken] = -np.inf
+        j = int(np.argmax(c))
+        taken[j] = True
+        idx.append(j)
+    return np.array(idx)
 
 
 @register("plan")
 def bench_plan(cfg: BenchConfig, say) -> list[dict]:
     from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+    from synthetic_fixtures.dome import render_dome
 
     from ..daylight import Site, sun_position
     from ..daylight.plan import candidate_times, parse_zone, plan_captures, uniform_in_time
     from ..daylight.sky import get_sky
+    from .dome import DOME_SIZE
 
     rng = np.random.default_rng(cfg.seed + 5)
     scene = make_sky_scene(rng, n_px=400, n_dirs=1500 if cfg.quick else 3000)
     sky = get_sky("clear")
+    dome = render_dome(width=DOME_SIZE[0], height=DOME_SIZE[1])
     site = Site(latitude=48.85, longitude=2.35)
     zone = parse_zone(tz="Europe/Paris")
     step = 30.0 if cfg.quick else 10.0
     n_targets = 60 if cfg.quick else 300
-    cases = [("year 2026", "2026-01-01", "2026-12-31"), ("one day 2026-06-21", "2026-06-21", None)]
+    cases = (CASES[0], CASES[-1]) if cfg.quick else CASES
+    orders = (ORDER,) if cfg.quick else (ORDER, 3)
     rows = []
     for case, d0, d1 in cases:
         times, pos = candidate_times(site, d0, d1, zone=zone, step_minutes=step)
@@ -79,28 +142,45 @@ def bench_plan(cfg: BenchConfig, say) -> list[dict]:
         tt = [times[i] + timedelta(minutes=float(j)) for i, j in zip(picks, jitter)]
         tpos = sun_position(tt, site)
         targets = tpos.direction[90.0 - tpos.zenith >= 5.0]
-        t0 = time.perf_counter()
-        plan = plan_captures(site, d0, until=d1, zone=zone, order=ORDER, count=N_CAPTURES,
-                             step_minutes=step)
-        secs = time.perf_counter() - t0
-        spreads = [("plan_captures (minimax Lebesgue)", plan.direction, secs),
-                   ("uniform in time", pos.direction[uniform_in_time(len(times), N_CAPTURES)],
-                    0.0),
-                   ("Fibonacci hemisphere", fibonacci_hemisphere(N_CAPTURES), 0.0)]
-        for method, caps, s in spreads:
-            e = steering_errors(scene, sky, caps, targets)
-            say(f"  plan, {case}, {method}: worst {100 * e['worst']:.2f}% "
-                f"(×{e['worst_vs_oracle']:.2f} oracle), median {100 * e['median']:.2f}%")
-            rows.append({"bench": "plan", "case": case, "storage": "", "method": method,
-                         "seconds": s, "max_rel_error": None, "worst_error": e["worst"],
-                         "median_error": e["median"], "oracle_worst": e["oracle_worst"],
-                         "oracle_median": e["oracle_median"],
-                         "worst_vs_oracle": e["worst_vs_oracle"],
-                         "median_vs_oracle": e["median_vs_oracle"], "targets": len(targets),
-                         "note": f"plan, {case}, {method}: steering error at {len(targets)} "
-                                 f"held-out suns worst {100 * e['worst']:.2f}% / median "
-                                 f"{100 * e['median']:.2f}% (oracle {100 * e['oracle_worst']:.2f}%"
-                                 f" / {100 * e['oracle_median']:.2f}%: ×{e['worst_vs_oracle']:.2f}"
-                                 f" / ×{e['median_vs_oracle']:.2f})"
-                                 + (f", planned in {s:.2f} s" if s else "")})
+        truth = {"analytic": scene.under(sky, targets), "dome": dome.under("clear", targets)}
+        for order in orders:
+            count = N_CAPTURES if order == ORDER else (order + 1) ** 2 + 1
+            t0 = time.perf_counter()
+            plan = plan_captures(site, d0, until=d1, zone=zone, order=order, count=count,
+                                 step_minutes=step)
+            secs = time.perf_counter() - t0
+            spreads = [("plan_captures (minimax Lebesgue)", plan.direction, secs),
+                       ("uniform in time", pos.direction[uniform_in_time(len(times), count)],
+                        0.0),
+                       ("Fibonacci hemisphere", fibonacci_hemisphere(count), 0.0),
+                       ("Fibonacci → nearest sun",
+                        pos.direction[fibonacci_reachable(pos.direction, count)], 0.0)]
+            for scene_name in ("analytic", "dome"):
+                label = case if order == ORDER else f"{case}, K={order}"
+                label = label if scene_name == "analytic" else f"dome, {label}"
+                for method, caps, s in spreads:
+                    if scene_name == "analytic":
+                        e = steering_errors(scene, sky, caps, targets, order=order,
+                                            truth=truth[scene_name])
+                    else:
+                        e = dome_steering_errors(dome, caps, targets, order=order,
+                                                 truth=truth[scene_name])
+                    rows.append(_row(label, scene_name, method, order, count, s, e,
+                                     len(targets)))
+                    say("  " + rows[-1]["note"])
     return rows
+
+
+def _row(case, scene, method, order, count, secs, e, n_targets) -> dict:
+    return {"bench": "plan", "case": case, "storage": "", "method": method, "seconds": secs,
+            "max_rel_error": None, "scene": scene, "order": order, "captures": count,
+            "worst_error": e["worst"], "median_error": e["median"],
+            "oracle_worst": e["oracle_worst"], "oracle_median": e["oracle_median"],
+            "worst_vs_oracle": e["worst_vs_oracle"], "median_vs_oracle": e["median_vs_oracle"],
+            "targets": n_targets,
+            "note": f"plan, {case}, {method} ({count} captures, order {order}): steering error "
+                    f"at {n_targets} held-out suns worst {100 * e['worst']:.2f}% / median "
+                    f"{100 * e['median']:.2f}% (oracle {100 * e['oracle_worst']:.2f}% / "
+                    f"{100 * e['oracle_median']:.2f}%: ×{e['worst_vs_oracle']:.2f} / "
+                    f"×{e['median_vs_oracle']:.2f})" + (f", planned in {secs:.2f} s" if secs
+                                                        else "")}

@@ -43,6 +43,7 @@ from datetime import datetime, timedelta, timezone, tzinfo
 import numpy as np
 
 from ..errors import InputError
+from .patches import fibonacci_hemisphere
 from .sky import get_sky
 from .steer import RANK_RTOL, basis_functions, design
 from .sun import Site, sun_position
@@ -162,14 +163,27 @@ def _target_frame(targets, order, rtol=RANK_RTOL):
     return Vt[:r].T
 
 
-def _lebesgue_many(Xsets, Xt):
-    """max_t Σ|α(t)| for a batch of capture sets Xsets (B, n, r) in target coordinates."""
-    P = np.linalg.pinv(Xsets, rcond=1e-6)                    # (B, r, n)
-    A = np.einsum("tr,brn->btn", Xt, P)
-    lam = np.abs(A).sum(axis=2).max(axis=1)
-    # a set that does not span the target subspace cannot steer there
-    s = np.linalg.svd(Xsets, compute_uv=False)
-    lam[s[:, -1] < RANK_RTOL * s[:, 0]] = np.inf
+def _lebesgue_many(Xsets, XtT):
+    """max_t Σ|α(t)| for a batch of capture sets Xsets (B, n, r) in target coordinates.
+
+    ``XtT`` (r, T) holds the targets as columns. A set spans the target subspace when its
+    condition number is below ``1 / RANK_RTOL`` (the rank rule of :func:`.steer.design`); then
+    ``α(t)ᵀ = X (XᵀX)⁻¹ x_t`` — the pseudo-inverse, from the normal equations: their condition
+    is at most ``RANK_RTOL⁻²`` = 10⁶, so float64 keeps about 10 digits (the exchange picks the
+    same sets as with ``pinv``), and a batched eigvalsh + solve is about 4× faster than ``pinv``
+    and a second batched SVD. A set that does not span gets ``inf``.
+    """
+    XT = np.swapaxes(Xsets, 1, 2)                            # (B, r, n)
+    G = XT @ Xsets                                           # (B, r, r) Gram matrices
+    ev = np.linalg.eigvalsh(G)                               # ascending: σ² of the set
+    ok = ev[:, 0] >= RANK_RTOL ** 2 * ev[:, -1]
+    G[~ok] = np.eye(G.shape[1])                              # placeholders, reported as inf
+    A = np.swapaxes(np.linalg.solve(G, XT), 1, 2) @ XtT      # (B, n, T): α_n(t)
+    lam = np.abs(A[:, 0])
+    for k in range(1, A.shape[1]):                           # Σ_n |α_n(t)| without a temporary
+        lam += np.abs(A[:, k])
+    lam = lam.max(axis=1)
+    lam[~ok] = np.inf
     return lam
 
 
@@ -204,7 +218,7 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
         raise InputError(f"--count {count} is more than the {len(C)} candidate times")
     Q = _target_frame(Tg, order)
     Xc = basis_functions(C, order=order, basis="sh") @ Q         # (C, r)
-    Xt = basis_functions(Tg, order=order, basis="sh") @ Q
+    XtT = np.ascontiguousarray((basis_functions(Tg, order=order, basis="sh") @ Q).T)
     r = Q.shape[1]
     # greedy D-optimal start: maximise det(ε I + Σ x xᵀ) one rank-one update at a time
     S = []
@@ -220,25 +234,25 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
         Minv = Minv - np.outer(x, x) / (1.0 + Xc[j] @ x)
     result, result_lam = None, np.inf
     for start in [S] + [list(map(int, s)) for s in starts]:
-        S, lam = _exchange(Xc, Xt, list(start), max_passes)
+        S, lam = _exchange(Xc, XtT, list(start), max_passes)
         if lam < result_lam:
             result, result_lam = S, lam
     return np.array(result)
 
 
-def _exchange(Xc, Xt, S, max_passes):
+def _exchange(Xc, XtT, S, max_passes):
     """Exchange passes from the set ``S``: (improved set, its max Lebesgue)."""
     count = len(S)
     taken = np.zeros(len(Xc), bool)
     taken[S] = True
-    best = float(_lebesgue_many(Xc[S][None], Xt)[0])
+    best = float(_lebesgue_many(Xc[S][None], XtT)[0])
     free = np.flatnonzero(~taken)
     for _ in range(max_passes):
         improved = False
         for i in range(count):
             sets = np.repeat(Xc[S][None], len(free), axis=0)
             sets[:, i] = Xc[free]
-            lam = _lebesgue_many(sets, Xt)
+            lam = _lebesgue_many(sets, XtT)
             k = int(np.argmin(lam))
             if lam[k] < best * (1 - 1e-9):
                 old = S[i]
@@ -258,14 +272,6 @@ def uniform_in_time(n_candidates: int, count: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_candidates - 1, count).round().astype(int))
 
 
-def _hemisphere(n):
-    i = np.arange(n) + 0.5
-    z = 1 - i / n
-    r = np.sqrt(1 - z ** 2)
-    a = np.pi * (3 - np.sqrt(5)) * i
-    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
-
-
 def steering_quality(captures, targets, *, order: int = 2, sky="clear", basis: str = "sh") -> dict:
     """How well ``captures`` steer to ``targets``: design, Lebesgue, noise gain, span, sky error.
 
@@ -282,7 +288,7 @@ def steering_quality(captures, targets, *, order: int = 2, sky="clear", basis: s
     Tg = np.asarray(targets, dtype=np.float64)
     d = design(caps, order=order, basis=basis)
     A = d.alpha(Tg)                                              # normalised captures
-    u = _hemisphere(_SKY_POINTS)
+    u = fibonacci_hemisphere(_SKY_POINTS)
     L2 = model.gradation(u[:, 2])
     Ec = L2[None] * model.indicatrix(caps @ u.T)                 # L2 L3 = L / L1
     Et = L2[None] * model.indicatrix(Tg @ u.T)

@@ -4,9 +4,10 @@ from datetime import datetime, timedelta
 
 import numpy as np
 import pytest
-from synthetic_fixtures.analytic_sky import make_sky_scene
+from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
-from rendspace_photo.bench.plan import steering_errors
+from rendspace_photo.bench.dome import DOME_SIZE
+from rendspace_photo.bench.plan import dome_steering_errors, fibonacci_reachable, steering_errors
 from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.plan import (candidate_times, parse_zone, plan_captures,
                                            select_captures, uniform_in_time)
@@ -44,6 +45,45 @@ def test_plan_beats_uniform_in_time_on_the_analytic_scene(season):
     assert plan.quality["design"]["rank"] == 9 and plan.target_rank == 9
 
 
+@pytest.fixture(scope="module")
+def dome():
+    from synthetic_fixtures.dome import render_dome
+
+    return render_dome(width=DOME_SIZE[0], height=DOME_SIZE[1])   # the bench's cache entry
+
+
+def _naive_spreads(pos):
+    """Ten captures on a Fibonacci spiral: as such (partly unreachable) and moved to suns."""
+    near = fibonacci_reachable(pos.direction, 10)
+    assert len(set(near.tolist())) == 10
+    return {"Fibonacci hemisphere": fibonacci_hemisphere(10),
+            "Fibonacci → nearest sun": pos.direction[near]}
+
+
+def test_plan_beats_fibonacci_on_the_dome(season, dome):
+    # March–September: worst 2.6% planned against 7.2% / 8.8% (measured; uniform 8.2%)
+    plan, pos, targets = season
+    mine = dome_steering_errors(dome, plan.direction, targets)
+    for name, caps in _naive_spreads(pos).items():
+        naive = dome_steering_errors(dome, caps, targets)
+        assert mine["worst"] < naive["worst"], (name, mine, naive)
+    assert mine["worst"] < 0.05 and mine["worst_vs_oracle"] >= 1.0
+
+
+def test_one_day_plan_beats_fibonacci_on_the_dome(dome):
+    # 2026-06-21, 11 min after every grid time: worst 1.46% planned against 6.5% / 2.8%
+    # (measured). Uniform in time, not asserted, is as good on one day (1.5% here; it depends
+    # on the instants: 1.2–1.8% for offsets of 7–22 min, the plan 1.4–1.5%)
+    plan = plan_captures(PARIS, "2026-06-21", zone=ZONE, count=10, step_minutes=STEP)
+    times, pos = candidate_times(PARIS, "2026-06-21", zone=ZONE, step_minutes=STEP)
+    held = sun_position([t + timedelta(minutes=11) for t in times], PARIS)
+    targets = held.direction[held.zenith < 85]
+    mine = dome_steering_errors(dome, plan.direction, targets)
+    for name, caps in _naive_spreads(pos).items():
+        naive = dome_steering_errors(dome, caps, targets)
+        assert mine["worst"] < naive["worst"], (name, mine, naive)
+
+
 def test_one_day_spans_rank_5_and_says_so():
     plan = plan_captures(PARIS, "2026-06-21", zone=ZONE, step_minutes=STEP)
     assert len(plan.times) == 10 and plan.target_rank == 5
@@ -65,6 +105,19 @@ def test_select_captures_on_plain_arrays(rng):
     assert len(set(idx.tolist())) == 9
     with pytest.raises(InputError, match="at least 9"):
         select_captures(cand, cand, count=8, order=2)
+
+
+def test_lebesgue_constant_is_that_of_the_pseudo_inverse(rng):
+    from rendspace_photo.daylight.plan import _lebesgue_many
+
+    X = rng.normal(size=(6, 10, 9))
+    X[2, :, 0] = X[2, :, 1]                           # rank 8: cannot steer everywhere
+    Xt = rng.normal(size=(50, 9))
+    lam = _lebesgue_many(X, np.ascontiguousarray(Xt.T))
+    ref = np.abs(np.einsum("tr,brn->btn", Xt, np.linalg.pinv(X))).sum(axis=2).max(axis=1)
+    assert lam[2] == np.inf
+    keep = np.arange(6) != 2
+    np.testing.assert_allclose(lam[keep], ref[keep], rtol=1e-9)
 
 
 def test_cli_plan_json(cli):
