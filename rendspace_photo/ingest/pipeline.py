@@ -1,4 +1,4 @@
-"""Build a rendering space from captures: decode → normalise → merge → align → subtract → stack.
+"""Captures → a rendering space: decode → normalise → merge → align → subtract → stack.
 
 Every frame is brought to the same linear, scene-referred units and registered to the same
 pixels, because the paper's linear algebra holds only then:
@@ -20,9 +20,12 @@ pixels, because the paper's linear algebra holds only then:
 """
 from __future__ import annotations
 
+import os
 import re
 import time
+from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,7 +35,8 @@ from ..errors import FormatError, InputError, ShapeError
 from ..space import LightInfo, RenderingSpace
 from .manifest import IngestPlan, LightPlan
 from .metadata import Exposure, capture_time, read_metadata, resolve_exposure
-from .raw import decode_raw, is_raw, raw_metadata, raw_white_balance
+from .raw import (is_raw, libraw_decode, libraw_messages, raw_metadata, raw_white_balance,
+                  to_working)
 
 __all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
 
@@ -178,15 +182,60 @@ def _srgb_to(colour_space: str, img: np.ndarray) -> np.ndarray:
     return (img.reshape(-1, 3) @ m.T).reshape(img.shape)
 
 
-def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response) -> _Frame:
+class _RawPrefetch:
+    """LibRaw decodes of the plan's RAW files in plan order, a few frames ahead in threads.
+
+    LibRaw releases the GIL while it demosaics, so on k cores about k frames decode at once;
+    at most ``workers + 1`` decoded 16-bit frames wait at a time.
+    """
+
+    def __init__(self, plan: IngestPlan):
+        self.jobs = [(li.name, str(f)) for li in plan.lights if li.layer is None
+                     for f in li.files if is_raw(f)]
+        self.half_size = plan.half_size
+        self.workers = max(1, min(4, os.cpu_count() or 1))
+        self.pool = None
+        self.pending: deque = deque()
+        self.next_job = 0
+
+    def __enter__(self):
+        if len(self.jobs) > 1 and self.workers > 1:
+            self.pool = ThreadPoolExecutor(self.workers, thread_name_prefix="libraw")
+            self._fill()
+        return self
+
+    def _fill(self):
+        while self.next_job < len(self.jobs) and len(self.pending) <= self.workers:
+            key = self.jobs[self.next_job]
+            self.next_job += 1
+            self.pending.append((key, self.pool.submit(libraw_decode, key[1],
+                                                       half_size=self.half_size)))
+
+    def get(self, name: str, path) -> object:
+        if self.pool is None:
+            return libraw_decode(path, half_size=self.half_size)
+        key, fut = self.pending.popleft()
+        assert key == (name, str(path)), (key, name, path)
+        out = fut.result()
+        self._fill()
+        return out
+
+    def __exit__(self, *exc):
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        return False
+
+
+def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
+            prefetch: _RawPrefetch) -> _Frame:
     if light.layer is not None:
         from .layers import read_layer
 
         img = read_layer(path, light.layer)
         return _Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
     if is_raw(path):
-        f = decode_raw(path, white_balance=wb, colour_space=plan.colour_space,
-                       half_size=plan.half_size)
+        f = to_working(prefetch.get(light.name, path), white_balance=wb,
+                       colour_space=plan.colour_space)
         lvl = np.where(f.clipped, np.float32(1.0), f.level)
         return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if _is_display(path):
@@ -323,6 +372,60 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
     return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
 
 
+def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
+                first: dict, secs: dict, warn, tick) -> tuple[np.ndarray, dict]:
+    """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
+    frames, levels, exps, infos = [], [], [], []
+    for f in li.files:
+        t = time.perf_counter()
+        fr = _decode(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch)
+        secs["decode"] += time.perf_counter() - t
+        t = time.perf_counter()
+        if not first:
+            first.update(shape=fr.image.shape, path=f)
+        elif fr.image.shape != first["shape"]:
+            raise ShapeError(f"{str(f)!r} decodes to a different size than "
+                             f"{str(first['path'])!r}", expected=first["shape"],
+                             actual=fr.image.shape)
+        e = exposures[(li.name, str(f))]
+        scale = 1.0 if e is None else ref_exp.value / e.value
+        img = fr.image if scale == 1.0 else fr.image * np.float32(scale)
+        secs["normalise"] += time.perf_counter() - t
+        frames.append(img)
+        levels.append(fr.level)
+        exps.append(e)
+        infos.append({"path": str(f), "kind": fr.kind, "scale": scale,
+                      "exposure": None if e is None else e.to_json(),
+                      "clipped_fraction": (None if fr.clipped is None
+                                           else float(fr.clipped.mean())), **fr.info})
+        tick(f"{li.name}: {Path(f).name}")
+    t = time.perf_counter()
+    entry = {"name": li.name, "role": li.role, "files": infos}
+    if len(frames) > 1:
+        if any(lv is None for lv in levels):
+            raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
+                             "(linear float files carry no clipping level)")
+        if plan.flicker:
+            gains = _flicker(frames, levels)
+            frames = [f * np.float32(g) for f, g in zip(frames, gains)]
+            entry["flicker_gains"] = gains
+        from .merge import merge_bracket
+
+        merged, mrep = merge_bracket(frames, levels, [e.value for e in exps])
+        entry["merge"] = mrep.to_json()
+        clipped = entry["merge"].get("unrecovered_fraction")
+        image = merged
+    else:
+        image = frames[0]
+        clipped = infos[0]["clipped_fraction"]
+    entry["clipped_fraction"] = clipped
+    if clipped is not None and clipped > 0.01:
+        warn(f"light {li.name!r}: {100 * clipped:.1f}% of pixels are clipped"
+             + ("" if len(frames) > 1 else "; bracket it with a shorter exposure"))
+    secs["merge"] += time.perf_counter() - t
+    return image, entry
+
+
 def _broadest(images: dict) -> str:
     """The light that lights the largest part of the frame: the default alignment reference
     (a spot that lights a fifth of the frame constrains rotation poorly)."""
@@ -366,69 +469,35 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     warn = warn or (lambda msg: None)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
-    metas, exposures = _metadata(plan)
-    wb, wb_source = _white_balance(plan)
-    response, response_source = _response(plan, exposures)
-    ref_name = plan.reference_name
-    ref_light = next(li for li in plan.lights if li.name == ref_name)
-    ref_exp = exposures[(ref_name, str(ref_light.files[0]))]
-    secs["metadata"] = time.perf_counter() - t
-    n_files = sum(len(li.files) for li in plan.lights)
-    done = 0
-    images: dict[str, np.ndarray] = {}
-    report_lights = []
-    shape = None
-    for li in plan.lights:
-        frames, levels, exps, infos = [], [], [], []
-        for f in li.files:
-            t = time.perf_counter()
-            fr = _decode(li, f, plan=plan, wb=wb, response=response)
-            secs["decode"] += time.perf_counter() - t
-            t = time.perf_counter()
-            if shape is None:
-                shape, shape_from = fr.image.shape, f
-            elif fr.image.shape != shape:
-                raise ShapeError(f"{str(f)!r} decodes to a different size than "
-                                 f"{str(shape_from)!r}", expected=shape, actual=fr.image.shape)
-            e = exposures[(li.name, str(f))]
-            scale = 1.0 if e is None else ref_exp.value / e.value
-            img = fr.image if scale == 1.0 else fr.image * np.float32(scale)
-            secs["normalise"] += time.perf_counter() - t
-            frames.append(img)
-            levels.append(fr.level)
-            exps.append(e)
-            infos.append({"path": str(f), "kind": fr.kind, "scale": scale,
-                          "exposure": None if e is None else e.to_json(),
-                          "clipped_fraction": (None if fr.clipped is None
-                                               else float(fr.clipped.mean())), **fr.info})
-            done += 1
-            if progress is not None:
-                progress(done, n_files, f"{li.name}: {Path(f).name}")
-        t = time.perf_counter()
-        entry = {"name": li.name, "role": li.role, "files": infos}
-        if len(frames) > 1:
-            if any(lv is None for lv in levels):
-                raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
-                                 "(linear float files carry no clipping level)")
-            if plan.flicker:
-                gains = _flicker(frames, levels)
-                frames = [f * np.float32(g) for f, g in zip(frames, gains)]
-                entry["flicker_gains"] = gains
-            from .merge import merge_bracket
+    with libraw_messages() as caught:
+        metas, exposures = _metadata(plan)
+        wb, wb_source = _white_balance(plan)
+        response, response_source = _response(plan, exposures)
+        ref_name = plan.reference_name
+        ref_light = next(li for li in plan.lights if li.name == ref_name)
+        ref_exp = exposures[(ref_name, str(ref_light.files[0]))]
+        secs["metadata"] = time.perf_counter() - t
+        n_files = sum(len(li.files) for li in plan.lights)
+        done = [0]
 
-            merged, mrep = merge_bracket(frames, levels, [e.value for e in exps])
-            entry["merge"] = mrep.to_json()
-            clipped = entry["merge"].get("unrecovered_fraction")
-            images[li.name] = merged
-        else:
-            images[li.name] = frames[0]
-            clipped = infos[0]["clipped_fraction"]
-        entry["clipped_fraction"] = clipped
-        if clipped is not None and clipped > 0.01:
-            warn(f"light {li.name!r}: {100 * clipped:.1f}% of pixels are clipped"
-                 + ("" if len(frames) > 1 else "; bracket it with a shorter exposure"))
-        secs["merge"] += time.perf_counter() - t
-        report_lights.append(entry)
+        def tick(what):
+            done[0] += 1
+            if progress is not None:
+                progress(done[0], n_files, what)
+
+        images: dict[str, np.ndarray] = {}
+        report_lights: list[dict] = []
+        first: dict = {}
+        with _RawPrefetch(plan) as prefetch:
+            for li in plan.lights:
+                image, entry = _read_light(li, plan=plan, wb=wb, response=response,
+                                           prefetch=prefetch, exposures=exposures,
+                                           ref_exp=ref_exp, first=first, secs=secs, warn=warn,
+                                           tick=tick)
+                images[li.name] = image
+                report_lights.append(entry)
+    for line in dict.fromkeys(caught.lines):
+        warn(f"LibRaw: {line}")
     by_name = {e["name"]: e for e in report_lights}
     # Alignment to the reference light.
     t = time.perf_counter()
@@ -488,7 +557,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
             lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
         else:
             lights.append(LightInfo(kind=li.role, extra=extra))
-    stack = np.empty((len(plan.lights),) + shape, np.float32)
+    stack = np.empty((len(plan.lights),) + first["shape"], np.float32)
     for i, li in enumerate(plan.lights):
         stack[i] = images.pop(li.name)
     provenance = {

@@ -23,8 +23,8 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 
-__all__ = ["RAW_EXTENSIONS", "RawFrame", "decode_raw", "raw_metadata", "raw_white_balance",
-           "is_raw"]
+__all__ = ["RAW_EXTENSIONS", "RawFrame", "LibRawOutput", "decode_raw", "libraw_decode",
+           "to_working", "libraw_messages", "raw_metadata", "raw_white_balance", "is_raw"]
 
 #: File extensions decoded through rawpy.
 RAW_EXTENSIONS = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".raf", ".orf",
@@ -110,8 +110,14 @@ def raw_white_balance(path, *, source: str = "daylight") -> np.ndarray:
     if source not in _WB_CHOICES:
         raise InputError(f"unknown white balance {source!r}; valid: {', '.join(_WB_CHOICES)} "
                          "or three multipliers R,G,B")
+    import rawpy
+
     with _open(path, unpack=False) as raw:
-        vals = raw.daylight_whitebalance if source == "daylight" else raw.camera_whitebalance
+        try:
+            vals = raw.daylight_whitebalance if source == "daylight" else raw.camera_whitebalance
+        except rawpy.LibRawError as exc:
+            raise FormatError(f"{str(path)!r}: LibRaw could not read it ({type(exc).__name__}: "
+                              f"{exc})") from None
     w = _normalised_wb(vals)
     if w is None:
         raise InputError(f"{str(path)!r} holds no {source} white balance; give the multipliers "
@@ -165,6 +171,64 @@ def raw_metadata(path) -> dict:
                               f"{exc})") from None
 
 
+@dataclass
+class LibRawOutput:
+    """What LibRaw returns for one file: 16-bit demosaiced camera RGB and the raw clip map."""
+
+    path: Path
+    rgb: np.ndarray              # (H, W, 3) uint16, camera RGB, unit multipliers
+    mosaic_clip: np.ndarray      # (H_raw, W_raw) bool, photosites at the white level
+    rgb_cam: np.ndarray          # (3, 3) LibRaw's sRGB ← white-balanced camera matrix
+    meta: dict
+    half_size: bool
+
+
+def libraw_decode(path, *, half_size: bool = False) -> LibRawOutput:
+    """LibRaw's part of :func:`decode_raw` (it releases the GIL: frames can decode in threads)."""
+    import rawpy
+
+    p = Path(path)
+    with _open(p) as raw:
+        try:
+            black = float(np.mean(raw.black_level_per_channel))
+            white = float(raw.white_level)
+            rgb_cam = np.asarray(raw.color_matrix, float)[:, :3]
+            mosaic_clip = raw.raw_image_visible >= white - CLIP_MARGIN * (white - black)
+            rgb = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
+                                  user_wb=[1.0, 1.0, 1.0, 1.0], output_color=rawpy.ColorSpace.raw,
+                                  adjust_maximum_thr=0.0, half_size=half_size, user_flip=0,
+                                  four_color_rgb=False)
+            meta = {**_meta(raw), "half_size": bool(half_size)}
+        except rawpy.LibRawError as exc:
+            raise FormatError(f"{str(p)!r}: LibRaw could not decode it ({type(exc).__name__}: "
+                              f"{exc})") from None
+    if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
+        raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
+    return LibRawOutput(p, np.ascontiguousarray(rgb), mosaic_clip, rgb_cam, meta, half_size)
+
+
+def to_working(out: LibRawOutput, *, white_balance, colour_space: str = "linear-srgb") -> RawFrame:
+    """The float part of :func:`decode_raw`: white balance, camera → working matrix, clip mask."""
+    wb = np.asarray(white_balance, float).reshape(3)
+    if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
+        raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
+    m = (_working_matrix(colour_space, out.rgb_cam) * wb[None, :] / 65535.0).astype(np.float32)
+    image = np.empty(out.rgb.shape, np.float32)
+    level = np.empty(out.rgb.shape[:2], np.float32)
+    _camera_to_working(out.rgb, m, image, level)
+    if out.half_size:
+        h, w = image.shape[:2]
+        clip = out.mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
+    else:
+        import cv2
+
+        # Demosaicing spreads a clipped photosite into its 3×3 neighbourhood.
+        clip = cv2.dilate(out.mosaic_clip.astype(np.uint8), np.ones((3, 3), np.uint8))
+        clip = clip[: image.shape[0], : image.shape[1]].astype(bool)
+    return RawFrame(image=image, level=level, clipped=clip,
+                    meta={**out.meta, "white_balance": wb.tolist()})
+
+
 def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
                half_size: bool = False) -> RawFrame:
     """Decode a RAW file to linear float in the working space.
@@ -186,46 +250,82 @@ def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
     Raises
     ------
     FormatError
-        Missing, unreadable, truncated or unsupported files, and LibRaw errors during decoding.
+        Missing, unreadable, truncated or unsupported files, and LibRaw errors during decoding
+        (with what LibRaw printed, see :func:`libraw_messages`).
     """
-    import rawpy
-
     wb = np.asarray(white_balance, float).reshape(3)
     if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
         raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
-    p = Path(path)
-    with _open(p) as raw:
-        try:
-            black = float(np.mean(raw.black_level_per_channel))
-            white = float(raw.white_level)
-            rgb_cam = np.asarray(raw.color_matrix, float)[:, :3]
-            counts = raw.raw_image_visible
-            clip_at = white - CLIP_MARGIN * (white - black)
-            mosaic_clip = counts >= clip_at
-            rgb = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
-                                  user_wb=[1.0, 1.0, 1.0, 1.0], output_color=rawpy.ColorSpace.raw,
-                                  adjust_maximum_thr=0.0, half_size=half_size, user_flip=0,
-                                  four_color_rgb=False)
-            meta = {**_meta(raw), "white_balance": wb.tolist(), "half_size": bool(half_size)}
-        except rawpy.LibRawError as exc:
-            raise FormatError(f"{str(p)!r}: LibRaw could not decode it ({type(exc).__name__}: "
-                              f"{exc})") from None
-    if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
-        raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
-    m = (_working_matrix(colour_space, rgb_cam) * wb[None, :] / 65535.0).astype(np.float32)
-    image = np.empty(rgb.shape, np.float32)
-    level = np.empty(rgb.shape[:2], np.float32)
-    _camera_to_working(np.ascontiguousarray(rgb), m, image, level)
-    if half_size:
-        h, w = image.shape[:2]
-        clip = mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
-    else:
-        import cv2
+    with libraw_messages():
+        out = libraw_decode(path, half_size=half_size)
+    return to_working(out, white_balance=wb, colour_space=colour_space)
 
-        # Demosaicing spreads a clipped photosite into its 3×3 neighbourhood.
-        clip = cv2.dilate(mosaic_clip.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        clip = clip[: image.shape[0], : image.shape[1]]
-    return RawFrame(image=image, level=level, clipped=clip, meta=meta)
+
+class libraw_messages:  # noqa: N801 (a context manager used like a function)
+    """Catch what LibRaw prints on the C stderr (e.g. "Unexpected end of file") for a scope.
+
+    Inside the scope file descriptor 2 goes to a temporary file, so the command line's stderr
+    stays one ``error:`` line; Python's own ``sys.stderr`` keeps writing to the terminal when it
+    is the process's stderr. On leaving, the caught lines are in :attr:`lines`; a
+    :class:`FormatError` raised inside gets them appended (``LibRaw said: …``). Scopes nest and
+    may span threads that decode (one redirection, counted).
+    """
+
+    _lock = __import__("threading").Lock()
+    _depth = 0
+    _state: dict = {}
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def __enter__(self):
+        import os
+        import sys
+        import tempfile
+
+        cls = type(self)
+        with cls._lock:
+            if cls._depth == 0:
+                sys.stderr.flush()
+                buf = tempfile.TemporaryFile()
+                saved = os.dup(2)
+                os.dup2(buf.fileno(), 2)
+                py = sys.stderr
+                try:
+                    own = py.fileno() == 2
+                except (AttributeError, OSError, ValueError):
+                    own = False     # pytest's capture, a StringIO …: leave it alone
+                if own:
+                    sys.stderr = os.fdopen(os.dup(saved), "w", buffering=1,
+                                           encoding=py.encoding, errors=py.errors)
+                cls._state = {"buf": buf, "saved": saved, "py": py if own else None}
+            cls._depth += 1
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        import os
+        import sys
+
+        cls = type(self)
+        with cls._lock:
+            cls._depth -= 1
+            st = cls._state
+            st["buf"].flush()
+            if cls._depth == 0:
+                os.dup2(st["saved"], 2)
+                os.close(st["saved"])
+                if st["py"] is not None:
+                    sys.stderr.close()
+                    sys.stderr = st["py"]
+            st["buf"].seek(0)
+            text = st["buf"].read().decode("utf-8", "replace")
+            if cls._depth == 0:
+                st["buf"].close()
+        self.lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        if isinstance(exc, FormatError) and self.lines:
+            exc.args = (f"{exc.args[0]}; LibRaw said: {' / '.join(dict.fromkeys(self.lines))}",
+                        *exc.args[1:])
+        return False
 
 
 @nb.njit(parallel=True, cache=True)
