@@ -12,8 +12,8 @@ from .errors import InputError
 __all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]
 
 
+#: Image files a directory of targets contributes (camera RAW files too, see ingest.raw).
 _TARGET_EXTS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
-
 
 def _parse_bounds(text):
     if text is None:
@@ -59,11 +59,39 @@ def _write_json(path, obj, *, force):
         tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n", encoding="utf-8")
 
 
+def _fit_targets(args, space, target, targets, outs, warn):
+    """``(label, TargetImage, output)`` per target, decoded one at a time."""
+    from .ingest.target import load_target, video_targets
+
+    if targets is None:  # a video: its frames, named by their index in the file
+        outdir = Path(args.output)
+        for tgt in video_targets(target, colour_space=space.colour_space,
+                                 step=args.frame_step or 1, max_frames=args.max_frames,
+                                 warn=warn):
+            yield target, tgt, outdir / f"frame_{tgt.info['frame']:06d}.fit.json"
+        return
+    for t, o in zip(targets, outs):
+        yield t, load_target(t, colour_space=space.colour_space,
+                             provenance=space.provenance), o
+
+
+def _sun_mask(mask, tgt):
+    """The fit's pixel mask with a RAW target's clipped pixels left out (for --sun)."""
+    if tgt.clipped is None:
+        return mask
+    keep = (~tgt.clipped).astype(float)
+    return keep if mask is None else mask * keep
+
+
 def cmd_fit(args) -> int:
-    from .inverse import fit
+    import numpy as np
+
+    from .ingest.raw import RAW_EXTENSIONS
+    from .inverse import fit, read_mask
     from .io.atomic import check_not_input, check_output
     from .io.images import write_image
     from .io.store import load_space
+    from .io.video import is_video
 
     site = None
     if args.date is not None:
@@ -81,28 +109,44 @@ def cmd_fit(args) -> int:
     if args.ridge < 0:
         raise InputError(f"--ridge must be ≥ 0, got {args.ridge:g}")
     target = Path(args.target)
-    many = target.is_dir()
+    video = is_video(target) and not target.is_dir()
+    if not video and (args.frame_step is not None or args.max_frames is not None):
+        raise InputError("--frame-step and --max-frames take a video target")
+    if args.frame_step is not None and args.frame_step < 1:
+        raise InputError(f"--frame-step must be ≥ 1, got {args.frame_step}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise InputError(f"--max-frames must be ≥ 1, got {args.max_frames}")
+    many = target.is_dir() or video
+    if video and not target.is_file():
+        raise InputError(f"target {str(target)!r} does not exist")
     if many:
-        targets = sorted(p for p in target.iterdir() if p.suffix.lower() in _TARGET_EXTS)
-        if not targets:
-            raise InputError(f"no image files ({', '.join(_TARGET_EXTS)}) in {str(target)!r}")
         outdir = Path(args.output)
         if not outdir.is_dir():
-            raise InputError("with a directory of targets, -o must be an existing directory")
+            raise InputError(f"with {'a video target' if video else 'a directory of targets'}, "
+                             "-o must be an existing directory")
+        if args.image or args.residual:
+            raise InputError("--image/--residual take a single target")
+    if video:
+        targets, outs = None, []
+    elif many:
+        exts = _TARGET_EXTS + RAW_EXTENSIONS
+        targets = sorted(p for p in target.iterdir() if p.suffix.lower() in exts)
+        if not targets:
+            raise InputError(f"no image files ({', '.join(_TARGET_EXTS)} or camera RAW) in "
+                             f"{str(target)!r}")
         outs = [outdir / f"{t.stem}.fit.json" for t in targets]
         stems = [t.stem for t in targets]
         twins = sorted({s for s in stems if stems.count(s) > 1})
         if twins:
             raise InputError(f"targets {', '.join(twins)} appear with several extensions and "
                              "would write the same <stem>.fit.json")
-        if args.image or args.residual:
-            raise InputError("--image/--residual take a single target")
     else:
         targets, outs = [target], [Path(args.output)]
     extra = [Path(p) for p in (args.image, args.residual) if p]
+    inputs = [args.space, target, *(targets or [])] + ([args.mask] if args.mask else [])
     for o in outs + extra:
         check_output(o, force=args.force)
-        check_not_input(o, [args.space, *targets] + ([args.mask] if args.mask else []))
+        check_not_input(o, inputs)
     space = load_space(args.space)
     from .colourspaces import is_rgb_space
     from .io.images import OUTPUT_FORMATS
@@ -115,17 +159,18 @@ def cmd_fit(args) -> int:
         if ext != ".exr" and not is_rgb_space(space.colour_space):
             raise InputError(f"a {space.colour_space!r} image cannot be written as "
                              f"{p.suffix}: write EXR")
-    results = []
-    for t, o in zip(targets, outs):
+    mask = None if args.mask is None else read_mask(args.mask)
+    results, file_warnings = [], []
+    for t, tgt, o in _fit_targets(args, space, target, targets, outs, file_warnings.append):
         t0 = time.perf_counter()
-        res = fit(space, t, mode=args.mode, nonneg=args.nonneg, bounds=bounds, ridge=args.ridge,
-                  mask=args.mask, robust=args.robust)
+        res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
+                  ridge=args.ridge, mask=mask, robust=args.robust)
         obj = res.to_json()
         if args.sun:
             from .inverse.sun import recover_sun, sun_times
 
-            sf = recover_sun(space, t, sky=args.sky, order=args.order, basis=args.basis,
-                             mask=args.mask, cloudiness=cloudiness)
+            sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
+                             mask=_sun_mask(mask, tgt), cloudiness=cloudiness)
             if site is not None:
                 sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
                                      uncertainty_deg=sf.uncertainty_deg)
@@ -134,11 +179,18 @@ def cmd_fit(args) -> int:
             obj["warnings"] = obj["warnings"] + sf.warnings
         secs = time.perf_counter() - t0
         obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
+        if video:
+            obj.update({"frame": tgt.info["frame"], "time": tgt.info["time"]})
+        del tgt
         results.append((t, o, obj, res if not many else None))
+    if video:  # the frames are known only now: refuse any clash before writing one of them
+        for _, o, _, _ in results:
+            check_output(o, force=args.force)
     # every target fitted: only now write (a bad target leaves no outputs behind)
+    for w in file_warnings:
+        print(f"warning: {target.name}: {w}", file=sys.stderr)
+    _print_fit_warnings(results, video)
     for t, o, obj, _ in results:
-        for w in obj["warnings"]:
-            print(f"warning: {t.name}: {w}", file=sys.stderr)
         _write_json(o, obj, force=args.force)
     results = [(o, obj, res) for _, o, obj, res in results]
     if not many:
@@ -148,7 +200,7 @@ def cmd_fit(args) -> int:
         if args.residual:
             r = res.residual
             if Path(args.residual).suffix.lower() != ".exr":
-                r = abs(r)  # display files show |r|
+                r = np.abs(r)  # display files show |r|
             write_image(args.residual, r, colour_space=space.colour_space, force=args.force)
         text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
                 f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
@@ -167,11 +219,29 @@ def cmd_fit(args) -> int:
         _emit(args, obj, text)
     else:
         summary = [{"target": obj["target"], "output": str(o),
-                    "relative_residual": obj["relative_residual"]} for o, obj, _ in results]
+                    "relative_residual": obj["relative_residual"]}
+                   | ({"frame": obj["frame"], "time": obj["time"]} if video else {})
+                   for o, obj, _ in results]
         _emit(args, {"fits": summary},
               "\n".join(f"wrote {s['output']}: relative residual {s['relative_residual']:.3e}"
                         for s in summary))
     return 0
+
+
+def _print_fit_warnings(results, video):
+    """``warning: TARGET: …`` per target; a video's frames share one line per distinct warning."""
+    if not video:
+        for t, _, obj, _ in results:
+            for w in obj["warnings"]:
+                print(f"warning: {t.name}: {w}", file=sys.stderr)
+        return
+    counts: dict = {}
+    for _, _, obj, _ in results:
+        for w in obj["warnings"]:
+            counts[w] = counts.get(w, 0) + 1
+    name = results[0][0].name
+    for w, k in counts.items():
+        print(f"warning: {name}: {w} ({k} of {len(results)} frames)", file=sys.stderr)
 
 
 def cmd_sun(args) -> int:

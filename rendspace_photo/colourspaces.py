@@ -11,7 +11,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
-           "luminance_weights"]
+           "luminance_weights", "srgb_to_working_matrix"]
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -55,6 +55,30 @@ def colourspace(name: str):
             "display encodings need an RGB space such as linear-srgb or acescg"
         )
     return colour.RGB_COLOURSPACES[key]
+
+
+def srgb_to_working_matrix(name: str) -> np.ndarray:
+    """(3, 3) linear sRGB → linear working space ``name``, Bradford-adapted from D65 to its white.
+
+    The one conversion for everything that arrives in sRGB primaries (camera RGB through
+    LibRaw's ``rgb_cam``, 8-bit frames and targets): a neutral stays neutral, as OCIO's ACES
+    configurations treat sRGB inputs. Identity for ``linear-srgb``.
+
+    Raises
+    ------
+    InputError
+        For spaces without primaries (``camera``, ``spectral``).
+    """
+    import colour
+
+    if name == "linear-srgb":
+        return np.eye(3)
+    # From the primaries (see rgb_to_xyz), not colour-science's rounded tabulated matrices.
+    w_src = colour.xy_to_XYZ(colourspace("linear-srgb").whitepoint)
+    w_dst = colour.xy_to_XYZ(colourspace(name).whitepoint)
+    cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(w_src, w_dst,
+                                                                 transform="Bradford")
+    return np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb"))
 
 
 def rgb_to_xyz(name: str) -> np.ndarray:

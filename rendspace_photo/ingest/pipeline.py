@@ -169,16 +169,13 @@ def _is_display(path) -> bool:
 
 
 def _srgb_to(colour_space: str, img: np.ndarray) -> np.ndarray:
-    if colour_space == "linear-srgb":
-        return img
     if colour_space == "camera":
         raise InputError("colour space 'camera' needs RAW files: 8-bit files are in sRGB primaries")
-    import colour
+    if colour_space == "linear-srgb":
+        return img
+    from ..colourspaces import srgb_to_working_matrix
 
-    from ..colourspaces import colourspace
-
-    m = colour.matrix_RGB_to_RGB(colour.RGB_COLOURSPACES["sRGB"], colourspace(colour_space),
-                                 chromatic_adaptation_transform="Bradford").astype(np.float32)
+    m = srgb_to_working_matrix(colour_space).astype(np.float32)
     return (img.reshape(-1, 3) @ m.T).reshape(img.shape)
 
 

@@ -129,18 +129,9 @@ def _working_matrix(colour_space: str, rgb_cam: np.ndarray) -> np.ndarray:
     """(3, 3) white-balanced camera RGB → working space."""
     if colour_space == "camera":
         return np.eye(3)
-    import colour
+    from ..colourspaces import srgb_to_working_matrix
 
-    from ..colourspaces import colourspace
-
-    work = colourspace(colour_space)
-    if work.name == "sRGB":
-        return rgb_cam
-    srgb = colour.RGB_COLOURSPACES["sRGB"]
-    # Bradford adaptation from D65 to the working white, as OCIO's ACES configs do: a neutral
-    # under the white balance stays neutral in the working space.
-    m = colour.matrix_RGB_to_RGB(srgb, work, chromatic_adaptation_transform="Bradford")
-    return m @ rgb_cam
+    return srgb_to_working_matrix(colour_space) @ rgb_cam
 
 
 def _meta(raw) -> dict:

@@ -51,6 +51,9 @@ class FitResult:
         Of the column-scaled design (worst sub-problem for ``rgb``).
     contribution : dict
         Per light, its share ``⟨W_n B_n, fit⟩_w / ‖fit‖²_w`` of the fitted image (sums to 1).
+    target_info : dict or None
+        How a target file was decoded (:attr:`~rendspace_photo.ingest.target.TargetImage.info`:
+        white balance, exposure scale, clipped pixels of a RAW target); ``None`` for an array.
     """
 
     weights: dict
@@ -69,6 +72,7 @@ class FitResult:
     nonfinite_target_pixels: int
     robust: dict | None = None
     warnings: list = field(default_factory=list)
+    target_info: dict | None = None
     _space: object = field(default=None, repr=False)
     _target: np.ndarray | None = field(default=None, repr=False)
     _image: np.ndarray | None = field(default=None, repr=False)
@@ -94,32 +98,25 @@ class FitResult:
             "ridge_absolute": self.ridge_abs, "contribution": self.contribution,
             "dead": self.dead, "pixels_used": self.pixels_used,
             "nonfinite_target_pixels": self.nonfinite_target_pixels, "robust": self.robust,
-            "warnings": self.warnings,
+            "warnings": self.warnings, "target_read": self.target_info,
         }
 
 
-def read_target(path, *, colour_space: str) -> tuple[np.ndarray, dict]:
+def read_target(path, *, colour_space: str, provenance: dict | None = None
+                ) -> tuple[np.ndarray, dict]:
     """A target image as linear values in ``colour_space``.
 
     Linear float files are taken as they are; 8/16-bit display-referred files (a paint-over, a
-    JPEG) are decoded with the sRGB EOTF and converted from sRGB primaries to ``colour_space``.
+    JPEG) are decoded with the sRGB EOTF and converted from sRGB primaries to ``colour_space``;
+    RAW files are decoded with the white balance, colour space and exposure of the space whose
+    ``provenance`` is given. The image and its ``info`` of
+    :func:`rendspace_photo.ingest.target.load_target`, which also returns the decode's warnings
+    and the clipped pixels of a RAW target.
     """
-    from ..colourspaces import is_rgb_space, rgb_to_xyz
-    from ..io.images import read_linear
+    from ..ingest.target import load_target
 
-    p = Path(path)
-    if p.suffix.lower() in (".dng", ".cr2", ".cr3", ".nef", ".arw", ".raf", ".orf", ".rw2"):
-        raise InputError(f"{str(p)!r}: RAW targets are read by the RAW ingest, which is not "
-                         "built yet; convert it to a linear EXR/TIFF first")
-    img, info = read_linear(p, display_referred="srgb")
-    if info["decoded"] and colour_space != "linear-srgb":
-        if not is_rgb_space(colour_space):
-            raise InputError(f"{str(p)!r} is display-referred sRGB; a {colour_space!r} space "
-                             "needs a linear target in its own bands")
-        M = np.linalg.solve(rgb_to_xyz(colour_space), rgb_to_xyz("linear-srgb"))
-        img = (img.reshape(-1, 3) @ M.T.astype(np.float32)).reshape(img.shape)
-        info["converted_to"] = colour_space
-    return img, info
+    t = load_target(path, colour_space=colour_space, provenance=provenance)
+    return t.image, t.info
 
 
 def read_mask(path) -> np.ndarray:
@@ -143,11 +140,13 @@ def read_mask(path) -> np.ndarray:
     return data[:, :, ch].mean(axis=2)
 
 
-def _pixel_weights(space, target, mask):
+def _pixel_weights(space, target, mask, exclude=None):
     H, W = space.shape
     finite = np.all(np.isfinite(target), axis=2)
     bad = int(finite.size - np.count_nonzero(finite))
     w = finite.astype(np.float64)
+    if exclude is not None:
+        w[exclude] = 0.0
     if mask is not None:
         m = np.asarray(mask, dtype=np.float64)
         if m.ndim == 3:
@@ -229,10 +228,7 @@ def _residual(space, W, target, w):
 
 
 def _cached_gram(space, mode):
-    cache = getattr(space, "_gram_cache", None)
-    if cache is None:
-        cache = {}
-        space._gram_cache = cache
+    cache = space.derived.setdefault("gram", {})
     if mode not in cache:
         cache[mode] = [p.G for p in gram_pass(mode, space.images, None)]
     return cache[mode]
@@ -246,9 +242,12 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     Parameters
     ----------
     space : RenderingSpace
-    target : (H, W, C) array_like or path-like
-        Linear target in the space's colour space (a path is read with :func:`read_target`).
-        NaN/Inf pixels are left out of the fit and counted.
+    target : (H, W, C) array_like, path-like or TargetImage
+        Linear target in the space's colour space. A path is read with
+        :func:`~rendspace_photo.ingest.target.load_target` and the space's provenance: a RAW
+        target is decoded with the space's white balance and brought to its reference exposure,
+        so the weights are in the space's units. NaN/Inf pixels, and the clipped pixels of a RAW
+        target, are left out of the fit and counted.
     mode : {'scalar', 'rgb', 'matrix'}, optional
         One weight per light; one per light and band; or a 3×3 matrix per light (RGB spaces).
     nonneg : bool, optional
@@ -282,8 +281,15 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     if mode == "matrix" and C != 3:
         raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
                          f"one has {C} bands (use scalar or rgb)")
+    from ..ingest.target import TargetImage, load_target
+
     if isinstance(target, (str, Path)):
-        target, _ = read_target(target, colour_space=space.colour_space)
+        target = load_target(target, colour_space=space.colour_space,
+                             provenance=space.provenance)
+    target_info, exclude, warnings = None, None, []
+    if isinstance(target, TargetImage):
+        target_info, exclude, warnings = target.info, target.clipped, list(target.warnings)
+        target = target.image
     target = np.asarray(target, dtype=np.float32)
     if target.ndim == 2:
         target = target[:, :, None]
@@ -295,12 +301,11 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
                          actual=target.shape[2])
     if isinstance(mask, (str, Path)):
         mask = read_mask(mask)
-    w, bad = _pixel_weights(space, target, mask)
-    warnings = []
+    w, bad = _pixel_weights(space, target, mask, exclude)
     if bad:
         warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")
     tclean = np.where(np.isfinite(target), target, 0.0).astype(np.float32)
-    plain = mask is None and bad == 0
+    plain = mask is None and bad == 0 and exclude is None
     wpass = None if plain else w
     gram = _cached_gram(space, mode) if plain else None
     probs, sols, W = _solve_all(space, mode, tclean, wpass, cons, gram)
@@ -366,5 +371,6 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         rank=min(s.rank for s in sols), condition=worst.condition, contribution=contribution,
         dead=dead, path="qr" if any(s.path == "qr" for s in sols) else "gram",
         ridge_abs=max(s.ridge_abs for s in sols), pixels_used=int(np.count_nonzero(w > 0)),
-        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings, _space=space,
+        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings,
+        target_info=target_info, _space=space,
         _target=target, _image=img)

@@ -279,9 +279,21 @@ def test_mask_errors(room_space, mask, match):
         fit(room_space, target, mask=mask)
 
 
-def test_raw_target_refused(tmp_path, room_space):
-    with pytest.raises(InputError, match="RAW"):
+def test_unreadable_raw_target(tmp_path, room_space):
+    """RAW targets are decoded (tests/inverse/test_fit_targets.py); a bad one is a FormatError."""
+    from rendspace_photo.errors import FormatError
+
+    with pytest.raises(FormatError, match="no such file"):
         fit(room_space, tmp_path / "IMG_0001.CR3")
+    (tmp_path / "IMG_0002.CR3").write_bytes(b"not a raw file")
+    with pytest.raises(FormatError, match="could not be read as a RAW file"):
+        fit(room_space, tmp_path / "IMG_0002.CR3")
+
+
+def test_video_path_is_not_one_target(tmp_path, room_space):
+    (tmp_path / "clip.mp4").write_bytes(b"")
+    with pytest.raises(InputError, match="is a video"):
+        fit(room_space, tmp_path / "clip.mp4")
 
 
 def test_missing_target_file(tmp_path, room_space):

@@ -36,6 +36,21 @@ def write_png(path, code):
     return Path(path)
 
 
+def write_video(path, codes, *, fourcc="mp4v", fps=10.0):
+    """Frames (F, H, W, 3) of RGB uint8 codes as a video; None where this OpenCV cannot write it."""
+    import cv2
+
+    codes = np.asarray(codes, np.uint8)
+    h, w = codes.shape[1:3]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
+    if not out.isOpened():
+        return None
+    for c in codes:
+        out.write(np.ascontiguousarray(c[:, :, ::-1]))  # OpenCV wants BGR
+    out.release()
+    return Path(path)
+
+
 def true_weights(mode, names, seed=0):
     """(look-file weights, (N, 3, 3) matrices) of the kind ``mode`` fits."""
     r = np.random.default_rng(seed)
@@ -303,7 +318,54 @@ def _case(kind, d, sp_path, tpath, rng):
         return [sp_path, d / "notes.exr", "-o", out], "notes.exr", out
     if kind == "target_raw":
         (d / "IMG_1.dng").write_bytes(b"II*\x00")
-        return [sp_path, d / "IMG_1.dng", "-o", out], "RAW", out
+        return [sp_path, d / "IMG_1.dng", "-o", out], "could not be read as a RAW file", out
+    if kind == "target_raw_truncated":
+        from synthetic_fixtures.dng import write_dng
+
+        write_dng(d / "IMG_2.dng", rng.uniform(0, 0.5, (H, W, 3)), time=1 / 60, noise=False)
+        data = (d / "IMG_2.dng").read_bytes()
+        (d / "IMG_2.dng").write_bytes(data[: len(data) // 2])
+        return [sp_path, d / "IMG_2.dng", "-o", out], "LibRaw could not read it", out
+    if kind == "target_raw_size":
+        from synthetic_fixtures.dng import write_dng
+
+        write_dng(d / "IMG_3.dng", rng.uniform(0, 0.5, (H // 2, W, 3)), time=1 / 60, noise=False)
+        return [sp_path, d / "IMG_3.dng", "-o", out], "size differs", out
+    if kind.startswith("video_"):
+        (d / "fits").mkdir()
+        frames = np.full((3, H, W, 3), 100, np.uint8)
+        clip = d / "clip.mp4"
+        if kind == "video_corrupt":
+            clip.write_bytes(rng.integers(0, 256, 4000, dtype=np.uint8).tobytes())
+        elif kind == "video_empty":
+            clip.write_bytes(b"")
+        elif kind == "video_size":
+            assert write_video(clip, frames[:, : H // 2, : W // 2]) is not None
+        else:
+            assert write_video(clip, frames) is not None
+        odir = d / "fits"
+        first = odir / "frame_000000.fit.json"
+        argv = [sp_path, clip, "-o", odir]
+        if kind in ("video_corrupt", "video_empty"):
+            return argv, "could not be opened as a video", first
+        if kind == "video_size":
+            return argv, "size differs", first
+        if kind == "video_output_not_a_directory":
+            return [sp_path, clip, "-o", out], "-o must be an existing directory", out
+        if kind == "video_missing":
+            return [sp_path, d / "nosuch.mp4", "-o", odir], "does not exist", first
+        if kind == "video_with_image_option":
+            return argv + ["--image", d / "fit.exr"], "single target", first
+        if kind == "video_step_zero":
+            return argv + ["--frame-step", "0"], "--frame-step must be ≥ 1", first
+        if kind == "video_max_frames_zero":
+            return argv + ["--max-frames", "0"], "--max-frames must be ≥ 1", first
+        if kind == "video_output_exists":
+            (odir / "frame_000002.fit.json").write_text("keep me\n")
+            return argv, "exists", first
+        raise AssertionError(kind)
+    if kind == "frame_step_on_an_image":
+        return base + ["--frame-step", "2"], "take a video target", out
     if kind == "target_all_nan":
         nan = write_exr(d / "nan.exr", np.full((H, W, 3), np.nan))
         return [sp_path, nan, "-o", out], "selects no pixel", out
@@ -417,7 +479,10 @@ CASES = ["target_size", "target_bands", "target_missing", "target_not_an_image",
          "image_exists", "image_unknown_format", "residual_no_extension",
          "image_png_of_spectral", "dir_output_not_a_directory", "dir_without_images",
          "dir_with_image_option", "dir_duplicate_stems", "dir_one_bad_target",
-         "dir_output_exists"]
+         "dir_output_exists", "target_raw_truncated", "target_raw_size", "video_corrupt",
+         "video_empty", "video_size", "video_output_not_a_directory", "video_missing",
+         "video_with_image_option", "video_step_zero", "video_max_frames_zero",
+         "video_output_exists", "frame_step_on_an_image"]
 
 
 @pytest.mark.parametrize("kind", CASES)

@@ -1,0 +1,232 @@
+"""Fit targets in a space's units: RAW photographs decoded like its frames, display files and video
+frames through the sRGB EOTF, linear files as they are.
+
+A RAW target is decoded as the ingest decoded the space's frames (:func:`.raw.decode_raw`): the
+**same white-balance multipliers** and working colour space (from the space's provenance) and the
+same half-size setting, then brought to the space's scale with the exposure normalisation of
+:mod:`.metadata`,
+
+.. math:: T = \\rho_{decoded} \\cdot \\frac{E_{ref}}{E_{target}}, \\qquad E = t\\cdot\\frac{S}{100}
+   \\cdot\\frac{1}{N^2},
+
+so a target shot like the basis frames, with every light on at its captured power, fits weights
+of 1 whatever its shutter, aperture or ISO. Where the space has no RAW white balance (it was built
+from EXR/PNG files), the target's own daylight multipliers are used; where either exposure is
+unknown, the target keeps its own scale (fraction of the sensor's full scale) and the weights
+absorb the exposure difference. Both cases come with a warning. Clipped photosites (dilated by the
+demosaicing footprint) are marked so the fit leaves them out.
+
+8/16-bit files and video frames are display-referred: their code values ``v / (2^bits − 1)`` go
+through the sRGB EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries;
+their scale is whatever the display encoding made it.
+"""
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["TargetImage", "load_target", "raw_target", "video_targets"]
+
+
+@dataclass
+class TargetImage:
+    """A decoded fit target.
+
+    Attributes
+    ----------
+    image : (H, W, C) ndarray of float32
+        Linear, in the space's colour space (and, for RAW with known exposures, its scale).
+    info : dict
+        How it was read (JSON-compatible): ``kind`` (``linear``, ``display``, ``raw``, ``video``),
+        ``path`` and the decode details (see :func:`raw_target`, :func:`video_targets`).
+    clipped : (H, W) ndarray of bool, optional
+        Pixels to leave out of a fit (clipped RAW photosites); ``None`` when none are known.
+    warnings : list of str
+        Things the user should know about the decode (fallback white balance or scale).
+    """
+
+    image: np.ndarray
+    info: dict
+    clipped: np.ndarray | None = None
+    warnings: list = field(default_factory=list)
+
+
+def _from_srgb(img: np.ndarray, colour_space: str, what: str) -> tuple[np.ndarray, str | None]:
+    """Linear sRGB → linear ``colour_space`` (RGB spaces only); the name converted to, or None."""
+    from ..colourspaces import is_rgb_space, srgb_to_working_matrix
+
+    if colour_space == "linear-srgb":
+        return img, None
+    if not is_rgb_space(colour_space):
+        raise InputError(f"{what} is display-referred sRGB; a {colour_space!r} space needs a "
+                         "linear target in its own bands")
+    # The same conversion as the ingest's for 8-bit frames (Bradford-adapted), so a target
+    # matches the frames it is fitted with.
+    M = srgb_to_working_matrix(colour_space).astype(np.float32)
+    return (img.reshape(-1, 3) @ M.T).reshape(img.shape), colour_space
+
+
+def load_target(path, *, colour_space: str, provenance: dict | None = None) -> TargetImage:
+    """A target file as linear values in ``colour_space``.
+
+    Parameters
+    ----------
+    path : path-like
+        Camera RAW/DNG (see :func:`raw_target`), linear OpenEXR/float TIFF (taken as they are), or
+        an 8/16-bit PNG/JPEG/TIFF (sRGB EOTF, converted from sRGB primaries).
+    colour_space : str
+        The space's working colour space.
+    provenance : dict, optional
+        The space's provenance (white balance, reference exposure, half size) for RAW targets.
+
+    Raises
+    ------
+    FormatError, InputError
+        Unreadable files; display-referred or RAW files for a space without RGB primaries.
+    """
+    from ..io.images import read_linear
+    from ..io.video import is_video
+    from .raw import is_raw
+
+    p = Path(path)
+    if is_raw(p):
+        return raw_target(p, colour_space=colour_space, provenance=provenance)
+    if is_video(p):
+        raise InputError(f"{str(p)!r} is a video: read its frames with video_targets (or give it "
+                         "to 'rendspace fit' with -o DIRECTORY)")
+    img, info = read_linear(p, display_referred="srgb")
+    info["kind"] = "display" if info["decoded"] else "linear"
+    if info["decoded"]:
+        img, conv = _from_srgb(img, colour_space, repr(str(p)))
+        if conv is not None:
+            info["converted_to"] = conv
+    return TargetImage(img, info)
+
+
+def _fraction(v) -> str:
+    return "1" if v == 1 else f"{v:.4g}"
+
+
+def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> TargetImage:
+    """Decode a RAW target like the space's frames and normalise it to the space's exposure.
+
+    Parameters
+    ----------
+    path : path-like
+        A camera RAW or DNG file.
+    colour_space : str
+        The space's working space: a linear RGB space or ``'camera'``.
+    provenance : dict, optional
+        The space's provenance: ``white_balance.multipliers`` (else the target's daylight
+        multipliers, with a warning), ``reference_exposure`` (else no normalisation, with a
+        warning) and ``half_size``.
+
+    Returns
+    -------
+    TargetImage
+        ``info``: ``kind = 'raw'``, ``path``, ``colour_space``, ``half_size``, ``white_balance``
+        (``multipliers``, ``source``: ``'space'`` or ``'target daylight'``), ``exposure`` (the
+        target's, or ``None``), ``reference_exposure`` (the space's value [s], or ``None``),
+        ``scale`` (``E_ref / E``, 1 when not normalised), ``normalised``, ``clipped_pixels``.
+
+    Raises
+    ------
+    FormatError
+        Unreadable, truncated or unsupported RAW files (LibRaw errors).
+    InputError
+        A space without RGB primaries (spectral), or no usable white balance.
+    """
+    from ..colourspaces import is_rgb_space
+    from .metadata import read_metadata, resolve_exposure
+    from .raw import decode_raw, raw_metadata
+
+    p = Path(path)
+    prov = dict(provenance or {})
+    if colour_space != "camera" and not is_rgb_space(colour_space):
+        raise InputError(f"{str(p)!r} is a RAW (RGB) target; a {colour_space!r} space needs a "
+                         "linear target in its own bands")
+    warnings = []
+    wb_prov = prov.get("white_balance") or {}
+    if wb_prov.get("multipliers") is not None:
+        wb, wb_source = np.asarray(wb_prov["multipliers"], float), "space"
+    else:
+        # raw_metadata turns LibRaw's errors on a truncated file into a FormatError
+        daylight = raw_metadata(p)["daylight_white_balance"]
+        if daylight is None:
+            raise InputError(f"{str(p)!r} holds no daylight white balance, and the space records "
+                             "none to decode it with")
+        wb, wb_source = np.asarray(daylight, float), "target daylight"
+        warnings.append("the space records no RAW white balance: the target is decoded with its "
+                        f"own daylight multipliers ({', '.join(_fraction(v) for v in wb)})")
+    half = bool(prov.get("half_size", False))
+    frame = decode_raw(p, white_balance=wb, colour_space=colour_space, half_size=half)
+    meta = read_metadata(p, raw_meta=frame.meta)
+    exposure = resolve_exposure(p, meta, None, required=False)
+    ref = prov.get("reference_exposure") or None
+    own = ("fitted in the target's own scale (1 = sensor full scale at its exposure), so the "
+           "weights include the exposure difference")
+    scale, normalised = 1.0, False
+    if exposure is None:
+        missing = [n for k, n in (("exposure_time", "ExposureTime"), ("f_number", "FNumber"),
+                                  ("iso", "ISO")) if meta.get(k) is None]
+        warnings.append(f"no {', '.join(missing)} in the target's metadata: {own}")
+    elif ref is None or ref.get("value") is None:
+        warnings.append(f"the space records no reference exposure: {own}")
+    elif ref.get("scale") is not None:
+        warnings.append(f"the space's reference exposure is a manifest scale, not t·ISO/100/N²: "
+                        f"{own}")
+    else:
+        scale, normalised = float(ref["value"]) / exposure.value, True
+    image = frame.image if scale == 1.0 else frame.image * np.float32(scale)
+    n_clip = int(np.count_nonzero(frame.clipped))
+    if n_clip:
+        warnings.append(f"{n_clip} clipped target pixel(s) left out of the fit")
+    info = {"kind": "raw", "path": str(p), "format": "raw", "decoded": "RAW (LibRaw, linear)",
+            "colour_space": colour_space, "half_size": half,
+            "white_balance": {"multipliers": np.asarray(wb, float).tolist(),
+                              "source": wb_source},
+            "exposure": None if exposure is None else exposure.to_json(),
+            "reference_exposure": None if ref is None else ref.get("value"),
+            "scale": scale, "normalised": normalised, "clipped_pixels": n_clip}
+    return TargetImage(image, info, frame.clipped if n_clip else None, warnings)
+
+
+def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | None = None,
+                  warn=None) -> Iterator[TargetImage]:
+    """The frames of a video as linear targets (sRGB EOTF, converted to ``colour_space``).
+
+    Parameters
+    ----------
+    path : path-like
+        Any video OpenCV's FFmpeg back end decodes (MP4, MOV, AVI/MJPG, MKV …).
+    colour_space : str
+        The space's working colour space (an RGB space).
+    step, max_frames : optional
+        Every ``step``-th frame, at most ``max_frames`` of them (see
+        :func:`rendspace_photo.io.video.read_video_frames`).
+    warn : callable, optional
+        ``warn(message)`` about the file as a whole (it ends before its announced length).
+
+    Yields
+    ------
+    TargetImage
+        ``info``: ``kind = 'video'``, ``path``, ``frame`` (index in the file), ``time`` [s] (or
+        ``None``), ``decoded``, ``bits`` and ``converted_to`` where the primaries changed.
+    """
+    from ..io.video import read_video_frames
+    from .response import srgb_eotf
+
+    what = repr(str(path))
+    for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames,
+                                                     warn=warn):
+        img, conv = _from_srgb(srgb_eotf(codes.astype(np.float32) / top), colour_space, what)
+        info = {"kind": "video", "path": str(path), "frame": index, "time": t,
+                "decoded": "sRGB EOTF", "bits": 8 if top == 255 else 16}
+        if conv is not None:
+            info["converted_to"] = conv
+        yield TargetImage(np.ascontiguousarray(img, dtype=np.float32), info)

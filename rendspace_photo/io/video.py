@@ -1,0 +1,119 @@
+"""Video files through OpenCV's FFmpeg back end: frames as RGB code values.
+
+A video frame is display-referred (8-bit, BT.709/sRGB-like encoding); this module only reads its
+code values and turns OpenCV's BGR order into RGB. Linearising them is the caller's business (see
+:func:`rendspace_photo.ingest.target.video_targets`).
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError, InputError
+
+__all__ = ["VIDEO_EXTENSIONS", "is_video", "read_video_frames"]
+
+#: File extensions read as videos.
+VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
+
+
+def is_video(path) -> bool:
+    """Whether ``path`` is read as a video (by extension)."""
+    return Path(path).suffix.lower() in VIDEO_EXTENSIONS
+
+
+def _open(path):
+    # FFmpeg prints its own errors ("moov atom not found") straight to the process's stderr and
+    # OpenCV adds a warning per failed open; the caller gets one FormatError instead. FFmpeg reads
+    # its log level once, when OpenCV first starts the back end.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    import cv2
+
+    p = Path(path)
+    if not p.is_file():
+        raise FormatError(f"{str(p)!r}: no such file" if not p.exists()
+                          else f"{str(p)!r} is not a file")
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    if not cap.isOpened():
+        cap.release()
+        raise FormatError(f"{str(p)!r} could not be opened as a video (empty, corrupt, or a "
+                          "codec FFmpeg/OpenCV cannot decode)")
+    return cap
+
+
+def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, warn=None
+                      ) -> Iterator[tuple[int, float, np.ndarray, int]]:
+    """Decode every ``step``-th frame of a video.
+
+    Parameters
+    ----------
+    path : path-like
+    step : int, optional
+        Keep frames 0, step, 2·step, … (the others are skipped without being converted).
+    max_frames : int, optional
+        Stop after this many kept frames.
+    warn : callable, optional
+        ``warn(message)`` when the file ends before the frame count its header announces (a
+        truncated or damaged file).
+
+    Yields
+    ------
+    index : int
+        Frame number in the file (from 0).
+    time : float or None
+        ``index / fps`` [s] (``None`` when the file reports no frame rate).
+    codes : (H, W, 3) ndarray of uint8 or uint16
+        The frame's RGB code values (OpenCV's BGR reordered), display-referred.
+    top : int
+        The largest code (255 or 65535).
+
+    Raises
+    ------
+    FormatError
+        A file that cannot be opened, or that yields no frame at all.
+    """
+    import cv2
+
+    if int(step) != step or step < 1:
+        raise InputError(f"the frame step must be a whole number ≥ 1, got {step!r}")
+    if max_frames is not None and (int(max_frames) != max_frames or max_frames < 1):
+        raise InputError(f"the number of frames must be a whole number ≥ 1, got {max_frames!r}")
+    cap = _open(path)
+    try:
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+        fps = fps if np.isfinite(fps) and fps > 0 else None
+        announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        index, kept, ended = 0, 0, False
+        while max_frames is None or kept < max_frames:
+            if index % step:
+                if not cap.grab():
+                    ended = True
+                    break
+                index += 1
+                continue
+            ok, frame = cap.read()
+            if not ok or frame is None:
+                ended = True
+                break
+            if frame.ndim == 2:
+                frame = np.repeat(frame[:, :, None], 3, axis=2)
+            top = 65535 if frame.dtype == np.uint16 else 255
+            yield index, (None if fps is None else index / fps), \
+                np.ascontiguousarray(frame[:, :, 2::-1]), top
+            kept += 1
+            index += 1
+    finally:
+        cap.release()
+    if kept == 0:
+        raise FormatError(f"{str(path)!r}: no frame could be decoded")
+    if ended and 0 < index < announced and warn is not None:
+        warn(f"the video ends at frame {index} of the {announced} its header announces "
+             "(truncated or damaged?)")
