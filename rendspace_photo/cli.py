@@ -61,13 +61,29 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
+_BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
+
+
+def _end_bar() -> None:
+    if _BAR["open"]:
+        print(file=sys.stderr)
+        _BAR["open"] = False
+
+
 def _progress(quiet: bool):
     # Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
     if quiet or not sys.stderr.isatty():
         return None
 
     def report(i, n, name):
-        print(f"[{i}/{n}] {name}", file=sys.stderr, flush=True)
+        # One line redrawn in place; the last call ends it, so later messages start clean.
+        _BAR["open"] = i < n
+        width = 24
+        done = width * i // max(n, 1)
+        bar = "#" * done + "." * (width - done)
+        end = "\n" if i >= n else ""
+        print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=sys.stderr,
+              flush=True)
     return report
 
 
@@ -511,6 +527,7 @@ def main(argv=None) -> int:
     except InputError as exc:
         if debug:
             raise
+        _end_bar()
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
@@ -524,11 +541,13 @@ def main(argv=None) -> int:
     except (RendspaceError, OSError, MemoryError) as exc:
         if debug:
             raise
+        _end_bar()
         print(f"error: {_one_line(exc)}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug: say so in one line, the traceback is behind --debug
         if debug:
             raise
+        _end_bar()
         print(f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun with "
               "--debug", file=sys.stderr)
         return 1
