@@ -290,7 +290,11 @@ def _cmd_demo(args) -> int:
                      + [f"  relit 'as shot' vs a single-pass render of all lights on: max error "
                         f"{result['check']['max_rel_error']:.2e} of the image max from the half "
                         f"file, {result['check']['max_rel_error_float32_basis']:.2e} from the "
-                        "float32 basis"])
+                        "float32 basis",
+                        f"  the same room photographed as RAW files and ingested: median error "
+                        f"{100 * result['check']['captured']['median_rel_error']:.2f}% (bias "
+                        f"{100 * result['check']['captured']['median_signed_rel_error']:+.3f}%; "
+                        "sensor noise)"])
     _emit(args, result, text)
     return 0
 

@@ -5,6 +5,12 @@ lamp lights plus ambient, builds and saves the rendering space, writes relit loo
 one light removed, coloured lights, an evening mood — as PNG (and the as-shot one as EXR), the
 look files themselves, and a labelled contact sheet; then checks the relit 'as shot' image against
 a single-pass render of all lights on.
+
+Then the photographer's path: the same room "photographed" as RAW files (synthetic DNGs with a
+Bayer mosaic, noise and EXIF; every light frame also holds the ambient, each light at its own
+shutter time, the key bracketed so that its longest frame clips), a TOML manifest naming them,
+and the real ingest (decode, exposure normalisation, bracket merge, ambient subtraction) into a
+second space, whose relit 'as shot' is checked against the render too.
 """
 from __future__ import annotations
 
@@ -89,7 +95,7 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
     if out.exists() and not out.is_dir():
         raise InputError(f"{str(out)!r} exists and is not a directory")
     targets = (["space.exr", "as_shot.exr", "contact_sheet.png"] + [f"{k}.png" for k in DEMO_LOOKS]
-               + [f"looks/{k}.json" for k in DEMO_LOOKS])
+               + [f"looks/{k}.json" for k in DEMO_LOOKS] + list(_CAPTURE_OUTPUTS))
     if out.is_dir() and not force:
         clash = [t for t in targets if (out / t).exists()]
         if clash:
@@ -142,5 +148,63 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
              "max_rel_error_float32_basis": float(np.abs(exact - ref).max() / top),
              "storage": rep["storage"],
              "half_relative_error_bound": rep.get("half", {}).get("relative_error_bound")}
+    say("photographing the room as RAW files and ingesting them…")
+    cap_files, check["captured"] = _photograph(out, room, exposure=ev, force=force)
+    files.update(cap_files)
     return {"directory": str(out), "files": files, "display_exposure": ev, "check": check,
             "lights": list(space.names)}
+
+
+#: Shutter times [s] of the photographed frames (f/8, ISO 100); the key is bracketed.
+_SHUTTER = {"key": (1 / 250, 1 / 60, 1 / 15), "fill": (1 / 30,), "rim": (1 / 30,),
+            "lamp": (1 / 30,), "ambient": (1 / 8,)}
+_CAPTURE_OUTPUTS = ("captures/manifest.toml", "captured_space.exr", "captured_as_shot.png")
+
+
+def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict, dict]:
+    """RAW captures of the room, a manifest, the ingest, and the check of its relit result."""
+    from synthetic_fixtures.dng import REFERENCE_EXPOSURE, exposure_value, write_dng
+
+    from .ingest import ingest, load_manifest
+
+    cap = out / "captures"
+    cap.mkdir(exist_ok=True)
+    rng = np.random.default_rng(20261213)
+    # Sensor full scale = the brightest pixel of all lights on at 1/60 s, f/8, ISO 100.
+    k = 1.0 / float(room.all_on.max())
+    amb = room.images[room.names.index("ambient")] * k
+    lines = ['# written by rendspace demo: the room photographed one light at a time\n',
+             '[space]\nreference = "fill"\nalign = "off"   # a fixed virtual camera\n']
+    for name, img in zip(room.names, room.images):
+        frame = img * k if name == "ambient" else img * k + amb   # the ambient is always there
+        files = []
+        for j, t in enumerate(_SHUTTER[name]):
+            fn = f"{name}_{j}.dng" if len(_SHUTTER[name]) > 1 else f"{name}.dng"
+            with atomic_output(cap / fn, force=force) as tmp:
+                write_dng(tmp, frame, time=t, f_number=8.0, iso=100, rng=rng)
+            files.append(fn)
+        lines.append(f'\n[[light]]\nname = "{name}"\nfiles = {json.dumps(files)}\n'
+                     + ('role = "ambient"\n' if name == "ambient" else ""))
+    with atomic_output(cap / "manifest.toml", force=force) as tmp:
+        tmp.write_text("".join(lines))
+    space, rep = ingest(load_manifest(cap / "manifest.toml"))
+    space.save(out / "captured_space.exr", force=force)
+    as_shot = relight(space)
+    # The space's unit is full scale at the reference (fill) exposure; the DNGs' at 1/60 s.
+    unit = exposure_value(_SHUTTER["fill"][0], 8.0, 100) / REFERENCE_EXPOSURE
+    truth = room.all_on.astype(np.float64) * k * unit
+    lit = truth.mean(axis=2) > 0.02 * truth.mean(axis=2).max()
+    diff = (as_shot.astype(np.float64) - truth).mean(axis=2)[lit] / truth.mean(axis=2)[lit]
+    rel = np.abs(diff)
+    write_image(out / "captured_as_shot.png", as_shot / unit / k, colour_space="linear-srgb",
+                exposure=exposure, force=force)
+    files = {"captures": str(cap / "manifest.toml"), "captured_space": str(out / "captured_space.exr"),
+             "captured_as_shot": str(out / "captured_as_shot.png")}
+    key = next(e for e in rep["lights"] if e["name"] == "key")
+    return files, {"reference": "the single-pass render, in the ingested space's units",
+                   "median_rel_error": float(np.median(rel)),
+                   "median_signed_rel_error": float(np.median(diff)),
+                   "p95_rel_error": float(np.percentile(rel, 95)),
+                   "key_bracket_clipped_fraction": key["files"][-1]["clipped_fraction"],
+                   "key_unrecovered_fraction": key["merge"]["unrecovered_fraction"],
+                   "note": "noise-limited: the DNGs carry shot and read noise"}

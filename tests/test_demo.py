@@ -23,6 +23,13 @@ def test_demo_writes_everything(tmp_path):
     assert res["check"]["max_rel_error"] < 2 ** -11 * 4   # relit from the half-stored space
     look = json.loads((tmp_path / "d" / "looks" / "coloured.json").read_text())
     assert look["weights"] == DEMO_LOOKS["coloured"]
+    # The photographer's path: RAW captures, a manifest, the real ingest.
+    cap = res["check"]["captured"]
+    assert (tmp_path / "d" / "captures" / "key_2.dng").is_file()
+    assert (tmp_path / "d" / "captured_space.exr").is_file()
+    assert abs(cap["median_signed_rel_error"]) < 0.01      # no bias: exposures, WB, merge
+    assert cap["median_rel_error"] < 0.05                  # shot noise of 64×48 frames
+    assert cap["key_bracket_clipped_fraction"] > 0.01 and cap["key_unrecovered_fraction"] == 0
 
 
 def test_demo_refuses_to_overwrite(tmp_path):
