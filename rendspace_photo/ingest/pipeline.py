@@ -33,6 +33,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError, ShapeError
 from ..space import LightInfo, RenderingSpace
+from ..io.images import read_codes
 from .manifest import IngestPlan, LightPlan
 from .metadata import Exposure, capture_time, read_metadata, resolve_exposure
 from .raw import (is_raw, libraw_decode, libraw_messages, raw_metadata, raw_white_balance,
@@ -129,30 +130,6 @@ class _Frame:
     info: dict
 
 
-def _read_codes(path) -> tuple[np.ndarray, int, dict]:
-    """Integer code values (H, W, 3) of an 8/16-bit file, its top code, and file info."""
-    from ..io.oiio_files import open_input
-
-    p = Path(path)
-    inp = open_input(p)
-    try:
-        spec = inp.spec()
-        fmt = str(spec.format)
-        if fmt not in ("uint8", "uint16"):
-            raise FormatError(f"{str(p)!r}: {fmt} pixels are neither linear float nor 8/16-bit")
-        if spec.nchannels < 3:
-            raise FormatError(f"{str(p)!r} has {spec.nchannels} channel(s); RGB is needed")
-        data = inp.read_image(0, 0, 0, 3, fmt)
-        if data is None or inp.geterror():
-            raise FormatError(f"{str(p)!r} is corrupt or truncated: {inp.geterror()}")
-        info = {"format": inp.format_name(), "pixel_type": fmt,
-                "file_colour_space": spec.getattribute("oiio:ColorSpace")}
-    finally:
-        inp.close()
-    codes = np.asarray(data).reshape(spec.height, spec.width, 3)
-    return codes, (255 if fmt == "uint8" else 65535), info
-
-
 def _is_display(path) -> bool:
     ext = Path(path).suffix.lower()
     if ext in (".png", ".jpg", ".jpeg"):
@@ -236,7 +213,7 @@ def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
         lvl = np.where(f.clipped, np.float32(1.0), f.level)
         return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if _is_display(path):
-        codes, top, info = _read_codes(path)
+        codes, top, info = read_codes(path)
         if response is not None:
             img = response.linearise(codes)
             info["decoded"] = f"response curve ({response.method})"
@@ -305,7 +282,7 @@ def _response(plan: IngestPlan, exposures: dict):
     for li in plan.lights:
         disp = [f for f in li.files if _is_display(f)]
         if len(disp) >= 2 and len(disp) == len(li.files):
-            codes = [_read_codes(f)[0] for f in disp]
+            codes = [read_codes(f)[0] for f in disp]
             exps = [exposures[(li.name, str(f))] for f in disp]
             if any(e.time is None for e in exps):
                 raise InputError(f"light {li.name!r}: response recovery needs exposure times")
@@ -566,6 +543,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "white_balance": None if wb is None else {"multipliers": wb.tolist(),
                                                   "source": wb_source},
         "response": response_source,
+        "response_curve": None if response is None else response.to_json(),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
         "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in

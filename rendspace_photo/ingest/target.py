@@ -18,7 +18,9 @@ demosaicing footprint) are marked so the fit leaves them out.
 
 8/16-bit files and video frames are display-referred: their code values ``v / (2^bits − 1)`` go
 through the sRGB EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries;
-their scale is whatever the display encoding made it.
+their scale is whatever the display encoding made it. An 8-bit file fitted to a space that was
+ingested through a camera response curve (recovered from a bracket or given) goes through that
+curve instead, as the space's own frames did.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import FormatError, InputError
 
 __all__ = ["TargetImage", "load_target", "raw_target", "video_targets"]
 
@@ -99,6 +101,24 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
     if is_video(p):
         raise InputError(f"{str(p)!r} is a video: read its frames with video_targets (or give it "
                          "to 'rendspace fit' with -o DIRECTORY)")
+    curve = (provenance or {}).get("response_curve")
+    if curve is not None and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
+        from ..io.images import read_codes
+        from .response import ResponseCurve
+
+        try:
+            codes, top, _ = read_codes(p)
+        except FormatError:
+            codes, top = None, None          # a float file: linear, read below
+        if top == 255:
+            # 8-bit like the space's own frames: through the camera response they went through
+            img = ResponseCurve.from_json(curve).linearise(codes)
+            info = {"path": str(p), "kind": "display", "decoded": "camera response of the space",
+                    "bits": 8}
+            img, conv = _from_srgb(img, colour_space, repr(str(p)))
+            if conv is not None:
+                info["converted_to"] = conv
+            return TargetImage(np.ascontiguousarray(img, dtype=np.float32), info)
     img, info = read_linear(p, display_referred="srgb")
     info["kind"] = "display" if info["decoded"] else "linear"
     if info["decoded"]:

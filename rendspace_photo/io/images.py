@@ -22,7 +22,7 @@ from ..space import HALF_MAX
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
 
-__all__ = ["read_linear", "write_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
+__all__ = ["read_linear", "read_codes", "write_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
 
 #: Output extension → (OpenImageIO pixel type name, linear?).
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
@@ -109,6 +109,29 @@ def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, 
         img = srgb_eotf(img)
         info.update({"decoded": "sRGB EOTF", "colour_space": "linear-srgb"})
     return img, info
+
+
+def read_codes(path) -> tuple[np.ndarray, int, dict]:
+    """Integer code values (H, W, 3) of an 8/16-bit file, its top code (255 or 65535), and
+    ``format``, ``pixel_type``, ``file_colour_space``; FormatError for other pixel types."""
+    p = Path(path)
+    inp = open_input(p)
+    try:
+        spec = inp.spec()
+        fmt = str(spec.format)
+        if fmt not in ("uint8", "uint16"):
+            raise FormatError(f"{str(p)!r}: {fmt} pixels are neither linear float nor 8/16-bit")
+        if spec.nchannels < 3:
+            raise FormatError(f"{str(p)!r} has {spec.nchannels} channel(s); RGB is needed")
+        data = inp.read_image(0, 0, 0, 3, fmt)
+        if data is None or inp.geterror():
+            raise FormatError(f"{str(p)!r} is corrupt or truncated: {inp.geterror()}")
+        info = {"format": inp.format_name(), "pixel_type": fmt,
+                "file_colour_space": spec.getattribute("oiio:ColorSpace")}
+    finally:
+        inp.close()
+    codes = np.asarray(data).reshape(spec.height, spec.width, 3)
+    return codes, (255 if fmt == "uint8" else 65535), info
 
 
 def write_image(path, image, *, colour_space: str | None, bands=None, half: bool = False,

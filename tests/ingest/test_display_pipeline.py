@@ -77,3 +77,23 @@ def test_single_srgb_frames_are_decoded_with_the_srgb_eotf(tmp_path, rng):
     ref = colour.cctf_decoding(codes / 255.0, function="sRGB")
     np.testing.assert_allclose(space.images[0], ref, rtol=1e-5, atol=1e-7)
     assert rep["lights"][0]["files"][0]["decoded"] == "sRGB EOTF"
+
+
+def test_jpeg_target_goes_through_the_space_response_curve(tmp_path, radiance):
+    """A JPEG from the camera whose bracket made the space is linearised like its frames."""
+    from rendspace_photo.inverse import fit
+
+    br = display_bracket(radiance, TIMES, gain=1.0 / TIMES[2], noise=0.0, seed=5)
+    paths = write_bracket(tmp_path, br, ext=".jpg", quality=95)
+    space, _ = ingest(plan_from_args([f"key={p}" for p in paths], align="off"))
+    assert space.provenance["response_curve"]["method"] == "debevec"
+    res = fit(space, paths[2])
+    assert res.target_info["decoded"] == "camera response of the space"
+    from rendspace_photo.ingest.response import srgb_decode
+
+    srgb = fit(space, srgb_decode(br.codes[2]))
+    # The space's unit is the first (shortest) exposure; the middle frame got 4× the light, so
+    # through the curve it is the basis × 4 (small residual); the sRGB EOTF's tone curve is not
+    # this camera's, and leaves a larger residual.
+    assert res.weights["key"] == pytest.approx(TIMES[2] / TIMES[0], rel=0.03)
+    assert res.relative_residual < 0.5 * srgb.relative_residual
