@@ -49,6 +49,7 @@ class CameraModel:
     read_noise: float = 2.0         # counts, Gaussian
     cfa: tuple = (0, 1, 1, 2)       # RGGB
     color_matrix: tuple = tuple(COLOR_MATRIX.ravel())
+    saturation: int | None = None   # counts where the sensor clips, if below the white level
 
     def camera_from_srgb(self) -> np.ndarray:
         """(3, 3) linear sRGB → camera RGB signal, scaled so the green row sums to 1."""
@@ -115,7 +116,8 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
     -------
     dict
         ``signal`` (H, W, 3) float64 fraction of full scale before clipping and noise,
-        ``cfa`` (H, W) uint16 written, ``clipped`` (H, W) bool photosites at the white level.
+        ``cfa`` (H, W) uint16 written, ``clipped`` (H, W) bool photosites at the white level
+        (or at ``camera.saturation``).
     """
     import tifffile
 
@@ -134,7 +136,8 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
             raise ValueError("noise needs an rng")
         electrons = rng.poisson(np.clip(plane, 0, 2) * camera.full_well)
         plane = electrons / camera.full_well + rng.normal(0, camera.read_noise / rng_span, plane.shape)
-    counts = np.clip(np.rint(camera.black + plane * rng_span), 0, camera.white)
+    top = camera.white if camera.saturation is None else min(camera.white, camera.saturation)
+    counts = np.clip(np.rint(camera.black + plane * rng_span), 0, top)
     cfa = counts.astype(np.uint16)
     neutral = 1.0 / camera.white_balance_raw()
     cm = np.asarray(camera.color_matrix, float)
@@ -166,4 +169,4 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
                          True))                                    # OffsetTimeOriginal
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     tifffile.imwrite(str(path), cfa, photometric=32803, extratags=tags)
-    return {"signal": sig, "cfa": cfa, "clipped": cfa >= camera.white}
+    return {"signal": sig, "cfa": cfa, "clipped": cfa >= top}

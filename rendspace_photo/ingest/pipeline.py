@@ -23,7 +23,6 @@ from __future__ import annotations
 import os
 import re
 import time
-from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -163,13 +162,14 @@ class _RawPrefetch:
     at most ``workers + 1`` decoded 16-bit frames wait at a time.
     """
 
-    def __init__(self, plan: IngestPlan):
+    def __init__(self, plan: IngestPlan, white_balance):
         self.jobs = [(li.name, str(f)) for li in plan.lights if li.layer is None
                      for f in li.files if is_raw(f)]
         self.half_size = plan.half_size
+        self.white_balance = white_balance
         self.workers = max(1, min(4, os.cpu_count() or 1))
         self.pool = None
-        self.pending: deque = deque()
+        self.pending: dict = {}
         self.next_job = 0
 
     def __enter__(self):
@@ -182,14 +182,17 @@ class _RawPrefetch:
         while self.next_job < len(self.jobs) and len(self.pending) <= self.workers:
             key = self.jobs[self.next_job]
             self.next_job += 1
-            self.pending.append((key, self.pool.submit(libraw_decode, key[1],
-                                                       half_size=self.half_size)))
+            self.pending[key] = self.pool.submit(libraw_decode, key[1],
+                                                 white_balance=self.white_balance,
+                                                 half_size=self.half_size)
 
     def get(self, name: str, path) -> object:
         if self.pool is None:
-            return libraw_decode(path, half_size=self.half_size)
-        key, fut = self.pending.popleft()
-        assert key == (name, str(path)), (key, name, path)
+            return libraw_decode(path, white_balance=self.white_balance,
+                                 half_size=self.half_size)
+        fut = self.pending.pop((name, str(path)), None)
+        if fut is None:
+            raise RuntimeError(f"RAW prefetch out of order at {name!r}: {str(path)!r}")
         out = fut.result()
         self._fill()
         return out
@@ -208,8 +211,7 @@ def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
         img = read_layer(path, light.layer)
         return _Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
     if is_raw(path):
-        f = to_working(prefetch.get(light.name, path), white_balance=wb,
-                       colour_space=plan.colour_space)
+        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)
         lvl = np.where(f.clipped, np.float32(1.0), f.level)
         return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if _is_display(path):
@@ -462,7 +464,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         images: dict[str, np.ndarray] = {}
         report_lights: list[dict] = []
         first: dict = {}
-        with _RawPrefetch(plan) as prefetch:
+        with _RawPrefetch(plan, wb) as prefetch:
             for li in plan.lights:
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,

@@ -52,8 +52,8 @@ class RawFrame:
         Largest camera channel (before white balance) as a fraction of full scale — what the
         bracket merge weighs exposures by.
     clipped : (H, W) ndarray of bool
-        Pixels whose neighbourhood holds a photosite at the white level (dilated by the
-        demosaicing footprint).
+        Pixels within AHD's reach (:data:`AHD_REACH`) of a photosite at the frame's saturation
+        level (the white level, or a lower level the camera visibly clips at).
     meta : dict
         ``black``, ``white``, ``white_balance`` (used), ``camera_white_balance``,
         ``daylight_white_balance``, ``rgb_cam`` (3×3), ``exposure_time``, ``f_number``, ``iso``
@@ -167,54 +167,95 @@ class LibRawOutput:
     """What LibRaw returns for one file: 16-bit demosaiced camera RGB and the raw clip map."""
 
     path: Path
-    rgb: np.ndarray              # (H, W, 3) uint16, camera RGB, unit multipliers
-    mosaic_clip: np.ndarray      # (H_raw, W_raw) bool, photosites at the white level
+    rgb: np.ndarray              # (H, W, 3) uint16, camera RGB × wb / max(wb), 65535 = full scale
+    mosaic_clip: np.ndarray      # (H_raw, W_raw) bool, photosites at the saturation level
     rgb_cam: np.ndarray          # (3, 3) LibRaw's sRGB ← white-balanced camera matrix
+    white_balance: np.ndarray    # (3,) the multipliers applied (green = 1)
     meta: dict
     half_size: bool
 
 
-def libraw_decode(path, *, half_size: bool = False) -> LibRawOutput:
-    """LibRaw's part of :func:`decode_raw` (it releases the GIL: frames can decode in threads)."""
+#: Output pixels a clipped photosite can reach through LibRaw's AHD demosaicing: measured ±4
+#: rows and columns by flipping one photosite of a textured synthetic DNG to the white level.
+AHD_REACH = 4
+
+
+def _saturation(counts: np.ndarray, black: float, white: float) -> float:
+    """The raw count at which this frame's photosites saturate.
+
+    Many cameras clip a few per cent below the nominal white level (by ISO, by body). A pile-up
+    of photosites within :data:`CLIP_MARGIN` of the frame's maximum — above 85 % of the range,
+    more than four times as many as in the band just below it, and at least 16 and 2e-5 of the
+    photosites — is taken as the saturation level; otherwise the nominal white level is.
+    """
+    top = float(counts.max(initial=0))
+    tol = CLIP_MARGIN * (white - black)
+    if top >= white - tol or top < black + 0.85 * (white - black):
+        return white
+    pile = np.count_nonzero(counts >= top - tol)
+    below = np.count_nonzero((counts >= top - 2 * tol) & (counts < top - tol))
+    if pile >= max(16, 2e-5 * counts.size) and pile > 4 * below:
+        return top
+    return white
+
+
+def libraw_decode(path, *, white_balance, half_size: bool = False) -> LibRawOutput:
+    """LibRaw's part of :func:`decode_raw` (it releases the GIL: frames can decode in threads).
+
+    The multipliers are applied by LibRaw, scaled by ``1/max(wb)`` (``highlight_mode=Ignore``)
+    so that nothing clips at 16 bits, because AHD demosaicing assumes balanced channels.
+    """
     import rawpy
 
+    wb = np.asarray(white_balance, float).reshape(3)
+    if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
+        raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
     p = Path(path)
     with _open(p) as raw:
         try:
             black = float(np.mean(raw.black_level_per_channel))
             white = float(raw.white_level)
             rgb_cam = np.asarray(raw.color_matrix, float)[:, :3]
-            mosaic_clip = raw.raw_image_visible >= white - CLIP_MARGIN * (white - black)
+            counts = raw.raw_image_visible
+            sat = _saturation(counts, black, white)
+            mosaic_clip = counts >= sat - CLIP_MARGIN * (white - black)
             rgb = raw.postprocess(gamma=(1, 1), no_auto_bright=True, output_bps=16,
-                                  user_wb=[1.0, 1.0, 1.0, 1.0], output_color=rawpy.ColorSpace.raw,
+                                  user_wb=[float(wb[0]), float(wb[1]), float(wb[2]),
+                                           float(wb[1])],
+                                  highlight_mode=rawpy.HighlightMode.Ignore,
+                                  demosaic_algorithm=rawpy.DemosaicAlgorithm.AHD,
+                                  output_color=rawpy.ColorSpace.raw,
                                   adjust_maximum_thr=0.0, half_size=half_size, user_flip=0,
                                   four_color_rgb=False)
-            meta = {**_meta(raw), "half_size": bool(half_size)}
+            meta = {**_meta(raw), "half_size": bool(half_size), "saturation": sat,
+                    "demosaic": "half-size" if half_size else "AHD"}
         except rawpy.LibRawError as exc:
             raise FormatError(f"{str(p)!r}: LibRaw could not decode it ({type(exc).__name__}: "
                               f"{exc})") from None
     if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
         raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
-    return LibRawOutput(p, np.ascontiguousarray(rgb), mosaic_clip, rgb_cam, meta, half_size)
+    return LibRawOutput(p, np.ascontiguousarray(rgb), mosaic_clip, rgb_cam, wb, meta, half_size)
 
 
-def to_working(out: LibRawOutput, *, white_balance, colour_space: str = "linear-srgb") -> RawFrame:
-    """The float part of :func:`decode_raw`: white balance, camera → working matrix, clip mask."""
-    wb = np.asarray(white_balance, float).reshape(3)
-    if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
-        raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
-    m = (_working_matrix(colour_space, out.rgb_cam) * wb[None, :] / 65535.0).astype(np.float32)
+def to_working(out: LibRawOutput, *, colour_space: str = "linear-srgb") -> RawFrame:
+    """The float part of :func:`decode_raw`: camera → working matrix, levels, clip mask."""
+    wb = out.white_balance
+    top = float(wb.max())
+    # rgb = signal · wb / max(wb) · 65535: undo the 1/max(wb) in the matrix, and the whole
+    # multiplier for the level (the signal as a fraction of full scale, before balance).
+    m = (_working_matrix(colour_space, out.rgb_cam) * (top / 65535.0)).astype(np.float32)
+    inv = (top / wb / 65535.0).astype(np.float32)
     image = np.empty(out.rgb.shape, np.float32)
     level = np.empty(out.rgb.shape[:2], np.float32)
-    _camera_to_working(out.rgb, m, image, level)
+    _camera_to_working(out.rgb, m, inv, image, level)
     if out.half_size:
         h, w = image.shape[:2]
         clip = out.mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
     else:
         import cv2
 
-        # Demosaicing spreads a clipped photosite into its 3×3 neighbourhood.
-        clip = cv2.dilate(out.mosaic_clip.astype(np.uint8), np.ones((3, 3), np.uint8))
+        k = 2 * AHD_REACH + 1
+        clip = cv2.dilate(out.mosaic_clip.astype(np.uint8), np.ones((k, k), np.uint8))
         clip = clip[: image.shape[0], : image.shape[1]].astype(bool)
     return RawFrame(image=image, level=level, clipped=clip,
                     meta={**out.meta, "white_balance": wb.tolist()})
@@ -248,8 +289,8 @@ def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
     if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
         raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
     with libraw_messages():
-        out = libraw_decode(path, half_size=half_size)
-    return to_working(out, white_balance=wb, colour_space=colour_space)
+        out = libraw_decode(path, white_balance=wb, half_size=half_size)
+    return to_working(out, colour_space=colour_space)
 
 
 class libraw_messages:  # noqa: N801 (a context manager used like a function)
@@ -320,11 +361,10 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
 
 
 @nb.njit(parallel=True, cache=True)
-def _camera_to_working(rgb, m, out, level):  # pragma: no cover (compiled)
-    """One pass over the 16-bit camera image: ``out = m · rgb`` per pixel (``m`` includes the
-    white balance and 1/65535) and ``level = max(rgb)/65535`` (before white balance)."""
+def _camera_to_working(rgb, m, inv, out, level):  # pragma: no cover (compiled)
+    """One pass over the 16-bit camera image: ``out = m · rgb`` per pixel and
+    ``level = max_c(rgb_c · inv_c)``, the signal as a fraction of full scale."""
     H, W = rgb.shape[0], rgb.shape[1]
-    inv = np.float32(1.0 / 65535.0)
     for y in nb.prange(H):
         for x in range(W):
             r = np.float32(rgb[y, x, 0])
@@ -333,7 +373,7 @@ def _camera_to_working(rgb, m, out, level):  # pragma: no cover (compiled)
             out[y, x, 0] = m[0, 0] * r + m[0, 1] * g + m[0, 2] * b
             out[y, x, 1] = m[1, 0] * r + m[1, 1] * g + m[1, 2] * b
             out[y, x, 2] = m[2, 0] * r + m[2, 1] * g + m[2, 2] * b
-            level[y, x] = max(r, g, b) * inv
+            level[y, x] = max(r * inv[0], g * inv[1], b * inv[2])
 
 
 def _positive_or_none(v):

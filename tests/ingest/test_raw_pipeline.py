@@ -100,6 +100,39 @@ def test_clip_mask_marks_saturated_photosites(tmp_path):
     assert info["clipped"].any()
 
 
+def test_every_pixel_a_clipped_photosite_reaches_is_masked(tmp_path, rng):
+    """AHD spreads one photosite over ±4 px: the mask must cover all it changed."""
+    import tifffile
+
+    rad = rng.uniform(0.1, 0.4, (48, 48, 3))
+    write_dng(tmp_path / "a.dng", rad, time=1 / 60, noise=False)
+    with tifffile.TiffFile(tmp_path / "a.dng") as tf:
+        page = tf.pages[0]
+        cfa = page.asarray().copy()
+        tags = [(t.code, t.dtype, t.count, t.value, True) for t in page.tags.values()
+                if t.code >= 271 and t.code not in (273, 277, 278, 279, 284)]
+    cfa[24, 25] = CameraModel().white
+    tifffile.imwrite(tmp_path / "b.dng", cfa, photometric=32803, extratags=tags)
+    wb = raw_white_balance(tmp_path / "a.dng")
+    a = decode_raw(tmp_path / "a.dng", white_balance=wb)
+    b = decode_raw(tmp_path / "b.dng", white_balance=wb)
+    changed = (np.abs(a.image - b.image) / np.maximum(np.abs(a.image), 1e-6)).max(axis=2) > 1e-3
+    assert changed.sum() > 9                      # more than a 3×3 neighbourhood
+    assert not (changed & ~b.clipped).any()
+    assert not a.clipped.any()
+
+
+def test_a_camera_clipping_below_its_white_level_is_detected(tmp_path):
+    """Many bodies saturate a few per cent below the nominal white level."""
+    rad = np.full((48, 48, 3), 0.2)
+    rad[8:24, 8:24] = 5.0
+    cam = CameraModel(saturation=14200)           # WhiteLevel says 15000
+    write_dng(tmp_path / "s.dng", rad, time=1 / 60, noise=False, camera=cam)
+    f = decode_raw(tmp_path / "s.dng", white_balance=raw_white_balance(tmp_path / "s.dng"))
+    assert f.meta["saturation"] == 14200
+    assert f.clipped[8:24, 8:24].all() and not f.clipped[32:, 32:].any()
+
+
 def test_different_shutter_iso_aperture_give_the_same_radiance(tmp_path, scene, rng):
     """Issue 3: within 1% (median relative difference on well-exposed pixels)."""
     imgs, _, _ = scene
