@@ -158,7 +158,9 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
 #: Shutter times [s] of the photographed frames (f/8, ISO 100); the key is bracketed.
 _SHUTTER = {"key": (1 / 250, 1 / 60, 1 / 15), "fill": (1 / 30,), "rim": (1 / 30,),
             "lamp": (1 / 30,), "ambient": (1 / 8,)}
-_CAPTURE_OUTPUTS = ("captures/manifest.toml", "captured_space.exr", "captured_as_shot.png")
+_CAPTURE_OUTPUTS = ("captures/manifest.toml", "captured_space.exr", "captured_as_shot.png",
+                    *(f"captures/{n}_{j}.dng" if len(t) > 1 else f"captures/{n}.dng"
+                      for n, t in _SHUTTER.items() for j in range(len(t))))
 
 
 def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict, dict]:

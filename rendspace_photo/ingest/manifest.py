@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 
 from ..errors import FormatError, InputError
@@ -115,6 +116,14 @@ class IngestPlan:
         if self.reference is not None and self.reference not in names:
             raise InputError(f"reference {self.reference!r} is not a light; lights: "
                              f"{', '.join(names)}")
+        wb = self.white_balance
+        if isinstance(wb, str):
+            if wb not in ("daylight", "camera"):
+                raise InputError(f"unknown white balance {wb!r}; valid: daylight, camera or "
+                                 "three multipliers R,G,B")
+        elif len(tuple(wb)) != 3 or not all(float(v) > 0 for v in wb):
+            raise InputError(f"white-balance multipliers must be three positive numbers, got "
+                             f"{list(wb)}")
         if self.align not in ALIGN_MODES:
             raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
         if self.response is not None and not Path(self.response).is_file():
@@ -220,6 +229,15 @@ def load_manifest(path) -> IngestPlan:
             _check_keys(sun, _SUN_KEYS, f"{where} sun", p)
             if len(sun) != 1:
                 raise InputError(f"{str(p)!r}: {where} sun needs exactly one of time, direction")
+            d = sun.get("direction")
+            if "direction" in sun and not (
+                    isinstance(d, list) and len(d) == 3
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in d)):
+                raise InputError(f"{str(p)!r}: {where} sun direction must be three numbers "
+                                 "[x, y, z]")
+            if "time" in sun and not isinstance(sun["time"], (str, datetime)):
+                raise InputError(f"{str(p)!r}: {where} sun time must be an ISO 8601 string or a "
+                                 "TOML datetime")
         role = li.get("role", "sun" if sun is not None else "light")
         layer = None
         if "layer" in li:
@@ -227,9 +245,12 @@ def load_manifest(path) -> IngestPlan:
         lights.append(LightPlan(name=name, files=paths, role=_typed(role, str, f"{where} role", p),
                                 exposures=exposures, sun=sun, layer=layer))
     wb = space.get("white_balance", "daylight")
-    if isinstance(wb, list):
-        if len(wb) != 3 or not all(isinstance(v, (int, float)) for v in wb):
-            raise InputError(f"{str(p)!r}: white_balance must be daylight, camera or [r, g, b]")
+    numbers = isinstance(wb, list) and len(wb) == 3 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in wb)
+    if not (numbers or wb in ("daylight", "camera")):
+        raise InputError(f"{str(p)!r}: white_balance must be \"daylight\", \"camera\" or "
+                         f"[r, g, b], got {wb!r}")
+    if numbers:
         wb = tuple(float(v) for v in wb)
     response = space.get("response")
     plan = IngestPlan(

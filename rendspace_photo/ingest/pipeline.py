@@ -216,7 +216,7 @@ def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
         return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if _is_display(path):
         codes, top, info = read_codes(path)
-        if response is not None:
+        if response is not None and top == 255:   # a response table maps the 256 8-bit codes
             img = response.linearise(codes)
             info["decoded"] = f"response curve ({response.method})"
         else:
@@ -258,7 +258,9 @@ def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
     if known and len(known) != len(exposures):
         name, path = next(k for k, e in exposures.items() if e is None)
         # Some frames have exposures and this one has none: it cannot be put on their scale.
-        resolve_exposure(path, metas[(name, path)], None, required=True)
+        light = next(li for li in plan.lights if li.name == name)
+        override = light.exposures[[str(f) for f in light.files].index(path)]
+        resolve_exposure(path, metas[(name, path)], override, required=True)
     return metas, exposures
 
 
@@ -284,13 +286,15 @@ def _response(plan: IngestPlan, exposures: dict):
     for li in plan.lights:
         disp = [f for f in li.files if _is_display(f)]
         if len(disp) >= 2 and len(disp) == len(li.files):
-            codes = [read_codes(f)[0] for f in disp]
+            read = [read_codes(f) for f in disp]
+            if any(top != 255 for _, top, _ in read):
+                continue           # 16-bit files: no 256-code table; they use the sRGB EOTF
+            codes = [c for c, _, _ in read]
             exps = [exposures[(li.name, str(f))] for f in disp]
             if any(e.time is None for e in exps):
                 raise InputError(f"light {li.name!r}: response recovery needs exposure times")
             times = [e.value for e in exps]
-            curve = resp.recover_response([c.astype(np.uint8) if c.dtype != np.uint8 else c
-                                           for c in codes], times)
+            curve = resp.recover_response(codes, times)
             return curve, f"recovered from the bracket of {li.name!r} ({curve.method})"
     return None, None
 
@@ -402,6 +406,18 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
     return image, entry
 
 
+def _unit(info: dict, ref_exp) -> str:
+    """What 1.0 means for a frame of this kind, after exposure normalisation."""
+    at = " at the reference exposure" if ref_exp is not None and info.get("exposure") else ""
+    if info["kind"] == "raw":
+        return "1.0 = sensor full scale" + at
+    if info["kind"] == "display":
+        if str(info.get("decoded", "")).startswith("response"):
+            return "1.0 = code 128 through the camera response" + at
+        return "1.0 = display white through the sRGB EOTF" + at
+    return "as read (linear file)" + at
+
+
 def _broadest(images: dict) -> str:
     """The light that lights the largest part of the frame: the default alignment reference
     (a spot that lights a fifth of the frame constrains rotation poorly)."""
@@ -452,6 +468,10 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         ref_name = plan.reference_name
         ref_light = next(li for li in plan.lights if li.name == ref_name)
         ref_exp = exposures[(ref_name, str(ref_light.files[0]))]
+        # Sun directions now: a naive time, a missing site or a sun below the horizon is an
+        # error before any pixel is decoded.
+        suns = {li.name: _sun(li, plan, metas[(li.name, str(li.files[0]))])
+                for li in plan.lights if li.role == "sun"}
         secs["metadata"] = time.perf_counter() - t
         n_files = sum(len(li.files) for li in plan.lights)
         done = [0]
@@ -473,7 +493,11 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                 images[li.name] = image
                 report_lights.append(entry)
     for line in dict.fromkeys(caught.lines):
-        warn(f"LibRaw: {line}")
+        warn(f"C library message while reading: {line}")
+    units = sorted({_unit(f, ref_exp) for e in report_lights for f in e["files"]})
+    if len(units) > 1:
+        warn("the frames do not share one unit (" + "; ".join(units) + "): weights between "
+             "lights of different kinds are relative to different references")
     by_name = {e["name"]: e for e in report_lights}
     # Alignment to the reference light.
     t = time.perf_counter()
@@ -528,7 +552,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         entry = by_name[li.name]
         extra = {"files": [i["path"] for i in entry["files"]]}
         if li.role == "sun":
-            direction, when, source = _sun(li, plan, metas[(li.name, str(li.files[0]))])
+            direction, when, source = suns[li.name]
             entry["sun"] = {"direction": list(direction), "time": when, "source": source}
             lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
         else:
@@ -540,8 +564,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "ingest": plan.source,
         "reference": ref_name,
         "reference_exposure": None if ref_exp is None else ref_exp.to_json(),
-        "scale": ("1.0 = sensor full scale at the reference exposure" if ref_exp is not None
-                  else "as read (no exposure metadata)"),
+        "scale": units[0] if len(units) == 1 else units,
         "white_balance": None if wb is None else {"multipliers": wb.tolist(),
                                                   "source": wb_source},
         "response": response_source,

@@ -298,9 +298,11 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
 
     Inside the scope file descriptor 2 goes to a temporary file, so the command line's stderr
     stays one ``error:`` line; Python's own ``sys.stderr`` keeps writing to the terminal when it
-    is the process's stderr. On leaving, the caught lines are in :attr:`lines`; a
+    is the process's stderr. Any C library writing to fd 2 in the scope (LibRaw, OpenImageIO)
+    is caught alike. On leaving, this scope's lines are in :attr:`lines`, and a
     :class:`FormatError` raised inside gets them appended (``LibRaw said: …``). Scopes nest and
-    may span threads that decode (one redirection, counted).
+    may overlap from several threads: one redirection, counted; the file is append-only and each
+    scope reads back only what was written during it.
     """
 
     _lock = __import__("threading").Lock()
@@ -309,6 +311,7 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
 
     def __init__(self):
         self.lines: list[str] = []
+        self._start = 0
 
     def __enter__(self):
         import os
@@ -319,9 +322,12 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
         with cls._lock:
             if cls._depth == 0:
                 sys.stderr.flush()
-                buf = tempfile.TemporaryFile()
+                fd, name = tempfile.mkstemp(prefix="rendspace-libraw-")
+                os.close(fd)
+                buf = os.open(name, os.O_RDWR | os.O_APPEND)
+                os.unlink(name)
                 saved = os.dup(2)
-                os.dup2(buf.fileno(), 2)
+                os.dup2(buf, 2)
                 py = sys.stderr
                 try:
                     own = py.fileno() == 2
@@ -332,6 +338,7 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
                                            encoding=py.encoding, errors=py.errors)
                 cls._state = {"buf": buf, "saved": saved, "py": py if own else None}
             cls._depth += 1
+            self._start = os.fstat(cls._state["buf"]).st_size
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -340,19 +347,17 @@ class libraw_messages:  # noqa: N801 (a context manager used like a function)
 
         cls = type(self)
         with cls._lock:
-            cls._depth -= 1
             st = cls._state
-            st["buf"].flush()
+            end = os.fstat(st["buf"]).st_size
+            text = os.pread(st["buf"], end - self._start, self._start).decode("utf-8", "replace")
+            cls._depth -= 1
             if cls._depth == 0:
                 os.dup2(st["saved"], 2)
                 os.close(st["saved"])
+                os.close(st["buf"])
                 if st["py"] is not None:
                     sys.stderr.close()
                     sys.stderr = st["py"]
-            st["buf"].seek(0)
-            text = st["buf"].read().decode("utf-8", "replace")
-            if cls._depth == 0:
-                st["buf"].close()
         self.lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
         if isinstance(exc, FormatError) and self.lines:
             exc.args = (f"{exc.args[0]}; LibRaw said: {' / '.join(dict.fromkeys(self.lines))}",

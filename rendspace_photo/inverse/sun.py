@@ -274,7 +274,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     if n_sun == 2:
         c_cl, c_ov = float(theta[0]), float(theta[1])
         intensity = c_cl + c_ov
-        cloud = c_ov / intensity if intensity > 0 else float("nan")
+        cloud = c_ov / intensity if intensity > 0 else None   # undetermined (warned below)
         if intensity > 0:
             cov = sigma2 * np.linalg.pinv(gram(s), rcond=1e-12)[:2, :2]
             g = np.array([-c_ov, c_cl]) / intensity ** 2

@@ -176,3 +176,26 @@ def test_flicker_correction_removes_a_gain_error_within_a_bracket(shots, tmp_pat
     err_plain = abs(np.median(plain.images[0] / truth) - 1)
     err_fixed = abs(np.median(fixed.images[0] / truth) - 1)
     assert err_fixed < 2e-3 < err_plain
+
+
+def test_mixing_raw_and_8bit_frames_warns_that_units_differ(shots, tmp_path):
+    import OpenImageIO as oiio
+
+    from rendspace_photo.ingest import ingest, plan_from_args
+
+    d, _ = shots
+    spec = oiio.ImageSpec(W, H, 3, oiio.UINT8)
+    spec.attribute("ExposureTime", 0.01)
+    spec.attribute("FNumber", 8.0)
+    spec.attribute("Exif:PhotographicSensitivity", 100)
+    buf = oiio.ImageBuf(spec)
+    oiio.ImageBufAlgo.fill(buf, (0.5, 0.5, 0.5))
+    assert buf.write(str(d / "lamp.jpg"))
+    warned = []
+    space, _ = ingest(plan_from_args([str(d / "key.dng"), str(d / "lamp.jpg")]),
+                      warn=warned.append)
+    assert any("do not share one unit" in w for w in warned), warned
+    assert isinstance(space.provenance["scale"], list)
+    warned.clear()
+    ingest(plan_from_args([str(d / "key.dng"), str(d / "fill.dng")]), warn=warned.append)
+    assert warned == []
