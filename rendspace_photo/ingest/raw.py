@@ -1,11 +1,13 @@
 """Linear RAW decoding through rawpy (LibRaw), with fixed white balance and a clip mask.
 
-LibRaw is asked for as little as possible: black subtraction, scaling to the white level and
-demosaicing, in camera RGB, with gamma 1, no auto-brightening, unit white-balance multipliers and
+LibRaw is asked for as little as possible: black subtraction, scaling to the white level, the
+white balance and AHD demosaicing, in camera RGB, with gamma 1, no auto-brightening and
 ``adjust_maximum_thr=0`` (LibRaw's default 0.75 rescales each frame by its own maximum, which
-breaks the comparison between frames; see ``shared/notes/raw.md``). The white balance (one set of
-multipliers for every frame of a space) and the camera → working-space matrix are applied here in
-float, so nothing clips at the 16-bit ceiling.
+breaks the comparison between frames; see ``shared/notes/raw.md``). The white balance is one set
+of multipliers for every frame of a space; LibRaw applies it divided by its largest multiplier
+(``highlight_mode=Ignore``), so the demosaicing sees balanced channels and nothing clips at the
+16-bit ceiling; the largest multiplier and the camera → working-space matrix are applied here in
+float:
 
 .. math:: \\rho_{work} = M_{work \\leftarrow sRGB}\\, M_{sRGB \\leftarrow cam}\\,
    \\operatorname{diag}(w)\\, \\frac{c - b}{w_l - b}
@@ -47,7 +49,7 @@ class RawFrame:
     ----------
     image : (H, W, 3) ndarray of float32
         Linear, in the requested working space, as a fraction of the sensor's full scale (before
-        exposure normalisation): 1 is the white level for a neutral with unit multipliers.
+        exposure normalisation): 1 is the white level in the green channel.
     level : (H, W) ndarray of float32
         Largest camera channel (before white balance) as a fraction of full scale — what the
         bracket merge weighs exposures by.
