@@ -106,6 +106,7 @@ def _cmd_ingest(args) -> int:
         ("align_threshold_px", args.align_threshold), ("white_balance", args.white_balance),
         ("response", args.response), ("half_size", args.half_size or None),
         ("flicker", args.flicker or None), ("subtract_ambient", args.subtract_ambient or None),
+        ("sky_patches", args.sky_patches),
         ("reference", args.reference)) if v is not None}
     if "white_balance" in options and "," in options["white_balance"]:
         options["white_balance"] = tuple(_parse_vector(options["white_balance"],
@@ -361,6 +362,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--flicker", action="store_true",
                    help="correct exposure flicker between the frames of a bracket")
     s.add_argument("--half-size", action="store_true", help="RAW half-size decode (preview)")
+    s.add_argument("--sky-patches", default=None, metavar="tregenza|reinhart:N",
+                   help="the inputs are one rendered image per sky patch, in patch order "
+                   "(daylight coefficients: 'rendspace daylight' then gives exact skies)")
     s.add_argument("--allow-nonfinite", action="store_true",
                    help="replace NaN/Inf by 0 and count them instead of refusing")
     s.add_argument("--force", action="store_true", help="replace an existing output")
@@ -460,6 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "15m, 1h); -o is then a directory of frames plus day.mp4")
     s.add_argument("--cloudiness", metavar="B", default="0", help="partly cloudy sky (paper "
                    "§6.7): 0 clear (default) … 1 overcast, a linear blend of the steering")
+    s.add_argument("--sun-irradiance", type=float, default=0.0, metavar="E",
+                   help="direct sun for spaces of sky-patch images (daylight coefficients): "
+                   "normal irradiance in the sky's units × sr, added to the sun's patch")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",

@@ -293,6 +293,10 @@ def cmd_daylight(args) -> int:
         s = direction_from_angles(args.zenith, args.azimuth).tolist()
         sun = {"zenith": args.zenith, "azimuth": args.azimuth, "direction": s}
     space = load_space(args.space)
+    from .daylight.coefficients import has_patch_lights
+
+    if has_patch_lights(space):
+        return _daylight_coefficients(args, space, s, sun, cloudiness)
     dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis,
                           cloudiness=cloudiness)
     sets = _parse_sets(args.set)
@@ -313,6 +317,39 @@ def cmd_daylight(args) -> int:
             f"{dw.sky} sky{f', cloudiness {dw.cloudiness:g}' if dw.cloudiness else ''}, "
             f"order {dw.design['order']} ({dw.design['basis']}), rank "
             f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
+    _emit(args, rep, text)
+    return 0
+
+
+def _daylight_coefficients(args, space, s, sun, cloudiness) -> int:
+    """``daylight`` on a space of sky-patch images: the exact image (Tregenza/Reinhart)."""
+    import numpy as np
+
+    from .daylight.coefficients import coefficient_matrix
+    from .io.images import write_image
+    from .relight import relight
+
+    if float(np.asarray(s, float)[2]) <= 0:
+        raise InputError(f"the sun {list(np.round(s, 4))} is below the horizon")
+    W = coefficient_matrix(space, args.sky, [s], cloudiness=cloudiness,
+                           sun_irradiance=args.sun_irradiance)[0]
+    patches = [n for n, info in zip(space.names, space.lights) if "patch" in info.extra]
+    weights = {n: float(W[space.index(n)]) for n in patches}
+    sets = _parse_sets(args.set)
+    clash = [k for k in sets if k in weights]
+    if clash:
+        raise InputError(f"{', '.join(clash[:3])}: sky patches are weighted by the sky, --set "
+                         "takes the other lights")
+    weights.update(sets)
+    image = relight(space, weights, only=list(weights), exposure=args.exposure)
+    rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
+    sub = space.lights[space.index(patches[0])].extra.get("subdivision", "tregenza")
+    rep.update({"sun": sun, "method": "daylight coefficients", "subdivision": sub,
+                "patches": len(patches), "sky": args.sky, "cloudiness": cloudiness,
+                "sun_irradiance": args.sun_irradiance, "weights": weights, "warnings": []})
+    text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in s)}), {args.sky} "
+            f"sky{f', cloudiness {cloudiness:g}' if cloudiness else ''}, daylight coefficients "
+            f"over {len(patches)} {sub} patches (exact for this sky)")
     _emit(args, rep, text)
     return 0
 
@@ -374,8 +411,15 @@ def _day_animation(args, cloudiness) -> int:
         if clash:
             raise InputError(f"{str(outdir / clash[0])!r} exists (use --force to replace)")
     space = load_space(args.space)
-    W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
-                               basis=args.basis, cloudiness=cloudiness)
+    from .daylight.coefficients import coefficient_matrix, has_patch_lights
+
+    if has_patch_lights(space):
+        W = coefficient_matrix(space, args.sky, pos.direction[up], cloudiness=cloudiness,
+                               sun_irradiance=args.sun_irradiance)
+        notes = []
+    else:
+        W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
+                                   basis=args.basis, cloudiness=cloudiness)
     from .relight.weights import weight_matrix
 
     sets = _parse_sets(args.set)

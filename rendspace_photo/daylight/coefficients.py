@@ -57,8 +57,8 @@ from ..space import LightInfo
 from .patches import get_subdivision, patch_index
 from .sky import get_sky
 
-__all__ = ["sky_patch_weights", "patch_lights", "coefficient_weights", "relight_sky",
-           "DEFAULT_NODES", "SUN_PATCH_SPLIT"]
+__all__ = ["sky_patch_weights", "patch_lights", "coefficient_weights", "coefficient_matrix",
+           "has_patch_lights", "relight_sky", "DEFAULT_NODES", "SUN_PATCH_SPLIT"]
 
 #: Gauss–Legendre nodes per axis in each patch (n² radiance samples per patch).
 DEFAULT_NODES = 8
@@ -228,6 +228,40 @@ def coefficient_weights(space, sky, sun_direction, *, nodes: int = DEFAULT_NODES
     if w.ndim != 1:
         raise InputError("coefficient_weights takes one sun direction")
     return {name: float(v) for name, v in zip(order, w)}
+
+
+def has_patch_lights(space) -> bool:
+    """Whether any light of ``space`` is a sky patch (``extra["patch"]``)."""
+    return any("patch" in info.extra for info in space.lights)
+
+
+def coefficient_matrix(space, sky, sun_directions, *, cloudiness=0.0, nodes: int = DEFAULT_NODES,
+                       sun_irradiance: float = 0.0) -> np.ndarray:
+    """``W`` (T, N): every light's weight per sun for the patch lights of ``space``.
+
+    Lights that are not patches get 0. ``cloudiness`` c (one value or one per sun) blends the
+    sky radiances, ``(1 − c)·L_sky + c·L_overcast`` (each model in its own units, relative to
+    its zenith luminance); the direct sun, if any, is scaled by ``1 − c``.
+    """
+    from .relight import check_cloudiness
+
+    sub, order = _patch_map(space)
+    d = np.atleast_2d(np.asarray(sun_directions, dtype=np.float64))
+    c = np.asarray(cloudiness, dtype=object)
+    c = (np.full(len(d), check_cloudiness(cloudiness)) if c.ndim == 0
+         else np.array([check_cloudiness(v) for v in c], dtype=np.float64))
+    if c.shape != (len(d),):
+        raise InputError(f"cloudiness must be one value or one per sun ({len(d)})")
+    w = np.atleast_2d(sky_patch_weights(sky, d, subdivision=sub, nodes=nodes,
+                                        sun_irradiance=sun_irradiance))
+    if np.any(c > 0):
+        ov = np.atleast_2d(sky_patch_weights("overcast", d[:1], subdivision=sub, nodes=nodes))
+        w = (1.0 - c)[:, None] * w + c[:, None] * ov
+    W = np.zeros((len(d), space.n_lights))
+    index = {n: i for i, n in enumerate(space.names)}
+    for j, name in enumerate(order):
+        W[:, index[name]] = w[:, j]
+    return W
 
 
 def relight_sky(space, sky, sun_direction, *, nodes: int = DEFAULT_NODES,

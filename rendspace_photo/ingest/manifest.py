@@ -47,7 +47,7 @@ __all__ = ["LightPlan", "IngestPlan", "load_manifest", "ALIGN_MODES", "ROLES"]
 ROLES = ("light", "ambient", "sun")
 ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
 _SPACE_KEYS = {"reference", "colour_space", "white_balance", "align", "subtract_ambient",
-               "flicker", "response", "half_size", "align_threshold_px"}
+               "flicker", "response", "half_size", "align_threshold_px", "sky_patches"}
 _SITE_KEYS = {"latitude", "longitude", "elevation", "pressure", "temperature"}
 _LIGHT_KEYS = {"name", "files", "file", "role", "exposure", "sun", "layer"}
 _SUN_KEYS = {"time", "direction"}
@@ -84,6 +84,7 @@ class IngestPlan:
     response: Path | None = None
     half_size: bool = False
     site: dict | None = None
+    sky_patches: str | None = None           # the lights are sky patches, in patch order
     source: str = "cli"
 
     def validate(self) -> None:
@@ -128,6 +129,17 @@ class IngestPlan:
             raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
         if self.response is not None and not Path(self.response).is_file():
             raise InputError(f"response file {str(self.response)!r} does not exist")
+        if self.sky_patches is not None:
+            from ..daylight.patches import get_subdivision
+
+            sub = get_subdivision(self.sky_patches)
+            if len(self.lights) != sub.n_patches:
+                raise InputError(f"--sky-patches {sub.name}: {sub.n_patches} patch images are "
+                                 f"needed, got {len(self.lights)} lights")
+            odd = [li.name for li in self.lights if li.role != "light" or len(li.files) > 1]
+            if odd:
+                raise InputError(f"sky patches are single rendered frames of role 'light': "
+                                 f"{', '.join(odd[:3])}")
         if self.subtract_ambient and not any(li.role == "ambient" for li in self.lights):
             raise InputError("subtract_ambient needs a light with role \"ambient\"")
 
@@ -267,6 +279,8 @@ def load_manifest(path) -> IngestPlan:
         flicker=_typed(space.get("flicker", False), bool, "flicker", p),
         response=None if response is None else base / _typed(response, str, "response", p),
         half_size=_typed(space.get("half_size", False), bool, "half_size", p),
+        sky_patches=(None if space.get("sky_patches") is None
+                     else _typed(space["sky_patches"], str, "sky_patches", p)),
         site=site, source=str(p))
     plan.validate()
     return plan

@@ -548,9 +548,16 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     # Stack.
     t = time.perf_counter()
     lights = []
-    for li in plan.lights:
+    patch_extra = None
+    if plan.sky_patches is not None:
+        from ..daylight.coefficients import patch_lights
+
+        patch_extra = [pl.extra for pl in patch_lights(plan.sky_patches)[1]]
+    for i, li in enumerate(plan.lights):
         entry = by_name[li.name]
-        extra = {"files": [i["path"] for i in entry["files"]]}
+        extra = {"files": [f["path"] for f in entry["files"]]}
+        if patch_extra is not None:
+            extra.update(patch_extra[i])
         if li.role == "sun":
             direction, when, source = suns[li.name]
             entry["sun"] = {"direction": list(direction), "time": when, "source": source}

@@ -1,0 +1,64 @@
+"""Daylight coefficients end to end: a light-group EXR of sky patches → ingest → daylight."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.conftest import assert_clean_error, write_exr
+
+#: float32 storage and the float32 kernel against the float64 dome truth.
+RTOL_FLOAT32 = 1e-5
+
+
+@pytest.fixture(scope="module")
+def dome():
+    from synthetic_fixtures.dome import render_dome
+
+    return render_dome()
+
+
+@pytest.fixture
+def patch_exr(tmp_path, dome):
+    """The dome as one multi-layer EXR, a layer per Tregenza patch (as a renderer writes it)."""
+    P, H, W, _ = dome.images.shape
+    chans = [f"p{i:03d}.{b}" for i in range(P) for b in "RGB"]
+    data = np.ascontiguousarray(dome.images.transpose(1, 2, 0, 3).reshape(H, W, 3 * P))
+    return write_exr(tmp_path / "patches.exr", data, channels=chans)
+
+
+def test_patch_space_relights_any_sky_exactly(tmp_path, dome, patch_exr, cli):
+    sp = tmp_path / "sky.exr"
+    res = cli("ingest", patch_exr, "--sky-patches", "tregenza", "--float", "-o", sp)
+    assert res.code == 0, res.err
+    s = np.array([0.35, -0.5, 0.79])
+    s /= np.linalg.norm(s)
+    for sky in ("clear", "overcast", "cie:7"):
+        out = tmp_path / f"{sky.replace(':', '')}.exr"
+        res = cli("daylight", sp, f"--direction={','.join(map(str, s))}", "--sky", sky, "-o",
+                  out, "--json")
+        assert res.code == 0, res.err
+        rep = json.loads(res.out)
+        assert rep["method"] == "daylight coefficients" and rep["patches"] == 145
+        from tests.conftest import read_pixels
+
+        img, _ = read_pixels(out)
+        truth = dome.under(sky, s)
+        np.testing.assert_allclose(img, truth, rtol=RTOL_FLOAT32,
+                                   atol=RTOL_FLOAT32 * float(truth.max()))
+    # cloudiness: the sky radiances blend linearly
+    out = tmp_path / "half.exr"
+    assert cli("daylight", sp, f"--direction={','.join(map(str, s))}", "--cloudiness", "0.5",
+               "-o", out).code == 0
+    img, _ = read_pixels(out)
+    truth = 0.5 * dome.under("clear", s) + 0.5 * dome.under("overcast", s)
+    np.testing.assert_allclose(img, truth, rtol=RTOL_FLOAT32, atol=RTOL_FLOAT32 * truth.max())
+
+
+def test_patch_count_must_match_the_subdivision(tmp_path, cli, rng):
+    imgs = [write_exr(tmp_path / f"p{i}.exr", rng.uniform(0, 1, (8, 8, 3))) for i in range(3)]
+    res = cli("ingest", *imgs, "--sky-patches", "tregenza", "-o", tmp_path / "s.exr")
+    assert_clean_error(res, contains="145 patch images are needed, got 3")
+    res = cli("ingest", *imgs, "--sky-patches", "dodecahedron", "-o", tmp_path / "s.exr")
+    assert_clean_error(res, contains="dodecahedron")
