@@ -532,7 +532,7 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, fit, sun, "
+            raise _UsageError("a command is required: ingest, info, relight, fit, sun, plan, "
                               "daylight, demo or bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
