@@ -69,7 +69,8 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
     """
     imgs = space.images
     N = space.n_lights
-    G = gram_matrix(imgs)
+    cached = space.derived.get("gram", {}).get("scalar")   # verified against the pixels on load
+    G = np.array(cached[0]) if cached else gram_matrix(imgs)
     maxabs = np.array([float(np.max(np.abs(imgs[n]))) for n in range(N)])
     means = np.stack([imgs[n].reshape(-1, space.n_bands).astype(np.float64).mean(axis=0)
                       for n in range(N)])

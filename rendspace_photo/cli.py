@@ -442,7 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
     s.set_defaults(func=_later("cmd_sun"))
 
-    s = sub.add_parser("daylight", parents=[common], help="steer sun captures to a sun position",
+    s = sub.add_parser("daylight", parents=[common], help="daylight for a sun: steered sun captures or sky patches",
                        description="Relight a space of sun captures for another sun direction "
                        "(paper eq. 11): artificial lights stay off unless set with --set.")
     s.add_argument("space", metavar="SPACE.exr")

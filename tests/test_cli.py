@@ -159,7 +159,8 @@ def test_info_dead_and_near_duplicate(tmp_path, cli, rng):
     d = rep["near_duplicates"][0]
     assert (d["a"], d["b"]) == ("key", "twice") and d["cosine"] == pytest.approx(1.0)
     assert rep["rank"] == 2  # of the three live lights
-    assert rep["condition"] > 1e6
+    # an exact duplicate: the smallest eigenvalue is 0 (condition inf, JSON null) or rounding
+    assert rep["condition"] is None or rep["condition"] > 1e6
 
     text = cli("info", out).out
     assert "DEAD" in text
