@@ -62,3 +62,21 @@ def test_patch_count_must_match_the_subdivision(tmp_path, cli, rng):
     assert_clean_error(res, contains="145 patch images are needed, got 3")
     res = cli("ingest", *imgs, "--sky-patches", "dodecahedron", "-o", tmp_path / "s.exr")
     assert_clean_error(res, contains="dodecahedron")
+
+
+@pytest.mark.parametrize("c", [0.0, 0.5, 1.0])
+def test_steered_cloudiness_matches_the_blended_sky_on_the_dome(dome, c):
+    """Both daylight paths mean the same by cloudiness: (1 − c)·L_clear + c·L_overcast."""
+    from synthetic_fixtures.dome import sun_capture_space
+
+    from rendspace_photo.daylight.animate import steering_matrix
+    from rendspace_photo.daylight.patches import fibonacci_hemisphere
+
+    space = sun_capture_space(dome, fibonacci_hemisphere(25), sky="clear")
+    s = np.array([0.3, -0.4, 0.866])
+    s /= np.linalg.norm(s)
+    W, _ = steering_matrix(space, [s], sky="clear", order=3, cloudiness=c)
+    steered = (W @ space.images.reshape(25, -1).astype(np.float64)).reshape(dome.images.shape[1:])
+    truth = (1 - c) * dome.under("clear", s) + c * dome.under("overcast", s)
+    rel = np.sqrt(np.mean((steered - truth) ** 2) / np.mean(truth ** 2))
+    assert rel < 0.02        # order-3 steering error (measured 0.5–0.8 %)
