@@ -20,31 +20,26 @@ pixels, because the paper's linear algebra holds only then:
 """
 from __future__ import annotations
 
-import os
 import re
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, InputError, ShapeError
+from ..errors import InputError, ShapeError
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
+from .frames import RawPrefetch, decode_frame, is_display
 from .manifest import IngestPlan, LightPlan
-from .metadata import Exposure, capture_time, read_metadata, resolve_exposure
-from .raw import (is_raw, libraw_decode, libraw_messages, raw_metadata, raw_white_balance,
-                  to_working)
+from .metadata import capture_time, read_metadata, resolve_exposure
+from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
 
 __all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
 
 _NAME_ARG = re.compile(r"^([^=/\\]+)=(.+)$")
 #: The timed stages of an ingest, in order (``report["seconds"]``).
 STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stack")
-#: 8/16-bit pixels at or above this fraction of the top code count as clipped.
-DISPLAY_CLIP = 0.985
 
 
 def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
@@ -120,123 +115,6 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
 
 
 # --- frames -----------------------------------------------------------------------------------
-@dataclass
-class _Frame:
-    image: np.ndarray                 # (H, W, 3) float32 linear, working space, not normalised
-    level: np.ndarray | None          # (H, W) fraction of full scale (None: unknown, float file)
-    clipped: np.ndarray | None        # (H, W) bool
-    kind: str                         # raw | display | linear
-    info: dict
-
-
-def _is_display(path) -> bool:
-    ext = Path(path).suffix.lower()
-    if ext in (".png", ".jpg", ".jpeg"):
-        return True
-    if ext in (".tif", ".tiff"):
-        from ..io.oiio_files import open_input
-
-        inp = open_input(Path(path))
-        try:
-            return str(inp.spec().format) in ("uint8", "uint16")
-        finally:
-            inp.close()
-    return False
-
-
-def _srgb_to(colour_space: str, img: np.ndarray) -> np.ndarray:
-    if colour_space == "camera":
-        raise InputError("colour space 'camera' needs RAW files: 8-bit files are in sRGB primaries")
-    if colour_space == "linear-srgb":
-        return img
-    from ..colourspaces import srgb_to_working_matrix
-
-    m = srgb_to_working_matrix(colour_space).astype(np.float32)
-    return (img.reshape(-1, 3) @ m.T).reshape(img.shape)
-
-
-class _RawPrefetch:
-    """LibRaw decodes of the plan's RAW files in plan order, a few frames ahead in threads.
-
-    LibRaw releases the GIL while it demosaics, so on k cores about k frames decode at once;
-    at most ``workers + 1`` decoded 16-bit frames wait at a time.
-    """
-
-    def __init__(self, plan: IngestPlan, white_balance):
-        self.jobs = [(li.name, str(f)) for li in plan.lights if li.layer is None
-                     for f in li.files if is_raw(f)]
-        self.half_size = plan.half_size
-        self.white_balance = white_balance
-        self.workers = max(1, min(4, os.cpu_count() or 1))
-        self.pool = None
-        self.pending: dict = {}
-        self.next_job = 0
-
-    def __enter__(self):
-        if len(self.jobs) > 1 and self.workers > 1:
-            self.pool = ThreadPoolExecutor(self.workers, thread_name_prefix="libraw")
-            self._fill()
-        return self
-
-    def _fill(self):
-        while self.next_job < len(self.jobs) and len(self.pending) <= self.workers:
-            key = self.jobs[self.next_job]
-            self.next_job += 1
-            self.pending[key] = self.pool.submit(libraw_decode, key[1],
-                                                 white_balance=self.white_balance,
-                                                 half_size=self.half_size)
-
-    def get(self, name: str, path) -> object:
-        if self.pool is None:
-            return libraw_decode(path, white_balance=self.white_balance,
-                                 half_size=self.half_size)
-        fut = self.pending.pop((name, str(path)), None)
-        if fut is None:
-            raise RuntimeError(f"RAW prefetch out of order at {name!r}: {str(path)!r}")
-        out = fut.result()
-        self._fill()
-        return out
-
-    def __exit__(self, *exc):
-        if self.pool is not None:
-            self.pool.shutdown(wait=True, cancel_futures=True)
-        return False
-
-
-def _decode(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
-            prefetch: _RawPrefetch) -> _Frame:
-    if light.layer is not None:
-        from .layers import read_layer
-
-        img = read_layer(path, light.layer)
-        return _Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
-    if is_raw(path):
-        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)
-        lvl = np.where(f.clipped, np.float32(1.0), f.level)
-        return _Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
-    if _is_display(path):
-        codes, top, info = read_codes(path)
-        if response is not None and top == 255:   # a response table maps the 256 8-bit codes
-            img = response.linearise(codes)
-            info["decoded"] = f"response curve ({response.method})"
-        else:
-            import colour
-
-            img = np.asarray(colour.cctf_decoding(codes.astype(np.float32) / top,
-                                                  function="sRGB"), np.float32)
-            info["decoded"] = "sRGB EOTF"
-        level = codes.max(axis=2).astype(np.float32) / top
-        clipped = level >= DISPLAY_CLIP
-        return _Frame(_srgb_to(plan.colour_space, np.asarray(img, np.float32)), level, clipped,
-                      "display", info)
-    from ..io.images import read_linear
-
-    img, info = read_linear(path)
-    if img.shape[2] != 3:
-        raise FormatError(f"{str(path)!r} has {img.shape[2]} band(s); RGB frames are needed")
-    return _Frame(img, None, None, "linear", {k: info[k] for k in ("format", "pixel_type")})
-
-
 # --- stages -----------------------------------------------------------------------------------
 def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
     """Per-file metadata and exposures; the policy checks happen before any pixel is decoded."""
@@ -284,7 +162,7 @@ def _response(plan: IngestPlan, exposures: dict):
     if plan.response is not None:
         return resp.load_response(plan.response), f"file {plan.response}"
     for li in plan.lights:
-        disp = [f for f in li.files if _is_display(f)]
+        disp = [f for f in li.files if is_display(f)]
         if len(disp) >= 2 and len(disp) == len(li.files):
             read = [read_codes(f) for f in disp]
             if any(top != 255 for _, top, _ in read):
@@ -358,7 +236,7 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
     frames, levels, exps, infos = [], [], [], []
     for f in li.files:
         t = time.perf_counter()
-        fr = _decode(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch)
+        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch)
         secs["decode"] += time.perf_counter() - t
         t = time.perf_counter()
         if not first:
@@ -484,7 +362,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         images: dict[str, np.ndarray] = {}
         report_lights: list[dict] = []
         first: dict = {}
-        with _RawPrefetch(plan, wb) as prefetch:
+        with RawPrefetch(plan, wb) as prefetch:
             for li in plan.lights:
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,
