@@ -26,13 +26,12 @@ subdivision, shadow-map size and pyrender version.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import cache as _cache
-from .linear_renderer import LinearRenderer, OrderedScene, _positive_int, pyrender
+from .linear_renderer import OrderedScene, SharedScene, _positive_int, pyrender
 from .room import look_at
 
 __all__ = ["DOME_SCENE_VERSION", "DOME_SHADOW_MAP_SIZE", "Dome", "render_dome", "dome_params",
@@ -89,17 +88,10 @@ def _build_scene() -> OrderedScene:
     return scene
 
 
-_state_lock = threading.Lock()
-_state: dict = {}
-
-
-def _renderer_and_scene():
-    # one renderer and one scene per process (pyrender binds meshes to their first renderer)
-    with _state_lock:
-        if not _state:
-            _state["renderer"] = LinearRenderer(96, 72, shadow_map_size=DOME_SHADOW_MAP_SIZE)
-            _state["scene"] = _build_scene()
-        return _state["renderer"], _state["scene"]
+_SHARED = SharedScene(lambda: _build_scene(), width=96, height=72,
+                      shadow_map_size=DOME_SHADOW_MAP_SIZE)
+_renderer_and_scene = _SHARED.get
+_state_lock = _SHARED.lock
 
 
 def _render_patches(directions, solid_angles, width, height) -> np.ndarray:

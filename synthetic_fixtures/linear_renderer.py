@@ -51,7 +51,7 @@ from pyrender.light import DirectionalLight, PointLight, SpotLight  # noqa: E402
 from pyrender.shader_program import ShaderProgramCache  # noqa: E402
 from pyrender.texture import Texture  # noqa: E402
 
-__all__ = ["LinearRenderer", "OrderedScene", "linear_shader_dir"]
+__all__ = ["LinearRenderer", "OrderedScene", "SharedScene", "linear_shader_dir"]
 
 #: The line of pyrender's ``mesh.frag`` that gamma-encodes and clamps.
 GAMMA_LINE = (
@@ -568,3 +568,27 @@ def _positive_int(value, name):
     if ivalue != value or ivalue <= 0:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
     return ivalue
+
+
+class SharedScene:
+    """One renderer and one scene per process for a fixture, built on first use.
+
+    pyrender binds meshes to the first renderer that draws them, and tearing EGL renderers down
+    is fragile, so each fixture keeps one of each. ``lock`` serialises everything that changes
+    the renderer or the scene (size, lights, poses) and renders.
+    """
+
+    def __init__(self, build_scene, *, width: int, height: int, shadow_map_size: int):
+        self._build = build_scene
+        self._size = (width, height, shadow_map_size)
+        self._pair = None
+        self.lock = threading.Lock()
+
+    def get(self):
+        """``(renderer, scene)``, created the first time."""
+        with self.lock:
+            if self._pair is None:
+                w, h, smap = self._size
+                self._pair = (LinearRenderer(w, h, shadow_map_size=smap), self._build())
+            return self._pair
+

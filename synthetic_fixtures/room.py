@@ -29,14 +29,13 @@ the all-on image of the default rig peaks at about 0.64).
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from . import cache as _cache
-from .linear_renderer import LinearRenderer, OrderedScene, _positive_int, pyrender
+from .linear_renderer import OrderedScene, SharedScene, _positive_int, pyrender
 
 __all__ = [
     "LIGHT_KINDS",
@@ -317,19 +316,10 @@ def _build_scene() -> OrderedScene:
     return scene
 
 
-# One renderer and one scene per process: pyrender binds meshes to the first
-# renderer that draws them, and on EGL tearing renderers down is fragile.
-_state_lock = threading.Lock()
-_state: dict = {}
-
-
-def _renderer_and_scene():
-    with _state_lock:
-        if not _state:
-            renderer = LinearRenderer(160, 120, shadow_map_size=SHADOW_MAP_SIZE)
-            _state["renderer"] = renderer
-            _state["scene"] = _build_scene()
-        return _state["renderer"], _state["scene"]
+_SHARED = SharedScene(lambda: _build_scene(), width=160, height=120,
+                      shadow_map_size=SHADOW_MAP_SIZE)
+_renderer_and_scene = _SHARED.get
+_state_lock = _SHARED.lock
 
 
 def _coerce_spec(spec) -> LightSpec:
