@@ -350,14 +350,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reference", default=None, metavar="NAME",
                    help="exposure, white-balance and alignment reference (default: the first "
                    "light; for alignment the most broadly lit light)")
-    s.add_argument("--align", default=None,
-                   choices=["off", "auto", "translation", "euclidean", "affine", "homography"],
+    from .ingest.manifest import ALIGN_MODES
+
+    s.add_argument("--align", default=None, choices=list(ALIGN_MODES),
                    help="register frames to the reference (default: off for files, the "
                    "manifest's align, 'auto', with --manifest)")
     s.add_argument("--align-threshold", type=float, default=None, metavar="PX",
-                   help="motion below this is not resampled (default 0.1 px: below what alignment can measure)")
+                   help="motion below this is not resampled (default 0.1 px: below what "
+                   "alignment can measure)")
     s.add_argument("--response", default=None, metavar="CURVE.json",
-                   help="camera response for 8/16-bit files (default: recovered from a "
+                   help="camera response for 8-bit files (default: recovered from an 8-bit "
                    "bracket, else sRGB decoding)")
     s.add_argument("--flicker", action="store_true",
                    help="correct exposure flicker between the frames of a bracket")
@@ -442,7 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
     s.set_defaults(func=_later("cmd_sun"))
 
-    s = sub.add_parser("daylight", parents=[common], help="daylight for a sun: steered sun captures or sky patches",
+    s = sub.add_parser("daylight", parents=[common],
+                       help="daylight for a sun: steered sun captures or sky patches",
                        description="Relight a space of sun captures for another sun direction "
                        "(paper eq. 11): artificial lights stay off unless set with --set.")
     s.add_argument("space", metavar="SPACE.exr")

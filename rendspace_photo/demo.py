@@ -200,7 +200,8 @@ def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict,
     rel = np.abs(diff)
     write_image(out / "captured_as_shot.png", as_shot / unit / k, colour_space="linear-srgb",
                 exposure=exposure, force=force)
-    files = {"captures": str(cap / "manifest.toml"), "captured_space": str(out / "captured_space.exr"),
+    files = {"captures": str(cap / "manifest.toml"),
+             "captured_space": str(out / "captured_space.exr"),
              "captured_as_shot": str(out / "captured_as_shot.png")}
     key = next(e for e in rep["lights"] if e["name"] == "key")
     return files, {"reference": "the single-pass render, in the ingested space's units",
