@@ -447,7 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("daylight", parents=[common],
                        help="daylight for a sun: steered sun captures or sky patches",
                        description="Relight a space of sun captures for another sun direction "
-                       "(paper eq. 11): artificial lights stay off unless set with --set.")
+                       "(paper eq. 11), or a space of sky-patch images (ingest --sky-patches) "
+                       "by its daylight coefficients: artificial lights stay off unless set "
+                       "with --set.")
     s.add_argument("space", metavar="SPACE.exr")
     s.add_argument("-o", "--output", required=True, metavar="OUT.(exr|png|jpg|tif)")
     s.add_argument("--direction", metavar="X,Y,Z", help="towards the sun, x east, y north, z up "
