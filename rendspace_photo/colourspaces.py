@@ -11,7 +11,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
-           "luminance_weights", "srgb_to_working_matrix"]
+           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to"]
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -79,6 +79,15 @@ def srgb_to_working_matrix(name: str) -> np.ndarray:
     cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(w_src, w_dst,
                                                                  transform="Bradford")
     return np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb"))
+
+
+def srgb_image_to(image: np.ndarray, name: str) -> np.ndarray:
+    """A linear-sRGB ``(…, 3)`` float32 image in working space ``name`` (itself for linear-srgb),
+    by :func:`srgb_to_working_matrix`."""
+    if name == "linear-srgb":
+        return image
+    m = srgb_to_working_matrix(name).astype(np.float32)
+    return (np.asarray(image, np.float32).reshape(-1, 3) @ m.T).reshape(np.shape(image))
 
 
 def rgb_to_xyz(name: str) -> np.ndarray:

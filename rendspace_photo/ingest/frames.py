@@ -52,12 +52,9 @@ def is_display(path) -> bool:
 def _srgb_to(colour_space: str, img: np.ndarray) -> np.ndarray:
     if colour_space == "camera":
         raise InputError("colour space 'camera' needs RAW files: 8-bit files are in sRGB primaries")
-    if colour_space == "linear-srgb":
-        return img
-    from ..colourspaces import srgb_to_working_matrix
+    from ..colourspaces import srgb_image_to
 
-    m = srgb_to_working_matrix(colour_space).astype(np.float32)
-    return (img.reshape(-1, 3) @ m.T).reshape(img.shape)
+    return srgb_image_to(img, colour_space)
 
 
 class RawPrefetch:

@@ -60,17 +60,15 @@ class TargetImage:
 
 def _from_srgb(img: np.ndarray, colour_space: str, what: str) -> tuple[np.ndarray, str | None]:
     """Linear sRGB → linear ``colour_space`` (RGB spaces only); the name converted to, or None."""
-    from ..colourspaces import is_rgb_space, srgb_to_working_matrix
+    from ..colourspaces import is_rgb_space, srgb_image_to
 
     if colour_space == "linear-srgb":
         return img, None
     if not is_rgb_space(colour_space):
         raise InputError(f"{what} is display-referred sRGB; a {colour_space!r} space needs a "
                          "linear target in its own bands")
-    # The same conversion as the ingest's for 8-bit frames (Bradford-adapted), so a target
-    # matches the frames it is fitted with.
-    M = srgb_to_working_matrix(colour_space).astype(np.float32)
-    return (img.reshape(-1, 3) @ M.T).reshape(img.shape), colour_space
+    # The same conversion as the ingest's for 8-bit frames, so a target matches its frames.
+    return srgb_image_to(img, colour_space), colour_space
 
 
 def load_target(path, *, colour_space: str, provenance: dict | None = None) -> TargetImage:
