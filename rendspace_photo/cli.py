@@ -261,6 +261,50 @@ def _cmd_relight(args) -> int:
     return 0
 
 
+def _cmd_mix(args) -> int:
+    import ipaddress
+
+    from .mix import open_session, serve
+
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be in 0…65535, got {args.port}")
+    try:
+        ipaddress.ip_address(args.host)
+    except ValueError:
+        if args.host != "localhost":
+            raise InputError(f"--host must be an IP address or localhost, got {args.host!r}") \
+                from None
+    site = None
+    if (args.lat is None) != (args.lon is None):
+        raise InputError("--lat and --lon go together")
+    if args.lat is not None:
+        from .daylight import Site
+
+        s = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
+        site = {"latitude": s.latitude, "longitude": s.longitude, "elevation": s.elevation}
+    folder = Path(args.dir)
+    if not folder.is_dir():
+        raise InputError(f"--dir {args.dir!r} is not a folder")
+    session = open_session(args.space, look_path=args.look, folder=folder, site=site)
+
+    def ready(server):
+        if args.json:
+            print(json.dumps({"url": server.url}), flush=True)
+        else:
+            print(f"serving {server.url}", flush=True)
+            print(f"mix: {session.space.n_lights} lights, {session.pyramid.n_levels} preview "
+                  f"levels; Save/Export write into {session.folder}; Ctrl-C stops",
+                  file=sys.stderr, flush=True)
+        if not args.no_browser:
+            import webbrowser
+
+            webbrowser.open(server.url)
+
+    serve(session, host=args.host, port=args.port, on_ready=ready)
+    print("mix: stopped", file=sys.stderr, flush=True)
+    return 0
+
+
 def _parse_vector(text, what):
     parts = str(text).split(",")
     try:
@@ -392,6 +436,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="display encoding of PNG/JPEG/TIFF output (default srgb)")
     s.add_argument("--force", action="store_true", help="replace an existing output")
     s.set_defaults(func=_cmd_relight)
+
+    s = sub.add_parser("mix", parents=[common], help="live light mixer in the browser",
+                       description="Serve a page that relights the space live (sliders per "
+                       "light, exposure, display, daylight controls for sun and sky-patch "
+                       "spaces); Save look and Export write into --dir. Binds loopback unless "
+                       "--host says otherwise.")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.add_argument("--look", metavar="LOOK.json", help="start from a look file or FIT.json")
+    s.add_argument("--port", type=int, default=0, help="TCP port (default 0: a free one)")
+    s.add_argument("--host", default="127.0.0.1", help="bind address (default 127.0.0.1)")
+    s.add_argument("--dir", default=".", metavar="DIR",
+                   help="the folder Save look and Export write into (default: here)")
+    s.add_argument("--lat", type=float, help="site latitude [°] for the daylight controls")
+    s.add_argument("--lon", type=float, help="site longitude [°]")
+    s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
+    s.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    s.set_defaults(func=_cmd_mix)
 
     s = sub.add_parser("fit", parents=[common], help="fit weights to a target image",
                        description="Least-squares module weights that make the basis match a "
@@ -537,8 +598,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, fit, sun, plan, "
-                              "daylight, demo or bench (see 'rendspace --help')")
+            raise _UsageError("a command is required: ingest, info, relight, mix, fit, sun, "
+                              "plan, daylight, demo or bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

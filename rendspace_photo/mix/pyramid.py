@@ -1,0 +1,208 @@
+"""The mixer's preview pyramid: the basis at every power-of-two reduction, as half floats.
+
+The view never needs more pixels than the screen has (:func:`level_for`), so the mixer sums a
+level of the pyramid, not the full-resolution basis. Level 0 is the stored basis; level ``k`` is
+level 0 reduced ``k`` times by :func:`downsample`, a 2×2 box mean (edges replicated, so a level
+of an odd size keeps its last row and column). Every level is computed in float32 from the
+float32 level above it and rounded to half once, so its relative error against the exact
+reduction is at most 2⁻¹¹ (the half rounding), whatever the level. Light adds linearly and the
+box mean is linear, so a mix of level ``k`` equals level ``k`` of the full-resolution mix to that
+rounding (tested in ``tests/mix/test_pyramid.py``).
+
+The extra memory is a third of the half-float basis (¼ + ¹⁄₁₆ + …); building it reads the basis
+once.
+"""
+from __future__ import annotations
+
+import math
+import threading
+
+import numba as nb
+import numpy as np
+
+from ..errors import InputError
+from ..relight.kernel import _to_f32, tile_activity
+
+__all__ = ["downsample", "level_shapes", "level_for", "Pyramid", "MIN_LEVEL_SIZE"]
+
+#: The coarsest level is the first whose larger side is at most this many pixels.
+MIN_LEVEL_SIZE = 64
+#: Region copies kept per pyramid (a pan makes a new one; slider moves reuse it).
+_REGION_CACHE = 4
+
+
+def downsample(image) -> np.ndarray:
+    """One 2×2 box reduction, the pyramid's filter (the reference the kernel is tested against).
+
+    Parameters
+    ----------
+    image : (H, W, C) array_like
+        Linear values.
+
+    Returns
+    -------
+    (ceil(H/2), ceil(W/2), C) ndarray of float32
+        ``((a + b) + (c + d)) · 0.25`` over each 2×2 block, with the last row and column
+        replicated when ``H`` or ``W`` is odd (an edge pixel is the mean of the pixels it covers).
+    """
+    a = np.asarray(image, dtype=np.float32)
+    if a.ndim != 3:
+        raise InputError(f"downsample expects (H, W, C), got shape {a.shape}")
+    H, W = a.shape[:2]
+    if H % 2:
+        a = np.concatenate([a, a[-1:]], axis=0)
+    if W % 2:
+        a = np.concatenate([a, a[:, -1:]], axis=1)
+    top = a[0::2, 0::2] + a[0::2, 1::2]
+    bottom = a[1::2, 0::2] + a[1::2, 1::2]
+    return ((top + bottom) * np.float32(0.25)).astype(np.float32)
+
+
+def level_shapes(height: int, width: int) -> list[tuple[int, int]]:
+    """``(h, w)`` of every level, finest first, down to :data:`MIN_LEVEL_SIZE`."""
+    shapes = [(int(height), int(width))]
+    while max(shapes[-1]) > MIN_LEVEL_SIZE:
+        h, w = shapes[-1]
+        shapes.append(((h + 1) // 2, (w + 1) // 2))
+    return shapes
+
+
+def level_for(region_width: float, screen_width: float, n_levels: int) -> int:
+    """The coarsest level that still has a pixel for every screen pixel of the view.
+
+    Parameters
+    ----------
+    region_width : float
+        Width of the viewed region in level-0 pixels.
+    screen_width : float
+        Width it is shown at, in device pixels.
+    n_levels : int
+    """
+    if not (region_width > 0 and screen_width > 0):
+        return 0
+    k = int(math.floor(math.log2(max(region_width / screen_width, 1.0)) + 1e-9))
+    return max(0, min(k, n_levels - 1))
+
+
+@nb.njit(parallel=True, cache=True)
+def _reduce_kernel(src, out):  # pragma: no cover (compiled)
+    # src (H, W, C) float32 or uint16 half bits; out (ceil(H/2), ceil(W/2), C) float32.
+    H, W, C = src.shape
+    h2, w2 = out.shape[0], out.shape[1]
+    for y in nb.prange(h2):
+        y0 = 2 * y
+        y1 = min(y0 + 1, H - 1)
+        for x in range(w2):
+            x0 = 2 * x
+            x1 = min(x0 + 1, W - 1)
+            for c in range(C):
+                top = _to_f32(src[y0, x0, c]) + _to_f32(src[y0, x1, c])
+                bottom = _to_f32(src[y1, x0, c]) + _to_f32(src[y1, x1, c])
+                out[y, x, c] = (top + bottom) * np.float32(0.25)
+
+
+@nb.njit(parallel=True, cache=True)
+def _absmax_kernel(src, rows):  # pragma: no cover (compiled)
+    H, W, C = src.shape
+    for y in nb.prange(H):
+        m = np.float32(0.0)
+        for x in range(W):
+            for c in range(C):
+                m = max(m, abs(_to_f32(src[y, x, c])))
+        rows[y] = m
+
+
+def _absmax(level: np.ndarray) -> float:
+    rows = np.zeros(level.shape[0], np.float32)
+    src = level.view(np.uint16) if level.dtype == np.float16 else level
+    _absmax_kernel(np.ascontiguousarray(src), rows)
+    return float(rows.max()) if rows.size else 0.0
+
+
+def _reduce(level: np.ndarray) -> np.ndarray:
+    """:func:`downsample` of one light (H, W, C) float32 or float16, compiled and threaded."""
+    H, W, C = level.shape
+    out = np.empty(((H + 1) // 2, (W + 1) // 2, C), np.float32)
+    src = level.view(np.uint16) if level.dtype == np.float16 else level
+    _reduce_kernel(np.ascontiguousarray(src), out)
+    return out
+
+
+class Pyramid:
+    """Every level of a space's basis, and cached contiguous regions of them.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) ndarray of float16 or float32
+        The basis (level 0; not copied).
+
+    Notes
+    -----
+    Levels ``k ≥ 1`` are float16 ``(N, h_k, w_k, C)`` arrays, built per light from a float32
+    chain so each is rounded once. A *region* is a rectangle of one level copied contiguously
+    with its tile-activity map, so the exact relight kernel (and WebGL) can read it directly;
+    the last few are cached, so slider moves over a fixed view copy nothing.
+    """
+
+    def __init__(self, images: np.ndarray):
+        if images.ndim != 4:
+            raise InputError(f"a basis is (N, H, W, C), got shape {images.shape}")
+        N, H, W, C = images.shape
+        self.shapes = level_shapes(H, W)
+        self.levels: list[np.ndarray] = [images]
+        for h, w in self.shapes[1:]:
+            self.levels.append(np.empty((N, h, w, C), np.float16))
+        #: Largest |value| of each light at level 0 (the mixer's overflow bound).
+        self.light_max = np.zeros(N)
+        for n in range(N):
+            cur = images[n]
+            self.light_max[n] = _absmax(cur)
+            for k in range(1, len(self.shapes)):
+                cur = _reduce(cur)               # float32, from the float32 level above
+                self.levels[k][n] = cur          # rounded to half once
+        self._regions: dict = {}
+        self._order: list = []
+        self._lock = threading.Lock()
+
+    @property
+    def n_levels(self) -> int:
+        return len(self.shapes)
+
+    def check_region(self, level: int, region) -> tuple[int, int, int, int, int]:
+        """Validate ``level`` and ``region = (x, y, w, h)`` in that level's pixels."""
+        if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level < self.n_levels:
+            raise InputError(f"level must be an integer in 0…{self.n_levels - 1}, got {level!r}")
+        lh, lw = self.shapes[level]
+        if region is None:
+            return level, 0, 0, lw, lh
+        if (not isinstance(region, (list, tuple)) or len(region) != 4
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in region)):
+            raise InputError("region must be [x, y, width, height] in whole pixels of the level")
+        x, y, w, h = region
+        if w < 1 or h < 1 or x < 0 or y < 0 or x + w > lw or y + h > lh:
+            raise InputError(f"region {list(region)} is outside level {level} ({lw}×{lh})")
+        return level, x, y, w, h
+
+    def region(self, level: int, region=None) -> tuple[np.ndarray, np.ndarray]:
+        """The contiguous ``(N, h, w, C)`` block of a level region and its tile-activity map."""
+        key = self.check_region(level, region)
+        with self._lock:
+            hit = self._regions.get(key)
+            if hit is not None:
+                return hit
+        k, x, y, w, h = key
+        full = (x, y, w, h) == (0, 0, self.shapes[k][1], self.shapes[k][0])
+        block = self.levels[k] if full else np.ascontiguousarray(
+            self.levels[k][:, y:y + h, x:x + w])
+        hit = (block, tile_activity(block))
+        with self._lock:
+            self._regions[key] = hit
+            self._order.append(key)
+            while len(self._order) > _REGION_CACHE:
+                self._regions.pop(self._order.pop(0), None)
+        return hit
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of levels 1 and coarser (level 0 is the space's own basis)."""
+        return int(sum(lv.nbytes for lv in self.levels[1:]))
