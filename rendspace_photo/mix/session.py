@@ -187,6 +187,7 @@ class MixSession:
                                               for h, w in self.pyramid.shapes],
             "daylight": {"kind": kind, "sun_lights": self.sun_names,
                          "patch_lights": self.patch_names, "skies": list(SKY_NAMES),
+                         "max_order": max(1, math.isqrt(len(self.sun_names)) - 1),
                          "site": self.site},
             "look": self.initial, "displays": list(DISPLAYS), "folder": str(self.folder),
             "thumbnail": self.thumb_shape(),

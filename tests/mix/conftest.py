@@ -139,6 +139,7 @@ def pixels(page):
 
 
 def shown(page) -> str:
-    """What the picture shows, as the visible canvas's PNG data URL."""
+    """What the picture shows: the visible canvas's PNG data URL and where it is placed."""
     page.evaluate("window.rendspaceMixer.idle()")
-    return page.evaluate("document.querySelector('#view canvas:not([hidden])').toDataURL()")
+    return page.evaluate("""() => { const c = document.querySelector('#view canvas:not([hidden])');
+        return c.toDataURL() + '|' + c.style.transform; }""")

@@ -406,14 +406,16 @@
   async function updateDaylight() {
     const d = S.day;
     S.pending = (S.pending || 0) + 1;
+    const seq = S.daySeq = (S.daySeq || 0) + 1;
     try {
       const r = await api("/api/daylight", dayParams());
+      if (seq !== S.daySeq) return S.version;     // a newer request is on its way: drop this one
       d.weights = r.weights; d.source = "steered";
       const sun = r.sun, elev = sun.elevation !== undefined ? sun.elevation : 90 - Math.acos(sun.direction[2]) * 180 / Math.PI;
       $("sun-info").textContent = `sun elevation ${elev.toFixed(1)}°${sun.azimuth !== undefined ? `, azimuth ${sun.azimuth.toFixed(1)}°` : ""} — ${r.method || "off"}${r.steering ? `, rank ${r.steering.rank}/${r.steering.needed}` : ""}`;
       $("sun-warn").textContent = r.warnings.join("; ");
       say("");
-    } catch (e) { say(e.message); } finally { S.pending -= 1; }
+    } catch (e) { if (seq === S.daySeq) say(e.message); } finally { S.pending -= 1; }
     return changed();
   }
   function buildDaylight(look) {
@@ -430,7 +432,7 @@
       date: tm ? tm[1] : "2026-06-21", minutes: tm ? 60 * Number(tm[2]) + Number(tm[3]) : 12 * 60, offset: tm ? (tm[4] === "Z" ? "+00:00" : tm[4]) : offs,
       lat: saved.latitude !== undefined ? saved.latitude : (site.latitude !== undefined ? site.latitude : 48.85),
       lon, elevation: saved.elevation || site.elevation || 0, sky: saved.sky || "clear", cloudiness: saved.cloudiness || 0,
-      order: saved.order || 2, irradiance: saved.sun_irradiance || 0,
+      order: Math.min(saved.order || 2, info.max_order), irradiance: saved.sun_irradiance || 0,
       weights: Object.fromEntries(names.map((n) => [n, typeof look.weights[n] === "number" ? look.weights[n] : 1])), source: "look",
     };
     const d = S.day;
@@ -459,7 +461,7 @@
       el("div", { class: "row" }, el("label", { class: "key" }, "Cloudiness"), input({ type: "range", min: "0", max: "1", step: "0.01", "data-control": "cloudiness" }, "cloudiness", num)),
       el("div", { class: "row" }, el("label", { class: "key" }, "Sky"), skySel,
         info.kind === "patches" ? el("span", {}, "sun E ", input({ type: "number", min: "0", step: "any", "data-control": "sun-irradiance" }, "irradiance", (v) => (num(v) !== null && num(v) >= 0 ? num(v) : null)))
-          : el("span", {}, "order ", input({ type: "number", min: "1", max: "8", step: "1", "data-control": "order" }, "order", (v) => (Number.isInteger(Number(v)) && v >= 1 && v <= 8 ? Number(v) : null)))),
+          : el("span", {}, "order ", input({ type: "number", min: "1", max: String(info.max_order), step: "1", "data-control": "order", title: `steering order K (at most ${info.max_order} with ${names.length} captures)` }, "order", (v) => (Number.isInteger(Number(v)) && v >= 1 && v <= info.max_order ? Number(v) : null)))),
       el("div", { class: "row" }, el("label", { class: "key" }, "Site"), "lat", input({ type: "number", step: "any", "data-control": "lat" }, "lat", num), "lon", input({ type: "number", step: "any", "data-control": "lon" }, "lon", num)),
       el("div", { class: "row stats", id: "sun-info" }), el("div", { class: "row warn", id: "sun-warn" }));
     showTime();
@@ -502,6 +504,7 @@
     },
     look() { return lookObject(); },
     async idle() {        // resolves when every change so far is on screen
+      await new Promise((r) => setTimeout(r, 30));   // let queued input events run first
       for (;;) {
         await whenShown(S.version).catch(() => {});
         if (!S.pending && !S.busy && S.shown >= S.version) return;

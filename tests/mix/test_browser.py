@@ -1,0 +1,274 @@
+"""The mixer in a real browser (Debian's chromium, headless, software WebGL2 via SwiftShader)."""
+import json
+
+import numpy as np
+import pytest
+
+from rendspace_photo.io.store import load_space
+from rendspace_photo.mix.pyramid import downsample
+from rendspace_photo.relight import relight
+from tests.conftest import read_pixels
+from tests.mix.conftest import open_mixer, pixels, shown
+
+#: pixels() against the reduced full-resolution relight: the level's half rounding (2⁻¹¹)
+#: plus float32 sums, well inside the 1e-3 the mixer promises.
+RTOL_PAGE = 1e-3
+
+WEIGHTS = {"key": {"kelvin": 3200, "intensity": 1.5}, "fill": [0.6, 0.5, 0.4], "rim": 0.3,
+           "lamp": 2.0, "ambient": 0.5}
+
+
+def reference(space_path, weights, level, region):
+    img = relight(load_space(space_path), weights)
+    for _ in range(level):
+        img = downsample(img)
+    x, y, w, h = region
+    return img[y:y + h, x:x + w]
+
+
+def expose_to_fit(page):
+    """An exposure that puts the brightest pixel at 0.8, so a change shows in 8 bits."""
+    img = pixels(page)[0]
+    ev = float(np.log2(0.8 / img.max()))
+    page.evaluate("ev => window.rendspaceMixer.set({exposure: ev})", ev)
+
+
+def assert_page_equals(page, space_path, weights):
+    got, level, region = pixels(page)
+    ref = reference(space_path, weights, level, region)
+    assert got.shape == ref.shape
+    rel = np.abs(got - ref) / np.maximum(np.abs(ref), 1e-6 * np.abs(ref).max())
+    assert rel.max() <= RTOL_PAGE, rel.max()
+    return level, region
+
+
+@pytest.mark.parametrize("path", ["server", "gpu"])
+def test_pixels_equal_the_exact_kernel_on_each_path(serve, page, plain_space_file, path):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, f"?path={path}")
+    assert page.evaluate("window.rendspaceMixer.state().path") == path
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: -1})", WEIGHTS)
+    level, region = assert_page_equals(page, plain_space_file, WEIGHTS)
+    assert level == 0                                   # the room is smaller than the screen
+    # zoomed out to 0.3 screen px per image px: level 1 is enough, and is what is mixed
+    page.evaluate("window.rendspaceMixer.view({zoom: 0.3})")
+    level, region = assert_page_equals(page, plain_space_file, WEIGHTS)
+    assert level == 1 and region == [0, 0, 96, 72]
+    # zoomed to 8:1 on a corner: level 0, only the visible region
+    page.evaluate("window.rendspaceMixer.view({zoom: 8, cx: 40, cy: 30})")
+    level, region = assert_page_equals(page, plain_space_file, WEIGHTS)
+    assert level == 0 and region[0] == 0 and region[2] < 192
+    assert s.logs == []
+
+
+def test_paths_agree_and_auto_picks_the_faster(serve, page, plain_space_file):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url)
+    st = page.evaluate("window.rendspaceMixer.state()")
+    t = st["timing"]
+    assert t["server"] is not None and t["gpu"] is not None      # both measured
+    assert st["path"] == ("gpu" if t["gpu"] < t["server"] else "server")
+    page.evaluate("w => window.rendspaceMixer.set({weights: w})", WEIGHTS)
+    a = pixels(page)[0]
+    page.evaluate("window.rendspaceMixer.usePath(window.rendspaceMixer.state().path === 'gpu'"
+                  " ? 'server' : 'gpu')")
+    b = pixels(page)[0]
+    np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * float(np.abs(a).max()))
+
+
+def test_every_control_changes_the_picture(serve, page, plain_space_file):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    strip = '[data-light="fill"] '
+    steps = [
+        ("#exposure-num", "fill", "1.5"),
+        ("#display", "select", "display-p3"),
+        (strip + '[data-control="on"]', "uncheck", None),
+        (strip + '[data-control="on"]', "check", None),
+        (strip + '[data-control="solo"]', "click", None),
+        (strip + '[data-control="solo"]', "click", None),
+        (strip + '[data-control="stops-num"]', "fill", "1.25"),
+        ("#before-after", "click", None),          # as shot …
+        ("#before-after", "click", None),          # … and back
+        (strip + '[data-control="linear"]', "fill", "0.3"),
+        (strip + '[data-control="colour"]', "select", "kelvin"),
+        (strip + '[data-control="kelvin-num"]', "fill", "2700"),
+        (strip + '[data-control="colour"]', "select", "rgb"),
+        (strip + '[data-control="rgb0"]', "fill", "0.2"),
+        ("#allow-negative", "check", None),        # a permission: the picture stays …
+        (strip + '[data-control="negate"]', "click", None),
+        ("#allow-negative", "uncheck", None),      # … but withdrawing it drops the negative
+        ("#allow-negative", "check", None),
+        (strip + '[data-control="negate"]', "click", None),
+        ("#one", "click", None),
+        ("#fit", "click", None),
+    ]
+    before = shown(page)
+    for sel, action, value in steps:
+        loc = page.locator(sel)
+        if action == "fill":
+            loc.fill(value)
+            loc.dispatch_event("change")
+        elif action == "select":
+            loc.select_option(value)
+        else:
+            getattr(loc, action)()
+        after = shown(page)
+        if sel == "#allow-negative" and action == "check":
+            assert after == before
+            assert page.locator(strip + '[data-control="negate"]').is_enabled()
+        else:
+            assert after != before, f"{sel} {action} {value} did not change the picture"
+        before = after
+    # the range sliders too
+    page.locator(strip + '[data-control="stops"]').fill("-3")
+    assert shown(page) != before
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert look["weights"]["fill"] == [-0.2 * 0.125, -0.125, -0.125]
+    assert look["exposure"] == 1.5
+    assert page.evaluate("window.rendspaceMixer.state().message") == ""
+
+
+def test_clipped_fraction_and_shares_are_shown(serve, page, plain_space_file):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    page.evaluate("window.rendspaceMixer.set({exposure: 6})")
+    st = page.evaluate("window.rendspaceMixer.state()")
+    assert st["clipped"] > 0.2
+    assert page.inner_text("#clipped").startswith("clipped ")
+    assert abs(sum(st["shares"]) - 1) < 1e-9
+    assert page.inner_text('[data-light="key"] .share').endswith("%")
+
+
+def test_saved_look_and_export_equal_the_cli(serve, page, plain_space_file, cli):
+    s = serve(plain_space_file)
+    out = s.session.folder
+    open_mixer(page, s.url, "?path=server")
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: 0.5})", WEIGHTS)
+    page.fill("#save-name", "mine.json")
+    page.click("#save")
+    page.wait_for_function("document.getElementById('message').textContent.startsWith('saved')")
+    saved = json.loads((out / "mine.json").read_text())
+    assert saved == page.evaluate("window.rendspaceMixer.look()")
+    assert saved["weights"]["key"] == {"kelvin": 3200, "intensity": 1.5}
+    page.fill("#export-name", "page.exr")
+    page.click("#export")
+    page.wait_for_function("document.getElementById('message').textContent.startsWith('exported')")
+    res = cli("relight", plain_space_file, "--look", out / "mine.json", "-o", out / "cli.exr")
+    assert res.code == 0, res.err
+    a, _ = read_pixels(out / "page.exr")
+    b, _ = read_pixels(out / "cli.exr")
+    np.testing.assert_array_equal(a, b)                    # float EXR: identical values
+    # the page itself equals the CLI's image reduced to the shown level (before exposure)
+    got, level, region = pixels(page)
+    ref = b / np.float32(2 ** 0.5)
+    for _ in range(level):
+        ref = downsample(ref)
+    np.testing.assert_allclose(got, ref, rtol=RTOL_PAGE, atol=1e-6)
+    # a second Export onto the file: the page asks; declining changes nothing
+    before = (out / "page.exr").read_bytes()
+    page.once("dialog", lambda d: d.dismiss())
+    page.click("#export")
+    page.wait_for_function("document.getElementById('message').textContent.includes('exists')")
+    assert (out / "page.exr").read_bytes() == before
+    page.once("dialog", lambda d: d.accept())
+    page.evaluate("window.rendspaceMixer.set({weights: {key: 0}})")
+    page.click("#export")
+    page.wait_for_function("document.getElementById('message').textContent.startsWith('exported')")
+    assert (out / "page.exr").read_bytes() != before
+
+
+def test_open_look_file_and_fit_json(serve, page, plain_space_file, tmp_path):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    f = tmp_path / "fit.json"
+    f.write_text(json.dumps({"weights": {"key": 0.7, "rim": -0.2}, "only": ["key", "rim"],
+                             "residual": {"relative": 0.01}}))
+    page.set_input_files("#open-look", str(f))
+    page.wait_for_function("document.getElementById('message').textContent.startsWith('opened')")
+    page.evaluate("window.rendspaceMixer.idle()")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert look["weights"] == {"key": 0.7, "fill": 0, "rim": -0.2, "lamp": 0, "ambient": 0}
+    assert page.is_checked("#allow-negative")               # the look removes light
+    assert_page_equals(page, plain_space_file, look["weights"])
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"weights": {"spot": 1}}')
+    page.set_input_files("#open-look", str(bad))
+    page.wait_for_function("document.getElementById('message').textContent.includes('unknown')")
+    assert page.evaluate("window.rendspaceMixer.look()") == look   # nothing changed
+
+
+def test_bad_weights_from_the_hook_are_refused_and_the_page_keeps_working(serve, page,
+                                                                         plain_space_file):
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    err = page.evaluate("window.rendspaceMixer.set({weights: {key: 1e300}}).then(() => 'ok',"
+                        " e => e.message)")
+    assert "float32" in err
+    assert any(ln.startswith("mix: 400 POST /api/frame") for ln in s.logs)
+    page.evaluate("window.rendspaceMixer.set({weights: {key: 2}})")
+    assert_page_equals(page, plain_space_file, {"key": 2})
+
+
+def test_sun_space_page_steers_daylight_with_the_library(serve, page, sun_space_file):
+    from rendspace_photo.daylight import Site, daylight_weights, sun_position
+
+    s = serve(sun_space_file, site={"latitude": 48.85, "longitude": 2.35, "elevation": 0})
+    open_mixer(page, s.url, "?path=server")
+    assert page.is_visible("#daylight")
+    assert page.locator(".light").count() == 1               # the lamp; sun captures are steered
+    page.evaluate("window.rendspaceMixer.daylight({date: '2026-06-21', minutes: 15 * 60,"
+                  " offset: '+02:00', cloudiness: 0.2})")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    pos = sun_position(["2026-06-21T15:00:00+02:00"], Site(latitude=48.85, longitude=2.35))
+    dw = daylight_weights(s.session.space, pos.direction[0], cloudiness=0.2)
+    for n, w in dw.weights.items():
+        assert look["weights"][n] == w
+    assert look["mixer"]["daylight"]["time"] == "2026-06-21T15:00:00+02:00"
+    assert_page_equals(page, sun_space_file, look["weights"])
+    expose_to_fit(page)
+    before = shown(page)
+    for sel, value in [('[data-control="time"]', "600"), ('[data-control="cloudiness"]', "0.8"),
+                       ('[data-control="lat"]', "10"), ('[data-control="order"]', "1"),
+                       ('[data-control="date"]', "2026-12-21"), ('[data-control="daylight-ev"]', "1")]:
+        loc = page.locator("#daylight " + sel)
+        loc.fill(value)
+        loc.dispatch_event("change")
+        after = shown(page)
+        assert after != before, sel
+        before = after
+    page.locator('#daylight [data-control="sky"]').select_option("overcast")
+    assert shown(page) != before
+    # order 3 needs 16 captures: the field refuses it, nothing changes
+    page.locator('#daylight [data-control="order"]').fill("3")
+    page.locator('#daylight [data-control="order"]').dispatch_event("change")
+    assert shown(page) == shown(page) and page.evaluate(
+        "window.rendspaceMixer.look().mixer.daylight.order") == 1
+    page.locator('[data-light="lamp"] [data-control="stops-num"]').fill("3")
+    page.locator('[data-light="lamp"] [data-control="stops-num"]').dispatch_event("change")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert look["weights"]["lamp"] == 8
+    assert_page_equals(page, sun_space_file, look["weights"])
+    page.locator('#daylight [data-control="daylight-on"]').uncheck()
+    page.evaluate("window.rendspaceMixer.idle()")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert all(look["weights"][n] == 0 for n in dw.weights)
+
+
+def test_sky_patch_space_page(serve, page, patch_space_file):
+    from rendspace_photo.daylight.coefficients import coefficient_matrix
+
+    s = serve(patch_space_file, site={"latitude": 40.0, "longitude": -3.7, "elevation": 600})
+    open_mixer(page, s.url, "?path=server")
+    assert "145 patches" in page.inner_text("#daylight h3")
+    assert page.locator(".light").count() == 0
+    page.evaluate("window.rendspaceMixer.daylight({sky: 'cie:7', irradiance: 0.5})")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    r = s.session.daylight(look["mixer"]["daylight"])
+    W = coefficient_matrix(s.session.space, "cie:7", [r["sun"]["direction"]], sun_irradiance=0.5)[0]
+    assert [look["weights"][n] for n in s.session.space.names] == W.tolist()
+    assert_page_equals(page, patch_space_file, look["weights"])
+    expose_to_fit(page)
+    before = shown(page)
+    page.locator('#daylight [data-control="sky"]').select_option("overcast")
+    assert shown(page) != before
