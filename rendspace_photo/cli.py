@@ -235,7 +235,10 @@ def _cmd_relight(args) -> int:
     space = load_space(args.space)
     weights = dict(look.weights) if look else {}
     weights.update(_parse_sets(args.set))
-    only = args.only.split(",") if args.only else (list(look.only) if look and look.only else None)
+    if args.only is not None:
+        only = args.only.split(",")
+    else:
+        only = list(look.only) if look and look.only else None
     exposure = (look.exposure if look else 0.0) + args.exposure
     t0 = time.perf_counter()
     image = relight(space, weights, only=only, exposure=exposure,

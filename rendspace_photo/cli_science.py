@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -84,12 +85,9 @@ def _sun_mask(mask, tgt):
 
 
 def cmd_fit(args) -> int:
-    import numpy as np
-
     from .ingest.raw import RAW_EXTENSIONS
     from .inverse import fit, read_mask
-    from .io.atomic import check_not_input, check_output
-    from .io.images import write_image
+    from .io.atomic import check_not_input, check_output, output_group
     from .io.store import load_space
     from .io.video import is_video
 
@@ -121,6 +119,9 @@ def cmd_fit(args) -> int:
         raise InputError(f"target {str(target)!r} does not exist")
     if many:
         outdir = Path(args.output)
+        if outdir.exists() and not outdir.is_dir():
+            raise InputError(f"with {'a video target' if video else 'a directory of targets'}, "
+                             f"-o is a directory; {str(outdir)!r} is a file")
         if not outdir.is_dir():
             raise InputError(f"with {'a video target' if video else 'a directory of targets'}, "
                              "-o must be an existing directory")
@@ -147,15 +148,17 @@ def cmd_fit(args) -> int:
     for o in outs + extra:
         check_output(o, force=args.force)
         check_not_input(o, inputs)
+    if not many and outs[0].suffix.lower() != ".json":
+        raise InputError(f"FIT.json is a JSON look file: -o must end in .json, got "
+                         f"{args.output!r} (the fitted image goes to --image)")
+    _check_extra_formats(extra)
     space = load_space(args.space)
     from .colourspaces import is_rgb_space
-    from .io.images import OUTPUT_FORMATS
 
-    for p in extra:  # refuse before anything is written (FIT.json is written first)
+    if len({Path(o).resolve() for o in outs + extra}) != len(outs + extra):
+        raise InputError("-o, --image and --residual must be different files")
+    for p in extra:  # refuse before anything is written
         ext = p.suffix.lower()
-        if ext not in OUTPUT_FORMATS:
-            raise InputError(f"unknown output format {p.suffix or '(none)'!r} for {str(p)!r}; "
-                             f"use one of {', '.join(sorted(OUTPUT_FORMATS))}")
         if ext != ".exr" and not is_rgb_space(space.colour_space):
             raise InputError(f"a {space.colour_space!r} image cannot be written as "
                              f"{p.suffix}: write EXR")
@@ -189,19 +192,15 @@ def cmd_fit(args) -> int:
     # every target fitted: only now write (a bad target leaves no outputs behind)
     for w in file_warnings:
         print(f"warning: {target.name}: {w}", file=sys.stderr)
+    with output_group():  # FIT.json files, --image and --residual: all or none
+        for t, o, obj, _ in results:
+            _write_json(o, obj, force=args.force)
+        if not many:
+            _write_fit_images(args, results[0][3], space.colour_space)
     _print_fit_warnings(results, video)
-    for t, o, obj, _ in results:
-        _write_json(o, obj, force=args.force)
     results = [(o, obj, res) for _, o, obj, res in results]
     if not many:
         o, obj, res = results[0]
-        if args.image:
-            write_image(args.image, res.image, colour_space=space.colour_space, force=args.force)
-        if args.residual:
-            r = res.residual
-            if Path(args.residual).suffix.lower() != ".exr":
-                r = np.abs(r)  # display files show |r|
-            write_image(args.residual, r, colour_space=space.colour_space, force=args.force)
         text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
                 f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
                 f"{obj['condition']:.3g} ({obj['solver']}) in {obj['seconds'] * 1000:.0f} ms")
@@ -226,6 +225,31 @@ def cmd_fit(args) -> int:
               "\n".join(f"wrote {s['output']}: relative residual {s['relative_residual']:.3e}"
                         for s in summary))
     return 0
+
+
+def _check_extra_formats(paths) -> None:
+    """``--image``/``--residual``: a known image extension (before any work)."""
+    from .io.images import OUTPUT_FORMATS
+
+    for p in paths:
+        if p.suffix.lower() not in OUTPUT_FORMATS:
+            raise InputError(f"unknown output format {p.suffix or '(none)'!r} for {str(p)!r}; "
+                             f"use one of {', '.join(sorted(OUTPUT_FORMATS))}")
+
+
+def _write_fit_images(args, res, colour_space) -> None:
+    """``--image`` (the fitted image) and ``--residual`` (|r| in display files)."""
+    import numpy as np
+
+    from .io.images import write_image
+
+    if args.image:
+        write_image(args.image, res.image, colour_space=colour_space, force=args.force)
+    if args.residual:
+        r = res.residual
+        if Path(args.residual).suffix.lower() != ".exr":
+            r = np.abs(r)  # display files show |r|
+        write_image(args.residual, r, colour_space=colour_space, force=args.force)
 
 
 def _print_fit_warnings(results, video):
@@ -262,12 +286,14 @@ def cmd_sun(args) -> int:
 
 def cmd_daylight(args) -> int:
     from .daylight import Site, daylight_weights, direction_from_angles, sun_position
+    from .daylight.sun import check_angles, unit_direction
     from .io.atomic import check_not_input, check_output
     from .io.images import write_image
     from .io.store import load_space
     from .relight import relight
 
     cloudiness = _parse_cloudiness(args.cloudiness)
+    _check_sun_irradiance(args.sun_irradiance)
     if args.frames is not None:
         return _day_animation(args, cloudiness)
     given = [args.direction is not None, args.time is not None,
@@ -278,7 +304,8 @@ def cmd_daylight(args) -> int:
     check_output(args.output, force=args.force)
     check_not_input(args.output, [args.space])
     if args.direction is not None:
-        s = _parse_vector(args.direction, "--direction")
+        s = unit_direction(_parse_vector(args.direction, "--direction"),
+                           "--direction").tolist()
         sun = {"direction": s}
     elif args.time is not None:
         if args.lat is None or args.lon is None:
@@ -290,11 +317,13 @@ def cmd_daylight(args) -> int:
     else:
         if args.zenith is None or args.azimuth is None:
             raise InputError("--zenith and --azimuth go together")
+        check_angles(args.zenith, args.azimuth)
         s = direction_from_angles(args.zenith, args.azimuth).tolist()
         sun = {"zenith": args.zenith, "azimuth": args.azimuth, "direction": s}
     space = load_space(args.space)
     from .daylight.coefficients import has_patch_lights
 
+    _check_patch_options(args, has_patch_lights(space))
     if has_patch_lights(space):
         return _daylight_coefficients(args, space, s, sun, cloudiness)
     dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis,
@@ -319,6 +348,28 @@ def cmd_daylight(args) -> int:
             f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
     _emit(args, rep, text)
     return 0
+
+
+def _check_sun_irradiance(value) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"--sun-irradiance must be a finite number ≥ 0, got {value:g}")
+
+
+def _check_patch_options(args, patches: bool) -> None:
+    """Options of sky-patch spaces are refused on others rather than ignored."""
+    if not patches and args.sun_irradiance:
+        raise InputError("--sun-irradiance applies to a space of sky-patch images (ingest "
+                         "--sky-patches); this space steers sun captures")
+
+
+#: Highest MP4 frame rate of a day animation.
+MAX_FPS = 240.0
+
+
+def _check_fps(fps) -> float:
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise InputError(f"--fps must be a number in (0, {MAX_FPS:g}], got {fps:g}")
+    return float(fps)
 
 
 def _daylight_coefficients(args, space, s, sun, cloudiness) -> int:
@@ -375,17 +426,16 @@ def _day_animation(args, cloudiness) -> int:
     import numpy as np
 
     from .daylight import Site, sun_position
-    from .daylight.animate import day_frames, steering_matrix
+    from .daylight.animate import steering_matrix
     from .daylight.sun import parse_time
-    from .display import to_display
-    from .io.atomic import atomic_output
-    from .io.images import write_image
+    from .io.atomic import output_group
     from .io.store import load_space
 
     if args.direction is not None or args.time is not None or args.zenith is not None:
         raise InputError("--frames replaces --direction/--time/--zenith")
     if args.lat is None or args.lon is None:
         raise InputError("--frames needs the site: --lat and --lon")
+    fps = _check_fps(args.fps)
     start, end = parse_time(args.frames[0]), parse_time(args.frames[1])
     step = _parse_step(args.frames[2])
     if end < start:
@@ -396,6 +446,8 @@ def _day_animation(args, cloudiness) -> int:
     outdir = Path(args.output)
     if outdir.exists() and not outdir.is_dir():
         raise InputError(f"with --frames, -o is a directory; {str(outdir)!r} is a file")
+    if outdir.parent.exists() and not outdir.parent.is_dir():
+        raise InputError(f"output directory {str(outdir.parent)!r} is a file, not a directory")
     if not outdir.parent.is_dir():
         raise InputError(f"output directory {str(outdir.parent)!r} does not exist")
     fmt = args.frame_format
@@ -429,24 +481,16 @@ def _day_animation(args, cloudiness) -> int:
             raise InputError(f"--set {name}: animations take scalar weights for artificial lights")
         W[:, space.index(name)] = m[0, 0]
     W *= 2.0 ** args.exposure
+    created = not outdir.exists()
     outdir.mkdir(exist_ok=True)
-    import cv2
-
-    H, Wd = space.shape
+    try:
+        with output_group():
+            secs = _write_day(args, space, W, outdir, names, fps)
+    except BaseException:
+        if created and not any(outdir.iterdir()):
+            outdir.rmdir()  # nothing written: leave no empty directory behind
+        raise
     mp4 = outdir / "day.mp4"
-    with atomic_output(mp4, force=args.force) as tmp:
-        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(args.fps),
-                                (Wd, H))
-        if not video.isOpened():
-            raise OSError("OpenCV cannot write MP4 here")
-        t0 = time.perf_counter()
-        for i, frame in enumerate(day_frames(space, W)):
-            write_image(outdir / names[i], frame, colour_space=space.colour_space,
-                        force=args.force)
-            enc, _ = to_display(frame, colour_space=space.colour_space)
-            video.write(np.ascontiguousarray((np.round(enc * 255).astype(np.uint8))[:, :, ::-1]))
-        secs = time.perf_counter() - t0
-        video.release()
     skipped = [t.isoformat() for t, u in zip(times, up) if not u]
     warned = sorted({w for ws in notes for w in ws})
     for w in warned:
@@ -459,6 +503,32 @@ def _day_animation(args, cloudiness) -> int:
     _emit(args, rep, f"wrote {rep['frames']} frames and {mp4} into {outdir} "
                      f"({len(skipped)} times below the horizon skipped)")
     return 0
+
+
+def _write_day(args, space, W, outdir, names, fps) -> float:
+    """The frames and ``day.mp4`` of a day animation (all or none); returns the seconds."""
+    import cv2
+    import numpy as np
+
+    from .daylight.animate import day_frames
+    from .display import to_display
+    from .io.atomic import atomic_output
+    from .io.images import write_image
+
+    H, Wd = space.shape
+    with atomic_output(outdir / "day.mp4", force=args.force) as tmp:
+        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (Wd, H))
+        if not video.isOpened():
+            raise OSError("OpenCV cannot write MP4 here")
+        t0 = time.perf_counter()
+        for i, frame in enumerate(day_frames(space, W)):
+            write_image(outdir / names[i], frame, colour_space=space.colour_space,
+                        force=args.force)
+            enc, _ = to_display(frame, colour_space=space.colour_space)
+            video.write(np.ascontiguousarray((np.round(enc * 255).astype(np.uint8))[:, :, ::-1]))
+        secs = time.perf_counter() - t0
+        video.release()
+    return secs
 
 
 def cmd_plan(args) -> int:

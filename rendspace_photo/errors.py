@@ -14,6 +14,7 @@ __all__ = [
     "WeightError",
     "OutputExistsError",
     "AlignmentError",
+    "RendspaceWarning",
 ]
 
 
@@ -62,3 +63,9 @@ class OutputExistsError(InputError):
 
 class AlignmentError(InputError):
     """A frame cannot be aligned to the reference with a transform that can be trusted."""
+
+
+class RendspaceWarning(UserWarning):
+    """The one warning category of rendspace_photo: a result is usable but the caller should
+    know something (a stale cache, an undetermined quantity). The command line prints each as
+    one ``warning: …`` line on stderr."""

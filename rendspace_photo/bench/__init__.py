@@ -8,6 +8,8 @@ one warm-up run (JIT compilation excluded). Tests check the errors; nothing asse
 """
 from __future__ import annotations
 
+import math
+
 import os
 import platform
 import time
@@ -67,6 +69,12 @@ def _machine() -> dict:
     return info
 
 
+#: Largest sizes a bench takes (beyond them the basis alone outgrows a workstation's memory).
+MAX_LIGHTS = 256
+MAX_MEGAPIXELS = 100.0
+MAX_REPEATS = 1000
+
+
 def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: float | None = None,
               repeats: int | None = None, only=None, progress=None) -> dict:
     """Run the registered benches.
@@ -101,8 +109,12 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
         megapixels=megapixels if megapixels is not None else (0.25 if quick else 4.0),
         repeats=repeats if repeats is not None else (3 if quick else 5),
     )
-    if cfg.lights < 1 or cfg.megapixels <= 0 or cfg.repeats < 1:
-        raise InputError("bench sizes must be positive")
+    for what, value, hi in (("--lights", cfg.lights, MAX_LIGHTS),
+                            ("--megapixels", cfg.megapixels, MAX_MEGAPIXELS),
+                            ("--repeats", cfg.repeats, MAX_REPEATS)):
+        if not (math.isfinite(value) and 0 < value <= hi):
+            raise InputError(f"bench {what} must be a positive number up to {hi:g}, "
+                             f"got {value:g}")
     names = list(BENCHES) if only is None else list(only)
     unknown = [n for n in names if n not in BENCHES]
     if unknown:

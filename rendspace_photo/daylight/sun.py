@@ -17,6 +17,7 @@ worth of sun positions (pvlib would silently take it as UTC).
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -25,7 +26,16 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Site", "SunPosition", "parse_time", "sun_position", "direction_from_angles",
-           "angles_from_direction"]
+           "angles_from_direction", "unit_direction", "check_angles"]
+
+
+#: Site elevations [m] the SPA is given (the Dead Sea shore to above the highest summits).
+ELEVATION_RANGE = (-1000.0, 10000.0)
+#: Air temperatures [°C] of the refraction model (below the coldest and above the hottest
+#: ever measured at the surface).
+TEMPERATURE_RANGE = (-100.0, 100.0)
+#: Largest |TT − UT1| [s] taken: about its value 4000 years from now or ago.
+DELTA_T_MAX = 86400.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +69,13 @@ class Site:
             raise InputError(f"latitude {self.latitude:g}° is outside [-90, 90]")
         if not -180 <= self.longitude <= 360:
             raise InputError(f"longitude {self.longitude:g}° is outside [-180, 360]")
+        lo, hi = ELEVATION_RANGE
+        if not lo <= self.elevation <= hi:
+            raise InputError(f"site elevation {self.elevation:g} m is outside [{lo:g}, {hi:g}]")
+        lo, hi = TEMPERATURE_RANGE
+        if not lo <= self.temperature <= hi:
+            raise InputError(f"air temperature {self.temperature:g} °C is outside "
+                             f"[{lo:g}, {hi:g}]")
         if self.pressure is not None and not (0 < float(self.pressure) < 2000):
             raise InputError(f"pressure {self.pressure!r} hPa is not a plausible air pressure")
 
@@ -109,10 +126,46 @@ def parse_time(text) -> datetime:
 
 
 def direction_from_angles(zenith, azimuth) -> np.ndarray:
-    """Unit vectors (…, 3) towards the sun from zenith and azimuth angles [°]."""
+    """Unit vectors (…, 3) towards the sun from zenith and azimuth angles [°] (any values:
+    user input goes through :func:`check_angles` first)."""
     th = np.radians(np.asarray(zenith, dtype=np.float64))
     ph = np.radians(np.asarray(azimuth, dtype=np.float64))
     return np.stack([np.sin(th) * np.sin(ph), np.sin(th) * np.cos(ph), np.cos(th)], axis=-1)
+
+
+def check_angles(zenith, azimuth) -> tuple[float, float]:
+    """Validate a sun zenith and azimuth [°] given by a user.
+
+    Raises
+    ------
+    InputError
+        A non-finite angle, or a zenith outside [0, 180]° (a negative zenith or one past the
+        nadir would silently stand for another azimuth).
+    """
+    z, a = float(zenith), float(azimuth)
+    if not (math.isfinite(z) and math.isfinite(a)):
+        raise InputError(f"sun zenith and azimuth must be finite numbers, got {z:g} and {a:g}")
+    if not 0.0 <= z <= 180.0:
+        raise InputError(f"sun zenith must be in [0, 180]°, got {z:g}")
+    return z, a
+
+
+def unit_direction(direction, what: str = "the sun direction") -> np.ndarray:
+    """A finite, non-zero 3-vector scaled to unit length without overflow.
+
+    Raises
+    ------
+    InputError
+        Not three finite numbers, or the zero vector.
+    """
+    d = np.asarray(direction, dtype=np.float64)
+    if d.shape != (3,) or not np.all(np.isfinite(d)):
+        raise InputError(f"{what} must be three finite numbers, got {np.ravel(d).tolist()}")
+    peak = float(np.max(np.abs(d)))
+    if peak == 0.0:
+        raise InputError(f"{what} is the zero vector")
+    d = d / peak                     # max |d_i| = 1: the norm neither overflows nor underflows
+    return d / np.linalg.norm(d)
 
 
 def angles_from_direction(direction) -> tuple[np.ndarray, np.ndarray]:
@@ -146,6 +199,10 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
     import pandas as pd
     from pvlib.solarposition import spa_python
 
+    dt = float(delta_t)
+    if not (math.isfinite(dt) and abs(dt) <= DELTA_T_MAX):
+        raise InputError(f"delta-t {delta_t!r} s is not a finite number within "
+                         f"±{DELTA_T_MAX:g} s")
     if isinstance(times, (str, datetime)):
         times = [times]
     parsed = [parse_time(t) for t in times]
@@ -153,7 +210,7 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
         raise InputError("no time given")
     idx = pd.DatetimeIndex([pd.Timestamp(t).tz_convert("UTC") for t in parsed])
     sp = spa_python(idx, site.latitude, site.longitude, altitude=site.elevation,
-                    pressure=site.pressure_pa, temperature=site.temperature, delta_t=delta_t)
+                    pressure=site.pressure_pa, temperature=site.temperature, delta_t=dt)
     zen = sp["apparent_zenith"].to_numpy(dtype=np.float64)
     az = sp["azimuth"].to_numpy(dtype=np.float64)
     return SunPosition(times=tuple(t.isoformat() for t in parsed), zenith=zen, azimuth=az,

@@ -42,7 +42,8 @@ from pathlib import Path
 
 from ..errors import FormatError, InputError
 
-__all__ = ["LightPlan", "IngestPlan", "load_manifest", "ALIGN_MODES", "ROLES"]
+__all__ = ["LightPlan", "IngestPlan", "load_manifest", "check_light_name", "ALIGN_MODES", "ROLES",
+           "RESERVED_NAME_CHARS"]
 
 ROLES = ("light", "ambient", "sun")
 ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
@@ -67,6 +68,42 @@ class LightPlan:
     def __post_init__(self):
         if not self.exposures:
             self.exposures = [None] * len(self.files)
+
+
+#: Characters a light name may not hold: the command line's grammar (``--set NAME=VALUE``,
+#: ``--only A,B``, ``NAME=FILE``) splits on them, so such a light could not be addressed.
+RESERVED_NAME_CHARS = ",="
+
+
+def check_light_name(name) -> str:
+    """Refuse a light name the command line could not address later.
+
+    Raises
+    ------
+    InputError
+        An empty name, one with leading or trailing white space, or one holding ``,`` or ``=``.
+    """
+    if not isinstance(name, str) or not name.strip():
+        raise InputError(f"light name {name!r} is empty")
+    if name != name.strip():
+        raise InputError(f"light name {name!r} has leading or trailing white space")
+    bad = sorted({c for c in name if c in RESERVED_NAME_CHARS or not c.isprintable()})
+    if bad:
+        raise InputError(f"light name {name!r} holds {' '.join(map(repr, bad))}: light names "
+                         "may not contain ',' or '=' (--only and --set split on them)")
+    return name
+
+
+def _check_no_repeat(li) -> None:
+    """The same file twice in one light (bracket) is a mistake, not two exposures."""
+    seen: dict = {}
+    for f in li.files:
+        p = Path(f)
+        key = p.resolve()
+        if key in seen:
+            raise InputError(f"light {li.name!r}: file {str(p)!r} appears twice (as "
+                             f"{str(seen[key])!r}); a bracket needs different frames")
+        seen[key] = p
 
 
 @dataclass
@@ -98,6 +135,7 @@ class IngestPlan:
             raise InputError(f"duplicate light name(s) {', '.join(dups)}: give each light one "
                              "name (several files of one light form a bracket)")
         for li in self.lights:
+            check_light_name(li.name)
             if li.role not in ROLES:
                 raise InputError(f"light {li.name!r}: unknown role {li.role!r}; valid: "
                                  f"{', '.join(ROLES)}")
@@ -111,6 +149,7 @@ class IngestPlan:
                     raise InputError(f"light {li.name!r}: {str(f)!r} is a directory, not a file")
                 if not Path(f).is_file():
                     raise InputError(f"light {li.name!r}: file {str(f)!r} does not exist")
+            _check_no_repeat(li)
             if li.sun is not None and li.role != "sun":
                 raise InputError(f"light {li.name!r} has a sun entry but role {li.role!r}; use "
                                  "role = \"sun\"")

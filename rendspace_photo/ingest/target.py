@@ -95,7 +95,10 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
 
     p = Path(path)
     if is_raw(p):
-        return raw_target(p, colour_space=colour_space, provenance=provenance)
+        from .raw import libraw_messages
+
+        with libraw_messages():  # LibRaw's own lines join the error instead of stderr
+            return raw_target(p, colour_space=colour_space, provenance=provenance)
     if is_video(p):
         raise InputError(f"{str(p)!r} is a video: read its frames with video_targets (or give it "
                          "to 'rendspace fit' with -o DIRECTORY)")

@@ -348,6 +348,9 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     wsum = float(w.sum())
     residual_rms = float(np.sqrt(res2 / (wsum * C)))
     relative = float(np.sqrt(res2 / tnorm)) if tnorm > 0 else float("inf")
+    if not tnorm > 0:
+        warnings.append("the target is zero wherever it is fitted: the relative residual is "
+                        "undefined (reported as inf, null in JSON)")
     # contributions from the Gram: share_n = x_nᵀ (G x)_n / xᵀ G x, summed over sub-problems
     shares = np.zeros(N)
     total = 0.0

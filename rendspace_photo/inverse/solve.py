@@ -185,6 +185,8 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
         sv = np.linalg.svd(R, compute_uv=False)
         cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
         rank = int(np.count_nonzero(sv > sv[0] * rank_rtol))
+        if rank < int(live.sum()):  # exact duplicates: inf as `rendspace info` says, not the
+            cond = float("inf")     # 1e15 that rounding leaves in the smallest singular value
         small_R, small_q = R, qv
         path = "qr"
     else:

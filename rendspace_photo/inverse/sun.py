@@ -281,7 +281,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
             cloud_unc = float(np.sqrt(max(g @ cov @ g, 0.0)))
         else:
             warnings.append("the fit gives the sun no weight: the cloudiness is undetermined")
-        if cloud > 0.95:
+        if cloud is not None and cloud > 0.95:
             warnings.append(f"cloudiness {cloud:.2f}: the sky is nearly overcast, which does not "
                             "depend on the sun; the direction is weakly determined")
     zen, az = angles_from_direction(s)

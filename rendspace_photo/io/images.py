@@ -17,12 +17,12 @@ import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
 from ..display import OIIO_COLOUR_SPACE, to_display
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, NonFiniteError
 from ..space import HALF_MAX
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
 
-__all__ = ["read_linear", "read_codes", "write_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
+__all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
 
 #: Output extension → (OpenImageIO pixel type name, linear?).
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
@@ -134,9 +134,25 @@ def read_codes(path) -> tuple[np.ndarray, int, dict]:
     return codes, (255 if fmt == "uint8" else 65535), info
 
 
+def check_finite_image(image, *, allow: bool = False) -> int:
+    """Count the NaN/Inf values of a result; refuse them unless ``allow``.
+
+    Raises
+    ------
+    NonFiniteError
+        With the count, when ``allow`` is False and there are any.
+    """
+    img = np.asarray(image)
+    bad = int(img.size - np.count_nonzero(np.isfinite(img)))
+    if bad and not allow:
+        raise NonFiniteError(f"the result has {bad} NaN/Inf value(s) of {img.size} (weights or "
+                             "exposure beyond the float32 range?); nothing written")
+    return bad
+
+
 def write_image(path, image, *, colour_space: str | None, bands=None, half: bool = False,
                 display: str = "srgb", exposure: float = 0.0, force: bool = False,
-                metadata: dict | None = None) -> dict:
+                metadata: dict | None = None, allow_nonfinite: bool = False) -> dict:
     """Write a relit image, format chosen by extension.
 
     Parameters
@@ -159,11 +175,19 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
         Replace an existing file.
     metadata : dict, optional
         String attributes to store in the file header.
+    allow_nonfinite : bool, optional
+        Write NaN/Inf values (EXR only) instead of refusing them.
 
     Returns
     -------
     dict
         ``path``, ``format``, ``linear`` and, for display files, the clip report.
+
+    Raises
+    ------
+    NonFiniteError
+        The image holds NaN or infinite values (weights or an exposure beyond float32), unless
+        ``allow_nonfinite`` is given for an EXR file: nothing is written.
     """
     oiio = _oiio()
     p = Path(path)
@@ -175,6 +199,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
     if img.ndim == 2:
         img = img[:, :, None]
     H, W, M = img.shape
+    check_finite_image(img, allow=allow_nonfinite and ext == ".exr")
     report: dict = {"path": str(p), "format": ext.lstrip("."), "width": W, "height": H}
     attrs = dict(metadata or {})
     if ext == ".exr":

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
 from ..inverse.cache import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, RendspaceWarning
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels

@@ -71,6 +71,8 @@ def parse_look(obj, *, source: str = "look") -> Look:
 def load_look(path) -> Look:
     """Read and validate a look file."""
     p = Path(path)
+    if p.is_dir():
+        raise FormatError(f"look file {str(p)!r} is a directory, not a file")
     if not p.is_file():
         raise FormatError(f"look file {str(p)!r} does not exist")
     try:

@@ -78,8 +78,14 @@ def illuminant_xy(name: str) -> np.ndarray:
 _NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 
 
+#: Spellings of non-finite numbers that would otherwise read as an illuminant name.
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+
+
 def _parse_token(token: str, value: str) -> dict:
     t = token.strip()
+    if _NON_FINITE.fullmatch(t):
+        raise WeightError(f"weight value {value!r} must be a finite number")
     if re.fullmatch(_NUMBER, t):
         return {"intensity": float(t)}
     m = re.fullmatch(rf"({_NUMBER})\s*[kK]", t)
@@ -290,6 +296,8 @@ def resolve_weights(
         only = list(only)
         if not only:
             raise WeightError("--only needs at least one light name")
+        if any(not str(n).strip() for n in only):
+            raise WeightError(f"--only has an empty light name in {','.join(map(str, only))!r}")
         if len(set(only)) != len(only):
             raise WeightError("--only names a light twice")
         for n in only:
@@ -326,4 +334,20 @@ def resolve_weights(
                 f"output_matrix has {om.shape[1]} columns but the weights give {W.shape[1]} bands"
             )
         W = np.einsum("mk,nkc->nmc", om, W)
-    return W * (2.0 ** ev)
+    W = W * (2.0 ** ev)
+    _check_float32_range(W, names)
+    return W
+
+
+#: Largest weight magnitude the float32 kernel takes (a product with a basis value of 1).
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_float32_range(W, names) -> None:
+    """Refuse weights (with the exposure applied) that do not fit float32: they give Inf/NaN."""
+    peak = np.max(np.abs(W), axis=(1, 2)) if W.size else np.zeros(0)
+    over = [n for n, v in zip(names, peak) if not v <= FLOAT32_MAX]
+    if over:
+        raise WeightError(f"weight of light(s) {', '.join(map(repr, over[:3]))} times the "
+                          f"exposure reaches {float(np.max(peak)):.3g}, beyond the float32 "
+                          f"range ({FLOAT32_MAX:.3g}): the result would overflow")

@@ -9,7 +9,7 @@ import pytest
 from rendspace_photo.io import oiio_files
 
 from rendspace_photo import InputError, LightInfo, RenderingSpace, load_space, save_space
-from rendspace_photo.errors import FormatError, OutputExistsError
+from rendspace_photo.errors import FormatError, OutputExistsError, RendspaceWarning
 from rendspace_photo.io import store
 from rendspace_photo.io.store import FORMAT_VERSION, HEADER_KEY, read_header
 from tests.conftest import HALF_REL, sha, write_exr
@@ -369,6 +369,6 @@ def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
     assert out.open(str(q), spec)
     assert out.write_image(px)
     out.close()
-    with pytest.warns(RuntimeWarning, match="Gram"):
+    with pytest.warns(RendspaceWarning, match="Gram"):
         sp = load_space(q)
     assert "gram" not in sp.derived
