@@ -215,6 +215,6 @@ def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
         F = decode_gram(meta["gram"], N * C)
         if F is None or not attach_gram(space, F):
             warnings.warn(f"{str(path)!r}: the stored Gram matrix does not match the pixels (was "
-                          "the file edited?); fits will recompute it", RuntimeWarning,
+                          "the file edited?); fits will recompute it", RendspaceWarning,
                           stacklevel=2)
     return space
