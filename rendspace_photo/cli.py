@@ -7,6 +7,7 @@ anything else; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import sys
 import time
@@ -526,6 +527,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_option_values(argv) -> None:
+    """Refuse ``--opt=--``: argparse turns that value into an empty list (found by fuzzing)."""
+    for a in argv:
+        if a == "--":
+            return
+        opt, sep, value = a.partition("=")
+        if a.startswith("-") and sep and value == "--":
+            raise _UsageError(f"option {opt} has no value ('--' is not one)")
+
+
 def main(argv=None) -> int:
     """Entry point of the ``rendspace`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -538,6 +549,7 @@ def main(argv=None) -> int:
     warnings.showwarning = _show
     parser = build_parser()
     try:
+        _check_option_values(argv)
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             raise _UsageError("a command is required: ingest, info, relight, fit, sun, plan, "
@@ -557,7 +569,14 @@ def main(argv=None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except (RendspaceError, OSError, MemoryError) as exc:
+    except OSError as exc:
+        if debug:
+            raise
+        _end_bar()
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        # a path longer than the file system takes is the user's input, found while validating
+        return 2 if exc.errno == errno.ENAMETOOLONG else 1
+    except (RendspaceError, MemoryError) as exc:
         if debug:
             raise
         _end_bar()

@@ -373,3 +373,14 @@ def test_fit_and_info_agree_on_exact_duplicates(tmp_path, cli, rng):
     res = cli("fit", tmp_path / "s.exr", t, "-o", tmp_path / "f.json", "--json")
     assert res.code == 0, res.err
     assert info["condition"] is None and json.loads(res.out)["condition"] is None
+
+
+# --- found by the fuzz suite ----------------------------------------------------------------
+def test_option_value_double_dash_is_a_usage_error(tmp_path, cli):
+    """argparse made ``--lat=--`` an empty list: an internal TypeError before."""
+    _refused(cli, tmp_path, ["sun", "--lat=--", "--lon=2", *NOON], "--lat")
+
+
+def test_too_long_output_directory_name_is_exit_2(tmp_path, cli, space):
+    """A directory of targets with an over-long -o: ENAMETOOLONG from the check, exit 1 before."""
+    _refused(cli, tmp_path, ["fit", space, tmp_path / "in", "-o", tmp_path / ("n" * 300)])
