@@ -28,7 +28,11 @@ def test_error_hierarchy():
     assert issubclass(rendspace_photo.InputError, rendspace_photo.RendspaceError)
     assert issubclass(rendspace_photo.InputError, ValueError)
     for name in errors.__all__:
-        assert issubclass(getattr(errors, name), rendspace_photo.RendspaceError)
+        cls = getattr(errors, name)
+        if name == "RendspaceWarning":  # the one warning category, not an error
+            assert issubclass(cls, UserWarning) and not issubclass(cls, rendspace_photo.RendspaceError)
+            continue
+        assert issubclass(cls, rendspace_photo.RendspaceError)
     assert rendspace_photo.InputError is errors.InputError
 
 
