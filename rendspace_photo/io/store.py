@@ -24,7 +24,7 @@ import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
 from ..inverse.cache import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, RendspaceWarning
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
@@ -215,6 +215,6 @@ def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
         F = decode_gram(meta["gram"], N * C)
         if F is None or not attach_gram(space, F):
             warnings.warn(f"{str(path)!r}: the stored Gram matrix does not match the pixels (was "
-                          "the file edited?); fits will recompute it", RuntimeWarning,
+                          "the file edited?); fits will recompute it", RendspaceWarning,
                           stacklevel=2)
     return space
