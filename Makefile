@@ -5,10 +5,13 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.rendspace-installed
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench docs-figures clean
+.PHONY: setup demo test bench docs-figures screenshots clean
+
+EGL_DEBS     := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2
+BROWSER_DEBS := chromium
 
 $(STAMP): pyproject.toml
-	bash scripts/ensure-egl.sh
+	bash scripts/ensure-debs.sh $(EGL_DEBS)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[test]"
@@ -20,6 +23,7 @@ demo: setup
 	$(VENV)/bin/rendspace demo -o demo_out --force
 
 test: setup
+	bash scripts/ensure-debs.sh $(BROWSER_DEBS)
 	$(PY) -m pytest
 
 bench: setup
@@ -27,6 +31,10 @@ bench: setup
 
 docs-figures: setup
 	$(PY) docs/make_figures.py
+
+screenshots: setup
+	bash scripts/ensure-debs.sh $(BROWSER_DEBS)
+	$(PY) docs/make_screenshots.py
 
 clean:
 	rm -rf demo_out .pytest_cache

@@ -267,6 +267,7 @@ def _cmd_relight(args) -> int:
 
 def _cmd_mix(args) -> int:
     import ipaddress
+    import math
 
     from .mix import open_session, serve
 
@@ -279,6 +280,8 @@ def _cmd_mix(args) -> int:
             raise InputError(f"--host must be an IP address or localhost, got {args.host!r}") \
                 from None
     site = None
+    if not math.isfinite(args.elevation):
+        raise InputError(f"--elevation must be a finite number of metres, got {args.elevation}")
     if (args.lat is None) != (args.lon is None):
         raise InputError("--lat and --lon go together")
     if args.lat is not None:

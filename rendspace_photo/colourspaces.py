@@ -6,6 +6,8 @@ temperature, a CIE illuminant) into their own RGB; ``camera`` and spectral bases
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .errors import InputError
@@ -96,6 +98,11 @@ def rgb_to_xyz(name: str) -> np.ndarray:
     Derived rather than tabulated: colour-science stores sRGB's XYZ→RGB as the rounded IEC
     matrix, whose product with the derived inverse misses the identity by ~4e-5.
     """
+    return _rgb_to_xyz(_check(name)).copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _rgb_to_xyz(name: str) -> np.ndarray:
     import colour
 
     cs = colourspace(name)
@@ -121,10 +128,9 @@ def xy_to_rgb(xy, name: str) -> np.ndarray:
     (3,) ndarray of float64
         RGB with luminance ``Y = 1``.
     """
-    import colour
-
-    XYZ = colour.xy_to_XYZ(np.asarray(xy, dtype=np.float64))  # Y = 1
-    return np.linalg.solve(rgb_to_xyz(name), XYZ)
+    x, y = np.asarray(xy, dtype=np.float64)
+    XYZ = np.array([x / y, 1.0, (1.0 - x - y) / y])  # Y = 1 (colour.xy_to_XYZ, tested equal)
+    return np.linalg.solve(_rgb_to_xyz(_check(name)), XYZ)
 
 
 def luminance_weights(name: str) -> np.ndarray:

@@ -213,13 +213,17 @@ class MixSession:
             out.append(rgba)
         return np.stack(out).tobytes()
 
-    def mix(self, look: Look, *, level: int, region=None, view: str = "mix") -> np.ndarray:
-        """The linear mix ``Σ W_n B_n`` of a level region, before exposure: (h, w, 3) float32."""
+    def mix(self, look: Look, *, level: int, region=None, view: str = "mix",
+            weights: np.ndarray | None = None) -> np.ndarray:
+        """The linear mix ``Σ W_n B_n`` of a level region, before exposure: (h, w, 3) float32.
+
+        ``weights`` are ``look``'s resolved matrices when the caller has them already.
+        """
         from ..relight import weighted_sum
 
         if view not in VIEWS:
             raise InputError(f"unknown view {view!r}; valid: {', '.join(VIEWS)}")
-        W = self._resolve(look)
+        W = self._resolve(look) if weights is None else weights
         if view == "as-shot":
             W = np.broadcast_to(np.eye(3), W.shape)
         block, act = self.pyramid.region(level, region)
@@ -239,7 +243,9 @@ class MixSession:
         M = self.display_matrix(self._out_cs(look), display)    # validated before the work
         t0 = time.perf_counter()
         level, x, y, w, h = self.pyramid.check_region(obj.get("level", 0), obj.get("region"))
-        img = self.mix(look, level=level, region=[x, y, w, h], view=obj.get("view", "mix"))
+        W = self._resolve(look)
+        img = self.mix(look, level=level, region=[x, y, w, h], view=obj.get("view", "mix"),
+                       weights=W)
         t_mix = time.perf_counter() - t0
         info = {"level": level, "region": [x, y, w, h], "mix_ms": 1e3 * t_mix}
         if fmt == "f32":
@@ -251,11 +257,12 @@ class MixSession:
             rgba, counts = encode_rgba(img, M * 2.0 ** look.exposure)
         if counts["nonfinite"]:
             raise WeightError(f"the mix has {counts['nonfinite']} non-finite pixels")
-        W = self._resolve(look)
         info.update({"clipped": (counts["over"] + counts["under"]) / counts["pixels"],
                      "over": counts["over"] / counts["pixels"],
                      "under": counts["under"] / counts["pixels"],
-                     "shares": self.shares(W), "total_ms": 1e3 * (time.perf_counter() - t0)})
+                     "shares": self.shares(W if obj.get("view", "mix") == "mix" else
+                                           np.broadcast_to(np.eye(3), W.shape)),
+                     "total_ms": 1e3 * (time.perf_counter() - t0)})
         return rgba.tobytes(), info
 
     def basis(self, level: int, region=None) -> tuple[bytes, dict]:

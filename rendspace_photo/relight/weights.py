@@ -22,6 +22,7 @@ Accepted forms of one weight (a look file's ``"weights"`` values)::
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -49,15 +50,22 @@ _MODIFIER_KEYS = ("intensity", "ev")
 
 def kelvin_xy(kelvin: float) -> np.ndarray:
     """CIE 1931 xy of a Planckian radiator at ``kelvin`` [K] (colour-science, Ohno 2013)."""
-    from colour import UCS_uv_to_xy
-    from colour.temperature import CCT_to_uv_Ohno2013
-
     k = float(kelvin)
     if not (KELVIN_RANGE[0] <= k <= KELVIN_RANGE[1]):
         raise WeightError(
             f"colour temperature {k:g} K is outside {KELVIN_RANGE[0]:g}–{KELVIN_RANGE[1]:g} K"
         )
-    return np.asarray(UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([k, 0.0]))), dtype=np.float64)
+    return np.array(_kelvin_xy(k))
+
+
+@functools.lru_cache(maxsize=4096)
+def _kelvin_xy(k: float) -> tuple[float, float]:
+    # Cached: Ohno 2013 costs ~0.6 ms a call, and the mixer resolves every light each frame.
+    from colour import UCS_uv_to_xy
+    from colour.temperature import CCT_to_uv_Ohno2013
+
+    xy = np.asarray(UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([k, 0.0]))), dtype=np.float64)
+    return float(xy[0]), float(xy[1])
 
 
 def illuminant_xy(name: str) -> np.ndarray:

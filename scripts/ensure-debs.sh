@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
-# Install the Debian packages headless EGL rendering (pyrender on Mesa) needs, if missing.
+# Install the Debian packages given as arguments, if any is missing (apt-get, through sudo when
+# not root). make setup: the EGL packages headless rendering needs (pyrender on Mesa);
+# make test: chromium for the mixer's browser tests.
 set -euo pipefail
-pkgs=(libegl1 libegl-mesa0 libgl1-mesa-dri libgles2)
 missing=()
-for p in "${pkgs[@]}"; do
+for p in "$@"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 [ ${#missing[@]} -eq 0 ] && exit 0
-echo "installing EGL packages: ${missing[*]}" >&2
+echo "installing Debian packages: ${missing[*]}" >&2
 SUDO=""
 [ "$(id -u)" -ne 0 ] && SUDO="sudo"
 $SUDO apt-get update -qq

@@ -1,0 +1,279 @@
+"""Mixer benchmarks: time to the first picture, slider-to-picture latency and frames per second.
+
+Measured the way a user meets them, in Debian's headless chromium (software WebGL2 through
+SwiftShader here) driven by playwright:
+
+* **first picture**: from starting ``rendspace mix SPACE.exr`` (a new process: imports, reading
+  the space, building the pyramid) to the page showing the mix (``rendspaceMixer.ready``);
+* **latency**: from ``rendspaceMixer.set()`` with a new weight to the picture showing it (the
+  promise resolves after the frame is on the canvas), median of the drag;
+* **frames per second** while dragging: a light's weight changed as fast as the page shows
+  frames, for about two seconds.
+
+Each for the server path (numba kernel + display encoding, RGBA8 over loopback HTTP) and the
+WebGL2 path, at 1 MP and 4 MP shown, with 16 and 64 lights. ``max_rel_error`` compares the
+page's linear ``pixels()`` with the float64 sum of the same pyramid level. Beside them, in
+process: the server's frame (mix + encode) against what a user would write with numpy
+(``tensordot`` + colour-science's sRGB encoding). Without chromium the browser rows are left out
+with a note.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import BenchConfig, register
+
+__all__ = ["bench_mix", "synthetic_basis"]
+
+_PANEL = 392     # the page's side panel [CSS px]
+_HEADER = 40
+_GPU_UPLOAD_LIMIT = 512 << 20    # the page measures WebGL only below this basis size
+_CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+
+
+def synthetic_basis(n: int, width: int, height: int, *, seed: int) -> np.ndarray:
+    """``(n, height, width, 3)`` float16: soft coloured spots on a dim fill, one per light."""
+    rng = np.random.default_rng(seed)
+    y = np.linspace(-1, 1, height, dtype=np.float32)[:, None]
+    x = np.linspace(-1, 1, width, dtype=np.float32)[None, :]
+    out = np.empty((n, height, width, 3), np.float16)
+    for i in range(n):
+        cx, cy = rng.uniform(-0.8, 0.8, 2)
+        r2 = (x - cx) ** 2 + (y - cy) ** 2
+        base = np.float32(rng.uniform(0.02, 0.15)) / (1 + 6 * r2) + np.float32(0.002)
+        col = rng.uniform(0.5, 1.0, 3).astype(np.float32)
+        out[i] = (base[:, :, None] * col).astype(np.float16)
+    return out
+
+
+def _browser():
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        return None, "no chromium on this machine (make test installs it)"
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        return None, "playwright is not installed (pip install -e '.[test]')"
+    return (sync_playwright, exe), None
+
+
+class _Server:
+    def __init__(self, space):
+        from ..mix.server import MixServer
+        from ..mix.session import MixSession
+
+        self.dir = tempfile.mkdtemp(prefix="rendspace-bench-mix-")
+        self.session = MixSession(space, path=Path(self.dir) / "bench.exr", folder=self.dir)
+        self.server = MixServer(self.session, port=0, log=lambda line: None)
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _drag(page, names, seconds: float, max_frames: int) -> tuple[list[float], float, int]:
+    """Move one light's weight frame after frame; latencies [s], frames per second, frames."""
+    lat = page.evaluate("""async ([name, seconds, maxFrames]) => {
+        const out = []; const t0 = performance.now(); let i = 0;
+        while (performance.now() - t0 < seconds * 1000 && i < maxFrames) {
+            const w = {}; w[name] = 0.3 + 1.7 * ((i * 0.6180339887) % 1);
+            const t = performance.now();
+            await window.rendspaceMixer.set({weights: w});
+            out.push((performance.now() - t) / 1000); i++;
+        }
+        return [out, (performance.now() - t0) / 1000];
+    }""", [names[0], seconds, max_frames])
+    latencies, elapsed = lat
+    return latencies, len(latencies) / elapsed, len(latencies)
+
+
+def _page_error(page, session, level) -> float:
+    """max |pixels() − float64 sum of the level| / max |reference|."""
+    from ..relight.look import parse_look
+
+    r = page.evaluate("""async () => { const p = await window.rendspaceMixer.pixels();
+        const s = window.rendspaceMixer.state(); const l = window.rendspaceMixer.look();
+        return {w: p.width, h: p.height, d: Array.from(p.data), region: s.region, look: l}; }""")
+    got = np.asarray(r["d"], np.float32).reshape(r["h"], r["w"], 3)
+    W = session._resolve(parse_look(r["look"]))
+    x, y, w, h = r["region"]
+    lv = session.pyramid.levels[level][:, y:y + h, x:x + w].astype(np.float64)
+    ref = np.einsum("nmc,nhwc->hwm", W, lv)
+    return float(np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
+
+
+def _browser_rows(cfg, say, cases, tools) -> list[dict]:
+    sync_playwright, exe = tools
+    rows = []
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=exe, args=_CHROMIUM_ARGS)
+        try:
+            for n, mp in cases:
+                w = int(round(np.sqrt(mp * 1e6 * 16 / 10)))
+                h = int(round(mp * 1e6 / w))
+                from ..space import RenderingSpace
+
+                space = RenderingSpace(synthetic_basis(n, w, h, seed=cfg.seed),
+                                       [f"light{i:02d}" for i in range(n)])
+                srv = _Server(space)
+                try:
+                    for path in ("server", "gpu"):
+                        case = f"{n} lights × {mp:g} MP shown"
+                        if path == "gpu" and space.images.nbytes > _GPU_UPLOAD_LIMIT:
+                            rows.append({"bench": "mix", "case": case, "storage": "half",
+                                         "method": "page, WebGL2 path", "seconds": None,
+                                         "max_rel_error": None,
+                                         "note": f"WebGL2 path not measured at {case}: the "
+                                                 f"{space.images.nbytes / 2**20:.0f} MiB basis is over "
+                                                 "the page's 512 MiB upload limit"})
+                            continue
+                        ctx = browser.new_context(viewport={"width": w + _PANEL,
+                                                            "height": h + _HEADER})
+                        page = ctx.new_page()
+                        page.goto(srv.server.url + f"?path={path}")
+                        page.evaluate("window.rendspaceMixer.ready")
+                        page.evaluate("window.rendspaceMixer.view({zoom: 1, cx: %d, cy: %d})"
+                                      % (w // 2, h // 2))
+                        st = page.evaluate("window.rendspaceMixer.state()")
+                        slow = path == "gpu"      # software WebGL: hundreds of ms a frame
+                        lat, fps, frames = _drag(page, space.names, 1.0 if cfg.quick else 2.0,
+                                                 6 if slow else 400)
+                        err = _page_error(page, srv.session, st["level"])
+                        med = statistics.median(lat)
+                        rows.append({
+                            "bench": "mix", "case": case, "storage": "half",
+                            "method": f"page, {'WebGL2' if path == 'gpu' else 'server'} path",
+                            "seconds": med, "latency_ms": 1e3 * med, "fps": fps,
+                            "frames": frames, "max_rel_error": err,
+                            "shown": f"{st['region'][2]}×{st['region'][3]} level {st['level']}",
+                            "note": f"mix {case}, {path} path: latency {1e3 * med:.1f} ms "
+                                    f"(median of {frames}), {fps:.1f} frames/s while dragging "
+                                    f"(goal at 16 lights × 1 MP: ≤ 50 ms, ≥ 20 frames/s)"})
+                        say(f"  mix {case} {path}: {1e3 * med:.1f} ms, {fps:.1f} fps")
+                        ctx.close()
+                finally:
+                    srv.close()
+        finally:
+            browser.close()
+    return rows
+
+
+def _first_picture(cfg, say, tools, n, mp) -> dict:
+    """``rendspace mix`` in a new process → the page showing the first mix."""
+    from ..space import RenderingSpace
+
+    w = int(round(np.sqrt(mp * 1e6 * 3 / 2)))
+    h = int(round(mp * 1e6 / w))
+    tmp = tempfile.mkdtemp(prefix="rendspace-bench-mix-")
+    case = f"{n} lights × {mp:g} MP space"
+    try:
+        path = Path(tmp) / "space.exr"
+        RenderingSpace(synthetic_basis(n, w, h, seed=cfg.seed),
+                       [f"light{i:02d}" for i in range(n)]).save(path)
+        say(f"  mix first picture: {case} written")
+        sync_playwright, exe = tools
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=exe, args=_CHROMIUM_ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 1280 + _PANEL, "height": 800 + _HEADER})
+                t0 = time.perf_counter()
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "rendspace_photo.cli", "mix", str(path), "--json",
+                     "--no-browser", "--port", "0", "--dir", tmp], stdout=subprocess.PIPE,
+                    stderr=subprocess.DEVNULL, text=True, env=dict(os.environ))
+                try:
+                    url = json.loads(proc.stdout.readline())["url"]
+                    t_url = time.perf_counter() - t0
+                    page.goto(url)
+                    page.evaluate("window.rendspaceMixer.ready")
+                    seconds = time.perf_counter() - t0
+                    st = page.evaluate("window.rendspaceMixer.state()")
+                finally:
+                    proc.terminate()
+                    proc.wait(20)
+            finally:
+                browser.close()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    say(f"  mix first picture {case}: {seconds:.2f} s (server ready {t_url:.2f} s)")
+    return {"bench": "mix", "case": case, "storage": "half",
+            "method": "rendspace mix → first picture", "seconds": seconds,
+            "server_ready_seconds": t_url, "max_rel_error": None, "path": st["path"],
+            "note": f"rendspace mix on a {case}: first picture after {seconds:.2f} s (server "
+                    f"ready after {t_url:.2f} s: start-up, reading the space, the pyramid), "
+                    f"{st['path']} path chosen"}
+
+
+def _in_process_rows(cfg, say) -> list[dict]:
+    """The server's frame without HTTP against numpy + colour-science, at 1 MP shown."""
+    from ..display import to_display
+    from ..relight.look import parse_look
+    from ..space import RenderingSpace
+    from . import best_time
+
+    n = cfg.lights
+    w, h = (640, 400) if cfg.quick else (1280, 800)
+    space = RenderingSpace(synthetic_basis(n, w, h, seed=cfg.seed),
+                           [f"light{i:02d}" for i in range(n)])
+    from ..mix.session import MixSession
+
+    tmp = tempfile.mkdtemp(prefix="rendspace-bench-mix-")
+    try:
+        s = MixSession(space, path=Path(tmp) / "x.exr", folder=tmp)
+        look = {"weights": {nm: {"kelvin": 2700 + 300 * i, "intensity": 1.2}
+                            for i, nm in enumerate(space.names)}, "exposure": 0.5}
+        t_frame = best_time(lambda: s.frame(dict(look, level=0)), cfg.repeats)
+        W = s._resolve(parse_look(look))
+        B = space.images
+
+        def numpy_way():
+            img = np.einsum("nmc,nhwc->hwm", W.astype(np.float32), B, optimize=True)
+            return to_display(img, colour_space="linear-srgb", exposure=0.5)
+        t_np = best_time(numpy_way, max(1, cfg.repeats // 2))
+        got = np.frombuffer(s.frame(dict(look, level=0, format="f32"))[0], np.float32)
+        ref = np.einsum("nmc,nhwc->hwm", W, B.astype(np.float64)).ravel()
+        err = float(np.max(np.abs(got - ref)) / np.max(np.abs(ref)))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    case = f"{n} lights × {w * h / 1e6:.2g} MP frame"
+    say(f"  mix frame in process: {1e3 * t_frame:.1f} ms against numpy {1e3 * t_np:.1f} ms")
+    return [{"bench": "mix", "case": case, "storage": "half",
+             "method": "MixSession.frame (mix+encode)", "seconds": t_frame,
+             "max_rel_error": err},
+            {"bench": "mix", "case": case, "storage": "half",
+             "method": "numpy einsum + to_display", "seconds": t_np, "max_rel_error": None,
+             "note": f"one mixer frame in process ({case}, Kelvin weights, sRGB RGBA8): "
+                     f"{1e3 * t_frame:.1f} ms, against {1e3 * t_np:.1f} ms for numpy einsum + "
+                     "colour-science encoding"}]
+
+
+@register("mix")
+def bench_mix(cfg: BenchConfig, say) -> list[dict]:
+    rows = _in_process_rows(cfg, say)
+    tools, why = _browser()
+    if tools is None:
+        rows.append({"bench": "mix", "case": "browser", "storage": "", "method": "page",
+                     "seconds": None, "max_rel_error": None,
+                     "note": f"mixer page not measured: {why}"})
+        return rows
+    if cfg.quick:
+        rows.append(_first_picture(cfg, say, tools, cfg.lights, cfg.megapixels))
+        rows += _browser_rows(cfg, say, [(cfg.lights, cfg.megapixels)], tools)
+    else:
+        rows.append(_first_picture(cfg, say, tools, 16, 24.0))
+        rows += _browser_rows(cfg, say, [(16, 1.0), (64, 1.0), (16, 4.0), (64, 4.0)], tools)
+    return rows

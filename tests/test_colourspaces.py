@@ -1,0 +1,32 @@
+"""Cached colour conversions equal colour-science's own."""
+import numpy as np
+import pytest
+
+
+@pytest.mark.parametrize("name", ["linear-srgb", "acescg", "linear-rec2020", "linear-p3"])
+def test_xy_to_rgb_is_colour_sciences_conversion(name):
+    import colour
+
+    from rendspace_photo.colourspaces import colourspace, rgb_to_xyz, xy_to_rgb
+    from rendspace_photo.relight.weights import kelvin_xy
+
+    cs = colourspace(name)
+    npm = colour.normalised_primary_matrix(cs.primaries, cs.whitepoint)
+    for xy in (kelvin_xy(3200), kelvin_xy(6500.5), np.array([0.3127, 0.3290])):
+        ref = np.linalg.solve(npm, colour.xy_to_XYZ(xy))
+        np.testing.assert_allclose(xy_to_rgb(xy, name), ref, rtol=1e-14, atol=1e-15)
+    m = rgb_to_xyz(name)
+    m[:] = 0                                    # a copy: the cache cannot be changed from outside
+    np.testing.assert_array_equal(rgb_to_xyz(name), npm)
+
+
+def test_kelvin_cache_returns_fresh_arrays():
+    from colour import UCS_uv_to_xy
+    from colour.temperature import CCT_to_uv_Ohno2013
+
+    from rendspace_photo.relight.weights import kelvin_xy
+
+    a = kelvin_xy(2700)
+    a[:] = 0
+    np.testing.assert_array_equal(kelvin_xy(2700),
+                                  UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([2700.0, 0.0]))))
