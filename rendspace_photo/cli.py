@@ -220,9 +220,9 @@ def _parse_sets(pairs):
 
 def _cmd_relight(args) -> int:
     from .io.atomic import check_not_input, check_output
-    from .io.images import write_image
     from .io.store import load_space
-    from .relight import load_look, relight
+    from .relight import load_look
+    from .relight.output import relight_to_file
 
     check_output(args.output, force=args.force)
     is_exr = Path(args.output).suffix.lower() == ".exr"
@@ -241,20 +241,13 @@ def _cmd_relight(args) -> int:
     else:
         only = list(look.only) if look and look.only else None
     exposure = (look.exposure if look else 0.0) + args.exposure
-    t0 = time.perf_counter()
-    image = relight(space, weights, only=only, exposure=exposure,
-                    output_matrix=look.output_matrix if look else None)
-    t_relight = time.perf_counter() - t0
-    same_bands = image.shape[2] == space.n_bands and (look is None or look.output_matrix is None)
-    out_cs = (look.output_colour_space if look and look.output_colour_space else
-              (space.colour_space if same_bands else None))
-    bands = space.bands if same_bands else None
-    rep = write_image(args.output, image, colour_space=out_cs, bands=bands, half=args.half,
-                      display=args.display or "srgb", force=args.force,
-                      metadata={"rendspace/source": str(args.space)})
-    rep.update({"space": str(args.space), "relight_seconds": t_relight, "exposure": exposure,
-                "weights": {k: v for k, v in weights.items()}, "only": only,
-                "colour_space": out_cs})
+    rep = relight_to_file(space, args.output, weights=weights, only=only, exposure=exposure,
+                          output_matrix=look.output_matrix if look else None,
+                          output_colour_space=look.output_colour_space if look else None,
+                          half=args.half, display=args.display or "srgb", force=args.force,
+                          source=str(args.space))
+    t_relight = rep["relight_seconds"]
+    rep.update({"space": str(args.space), "weights": dict(weights), "only": only})
     text = f"wrote {args.output} ({rep['format']}, {rep['width']}×{rep['height']}"
     if rep.get("clipped"):
         c = rep["clipped"]

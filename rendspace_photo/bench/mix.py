@@ -5,10 +5,10 @@ SwiftShader here) driven by playwright:
 
 * **first picture**: from starting ``rendspace mix SPACE.exr`` (a new process: imports, reading
   the space, building the pyramid) to the page showing the mix (``rendspaceMixer.ready``);
-* **latency**: from ``rendspaceMixer.set()`` with a new weight to the picture showing it (the
-  promise resolves after the frame is on the canvas), median of the drag;
-* **frames per second** while dragging: a light's weight changed as fast as the page shows
-  frames, for about two seconds.
+* **latency**: from ``rendspaceMixer.set()`` with a new weight to the first picture showing it
+  or a later state (the promise resolves after the frame is on the canvas), median of the drag;
+* **frames per second** while dragging: a light's weight changed at 60 Hz (as a pointer drag
+  sends input) for three seconds, without waiting for frames; the page drops superseded states.
 
 Each for the server path (numba kernel + display encoding, RGBA8 over loopback HTTP) and the
 WebGL2 path, at 1 MP and 4 MP shown, with 16 and 64 lights. ``max_rel_error`` compares the
@@ -34,12 +34,16 @@ import numpy as np
 
 from . import BenchConfig, register
 
-__all__ = ["bench_mix", "synthetic_basis"]
+__all__ = ["bench_mix", "synthetic_basis", "CHROMIUM_ARGS"]
 
 _PANEL = 392     # the page's side panel [CSS px]
 _HEADER = 40
 _GPU_UPLOAD_LIMIT = 512 << 20    # the page measures WebGL only below this basis size
-_CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+#: Headless chromium without a GPU: WebGL2 through SwiftShader; page compositing and 2D canvas
+#: on the CPU (through SwiftShader they cost a third of the frame rate here: 16.3 against
+#: 24.6 frames/s at 16 lights × 1 MP).
+CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
+                  "--disable-gpu-compositing", "--disable-accelerated-2d-canvas"]
 
 
 def synthetic_basis(n: int, width: int, height: int, *, seed: int) -> np.ndarray:
@@ -85,20 +89,43 @@ class _Server:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _drag(page, names, seconds: float, max_frames: int) -> tuple[list[float], float, int]:
-    """Move one light's weight frame after frame; latencies [s], frames per second, frames."""
-    lat = page.evaluate("""async ([name, seconds, maxFrames]) => {
-        const out = []; const t0 = performance.now(); let i = 0;
-        while (performance.now() - t0 < seconds * 1000 && i < maxFrames) {
+def _latency(page, names, count: int) -> list[float]:
+    """One change at a time: ``set()`` of a new weight until the picture shows it [s]."""
+    return page.evaluate("""async ([name, count]) => {
+        const m = window.rendspaceMixer, out = [];
+        for (let i = 0; i < count; i++) {
+            await m.idle();
             const w = {}; w[name] = 0.3 + 1.7 * ((i * 0.6180339887) % 1);
             const t = performance.now();
-            await window.rendspaceMixer.set({weights: w});
-            out.push((performance.now() - t) / 1000); i++;
+            await m.set({weights: w});
+            out.push((performance.now() - t) / 1000);
         }
-        return [out, (performance.now() - t0) / 1000];
-    }""", [names[0], seconds, max_frames])
-    latencies, elapsed = lat
-    return latencies, len(latencies) / elapsed, len(latencies)
+        return out;
+    }""", [names[0], count])
+
+
+def _drag(page, names, seconds: float) -> tuple[list[float], float, int]:
+    """A drag as a pointer makes one: a new weight every 16.7 ms (60 Hz input), not waiting.
+
+    Returns the latency of each input to the first picture that shows it [s] (inputs that a
+    newer frame superseded count until that frame), the frames shown per second, and the count.
+    """
+    lat = page.evaluate("""async ([name, seconds]) => {
+        const m = window.rendspaceMixer; await m.idle();
+        const f0 = m.state().frames, t0 = performance.now(), out = [], pending = [];
+        let i = 0;
+        while (performance.now() - t0 < seconds * 1000) {
+            const w = {}; w[name] = 0.3 + 1.7 * ((i * 0.6180339887) % 1); i++;
+            const t = performance.now();
+            pending.push(m.set({weights: w}).then(() => out.push((performance.now() - t) / 1000)));
+            await new Promise((r) => setTimeout(r, 1000 / 60));
+        }
+        await Promise.all(pending);
+        const elapsed = (performance.now() - t0) / 1000;
+        return [out, (m.state().frames - f0) / elapsed, m.state().frames - f0];
+    }""", [names[0], seconds])
+    latencies, fps, frames = lat
+    return latencies, fps, frames
 
 
 def _page_error(page, session, level) -> float:
@@ -120,7 +147,7 @@ def _browser_rows(cfg, say, cases, tools) -> list[dict]:
     sync_playwright, exe = tools
     rows = []
     with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=exe, args=_CHROMIUM_ARGS)
+        browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
             for n, mp in cases:
                 w = int(round(np.sqrt(mp * 1e6 * 16 / 10)))
@@ -150,20 +177,23 @@ def _browser_rows(cfg, say, cases, tools) -> list[dict]:
                                       % (w // 2, h // 2))
                         st = page.evaluate("window.rendspaceMixer.state()")
                         slow = path == "gpu"      # software WebGL: hundreds of ms a frame
-                        lat, fps, frames = _drag(page, space.names, 1.0 if cfg.quick else 2.0,
-                                                 6 if slow else 400)
+                        one = _latency(page, space.names, 4 if slow else 20)
+                        lat, fps, frames = _drag(page, space.names, 1.5 if cfg.quick else 3.0)
                         err = _page_error(page, srv.session, st["level"])
-                        med = statistics.median(lat)
+                        med = statistics.median(one)
+                        drag = statistics.median(lat)
                         rows.append({
                             "bench": "mix", "case": case, "storage": "half",
                             "method": f"page, {'WebGL2' if path == 'gpu' else 'server'} path",
-                            "seconds": med, "latency_ms": 1e3 * med, "fps": fps,
+                            "seconds": med, "latency_ms": 1e3 * med,
+                            "drag_latency_ms": 1e3 * drag, "fps": fps,
                             "frames": frames, "max_rel_error": err,
                             "shown": f"{st['region'][2]}×{st['region'][3]} level {st['level']}",
-                            "note": f"mix {case}, {path} path: latency {1e3 * med:.1f} ms "
-                                    f"(median of {frames}), {fps:.1f} frames/s while dragging "
-                                    f"(goal at 16 lights × 1 MP: ≤ 50 ms, ≥ 20 frames/s)"})
-                        say(f"  mix {case} {path}: {1e3 * med:.1f} ms, {fps:.1f} fps")
+                            "note": f"mix {case}, {path} path: slider-to-picture {1e3 * med:.1f} ms "
+                                    f"(median of {len(one)}); dragging at 60 Hz input "
+                                    f"{fps:.1f} frames/s, {1e3 * drag:.0f} ms input to picture "
+                                    "(goal at 16 lights × 1 MP: ≤ 50 ms, ≥ 20 frames/s)"})
+                        say(f"  mix {case} {path}: {1e3 * med:.1f} ms, {fps:.1f} fps while dragging")
                         ctx.close()
                 finally:
                     srv.close()
@@ -187,7 +217,7 @@ def _first_picture(cfg, say, tools, n, mp) -> dict:
         say(f"  mix first picture: {case} written")
         sync_playwright, exe = tools
         with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=exe, args=_CHROMIUM_ARGS)
+            browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
             try:
                 page = browser.new_page(viewport={"width": 1280 + _PANEL, "height": 800 + _HEADER})
                 t0 = time.perf_counter()

@@ -24,6 +24,7 @@ linear mix (``"format": "f32"``); ``POST /api/resolve`` the weight matrices of a
 from __future__ import annotations
 
 import json
+import socket
 import sys
 import threading
 from http import HTTPStatus
@@ -69,6 +70,12 @@ class _Handler(BaseHTTPRequestHandler):
     server_version = "rendspace-mix"
 
     # --- plumbing ------------------------------------------------------------------------------
+    def setup(self):
+        super().setup()
+        # Headers and body leave as two writes; with Nagle's algorithm the body then waits for
+        # the browser's delayed ACK (40 ms a frame measured here). Send at once instead.
+        self.connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
     def log_message(self, format, *args):  # access log off; refusals are logged by _fail
         pass
 
@@ -88,8 +95,8 @@ class _Handler(BaseHTTPRequestHandler):
         body = json.dumps(obj, allow_nan=False).encode("utf-8")
         self._send(status, body, "application/json")
 
-    def _binary(self, data: bytes, info: dict):
-        self._send(HTTPStatus.OK, data, "application/octet-stream",
+    def _binary(self, data: bytes, info: dict, ctype: str = "application/octet-stream"):
+        self._send(HTTPStatus.OK, data, ctype,
                    {"X-Rendspace-Info": json.dumps(info, allow_nan=False)})
 
     def _fail(self, exc: Exception):
@@ -196,7 +203,8 @@ class _Handler(BaseHTTPRequestHandler):
         s = self.server.session
         if path == "/api/frame":
             data, info = s.frame(obj)
-            self._binary(data, info)
+            jpeg = isinstance(obj, dict) and obj.get("format") == "jpeg"
+            self._binary(data, info, "image/jpeg" if jpeg else "application/octet-stream")
             return
         result = getattr(s, _POSTS[path])(obj)
         if path in ("/api/save", "/api/export"):

@@ -31,6 +31,10 @@ __all__ = ["MixSession", "PathOutsideError", "DISPLAYS", "VIEWS", "THUMB_SIZE"]
 DISPLAYS = ("srgb", "display-p3")
 #: What the picture shows: the current mix, or the scene as shot (every weight 1).
 VIEWS = ("mix", "as-shot")
+#: Frame encodings: exact RGBA8 codes, JPEG (quality :data:`JPEG_QUALITY`, for frames while a
+#: slider moves: a tenth of the bytes), or the linear float32 mix itself.
+FRAME_FORMATS = ("rgba8", "jpeg", "f32")
+JPEG_QUALITY = 90
 #: The thumbnails' larger side [px].
 THUMB_SIZE = 96
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -232,13 +236,13 @@ class MixSession:
 
     def frame(self, obj) -> tuple[bytes, dict]:
         """One picture for the page: ``obj`` is the look plus ``level``, ``region``, ``view``,
-        ``display`` and ``format`` (``rgba8``, or ``f32`` for the linear mix itself)."""
+        ``display`` and ``format`` (``rgba8``, ``jpeg``, or ``f32`` for the linear mix)."""
         if not isinstance(obj, dict):
             raise InputError("a frame request is a JSON object")
         look = self.parse(obj)
         fmt = obj.get("format", "rgba8")
-        if fmt not in ("rgba8", "f32"):
-            raise InputError(f"unknown format {fmt!r}; valid: rgba8, f32")
+        if fmt not in FRAME_FORMATS:
+            raise InputError(f"unknown format {fmt!r}; valid: {', '.join(FRAME_FORMATS)}")
         display = obj.get("display", "srgb")
         M = self.display_matrix(self._out_cs(look), display)    # validated before the work
         t0 = time.perf_counter()
@@ -257,13 +261,15 @@ class MixSession:
             rgba, counts = encode_rgba(img, M * 2.0 ** look.exposure)
         if counts["nonfinite"]:
             raise WeightError(f"the mix has {counts['nonfinite']} non-finite pixels")
+        if fmt == "jpeg":
+            rgba = _jpeg(rgba)
         info.update({"clipped": (counts["over"] + counts["under"]) / counts["pixels"],
                      "over": counts["over"] / counts["pixels"],
                      "under": counts["under"] / counts["pixels"],
                      "shares": self.shares(W if obj.get("view", "mix") == "mix" else
                                            np.broadcast_to(np.eye(3), W.shape)),
                      "total_ms": 1e3 * (time.perf_counter() - t0)})
-        return rgba.tobytes(), info
+        return rgba.tobytes() if fmt == "rgba8" else rgba, info
 
     def basis(self, level: int, region=None) -> tuple[bytes, dict]:
         """Half-float bytes ``(N, h, w, 3)`` of a level region, for the WebGL path."""
@@ -430,6 +436,17 @@ class MixSession:
         if isinstance(parsed.get("mixer"), dict):
             out["mixer"] = parsed["mixer"]
         return out
+
+
+def _jpeg(rgba: np.ndarray) -> bytes:
+    """JPEG bytes of an (H, W, 4) RGBA8 frame (OpenCV's libjpeg-turbo)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgba, cv2.COLOR_RGBA2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the frame as JPEG")
+    return buf.tobytes()
 
 
 def _no_constant(name):

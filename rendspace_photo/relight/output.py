@@ -7,10 +7,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
-
-from ..errors import NonFiniteError
-
 __all__ = ["relight_to_file"]
 
 
@@ -42,8 +38,10 @@ def relight_to_file(space, path, *, weights=None, only=None, exposure: float = 0
 
     Raises
     ------
+    WeightError
+        Weights (with the exposure) beyond float32 are refused before the relight.
     NonFiniteError
-        If the weights overflow float32 somewhere in the image (nothing is written).
+        If the image holds NaN/Inf anyway (the writer refuses it; nothing is written).
     """
     from ..io.images import write_image
     from . import relight
@@ -51,10 +49,6 @@ def relight_to_file(space, path, *, weights=None, only=None, exposure: float = 0
     t0 = time.perf_counter()
     image = relight(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
     seconds = time.perf_counter() - t0
-    bad = int(np.count_nonzero(~np.isfinite(image)))
-    if bad:
-        raise NonFiniteError(f"the relit image has {bad} non-finite values (the weights overflow "
-                             "float32): lower the weights or the exposure")
     same_bands = image.shape[2] == space.n_bands and output_matrix is None
     out_cs = output_colour_space or (space.colour_space if same_bands else None)
     rep = write_image(path, image, colour_space=out_cs, bands=space.bands if same_bands else None,

@@ -7,8 +7,7 @@ import threading
 import numpy as np
 import pytest
 
-#: Chromium flags for headless WebGL2 in software (shared/notes/browser.md).
-CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+from rendspace_photo.bench.mix import CHROMIUM_ARGS  # headless WebGL2 in software
 
 
 @pytest.fixture(scope="session")

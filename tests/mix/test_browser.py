@@ -272,3 +272,22 @@ def test_sky_patch_space_page(serve, page, patch_space_file):
     before = shown(page)
     page.locator('#daylight [data-control="sky"]').select_option("overcast")
     assert shown(page) != before
+
+
+def test_settled_picture_is_the_exact_frame(serve, page, plain_space_file):
+    """While a slider moves frames may travel as JPEG; once still, the canvas holds the exact
+    RGBA8 codes the server encodes for that look (the display transform of pixels())."""
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: 0.7})", WEIGHTS)
+    page.evaluate("window.rendspaceMixer.idle()")
+    st = page.evaluate("window.rendspaceMixer.state()")
+    assert st["exact"]
+    got = np.asarray(page.evaluate("""() => { const c = document.getElementById('picture2d');
+        return Array.from(c.getContext('2d').getImageData(0, 0, c.width, c.height).data); }"""),
+                     np.uint8)
+    look = page.evaluate("window.rendspaceMixer.look()")
+    data, _ = s.session.frame(dict(look, level=st["level"], region=st["region"]))
+    np.testing.assert_array_equal(got, np.frombuffer(data, np.uint8))
+    jpeg, _ = s.session.frame(dict(look, level=st["level"], region=st["region"], format="jpeg"))
+    assert jpeg[:2] == b"\xff\xd8" and len(jpeg) < len(data) / 4

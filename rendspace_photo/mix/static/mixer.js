@@ -7,7 +7,7 @@
   const S = {
     space: null, lights: [], solo: new Set(), exposure: 0, display: "srgb", view: "mix",
     allowNegative: false, pathWanted: new URLSearchParams(location.search).get("path") || "auto",
-    path: "server", day: null, version: 0, shown: -1, waiters: [], busy: false,
+    path: "server", day: null, version: 0, shown: -1, requested: -1, inflight: 0, waiters: [], busy: false,
     vp: { z: 1, cx: 0, cy: 0, fitted: true }, last: null, message: "",
     timing: { server: null, gpu: null },
   };
@@ -96,70 +96,117 @@
     const rh = Math.max(1, Math.min(lv.height, Math.ceil(y1 / f)) - ry);
     return { level: k, region: [rx, ry, rw, rh], f, z, vw, vh };
   }
-  function placeCanvas(c, g) {
+  function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
+  function setStyle(el, key, value) { if (el.style[key] !== value) el.style[key] = value; }
+  function placeCanvas(c, g) {        // only what changed: a restyle per frame costs a layout
     const s = g.z * g.f;
     const left = (g.region[0] * g.f - S.vp.cx) * g.z + g.vw / 2;
     const top = (g.region[1] * g.f - S.vp.cy) * g.z + g.vh / 2;
-    c.style.transform = `translate(${left}px, ${top}px) scale(${s})`;
-    c.style.width = `${g.region[2]}px`; c.style.height = `${g.region[3]}px`;
-    c.classList.toggle("pixelated", s > 1.01);
-    $("zoom").textContent = `${(100 * g.z * (window.devicePixelRatio || 1)).toFixed(0)} %`;
-    $("level").textContent = `level ${g.level} (${g.region[2]}×${g.region[3]})`;
+    setStyle(c, "transform", `translate(${left}px, ${top}px) scale(${s})`);
+    setStyle(c, "width", `${g.region[2]}px`); setStyle(c, "height", `${g.region[3]}px`);
+    if (c.classList.contains("pixelated") !== s > 1.01) c.classList.toggle("pixelated", s > 1.01);
+    setText($("zoom"), `${(100 * g.z * (window.devicePixelRatio || 1)).toFixed(0)} %`);
+    setText($("level"), `level ${g.level} (${g.region[2]}×${g.region[3]})`);
   }
 
   // --- rendering: one in flight, the newest state next ----------------------------------------
-  function changed() { S.version += 1; scheduleRender(); return S.version; }
+  // While things move, server frames travel as JPEG (a tenth of the bytes: the browser's
+  // loopback transfer, not the mix, bounds the frame rate); once nothing has changed for
+  // REFINE_MS the exact RGBA8 frame replaces it.
+  const REFINE_MS = 150;
+  function changed() { S.version += 1; S.lastChange = performance.now(); scheduleRender(); return S.version; }
   function whenShown(v) {
     return new Promise((resolve, reject) => {
       if (S.shown >= v) resolve(); else S.waiters.push({ v, resolve, reject });
     });
   }
+  // Server frames: up to two requests in flight, so the server mixes the next frame while the
+  // browser decodes and draws this one; a frame older than the one on screen is dropped.
   function scheduleRender() {
-    if (S.busy) return;
-    S.busy = true;
-    Promise.resolve().then(renderLoop);
-  }
-  async function renderLoop() {
-    while (S.shown < S.version) {
-      const v = S.version, look = lookObject(), g = viewGeometry();
-      try {
-        const t0 = performance.now();
-        if (S.path === "gpu") await GPU.render(look, g); else await serverRender(look, g);
-        const ms = performance.now() - t0;
-        S.timing[S.path] = ms;
-        $("timing").textContent = `${ms.toFixed(1)} ms a frame (${S.path})`;
-        S.shown = v; S.last = { look, g };
-        S.waiters = S.waiters.filter((w) => { if (w.v <= v) { w.resolve(); return false; } return true; });
-      } catch (e) {
-        say(e.message);
-        S.shown = v;
-        S.waiters = S.waiters.filter((w) => { if (w.v <= v) { w.reject(e); return false; } return true; });
-      }
+    const limit = 1;
+    while (S.inflight < limit && S.requested < S.version) {
+      const v = S.version;
+      S.requested = v; S.inflight += 1; S.busy = true;
+      renderOne(v).finally(() => {
+        S.inflight -= 1; S.busy = S.inflight > 0;
+        scheduleRender();
+        if (!S.inflight && S.shown >= S.version && !S.exact) {
+          clearTimeout(S.refineTimer); S.refineTimer = setTimeout(refine, REFINE_MS);
+        }
+      });
     }
-    S.busy = false;
   }
-  async function serverRender(look, g) {
-    const req = Object.assign({}, look, { level: g.level, region: g.region, view: S.view, display: S.display });
+  function settle(v, err) {
+    S.waiters = S.waiters.filter((w) => {
+      if (w.v > v) return true;
+      if (err) w.reject(err); else w.resolve();
+      return false;
+    });
+  }
+  async function renderOne(v) {
+    const look = lookObject(), g = viewGeometry();
+    const fast = S.path === "server" && performance.now() - (S.lastChange || 0) < REFINE_MS;
+    try {
+      const t0 = performance.now();
+      if (S.path === "gpu") {
+        await GPU.render(look, g);
+      } else {
+        const draw = await serverFrame(look, g, fast ? "jpeg" : "rgba8");
+        if (v <= S.shown) return;             // a newer frame is on screen already
+        draw();
+      }
+      const ms = performance.now() - t0;
+      S.timing[S.path] = ms;
+      if (!(S.timingShown > performance.now() - 250)) {   // a few times a second is enough
+        S.timingShown = performance.now(); setText($("timing"), `${ms.toFixed(1)} ms a frame (${S.path})`);
+      }
+      S.shown = v; S.exact = !fast; S.last = { look, g }; S.frames = (S.frames || 0) + 1;
+      settle(v);
+    } catch (e) {
+      say(e.message);
+      if (v > S.shown) { S.shown = v; S.exact = true; }
+      settle(v, e);
+    }
+  }
+  async function refine() {    // the exact frame of what is shown, once things stand still
+    if (S.exact || S.inflight || S.shown < S.version || S.path !== "server") return;
+    const v = S.shown;
+    S.inflight += 1; S.busy = true;
+    try {
+      const draw = await serverFrame(lookObject(), viewGeometry(), "rgba8");
+      if (S.shown === v && S.version === v) { draw(); S.exact = true; }
+    } catch (e) { say(e.message); S.exact = true; }
+    S.inflight -= 1; S.busy = S.inflight > 0;
+    scheduleRender();
+  }
+  async function serverRender(look, g, format) { (await serverFrame(look, g, format))(); }
+  async function serverFrame(look, g, format) {     // fetch and decode; returns the drawing step
+    const req = Object.assign({}, look, { level: g.level, region: g.region, view: S.view, display: S.display, format: format || "rgba8" });
     const { data, info } = await api("/api/frame", req, true);
-    const c = $("picture2d");
-    if (c.width !== g.region[2] || c.height !== g.region[3]) { c.width = g.region[2]; c.height = g.region[3]; }
-    c.getContext("2d").putImageData(new ImageData(new Uint8ClampedArray(data), g.region[2], g.region[3]), 0, 0);
-    c.hidden = false; $("picturegl").hidden = true;
-    placeCanvas(c, g);
-    showStats(info.clipped, info.shares);
+    const bmp = req.format === "jpeg" ? await createImageBitmap(new Blob([data], { type: "image/jpeg" })) : null;
+    return () => {
+      const c = $("picture2d");
+      if (c.width !== g.region[2] || c.height !== g.region[3]) { c.width = g.region[2]; c.height = g.region[3]; }
+      const ctx = c.getContext("2d");
+      if (bmp) { ctx.drawImage(bmp, 0, 0); bmp.close(); }
+      else ctx.putImageData(new ImageData(new Uint8ClampedArray(data), g.region[2], g.region[3]), 0, 0);
+      c.hidden = false; $("picturegl").hidden = true;
+      placeCanvas(c, g);
+      showStats(info.clipped, info.shares);
+    };
   }
   function showStats(clipped, shares) {
-    $("clipped").textContent = clipped === undefined || clipped === null ? "clipped —" : `clipped ${(100 * clipped).toFixed(2)} %`;
+    setText($("clipped"), clipped === undefined || clipped === null ? "clipped —" : `clipped ${(100 * clipped).toFixed(2)} %`);
     S.clipped = clipped; S.shares = shares;
     const names = S.space.names;
     for (const L of S.lights) {
       const el = document.querySelector(`[data-light="${CSS.escape(L.name)}"] .share`);
       const i = names.indexOf(L.name);
-      if (el) el.textContent = shares ? `${(100 * shares[i]).toFixed(1)} %` : "—";
+      if (el) setText(el, shares ? `${(100 * shares[i]).toFixed(1)} %` : "—");
     }
     if (S.day) {
       const el = document.querySelector(`#daylight .share`);
-      if (el) el.textContent = shares ? `${(100 * S.day.names.reduce((a, n) => a + shares[names.indexOf(n)], 0)).toFixed(1)} %` : "—";
+      if (el) setText(el, shares ? `${(100 * S.day.names.reduce((a, n) => a + shares[names.indexOf(n)], 0)).toFixed(1)} %` : "—");
     }
   }
 
@@ -390,8 +437,9 @@
   }
   function syncAll() { S.lights.forEach((L) => L.sync && L.sync()); if (S.day && S.day.sync) S.day.sync(); syncGlobal(); }
   function syncGlobal() {
-    $("exposure").value = S.exposure; $("exposure-num").value = S.exposure;
-    $("display").value = S.display; $("allow-negative").checked = S.allowNegative;
+    const val = (el, v) => { if (el.value !== String(v)) el.value = v; };
+    val($("exposure"), S.exposure); val($("exposure-num"), S.exposure);
+    val($("display"), S.display); if ($("allow-negative").checked !== S.allowNegative) $("allow-negative").checked = S.allowNegative;
     $("before-after").classList.toggle("on", S.view === "as-shot");
   }
 
@@ -469,15 +517,15 @@
   }
 
   // --- loading looks --------------------------------------------------------------------------
-  function applyLook(look) {
-    const day = S.day ? new Set(S.day.names) : new Set();
+  function applyLook(look, opts) {
     for (const L of S.lights) if (look.weights[L.name] !== undefined) setWeight(L, look.weights[L.name]);
     if (S.day) for (const n of S.day.names) if (typeof look.weights[n] === "number") { S.day.weights[n] = look.weights[n]; S.day.source = "look"; }
     if (look.exposure !== undefined) S.exposure = look.exposure;
-    S.extra = {};
-    for (const k of ["output_matrix", "output_colour_space"]) if (look[k] !== undefined) S.extra[k] = look[k];
-    S.solo.clear();
-    void day;
+    if (!(opts && opts.keepSolo)) {          // a whole look replaces these; set() keeps them
+      S.extra = {};
+      for (const k of ["output_matrix", "output_colour_space"]) if (look[k] !== undefined) S.extra[k] = look[k];
+      S.solo.clear();
+    }
   }
 
   // --- the test and scripting hook ------------------------------------------------------------
@@ -487,11 +535,13 @@
       opts = opts || {};
       const names = new Set(S.space.names);
       for (const n of Object.keys(opts.weights || {})) if (!names.has(n)) return Promise.reject(new Error(`unknown light ${n}`));
-      if (opts.weights) applyLook({ weights: opts.weights });
+      const touched = Object.keys(opts.weights || {});
+      if (opts.weights) applyLook({ weights: opts.weights }, { keepSolo: true });
       if (opts.exposure !== undefined) S.exposure = Number(opts.exposure);
       if (opts.display !== undefined) S.display = opts.display;
       if (opts.view !== undefined) S.view = opts.view;
-      syncAll();
+      for (const L of S.lights) if (touched.includes(L.name) && L.sync) L.sync();
+      syncGlobal();
       return whenShown(changed());
     },
     async pixels() {
@@ -507,13 +557,13 @@
       await new Promise((r) => setTimeout(r, 30));   // let queued input events run first
       for (;;) {
         await whenShown(S.version).catch(() => {});
-        if (!S.pending && !S.busy && S.shown >= S.version) return;
+        if (!S.pending && !S.inflight && S.shown >= S.version && (S.exact || S.path !== "server")) return;
         await new Promise((r) => setTimeout(r, 15));
       }
     },
     state() {
       const g = S.last ? S.last.g : viewGeometry();
-      return { path: S.path, timing: S.timing, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent };
+      return { path: S.path, exact: !!S.exact, frames: S.frames || 0, timing: S.timing, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent };
     },
     view(opts) {          // {fit: true} or {zoom: device px per image px, cx, cy}
       if (opts.fit) S.vp.fitted = true;
