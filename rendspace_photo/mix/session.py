@@ -85,7 +85,9 @@ class MixSession:
         t0 = time.perf_counter()
         self.pyramid = Pyramid(space.images)
         self.pyramid_seconds = time.perf_counter() - t0
-        self._lock = threading.Lock()       # numba's parallel kernels: one caller at a time
+        # numba's parallel kernels, one caller at a time (its workqueue threading layer, the
+        # fallback without OpenMP or TBB, aborts when two threads enter a parallel region)
+        self._lock = threading.RLock()
         self._display: dict = {}
         self.luminance = _luminance_row(space.colour_space, 3)
         # Per-light band means (for each light's share of the image) and maxima (for the
@@ -213,7 +215,8 @@ class MixSession:
             y = lv[n] @ self.luminance
             p = float(np.percentile(np.abs(y), 99.5))
             scale = 0.9 / p if p > 0 else 1.0
-            rgba, _ = encode_rgba(lv[n], M * scale)
+            with self._lock:
+                rgba, _ = encode_rgba(lv[n], M * scale)
             out.append(rgba)
         return np.stack(out).tobytes()
 
@@ -230,8 +233,8 @@ class MixSession:
         W = self._resolve(look) if weights is None else weights
         if view == "as-shot":
             W = np.broadcast_to(np.eye(3), W.shape)
-        block, act = self.pyramid.region(level, region)
         with self._lock:
+            block, act = self.pyramid.region(level, region)
             return weighted_sum(block, W, activity=act)
 
     def frame(self, obj) -> tuple[bytes, dict]:
@@ -274,7 +277,8 @@ class MixSession:
     def basis(self, level: int, region=None) -> tuple[bytes, dict]:
         """Half-float bytes ``(N, h, w, 3)`` of a level region, for the WebGL path."""
         level, x, y, w, h = self.pyramid.check_region(level, region)
-        block, _ = self.pyramid.region(level, [x, y, w, h])
+        with self._lock:
+            block, _ = self.pyramid.region(level, [x, y, w, h])
         data = block if block.dtype == np.float16 else block.astype(np.float16)
         return np.ascontiguousarray(data).tobytes(), {"level": level, "region": [x, y, w, h]}
 

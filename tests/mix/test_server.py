@@ -148,3 +148,21 @@ def test_cli_refuses_a_non_rgb_space(cli, tmp_path):
                         bands=["b0", "b1", "b2", "b3"])
     sp.save(tmp_path / "s.exr")
     assert_clean_error(cli("mix", tmp_path / "s.exr", "--no-browser"), contains="RGB")
+
+
+def test_concurrent_requests_are_served_consistently(serve, plain_space_file):
+    """Eight clients at once (frames of different regions, daylight-free resolves, basis
+    reads): every answer is 200 and equal to the same request made alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    s = serve(plain_space_file)
+    reqs = [("POST", "/api/frame", {"weights": {"key": 0.5 + i}, "level": i % 3,
+                                    "format": "f32"}) for i in range(6)]
+    reqs += [("POST", "/api/frame", {"weights": {}, "level": 0, "region": [i, i, 50, 40]})
+             for i in range(6)]
+    reqs += [("GET", "/api/basis?level=1&region=3,4,20,10", None)] * 4
+    alone = [request(s.url, *r)[2] for r in reqs]
+    with ThreadPoolExecutor(8) as pool:
+        together = list(pool.map(lambda r: request(s.url, *r), reqs * 3))
+    for i, (st, _, body) in enumerate(together):
+        assert st == 200 and body == alone[i % len(reqs)]

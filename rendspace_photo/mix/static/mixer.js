@@ -120,10 +120,12 @@
       if (S.shown >= v) resolve(); else S.waiters.push({ v, resolve, reject });
     });
   }
-  // Server frames: up to two requests in flight, so the server mixes the next frame while the
-  // browser decodes and draws this one; a frame older than the one on screen is dropped.
+  // One frame in flight; when it is shown the newest state is sent, so a drag never queues
+  // stale frames. (Two in flight measured no faster on 2 cores; the code keeps frames in order
+  // either way: a frame older than the one on screen is dropped.)
+  const IN_FLIGHT = 1;
   function scheduleRender() {
-    const limit = 1;
+    const limit = IN_FLIGHT;
     while (S.inflight < limit && S.requested < S.version) {
       const v = S.version;
       S.requested = v; S.inflight += 1; S.busy = true;
@@ -485,9 +487,10 @@
     };
     const d = S.day;
     box.hidden = false; box.textContent = "";
+    const bound = [];
     const input = (attrs, key, parse, after) => {
       const e = el("input", attrs);
-      e.value = d[key];
+      e.value = d[key]; bound.push([e, key]);
       e.addEventListener(attrs.type === "range" ? "input" : "change", () => { const v = parse(e.value); if (v !== null) { d[key] = v; if (after) after(); updateDaylight(); } });
       return e;
     };
@@ -504,7 +507,7 @@
       el("h3", {}, info.kind === "patches" ? `Sky (${names.length} patches, daylight coefficients)` : `Daylight (${names.length} sun captures, steered)`, el("span", { class: "share" }, "—")),
       el("div", { class: "row" }, el("label", {}, onB, " on"), evR, "EV"),
       el("div", { class: "row" }, el("label", { class: "key" }, "Date"), input({ type: "date", "data-control": "date" }, "date", (v) => (/^\d{4}-\d{2}-\d{2}$/.test(v) ? v : null)),
-        el("label", { class: "key" }, "UTC"), input({ size: "6", "data-control": "utc-offset" }, "offset", (v) => (/^[+-]\d{2}:\d{2}$/.test(v) ? v : null))),
+        "UTC", input({ size: "6", "data-control": "utc-offset", title: "the zone of the date and time, ±HH:MM" }, "offset", (v) => (/^[+-]\d{2}:\d{2}$/.test(v) ? v : null))),
       el("div", { class: "row" }, el("label", { class: "key" }, "Time"), input({ type: "range", min: "0", max: "1435", step: "5", "data-control": "time" }, "minutes", (v) => Number(v), showTime), timeText),
       el("div", { class: "row" }, el("label", { class: "key" }, "Cloudiness"), input({ type: "range", min: "0", max: "1", step: "0.01", "data-control": "cloudiness" }, "cloudiness", num)),
       el("div", { class: "row" }, el("label", { class: "key" }, "Sky"), skySel,
@@ -513,7 +516,10 @@
       el("div", { class: "row" }, el("label", { class: "key" }, "Site"), "lat", input({ type: "number", step: "any", "data-control": "lat" }, "lat", num), "lon", input({ type: "number", step: "any", "data-control": "lon" }, "lon", num)),
       el("div", { class: "row stats", id: "sun-info" }), el("div", { class: "row warn", id: "sun-warn" }));
     showTime();
-    d.sync = () => { onB.checked = d.on; evR.value = d.ev; };
+    d.sync = () => {
+      onB.checked = d.on; evR.value = d.ev; skySel.value = d.sky; showTime();
+      for (const [e, key] of bound) if (e.value !== String(d[key])) e.value = d[key];
+    };
   }
 
   // --- loading looks --------------------------------------------------------------------------
@@ -571,7 +577,7 @@
       return whenShown(changed());
     },
     usePath(p) { S.pathWanted = p; return choosePath(); },
-    daylight(p) { Object.assign(S.day, p); return updateDaylight().then((v) => whenShown(v)); },
+    daylight(p) { Object.assign(S.day, p); S.day.sync(); return updateDaylight().then((v) => whenShown(v)); },
   };
 
   // --- wiring ---------------------------------------------------------------------------------
@@ -625,7 +631,8 @@
 
   async function start() {
     S.space = await api("/api/space");
-    $("space-name").textContent = `${S.space.path} — ${S.space.names.length} lights, ${S.space.width}×${S.space.height}, ${S.space.colour_space}, ${S.space.storage}`;
+    $("space-name").title = S.space.path;
+    $("space-name").textContent = `${S.space.path.split("/").pop()} — ${S.space.names.length} lights, ${S.space.width}×${S.space.height}, ${S.space.colour_space}, ${S.space.storage}`;
     const look = S.space.look, skip = new Set([...S.space.daylight.sun_lights, ...S.space.daylight.patch_lights]);
     S.lights = S.space.names.map((n, i) => [n, S.space.kinds[i]]).filter(([n]) => !skip.has(n)).map(([n, k]) => lightFromWeight(n, k, look.weights[n]));
     S.exposure = look.exposure || 0;
