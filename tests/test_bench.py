@@ -27,6 +27,16 @@ def test_rows_and_errors(result):
             assert r["max_rel_error"] < 1e-5, r
 
 
+def test_mix_rows(result):
+    """The mixer's page equals the float64 sum of its level on both paths (times not tested)."""
+    mix = {r["method"]: r for r in result["rows"] if r["bench"] == "mix"}
+    assert {"MixSession.frame (mix+encode)", "numpy einsum + to_display",
+            "rendspace mix → first picture", "page, server path", "page, WebGL2 path"} <= set(mix)
+    for m in ("page, server path", "page, WebGL2 path"):
+        assert mix[m]["max_rel_error"] < 1e-5 and mix[m]["fps"] > 0 and mix[m]["frames"] > 0
+    assert mix["rendspace mix → first picture"]["path"] in ("server", "gpu")
+
+
 def test_format_and_config(result):
     text = format_bench(result)
     assert "read bound" in text and "rendspace kernel" in text

@@ -235,6 +235,7 @@ def _first_picture(cfg, say, tools, n, mp) -> dict:
                 finally:
                     proc.terminate()
                     proc.wait(20)
+                    proc.stdout.close()
             finally:
                 browser.close()
     finally:
@@ -300,10 +301,18 @@ def bench_mix(cfg: BenchConfig, say) -> list[dict]:
                      "seconds": None, "max_rel_error": None,
                      "note": f"mixer page not measured: {why}"})
         return rows
-    if cfg.quick:
-        rows.append(_first_picture(cfg, say, tools, cfg.lights, cfg.megapixels))
-        rows += _browser_rows(cfg, say, [(cfg.lights, cfg.megapixels)], tools)
-    else:
-        rows.append(_first_picture(cfg, say, tools, 16, 24.0))
-        rows += _browser_rows(cfg, say, [(16, 1.0), (64, 1.0), (16, 4.0), (64, 4.0)], tools)
+    # playwright's sync API refuses a thread with a running event loop (a test session that
+    # drives a page already has one): the browser part runs in a thread of its own.
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool:
+        rows += pool.submit(_browser_part, cfg, say, tools).result()
     return rows
+
+
+def _browser_part(cfg, say, tools) -> list[dict]:
+    if cfg.quick:
+        return [_first_picture(cfg, say, tools, cfg.lights, cfg.megapixels),
+                *_browser_rows(cfg, say, [(cfg.lights, cfg.megapixels)], tools)]
+    return [_first_picture(cfg, say, tools, 16, 24.0),
+            *_browser_rows(cfg, say, [(16, 1.0), (64, 1.0), (16, 4.0), (64, 4.0)], tools)]
