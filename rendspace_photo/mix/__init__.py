@@ -50,9 +50,13 @@ def serve(session: MixSession, *, host: str = "127.0.0.1", port: int = 0, on_rea
     log : callable, optional
         Receives the server's log lines (default: stderr).
     """
+    from ..errors import InputError
     from .server import MixServer
 
-    server = MixServer(session, host=host, port=port, log=log)
+    try:
+        server = MixServer(session, host=host, port=port, log=log)
+    except OSError as exc:   # in use, not this machine's address, a privileged port
+        raise InputError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
     try:
         if on_ready is not None:
             on_ready(server)

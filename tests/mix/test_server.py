@@ -166,3 +166,16 @@ def test_concurrent_requests_are_served_consistently(serve, plain_space_file):
         together = list(pool.map(lambda r: request(s.url, *r), reqs * 3))
     for i, (st, _, body) in enumerate(together):
         assert st == 200 and body == alone[i % len(reqs)]
+
+
+def test_cli_port_in_use_is_a_clean_error(cli, plain_space_file, tmp_path):
+    import socket
+
+    from tests.conftest import assert_clean_error
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        res = cli("mix", plain_space_file, "--no-browser", "--port", port, "--dir", tmp_path)
+    assert_clean_error(res, contains="cannot listen")
