@@ -456,6 +456,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "response_curve": None if response is None else response.to_json(),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
+        **({"site": dict(plan.site)} if plan.site else {}),
         "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
                                          ("path", "format", "pixel_type", "scale")}}
                   for e in report_lights for f in e["files"]],

@@ -67,7 +67,8 @@ class MixSession:
     look : Look, optional
         The look the page starts with (default: as shot, every weight 1).
     site : dict, optional
-        ``latitude``, ``longitude``, ``elevation`` for the daylight controls.
+        ``latitude``, ``longitude``, ``elevation`` for the daylight controls (default: the
+        ``[site]`` of the ingest manifest, recorded in the space's provenance).
     """
 
     def __init__(self, space, *, path, folder, look: Look | None = None, site=None):
@@ -97,7 +98,9 @@ class MixSession:
         lv = self.pyramid.levels[k].astype(np.float32)
         self.means = lv.reshape(space.n_lights, -1, 3).mean(axis=1).astype(np.float64)
         self.light_max = self.pyramid.light_max
-        self.site = dict(site) if site else None
+        recorded = space.provenance.get("site")      # an ingest manifest's [site]
+        self.site = dict(site) if site else (dict(recorded) if isinstance(recorded, dict)
+                                             else None)
         sun_idx = [i for i, kd in enumerate(space.kinds) if kd == "sun"]
         from ..daylight.coefficients import has_patch_lights
 

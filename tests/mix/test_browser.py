@@ -291,3 +291,22 @@ def test_settled_picture_is_the_exact_frame(serve, page, plain_space_file):
     np.testing.assert_array_equal(got, np.frombuffer(data, np.uint8))
     jpeg, _ = s.session.frame(dict(look, level=st["level"], region=st["region"], format="jpeg"))
     assert jpeg[:2] == b"\xff\xd8" and len(jpeg) < len(data) / 4
+
+
+def test_display_p3_codes_reach_a_p3_canvas(serve, page, plain_space_file):
+    """Display P3 frames are drawn into a canvas in the display-p3 colour space, codes intact."""
+    s = serve(plain_space_file)
+    open_mixer(page, s.url, "?path=server")
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, display: 'display-p3'})", WEIGHTS)
+    page.evaluate("window.rendspaceMixer.idle()")
+    got = page.evaluate("""() => { const c = document.getElementById('picture2d');
+        const ctx = c.getContext('2d', {colorSpace: 'display-p3'});
+        return [c.dataset.space, ctx.getContextAttributes().colorSpace,
+                Array.from(ctx.getImageData(0, 0, c.width, c.height,
+                                            {colorSpace: 'display-p3'}).data)]; }""")
+    assert got[0] == "display-p3" and got[1] == "display-p3"
+    st = page.evaluate("window.rendspaceMixer.state()")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    data, _ = s.session.frame(dict(look, level=st["level"], region=st["region"],
+                                   display="display-p3"))
+    np.testing.assert_array_equal(np.asarray(got[2], np.uint8), np.frombuffer(data, np.uint8))

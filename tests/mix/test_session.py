@@ -163,6 +163,20 @@ def test_sky_patch_weights_are_the_daylight_coefficients(patch_space_file, tmp_p
         s.daylight({"direction": d, "sun_irradiance": -1})
 
 
+def test_site_comes_from_the_ingest_manifest(tmp_path):
+    from rendspace_photo import LightInfo, RenderingSpace
+    from rendspace_photo.mix.session import MixSession
+
+    site = {"latitude": 52.5, "longitude": 13.4, "elevation": 34.0}
+    sp = RenderingSpace(np.ones((1, 8, 8, 3), np.float32), ["s0"],
+                        lights=[LightInfo(kind="sun", direction=(0.0, 0.0, 1.0))],
+                        provenance={"site": site})
+    assert MixSession(sp, path=tmp_path / "x.exr", folder=tmp_path).describe()[
+        "daylight"]["site"] == site
+    given = {"latitude": 1.0, "longitude": 2.0, "elevation": 0.0}
+    assert MixSession(sp, path=tmp_path / "x.exr", folder=tmp_path, site=given).site == given
+
+
 def test_plain_space_has_no_daylight(session):
     with pytest.raises(InputError, match="neither"):
         session.daylight({"direction": [0, 0, 1]})

@@ -147,7 +147,8 @@
   }
   async function renderOne(v) {
     const look = lookObject(), g = viewGeometry();
-    const fast = S.path === "server" && performance.now() - (S.lastChange || 0) < REFINE_MS;
+    // JPEG frames carry sRGB-encoded codes only: Display P3 frames always travel exact
+    const fast = S.path === "server" && S.display === "srgb" && performance.now() - (S.lastChange || 0) < REFINE_MS;
     try {
       const t0 = performance.now();
       if (S.path === "gpu") {
@@ -181,17 +182,28 @@
     S.inflight -= 1; S.busy = S.inflight > 0;
     scheduleRender();
   }
+  // The codes are encoded for the chosen display; the canvas is told which, so a P3 screen shows
+  // Display P3 codes as P3 (a canvas's colour space is fixed at its first context: a new one).
+  function canvasSpace(display) { return display === "display-p3" ? "display-p3" : "srgb"; }
+  function canvas2d(space) {
+    let c = $("picture2d");
+    if ((c.dataset.space || "srgb") !== space) {
+      const fresh = c.cloneNode(false); fresh.dataset.space = space; c.replaceWith(fresh); c = fresh;
+    }
+    return c;
+  }
   async function serverRender(look, g, format) { (await serverFrame(look, g, format))(); }
   async function serverFrame(look, g, format) {     // fetch and decode; returns the drawing step
     const req = Object.assign({}, look, { level: g.level, region: g.region, view: S.view, display: S.display, format: format || "rgba8" });
     const { data, info } = await api("/api/frame", req, true);
     const bmp = req.format === "jpeg" ? await createImageBitmap(new Blob([data], { type: "image/jpeg" })) : null;
+    const space = canvasSpace(req.display);
     return () => {
-      const c = $("picture2d");
+      const c = canvas2d(space);
       if (c.width !== g.region[2] || c.height !== g.region[3]) { c.width = g.region[2]; c.height = g.region[3]; }
-      const ctx = c.getContext("2d");
+      const ctx = c.getContext("2d", { colorSpace: space });
       if (bmp) { ctx.drawImage(bmp, 0, 0); bmp.close(); }
-      else ctx.putImageData(new ImageData(new Uint8ClampedArray(data), g.region[2], g.region[3]), 0, 0);
+      else ctx.putImageData(new ImageData(new Uint8ClampedArray(data), g.region[2], g.region[3], { colorSpace: space }), 0, 0);
       c.hidden = false; $("picturegl").hidden = true;
       placeCanvas(c, g);
       showStats(info.clipped, info.shares);
@@ -308,6 +320,7 @@
       const c = $("picturegl");
       if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
       gl.bindFramebuffer(gl.FRAMEBUFFER, null); gl.viewport(0, 0, w, h);
+      if ("drawingBufferColorSpace" in gl) gl.drawingBufferColorSpace = canvasSpace(S.display);
       gl.useProgram(this.dispP);
       gl.activeTexture(gl.TEXTURE0); gl.bindTexture(gl.TEXTURE_2D, this.fT);
       gl.uniform1i(gl.getUniformLocation(this.dispP, "uF"), 0);
