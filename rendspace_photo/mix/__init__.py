@@ -30,8 +30,15 @@ def open_session(space_path, *, look_path=None, folder=".", site=None) -> MixSes
     from ..relight.look import load_look
 
     look = load_look(look_path) if look_path is not None else None
+    meta = None
+    if look is not None:     # a look saved by the mixer: its daylight settings, for the page
+        import json
+        from pathlib import Path
+
+        meta = json.loads(Path(look_path).read_text(encoding="utf-8")).get("mixer")
     space = load_space(space_path)
-    return MixSession(space, path=space_path, folder=folder, look=look, site=site)
+    return MixSession(space, path=space_path, folder=folder, look=look, site=site,
+                      look_mixer=meta if isinstance(meta, dict) else None)
 
 
 def serve(session: MixSession, *, host: str = "127.0.0.1", port: int = 0, on_ready=None,

@@ -23,12 +23,15 @@ import numpy as np
 from ..errors import InputError
 from ..relight.kernel import _to_f32, tile_activity
 
-__all__ = ["downsample", "level_shapes", "level_for", "Pyramid", "MIN_LEVEL_SIZE"]
+__all__ = ["downsample", "level_shapes", "level_for", "Pyramid", "MIN_LEVEL_SIZE",
+           "REGION_CACHE_BYTES"]
 
 #: The coarsest level is the first whose larger side is at most this many pixels.
 MIN_LEVEL_SIZE = 64
-#: Region copies kept per pyramid (a pan makes a new one; slider moves reuse it).
+#: Region copies kept per pyramid (a pan makes a new one; slider moves reuse it): at most this
+#: many, and at most this many bytes beyond the newest.
 _REGION_CACHE = 4
+REGION_CACHE_BYTES = 1 << 30
 
 
 def downsample(image) -> np.ndarray:
@@ -198,7 +201,12 @@ class Pyramid:
         with self._lock:
             self._regions[key] = hit
             self._order.append(key)
-            while len(self._order) > _REGION_CACHE:
+
+            def held():
+                return sum(self._regions[k][0].nbytes for k in self._order[:-1]
+                           if self._regions[k][0] is not self.levels[k[0]])
+            while len(self._order) > 1 and (len(self._order) > _REGION_CACHE
+                                            or held() > REGION_CACHE_BYTES):
                 self._regions.pop(self._order.pop(0), None)
         return hit
 

@@ -69,9 +69,12 @@ class MixSession:
     site : dict, optional
         ``latitude``, ``longitude``, ``elevation`` for the daylight controls (default: the
         ``[site]`` of the ingest manifest, recorded in the space's provenance).
+    look_mixer : dict, optional
+        The ``mixer`` section of a look the mixer saved (its daylight settings).
     """
 
-    def __init__(self, space, *, path, folder, look: Look | None = None, site=None):
+    def __init__(self, space, *, path, folder, look: Look | None = None, site=None,
+                 look_mixer: dict | None = None):
         from ..colourspaces import is_rgb_space
 
         if space.n_bands != 3 or not is_rgb_space(space.colour_space):
@@ -108,6 +111,9 @@ class MixSession:
                             if has_patch_lights(space) else [])
         self.sun_names = [space.names[i] for i in sun_idx]
         self.initial = self.normalise(look) if look is not None else self.as_shot()
+        if look_mixer is not None:
+            self.initial["mixer"] = look_mixer
+        self.look_given = look is not None
 
     # --- looks ---------------------------------------------------------------------------------
     def as_shot(self) -> dict:
@@ -198,7 +204,8 @@ class MixSession:
                          "patch_lights": self.patch_names, "skies": list(SKY_NAMES),
                          "max_order": max(1, math.isqrt(len(self.sun_names)) - 1),
                          "site": self.site},
-            "look": self.initial, "displays": list(DISPLAYS), "folder": str(self.folder),
+            "look": self.initial, "look_from_file": self.look_given,
+            "displays": list(DISPLAYS), "folder": str(self.folder),
             "thumbnail": self.thumb_shape(),
         }
 

@@ -310,3 +310,32 @@ def test_display_p3_codes_reach_a_p3_canvas(serve, page, plain_space_file):
     data, _ = s.session.frame(dict(look, level=st["level"], region=st["region"],
                                    display="display-p3"))
     np.testing.assert_array_equal(np.asarray(got[2], np.uint8), np.frombuffer(data, np.uint8))
+
+
+def test_daylight_looks_round_trip(serve, page, sun_space_file, tmp_path):
+    """A look saved with steered daylight reopens with the same weights and settings; sun
+    weights from elsewhere (a FIT.json, set()) are kept exactly as given."""
+    s = serve(sun_space_file, site={"latitude": 48.85, "longitude": 2.35, "elevation": 0})
+    open_mixer(page, s.url, "?path=server")
+    page.evaluate("window.rendspaceMixer.daylight({date: '2026-03-20', minutes: 600,"
+                  " offset: '+01:00', cloudiness: 0.4, ev: 1})")
+    saved = page.evaluate("window.rendspaceMixer.look()")
+    assert saved["mixer"]["source"] == "steered" and saved["mixer"]["daylight_ev"] == 1
+    f = tmp_path / "day.json"
+    f.write_text(json.dumps(saved))
+    s2 = serve(sun_space_file, look_path=f)
+    open_mixer(page, s2.url, "?path=server")
+    assert page.evaluate("window.rendspaceMixer.look()") == saved
+    assert page.input_value('#daylight [data-control="cloudiness"]') == "0.4"
+    # a FIT.json's sun weights: exact, not re-steered
+    fit = {"weights": {n: 0.01 * (i + 1) for i, n in enumerate(s.session.sun_names)}}
+    f2 = tmp_path / "fit.json"
+    f2.write_text(json.dumps(fit))
+    s3 = serve(sun_space_file, look_path=f2)
+    open_mixer(page, s3.url, "?path=server")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert all(look["weights"][n] == w for n, w in fit["weights"].items())
+    page.evaluate("window.rendspaceMixer.set({weights: {sun00: 0.5}})")
+    look = page.evaluate("window.rendspaceMixer.look()")
+    assert look["weights"]["sun00"] == 0.5 and look["weights"]["sun01"] == 0.02
+    assert_page_equals(page, sun_space_file, look["weights"])

@@ -68,6 +68,21 @@ def test_regions_are_the_level_cropped_and_cached(rng):
     np.testing.assert_array_equal(pyr.light_max, np.abs(imgs).reshape(3, -1).max(axis=1))
 
 
+def test_region_cache_is_bounded_in_bytes(rng, monkeypatch):
+    from rendspace_photo.mix import pyramid as pm
+
+    pyr = Pyramid(rng.random((2, 200, 200, 3)).astype(np.float16))
+    one = 2 * 50 * 50 * 3 * 2                          # bytes of one 50×50 region copy
+    monkeypatch.setattr(pm, "REGION_CACHE_BYTES", 2 * one)
+    for i in range(4):
+        pyr.region(0, [i, 0, 50, 50])
+    assert len(pyr._regions) == 3                        # the newest and two more, by bytes
+    assert [k[1] for k in pyr._order] == [1, 2, 3]
+    pyr.region(0)                  # the whole level: itself, no copy, but still the byte bound
+    assert [k[1] for k in pyr._order] == [2, 3, 0] and pyr._regions[pyr._order[-1]][0] is \
+        pyr.levels[0]
+
+
 @pytest.mark.parametrize("level,region,needle", [
     (-1, None, "level"), (9, None, "level"), (True, None, "level"), (1.0, None, "level"),
     (0, [0, 0, 0, 5], "outside"), (0, [60, 0, 20, 5], "outside"), (0, [0, 0, 5], "region"),

@@ -538,13 +538,41 @@
   // --- loading looks --------------------------------------------------------------------------
   function applyLook(look, opts) {
     for (const L of S.lights) if (look.weights[L.name] !== undefined) setWeight(L, look.weights[L.name]);
-    if (S.day) for (const n of S.day.names) if (typeof look.weights[n] === "number") { S.day.weights[n] = look.weights[n]; S.day.source = "look"; }
+    if (S.day) {
+      if (isSteered(look)) restoreSteering(look); else applyDayWeights(look);
+    }
     if (look.exposure !== undefined) S.exposure = look.exposure;
     if (!(opts && opts.keepSolo)) {          // a whole look replaces these; set() keeps them
       S.extra = {};
       for (const k of ["output_matrix", "output_colour_space"]) if (look[k] !== undefined) S.extra[k] = look[k];
       S.solo.clear();
     }
+  }
+
+  // A look saved by the mixer records how its daylight weights were made (mixer.daylight, on,
+  // ev, source): steered ones are recomputed from those settings (the same weights); any other
+  // sun or patch weights (a FIT.json, set(), a hand-made look) are taken exactly as given.
+  function isSteered(look) { return !!(look.mixer && look.mixer.source === "steered" && look.mixer.daylight); }
+  function restoreSteering(look) {
+    const d = S.day, p = look.mixer.daylight, m = look.mixer;
+    const tm = /^(\d{4}-\d{2}-\d{2})T(\d{2}):(\d{2})(?::\d{2})?([+-]\d{2}:\d{2}|Z)$/.exec(p.time || "");
+    if (tm) { d.date = tm[1]; d.minutes = 60 * Number(tm[2]) + Number(tm[3]); d.offset = tm[4] === "Z" ? "+00:00" : tm[4]; }
+    for (const [k, key] of [["latitude", "lat"], ["longitude", "lon"], ["elevation", "elevation"], ["sky", "sky"],
+      ["cloudiness", "cloudiness"], ["order", "order"], ["sun_irradiance", "irradiance"]]) if (p[k] !== undefined) d[key] = p[k];
+    d.on = m.daylight_on !== false; d.ev = m.daylight_ev || 0;
+    if (d.sync) d.sync();
+    updateDaylight();
+  }
+  function applyDayWeights(look) {
+    const d = S.day, given = d.names.filter((n) => typeof look.weights[n] === "number");
+    if (!given.length) return;
+    const g = Math.pow(2, d.ev);
+    for (const n of d.names) {     // the current gain is baked in, so each weight is exactly its own
+      if (given.includes(n)) d.weights[n] = look.weights[n];
+      else d.weights[n] = !d.on ? 0 : (d.ev === 0 ? d.weights[n] : d.weights[n] * g);
+    }
+    d.ev = 0; d.on = true; d.source = "look"; S.daySeq = (S.daySeq || 0) + 1;   // drops a pending steer
+    if (d.sync) d.sync();
   }
 
   // --- the test and scripting hook ------------------------------------------------------------
@@ -656,7 +684,13 @@
     const thumbs = await api("/api/thumbs", undefined, true).then((r) => r.data).catch(() => null);
     buildLights(thumbs);
     syncAll();
-    if (S.day && S.day.source === "look" && !(look.mixer && look.mixer.source === "look")) await updateDaylight();
+    // as shot: start steered to the panel's default time; a look given on the command line keeps
+    // its own daylight weights (or its saved steering)
+    if (S.day) {
+      if (!S.space.look_from_file) await updateDaylight();
+      else if (isSteered(look)) { restoreSteering(look); await window.rendspaceMixer.idle(); }
+      else applyDayWeights(look);
+    }
     await choosePath();
   }
   window.rendspaceMixer.ready = start().catch((e) => { say(`cannot start: ${e.message}`); throw e; });
