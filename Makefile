@@ -30,6 +30,7 @@ bench: setup
 	$(VENV)/bin/rendspace bench
 
 docs-figures: setup
+	$(PY) -m pip install -q -e ".[docs]"
 	$(PY) docs/make_figures.py
 
 screenshots: setup

@@ -86,7 +86,12 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
         ``directory``, ``files`` (role → path), ``display_exposure`` [stops] and ``check``
         (errors of the relit 'as shot' image against the single-pass all-on render).
     """
-    from synthetic_fixtures import render_room
+    from .errors import requires_extra
+
+    try:
+        from synthetic_fixtures import render_room   # imports the renderer (pyrender)
+    except ImportError as exc:
+        raise requires_extra(exc, "rendspace demo (it renders the synthetic room)") from None
 
     if not (16 <= width <= 4096 and 16 <= height <= 4096):
         raise InputError("demo size must be between 16 and 4096 pixels per side")

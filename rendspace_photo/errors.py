@@ -15,6 +15,9 @@ __all__ = [
     "OutputExistsError",
     "AlignmentError",
     "RendspaceWarning",
+    "MissingExtraError",
+    "RENDERER_MODULES",
+    "requires_extra",
 ]
 
 
@@ -69,3 +72,22 @@ class RendspaceWarning(UserWarning):
     """The one warning category of rendspace_photo: a result is usable but the caller should
     know something (a stale cache, an undetermined quantity). The command line prints each as
     one ``warning: …`` line on stderr."""
+
+
+#: Top-level modules of the optional renderer (the ``demo`` extra) and plotting (``docs``).
+RENDERER_MODULES = frozenset({"pyrender", "trimesh", "OpenGL", "matplotlib"})
+
+
+class MissingExtraError(RendspaceError):
+    """An optional dependency is not installed (CLI exit status 1, with the pip command)."""
+
+
+def requires_extra(exc: ImportError, what: str, extra: str = "demo") -> Exception:
+    """The error to raise for ``exc``: a :class:`MissingExtraError` naming the extra when a
+    module of :data:`RENDERER_MODULES` is missing, else ``exc`` itself."""
+    name = (getattr(exc, "name", None) or "").split(".")[0]
+    if name in RENDERER_MODULES:
+        return MissingExtraError(f"{what} needs {name}, an optional dependency: "
+                                 f"pip install 'rendspace_photo[{extra}]' (make {extra} does it)")
+    return exc
+

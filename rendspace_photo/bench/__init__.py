@@ -122,9 +122,19 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
         raise InputError(f"unknown bench(es) {', '.join(unknown)}; valid: {', '.join(BENCHES)}")
     say = progress or (lambda m: None)
     rows = []
+    from ..errors import MissingExtraError, requires_extra
+
     for name in names:
         say(f"bench {name} …")
-        rows.extend(BENCHES[name](cfg, say))
+        try:
+            rows.extend(BENCHES[name](cfg, say))
+        except ImportError as exc:   # the rendered ground truths need the demo extra
+            err = requires_extra(exc, f"the {name} bench")
+            if not isinstance(err, MissingExtraError):
+                raise
+            say(f"  skipped: {err}")
+            rows.append({"bench": name, "case": "skipped", "storage": "", "method": "—",
+                         "seconds": None, "max_rel_error": None, "note": str(err)})
     return {"config": cfg.__dict__, "machine": _machine(), "rows": rows}
 
 
