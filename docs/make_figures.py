@@ -531,9 +531,11 @@ def bench_table(result: dict, *, source: str) -> str:
            "|---|---|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         out.append(
-            f"| {r['case']} | {r.get('storage', '')} | {r['method']} | {_f(r.get('seconds'), '.3g')} "
+            f"| {r['case']} | {r.get('storage', '')} | {r['method']} "
+            f"| {_f(r.get('seconds'), '.3g')} "
             f"| {_f(r.get('gb_per_s'), '.3g')} | {_f(r.get('fraction_of_bound'), '.2g')} "
-            f"| {_f(r.get('max_rel_error'), '.2e')} | {_f(r.get('error_vs_float32_source'), '.2e')} |")
+            f"| {_f(r.get('max_rel_error'), '.2e')} "
+            f"| {_f(r.get('error_vs_float32_source'), '.2e')} |")
     out += _notes(rows)
     if fit_rows:
         out += ["", f"Fit rows (`bench fit`; the image size is in the case name, {cfg['lights']} "

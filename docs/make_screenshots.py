@@ -89,7 +89,8 @@ def main() -> None:
         page.evaluate("window.rendspaceMixer.ready")
         page.evaluate("""window.rendspaceMixer.daylight({date: '2026-06-21', minutes: 17 * 60 + 30,
             offset: '+02:00', cloudiness: 0.25})""")
-        px = page.evaluate("window.rendspaceMixer.pixels().then(p => p.data.reduce((a, b) => Math.max(a, b), 0))")
+        px = page.evaluate("window.rendspaceMixer.pixels()"
+                           ".then(p => p.data.reduce((a, b) => Math.max(a, b), 0))")
         page.evaluate(f"window.rendspaceMixer.set({{exposure: {np.log2(0.9 / px):.3f}}})")
         page.evaluate("window.rendspaceMixer.idle()")
         page.screenshot(path=str(IMAGES / "mixer_daylight.png"))

@@ -4,9 +4,9 @@ The Gram matrix ``G_ij = I_i · I_j`` (paper §7: the sum over all pixels and ba
 pointwise product) is accumulated in float64 in one chunked pass. Scaling it to unit diagonal
 gives the matrix of cosines between lights; its eigenvalues give the rank (singular values
 below the storage's machine epsilon, relative, count as zero — the tolerance ``rendspace fit``
-uses) and the condition number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the numbers that say how well a
-fit against this basis is posed (issue: inverse problems) and whether two lights are the same
-light twice.
+uses) and the condition number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the
+numbers that say how well a fit against this basis is posed (``docs/match-reference.md``,
+numerics) and whether two lights are the same light twice.
 """
 from __future__ import annotations
 

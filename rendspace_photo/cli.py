@@ -252,7 +252,8 @@ def _cmd_relight(args) -> int:
     if rep.get("clipped"):
         c = rep["clipped"]
         text += (f", {c['display']}" if "display" in c else f", {rep['display']}")
-        text += f"; clipped: {100 * c['over_fraction']:.2f}% over, {100 * c['under_fraction']:.2f}% under"
+        text += (f"; clipped: {100 * c['over_fraction']:.2f}% over, "
+                 f"{100 * c['under_fraction']:.2f}% under")
     text += f") in {t_relight * 1000:.1f} ms"
     _emit(args, rep, text)
     return 0

@@ -557,12 +557,14 @@ def cmd_plan(args) -> int:
     lines.append(f"design rank {dsg['rank']}/{dsg['needed']}, condition {dsg['condition']:.3g}; "
                  f"at the targets: Lebesgue max {q['lebesgue_max']:.3g}, noise gain max "
                  f"{q['noise_gain_max']:.3g} (median {q['noise_gain_median']:.3g}), outside span "
-                 f"max {q['outside_span_max']:.2e}, sky error worst {100 * q['sky_error_worst']:.1f}% "
+                 f"max {q['outside_span_max']:.2e}, sky error worst "
+                 f"{100 * q['sky_error_worst']:.1f}% "
                  f"(median {100 * q['sky_error_median']:.1f}%)")
     if "lebesgue_max" in b:
         lines.append(f"uniform in time instead: condition {b['design']['condition']:.3g}, "
                      f"Lebesgue max {b['lebesgue_max']:.3g}, noise gain max "
                      f"{b['noise_gain_max']:.3g}, sky error worst "
-                     f"{100 * b['sky_error_worst']:.1f}% (median {100 * b['sky_error_median']:.1f}%)")
+                     f"{100 * b['sky_error_worst']:.1f}% "
+                     f"(median {100 * b['sky_error_median']:.1f}%)")
     _emit(args, rep, "\n".join(lines))
     return 0

@@ -86,7 +86,7 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
         ``directory``, ``files`` (role → path), ``display_exposure`` [stops] and ``check``
         (errors of the relit 'as shot' image against the single-pass all-on render).
     """
-    from .errors import requires_extra
+    from .extras import requires_extra
 
     try:
         from synthetic_fixtures import render_room   # imports the renderer (pyrender)

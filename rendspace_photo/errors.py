@@ -16,8 +16,6 @@ __all__ = [
     "AlignmentError",
     "RendspaceWarning",
     "MissingExtraError",
-    "RENDERER_MODULES",
-    "requires_extra",
 ]
 
 
@@ -74,20 +72,5 @@ class RendspaceWarning(UserWarning):
     one ``warning: …`` line on stderr."""
 
 
-#: Top-level modules of the optional renderer (the ``demo`` extra) and plotting (``docs``).
-RENDERER_MODULES = frozenset({"pyrender", "trimesh", "OpenGL", "matplotlib"})
-
-
 class MissingExtraError(RendspaceError):
     """An optional dependency is not installed (CLI exit status 1, with the pip command)."""
-
-
-def requires_extra(exc: ImportError, what: str, extra: str = "demo") -> Exception:
-    """The error to raise for ``exc``: a :class:`MissingExtraError` naming the extra when a
-    module of :data:`RENDERER_MODULES` is missing, else ``exc`` itself."""
-    name = (getattr(exc, "name", None) or "").split(".")[0]
-    if name in RENDERER_MODULES:
-        return MissingExtraError(f"{what} needs {name}, an optional dependency: "
-                                 f"pip install 'rendspace_photo[{extra}]' (make {extra} does it)")
-    return exc
-

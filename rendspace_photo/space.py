@@ -55,7 +55,8 @@ class LightInfo:
         if self.direction is not None:
             d = np.asarray(self.direction, dtype=np.float64)
             if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-                raise InputError(f"sun direction must be a finite non-zero 3-vector, got {self.direction!r}")
+                raise InputError(
+                    f"sun direction must be a finite non-zero 3-vector, got {self.direction!r}")
             norm = np.linalg.norm(d)
             if abs(norm - 1.0) > 8 * np.finfo(np.float64).eps:  # keep unit vectors bit-exact
                 d = d / norm
@@ -295,7 +296,8 @@ class RenderingSpace:
         }
 
     def save(self, path, *, storage: str = "half", force: bool = False) -> dict:
-        """Write the space as one multi-layer OpenEXR file (see :func:`rendspace_photo.io.store.save_space`)."""
+        """Write the space as one multi-layer OpenEXR file (see
+        :func:`rendspace_photo.io.store.save_space`)."""
         from .io.store import save_space
 
         return save_space(self, path, storage=storage, force=force)

@@ -135,7 +135,8 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
         if rng is None:
             raise ValueError("noise needs an rng")
         electrons = rng.poisson(np.clip(plane, 0, 2) * camera.full_well)
-        plane = electrons / camera.full_well + rng.normal(0, camera.read_noise / rng_span, plane.shape)
+        plane = (electrons / camera.full_well
+                 + rng.normal(0, camera.read_noise / rng_span, plane.shape))
     top = camera.white if camera.saturation is None else min(camera.white, camera.saturation)
     counts = np.clip(np.rint(camera.black + plane * rng_span), 0, top)
     cfa = counts.astype(np.uint16)
@@ -152,7 +153,8 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
         (50717, "H", 1, (camera.white,), True),                    # WhiteLevel
         (50721, 10, 9, tuple(x for v in cm for x in _rational(v, 10000)), True),  # ColorMatrix1
         (50778, "H", 1, (21,), True),                              # CalibrationIlluminant1 D65
-        (50728, 5, 3, tuple(x for v in neutral for x in _rational(v, 100000)), True),  # AsShotNeutral
+        # AsShotNeutral
+        (50728, 5, 3, tuple(x for v in neutral for x in _rational(v, 100000)), True),
         (33434, 5, 1, _rational(time), True),                      # ExposureTime
         (33437, 5, 1, _rational(f_number, 100), True),             # FNumber
     ]

@@ -430,7 +430,8 @@ class LinearRenderer:
     def __init__(self, width, height, *, shadow_map_size=1024, max_point_lights=16):
         size = int(shadow_map_size)
         if size <= 0 or size & (size - 1):
-            raise ValueError(f"shadow_map_size must be a positive power of two, got {shadow_map_size!r}")
+            raise ValueError(
+                f"shadow_map_size must be a positive power of two, got {shadow_map_size!r}")
         self.width = width
         self.height = height
         self._lock = threading.Lock()

@@ -1,8 +1,8 @@
 """Frames moved by a known sub-pixel transform, as ground truth for frame alignment.
 
 A handheld or bumped camera moves between the one-light-per-frame captures. This module makes that
-motion synthetically: it warps a rendered linear frame by a known transform, so an aligner's estimate
-can be checked against the truth.
+motion synthetically: it warps a rendered linear frame by a known transform, so an aligner's
+estimate can be checked against the truth.
 
 Truth convention
 ----------------
@@ -13,9 +13,9 @@ Coordinates are x to the right, y down, and the centre of the pixel at row ``r``
 
 .. math:: \\text{moving}(M\\,p) = \\text{reference}(p),
 
-so warping the moving frame by *sampling it at* ``M · p`` for every reference pixel ``p`` puts it back
-on the reference grid. This is the convention of OpenCV's ``findTransformECC`` (template = reference,
-input = moving) and of :class:`rendspace_photo.ingest.align.Alignment`.
+so warping the moving frame by *sampling it at* ``M · p`` for every reference pixel ``p`` puts it
+back on the reference grid. This is the convention of OpenCV's ``findTransformECC`` (template =
+reference, input = moving) and of :class:`rendspace_photo.ingest.align.Alignment`.
 
 How a pair is made (:func:`moved_pair`)
 ---------------------------------------

@@ -141,7 +141,8 @@ class LightSpec:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"light name must be a non-empty string, got {self.name!r}")
         if self.kind not in LIGHT_KINDS:
-            raise ValueError(f"light {self.name!r}: kind must be one of {LIGHT_KINDS}, got {self.kind!r}")
+            raise ValueError(
+                f"light {self.name!r}: kind must be one of {LIGHT_KINDS}, got {self.kind!r}")
         object.__setattr__(self, "color", _floats(self.color, 3, f"light {self.name!r} color"))
         object.__setattr__(
             self, "intensity", _floats([self.intensity], 1, f"light {self.name!r} intensity")[0]
@@ -429,7 +430,8 @@ def _normalise_scales(scales, names) -> dict[str, list[float]] | None:
         raise TypeError("scales must be a mapping of light name to float or RGB triple")
     unknown = [n for n in scales if n not in names]
     if unknown:
-        raise ValueError(f"scales name lights that are not rendered: {unknown}; rendered: {list(names)}")
+        raise ValueError(
+            f"scales name lights that are not rendered: {unknown}; rendered: {list(names)}")
     out = {}
     for name, value in scales.items():
         arr = np.asarray(value, dtype=np.float64)

@@ -41,7 +41,8 @@ def sha(path) -> str:
 
 
 def snapshot(root) -> dict:
-    """Every file under ``root`` with its sha256: equal snapshots mean nothing written or changed."""
+    """Every file under ``root`` with its sha256: equal snapshots mean nothing written or
+    changed."""
     return {str(p.relative_to(root)): sha(p) for p in sorted(Path(root).rglob("*")) if p.is_file()}
 
 

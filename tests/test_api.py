@@ -30,7 +30,8 @@ def test_error_hierarchy():
     for name in errors.__all__:
         cls = getattr(errors, name)
         if name == "RendspaceWarning":  # the one warning category, not an error
-            assert issubclass(cls, UserWarning) and not issubclass(cls, rendspace_photo.RendspaceError)
+            assert (issubclass(cls, UserWarning)
+                    and not issubclass(cls, rendspace_photo.RendspaceError))
             continue
         assert issubclass(cls, rendspace_photo.RendspaceError)
     assert rendspace_photo.InputError is errors.InputError

@@ -128,8 +128,9 @@ WEIGHT = st.one_of(NUMBER, st.sampled_from(["3200K", "-1ev", "+1ev", "D65", "nan
                                             "1,2", "1,2,3,4", "1e39,0,0", "3200K*1e308",
                                             "1*nan", "**", "K", "1e6K", "-5K", "ev"]))
 LIGHT = st.sampled_from(list(NAMES) * 3 + ["", " ", "nope", "key ", "a,b", "a=b", "KEY", ","])
-PATH_KIND = st.sampled_from(["space"] * 4 + ["target"] * 2 + ["space", "target", "garbage", "empty", "truncated", "adir",
-                             "missing", "look", "FIT"])
+PATH_KIND = st.sampled_from(["space"] * 4 + ["target"] * 2
+                            + ["space", "target", "garbage", "empty", "truncated", "adir",
+                               "missing", "look", "FIT"])
 ISO = st.sampled_from(["2026-06-21T12:00:00Z", "2026-06-21T12:00:00+02:00", "2026-06-21T12:00",
                        "2026-13-01T00:00:00Z", "noon", "", "2026-06-21T25:00:00Z",
                        "9999-12-31T23:59:59+14:00", "0001-01-01T00:00:00Z"])
@@ -153,8 +154,9 @@ def _opts(draw_pairs):
     return argv
 
 
-OUT_NAME = st.sampled_from(["o.exr"] * 4 + ["o.png", "o.exr", "o.png", "o.tif", "o.jpg", "o.txt", "o", "sub/o.exr",
-                            "n" * 251 + ".exr", "n" * 256 + ".exr", ".", "o.EXR"])
+OUT_NAME = st.sampled_from(["o.exr"] * 4
+                           + ["o.png", "o.exr", "o.png", "o.tif", "o.jpg", "o.txt", "o",
+                              "sub/o.exr", "n" * 251 + ".exr", "n" * 256 + ".exr", ".", "o.EXR"])
 
 
 # --- relight ----------------------------------------------------------------------------------
@@ -277,7 +279,8 @@ def test_fuzz_ingest_args(run, inputs, files, out, opts):
             p = inputs / "key.exr" if kind == "frame" else _input(inputs, kind)
             a.append(p if name is None else f"{name}={p}")
         for flag, v in opts:
-            a.append(flag if v is None else f"{flag}={_input(inputs, 'look') if v == 'look' else v}")
+            a.append(flag if v is None
+                     else f"{flag}={_input(inputs, 'look') if v == 'look' else v}")
         return a
     run("ingest", argv)
 
@@ -327,8 +330,9 @@ def test_fuzz_info(run, inputs, space, flags):
 
 
 @FUZZ
-@given(space=PATH_KIND, target=PATH_KIND, out=st.sampled_from(["f.json"] * 5 + ["f.json", "f.exr", "sub/f.json",
-                                                                "f", ".", "n" * 260 + ".json"]),
+@given(space=PATH_KIND, target=PATH_KIND,
+       out=st.sampled_from(["f.json"] * 5 + ["f.json", "f.exr", "sub/f.json",
+                                             "f", ".", "n" * 260 + ".json"]),
        opts=st.lists(st.tuples(st.sampled_from(
            ["--mode", "--bounds", "--ridge", "--mask", "--robust", "--image", "--residual",
             "--cloudiness", "--frame-step", "--max-frames", "--order", "--lat", "--date"]),

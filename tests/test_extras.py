@@ -6,7 +6,7 @@ from importlib.metadata import requires
 
 import numpy as np
 
-from rendspace_photo.errors import RENDERER_MODULES
+from rendspace_photo.extras import RENDERER_MODULES
 
 #: Run before the code under test: every module of the extras fails to import.
 BLOCK = f"""

@@ -30,12 +30,14 @@ def rel_err(a, b):
 
 
 def test_public_api():
-    assert set(synthetic_fixtures.__all__) >= {"LinearRenderer", "render_room", "RoomRender", "ROOM_LIGHTS"}
+    assert set(synthetic_fixtures.__all__) >= {"LinearRenderer", "render_room", "RoomRender",
+                                               "ROOM_LIGHTS"}
     names = [s.name for s in ROOM_LIGHTS]
     assert {"key", "fill", "rim", "lamp", "ambient"} <= set(names)
     assert len(set(names)) == len(names)
     kinds = {s.name: s.kind for s in ROOM_LIGHTS}
-    assert kinds == {"key": "spot", "fill": "point", "rim": "directional", "lamp": "spot", "ambient": "ambient"}
+    assert kinds == {"key": "spot", "fill": "point", "rim": "directional", "lamp": "spot",
+                     "ambient": "ambient"}
 
 
 def test_shapes_dtypes_finite(room):
@@ -154,7 +156,8 @@ def test_cache_key_covers_parameters():
     assert key(p) != key({**p, "scales": {"key": [1.0, 1.0, 1.0]}})
     assert key(p) != key({**p, "lights": [replace(SPEC["key"], intensity=1.0).to_json()]})
     params = render_room(width=8, height=6, lights=["ambient"], cache=False).params
-    assert {"scene_version", "pyrender_version", "width", "height", "lights", "scales"} <= set(params)
+    assert ({"scene_version", "pyrender_version", "width", "height", "lights", "scales"}
+            <= set(params))
 
 
 def test_corrupt_cache_entry_is_ignored(tmp_path, monkeypatch):
@@ -192,7 +195,8 @@ def test_default_cache_dir(monkeypatch):
     from pathlib import Path
 
     monkeypatch.delenv(fixture_cache.ENV_VAR, raising=False)
-    assert fixture_cache.cache_dir() == Path(synthetic_fixtures.__file__).resolve().parent / ".cache"
+    assert (fixture_cache.cache_dir()
+            == Path(synthetic_fixtures.__file__).resolve().parent / ".cache")
     monkeypatch.setenv(fixture_cache.ENV_VAR, "/some/where")
     assert fixture_cache.cache_dir() == Path("/some/where")
 

@@ -122,7 +122,8 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
         raise InputError(f"unknown bench(es) {', '.join(unknown)}; valid: {', '.join(BENCHES)}")
     say = progress or (lambda m: None)
     rows = []
-    from ..errors import MissingExtraError, requires_extra
+    from ..errors import MissingExtraError
+    from ..extras import requires_extra
 
     for name in names:
         say(f"bench {name} …")

@@ -165,8 +165,8 @@ def _browser_rows(cfg, say, cases, tools) -> list[dict]:
                                          "method": "page, WebGL2 path", "seconds": None,
                                          "max_rel_error": None,
                                          "note": f"WebGL2 path not measured at {case}: the "
-                                                 f"{space.images.nbytes / 2**20:.0f} MiB basis is over "
-                                                 "the page's 512 MiB upload limit"})
+                                                 f"{space.images.nbytes / 2**20:.0f} MiB basis "
+                                                 "is over the page's 512 MiB upload limit"})
                             continue
                         ctx = browser.new_context(viewport={"width": w + _PANEL,
                                                             "height": h + _HEADER})
@@ -189,11 +189,13 @@ def _browser_rows(cfg, say, cases, tools) -> list[dict]:
                             "drag_latency_ms": 1e3 * drag, "fps": fps,
                             "frames": frames, "max_rel_error": err,
                             "shown": f"{st['region'][2]}×{st['region'][3]} level {st['level']}",
-                            "note": f"mix {case}, {path} path: slider-to-picture {1e3 * med:.1f} ms "
-                                    f"(median of {len(one)}); dragging at 60 Hz input "
-                                    f"{fps:.1f} frames/s, {1e3 * drag:.0f} ms input to picture "
-                                    "(goal at 16 lights × 1 MP: ≤ 50 ms, ≥ 20 frames/s)"})
-                        say(f"  mix {case} {path}: {1e3 * med:.1f} ms, {fps:.1f} fps while dragging")
+                            "note": f"mix {case}, {path} path: slider-to-picture "
+                                    f"{1e3 * med:.1f} ms (median of {len(one)}); dragging "
+                                    f"at 60 Hz input {fps:.1f} frames/s, {1e3 * drag:.0f} "
+                                    "ms input to picture (goal at 16 lights × 1 MP: "
+                                    "≤ 50 ms, ≥ 20 frames/s)"})
+                        say(f"  mix {case} {path}: {1e3 * med:.1f} ms, {fps:.1f} fps while "
+                            "dragging")
                         ctx.close()
                 finally:
                     srv.close()

@@ -61,7 +61,8 @@ def _sum_u16(B):
                 a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
                     B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
                 for k in range(_BLK):
-                    acc[k] += (np.uint32(a[k]) + np.uint32(b[k])) + (np.uint32(c[k]) + np.uint32(d[k]))
+                    acc[k] += ((np.uint32(a[k]) + np.uint32(b[k]))
+                               + (np.uint32(c[k]) + np.uint32(d[k])))
                 n += 4
             while n < N:
                 a = B[n, base:base + _BLK]
@@ -111,7 +112,8 @@ def make_basis(cfg: BenchConfig, *, sparse: bool = False) -> np.ndarray:
         if sparse:
             base = np.where(r2 < 0.35, base * (1 - r2 / 0.35), np.float32(0))
         noise = rng.random((H, W, 3), dtype=np.float32) * np.float32(0.1)
-        B[n] = base[:, :, None] * (np.float32(0.9) + noise) * rng.uniform(0.5, 1.0, 3).astype(np.float32)
+        B[n] = (base[:, :, None] * (np.float32(0.9) + noise)
+                * rng.uniform(0.5, 1.0, 3).astype(np.float32))
         if sparse:
             B[n][base == 0] = 0
     return B

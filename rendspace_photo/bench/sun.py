@@ -2,10 +2,10 @@
 
 The ground truth is the analytic sky scene (``synthetic_fixtures.analytic_sky``): 400 Lambertian
 points under the clear sky of paper eq. 6 on a 3000-direction dome, 25 sun captures on a
-Fibonacci spiral, order-3 steering (16 captures gave up to 1.03° here); targets are the exact image for a held-out sun times an
-unknown exposure (2.5) plus Gaussian noise of the given fraction of the mean. ``max_rel_error``
-is left empty; ``angle_error_deg`` is the angle between the recovered and the true direction
-and ``uncertainty_deg`` what the fit estimated.
+Fibonacci spiral, order-3 steering (16 captures gave up to 1.03° here); targets are the exact
+image for a held-out sun times an unknown exposure (2.5) plus Gaussian noise of the given fraction
+of the mean. ``max_rel_error`` is left empty; ``angle_error_deg`` is the angle between the
+recovered and the true direction and ``uncertainty_deg`` what the fit estimated.
 """
 from __future__ import annotations
 
@@ -51,11 +51,14 @@ def bench_sun(cfg: BenchConfig, say) -> list[dict]:
             errs.append(float(np.degrees(np.arccos(np.clip(np.dot(r.direction, s), -1, 1)))))
             uncs.append(r.uncertainty_deg)
         say(f"  sun recovery, noise {noise:g}: worst error {max(errs):.3f}°")
-        rows.append({"bench": "sun", "case": f"noise {100 * noise:g}% of mean", "storage": "float32",
-                     "method": f"recover_sun (order 3, {n_caps} captures)", "seconds": float(np.mean(secs)),
+        rows.append({"bench": "sun", "case": f"noise {100 * noise:g}% of mean",
+                     "storage": "float32",
+                     "method": f"recover_sun (order 3, {n_caps} captures)",
+                     "seconds": float(np.mean(secs)),
                      "max_rel_error": None, "angle_error_deg": max(errs),
                      "uncertainty_deg": max(uncs),
                      "note": f"sun recovery at noise {100 * noise:g}%: worst angle error "
-                             f"{max(errs):.3f}° over {len(suns)} suns (estimated ±{max(uncs):.3f}°), "
+                             f"{max(errs):.3f}° over {len(suns)} suns "
+                             f"(estimated ±{max(uncs):.3f}°), "
                              f"{np.mean(secs):.2f} s per target"})
     return rows

@@ -6,5 +6,6 @@ from .sun import (Site, SunPosition, angles_from_direction, direction_from_angle
                   sun_position)
 from .zonal import l3_series, zonal_weights
 
-__all__ = ["daylight_weights", "DaylightWeights", "SkyModel", "get_sky", "SKY_NAMES", "CIE_SKIES", "Site", "SunPosition", "sun_position", "parse_time", "direction_from_angles",
+__all__ = ["daylight_weights", "DaylightWeights", "SkyModel", "get_sky", "SKY_NAMES", "CIE_SKIES",
+           "Site", "SunPosition", "sun_position", "parse_time", "direction_from_angles",
            "angles_from_direction", "plan_captures", "CapturePlan", "l3_series", "zonal_weights"]

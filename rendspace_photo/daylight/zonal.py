@@ -197,7 +197,8 @@ def zonal_weights(sky, order: int, directions) -> np.ndarray:
     K = _order(order)
     model = _sky(sky)
     s = np.asarray(directions, dtype=np.float64)
-    if s.shape[-1:] != (3,) or not np.all(np.isfinite(s)) or np.any(np.linalg.norm(s, axis=-1) == 0):
+    if (s.shape[-1:] != (3,) or not np.all(np.isfinite(s))
+            or np.any(np.linalg.norm(s, axis=-1) == 0)):
         raise InputError("sun directions must be finite non-zero 3-vectors")
     s = s / np.linalg.norm(s, axis=-1, keepdims=True)
     c = l3_series(model, K, kind="legendre")

@@ -29,8 +29,8 @@ Transform convention
 --------------------
 :attr:`Alignment.matrix` ``M`` (3×3 float64) maps **reference** pixel coordinates to **moving**
 pixel coordinates: ``(x', y', w')ᵀ = M · (x, y, 1)ᵀ``, ``(x'/w', y'/w')``; x to the right, y down,
-the centre of the pixel at row ``r``, column ``c`` at ``(x, y) = (c, r)``. The moving frame is put on
-the reference grid by sampling it at ``M · p`` for every reference pixel ``p``
+the centre of the pixel at row ``r``, column ``c`` at ``(x, y) = (c, r)``. The moving frame is put
+on the reference grid by sampling it at ``M · p`` for every reference pixel ``p``
 (:func:`apply_alignment`). This is OpenCV's convention for ``findTransformECC`` with the reference
 as template, and that of :mod:`synthetic_fixtures.motion`.
 
@@ -75,7 +75,8 @@ INTERPOLATIONS = ("nearest", "linear", "cubic", "lanczos4")
 
 #: σ [px] of the Gaussian window of the local normalisation.
 LOCAL_SIGMA_PX = 1.5
-#: Floor on the local standard deviation of log-luminance: flat areas stay near 0, not amplified noise.
+#: Floor on the local standard deviation of log-luminance: flat areas stay near 0, not amplified
+#: noise.
 LOCAL_STD_FLOOR = 0.05
 #: Side [px] of ECC's Gaussian pre-filter (``gaussFiltSize``).
 ECC_GAUSS_SIZE = 5
@@ -194,8 +195,8 @@ def _as_frame(image, what: str) -> np.ndarray:
 def lighting_robust_image(image, *, mask=None, dark_fraction: float = 0.01):
     """The lighting-robust image that alignment compares, and where it is usable.
 
-    .. math:: r = \\frac{\\ell - \\langle \\ell \\rangle}{\\sqrt{\\langle (\\ell - \\langle\\ell\\rangle)^2
-              \\rangle + s_0^2}}, \\qquad \\ell = \\ln \\bar{I}
+    .. math:: r = \\frac{\\ell - \\langle \\ell \\rangle}{\\sqrt{\\langle (\\ell
+              - \\langle\\ell\\rangle)^2 \\rangle + s_0^2}}, \\qquad \\ell = \\ln \\bar{I}
 
     where :math:`\\bar I` is the mean over channels (no colour space is assumed), :math:`\\langle
     \\cdot \\rangle` a Gaussian average (σ = ``LOCAL_SIGMA_PX``) over usable pixels only (normalised
@@ -331,7 +332,8 @@ def _warp_to_reference(mov_r, mov_ok, m):
 
 
 def _correlation(ref_r, mov_r, ref_ok, mov_ok, m) -> tuple[float, int]:
-    """ECC of ``ref_r`` and ``mov_r`` warped by ``m``, over pixels usable in both; and their count."""
+    """ECC of ``ref_r`` and ``mov_r`` warped by ``m``, over pixels usable in both; and their
+    count."""
     cv2 = _cv2()
     warped, ok = _warp_to_reference(mov_r, mov_ok, m)
     both = (ref_ok & ok).astype(np.uint8)
@@ -388,7 +390,8 @@ def _pyramid(robust, usable, levels):
     return out
 
 
-def estimate_alignment(reference, moving, *, model: str = "auto", skip_below_px: float = SKIP_BELOW_PX,
+def estimate_alignment(reference, moving, *, model: str = "auto",
+                       skip_below_px: float = SKIP_BELOW_PX,
                        max_iterations: int = 100, eps: float = 1e-6, mask=None,
                        min_correlation: float = 0.3, dark_fraction: float = 0.01,
                        require_convergence: bool = True) -> Alignment:

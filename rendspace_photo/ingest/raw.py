@@ -2,8 +2,9 @@
 
 LibRaw is asked for as little as possible: black subtraction, scaling to the white level, the
 white balance and AHD demosaicing, in camera RGB, with gamma 1, no auto-brightening and
-``adjust_maximum_thr=0`` (LibRaw's default 0.75 rescales each frame by its own maximum, which
-breaks the comparison between frames; see ``shared/notes/raw.md``). The white balance is one set
+``adjust_maximum_thr=0`` (LibRaw's default 0.75 rescales each frame by its own maximum — its
+white level becomes the frame's brightest value when that is above 75 % of the nominal one —
+which breaks the comparison between frames). The white balance is one set
 of multipliers for every frame of a space; LibRaw applies it divided by its largest multiplier
 (``highlight_mode=Ignore``), so the demosaicing sees balanced channels and nothing clips at the
 16-bit ceiling; the largest multiplier and the camera → working-space matrix are applied here in

@@ -260,9 +260,9 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         Per-pixel weights ≥ 0 (white fits, black ignores).
     robust : {'huber'}, optional
         Iteratively reweighted least squares with Huber weights on the per-pixel residual norm,
-        threshold ``HUBER_K · √C · σ̂`` with the per-band noise ``σ̂² = median(‖r_p‖²) / median(χ²_C)``
-        (classical Huber for one band): pixels that moved between frames stop pulling. The
-        reported residuals are then the Huber-weighted ones.
+        threshold ``HUBER_K · √C · σ̂`` with the per-band noise
+        ``σ̂² = median(‖r_p‖²) / median(χ²_C)`` (classical Huber for one band): pixels that moved
+        between frames stop pulling. The reported residuals are then the Huber-weighted ones.
     max_iter, tol : optional
         IRLS iterations and the relative weight-change that stops them.
 

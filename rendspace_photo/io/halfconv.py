@@ -3,7 +3,8 @@
 Saving a half space needs three things of every value: its binary16 bits (LLVM ``fptrunc``,
 round to nearest even — ``vcvtps2ph``), its place in the EXR's interleaved ``(H, W, N·C)``
 buffer, and the rounding error it suffered (reported by the store). numpy does these as three
-passes at about 1 GB/s for float16 (``shared/notes/raw.md``); this kernel does them as one.
+passes, its float32 → float16 cast at about 1 GB/s (measured on the development machines);
+this kernel does them as one.
 """
 from __future__ import annotations
 

@@ -22,7 +22,8 @@ from ..space import HALF_MAX
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
 
-__all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS", "LINEAR_INPUTS"]
+__all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS",
+           "LINEAR_INPUTS"]
 
 #: Output extension → (OpenImageIO pixel type name, linear?).
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
@@ -71,7 +72,8 @@ def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, 
         types = {str(t) for t in spec.channelformats} or {base}
         integer = not types <= {"half", "float", "double"}
         if display_referred not in ("refuse", "srgb"):
-            raise ValueError(f"display_referred must be 'refuse' or 'srgb', got {display_referred!r}")
+            raise ValueError(
+                f"display_referred must be 'refuse' or 'srgb', got {display_referred!r}")
         if integer and display_referred == "refuse":
             raise FormatError(
                 f"{str(p)!r} holds integer ({', '.join(sorted(types))}) pixels, which are "

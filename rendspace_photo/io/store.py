@@ -159,7 +159,8 @@ def _parse_header(spec, path) -> dict:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise FormatError(f"{str(path)!r}: {HEADER_KEY} header is not a rendspace space")
     if meta.get("version") != FORMAT_VERSION:
-        raise FormatError(f"{str(path)!r}: unsupported space format version {meta.get('version')!r}")
+        raise FormatError(
+            f"{str(path)!r}: unsupported space format version {meta.get('version')!r}")
     for key in ("names", "bands", "lights", "colour_space", "storage"):
         if key not in meta:
             raise FormatError(f"{str(path)!r}: {HEADER_KEY} header lacks {key!r}")

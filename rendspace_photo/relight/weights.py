@@ -111,7 +111,8 @@ def _parse_token(token: str, value: str) -> dict:
         return {"illuminant": t}
     raise WeightError(
         f"malformed weight value {value!r}: expected a number (1.5), a triple (0.5,0.4,0.3), "
-        "a colour temperature (3200K), stops (+1ev), a CIE illuminant (D65), or several joined by '*'"
+        "a colour temperature (3200K), stops (+1ev), a CIE illuminant (D65), "
+        "or several joined by '*'"
     )
 
 
@@ -313,7 +314,8 @@ def resolve_weights(
         keep = set(only)
         stray = [n for n in weights if n not in keep]
         if stray:
-            raise WeightError(f"light(s) {', '.join(stray)} given a weight but not listed in --only")
+            raise WeightError(
+                f"light(s) {', '.join(stray)} given a weight but not listed in --only")
     ev = _finite_number(exposure, "exposure")
     if abs(ev) > 64:
         raise WeightError(f"exposure {ev:g} EV is outside ±64 stops")

@@ -20,7 +20,8 @@ from synthetic_fixtures.motion import (affine_matrix, albedo_texture, corner_err
 #: One tolerance per kind of check.
 SHIFT_TOL_PX = 0.1          # translation error (and the centre's error under a rotation)
 ROTATION_TOL_DEG = 0.05     # rotation error
-CORNER_TOL_PX = 0.5         # affine / homography: worst frame corner (extrapolated beyond the lit area)
+CORNER_TOL_PX = 0.5         # affine / homography: worst frame corner (extrapolated beyond the
+                            # lit area)
 WARP_RTOL = 0.03            # aligned frame vs the unmoved frame, relative RMS over valid pixels
 
 WIDTH, HEIGHT, MARGIN = 256, 192, 16
@@ -85,7 +86,8 @@ def test_other_light_pairs(frames, texture, ref, mov):
     assert corner_error_px(a.matrix, truth, p.reference.shape) < SHIFT_TOL_PX
 
 
-@pytest.mark.parametrize("angle, shift", [(0.8, (0.3, 0.2)), (-1.7, (-1.3, 0.6)), (3.0, (2.3, 0.6))])
+@pytest.mark.parametrize("angle, shift",
+                         [(0.8, (0.3, 0.2)), (-1.7, (-1.3, 0.6)), (3.0, (2.3, 0.6))])
 def test_rotation_is_recovered(frames, texture, angle, shift):
     truth = euclidean_matrix(angle_deg=angle, shift=shift, centre=CENTRE)
     p = pair(frames, texture, truth)
@@ -150,7 +152,8 @@ def test_apply_puts_the_moving_frame_back(frames, texture):
     assert np.all(out[~valid] == 0)
     inner = valid.copy()
     inner[:8], inner[-8:], inner[:, :8], inner[:, -8:] = False, False, False, False
-    err = np.sqrt(np.mean((out[inner] - unmoved[inner]) ** 2)) / np.sqrt(np.mean(unmoved[inner] ** 2))
+    err = (np.sqrt(np.mean((out[inner] - unmoved[inner]) ** 2))
+           / np.sqrt(np.mean(unmoved[inner] ** 2)))
     assert err < WARP_RTOL
 
 

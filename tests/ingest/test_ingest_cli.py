@@ -1,4 +1,5 @@
-"""`rendspace ingest` with RAW files, manifests, brackets and layers: results and the error contract."""
+"""`rendspace ingest` with RAW files, manifests, brackets and layers: results and the error
+contract."""
 from __future__ import annotations
 
 import json

@@ -41,7 +41,8 @@ def _smooth(truth, lo=0.02):
 
 def _patches():
     """Four flat colour patches of 24×24 px (interiors compare exactly after demosaicing)."""
-    colours = np.array([[0.30, 0.20, 0.10], [0.05, 0.25, 0.40], [0.6, 0.6, 0.6], [0.02, 0.01, 0.03]])
+    colours = np.array([[0.30, 0.20, 0.10], [0.05, 0.25, 0.40], [0.6, 0.6, 0.6],
+                        [0.02, 0.01, 0.03]])
     rad = np.zeros((48, 48, 3))
     for i, c in enumerate(colours):
         y, x = divmod(i, 2)

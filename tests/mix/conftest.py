@@ -133,7 +133,8 @@ def pixels(page):
     """The page's linear mix at the shown level: (h, w, 3) float32, and the level and region."""
     r = page.evaluate("""async () => { const p = await window.rendspaceMixer.pixels();
         const s = window.rendspaceMixer.state();
-        return {w: p.width, h: p.height, d: Array.from(p.data), level: s.level, region: s.region}; }""")
+        return {w: p.width, h: p.height, d: Array.from(p.data), level: s.level,
+                region: s.region}; }""")
     return np.asarray(r["d"], np.float32).reshape(r["h"], r["w"], 3), r["level"], r["region"]
 
 

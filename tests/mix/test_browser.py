@@ -230,7 +230,8 @@ def test_sun_space_page_steers_daylight_with_the_library(serve, page, sun_space_
     before = shown(page)
     for sel, value in [('[data-control="time"]', "600"), ('[data-control="cloudiness"]', "0.8"),
                        ('[data-control="lat"]', "10"), ('[data-control="order"]', "1"),
-                       ('[data-control="date"]', "2026-12-21"), ('[data-control="daylight-ev"]', "1")]:
+                       ('[data-control="date"]', "2026-12-21"),
+                       ('[data-control="daylight-ev"]', "1")]:
         loc = page.locator("#daylight " + sel)
         loc.fill(value)
         loc.dispatch_event("change")

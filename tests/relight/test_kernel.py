@@ -128,7 +128,8 @@ def test_magnitudes_1e_minus8_to_1e8(rng):
 
 
 @settings(max_examples=25, deadline=None)
-@given(n=st.integers(1, 9), h=st.integers(1, 40), w=st.integers(1, 40), c=st.sampled_from([1, 3, 5]),
+@given(n=st.integers(1, 9), h=st.integers(1, 40), w=st.integers(1, 40),
+       c=st.sampled_from([1, 3, 5]),
        kind=st.sampled_from(["scalar", "per-band", "matrix"]), half=st.booleans(),
        seed=st.integers(0, 2**31 - 1))
 def test_random_shapes_property(n, h, w, c, kind, half, seed):

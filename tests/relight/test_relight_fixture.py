@@ -29,7 +29,8 @@ def test_scaled_and_coloured_lights_match_a_single_pass_render():
 
 
 def test_negative_weight_removes_a_light(room):
-    """Paper §5.2: a space holding the all-on frame and the key frame spans the scene without key."""
+    """Paper §5.2: a space holding the all-on frame and the key frame spans the scene without
+    key."""
     from synthetic_fixtures import render_room
 
     without_key = render_room(width=64, height=48,

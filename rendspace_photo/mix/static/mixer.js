@@ -390,6 +390,7 @@
   function evOf(L) { return L.gain === 0 ? -Infinity : Math.log2(Math.abs(L.gain)); }
   function buildLights(thumbs) {
     const box = $("lights"); box.textContent = "";
+    box.hidden = !S.lights.length;          // a sky-patch space may have no other lights
     box.append(el("h3", {}, `Lights (${S.lights.length})`));
     S.lights.forEach((L) => {
       const i = S.space.names.indexOf(L.name);
