@@ -13,6 +13,10 @@ import sys
 import time
 from pathlib import Path
 
+from .cli_common import emit as _emit
+from .cli_common import one_line as _one_line
+from .cli_common import parse_sets as _parse_sets
+from .cli_common import parse_vector as _parse_vector
 from .errors import InputError, RendspaceError
 
 __all__ = ["main", "build_parser"]
@@ -25,41 +29,6 @@ class _UsageError(InputError):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit status 2 through main()
         raise _UsageError(f"{message} (see '{self.prog} --help')")
-
-
-def _one_line(exc) -> str:
-    return " ".join(str(exc).split())
-
-
-def _finite_json(o):
-    """Strict JSON: non-finite floats (an infinite condition number) become null."""
-    import math
-
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {k: _finite_json(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite_json(v) for v in o]
-    return o
-
-
-def _emit(args, result: dict, text: str) -> None:
-    if getattr(args, "json", False):
-        clean = _finite_json(json.loads(json.dumps(result, default=_json_default)))
-        print(json.dumps(clean, indent=2, allow_nan=False))
-    else:
-        print(text)
-
-
-def _json_default(o):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 _BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
@@ -200,24 +169,6 @@ def _cmd_info(args) -> int:
     return 0
 
 
-def _parse_sets(pairs):
-    from .relight.weights import parse_value
-
-    out = {}
-    for item in pairs or ():
-        if "=" not in item:
-            raise InputError(f"--set expects NAME=VALUE, got {item!r}")
-        name, value = item.split("=", 1)
-        name = name.strip()
-        if name in out:
-            raise InputError(f"--set gives light {name!r} twice")
-        try:
-            out[name] = parse_value(value)
-        except InputError as exc:
-            raise type(exc)(f"--set {name}: {exc}") from None
-    return out
-
-
 def _cmd_relight(args) -> int:
     from .io.atomic import check_not_input, check_output
     from .io.store import load_space
@@ -304,17 +255,6 @@ def _cmd_mix(args) -> int:
     serve(session, host=args.host, port=args.port, on_ready=ready)
     print("mix: stopped", file=sys.stderr, flush=True)
     return 0
-
-
-def _parse_vector(text, what):
-    parts = str(text).split(",")
-    try:
-        v = [float(p) for p in parts]
-    except ValueError:
-        v = []
-    if len(v) != 3:
-        raise InputError(f"{what} expects X,Y,Z, got {text!r}")
-    return v
 
 
 def _later(name):

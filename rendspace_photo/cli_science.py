@@ -7,7 +7,11 @@ import sys
 import time
 from pathlib import Path
 
-from .cli import _emit, _finite_json, _json_default, _parse_sets, _parse_vector
+from .cli_common import emit as _emit
+from .cli_common import finite_json as _finite_json
+from .cli_common import json_default as _json_default
+from .cli_common import parse_sets as _parse_sets
+from .cli_common import parse_vector as _parse_vector
 from .errors import InputError
 
 __all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]

@@ -13,7 +13,7 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
-           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to"]
+           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf"]
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -138,3 +138,21 @@ def luminance_weights(name: str) -> np.ndarray:
     if not is_rgb_space(name):
         return np.full(3, 1.0 / 3.0)
     return rgb_to_xyz(name)[1]
+
+
+def srgb_eotf(values) -> np.ndarray:
+    """The sRGB EOTF (IEC 61966-2-1, via colour-science) of normalised values in [0, 1].
+
+    Parameters
+    ----------
+    values : array_like of float
+        Non-linear (display-referred) values, ``code / (2^bits − 1)``.
+
+    Returns
+    -------
+    ndarray of float32, linear, sRGB primaries, same shape
+    """
+    import colour
+
+    return np.asarray(colour.models.eotf_sRGB(np.asarray(values, dtype=np.float64)),
+                      dtype=np.float32)

@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..colourspaces import srgb_eotf
 from ..errors import FormatError, InputError, ShapeError
 from ..io.atomic import atomic_output
 
@@ -72,24 +73,6 @@ _LDR = 256
 
 
 # -- sRGB ----------------------------------------------------------------------------------------
-
-def srgb_eotf(values) -> np.ndarray:
-    """The sRGB EOTF (IEC 61966-2-1, via colour-science) of normalised values in [0, 1].
-
-    Parameters
-    ----------
-    values : array_like of float
-        Non-linear (display-referred) values, ``code / (2^bits − 1)``.
-
-    Returns
-    -------
-    ndarray of float32, linear, sRGB primaries, same shape
-    """
-    import colour
-
-    return np.asarray(colour.models.eotf_sRGB(np.asarray(values, dtype=np.float64)),
-                      dtype=np.float32)
-
 
 def srgb_decode(codes) -> np.ndarray:
     """Linearise integer sRGB codes with the sRGB EOTF.

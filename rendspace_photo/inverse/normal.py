@@ -21,7 +21,7 @@ import numba as nb
 import numpy as np
 
 from ..errors import InputError
-from ..relight.kernel import _to_f32
+from ..halfbits import to_f32 as _to_f32
 
 __all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS"]
 

@@ -10,26 +10,13 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
-from ..relight.kernel import _half_bits_to_f32
+from ..halfbits import f32_to_half_bits as _f32_to_half_bits
+from ..halfbits import half_bits_to_f32 as _half_bits_to_f32
 
 __all__ = ["to_half_interleaved"]
 
 _SMALLEST_NORMAL = np.float32(2.0 ** -14)
-
-
-@intrinsic
-def _f32_to_half_bits(typingctx, x):
-    """Bits (uint16) of the binary16 nearest to a float32: LLVM fptrunc → vcvtps2ph."""
-    sig = types.uint16(types.float32)
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(builder.fptrunc(args[0], ir.HalfType()), ir.IntType(16))
-
-    return sig, codegen
 
 
 @nb.njit(parallel=True, cache=True)

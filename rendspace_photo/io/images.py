@@ -106,7 +106,7 @@ def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, 
     info = {"path": str(p), "format": fmt, "pixel_type": base, "channels": used,
             "colour_space": spec.getattribute("oiio:ColorSpace"), "decoded": None}
     if integer:
-        from ..ingest.response import srgb_eotf  # lazy: ingest imports this module
+        from ..colourspaces import srgb_eotf
 
         img = srgb_eotf(img)
         info.update({"decoded": "sRGB EOTF", "colour_space": "linear-srgb"})

@@ -21,7 +21,8 @@ import numba as nb
 import numpy as np
 
 from ..errors import InputError
-from ..relight.kernel import _to_f32, tile_activity
+from ..halfbits import to_f32 as _to_f32
+from ..relight.kernel import tile_activity
 
 __all__ = ["downsample", "level_shapes", "level_for", "Pyramid", "MIN_LEVEL_SIZE",
            "REGION_CACHE_BYTES"]

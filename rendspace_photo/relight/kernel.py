@@ -27,11 +27,9 @@ import os
 
 import numba as nb
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic, overload
 
 from ..errors import ShapeError
+from ..halfbits import to_f32 as _to_f32
 
 __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
 
@@ -44,28 +42,6 @@ _FASTMATH = {"reassoc", "contract", "nsz"}
 # Compiled kernels are cached on disk next to this file; RENDSPACE_NO_JIT_CACHE=1 turns that off
 # (needed to inspect the generated assembly).
 _CACHE = os.environ.get("RENDSPACE_NO_JIT_CACHE") is None
-
-
-@intrinsic
-def _half_bits_to_f32(typingctx, h):
-    """float32 of a binary16 value given by its bits (uint16): LLVM fpext → vcvtph2ps."""
-    sig = types.float32(types.uint16)
-
-    def codegen(context, builder, signature, args):
-        return builder.fpext(builder.bitcast(args[0], ir.HalfType()), ir.FloatType())
-
-    return sig, codegen
-
-
-def _to_f32(x):  # pragma: no cover - replaced by the overloads below
-    raise NotImplementedError
-
-
-@overload(_to_f32, inline="always")
-def _to_f32_impl(x):
-    if x == types.uint16:
-        return lambda x: _half_bits_to_f32(x)
-    return lambda x: np.float32(x)
 
 
 def tile_layout(n_bands: int, n_values: int) -> tuple[int, int]:

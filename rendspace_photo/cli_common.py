@@ -1,0 +1,81 @@
+"""What the command modules share: JSON output, the weight and vector arguments, one-line errors.
+
+:mod:`rendspace_photo.cli` (the parser and most commands) and :mod:`rendspace_photo.cli_science`
+(fit, sun, daylight, plan) both import from here, so neither imports the other at module level.
+"""
+from __future__ import annotations
+
+import json
+
+from .errors import InputError
+
+__all__ = ["one_line", "finite_json", "emit", "json_default", "parse_sets", "parse_vector"]
+
+
+def one_line(exc) -> str:
+    """The message of ``exc`` on one line (whitespace runs collapsed)."""
+    return " ".join(str(exc).split())
+
+
+def finite_json(o):
+    """Strict JSON: non-finite floats (an infinite condition number) become null."""
+    import math
+
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if isinstance(o, dict):
+        return {k: finite_json(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [finite_json(v) for v in o]
+    return o
+
+
+def emit(args, result: dict, text: str) -> None:
+    """Print ``result`` as strict JSON with ``--json``, else ``text``."""
+    if getattr(args, "json", False):
+        clean = finite_json(json.loads(json.dumps(result, default=json_default)))
+        print(json.dumps(clean, indent=2, allow_nan=False))
+    else:
+        print(text)
+
+
+def json_default(o):
+    """``json.dumps`` hook for numpy scalars and arrays."""
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def parse_sets(pairs):
+    """``--set NAME=VALUE`` arguments → ``{name: look-file weight}`` (one value per light)."""
+    from .relight.weights import parse_value
+
+    out = {}
+    for item in pairs or ():
+        if "=" not in item:
+            raise InputError(f"--set expects NAME=VALUE, got {item!r}")
+        name, value = item.split("=", 1)
+        name = name.strip()
+        if name in out:
+            raise InputError(f"--set gives light {name!r} twice")
+        try:
+            out[name] = parse_value(value)
+        except InputError as exc:
+            raise type(exc)(f"--set {name}: {exc}") from None
+    return out
+
+
+def parse_vector(text, what):
+    """``X,Y,Z`` → three floats; ``what`` names the option in the error."""
+    parts = str(text).split(",")
+    try:
+        v = [float(p) for p in parts]
+    except ValueError:
+        v = []
+    if len(v) != 3:
+        raise InputError(f"{what} expects X,Y,Z, got {text!r}")
+    return v
