@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from .cli import _emit, _finite_json, _json_default, _parse_sets, _parse_vector
+from .cli import _emit, _finite_json, _json_default, _parse_sets, _parse_vector, _progress
 from .errors import InputError
 
 __all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]
@@ -541,7 +541,7 @@ def cmd_plan(args) -> int:
     t0 = time.perf_counter()
     plan = plan_captures(site, args.date, until=args.until, zone=zone, order=args.order,
                          count=args.count, min_altitude=args.min_altitude,
-                         step_minutes=args.step, sky=args.sky)
+                         step_minutes=args.step, sky=args.sky, progress=_progress(args.json))
     rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
     for w in plan.warnings:
         print(f"warning: {w}", file=sys.stderr)

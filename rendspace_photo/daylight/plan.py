@@ -49,16 +49,27 @@ from .steer import RANK_RTOL, basis_functions, design
 from .sun import Site, sun_position
 
 __all__ = ["CapturePlan", "plan_captures", "candidate_times", "select_captures",
-           "steering_quality", "uniform_in_time", "parse_date", "parse_zone",
-           "MAX_DAYS", "POOL_SIZE", "TARGET_SIZE"]
+           "steering_quality", "uniform_in_time", "parse_date", "parse_zone", "estimate_cost",
+           "MAX_DAYS", "POOL_SIZE", "TARGET_SIZE", "MAX_SECONDS", "THIN_MINUTES", "NODE_MINUTES"]
 
 #: Longest date range [days] a plan takes.
 MAX_DAYS = 3 * 366
 #: Candidates and targets are thinned to this many well-spread directions.
 POOL_SIZE = 400
 TARGET_SIZE = 300
+#: A request whose estimated planning time (:func:`estimate_cost`) is longer [s] is refused.
+MAX_SECONDS = 120.0
+#: Farthest-point sampling runs on every m-th grid time of a day, m = ⌊THIN_MINUTES / step⌋
+#: (≥ 1): ≤ 1° of sun arc between neighbours (the sun moves ≤ 0.25°/min).
+THIN_MINUTES = 4.0
+#: [min] spacing of the SPA nodes between which sun directions are cubic-interpolated
+#: (worst error 3e-5° against the SPA at every time, measured at latitudes −33 … 89°).
+NODE_MINUTES = 20.0
 _SKY_POINTS = 1024
 _MAX_PASSES = 8
+_EDGE_DEG = 1e-3          # [°] daylight decisions this close to a threshold are redone by the SPA
+_PRUNE_TARGETS = 16       # worst targets on which exchanges are screened first
+_CHUNK = 1 << 21          # elements of the largest temporary of the Lebesgue evaluations
 
 
 # --- inputs ---------------------------------------------------------------------------------
@@ -97,17 +108,8 @@ def parse_zone(*, utc_offset=None, tz=None) -> tzinfo:
     return timezone(off)
 
 
-def candidate_times(site: Site, start, end=None, *, zone: tzinfo, step_minutes: float = 10.0,
-                    min_altitude: float = 5.0):
-    """Times every ``step_minutes`` from ``start`` 00:00 to ``end`` 24:00 (local) with the sun
-    at least ``min_altitude`` [°] above the horizon, and their sun positions.
-
-    Returns
-    -------
-    times : list of datetime
-        Zone-aware.
-    positions : SunPosition
-    """
+def _check_range(start, end, step_minutes, min_altitude):
+    """Validated first and last day and their number of days."""
     d0 = parse_date(start, "--date")
     d1 = d0 if end is None else parse_date(end, "--until")
     if d1 < d0:
@@ -119,6 +121,28 @@ def candidate_times(site: Site, start, end=None, *, zone: tzinfo, step_minutes: 
         raise InputError(f"--step must be between 0.5 and 240 minutes, got {step_minutes!r}")
     if not (isinstance(min_altitude, (int, float)) and -1.0 <= min_altitude < 90.0):
         raise InputError(f"--min-altitude must be in [-1, 90) degrees, got {min_altitude!r}")
+    return d0, d1, n_days
+
+
+def _polar_night(site, d0, d1, min_altitude) -> InputError:
+    span = d0.isoformat() if d1 == d0 else f"{d0.isoformat()} … {d1.isoformat()}"
+    return InputError(f"the sun never rises {min_altitude:g}° above the horizon on {span} at "
+                      f"latitude {site.latitude:g}° (polar night?)")
+
+
+def candidate_times(site: Site, start, end=None, *, zone: tzinfo, step_minutes: float = 10.0,
+                    min_altitude: float = 5.0):
+    """Times every ``step_minutes`` from ``start`` 00:00 to ``end`` 24:00 (local) with the sun
+    at least ``min_altitude`` [°] above the horizon, and their sun positions (the SPA at every
+    time of the grid: what the exhaustive planner searches).
+
+    Returns
+    -------
+    times : list of datetime
+        Zone-aware.
+    positions : SunPosition
+    """
+    d0, d1, n_days = _check_range(start, end, step_minutes, min_altitude)
     per_day = int(np.floor(24 * 60 / step_minutes))
     times = []
     for k in range(n_days):
@@ -128,9 +152,7 @@ def candidate_times(site: Site, start, end=None, *, zone: tzinfo, step_minutes: 
     pos = sun_position(times, site)
     up = 90.0 - pos.zenith >= min_altitude
     if not up.any():
-        span = d0.isoformat() if d1 == d0 else f"{d0.isoformat()} … {d1.isoformat()}"
-        raise InputError(f"the sun never rises {min_altitude:g}° above the horizon on {span} at "
-                         f"latitude {site.latitude:g}° (polar night?)")
+        raise _polar_night(site, d0, d1, min_altitude)
     keep = np.flatnonzero(up)
     from .sun import SunPosition
 
@@ -138,6 +160,135 @@ def candidate_times(site: Site, start, end=None, *, zone: tzinfo, step_minutes: 
                       azimuth=pos.azimuth[keep], zenith_geometric=pos.zenith_geometric[keep],
                       direction=pos.direction[keep])
     return [times[i] for i in keep], sub
+
+
+# --- the grid of the fast planner -----------------------------------------------------------
+@dataclass(frozen=True)
+class _Grid:
+    """``per_day`` wall-clock times every ``step`` minutes of ``n_days`` local days from ``d0``;
+    time ``f`` (flat index) is slot ``f % per_day`` of day ``f // per_day``."""
+
+    d0: _date
+    n_days: int
+    per_day: int
+    step: float
+    zone: tzinfo
+
+    def time(self, flat) -> datetime:
+        """The zone-aware time of a flat index (as :func:`candidate_times` makes it)."""
+        k, i = divmod(int(flat), self.per_day)
+        day = self.d0 + timedelta(days=k)
+        return (datetime(day.year, day.month, day.day, tzinfo=self.zone)
+                + timedelta(minutes=self.step * i))
+
+    def utc_seconds(self, days) -> np.ndarray:
+        """(len(days), per_day) UNIX times [s] of the grid times of the day indices ``days``."""
+        slots = self.step * 60.0 * np.arange(self.per_day)
+        out = np.empty((len(days), self.per_day))
+        epoch = _date(1970, 1, 1).toordinal()
+        for row, k in enumerate(days):
+            k = int(k)
+            first = self.time(k * self.per_day)
+            last = self.time(k * self.per_day + self.per_day - 1)
+            if first.utcoffset() == last.utcoffset():
+                base = ((self.d0 + timedelta(days=k)).toordinal() - epoch) * 86400.0
+                out[row] = base + slots - first.utcoffset().total_seconds()
+            else:   # a zone transition on this day: each time with its own offset
+                out[row] = [self.time(k * self.per_day + i).timestamp()
+                            for i in range(self.per_day)]
+        return out
+
+
+_REFRACTION_SWITCH = -(0.26667 + 0.5667)   # [°] pvlib's SPA refracts no sun below this e0
+
+
+def _refraction(e0, site: Site):
+    """Refraction [°] at geometric elevations ``e0`` [°]: pvlib ``spa`` (NREL SPA eq. 42)."""
+    e0 = np.asarray(e0, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        de = ((site.pressure_pa / 100.0 / 1010.0) * (283.0 / (273.0 + site.temperature))
+              * 1.02 / (60.0 * np.tan(np.radians(e0 + 10.3 / (e0 + 5.11)))))
+    return np.where(e0 >= _REFRACTION_SWITCH, de, 0.0)
+
+
+def _spa_seconds(seconds, site: Site):
+    """The SPA (pvlib ``spa_python``, as :func:`.sun.sun_position`) at UNIX times [s]:
+    apparent zenith, geometric elevation and azimuth [°]."""
+    import pandas as pd
+    from pvlib.solarposition import spa_python
+
+    us = np.round(np.asarray(seconds, dtype=np.float64) * 1e6).astype(np.int64)
+    idx = pd.DatetimeIndex(pd.to_datetime(us, unit="us", utc=True))
+    sp = spa_python(idx, site.latitude, site.longitude, altitude=site.elevation,
+                    pressure=site.pressure_pa, temperature=site.temperature, delta_t=67.0)
+    return (sp["apparent_zenith"].to_numpy(np.float64), sp["elevation"].to_numpy(np.float64),
+            sp["azimuth"].to_numpy(np.float64))
+
+
+class _SunPath:
+    """Sun directions at any instant of ``[t_lo, t_hi]`` (UNIX [s]) from the SPA every
+    :data:`NODE_MINUTES`: the geometric (unrefracted, topocentric) direction — a smooth function
+    of time — is interpolated by the cubic through the four nearest nodes, then refracted by the
+    SPA's own formula (:func:`_refraction`)."""
+
+    def __init__(self, site: Site, t_lo: float, t_hi: float):
+        from .sun import direction_from_angles
+
+        self.site, self.h = site, NODE_MINUTES * 60.0
+        self.t0 = t_lo - 2 * self.h
+        n = int(np.ceil((t_hi - t_lo) / self.h)) + 5
+        _, e0, az = _spa_seconds(self.t0 + self.h * np.arange(n), site)
+        self.nodes = direction_from_angles(90.0 - e0, az)            # (n, 3) geometric
+
+    def _interp(self, seconds, cols):
+        s = (np.asarray(seconds, dtype=np.float64) - self.t0) / self.h
+        k = np.floor(s).astype(np.int64)
+        u = s - k
+        w = (-u * (u - 1) * (u - 2) / 6, (u + 1) * (u - 1) * (u - 2) / 2,
+             -(u + 1) * u * (u - 2) / 2, (u + 1) * u * (u - 1) / 6)
+        V = self.nodes[:, cols]
+        return sum(wj[:, None] * V[k - 1 + j] for j, wj in enumerate(w))
+
+    def elevation(self, seconds):
+        """Geometric and apparent elevation [°]."""
+        z = self._interp(seconds, [2])[:, 0]
+        e0 = np.degrees(np.arcsin(np.clip(z, -1.0, 1.0)))
+        return e0, e0 + _refraction(e0, self.site)
+
+    def direction(self, seconds) -> np.ndarray:
+        """Apparent unit directions (N, 3) in the scene frame (x east, y north, z up)."""
+        v = self._interp(seconds, [0, 1, 2])
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        e0 = np.degrees(np.arcsin(np.clip(v[:, 2], -1.0, 1.0)))
+        e = np.radians(e0 + _refraction(e0, self.site))
+        hor = np.hypot(v[:, 0], v[:, 1])
+        hor[hor == 0] = 1.0
+        return np.stack([v[:, 0] / hor * np.cos(e), v[:, 1] / hor * np.cos(e), np.sin(e)], -1)
+
+
+def _daylight(grid: _Grid, site: Site, min_altitude: float):
+    """Flat indices of the grid times with the sun ≥ ``min_altitude`` up, their UNIX times
+    [s], and the sun path. Decided on the interpolated path; every time within
+    ``_EDGE_DEG`` of the threshold (or of the SPA's refraction switch) is decided by the SPA
+    itself, as :func:`candidate_times` does — the same set of times."""
+    flat, secs = [], []
+    days = np.arange(grid.n_days)
+    utc = grid.utc_seconds(days)
+    path = _SunPath(site, float(utc.min()), float(utc.max()))
+    rows = max(1, (1 << 19) // grid.per_day)
+    for lo in range(0, grid.n_days, rows):
+        t = utc[lo:lo + rows].ravel()
+        e0, e = path.elevation(t)
+        up = e >= min_altitude
+        edge = np.flatnonzero((np.abs(e - min_altitude) < _EDGE_DEG)
+                              | (np.abs(e0 - _REFRACTION_SWITCH) < _EDGE_DEG))
+        if len(edge):
+            zen, _, _ = _spa_seconds(t[edge], site)
+            up[edge] = 90.0 - zen >= min_altitude
+        keep = np.flatnonzero(up)
+        flat.append(keep + lo * grid.per_day)
+        secs.append(t[keep])
+    return np.concatenate(flat), np.concatenate(secs), path
 
 
 # --- selection ------------------------------------------------------------------------------
@@ -188,7 +339,8 @@ def _lebesgue_many(Xsets, XtT):
 
 
 def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(),
-                    max_passes: int = _MAX_PASSES) -> np.ndarray:
+                    max_passes: int = _MAX_PASSES, fast: bool = True,
+                    report=None) -> np.ndarray:
     """Indices of ``count`` candidates that steer best to ``targets`` (minimax Lebesgue).
 
     Parameters
@@ -204,6 +356,15 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
     starts : sequence of (count,) index arrays, optional
         Further starting sets for the exchange besides the greedy D-optimal one (the best
         result is kept).
+    max_passes : int
+        Exchange passes per start at most.
+    fast : bool
+        Screen the exchanges by rank-two updates of the current set's inverse (the same
+        exchanges; see :func:`_best_exchange`); ``False`` evaluates every exchange by a batched
+        pseudo-inverse (slow at high order; kept to measure against).
+    report : callable, optional
+        ``report(done, total, max_lebesgue)`` after each exchange pass; ``total`` is
+        ``(1 + len(starts)) * max_passes``.
 
     Returns
     -------
@@ -232,37 +393,148 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
         taken[j] = True
         x = Minv @ Xc[j]
         Minv = Minv - np.outer(x, x) / (1.0 + Xc[j] @ x)
+    all_starts = [S] + [list(map(int, s)) for s in starts]
+    total = len(all_starts) * max_passes
     result, result_lam = None, np.inf
-    for start in [S] + [list(map(int, s)) for s in starts]:
-        S, lam = _exchange(Xc, XtT, list(start), max_passes)
+    for n, start in enumerate(all_starts):
+        def tick(p, lam, n=n):
+            if report is not None:
+                report(n * max_passes + p, total, min(lam, result_lam))
+        S, lam = _exchange(Xc, XtT, list(start), max_passes, fast=fast, tick=tick)
         if lam < result_lam:
             result, result_lam = S, lam
     return np.array(result)
 
 
-def _exchange(Xc, XtT, S, max_passes):
+def _exchange(Xc, XtT, S, max_passes, *, fast=True, tick=None):
     """Exchange passes from the set ``S``: (improved set, its max Lebesgue)."""
     count = len(S)
     taken = np.zeros(len(Xc), bool)
     taken[S] = True
     best = float(_lebesgue_many(Xc[S][None], XtT)[0])
     free = np.flatnonzero(~taken)
-    for _ in range(max_passes):
+    if not np.isfinite(best) and _short_by_two(Xc[S]):
+        if tick is not None:
+            tick(max_passes, best)
+        return S, best
+    for p in range(max_passes):
         improved = False
         for i in range(count):
-            sets = np.repeat(Xc[S][None], len(free), axis=0)
-            sets[:, i] = Xc[free]
-            lam = _lebesgue_many(sets, XtT)
-            k = int(np.argmin(lam))
-            if lam[k] < best * (1 - 1e-9):
+            k, lam = (_best_exchange(Xc, XtT, S, i, free, best) if fast and np.isfinite(best)
+                      else _best_exchange_exact(Xc, XtT, S, i, free))
+            if lam < best * (1 - 1e-9):
                 old = S[i]
                 S[i] = int(free[k])
                 free[k] = old
-                best = float(lam[k])
+                best = float(lam)
                 improved = True
+        if tick is not None:
+            tick(p + 1 if improved else max_passes, best)
         if not improved:
             break
     return S, best
+
+
+def _short_by_two(X) -> bool:
+    """Whether no single exchange can make the set ``X`` (n, r) span by the rank rule.
+
+    Replacing one row changes ``XᵀX`` by ``− x_i x_iᵀ + x_c x_cᵀ``; by eigenvalue interlacing
+    the new eigenvalues satisfy ``λ'₁ ≤ λ₂`` and ``λ'_r ≥ λ_{r−1}``, so the new set fails the
+    rule ``λ'₁ ≥ RANK_RTOL² λ'_r`` whenever ``λ₂ < RANK_RTOL² λ_{r−1}``: the exchange pass
+    would find nothing (the uniform-in-time start at high order, e.g.)."""
+    ev = np.linalg.eigvalsh(X.T @ X)
+    return len(ev) >= 3 and ev[1] < RANK_RTOL ** 2 * ev[-2]
+
+
+def _best_exchange_exact(Xc, XtT, S, i, free):
+    """(k, max Λ) of the best replacement ``free[k]`` of capture ``i``: every replacement by a
+    batched pseudo-inverse (:func:`_lebesgue_many`)."""
+    base = Xc[S]
+    step = max(1, _CHUNK // (len(S) * max(XtT.shape)))
+    lam = np.empty(len(free))
+    for lo in range(0, len(free), step):
+        part = free[lo:lo + step]
+        sets = np.repeat(base[None], len(part), axis=0)
+        sets[:, i] = Xc[part]
+        lam[lo:lo + step] = _lebesgue_many(sets, XtT)
+    k = int(np.argmin(lam))
+    return k, float(lam[k])
+
+
+def _best_exchange(Xc, XtT, S, i, free, best):
+    """(k, max Λ) of the best replacement ``free[k]`` of capture ``i`` when one lowers
+    ``max_t Λ(t)`` below ``best``; else ``(-1, inf)``.
+
+    With ``W = (XᵀX)⁻¹`` of the current set (it spans: ``best`` is finite), replacing row
+    ``x_i`` by ``x_c`` is the rank-two update ``XᵀX + x_c x_cᵀ − x_i x_iᵀ``; Woodbury's identity
+    gives every new ``α_n(t)`` from ``W``, the current ``α`` and a 2×2 inverse per candidate —
+    O(n) per (candidate, target) instead of a pseudo-inverse per candidate. A candidate's
+    ``max_t Λ(t)`` is at least its maximum over the :data:`_PRUNE_TARGETS` targets that are
+    worst for the current set, so candidates not below ``best`` there are dropped; the rest are
+    evaluated at every target in ascending order of that bound, stopping when the bound
+    exceeds the best value found (branch and bound: the minimum is exact). The winner is
+    re-evaluated by :func:`_lebesgue_many` (which also applies the rank rule); if the two
+    disagree (a nearly singular update) this position falls back to
+    :func:`_best_exchange_exact`.
+    """
+    X = Xc[S]                                            # (n, r)
+    n = len(S)
+    W = np.linalg.inv(X.T @ X)
+    XW = X @ W
+    P = XW @ XtT                                         # (n, T): α of the current set
+    F = Xc[free]                                         # (C, r)
+    FW = F @ W
+    g = np.einsum("cr,cr->c", FW, F)                     # x_cᵀ W x_c
+    e = FW @ X[i]                                        # x_cᵀ W x_i
+    h = float(XW[i] @ X[i])                              # x_iᵀ W x_i
+    E = XW @ F.T                                         # (n, C): x_nᵀ W x_c
+    hc = XW @ X[i]                                       # (n,): x_nᵀ W x_i
+    P0, E0, hc0 = P.copy(), E.copy(), hc.copy()
+    P0[i], E0[i], hc0[i] = 0.0, 0.0, 0.0                 # row i is replaced, not updated
+    det = (1.0 + g) * (h - 1.0) - e * e
+
+    def lam(cidx, tidx):
+        out = np.empty(len(cidx))
+        step = max(1, _CHUNK // (n * len(tidx)))
+        for lo in range(0, len(cidx), step):
+            c = cidx[lo:lo + step]
+            R = FW[c] @ XtT[:, tidx]                     # (c, t): x_cᵀ W x_t
+            pi = P[i, tidx][None]                        # x_iᵀ W x_t
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                A = ((h - 1.0) * R - e[c, None] * pi) / det[c, None]
+                B = ((1.0 + g[c, None]) * pi - e[c, None] * R) / det[c, None]
+                new = np.abs(R - g[c, None] * A - e[c, None] * B)          # the new capture
+                rest = np.abs(P0[:, None, tidx] - E0[:, c, None] * A[None]
+                              - hc0[:, None, None] * B[None]).sum(axis=0)
+                v = (new + rest).max(axis=1)
+            out[lo:lo + step] = np.where(np.isfinite(v), v, np.inf)
+        return out
+
+    limit = best * (1 - 1e-9)
+    cur = np.abs(P).sum(axis=0)                          # Λ(t) of the current set
+    worst = np.argsort(cur)[-_PRUNE_TARGETS:]
+    bound = lam(np.arange(len(free)), worst)
+    order = np.argsort(bound, kind="stable")
+    order = order[bound[order] < limit]
+    allt = np.arange(XtT.shape[1])
+    k_best, lam_best = -1, limit
+    block = 32
+    for lo in range(0, len(order), block):
+        c = order[lo:lo + block]
+        if bound[c[0]] >= lam_best:
+            break
+        v = lam(c, allt)
+        j = int(np.argmin(v))
+        if v[j] < lam_best:
+            k_best, lam_best = int(c[j]), float(v[j])
+    if k_best < 0:
+        return -1, np.inf
+    sets = X.copy()[None]
+    sets[0, i] = Xc[free[k_best]]
+    exact = float(_lebesgue_many(sets, XtT)[0])
+    if abs(exact - lam_best) <= 1e-6 * lam_best:
+        return k_best, exact
+    return _best_exchange_exact(Xc, XtT, S, i, free)
 
 
 def uniform_in_time(n_candidates: int, count: int) -> np.ndarray:
@@ -318,10 +590,12 @@ class CapturePlan:
     site: dict
     dates: tuple
     warnings: list = field(default_factory=list)
+    estimated_seconds: float | None = None   # estimate_cost before the work [s]
 
     def to_json(self) -> dict:
         return {"site": self.site, "dates": list(self.dates), "order": self.order,
                 "count": len(self.times), "candidates": self.candidates,
+                "estimated_seconds": self.estimated_seconds,
                 "targets": self.targets, "target_rank": self.target_rank,
                 "captures": [{"time": t, "zenith": float(z), "azimuth": float(a),
                               "elevation": float(90 - z), "direction": [float(v) for v in d]}
@@ -331,9 +605,70 @@ class CapturePlan:
                 "warnings": self.warnings}
 
 
+def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> dict:
+    """Estimated work of :func:`plan_captures` before any is done (upper bounds).
+
+    Parameters
+    ----------
+    days : int
+        Days of the date range.
+    step_minutes : float
+        [min] grid step.
+    order, count : int
+        Steering order and captures.
+
+    Returns
+    -------
+    dict
+        ``grid_times`` (times of the grid), ``thinned`` (at most this many of them enter the
+        farthest-point sampling), ``sun_nodes`` (SPA evaluations besides ~1000 exact ones),
+        ``exchange_flops`` (floating-point operations of the exchange search, at most
+        :data:`_MAX_PASSES` passes from each of two starts), ``seconds`` (a pessimistic run
+        time [s] on one slow core; measured runs take a third to a tenth of it) and
+        ``limiting``: the option that drives it (``"--count"`` or ``"--step"``).
+    """
+    per_day = int(np.floor(24 * 60 / step_minutes))
+    m = max(1, int(THIN_MINUTES // step_minutes))
+    grid = days * per_day
+    thinned = days * -(-per_day // m)
+    nodes = int(days * 24 * 60 / NODE_MINUTES) + 5
+    n, r, T = int(count), (int(order) + 1) ** 2, TARGET_SIZE
+    C = POOL_SIZE + n
+    per_position = (2 * C * r * r + 2 * n * r * (C + T) + 2 * r * r * (T + n) + r ** 3
+                    + 8 * n * C * _PRUNE_TARGETS + 8 * n * T * 64 + 2 * n * r * r)
+    flops = 2 * _MAX_PASSES * n * per_position + 2 * n * C * r * r
+    times = {"--step": grid * 0.5e-6 + nodes * 10e-6 + thinned * (POOL_SIZE + TARGET_SIZE) * 6e-9,
+             "--count": flops / 1e9}
+    return {"grid_times": grid, "thinned": thinned, "sun_nodes": nodes, "exchange_flops": flops,
+            "seconds": 1.0 + sum(times.values()), "limiting": max(times, key=times.get)}
+
+
+def _check_cost(days, step_minutes, order, count) -> dict:
+    """:func:`estimate_cost`, refusing a request estimated over :data:`MAX_SECONDS`."""
+    cost = estimate_cost(days=days, step_minutes=step_minutes, order=order, count=count)
+    if cost["seconds"] <= MAX_SECONDS:
+        return cost
+    est = cost["seconds"]
+    took = f"{est / 60:.0f} min" if est < 5400 else f"{est / 3600:.0f} h"
+    if cost["limiting"] == "--count":
+        lo, hi = (order + 1) ** 2, int(count)        # the largest count within the bound
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            ok = estimate_cost(days=days, step_minutes=step_minutes, order=order,
+                               count=mid)["seconds"] <= MAX_SECONDS
+            lo, hi = (mid, hi) if ok else (lo, mid)
+        advice = f"lower --count to at most {lo} at order {order}"
+    else:
+        advice = "raise --step or shorten the date range"
+    raise InputError(f"this plan would take about {took} (estimated for {count} captures at "
+                     f"order {order}, {cost['grid_times']} grid times; the limit is "
+                     f"{MAX_SECONDS:g} s): {advice}")
+
+
 def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                   count: int | None = None, min_altitude: float = 5.0,
-                  step_minutes: float = 10.0, sky="clear") -> CapturePlan:
+                  step_minutes: float = 10.0, sky="clear", exhaustive: bool = False,
+                  progress=None) -> CapturePlan:
     """Choose ``count`` capture times on ``date`` … ``until`` that steer best to every sun of
     the range.
 
@@ -351,13 +686,25 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
     min_altitude : float
         [°] sun elevation below which no capture or target is taken.
     step_minutes : float
-        Time grid of candidates and targets.
+        [min] time grid of candidates and targets.
     sky : str
         Sky model of the sky-error estimate.
+    exhaustive : bool
+        Search as before the fast planner: the SPA at every grid time, farthest-point sampling
+        over all of them and every exchange by a batched pseudo-inverse. Slow (minutes at fine
+        steps or high order); kept to measure the fast planner against.
+    progress : callable, optional
+        ``progress(done, total, what)`` after each stage and exchange pass.
 
     Returns
     -------
     CapturePlan
+
+    Raises
+    ------
+    InputError
+        Bad options, polar night, or a request whose :func:`estimate_cost` exceeds
+        :data:`MAX_SECONDS` (before any work; the message names the option to change).
     """
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= 8:
         raise InputError(f"--order must be an integer in 0 … 8, got {order!r}")
@@ -368,24 +715,69 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
     if count < needed:
         raise InputError(f"order {order} needs at least {needed} captures; --count is {count} "
                          f"(lower --order or raise --count)")
-    times, pos = candidate_times(site, date, until, zone=zone, step_minutes=step_minutes,
-                                 min_altitude=min_altitude)
-    D = pos.direction
-    if count > len(D):
-        raise InputError(f"--count {count} is more than the {len(D)} daylight times on the grid "
+    d0, d1, n_days = _check_range(date, until, step_minutes, min_altitude)
+    cost = _check_cost(n_days, step_minutes, order, count)
+
+    def say(done, total, what):
+        if progress is not None:
+            progress(done, total, what)
+
+    total = 3 + 2 * _MAX_PASSES
+    say(0, total, f"sun positions (estimated ≤ {cost['seconds']:.0f} s)")
+    if exhaustive:
+        times, pos = candidate_times(site, d0, d1, zone=zone, step_minutes=step_minutes,
+                                     min_altitude=min_altitude)
+        n_day = len(times)
+        thin, D_thin = np.arange(n_day), pos.direction
+    else:
+        grid = _Grid(d0, n_days, int(np.floor(24 * 60 / step_minutes)), float(step_minutes),
+                     zone)
+        flat, secs, path = _daylight(grid, site, min_altitude)
+        if not len(flat):
+            raise _polar_night(site, d0, d1, min_altitude)
+        n_day = len(flat)
+        m = max(1, int(THIN_MINUTES // step_minutes))
+        thin = np.flatnonzero(flat % grid.per_day % m == 0)
+        if m == 1 or len(thin) < min(n_day, POOL_SIZE + TARGET_SIZE):
+            thin = np.arange(n_day)
+        D_thin = path.direction(secs[thin])
+    if count > n_day:
+        raise InputError(f"--count {count} is more than the {n_day} daylight times on the grid "
                          f"(use a finer --step)")
-    uni = uniform_in_time(len(D), count)
-    pool = np.unique(np.concatenate([_spread(D, POOL_SIZE), uni]))
-    tgt = _spread(D, TARGET_SIZE, start=len(D) // 2)
+    say(1, total, f"thinning {len(thin)} of {n_day} daylight times")
+    uni = uniform_in_time(n_day, count)
+    pool = np.unique(np.concatenate([thin[_spread(D_thin, POOL_SIZE)], uni]))
+    tgt = thin[_spread(D_thin, TARGET_SIZE, start=len(thin) // 2)]
+    need = np.unique(np.concatenate([pool, tgt, uni]))   # daylight indices with exact positions
+    if exhaustive:
+        t_need = [times[j] for j in need]
+        D, zen, azi = pos.direction[need], pos.zenith[need], pos.azimuth[need]
+    else:
+        t_need = [grid.time(flat[j]) for j in need]
+        exact = sun_position(t_need, site)
+        D, zen, azi = exact.direction, exact.zenith, exact.azimuth
+    at = lambda idx: np.searchsorted(need, idx)   # noqa: E731  daylight index → row of D
     start = np.searchsorted(pool, uni) if len(uni) == count else None
-    chosen = np.sort(pool[select_captures(D[pool], D[tgt], count=count, order=order,
-                                          starts=() if start is None else (start,))])
-    quality = steering_quality(D[chosen], D[tgt], order=order, sky=sky)
+    n_starts = 1 if start is None else 2
+    total = 3 + n_starts * _MAX_PASSES
+    say(2, total, f"exchange over {len(pool)} candidates and {len(tgt)} targets")
+
+    def passes(done, _total, lam):
+        say(2 + done, total, f"exchange pass {1 + (done - 1) % _MAX_PASSES} of start "
+                             f"{1 + (done - 1) // _MAX_PASSES}/{n_starts}: max Λ {lam:.3g}")
+
+    sel = select_captures(D[at(pool)], D[at(tgt)], count=count, order=order,
+                          starts=() if start is None else (start,), fast=not exhaustive,
+                          report=passes)
+    chosen = at(np.sort(pool[sel]))
+    D_tgt = D[at(tgt)]
+    quality = steering_quality(D[chosen], D_tgt, order=order, sky=sky)
     try:
-        baseline = steering_quality(D[uni], D[tgt], order=order, sky=sky)
+        baseline = steering_quality(D[at(uni)], D_tgt, order=order, sky=sky)
     except InputError as exc:  # e.g. duplicate directions on a coarse grid
         baseline = {"error": str(exc)}
-    r = _target_frame(D[tgt], order).shape[1]
+    r = _target_frame(D_tgt, order).shape[1]
+    say(total, total, "done")
     warnings = []
     if r < needed:
         warnings.append(f"the sun directions of these dates span rank {r} of the {needed} "
@@ -394,11 +786,11 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
     if quality["outside_span_max"] > 1e-2:
         warnings.append(f"some target suns lie {100 * quality['outside_span_max']:.1f}% outside "
                         "what the planned captures span")
-    d1 = parse_date(date) if until is None else parse_date(until, "--until")
-    return CapturePlan(times=[times[i].isoformat() for i in chosen], zenith=pos.zenith[chosen],
-                       azimuth=pos.azimuth[chosen], direction=D[chosen], quality=quality,
-                       baseline=baseline, target_rank=r, candidates=len(D), targets=len(tgt),
+    return CapturePlan(times=[t_need[i].isoformat() for i in chosen], zenith=zen[chosen],
+                       azimuth=azi[chosen], direction=D[chosen], quality=quality,
+                       baseline=baseline, target_rank=r, candidates=n_day, targets=len(tgt),
                        order=int(order), site={"latitude": site.latitude,
                                                "longitude": site.longitude,
                                                "elevation": site.elevation},
-                       dates=(parse_date(date).isoformat(), d1.isoformat()), warnings=warnings)
+                       dates=(d0.isoformat(), d1.isoformat()), warnings=warnings,
+                       estimated_seconds=float(cost["seconds"]))
