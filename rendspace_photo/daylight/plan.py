@@ -50,7 +50,7 @@ from .sun import Site, sun_position
 
 __all__ = ["CapturePlan", "plan_captures", "candidate_times", "select_captures",
            "steering_quality", "uniform_in_time", "parse_date", "parse_zone", "estimate_cost",
-           "MAX_DAYS", "POOL_SIZE", "TARGET_SIZE", "MAX_SECONDS", "THIN_MINUTES", "NODE_MINUTES"]
+           "MAX_DAYS", "POOL_SIZE", "TARGET_SIZE", "MAX_SECONDS", "THIN_LIMIT", "NODE_MINUTES"]
 
 #: Longest date range [days] a plan takes.
 MAX_DAYS = 3 * 366
@@ -59,9 +59,10 @@ POOL_SIZE = 400
 TARGET_SIZE = 300
 #: A request whose estimated planning time (:func:`estimate_cost`) is longer [s] is refused.
 MAX_SECONDS = 120.0
-#: Farthest-point sampling runs on every m-th grid time of a day, m = ⌊THIN_MINUTES / step⌋
-#: (≥ 1): ≤ 1° of sun arc between neighbours (the sun moves ≤ 0.25°/min).
-THIN_MINUTES = 4.0
+#: Farthest-point sampling runs on all daylight times up to this many; above, on every m-th
+#: time of each day (the smallest m that keeps at most this many: m = 8 at the longest range
+#: and the finest step, 4 minutes or ≤ 1° of sun arc between neighbours).
+THIN_LIMIT = 200_000
 #: [min] spacing of the SPA nodes between which sun directions are cubic-interpolated
 #: (worst error 3e-5° against the SPA at every time, measured at latitudes −33 … 89°).
 NODE_MINUTES = 20.0
@@ -628,9 +629,8 @@ def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> 
         ``limiting``: the option that drives it (``"--count"`` or ``"--step"``).
     """
     per_day = int(np.floor(24 * 60 / step_minutes))
-    m = max(1, int(THIN_MINUTES // step_minutes))
     grid = days * per_day
-    thinned = days * -(-per_day // m)
+    thinned = min(grid, THIN_LIMIT + days)
     nodes = int(days * 24 * 60 / NODE_MINUTES) + 5
     n, r, T = int(count), (int(order) + 1) ** 2, TARGET_SIZE
     C = POOL_SIZE + n
@@ -668,7 +668,7 @@ def _check_cost(days, step_minutes, order, count) -> dict:
 def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                   count: int | None = None, min_altitude: float = 5.0,
                   step_minutes: float = 10.0, sky="clear", exhaustive: bool = False,
-                  progress=None) -> CapturePlan:
+                  thin_limit: int = THIN_LIMIT, progress=None) -> CapturePlan:
     """Choose ``count`` capture times on ``date`` … ``until`` that steer best to every sun of
     the range.
 
@@ -693,6 +693,9 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         Search as before the fast planner: the SPA at every grid time, farthest-point sampling
         over all of them and every exchange by a batched pseudo-inverse. Slow (minutes at fine
         steps or high order); kept to measure the fast planner against.
+    thin_limit : int
+        Farthest-point sampling runs on at most about this many daylight times (every m-th
+        time of each day); :data:`THIN_LIMIT` by default, lower only to measure thinning.
     progress : callable, optional
         ``progress(done, total, what)`` after each stage and exchange pass.
 
@@ -736,10 +739,11 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         if not len(flat):
             raise _polar_night(site, d0, d1, min_altitude)
         n_day = len(flat)
-        m = max(1, int(THIN_MINUTES // step_minutes))
-        thin = np.flatnonzero(flat % grid.per_day % m == 0)
-        if m == 1 or len(thin) < min(n_day, POOL_SIZE + TARGET_SIZE):
-            thin = np.arange(n_day)
+        thin = np.arange(n_day)
+        for m in range(2, grid.per_day + 1):
+            if len(thin) <= max(int(thin_limit), POOL_SIZE + TARGET_SIZE):
+                break
+            thin = np.flatnonzero(flat % grid.per_day % m == 0)
         D_thin = path.direction(secs[thin])
     if count > n_day:
         raise InputError(f"--count {count} is more than the {n_day} daylight times on the grid "

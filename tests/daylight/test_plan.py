@@ -9,8 +9,10 @@ from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 from rendspace_photo.bench.dome import DOME_SIZE
 from rendspace_photo.bench.plan import dome_steering_errors, fibonacci_reachable, steering_errors
 from rendspace_photo.daylight import Site, sun_position
-from rendspace_photo.daylight.plan import (candidate_times, parse_zone, plan_captures,
-                                           select_captures, uniform_in_time)
+from rendspace_photo.daylight.plan import (MAX_SECONDS, candidate_times, estimate_cost,
+                                           parse_zone, plan_captures, select_captures,
+                                           steering_quality, uniform_in_time)
+from rendspace_photo.daylight.steer import design
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
 from tests.conftest import assert_clean_error
@@ -162,3 +164,113 @@ def test_cli_plan_json(cli):
 ])
 def test_cli_plan_errors(cli, argv, needle):
     assert_clean_error(cli("plan", *argv), contains=needle)
+
+
+# --- the fast planner (issue 12, item 14) -----------------------------------------------------
+def _lebesgue_everywhere(plan, directions):
+    """max Λ of a plan's captures over every given sun (not only the planner's 300 targets)."""
+    return float(np.abs(design(plan.direction, order=plan.order).alpha(directions)).sum(1).max())
+
+
+def test_fast_daylight_grid_is_that_of_the_spa():
+    # interpolated sun path, decisions near the threshold by the SPA: the same times, with DST
+    # (2026-03-29) and a horizon threshold (refraction switch) inside the range
+    from rendspace_photo.daylight.plan import _check_range, _daylight, _Grid
+
+    zone = parse_zone(tz="Europe/Oslo")
+    site = Site(latitude=69.6, longitude=18.9)
+    times, pos = candidate_times(site, "2026-03-20", "2026-04-05", zone=zone, step_minutes=7,
+                                 min_altitude=-1.0)
+    d0, _, n_days = _check_range("2026-03-20", "2026-04-05", 7, -1.0)
+    grid = _Grid(d0, n_days, int(24 * 60 // 7), 7.0, zone)
+    flat, secs, path = _daylight(grid, site, -1.0)
+    assert [grid.time(f) for f in flat] == times
+    angle = np.degrees(np.arccos(np.clip((path.direction(secs) * pos.direction).sum(1), -1, 1)))
+    assert angle.max() < 1e-4                   # [°] measured 2.8e-5 (20-minute SPA nodes)
+
+
+def test_fast_exchange_picks_the_same_captures_as_the_exact_one(rng):
+    cand = rng.normal(size=(300, 3))
+    cand[:, 2] = np.abs(cand[:, 2])
+    cand /= np.linalg.norm(cand, axis=1, keepdims=True)
+    for order in (2, 4):
+        count = (order + 1) ** 2 + 2
+        fast = select_captures(cand, cand[:200], count=count, order=order)
+        exact = select_captures(cand, cand[:200], count=count, order=order, fast=False)
+        assert sorted(fast.tolist()) == sorted(exact.tolist())
+
+
+def test_fast_planner_equals_exhaustive_when_nothing_is_thinned():
+    kw = dict(until="2026-06-30", zone=ZONE, step_minutes=5.0)
+    fast, full = (plan_captures(PARIS, "2026-06-01", exhaustive=e, **kw) for e in (False, True))
+    assert fast.times == full.times
+    np.testing.assert_allclose(fast.direction, full.direction, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("order", [2, 4])
+def test_thinned_planner_keeps_the_optimum(order):
+    # January 2026 at a 1-minute grid (13,728 daylight times), the farthest-point sampling on
+    # every 4th time of a day (4 minutes, as at the longest range and finest step) against the
+    # exhaustive planner, on every daylight sun of the grid (max Λ) and on every 13th (sky
+    # error). Measured thinned / exhaustive: max Λ 1.968 / 2.004 (order 2), 2.603 / 2.660
+    # (order 4); sky error worst 18.3% / 17.0%, 10.3% / 10.3%, median 10.9% / 10.9%,
+    # 5.2% / 5.2%. Every 3rd time: 2.138 / 2.004, 2.733 / 2.660 — within the planner's own
+    # spread across grid steps (±15%, docs/daylight.md)
+    kw = dict(until="2026-01-31", zone=ZONE, step_minutes=1.0, order=order)
+    thin = plan_captures(PARIS, "2026-01-01", thin_limit=4000, **kw)
+    full = plan_captures(PARIS, "2026-01-01", exhaustive=True, **kw)
+    _, pos = candidate_times(PARIS, "2026-01-01", "2026-01-31", zone=ZONE, step_minutes=1.0)
+    assert thin.candidates == full.candidates == len(pos.zenith)
+    lam_thin, lam_full = (_lebesgue_everywhere(p, pos.direction) for p in (thin, full))
+    assert lam_thin <= 1.10 * lam_full, (lam_thin, lam_full)
+    sky_thin, sky_full = (steering_quality(p.direction, pos.direction[::13], order=order)
+                          for p in (thin, full))
+    assert sky_thin["sky_error_worst"] <= sky_full["sky_error_worst"] + 0.02
+    assert sky_thin["sky_error_median"] <= 1.10 * sky_full["sky_error_median"]
+
+
+def test_longest_range_at_the_finest_step_runs():
+    # the documented extreme range and step (1098 days, 0.5 min: 3.2 million grid times, 1.4
+    # million in daylight; the issue's order 8 took > 600 s, now seconds): order 2 here
+    seen = []
+    plan = plan_captures(PARIS, "2026-01-01", until="2029-01-02", zone=ZONE, step_minutes=0.5,
+                         progress=lambda i, n, what: seen.append((i, n)))
+    assert plan.candidates > 1_000_000 and plan.target_rank == 9
+    assert plan.quality["design"]["rank"] == 9
+    assert plan.quality["lebesgue_max"] < plan.baseline["lebesgue_max"]
+    assert seen[-1][0] == seen[-1][1] and [i for i, _ in seen] == sorted(i for i, _ in seen)
+    for t, z in zip(plan.times, plan.zenith):       # exact SPA positions of the printed times
+        np.testing.assert_allclose(sun_position(t, PARIS).zenith[0], z, atol=1e-9)
+
+
+def test_cost_estimate_accepts_every_documented_default():
+    # the longest range at the finest step at every order with the default count
+    for order in range(9):
+        cost = estimate_cost(days=3 * 366, step_minutes=0.5, order=order,
+                             count=(order + 1) ** 2 + 1)
+        assert cost["seconds"] <= MAX_SECONDS, (order, cost)
+
+
+def test_cli_refuses_an_absurd_plan_before_any_work(cli, monkeypatch):
+    from rendspace_photo.daylight import plan as plan_module
+
+    def no_work(*a, **k):
+        raise AssertionError("the sun was positioned before the cost was checked")
+
+    monkeypatch.setattr(plan_module, "_daylight", no_work)
+    monkeypatch.setattr(plan_module, "candidate_times", no_work)
+    res = cli("plan", "--lat", "48", "--lon", "2", "--date", "2026-01-01", "--until",
+              "2029-01-02", "--utc-offset", "+01:00", "--step", "0.5", "--count", "5000")
+    assert_clean_error(res, contains="lower --count to at most")
+
+
+def test_cli_plan_progress_only_on_a_terminal(cli, monkeypatch):
+    import sys
+
+    argv = ("plan", "--lat", "48.85", "--lon", "2.35", "--date", "2026-06-01", "--until",
+            "2026-06-30", "--utc-offset", "+02:00", "--step", "30")
+    res = cli(*argv)
+    assert res.code == 0 and "exchange pass" not in res.err and "[" not in res.err  # a pipe
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    res = cli(*argv)
+    assert res.code == 0 and "exchange pass" in res.err and "done" in res.err
