@@ -26,6 +26,12 @@ For every target the relative RMS image error of eq. 11 is compared with the *or
 least-squares best combination of the same capture images against the true image (known on a
 fixture). Rows give the worst and median error and their ratios to the oracle's worst and
 median; ``seconds`` is the planning time (``plan_captures``), 0 for the fixed spreads.
+
+Speed rows (:func:`speed_rows`, :data:`SPEED_CASES`): the fast planner against the exhaustive
+one it replaced (SPA at every grid time, farthest-point sampling over all of them, every
+exchange by a batched pseudo-inverse) — time, max Λ over every daylight sun of the grid and the
+sky error; quick run January 2026 on a 1-minute grid at order 2, full run the year 2026 on a
+2-minute grid at order 4.
 """
 from __future__ import annotations
 
@@ -37,7 +43,7 @@ import numpy as np
 from . import BenchConfig, register
 
 __all__ = ["bench_plan", "steering_errors", "dome_steering_errors", "error_summary",
-           "fibonacci_reachable", "CASES"]
+           "fibonacci_reachable", "speed_rows", "CASES", "SPEED_CASES"]
 
 N_CAPTURES = 10
 ORDER = 2
@@ -168,6 +174,49 @@ def bench_plan(cfg: BenchConfig, say) -> list[dict]:
                     rows.append(_row(label, scene_name, method, order, count, s, e,
                                      len(targets)))
                     say("  " + rows[-1]["note"])
+    for case, d0, d1, step_s, order in SPEED_CASES[:1] if cfg.quick else SPEED_CASES[1:]:
+        rows += speed_rows(site, zone, case, d0, d1, step_minutes=step_s, order=order)
+        for r in rows[-2:]:
+            say("  " + r["note"])
+    return rows
+
+
+#: (name, first day, last day, step [min], order) of the speed rows; quick run: the first.
+SPEED_CASES = (("January 2026, 1-min grid", "2026-01-01", "2026-01-31", 1.0, 2),
+               ("2026, 2-min grid, K=4", "2026-01-01", "2026-12-31", 2.0, 4))
+
+
+def speed_rows(site, zone, case, d0, d1, *, step_minutes: float, order: int) -> list[dict]:
+    """The fast planner against the exhaustive one (the method before it) on one case.
+
+    Rows give the planning time [s], ``lebesgue_all`` (max Λ of the captures over every
+    daylight sun of the grid, not only the planner's targets) and the sky error worst / median
+    at every 13th of those suns.
+    """
+    from ..daylight.plan import candidate_times, plan_captures, steering_quality
+    from ..daylight.steer import design
+
+    _, pos = candidate_times(site, d0, d1, zone=zone, step_minutes=step_minutes)
+    rows = []
+    for method, exhaustive in (("plan_captures (fast)", False),
+                               ("plan_captures (exhaustive, before)", True)):
+        t0 = time.perf_counter()
+        plan = plan_captures(site, d0, until=d1, zone=zone, order=order,
+                             step_minutes=step_minutes, exhaustive=exhaustive)
+        secs = time.perf_counter() - t0
+        lam = float(np.abs(design(plan.direction, order=order).alpha(pos.direction))
+                    .sum(axis=1).max())
+        q = steering_quality(plan.direction, pos.direction[::13], order=order)
+        rows.append({"bench": "plan", "case": case, "storage": "", "method": method,
+                     "seconds": secs, "max_rel_error": None, "order": order,
+                     "captures": len(plan.times), "daylight_times": len(pos.zenith),
+                     "lebesgue_all": lam, "sky_error_worst": q["sky_error_worst"],
+                     "sky_error_median": q["sky_error_median"],
+                     "note": f"plan speed, {case}, {method} ({len(plan.times)} captures, order "
+                             f"{order}): {secs:.2f} s; max Λ over all {len(pos.zenith)} "
+                             f"daylight suns {lam:.3f}, sky error worst "
+                             f"{100 * q['sky_error_worst']:.1f}% / median "
+                             f"{100 * q['sky_error_median']:.1f}%"})
     return rows
 
 
