@@ -24,6 +24,39 @@ polynomials of degree ≤ K in the sun direction. Where the captures are taken d
   ``max_t Λ(t)`` most, until no exchange helps (every replacement of a position is evaluated in
   one batch); the better result is kept, so the plan's ``max Λ`` is never worse than the
   uniform spread's on the thinned targets.
+* **Speed** (issue 12, item 14: 1098 days at a 0.5-minute step, order 8 — 3.2 million grid
+  times — took over 600 s; the profile: SPA and the Python time objects of every grid time
+  ~45%, the farthest-point sampling over 1.4 million directions ~10%, the exchange's batched
+  pseudo-inverses at order 8 the rest). Now:
+
+  - *Sun path.* The SPA runs every :data:`NODE_MINUTES` (20 min); the geometric direction
+    between is cubic-interpolated and refracted by the SPA's own formula (≤ 3e-5° from the SPA
+    at every time, measured at latitudes −33 … 89°). Daylight decisions within 1e-3° of
+    ``min_altitude`` (or of the SPA's refraction switch) are made by the SPA itself, so the
+    daylight times are exactly those of :func:`candidate_times`. Everything the exchange and the
+    report see — pool, targets, the uniform-in-time times — gets exact SPA positions.
+  - *Thinning.* Up to :data:`THIN_LIMIT` (800 000) daylight times the sampling runs on all of
+    them and the plan is the exhaustive planner's (the same times in every case tried, among
+    them the issue's 1-minute order-2 case). Above, it runs on every m-th time of each day
+    (m = 2 at the longest range and the 0.5-minute step). Thinning changes the plan the way any
+    perturbation of the grid does, not for the worse on average: max Λ over *every* daylight sun
+    of the grid, thinned / exhaustive, January 2026 at a 1-minute grid, thinned 4×: 1.968 /
+    2.004 (order 2), 2.603 / 2.660 (order 4), sky error worst 18.3% / 17.0% and 10.3% / 10.3%;
+    thinned 3×: 2.138 / 2.004 and 2.733 / 2.660; the issue's 1-minute case thinned 2×, 3×, 4×:
+    2.646, 2.509, 2.588 against 2.446; its 0.5-minute case (order 2) unthinned 2.607, thinned
+    2× 2.764, 8× 2.440. The exhaustive planner itself moves by ±15% with the grid step
+    (March–May, order 4, steps 1 … 6 min: max Λ 3.67 … 4.59).
+  - *Exchange.* Each replacement is a rank-two update of the current set's inverse
+    (:func:`_best_exchange`: Woodbury, O(n) per candidate and target), candidates are screened on
+    the 16 worst targets and the rest evaluated by branch and bound; the winner is checked by
+    the batched pseudo-inverse. The same exchanges as evaluating every one (identical plans in
+    every case tried, orders 2 … 8); a start that misses the target rank by two or more
+    dimensions (uniform in time at order 8) is dropped at once, as no single exchange can fix it.
+  - *Cost.* :func:`estimate_cost` bounds the work before any is done; a request estimated over
+    :data:`MAX_SECONDS` is refused, naming the option to change (``--count``: the exchange grows
+    as its cube). Every documented range, step and order with the default count is accepted.
+
+  The issue's command now takes ~6 s, its 1-minute order-2 case ~3 s (2 shared cores).
 
 Reported (:class:`CapturePlan`): times (ISO, zone-aware), zenith, azimuth, directions, the
 design's rank, needed dimensions and condition number, the target rank, ``max Λ`` and the
@@ -59,10 +92,10 @@ POOL_SIZE = 400
 TARGET_SIZE = 300
 #: A request whose estimated planning time (:func:`estimate_cost`) is longer [s] is refused.
 MAX_SECONDS = 120.0
-#: Farthest-point sampling runs on all daylight times up to this many; above, on every m-th
-#: time of each day (the smallest m that keeps at most this many: m = 8 at the longest range
-#: and the finest step, 4 minutes or ≤ 1° of sun arc between neighbours).
-THIN_LIMIT = 200_000
+#: Farthest-point sampling runs on all daylight times up to this many (the plan is then the
+#: exhaustive planner's); above, on every m-th time of each day, the smallest m that keeps at
+#: most this many (m = 2 at the longest range and the finest step: 1 minute, ≤ 0.25° of arc).
+THIN_LIMIT = 800_000
 #: [min] spacing of the SPA nodes between which sun directions are cubic-interpolated
 #: (worst error 3e-5° against the SPA at every time, measured at latitudes −33 … 89°).
 NODE_MINUTES = 20.0
@@ -625,7 +658,7 @@ def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> 
         farthest-point sampling), ``sun_nodes`` (SPA evaluations besides ~1000 exact ones),
         ``exchange_flops`` (floating-point operations of the exchange search, at most
         :data:`_MAX_PASSES` passes from each of two starts), ``seconds`` (a pessimistic run
-        time [s] on one slow core; measured runs take a third to a tenth of it) and
+        time [s]; measured runs took a tenth to a half of it) and
         ``limiting``: the option that drives it (``"--count"`` or ``"--step"``).
     """
     per_day = int(np.floor(24 * 60 / step_minutes))
