@@ -431,9 +431,9 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
     total = len(all_starts) * max_passes
     result, result_lam = None, np.inf
     for n, start in enumerate(all_starts):
-        def tick(p, lam, n=n):
+        def tick(p, lam, n=n, before=result_lam):
             if report is not None:
-                report(n * max_passes + p, total, min(lam, result_lam))
+                report(n * max_passes + p, total, min(lam, before))
         S, lam = _exchange(Xc, XtT, list(start), max_passes, fast=fast, tick=tick)
         if lam < result_lam:
             result, result_lam = S, lam
@@ -781,7 +781,7 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
     if count > n_day:
         raise InputError(f"--count {count} is more than the {n_day} daylight times on the grid "
                          f"(use a finer --step)")
-    say(1, total, f"thinning {len(thin)} of {n_day} daylight times")
+    say(1, total, f"farthest-point sampling of {len(thin)} of {n_day} daylight times")
     uni = uniform_in_time(n_day, count)
     pool = np.unique(np.concatenate([thin[_spread(D_thin, POOL_SIZE)], uni]))
     tgt = thin[_spread(D_thin, TARGET_SIZE, start=len(thin) // 2)]
@@ -793,15 +793,17 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         t_need = [grid.time(flat[j]) for j in need]
         exact = sun_position(t_need, site)
         D, zen, azi = exact.direction, exact.zenith, exact.azimuth
-    at = lambda idx: np.searchsorted(need, idx)   # noqa: E731  daylight index → row of D
+    def at(idx):                                  # daylight index → row of D
+        return np.searchsorted(need, idx)
+
     start = np.searchsorted(pool, uni) if len(uni) == count else None
     n_starts = 1 if start is None else 2
     total = 3 + n_starts * _MAX_PASSES
     say(2, total, f"exchange over {len(pool)} candidates and {len(tgt)} targets")
 
     def passes(done, _total, lam):
-        say(2 + done, total, f"exchange pass {1 + (done - 1) % _MAX_PASSES} of start "
-                             f"{1 + (done - 1) // _MAX_PASSES}/{n_starts}: max Λ {lam:.3g}")
+        say(2 + done, total, f"exchange passes from start {1 + (done - 1) // _MAX_PASSES}/"
+                             f"{n_starts}: max Λ {lam:.3g}")
 
     sel = select_captures(D[at(pool)], D[at(tgt)], count=count, order=order,
                           starts=() if start is None else (start,), fast=not exhaustive,

@@ -12,8 +12,8 @@ from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.plan import (MAX_SECONDS, candidate_times, estimate_cost,
                                            parse_zone, plan_captures, select_captures,
                                            steering_quality, uniform_in_time)
-from rendspace_photo.daylight.steer import design
 from rendspace_photo.daylight.sky import get_sky
+from rendspace_photo.daylight.steer import design
 from rendspace_photo.errors import InputError
 from tests.conftest import assert_clean_error
 
@@ -182,7 +182,7 @@ def test_fast_daylight_grid_is_that_of_the_spa():
     times, pos = candidate_times(site, "2026-03-20", "2026-04-05", zone=zone, step_minutes=7,
                                  min_altitude=-1.0)
     d0, _, n_days = _check_range("2026-03-20", "2026-04-05", 7, -1.0)
-    grid = _Grid(d0, n_days, int(24 * 60 // 7), 7.0, zone)
+    grid = _Grid(d0, n_days, 24 * 60 // 7, 7.0, zone)
     flat, secs, path = _daylight(grid, site, -1.0)
     assert [grid.time(f) for f in flat] == times
     angle = np.degrees(np.arccos(np.clip((path.direction(secs) * pos.direction).sum(1), -1, 1)))
@@ -201,7 +201,7 @@ def test_fast_exchange_picks_the_same_captures_as_the_exact_one(rng):
 
 
 def test_fast_planner_equals_exhaustive_when_nothing_is_thinned():
-    kw = dict(until="2026-06-30", zone=ZONE, step_minutes=5.0)
+    kw = {"until": "2026-06-30", "zone": ZONE, "step_minutes": 5.0}
     fast, full = (plan_captures(PARIS, "2026-06-01", exhaustive=e, **kw) for e in (False, True))
     assert fast.times == full.times
     np.testing.assert_allclose(fast.direction, full.direction, rtol=0, atol=1e-12)
@@ -216,7 +216,7 @@ def test_thinned_planner_keeps_the_optimum(order):
     # (order 4); sky error worst 18.3% / 17.0%, 10.3% / 10.3%, median 10.9% / 10.9%,
     # 5.2% / 5.2%. Every 3rd time: 2.138 / 2.004, 2.733 / 2.660 — within the planner's own
     # spread across grid steps (±15%, docs/daylight.md)
-    kw = dict(until="2026-01-31", zone=ZONE, step_minutes=1.0, order=order)
+    kw = {"until": "2026-01-31", "zone": ZONE, "step_minutes": 1.0, "order": order}
     thin = plan_captures(PARIS, "2026-01-01", thin_limit=4000, **kw)
     full = plan_captures(PARIS, "2026-01-01", exhaustive=True, **kw)
     _, pos = candidate_times(PARIS, "2026-01-01", "2026-01-31", zone=ZONE, step_minutes=1.0)
@@ -273,4 +273,4 @@ def test_cli_plan_progress_only_on_a_terminal(cli, monkeypatch):
     assert res.code == 0 and "exchange pass" not in res.err and "[" not in res.err  # a pipe
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     res = cli(*argv)
-    assert res.code == 0 and "exchange pass" in res.err and "done" in res.err
+    assert res.code == 0 and "exchange passes" in res.err and "done" in res.err
