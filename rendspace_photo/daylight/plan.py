@@ -25,9 +25,9 @@ polynomials of degree ≤ K in the sun direction. Where the captures are taken d
   one batch); the better result is kept, so the plan's ``max Λ`` is never worse than the
   uniform spread's on the thinned targets.
 * **Speed** (issue 12, item 14: 1098 days at a 0.5-minute step, order 8 — 3.2 million grid
-  times — took over 600 s; the profile: SPA and the Python time objects of every grid time
-  ~45%, the farthest-point sampling over 1.4 million directions ~10%, the exchange's batched
-  pseudo-inverses at order 8 the rest). Now:
+  times — took over 600 s. Profile: at a 1-minute step and order 2, 21 of 28 s went to the SPA
+  and a Python time object per grid time and 5.6 s to the farthest-point sampling; at order 8
+  the exchange's batched pseudo-inverses took 167 of 169 s even at a 30-minute step). Now:
 
   - *Sun path.* The SPA runs every :data:`NODE_MINUTES` (20 min); the geometric direction
     between is cubic-interpolated and refracted by the SPA's own formula (≤ 3e-5° from the SPA
@@ -44,8 +44,11 @@ polynomials of degree ≤ K in the sun direction. Where the captures are taken d
     2.004 (order 2), 2.603 / 2.660 (order 4), sky error worst 18.3% / 17.0% and 10.3% / 10.3%;
     thinned 3×: 2.138 / 2.004 and 2.733 / 2.660; the issue's 1-minute case thinned 2×, 3×, 4×:
     2.646, 2.509, 2.588 against 2.446; its 0.5-minute case (order 2) unthinned 2.607, thinned
-    2× 2.764, 8× 2.440. The exhaustive planner itself moves by ±15% with the grid step
-    (March–May, order 4, steps 1 … 6 min: max Λ 3.67 … 4.59).
+    2× 2.764, 8× 2.440; at order 8 (the issue's command, thinned 2×) 7.92 against 6.34, sky
+    error worst 9.66% / 9.63%. The exhaustive planner itself moves by ±15% with the grid step
+    (March–May, order 4, steps 1 … 6 min: max Λ 3.67 … 4.59). At order 8 both planners' max Λ
+    over every daylight sun exceeds the figure at their 300 targets (4.50, 5.36): the targets
+    sample a rank-60 space thinly.
   - *Exchange.* Each replacement is a rank-two update of the current set's inverse
     (:func:`_best_exchange`: Woodbury, O(n) per candidate and target), candidates are screened on
     the 16 worst targets and the rest evaluated by branch and bound; the winner is checked by
@@ -56,7 +59,8 @@ polynomials of degree ≤ K in the sun direction. Where the captures are taken d
     :data:`MAX_SECONDS` is refused, naming the option to change (``--count``: the exchange grows
     as its cube). Every documented range, step and order with the default count is accepted.
 
-  The issue's command now takes ~6 s, its 1-minute order-2 case ~3 s (2 shared cores).
+  The issue's command now takes ~6 s (the exhaustive planner 112 s on the same 2 shared
+  cores), its 1-minute order-2 case ~3 s (28 s before).
 
 Reported (:class:`CapturePlan`): times (ISO, zone-aware), zenith, azimuth, directions, the
 design's rank, needed dimensions and condition number, the target rank, ``max Λ`` and the
