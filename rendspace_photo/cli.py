@@ -14,9 +14,11 @@ import time
 from pathlib import Path
 
 from .cli_common import emit as _emit
+from .cli_common import end_bar as _end_bar
 from .cli_common import one_line as _one_line
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
+from .cli_common import progress as _progress
 from .errors import InputError, RendspaceError
 
 __all__ = ["main", "build_parser"]
@@ -29,32 +31,6 @@ class _UsageError(InputError):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit status 2 through main()
         raise _UsageError(f"{message} (see '{self.prog} --help')")
-
-
-_BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
-
-
-def _end_bar() -> None:
-    if _BAR["open"]:
-        print(file=sys.stderr)
-        _BAR["open"] = False
-
-
-def _progress(quiet: bool):
-    # Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
-    if quiet or not sys.stderr.isatty():
-        return None
-
-    def report(i, n, name):
-        # One line redrawn in place; the last call ends it, so later messages start clean.
-        _BAR["open"] = i < n
-        width = 24
-        done = width * i // max(n, 1)
-        bar = "#" * done + "." * (width - done)
-        end = "\n" if i >= n else ""
-        print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=sys.stderr,
-              flush=True)
-    return report
 
 
 # --- commands -------------------------------------------------------------------------------

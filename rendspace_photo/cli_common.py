@@ -6,10 +6,12 @@
 from __future__ import annotations
 
 import json
+import sys
 
 from .errors import InputError
 
-__all__ = ["one_line", "finite_json", "emit", "json_default", "parse_sets", "parse_vector"]
+__all__ = ["one_line", "finite_json", "emit", "json_default", "parse_sets", "parse_vector",
+           "progress", "end_bar"]
 
 
 def one_line(exc) -> str:
@@ -79,3 +81,34 @@ def parse_vector(text, what):
     if len(v) != 3:
         raise InputError(f"{what} expects X,Y,Z, got {text!r}")
     return v
+
+
+_BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
+
+
+def end_bar() -> None:
+    """End an open progress line, so the next message starts on a line of its own."""
+    if _BAR["open"]:
+        print(file=sys.stderr)
+        _BAR["open"] = False
+
+
+def progress(quiet: bool):
+    """A ``report(i, n, name)`` callback drawing one progress line on stderr, or None.
+
+    Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
+    """
+    # Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
+    if quiet or not sys.stderr.isatty():
+        return None
+
+    def report(i, n, name):
+        # One line redrawn in place; the last call ends it, so later messages start clean.
+        _BAR["open"] = i < n
+        width = 24
+        done = width * i // max(n, 1)
+        bar = "#" * done + "." * (width - done)
+        end = "\n" if i >= n else ""
+        print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=sys.stderr,
+              flush=True)
+    return report

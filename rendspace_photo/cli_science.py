@@ -12,6 +12,7 @@ from .cli_common import finite_json as _finite_json
 from .cli_common import json_default as _json_default
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
+from .cli_common import progress as _progress
 from .errors import InputError
 
 __all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]
@@ -545,7 +546,7 @@ def cmd_plan(args) -> int:
     t0 = time.perf_counter()
     plan = plan_captures(site, args.date, until=args.until, zone=zone, order=args.order,
                          count=args.count, min_altitude=args.min_altitude,
-                         step_minutes=args.step, sky=args.sky)
+                         step_minutes=args.step, sky=args.sky, progress=_progress(args.json))
     rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
     for w in plan.warnings:
         print(f"warning: {w}", file=sys.stderr)
