@@ -161,7 +161,8 @@ def fit_figure(space_path: Path, exposure: float, path: Path, *, tile_width: int
 def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
     """Steering error vs order against the dome truth and the oracle; truth vs steered images.
 
-    The dome (``synthetic_fixtures.dome``, 145 Tregenza patches at 96×72, cached) under the clear
+    The dome (``rendspace_photo._fixtures.dome``, 145 Tregenza patches at 96×72, cached) under
+    the clear
     sky; 25 sun captures on a Fibonacci spiral; held-out suns from
     :func:`rendspace_photo.bench.dome.held_out_suns`. The images are for the held-out sun whose
     order-2 error is the median one.
@@ -171,7 +172,7 @@ def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     from rendspace_photo.bench.dome import DOME_SIZE, steering_vs_dome
     from rendspace_photo.daylight import angles_from_direction
@@ -236,7 +237,8 @@ def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
 def day_figure(path: Path = IMAGES / DAY_PICTURE, *, order: int = 3) -> dict:
     """A day's frames steered from sun captures, the dome truth beneath, and cloudiness at noon.
 
-    The dome (``synthetic_fixtures.dome``, cached) gives 25 sun captures on a Fibonacci spiral
+    The dome (``rendspace_photo._fixtures.dome``, cached) gives 25 sun captures on a Fibonacci
+    spiral
     under the clear sky; the frames are 21 June 2026 in Paris every two hours from 06:00 to
     20:00 (CEST) by order-``order`` steering (paper eq. 11), one matrix product for the day
     (``daylight.animate.steering_matrix``); the truth row is the dome under the same suns; the
@@ -247,7 +249,7 @@ def day_figure(path: Path = IMAGES / DAY_PICTURE, *, order: int = 3) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     from rendspace_photo.bench.dome import DOME_SIZE, steering_vs_dome
     from rendspace_photo.daylight import Site, sun_position
@@ -320,9 +322,9 @@ def ingest_figure(path: Path = IMAGES / INGEST_PICTURE) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from synthetic_fixtures import render_room
-    from synthetic_fixtures.dng import write_dng
-    from synthetic_fixtures.motion import (albedo_texture, corner_error_px, euclidean_matrix,
+    from rendspace_photo._fixtures import render_room
+    from rendspace_photo._fixtures.dng import write_dng
+    from rendspace_photo._fixtures.motion import (albedo_texture, corner_error_px, euclidean_matrix,
                                            moved_pair)
 
     from rendspace_photo.display import to_display

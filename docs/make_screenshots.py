@@ -45,7 +45,7 @@ def _demo_space(tmp) -> Path:
 def _daylight_space(tmp) -> Path:
     from rendspace_photo import LightInfo, RenderingSpace
     from rendspace_photo.daylight.patches import fibonacci_hemisphere
-    from synthetic_fixtures.dome import render_dome, sun_capture_space
+    from rendspace_photo._fixtures.dome import render_dome, sun_capture_space
 
     dome = render_dome(width=480, height=360)
     sun = sun_capture_space(dome, fibonacci_hemisphere(25))

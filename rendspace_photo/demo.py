@@ -89,7 +89,7 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
     from .extras import requires_extra
 
     try:
-        from synthetic_fixtures import render_room   # imports the renderer (pyrender)
+        from rendspace_photo._fixtures import render_room   # imports the renderer (pyrender)
     except ImportError as exc:
         raise requires_extra(exc, "rendspace demo (it renders the synthetic room)") from None
 
@@ -111,7 +111,7 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
     room = render_room(width=width, height=height)
     lights = [LightInfo(kind=k) for k in room.kinds]
     space = RenderingSpace(room.images, room.names, lights=lights, colour_space="linear-srgb",
-                           provenance={"source": "synthetic_fixtures.render_room",
+                           provenance={"source": "rendspace_photo._fixtures.render_room",
                                        "params": room.params})
     files: dict[str, str] = {}
     rep = space.save(out / "space.exr", storage="half", force=force)
@@ -170,7 +170,7 @@ _CAPTURE_OUTPUTS = ("captures/manifest.toml", "captured_space.exr", "captured_as
 
 def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict, dict]:
     """RAW captures of the room, a manifest, the ingest, and the check of its relit result."""
-    from synthetic_fixtures.dng import REFERENCE_EXPOSURE, exposure_value, write_dng
+    from rendspace_photo._fixtures.dng import REFERENCE_EXPOSURE, exposure_value, write_dng
 
     from .ingest import ingest, load_manifest
 

@@ -19,7 +19,7 @@ HALF_REL = 2.0 ** -11        # half-float storage rounding (relative, normal ran
 @pytest.fixture(scope="session")
 def room():
     """The synthetic room at 64×48: one linear float render per light, and the all-on render."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     return render_room(width=64, height=48)
 

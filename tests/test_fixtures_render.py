@@ -1,4 +1,4 @@
-"""Tests of the linear synthetic room renderer (synthetic_fixtures)."""
+"""Tests of the linear synthetic room renderer (rendspace_photo._fixtures)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import synthetic_fixtures
-from synthetic_fixtures import ROOM_LIGHTS, LightSpec, RoomRender, render_lights, render_room
-from synthetic_fixtures import cache as fixture_cache
-from synthetic_fixtures import room as room_module
+import rendspace_photo._fixtures
+from rendspace_photo._fixtures import ROOM_LIGHTS, LightSpec, RoomRender, render_lights, render_room
+from rendspace_photo._fixtures import cache as fixture_cache
+from rendspace_photo._fixtures import room as room_module
 
 W, H = 160, 120
 SCALES = {"key": 0.5, "rim": (2.0, 1.0, 0.25), "lamp": -0.75}
@@ -30,7 +30,7 @@ def rel_err(a, b):
 
 
 def test_public_api():
-    assert set(synthetic_fixtures.__all__) >= {"LinearRenderer", "render_room", "RoomRender",
+    assert set(rendspace_photo._fixtures.__all__) >= {"LinearRenderer", "render_room", "RoomRender",
                                                "ROOM_LIGHTS"}
     names = [s.name for s in ROOM_LIGHTS]
     assert {"key", "fill", "rim", "lamp", "ambient"} <= set(names)
@@ -196,7 +196,7 @@ def test_default_cache_dir(monkeypatch):
 
     monkeypatch.delenv(fixture_cache.ENV_VAR, raising=False)
     assert (fixture_cache.cache_dir()
-            == Path(synthetic_fixtures.__file__).resolve().parent / ".cache")
+            == Path(rendspace_photo._fixtures.__file__).resolve().parent / ".cache")
     monkeypatch.setenv(fixture_cache.ENV_VAR, "/some/where")
     assert fixture_cache.cache_dir() == Path("/some/where")
 
@@ -207,7 +207,7 @@ def test_deleting_a_second_renderer_keeps_the_shared_one_working():
     import pyrender
     import trimesh
 
-    from synthetic_fixtures import LinearRenderer, OrderedScene
+    from rendspace_photo._fixtures import LinearRenderer, OrderedScene
 
     before = render_lights([SPEC["rim"]], width=W, height=H)
     other = LinearRenderer(16, 12, shadow_map_size=64)
@@ -230,7 +230,7 @@ def test_deleting_a_second_renderer_keeps_the_shared_one_working():
 
 
 def test_shader_patch_is_applied_and_fails_loudly(monkeypatch):
-    from synthetic_fixtures import linear_renderer
+    from rendspace_photo._fixtures import linear_renderer
 
     frag = (linear_renderer.linear_shader_dir() / "mesh.frag").read_text()
     assert linear_renderer.LINEAR_LINE in frag

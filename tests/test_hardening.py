@@ -142,7 +142,7 @@ def test_relight_empty_only_is_refused(tmp_path, cli, space, only, needle):
 
 # --- 5. the same file twice in a bracket --------------------------------------------------------
 def test_same_raw_twice_in_a_bracket_is_refused(tmp_path, cli, rng):
-    from synthetic_fixtures.dng import write_dng
+    from rendspace_photo._fixtures.dng import write_dng
 
     a = tmp_path / "a.dng"
     write_dng(a, rng.uniform(0, 0.5, (H, W, 3)), time=1 / 60, noise=False)
@@ -212,7 +212,7 @@ def test_day_animation_failure_leaves_no_frames(tmp_path, cli, sun_space, monkey
 # --- 9. other libraries' messages stay out of stderr; absurd directions ---------------------
 def test_fit_truncated_raw_is_one_line_on_the_real_stderr(tmp_path, capfd, rng):
     """LibRaw prints on the C stderr (fd 2): capfd sees what capsys would miss."""
-    from synthetic_fixtures.dng import write_dng
+    from rendspace_photo._fixtures.dng import write_dng
 
     from rendspace_photo import RenderingSpace
     from rendspace_photo.cli import main

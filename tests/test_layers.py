@@ -1,8 +1,9 @@
 """The package's import structure: layers only import downwards, and nothing imports in a circle.
 
 Layers, lowest first (docs/architecture.md): the base modules; io; relight; daylight and
-inverse; ingest; mix; the applications (the CLI, the demo, the bench, the package's own
-``__init__``). Every import statement counts, the lazy ones inside functions too.
+inverse; ingest; mix; the applications (the CLI, the demo, the bench, the synthetic ground
+truths in ``_fixtures``, the package's own ``__init__``). Every import statement counts, the
+lazy ones inside functions too.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ ROOT = Path(rendspace_photo.__file__).parent
 LAYER = {"errors": 0, "extras": 0, "halfbits": 0, "space": 0, "colourspaces": 0, "display": 0,
          "analysis": 0, "io": 1, "relight": 2, "daylight": 3, "inverse": 3, "ingest": 4,
          "mix": 5, "cli": 6, "cli_common": 6, "cli_science": 6, "demo": 6, "bench": 6,
-         "__init__": 6}
+         "_fixtures": 6, "__init__": 6}
 #: Upward imports that remain, each with why; the list may only shrink (the test says when).
 KNOWN_UPWARD = {
     # a fit target given as a file is decoded like the space's frames (RAW, 8-bit)

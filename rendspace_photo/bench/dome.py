@@ -1,6 +1,6 @@
 """Daylight against the dome ground truth: steering error vs order, the oracle, coefficients, fps.
 
-The truth is ``synthetic_fixtures.dome``: an outdoor scene rendered once per Tregenza patch
+The truth is ``rendspace_photo._fixtures.dome``: an outdoor scene rendered once per Tregenza patch
 (145 shadowed directional lights, 96×72), so the exact image under any sky is a matrix–vector
 product. Rows:
 
@@ -44,7 +44,7 @@ def _rel_rms(a, b):
 def held_out_suns(n: int) -> np.ndarray:
     """``n``-point Fibonacci spiral mirrored north–south, kept above 6° altitude: suns that are
     not capture directions."""
-    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
 
     d = fibonacci_hemisphere(n) @ np.diag([1.0, -1.0, 1.0])
     return d[d[:, 2] > np.sin(np.radians(6.0))]
@@ -56,7 +56,7 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
 
     Parameters
     ----------
-    dome : synthetic_fixtures.dome.Dome
+    dome : rendspace_photo._fixtures.dome.Dome
     sky : str
     orders : sequence of int
     captures : (n, 3) array_like, optional
@@ -72,8 +72,8 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
         ``captures`` (n, 3), ``suns`` (T, 3), ``truth`` (T, H, W, 3) float64, ``oracle`` and
         ``steered[k]`` (T, H, W, 3), ``oracle_error`` (T,) and ``error[k]`` (T,) relative RMS.
     """
-    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     from ..daylight.animate import steering_matrix
 
@@ -99,8 +99,8 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
 
 @register("dome")
 def bench_dome(cfg: BenchConfig, say) -> list[dict]:
-    from synthetic_fixtures import cache as fixture_cache
-    from synthetic_fixtures.dome import dome_params, patch_space, render_dome
+    from rendspace_photo._fixtures import cache as fixture_cache
+    from rendspace_photo._fixtures.dome import dome_params, patch_space, render_dome
 
     from ..daylight import Site, daylight_weights, sun_position
     from ..daylight.animate import day_frames, steering_matrix

@@ -1,6 +1,6 @@
 """Ingest benchmark: time per frame by stage against rawpy's own decode, and accuracy vs truth.
 
-The captures are synthetic DNGs (``synthetic_fixtures.dng``) of a textured scene lit by a few
+The captures are synthetic DNGs (``rendspace_photo._fixtures.dng``) of a textured scene lit by a few
 lights, each at its own shutter/aperture/ISO, with shot and read noise; one light is bracketed
 (three exposures two stops apart, the longest clipping its highlights) and one frame is an
 ambient to subtract. ``error_vs_truth`` is the median relative error of the ingested basis
@@ -47,7 +47,7 @@ def _median_rel(got, truth, ok):
 def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
     import rawpy
 
-    from synthetic_fixtures.dng import write_dng
+    from rendspace_photo._fixtures.dng import write_dng
 
     from ..ingest import ingest, plan_from_args
     from ..ingest.raw import raw_white_balance

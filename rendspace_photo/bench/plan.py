@@ -16,9 +16,10 @@ order 3 with 17 captures, ``(K+1)² + 1``), chosen by
 Held-out targets are sun positions at random instants (off the planning grid, at least 5° up)
 of the same dates. Each set of captures is evaluated on two scenes:
 
-* ``analytic`` — ``synthetic_fixtures.analytic_sky`` (400 Lambertian points with random normals
+* ``analytic`` — ``rendspace_photo._fixtures.analytic_sky`` (400 Lambertian points with random
+  normals
   and occluders, clear sky of paper eq. 6 on a dome of directions), :func:`steering_errors`;
-* ``dome`` — the pyrender dome ground truth (``synthetic_fixtures.dome``, 145 shadowed patch
+* ``dome`` — the pyrender dome ground truth (``rendspace_photo._fixtures.dome``, 145 shadowed patch
   renders at :data:`.dome.DOME_SIZE`, clear sky; loaded from the fixture cache, rendered once
   if absent), :func:`dome_steering_errors` through :func:`.dome.steering_vs_dome`.
 
@@ -105,7 +106,7 @@ def fibonacci_reachable(directions, count: int) -> np.ndarray:
     """Indices of ``count`` distinct ``directions`` (C, 3) nearest to the points of a
     ``count``-point Fibonacci spiral on the hemisphere, taken in the spiral's order (each point
     gets the nearest direction not taken by an earlier one)."""
-    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
 
     D = np.asarray(directions, dtype=np.float64)
     taken = np.zeros(len(D), bool)
@@ -121,8 +122,8 @@ def fibonacci_reachable(directions, count: int) -> np.ndarray:
 
 @register("plan")
 def bench_plan(cfg: BenchConfig, say) -> list[dict]:
-    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+    from rendspace_photo._fixtures.dome import render_dome
 
     from ..daylight import Site, sun_position
     from ..daylight.plan import candidate_times, parse_zone, plan_captures, uniform_in_time

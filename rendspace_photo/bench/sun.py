@@ -1,6 +1,7 @@
 """Sun recovery benchmark: angular error of the recovered sun against noise, with run time.
 
-The ground truth is the analytic sky scene (``synthetic_fixtures.analytic_sky``): 400 Lambertian
+The ground truth is the analytic sky scene (``rendspace_photo._fixtures.analytic_sky``): 400
+Lambertian
 points under the clear sky of paper eq. 6 on a 3000-direction dome, 25 sun captures on a
 Fibonacci spiral, order-3 steering (16 captures gave up to 1.03° here); targets are the exact
 image for a held-out sun times an unknown exposure (2.5) plus Gaussian noise of the given fraction
@@ -20,7 +21,7 @@ __all__ = ["bench_sun"]
 
 @register("sun")
 def bench_sun(cfg: BenchConfig, say) -> list[dict]:
-    from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
     from ..daylight import Site, sun_position
     from ..daylight.sky import get_sky

@@ -15,7 +15,7 @@ It is exact for any sky model given the per-patch basis; its only approximation 
 from within one patch reaches the scene as from one direction (the patch centre when the basis
 is rendered with one directional light per patch). A photographed scene cannot have this basis
 (one cannot switch sky patches on one at a time); a rendered one can — see
-``synthetic_fixtures.dome`` — which makes it the ground truth for steering.
+``rendspace_photo._fixtures.dome`` — which makes it the ground truth for steering.
 
 Space convention. A space holding such a basis marks its patch images as ordinary lights
 (``kind='light'``; ``sun`` lights must carry a capture direction and are steered) with

@@ -32,7 +32,7 @@ pixel coordinates: ``(x', y', w')ᵀ = M · (x, y, 1)ᵀ``, ``(x'/w', y'/w')``; 
 the centre of the pixel at row ``r``, column ``c`` at ``(x, y) = (c, r)``. The moving frame is put
 on the reference grid by sampling it at ``M · p`` for every reference pixel ``p``
 (:func:`apply_alignment`). This is OpenCV's convention for ``findTransformECC`` with the reference
-as template, and that of :mod:`synthetic_fixtures.motion`.
+as template, and that of :mod:`rendspace_photo._fixtures.motion`.
 
 Resampling blurs (even Lanczos-4 attenuates the highest frequencies), so a frame whose estimated
 motion is below ``skip_below_px`` is reported ``skipped`` and :func:`apply_alignment` leaves it as

@@ -14,7 +14,7 @@ RTOL_FLOAT32 = 1e-5
 
 @pytest.fixture(scope="module")
 def dome():
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     return render_dome()
 
@@ -67,7 +67,7 @@ def test_patch_count_must_match_the_subdivision(tmp_path, cli, rng):
 @pytest.mark.parametrize("c", [0.0, 0.5, 1.0])
 def test_steered_cloudiness_matches_the_blended_sky_on_the_dome(dome, c):
     """Both daylight paths mean the same by cloudiness: (1 − c)·L_clear + c·L_overcast."""
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     from rendspace_photo.daylight.animate import steering_matrix
     from rendspace_photo.daylight.patches import fibonacci_hemisphere

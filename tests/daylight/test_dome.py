@@ -1,7 +1,7 @@
 """The dome ground truth: daylight coefficients reproduce it, steering approaches it with order."""
 import numpy as np
 import pytest
-from synthetic_fixtures.analytic_sky import fibonacci_hemisphere
+from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
 
 from rendspace_photo.daylight import daylight_weights
 from rendspace_photo.daylight.animate import steering_matrix
@@ -19,14 +19,14 @@ ORDERS = (1, 2, 3, 4)
 
 @pytest.fixture(scope="module")
 def dome():
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     return render_dome(width=96, height=72)      # the bench's size: one cache entry
 
 
 @pytest.fixture(scope="module")
 def patches(dome):
-    from synthetic_fixtures.dome import patch_space
+    from rendspace_photo._fixtures.dome import patch_space
 
     return patch_space(dome)
 
@@ -80,7 +80,7 @@ def test_coefficients_with_the_direct_sun(dome, patches):
 
 
 def test_sun_capture_space(dome):
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     caps = fibonacci_hemisphere(9)
     space = sun_capture_space(dome, caps, sky="cie:7")
@@ -92,7 +92,7 @@ def test_sun_capture_space(dome):
 @pytest.fixture(scope="module")
 def steering(dome):
     """Order 1…4 steering from 25 Fibonacci captures of the clear sky, at held-out suns."""
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     caps = fibonacci_hemisphere(25)
     space = sun_capture_space(dome, caps, sky="clear")
@@ -128,7 +128,7 @@ def test_order4_interpolates_its_25_captures(steering):
 
 
 def test_overcast_is_steered_exactly(dome):
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     space = sun_capture_space(dome, fibonacci_hemisphere(25), sky="overcast")
     truth = dome.under("overcast", None)
@@ -138,7 +138,7 @@ def test_overcast_is_steered_exactly(dome):
 
 
 def test_bad_input(dome):
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     with pytest.raises(InputError, match="below the horizon"):
         dome.under("clear", [0.0, 1.0, -0.2])

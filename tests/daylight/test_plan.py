@@ -4,7 +4,7 @@ from datetime import datetime, timedelta
 
 import numpy as np
 import pytest
-from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
 from rendspace_photo.bench.dome import DOME_SIZE
 from rendspace_photo.bench.plan import dome_steering_errors, fibonacci_reachable, steering_errors
@@ -49,7 +49,7 @@ def test_plan_beats_uniform_in_time_on_the_analytic_scene(season):
 
 @pytest.fixture(scope="module")
 def dome():
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     return render_dome(width=DOME_SIZE[0], height=DOME_SIZE[1])   # the bench's cache entry
 

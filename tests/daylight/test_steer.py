@@ -1,7 +1,7 @@
 """Steering: exact for polynomial skies, bases agree, honest rank for same-day captures."""
 import numpy as np
 import pytest
-from synthetic_fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
+from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
 from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.steer import basis_functions, basis_size, design

@@ -1,5 +1,6 @@
 """Frame alignment against synthetic ground truth: the room lit by one light is the reference, the
-room lit by another light is moved by a known sub-pixel transform (synthetic_fixtures.motion).
+room lit by another light is moved by a known sub-pixel transform
+(rendspace_photo._fixtures.motion).
 
 The room's surfaces are plain colours, too little texture for sub-pixel registration, so both frames
 are multiplied by the same known albedo texture before the motion (what a textured scene is).
@@ -14,7 +15,7 @@ import pytest
 from rendspace_photo.errors import AlignmentError, InputError, ShapeError
 from rendspace_photo.ingest.align import (ALIGNMENT_MODELS, Alignment, apply_alignment,
                                           estimate_alignment, lighting_robust_image)
-from synthetic_fixtures.motion import (affine_matrix, albedo_texture, corner_error_px,
+from rendspace_photo._fixtures.motion import (affine_matrix, albedo_texture, corner_error_px,
                                        euclidean_matrix, moved_pair, warp_frame)
 
 #: One tolerance per kind of check.
@@ -32,7 +33,7 @@ CENTRE = ((W - 1) / 2, (H - 1) / 2)
 @pytest.fixture(scope="module")
 def frames():
     """Room renders at 256×192, one per light, by name."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     room = render_room(width=WIDTH, height=HEIGHT)
     return dict(zip(room.names, room.images))

@@ -6,8 +6,9 @@ import pytest
 
 from rendspace_photo.errors import AlignmentError
 from rendspace_photo.ingest import ingest, plan_from_args
-from synthetic_fixtures.dng import write_dng
-from synthetic_fixtures.motion import albedo_texture, corner_error_px, euclidean_matrix, moved_pair
+from rendspace_photo._fixtures.dng import write_dng
+from rendspace_photo._fixtures.motion import (albedo_texture, corner_error_px, euclidean_matrix,
+                                              moved_pair)
 
 #: Issue 3: known shifts and rotations recovered within 0.1 px (corners) and 0.05°.
 TOL_PX = 0.1
@@ -16,7 +17,7 @@ TOL_DEG = 0.05
 
 @pytest.fixture(scope="module")
 def lit():
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     room = render_room(width=256, height=192)
     frames = dict(zip(room.names, room.images))

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rendspace_photo.ingest import ingest, plan_from_args
-from synthetic_fixtures.jpeg import display_bracket, write_bracket
+from rendspace_photo._fixtures.jpeg import display_bracket, write_bracket
 
 #: Issue 3: JPEG sets through a known curve are linearised within 3% after response recovery.
 RTOL_LINEARISE = 0.03
@@ -16,7 +16,7 @@ TIMES = 0.01 * 2.0 ** np.arange(-2, 3)
 
 @pytest.fixture(scope="module")
 def radiance():
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     room = render_room(width=160, height=120)
     key = room.images[room.names.index("key")] + room.images[room.names.index("ambient")]

@@ -1,7 +1,7 @@
 """HDR merge of linear brackets: clipped highlights recovered, noise not worsened, fills counted.
 
 Ground truth: the room render (×2, peak ≈ 1.27) with a hot patch (radiance 3, clipped in every
-frame) through a simulated linear sensor (:func:`synthetic_fixtures.jpeg.linear_bracket`) at
+frame) through a simulated linear sensor (:func:`rendspace_photo._fixtures.jpeg.linear_bracket`) at
 exposures 0.5, 2 and 8 (2-stop steps), with shot noise (full well 20 000 e⁻) and read noise.
 The room's background is black (zero radiance).
 """
@@ -14,7 +14,7 @@ import pytest
 
 from rendspace_photo.errors import InputError, NonFiniteError, ShapeError
 from rendspace_photo.ingest.merge import merge_bracket
-from synthetic_fixtures.jpeg import linear_bracket
+from rendspace_photo._fixtures.jpeg import linear_bracket
 
 #: Median relative error of the merge in the region clipped in the longest exposure (noisy).
 RTOL_CLIPPED = 0.02
@@ -29,7 +29,7 @@ HOT = (slice(50, 54), slice(70, 74))
 
 @pytest.fixture(scope="module")
 def radiance():
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     rad = render_room(width=160, height=120).all_on * 2.0
     rad[HOT] = 3.0

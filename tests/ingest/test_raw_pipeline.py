@@ -9,7 +9,7 @@ import pytest
 from rendspace_photo.errors import InputError
 from rendspace_photo.ingest import ingest, load_manifest, plan_from_args
 from rendspace_photo.ingest.raw import decode_raw, raw_white_balance
-from synthetic_fixtures.dng import CameraModel, write_dng
+from rendspace_photo._fixtures.dng import CameraModel, write_dng
 
 #: Noise-free decode vs truth (16-bit rounding of LibRaw's output, demosaicing of smooth areas).
 RTOL_DECODE = 2e-3
@@ -23,7 +23,7 @@ RTOL_NOISY_RMS = 0.06
 @pytest.fixture(scope="module")
 def scene():
     """The room at 128×96, scaled so the brightest light reaches half of full scale at 1/60 f/8."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     room = render_room(width=128, height=96)
     k = 0.5 / float(room.images.max())

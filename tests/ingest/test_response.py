@@ -1,7 +1,8 @@
 """Linearising 8-bit frames: sRGB decode, camera response recovery, response files.
 
 Ground truth: the room render encoded through a known camera response
-(:mod:`synthetic_fixtures.jpeg`) at a ±2 EV bracket in 1 EV steps, stored as JPEG (quality 95) and
+(:mod:`rendspace_photo._fixtures.jpeg`) at a ±2 EV bracket in 1 EV steps, stored as JPEG
+(quality 95) and
 read back with its EXIF exposure times.
 
 Linearisation metric: each frame is linearised and divided by its exposure time; one global scale
@@ -26,7 +27,7 @@ from rendspace_photo.ingest.response import (
     save_response,
     srgb_decode,
 )
-from synthetic_fixtures.jpeg import DEFAULT_RESPONSE, display_bracket, write_bracket
+from rendspace_photo._fixtures.jpeg import DEFAULT_RESPONSE, display_bracket, write_bracket
 from tests.conftest import read_pixels
 
 #: Median relative error of linearised, exposure-normalised frames vs truth (one global scale).
@@ -41,7 +42,7 @@ TIMES = 10.0 * 2.0 ** np.arange(-2, 3)
 
 @pytest.fixture(scope="module")
 def jpeg_bracket(tmp_path_factory):
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     radiance = render_room(width=160, height=120).all_on
     bracket = display_bracket(radiance, TIMES, noise=0.005, seed=3)

@@ -320,14 +320,14 @@ def _case(kind, d, sp_path, tpath, rng):
         (d / "IMG_1.dng").write_bytes(b"II*\x00")
         return [sp_path, d / "IMG_1.dng", "-o", out], "could not be read as a RAW file", out
     if kind == "target_raw_truncated":
-        from synthetic_fixtures.dng import write_dng
+        from rendspace_photo._fixtures.dng import write_dng
 
         write_dng(d / "IMG_2.dng", rng.uniform(0, 0.5, (H, W, 3)), time=1 / 60, noise=False)
         data = (d / "IMG_2.dng").read_bytes()
         (d / "IMG_2.dng").write_bytes(data[: len(data) // 2])
         return [sp_path, d / "IMG_2.dng", "-o", out], "LibRaw could not read it", out
     if kind == "target_raw_size":
-        from synthetic_fixtures.dng import write_dng
+        from rendspace_photo._fixtures.dng import write_dng
 
         write_dng(d / "IMG_3.dng", rng.uniform(0, 0.5, (H // 2, W, 3)), time=1 / 60, noise=False)
         return [sp_path, d / "IMG_3.dng", "-o", out], "size differs", out

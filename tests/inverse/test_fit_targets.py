@@ -13,7 +13,7 @@ import pytest
 from rendspace_photo import RenderingSpace, load_space
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo.inverse import fit
-from synthetic_fixtures.dng import CameraModel, exposure_value, write_dng
+from rendspace_photo._fixtures.dng import CameraModel, exposure_value, write_dng
 from tests.inverse.test_fit_cli import write_video
 
 #: The space's white balance: not the camera's daylight one, so a target decoded with its own
@@ -50,7 +50,7 @@ def scene():
     half of full scale at the reference exposure."""
     from scipy.ndimage import gaussian_filter
 
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     room = render_room(width=128, height=96)
     imgs = gaussian_filter(room.images.astype(np.float64), sigma=(0, 2, 2, 0))
@@ -200,7 +200,7 @@ def test_raw_target_of_a_half_size_space(tmp_path, scene, rng):
 # --- video targets ------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def room128():
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     return render_room(width=128, height=96)
 

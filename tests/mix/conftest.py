@@ -24,7 +24,7 @@ def plain_space_file(room, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def dome():
-    from synthetic_fixtures.dome import render_dome
+    from rendspace_photo._fixtures.dome import render_dome
 
     return render_dome()
 
@@ -34,7 +34,7 @@ def sun_space_file(dome, tmp_path_factory):
     """12 sun captures of the dome (clear sky) and one artificial lamp."""
     from rendspace_photo import LightInfo, RenderingSpace
     from rendspace_photo.daylight.patches import fibonacci_hemisphere
-    from synthetic_fixtures.dome import sun_capture_space
+    from rendspace_photo._fixtures.dome import sun_capture_space
 
     sun = sun_capture_space(dome, fibonacci_hemisphere(12))
     lamp = np.zeros((1,) + sun.images.shape[1:], np.float32)
@@ -50,7 +50,7 @@ def sun_space_file(dome, tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def patch_space_file(dome, tmp_path_factory):
-    from synthetic_fixtures.dome import patch_space
+    from rendspace_photo._fixtures.dome import patch_space
 
     path = tmp_path_factory.mktemp("mix") / "patches.exr"
     patch_space(dome).save(path)

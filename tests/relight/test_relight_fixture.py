@@ -19,7 +19,7 @@ def test_weighted_sum_of_singles_equals_all_on(room, room_space):
 
 def test_scaled_and_coloured_lights_match_a_single_pass_render():
     """Weights applied to the basis = the lights re-coloured inside the renderer."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     scales = {"key": [1.5, 0.8, 0.3], "fill": 0.25, "rim": -0.5, "lamp": [0.0, 2.0, 4.0]}
     r = render_room(width=64, height=48, scales=scales)
@@ -31,7 +31,7 @@ def test_scaled_and_coloured_lights_match_a_single_pass_render():
 def test_negative_weight_removes_a_light(room):
     """Paper §5.2: a space holding the all-on frame and the key frame spans the scene without
     key."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     without_key = render_room(width=64, height=48,
                               lights=[n for n in room.names if n != "key"]).all_on
@@ -72,7 +72,7 @@ def test_spectral_basis_to_rgb_with_output_matrix(rng):
 
 def test_only_and_tile_skipping():
     """--only keeps the named lights; the lamp image is mostly exact zeros and is skipped there."""
-    from synthetic_fixtures import render_room
+    from rendspace_photo._fixtures import render_room
 
     from rendspace_photo.relight import space_activity
 

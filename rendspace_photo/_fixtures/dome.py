@@ -20,7 +20,7 @@ dome — and which daylight coefficients (:func:`patch_space` +
 Materials are pyrender's metallic–roughness dielectrics (``metallic 0``, ``roughness 1``); the
 renderer has no interreflection (direct light only), the ground and the objects cast shadows
 on each other; the background (the sky itself, seen by the camera) is black. Renders are
-cached on disk (:mod:`synthetic_fixtures.cache`) keyed by the scene version, size,
+cached on disk (:mod:`rendspace_photo._fixtures.cache`) keyed by the scene version, size,
 subdivision, shadow-map size and pyrender version.
 """
 from __future__ import annotations
@@ -171,7 +171,7 @@ class Dome:
 
 
 def dome_params(*, width: int = 96, height: int = 72, subdivision="tregenza") -> dict:
-    """The cache key of a dome (``synthetic_fixtures.cache.cache_path`` says if it is cached)."""
+    """The cache key of a dome (``_fixtures.cache.cache_path`` says if it is cached)."""
     from rendspace_photo.daylight.patches import get_subdivision
 
     return {"scene_version": DOME_SCENE_VERSION, "pyrender_version": pyrender.__version__,
@@ -219,7 +219,7 @@ def patch_space(dome: Dome):
 
     names, lights = patch_lights(dome.subdivision)
     return RenderingSpace(dome.images, names, lights=lights, colour_space="linear-srgb",
-                          provenance={"fixture": "synthetic_fixtures.dome", **dome.params})
+                          provenance={"fixture": "rendspace_photo._fixtures.dome", **dome.params})
 
 
 def sun_capture_space(dome: Dome, directions, *, sky="clear", **kw):
@@ -250,5 +250,5 @@ def sun_capture_space(dome: Dome, directions, *, sky="clear", **kw):
     return RenderingSpace(imgs.astype(np.float32), [f"sun{i:0{width}d}" for i in range(len(d))],
                           lights=[LightInfo(kind="sun", direction=tuple(s)) for s in d],
                           colour_space="linear-srgb",
-                          provenance={"fixture": "synthetic_fixtures.dome", "sky": sky_name,
+                          provenance={"fixture": "rendspace_photo._fixtures.dome", "sky": sky_name,
                                       **dome.params})

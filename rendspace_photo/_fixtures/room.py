@@ -456,7 +456,7 @@ def render_room(*, width=160, height=120, lights=None, scales=None, cache=True) 
         extra single-pass ``combination`` render; lights not listed keep
         scale 1.  Keys must be among the rendered lights.
     cache : bool, optional
-        Load from / store to the on-disk cache (:mod:`synthetic_fixtures.cache`).
+        Load from / store to the on-disk cache (:mod:`rendspace_photo._fixtures.cache`).
 
     Returns
     -------

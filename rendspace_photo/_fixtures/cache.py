@@ -9,7 +9,7 @@ directory and moved into place with :func:`os.replace`, so concurrent
 writers and interrupted runs never leave a partial entry under the final name.
 
 The cache directory is ``$RENDSPACE_FIXTURE_CACHE`` if that variable is set
-(and non-empty), else ``synthetic_fixtures/.cache/`` next to this module.
+(and non-empty), else ``rendspace_photo/_fixtures/.cache/`` next to this module.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def cache_dir() -> Path:
     -------
     pathlib.Path
         ``$RENDSPACE_FIXTURE_CACHE`` if set and non-empty, else the ``.cache``
-        directory inside the ``synthetic_fixtures`` package.
+        directory inside the ``rendspace_photo._fixtures`` package.
     """
     env = os.environ.get(ENV_VAR)
     if env:

@@ -9,7 +9,7 @@ without a GPU).
 import importlib
 
 #: Public name → the submodule that defines it. Imported on first use, so the analytic sky
-#: scene and the DNG writer (``synthetic_fixtures.analytic_sky``, ``.dng``) work without the
+#: scene and the DNG writer (``rendspace_photo._fixtures.analytic_sky``, ``.dng``) work without the
 #: renderer, which only the room and the dome need (``pip install 'rendspace_photo[demo]'``).
 _LAZY = {"LinearRenderer": "linear_renderer", "OrderedScene": "linear_renderer",
          "ROOM_LIGHTS": "room", "LightSpec": "room", "RoomRender": "room",

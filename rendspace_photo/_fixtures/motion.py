@@ -19,7 +19,8 @@ reference, input = moving) and of :class:`rendspace_photo.ingest.align.Alignment
 
 How a pair is made (:func:`moved_pair`)
 ---------------------------------------
-Both frames are rendered with identical geometry (e.g. :func:`synthetic_fixtures.render_room`, one
+Both frames are rendered with identical geometry (e.g.
+:func:`rendspace_photo._fixtures.render_room`, one
 light each). Optionally both are multiplied by the same albedo texture (the room's surfaces are
 plain colours; a textured scene is what real photographs of a room look like, and multiplying the
 radiance by a per-pixel albedo factor is exactly what a texture painted on the surfaces does for a
