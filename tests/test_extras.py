@@ -46,6 +46,7 @@ def test_cli_works_without_the_extras(tmp_path):
                  ["sun", "--lat", "48", "--lon", "2", "--time", "2026-06-21T12:00:00Z"]):
         r = _run(cli, *argv)
         assert r.returncode == 0, (argv, r.stderr)
+        assert "warning" not in r.stderr.lower(), r.stderr     # colour's matplotlib notice
     r = _run(cli, "demo", "-o", tmp_path / "d")
     assert r.returncode == 1 and r.stderr.startswith("error: ")
     assert "rendspace_photo[demo]" in r.stderr and "Traceback" not in r.stderr
