@@ -25,7 +25,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Site", "SunPosition", "parse_time", "sun_position", "direction_from_angles",
+__all__ = ["Site", "SunPosition", "parse_time", "sun_position", "spa_frame",
+           "direction_from_angles",
            "angles_from_direction", "unit_direction", "check_angles"]
 
 
@@ -180,6 +181,17 @@ def angles_from_direction(direction) -> tuple[np.ndarray, np.ndarray]:
     return zen, az
 
 
+def spa_frame(index, site: Site, *, delta_t: float = 67.0):
+    """pvlib's NREL SPA (``spa_python``) at a UTC ``pandas.DatetimeIndex``: its DataFrame
+    (``apparent_zenith``, ``zenith``, ``elevation``, ``azimuth`` … [°]). The one SPA call of
+    the package (:func:`sun_position`, the planner's sun path)."""
+    from pvlib.solarposition import spa_python
+
+    return spa_python(index, site.latitude, site.longitude, altitude=site.elevation,
+                      pressure=site.pressure_pa, temperature=site.temperature,
+                      delta_t=delta_t)
+
+
 def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) -> SunPosition:
     """Sun position at each instant (vectorised).
 
@@ -197,7 +209,6 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
     SunPosition
     """
     import pandas as pd
-    from pvlib.solarposition import spa_python
 
     dt = float(delta_t)
     if not (math.isfinite(dt) and abs(dt) <= DELTA_T_MAX):
@@ -209,8 +220,7 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
     if not parsed:
         raise InputError("no time given")
     idx = pd.DatetimeIndex([pd.Timestamp(t).tz_convert("UTC") for t in parsed])
-    sp = spa_python(idx, site.latitude, site.longitude, altitude=site.elevation,
-                    pressure=site.pressure_pa, temperature=site.temperature, delta_t=dt)
+    sp = spa_frame(idx, site, delta_t=dt)
     zen = sp["apparent_zenith"].to_numpy(dtype=np.float64)
     az = sp["azimuth"].to_numpy(dtype=np.float64)
     return SunPosition(times=tuple(t.isoformat() for t in parsed), zenith=zen, azimuth=az,

@@ -110,7 +110,7 @@ def test_select_captures_on_plain_arrays(rng):
 
 
 def test_lebesgue_constant_is_that_of_the_pseudo_inverse(rng):
-    from rendspace_photo.daylight.plan import _lebesgue_many
+    from rendspace_photo.daylight.exchange import _lebesgue_many
 
     X = rng.normal(size=(6, 10, 9))
     X[2, :, 0] = X[2, :, 1]                           # rank 8: cannot steer everywhere
@@ -175,7 +175,7 @@ def _lebesgue_everywhere(plan, directions):
 def test_fast_daylight_grid_is_that_of_the_spa():
     # interpolated sun path, decisions near the threshold by the SPA: the same times, with DST
     # (2026-03-29) and a horizon threshold (refraction switch) inside the range
-    from rendspace_photo.daylight.plan import _check_range, _daylight, _Grid
+    from rendspace_photo.daylight.plan_grid import _check_range, _daylight, _Grid
 
     zone = parse_zone(tz="Europe/Oslo")
     site = Site(latitude=69.6, longitude=18.9)
