@@ -40,7 +40,7 @@ _PANEL = 392     # the page's side panel [CSS px]
 _HEADER = 40
 _GPU_UPLOAD_LIMIT = 512 << 20    # the page measures WebGL only below this basis size
 #: Headless chromium without a GPU: WebGL2 through SwiftShader; page compositing and 2D canvas
-#: on the CPU (through SwiftShader they cost a third of the frame rate here: 16.3 against
+#: on the CPU (through SwiftShader they cost a third of the frame rate here: 15.8 against
 #: 24.6 frames/s at 16 lights × 1 MP).
 CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox",
                   "--disable-gpu-compositing", "--disable-accelerated-2d-canvas"]
@@ -136,7 +136,7 @@ def _page_error(page, session, level) -> float:
         const s = window.rendspaceMixer.state(); const l = window.rendspaceMixer.look();
         return {w: p.width, h: p.height, d: Array.from(p.data), region: s.region, look: l}; }""")
     got = np.asarray(r["d"], np.float32).reshape(r["h"], r["w"], 3)
-    W = session._resolve(parse_look(r["look"]))
+    W = session.matrices(parse_look(r["look"]))
     x, y, w, h = r["region"]
     lv = session.pyramid.levels[level][:, y:y + h, x:x + w].astype(np.float64)
     ref = np.einsum("nmc,nhwc->hwm", W, lv)
@@ -270,7 +270,7 @@ def _in_process_rows(cfg, say) -> list[dict]:
         look = {"weights": {nm: {"kelvin": 2700 + 300 * i, "intensity": 1.2}
                             for i, nm in enumerate(space.names)}, "exposure": 0.5}
         t_frame = best_time(lambda: s.frame(dict(look, level=0)), cfg.repeats)
-        W = s._resolve(parse_look(look))
+        W = s.matrices(parse_look(look))
         B = space.images
 
         def numpy_way():

@@ -50,8 +50,9 @@ polynomials of degree ≤ K in the sun direction. Where the captures are taken d
     over every daylight sun exceeds the figure at their 300 targets (4.50, 5.36): the targets
     sample a rank-60 space thinly.
   - *Exchange.* Each replacement is a rank-two update of the current set's inverse
-    (:func:`.exchange._best_exchange`: Woodbury, O(n) per candidate and target), candidates are screened on
-    the 16 worst targets and the rest evaluated by branch and bound; the winner is checked by
+    (:func:`.exchange._best_exchange`: Woodbury, O(n) per candidate and target), candidates
+    are screened on the 16 worst targets and the rest evaluated by branch and bound; the
+    winner is checked by
     the batched pseudo-inverse. The same exchanges as evaluating every one (identical plans in
     every case tried, orders 2 … 8); a start that misses the target rank by two or more
     dimensions (uniform in time at order 8) is dropped at once, as no single exchange can fix it.

@@ -27,15 +27,13 @@ def open_session(space_path, *, look_path=None, folder=".", site=None) -> MixSes
         ``latitude``, ``longitude``, ``elevation`` for the daylight controls.
     """
     from ..io.store import load_space
-    from ..relight.look import load_look
+    from ..relight.look import parse_look, read_look_file
 
-    look = load_look(look_path) if look_path is not None else None
-    meta = None
-    if look is not None:     # a look saved by the mixer: its daylight settings, for the page
-        import json
-        from pathlib import Path
-
-        meta = json.loads(Path(look_path).read_text(encoding="utf-8")).get("mixer")
+    look = meta = None
+    if look_path is not None:       # read once: the look, and what the mixer saved with it
+        raw = read_look_file(look_path)
+        look = parse_look(raw, source=f"look file {str(look_path)!r}")
+        meta = raw.get("mixer")
     space = load_space(space_path)
     return MixSession(space, path=space_path, folder=folder, look=look, site=site,
                       look_mixer=meta if isinstance(meta, dict) else None)

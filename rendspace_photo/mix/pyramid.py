@@ -89,47 +89,38 @@ def level_for(region_width: float, screen_width: float, n_levels: int) -> int:
 
 
 @nb.njit(parallel=True, cache=True)
-def _reduce_kernel(src, out):  # pragma: no cover (compiled)
-    # src (H, W, C) float32 or uint16 half bits; out (ceil(H/2), ceil(W/2), C) float32.
+def _reduce_kernel(src, out, rowmax):  # pragma: no cover (compiled)
+    # src (H, W, C) float32 or uint16 half bits; out (ceil(H/2), ceil(W/2), C) float32;
+    # rowmax[y]: the largest |value| of the source rows that output row y reads (every source
+    # value is read, so their maximum is the source's: no second pass for the overflow bound).
     H, W, C = src.shape
     h2, w2 = out.shape[0], out.shape[1]
     for y in nb.prange(h2):
         y0 = 2 * y
         y1 = min(y0 + 1, H - 1)
+        m = np.float32(0.0)
         for x in range(w2):
             x0 = 2 * x
             x1 = min(x0 + 1, W - 1)
             for c in range(C):
-                top = _to_f32(src[y0, x0, c]) + _to_f32(src[y0, x1, c])
-                bottom = _to_f32(src[y1, x0, c]) + _to_f32(src[y1, x1, c])
-                out[y, x, c] = (top + bottom) * np.float32(0.25)
+                a = _to_f32(src[y0, x0, c])
+                b = _to_f32(src[y0, x1, c])
+                d = _to_f32(src[y1, x0, c])
+                e = _to_f32(src[y1, x1, c])
+                m = max(m, max(max(abs(a), abs(b)), max(abs(d), abs(e))))
+                out[y, x, c] = ((a + b) + (d + e)) * np.float32(0.25)
+        rowmax[y] = m
 
 
-@nb.njit(parallel=True, cache=True)
-def _absmax_kernel(src, rows):  # pragma: no cover (compiled)
-    H, W, C = src.shape
-    for y in nb.prange(H):
-        m = np.float32(0.0)
-        for x in range(W):
-            for c in range(C):
-                m = max(m, abs(_to_f32(src[y, x, c])))
-        rows[y] = m
-
-
-def _absmax(level: np.ndarray) -> float:
-    rows = np.zeros(level.shape[0], np.float32)
-    src = level.view(np.uint16) if level.dtype == np.float16 else level
-    _absmax_kernel(np.ascontiguousarray(src), rows)
-    return float(rows.max()) if rows.size else 0.0
-
-
-def _reduce(level: np.ndarray) -> np.ndarray:
-    """:func:`downsample` of one light (H, W, C) float32 or float16, compiled and threaded."""
+def _reduce(level: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`downsample` of one light (H, W, C) float32 or float16, compiled and threaded, and
+    the largest |value| of ``level``."""
     H, W, C = level.shape
     out = np.empty(((H + 1) // 2, (W + 1) // 2, C), np.float32)
+    rowmax = np.zeros(out.shape[0], np.float32)
     src = level.view(np.uint16) if level.dtype == np.float16 else level
-    _reduce_kernel(np.ascontiguousarray(src), out)
-    return out
+    _reduce_kernel(np.ascontiguousarray(src), out, rowmax)
+    return out, float(rowmax.max()) if rowmax.size else 0.0
 
 
 class Pyramid:
@@ -160,9 +151,12 @@ class Pyramid:
         self.light_max = np.zeros(N)
         for n in range(N):
             cur = images[n]
-            self.light_max[n] = _absmax(cur)
+            if len(self.shapes) == 1:            # nothing to reduce: one pass for the maximum
+                self.light_max[n] = float(np.max(np.abs(cur.astype(np.float32)), initial=0))
             for k in range(1, len(self.shapes)):
-                cur = _reduce(cur)               # float32, from the float32 level above
+                cur, peak = _reduce(cur)         # float32, from the float32 level above
+                if k == 1:
+                    self.light_max[n] = peak
                 self.levels[k][n] = cur          # rounded to half once
         self._regions: dict = {}
         self._order: list = []

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, InputError, OutputExistsError, WeightError
+from ..errors import InputError, OutputExistsError, WeightError
 from ..relight.look import Look, parse_look
 from .encode import encode_rgba
 from .pyramid import Pyramid
@@ -122,7 +122,7 @@ class MixSession:
 
     def normalise(self, look: Look) -> dict:
         """A look with every light named: ``only`` turned into zeros, missing lights at 1."""
-        self._resolve(look)                      # validates against the space
+        self.matrices(look)                      # validates against the space
         w = {}
         for n in self.space.names:
             if look.only is not None and n not in look.only:
@@ -140,7 +140,7 @@ class MixSession:
         """Validate a look object sent by the page (or read from a file)."""
         return parse_look(obj, source=source)
 
-    def _resolve(self, look: Look) -> np.ndarray:
+    def matrices(self, look: Look) -> np.ndarray:
         """``(N, 3, 3)`` weights of ``look`` without its exposure, checked against overflow."""
         from ..relight import resolve_for
 
@@ -160,7 +160,7 @@ class MixSession:
     def resolve(self, obj) -> dict:
         """The page's look → the matrices WebGL mixes with, the display matrix and shares."""
         look = self.parse(obj)
-        W = self._resolve(look)
+        W = self.matrices(look)
         display = obj.get("display", "srgb") if isinstance(obj, dict) else "srgb"
         return {"matrices": W.astype(np.float32).reshape(len(W), 9).tolist(),
                 "display_matrix": self.display_matrix(self._out_cs(look), display).tolist(),
@@ -240,7 +240,7 @@ class MixSession:
 
         if view not in VIEWS:
             raise InputError(f"unknown view {view!r}; valid: {', '.join(VIEWS)}")
-        W = self._resolve(look) if weights is None else weights
+        W = self.matrices(look) if weights is None else weights
         if view == "as-shot":
             W = np.broadcast_to(np.eye(3), W.shape)
         with self._lock:
@@ -260,7 +260,7 @@ class MixSession:
         M = self.display_matrix(self._out_cs(look), display)    # validated before the work
         t0 = time.perf_counter()
         level, x, y, w, h = self.pyramid.check_region(obj.get("level", 0), obj.get("region"))
-        W = self._resolve(look)
+        W = self.matrices(look)
         img = self.mix(look, level=level, region=[x, y, w, h], view=obj.get("view", "mix"),
                        weights=W)
         t_mix = time.perf_counter() - t0
@@ -303,6 +303,7 @@ class MixSession:
         """
         from ..daylight import Site, daylight_weights, sun_position
         from ..daylight.relight import check_cloudiness
+        from ..daylight.sun import unit_direction
 
         if not isinstance(obj, dict):
             raise InputError("a daylight request is a JSON object")
@@ -317,13 +318,10 @@ class MixSession:
             raise InputError(f"order must be an integer in 1…8, got {order!r}")
         if "direction" in obj:
             d = obj["direction"]
-            if (not isinstance(d, list) or len(d) != 3
+            if (not isinstance(d, list)
                     or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in d)):
                 raise InputError("direction must be [x, y, z]")
-            s = np.asarray(d, dtype=np.float64)
-            if not np.all(np.isfinite(s)) or not np.linalg.norm(s) > 0:
-                raise InputError("direction must be a finite non-zero 3-vector")
-            s = s / np.linalg.norm(s)
+            s = unit_direction(d, "direction")
             sun = {"direction": s.tolist(), "above_horizon": bool(s[2] > 0)}
         else:
             site = {k: obj.get(k) for k in ("latitude", "longitude", "elevation")}
@@ -396,7 +394,7 @@ class MixSession:
         if not isinstance(obj, dict) or not isinstance(obj.get("look"), dict):
             raise InputError("a save request is {\"name\": …, \"look\": {…}}")
         look_obj = obj["look"]
-        self._resolve(self.parse(look_obj))
+        self.matrices(self.parse(look_obj))
         full = self._target(obj.get("name"), (".json",))
         overwrite = self._overwrite(obj)
         if full.exists() and not overwrite:
@@ -414,7 +412,7 @@ class MixSession:
         if not isinstance(obj, dict) or not isinstance(obj.get("look"), dict):
             raise InputError("an export request is {\"name\": …, \"look\": {…}}")
         look = self.parse(obj["look"])
-        self._resolve(look)
+        self.matrices(look)
         full = self._target(obj.get("name"), _EXPORT_FORMATS)
         overwrite = self._overwrite(obj)
         half = obj.get("half", False)
@@ -436,15 +434,11 @@ class MixSession:
 
     def open_look(self, obj) -> dict:
         """A look (or FIT.json) given as text by the page → the page's normalised look."""
-        from ..relight.look import _no_duplicates
+        from ..relight.look import read_look_text
 
         if not isinstance(obj, dict) or not isinstance(obj.get("text"), str):
             raise InputError("an open request is {\"text\": \"…the look file…\"}")
-        try:
-            parsed = json.loads(obj["text"], object_pairs_hook=_no_duplicates,
-                                parse_constant=_no_constant)
-        except json.JSONDecodeError as exc:
-            raise FormatError(f"the look file is not valid JSON: {exc}") from None
+        parsed = read_look_text(obj["text"], constants=False)
         look = self.parse(parsed, source="look file")
         out = self.normalise(look)
         if isinstance(parsed.get("mixer"), dict):
@@ -461,7 +455,3 @@ def _jpeg(rgba: np.ndarray) -> bytes:
     if not ok:
         raise RuntimeError("OpenCV could not encode the frame as JPEG")
     return buf.tobytes()
-
-
-def _no_constant(name):
-    raise WeightError(f"{name} is not a number a look may hold")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..errors import FormatError, WeightError
 
-__all__ = ["Look", "load_look", "parse_look"]
+__all__ = ["Look", "load_look", "parse_look", "read_look_text", "read_look_file"]
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,24 @@ def parse_look(obj, *, source: str = "look") -> Look:
                 output_matrix=obj.get("output_matrix"), output_colour_space=ocs)
 
 
-def load_look(path) -> Look:
-    """Read and validate a look file."""
+def read_look_text(text: str, *, source: str = "look file", constants: bool = True):
+    """The JSON of a look (any top level: :func:`parse_look` checks it), duplicate keys refused.
+
+    ``constants=False`` refuses JSON's non-standard ``NaN``/``Infinity`` here; otherwise they
+    reach the weight checks, which refuse them as not finite.
+    """
+    def refuse(name):
+        raise WeightError(f"{source}: {name} is not a number a look may hold")
+
+    try:
+        return json.loads(text, object_pairs_hook=_no_duplicates,
+                          parse_constant=None if constants else refuse)
+    except json.JSONDecodeError as exc:
+        raise WeightError(f"{source} is not valid JSON: {exc}") from None
+
+
+def read_look_file(path):
+    """The JSON of a look file (:func:`read_look_text`), with the file's errors said clearly."""
     p = Path(path)
     if p.is_dir():
         raise FormatError(f"look file {str(p)!r} is a directory, not a file")
@@ -79,8 +95,9 @@ def load_look(path) -> Look:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise FormatError(f"cannot read look file {str(p)!r}: {exc}") from None
-    try:
-        obj = json.loads(text, object_pairs_hook=_no_duplicates)
-    except json.JSONDecodeError as exc:
-        raise WeightError(f"look file {str(p)!r} is not valid JSON: {exc}") from None
-    return parse_look(obj, source=f"look file {str(p)!r}")
+    return read_look_text(text, source=f"look file {str(p)!r}")
+
+
+def load_look(path) -> Look:
+    """Read and validate a look file."""
+    return parse_look(read_look_file(path), source=f"look file {str(Path(path))!r}")

@@ -241,10 +241,11 @@ def test_sun_space_page_steers_daylight_with_the_library(serve, page, sun_space_
     page.locator('#daylight [data-control="sky"]').select_option("overcast")
     assert shown(page) != before
     # order 3 needs 16 captures: the field refuses it, nothing changes
+    before = shown(page)
     page.locator('#daylight [data-control="order"]').fill("3")
     page.locator('#daylight [data-control="order"]').dispatch_event("change")
-    assert shown(page) == shown(page) and page.evaluate(
-        "window.rendspaceMixer.look().mixer.daylight.order") == 1
+    assert shown(page) == before
+    assert page.evaluate("window.rendspaceMixer.look().mixer.daylight.order") == 1
     page.locator('[data-light="lamp"] [data-control="stops-num"]').fill("3")
     page.locator('[data-light="lamp"] [data-control="stops-num"]').dispatch_event("change")
     look = page.evaluate("window.rendspaceMixer.look()")

@@ -12,7 +12,9 @@ from tests.conftest import HALF_REL
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 def test_kernel_is_the_reference_filter_bit_for_bit(rng, shape, dtype):
     img = (rng.random(shape) * 4 - 1).astype(dtype)
-    np.testing.assert_array_equal(_reduce(img), downsample(img))
+    out, peak = _reduce(img)
+    np.testing.assert_array_equal(out, downsample(img))
+    assert peak == np.max(np.abs(img.astype(np.float32)))
 
 
 def test_downsample_means_blocks_and_replicates_edges():
@@ -66,6 +68,9 @@ def test_regions_are_the_level_cropped_and_cached(rng):
     full, _ = pyr.region(0)
     assert full is imgs
     np.testing.assert_array_equal(pyr.light_max, np.abs(imgs).reshape(3, -1).max(axis=1))
+    small = Pyramid(-imgs[:, :40, :30])                  # one level: no reduction
+    assert small.n_levels == 1
+    np.testing.assert_array_equal(small.light_max, imgs[:, :40, :30].reshape(3, -1).max(axis=1))
 
 
 def test_region_cache_is_bounded_in_bytes(rng, monkeypatch):
