@@ -43,7 +43,7 @@ def _demo_space(tmp) -> Path:
 
 
 def _daylight_space(tmp) -> Path:
-    from rendspace_photo import LightInfo, RenderingSpace
+    from rendspace_photo import LightInfo, RenderingSpace, save_space
     from rendspace_photo.daylight.patches import fibonacci_hemisphere
     from rendspace_photo._fixtures.dome import render_dome, sun_capture_space
 
@@ -56,7 +56,7 @@ def _daylight_space(tmp) -> Path:
     sp = RenderingSpace(np.concatenate([sun.images, lamp]), list(sun.names) + ["lamp"],
                         lights=list(sun.lights) + [LightInfo(kind="light")])
     path = Path(tmp) / "daylight.exr"
-    sp.save(path)
+    save_space(sp, path)
     return path
 
 

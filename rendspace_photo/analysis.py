@@ -1,10 +1,11 @@
 """What a basis holds: energy per light, dead lights, near-duplicates, rank and conditioning.
 
 The Gram matrix ``G_ij = I_i · I_j`` (paper §7: the sum over all pixels and bands of the
-pointwise product) is accumulated in float64 in one chunked pass. Scaling it to unit diagonal
-gives the matrix of cosines between lights; its eigenvalues give the rank (singular values
-below the storage's machine epsilon, relative, count as zero — the tolerance ``rendspace fit``
-uses) and the condition number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the
+pointwise product; :func:`rendspace_photo.gram.gram_matrix`) is accumulated in float64 in one
+chunked pass. Scaling it to unit diagonal gives the matrix of cosines between lights; its
+eigenvalues give the rank (singular values below the storage's machine epsilon, relative,
+count as zero — the tolerance ``rendspace fit`` uses, :data:`rendspace_photo.gram.RANK_RTOL`)
+and the condition number of the column-scaled basis, ``κ = sqrt(λ_max / λ_min)`` — the
 numbers that say how well a fit against this basis is posed (``docs/match-reference.md``,
 numerics) and whether two lights are the same light twice.
 """
@@ -12,35 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .gram import RANK_RTOL, gram_matrix
+
 __all__ = ["gram_matrix", "space_report", "DEAD_TOLERANCE", "DUPLICATE_COSINE"]
 
 #: A light whose largest |value| is at most this fraction of the basis maximum is dead.
 DEAD_TOLERANCE = 1e-7
 #: Two lights whose images have cosine similarity at least this are near-duplicates.
 DUPLICATE_COSINE = 0.999
-
-
-def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
-    """Gram matrix of the basis images, float64.
-
-    Parameters
-    ----------
-    images : (N, H, W, C) array_like
-    chunk_values : int, optional
-        Values per light converted to float64 at a time (bounds the extra memory).
-
-    Returns
-    -------
-    (N, N) ndarray of float64
-        ``G[i, j] = Σ_{pixels, bands} B_i · B_j``.
-    """
-    flat = np.asarray(images).reshape(np.shape(images)[0], -1)
-    N, L = flat.shape
-    G = np.zeros((N, N))
-    for j in range(0, L, chunk_values):
-        X = flat[:, j:j + chunk_values].astype(np.float64)
-        G += X @ X.T
-    return G
 
 
 def _spectrum(G: np.ndarray, live: np.ndarray, rtol: float):
@@ -78,8 +58,6 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
     dead = maxabs <= dead_tolerance * top if top > 0 else np.ones(N, bool)
     live = ~dead
     # the same tolerance as the fit: a singular value below the storage's epsilon is rounding
-    from .inverse.solve import RANK_RTOL
-
     rank, cond, Cos = _spectrum(G, live, max(RANK_RTOL, float(np.finfo(imgs.dtype).eps)))
     idx = np.flatnonzero(live)
     dups = []

@@ -41,6 +41,7 @@ _INGEST_DEFAULTS = {"colour_space": "linear-srgb", "align": "off"}
 def _cmd_ingest(args) -> int:
     from .ingest import ingest, load_manifest, plan_from_args
     from .io.atomic import check_not_input, check_output
+    from .io.store import save_space
 
     if Path(args.output).suffix.lower() != ".exr":
         raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
@@ -88,7 +89,8 @@ def _cmd_ingest(args) -> int:
     space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite, warn=warned.append,
                            progress=_progress(args.json or len(inputs) < 2))
     t = time.perf_counter()
-    rep = space.save(args.output, storage="float" if args.float else "half", force=args.force)
+    rep = save_space(space, args.output, storage="float" if args.float else "half",
+                     force=args.force)
     report["seconds"]["write"] = time.perf_counter() - t
     for w in warned:
         print(f"warning: {_one_line(w)}", file=sys.stderr)

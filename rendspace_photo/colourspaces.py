@@ -1,8 +1,13 @@
-"""Named linear colour spaces of a rendering space, backed by colour-science.
+"""Named linear colour spaces of a rendering space: primaries, white points, their matrices.
 
 A rendering space records the name of its working colour space; every value in it is linear and
 scene-referred. RGB spaces with known primaries convert colours given as chromaticities (a colour
 temperature, a CIE illuminant) into their own RGB; ``camera`` and spectral bases cannot.
+
+The primaries, white points and the Bradford matrix are colour-science's, stored as constants in
+:mod:`rendspace_photo.colour_data` (tested equal to colour-science); the matrices are derived
+from them here with colour-science's formulas (``normalised_primary_matrix``,
+``matrix_chromatic_adaptation_VonKries``), so no command pays colour-science's import (seconds).
 """
 from __future__ import annotations
 
@@ -10,10 +15,12 @@ import functools
 
 import numpy as np
 
+from .colour_data import BRADFORD, PRIMARIES, WHITEPOINTS
 from .errors import InputError
 
-__all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
-           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf"]
+__all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "primaries", "whitepoint",
+           "chromaticities", "rgb_to_xyz", "xy_to_rgb", "xy_to_xyz", "luminance_weights",
+           "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf", "srgb_eotf_inverse"]
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -40,8 +47,21 @@ def is_rgb_space(name: str) -> bool:
     return COLOUR_SPACES[_check(name)] is not None
 
 
+def _primaried(name: str) -> str:
+    key = COLOUR_SPACES[_check(name)]
+    if key is None:
+        raise InputError(
+            f"colour space {name!r} has no known primaries: colour temperatures, illuminants and "
+            "display encodings need an RGB space such as linear-srgb or acescg"
+        )
+    return key
+
+
 def colourspace(name: str):
-    """The :class:`colour.RGB_Colourspace` of a working-space name.
+    """The :class:`colour.RGB_Colourspace` of a working-space name (imports colour-science).
+
+    The package itself uses :func:`primaries`, :func:`whitepoint` and the matrices of this
+    module, which need no colour-science import.
 
     Raises
     ------
@@ -50,13 +70,35 @@ def colourspace(name: str):
     """
     import colour
 
-    key = COLOUR_SPACES[_check(name)]
-    if key is None:
-        raise InputError(
-            f"colour space {name!r} has no known primaries: colour temperatures, illuminants and "
-            "display encodings need an RGB space such as linear-srgb or acescg"
-        )
-    return colour.RGB_COLOURSPACES[key]
+    return colour.RGB_COLOURSPACES[_primaried(name)]
+
+
+def primaries(name: str) -> np.ndarray:
+    """(3, 2) CIE 1931 xy of the R, G, B primaries of working space ``name``.
+
+    Raises
+    ------
+    InputError
+        For an unknown name, or a space without known primaries (``camera``, ``spectral``).
+    """
+    return np.array(PRIMARIES[_primaried(name)], dtype=np.float64)
+
+
+def whitepoint(name: str) -> np.ndarray:
+    """(2,) CIE 1931 xy of the white point of working space ``name`` (errors as
+    :func:`primaries`)."""
+    return np.array(WHITEPOINTS[_primaried(name)], dtype=np.float64)
+
+
+def chromaticities(name: str) -> tuple[float, ...]:
+    """The 8 floats of an OpenEXR ``chromaticities`` attribute: R, G, B, white (x, y) each."""
+    return tuple(primaries(name).ravel().tolist() + whitepoint(name).tolist())
+
+
+def xy_to_xyz(xy) -> np.ndarray:
+    """CIE XYZ with ``Y = 1`` of a chromaticity ``(x, y)`` (``colour.xy_to_XYZ``), shape (3,)."""
+    x, y = np.asarray(xy, dtype=np.float64)
+    return np.array([x / y, 1.0, (1.0 - x - y) / y])
 
 
 def srgb_to_working_matrix(name: str) -> np.ndarray:
@@ -71,15 +113,13 @@ def srgb_to_working_matrix(name: str) -> np.ndarray:
     InputError
         For spaces without primaries (``camera``, ``spectral``).
     """
-    import colour
-
     if name == "linear-srgb":
         return np.eye(3)
-    # From the primaries (see rgb_to_xyz), not colour-science's rounded tabulated matrices.
-    w_src = colour.xy_to_XYZ(colourspace("linear-srgb").whitepoint)
-    w_dst = colour.xy_to_XYZ(colourspace(name).whitepoint)
-    cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(w_src, w_dst,
-                                                                 transform="Bradford")
+    # From the primaries (see rgb_to_xyz), not colour-science's rounded tabulated matrices;
+    # the von Kries adaptation as colour.adaptation.matrix_chromatic_adaptation_VonKries.
+    M = np.array(BRADFORD, dtype=np.float64)
+    d = (M @ xy_to_xyz(whitepoint(name))) / (M @ xy_to_xyz(whitepoint("linear-srgb")))
+    cat = np.matmul(np.matmul(np.linalg.inv(M), np.diag(d)), M)
     return np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb"))
 
 
@@ -103,11 +143,11 @@ def rgb_to_xyz(name: str) -> np.ndarray:
 
 @functools.lru_cache(maxsize=None)
 def _rgb_to_xyz(name: str) -> np.ndarray:
-    import colour
-
-    cs = colourspace(name)
-    return np.asarray(colour.normalised_primary_matrix(cs.primaries, cs.whitepoint),
-                      dtype=np.float64)
+    # colour.normalised_primary_matrix, step for step (tested equal)
+    p = primaries(name)
+    P = np.transpose(np.hstack([p, (1.0 - p[:, 0] - p[:, 1])[:, None]]))
+    k = np.dot(np.linalg.inv(P), xy_to_xyz(whitepoint(name)))
+    return np.dot(P, np.diagflat(k))
 
 
 def xy_to_rgb(xy, name: str) -> np.ndarray:
@@ -128,9 +168,7 @@ def xy_to_rgb(xy, name: str) -> np.ndarray:
     (3,) ndarray of float64
         RGB with luminance ``Y = 1``.
     """
-    x, y = np.asarray(xy, dtype=np.float64)
-    XYZ = np.array([x / y, 1.0, (1.0 - x - y) / y])  # Y = 1 (colour.xy_to_XYZ, tested equal)
-    return np.linalg.solve(_rgb_to_xyz(_check(name)), XYZ)
+    return np.linalg.solve(_rgb_to_xyz(_check(name)), xy_to_xyz(xy))
 
 
 def luminance_weights(name: str) -> np.ndarray:
@@ -140,8 +178,15 @@ def luminance_weights(name: str) -> np.ndarray:
     return rgb_to_xyz(name)[1]
 
 
+def _spow(a, p):
+    return np.sign(a) * np.power(np.abs(a), p)
+
+
 def srgb_eotf(values) -> np.ndarray:
-    """The sRGB EOTF (IEC 61966-2-1, via colour-science) of normalised values in [0, 1].
+    """The sRGB EOTF (IEC 61966-2-1; ``colour.models.eotf_sRGB``) of normalised values in [0, 1].
+
+    ``L = V / 12.92`` for ``V ≤ 12.92 · 0.0031308``, else ``((V + 0.055) / 1.055)^2.4``, in
+    float64 (the power sign-preserving, as colour-science's ``spow``).
 
     Parameters
     ----------
@@ -152,7 +197,25 @@ def srgb_eotf(values) -> np.ndarray:
     -------
     ndarray of float32, linear, sRGB primaries, same shape
     """
-    import colour
+    v = np.asarray(values, dtype=np.float64)
+    out = np.where(v <= 12.92 * 0.0031308, v / 12.92, _spow((v + 0.055) / 1.055, 2.4))
+    return out.astype(np.float32)
 
-    return np.asarray(colour.models.eotf_sRGB(np.asarray(values, dtype=np.float64)),
-                      dtype=np.float32)
+
+def srgb_eotf_inverse(values) -> np.ndarray:
+    """The sRGB encoding (IEC 61966-2-1; ``colour.cctf_encoding(…, function="sRGB")``).
+
+    ``V = 12.92 L`` for ``L ≤ 0.0031308``, else ``1.055 L^(1/2.4) − 0.055``, computed in float64.
+
+    Parameters
+    ----------
+    values : array_like of float
+        Linear values (display output clips them to [0, 1] first).
+
+    Returns
+    -------
+    ndarray of float32, display code values in [0, 1], same shape
+    """
+    v = np.asarray(values, dtype=np.float64)
+    out = np.where(v <= 0.0031308, v * 12.92, 1.055 * _spow(v, 1.0 / 2.4) - 0.055)
+    return out.astype(np.float32)

@@ -23,7 +23,7 @@ from .colourspaces import luminance_weights
 from .errors import InputError
 from .io.atomic import atomic_output
 from .io.images import write_image
-from .io.store import load_space
+from .io.store import load_space, save_space
 from .relight import relight
 from .space import LightInfo, RenderingSpace
 
@@ -114,7 +114,7 @@ def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, hei
                            provenance={"source": "rendspace_photo._fixtures.render_room",
                                        "params": room.params})
     files: dict[str, str] = {}
-    rep = space.save(out / "space.exr", storage="half", force=force)
+    rep = save_space(space, out / "space.exr", storage="half", force=force)
     files["space"] = str(out / "space.exr")
     exact = relight(space)  # float32 basis in memory, before half storage
     space = load_space(out / "space.exr")  # relight what a user has: the half-float file
@@ -195,7 +195,7 @@ def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict,
     with atomic_output(cap / "manifest.toml", force=force) as tmp:
         tmp.write_text("".join(lines))
     space, rep = ingest(load_manifest(cap / "manifest.toml"))
-    space.save(out / "captured_space.exr", force=force)
+    save_space(space, out / "captured_space.exr", force=force)
     as_shot = relight(space)
     # The space's unit is full scale at the reference (fill) exposure; the DNGs' at 1/60 s.
     unit = exposure_value(_SHUTTER["fill"][0], 8.0, 100) / REFERENCE_EXPOSURE

@@ -295,13 +295,6 @@ class RenderingSpace:
             "provenance": self._provenance,
         }
 
-    def save(self, path, *, storage: str = "half", force: bool = False) -> dict:
-        """Write the space as one multi-layer OpenEXR file (see
-        :func:`rendspace_photo.io.store.save_space`)."""
-        from .io.store import save_space
-
-        return save_space(self, path, storage=storage, force=force)
-
     def __repr__(self) -> str:
         H, W = self.shape
         return (f"RenderingSpace({self.n_lights} lights {list(self._names)}, {W}×{H} px, "

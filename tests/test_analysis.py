@@ -35,12 +35,12 @@ def cosine(x, y):
 
 
 # --- Gram matrix -----------------------------------------------------------------------------
-@pytest.mark.parametrize("chunk", [1 << 18, 100, 7])
+@pytest.mark.parametrize("chunk", [1 << 16, 100, 7])
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 def test_gram_matrix_equals_float64_numpy(rng, chunk, dtype):
     imgs = rng.normal(0, 2, (5, H, W, C)).astype(dtype)
     X = imgs.reshape(5, -1).astype(np.float64)
-    G = gram_matrix(imgs, chunk_values=chunk)
+    G = gram_matrix(imgs, chunk_pixels=chunk)
     assert G.dtype == np.float64 and G.shape == (5, 5)
     np.testing.assert_allclose(G, X @ X.T, rtol=1e-12, atol=1e-9)
     np.testing.assert_array_equal(G, G.T)
@@ -145,3 +145,17 @@ def test_report_on_half_space(rng):
     imgs = rng.uniform(0.1, 1, (3, H, W, C)).astype(np.float16)
     rep = space_report(space(imgs))
     assert rep["storage"] == "half" and rep["rank"] == 3
+
+
+@pytest.mark.parametrize("chunk", [1 << 14, 100, 7])
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_cross_gram_and_band_energy_equal_float64_numpy(rng, chunk, dtype):
+    """The numpy passes of rendspace_photo.gram (no compiled kernel) against one float64 product."""
+    from rendspace_photo.gram import band_energy, cross_gram
+
+    imgs = rng.normal(0, 2, (4, H, W, C)).astype(dtype)
+    A = imgs.astype(np.float64).transpose(1, 2, 0, 3).reshape(H * W, 4 * C)   # column n·C + c
+    F = cross_gram(imgs, chunk_pixels=chunk)
+    np.testing.assert_allclose(F, A.T @ A, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(band_energy(imgs, chunk_pixels=chunk).ravel(), np.diag(A.T @ A),
+                               rtol=1e-12)

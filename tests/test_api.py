@@ -72,3 +72,20 @@ def test_save_load_round_trip_through_top_level(tmp_path, rng):
     back = rendspace_photo.load_space(tmp_path / "s.exr")
     assert back.names == ("b", "a") and back.kinds == ("ambient", "light")
     np.testing.assert_array_equal(back.images, imgs)
+
+
+def test_relight_is_the_subpackage_and_calling_it_relights(rng):
+    """``rendspace_photo.relight`` never hides the subpackage: it is the subpackage, callable."""
+    import importlib
+
+    import rendspace_photo.relight.kernel as kernel
+    from rendspace_photo import relight
+
+    sub = importlib.import_module("rendspace_photo.relight")
+    assert relight is sub and rendspace_photo.relight is sub
+    assert relight.kernel is kernel and relight.weighted_sum is kernel.weighted_sum
+    space = rendspace_photo.RenderingSpace(rng.uniform(0, 1, (2, 4, 6, 3)).astype(np.float32),
+                                           ["a", "b"])
+    np.testing.assert_array_equal(relight(space, {"a": 2.0}), sub.relight(space, {"a": 2.0}))
+    with pytest.raises(rendspace_photo.InputError, match="unknown light"):
+        relight(space, {"c": 1.0})

@@ -43,7 +43,7 @@ FEW = settings(FUZZ, max_examples=25)
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
     """A small float space, its frames, a valid target, a valid look and a real FIT.json."""
-    from rendspace_photo import RenderingSpace
+    from rendspace_photo import RenderingSpace, save_space
     from rendspace_photo.cli import main
 
     d = tmp_path_factory.mktemp("fuzz_in")
@@ -51,7 +51,7 @@ def inputs(tmp_path_factory):
     imgs = rng.uniform(0.05, 2.0, (3, H, W, 3)).astype(np.float32)
     for n, img in zip(NAMES, imgs):
         write_exr(d / f"{n}.exr", img)
-    RenderingSpace(imgs, list(NAMES)).save(d / "space.exr", storage="float")
+    save_space(RenderingSpace(imgs, list(NAMES)), d / "space.exr", storage="float")
     write_exr(d / "target.exr", imgs.sum(axis=0) * 0.7)
     (d / "look.json").write_text(json.dumps({"weights": {"key": 2.0, "fill": "3200K"}}))
     (d / "garbage.exr").write_bytes(b"\x76\x2f\x31\x01" + bytes(range(256)) * 3)

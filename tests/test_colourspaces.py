@@ -17,7 +17,7 @@ def test_xy_to_rgb_is_colour_sciences_conversion(name):
         np.testing.assert_allclose(xy_to_rgb(xy, name), ref, rtol=1e-14, atol=1e-15)
     m = rgb_to_xyz(name)
     m[:] = 0                                    # a copy: the cache cannot be changed from outside
-    np.testing.assert_array_equal(rgb_to_xyz(name), npm)
+    np.testing.assert_allclose(rgb_to_xyz(name), npm, rtol=0, atol=1e-15)  # a few ulp
 
 
 def test_kelvin_cache_returns_fresh_arrays():
@@ -28,5 +28,7 @@ def test_kelvin_cache_returns_fresh_arrays():
 
     a = kelvin_xy(2700)
     a[:] = 0
-    np.testing.assert_array_equal(kelvin_xy(2700),
-                                  UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([2700.0, 0.0]))))
+    # the interpolated Planckian table is within 1e-9 of colour-science (tests/test_colour_data.py)
+    np.testing.assert_allclose(kelvin_xy(2700),
+                               UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([2700.0, 0.0]))),
+                               rtol=0, atol=1e-9)

@@ -36,10 +36,10 @@ def test_base_requirements_name_no_renderer_or_plotting():
 
 
 def test_cli_works_without_the_extras(tmp_path):
-    from rendspace_photo import RenderingSpace
+    from rendspace_photo import RenderingSpace, save_space
 
-    RenderingSpace(np.random.default_rng(1).random((2, 8, 8, 3)).astype(np.float32),
-                   ["a", "b"]).save(tmp_path / "s.exr")
+    save_space(RenderingSpace(np.random.default_rng(1).random((2, 8, 8, 3)).astype(np.float32),
+                              ["a", "b"]), tmp_path / "s.exr")
     cli = "import sys; from rendspace_photo.cli import main; sys.exit(main(sys.argv[1:]))"
     for argv in (["info", tmp_path / "s.exr"],
                  ["relight", tmp_path / "s.exr", "--set", "a=3200K", "-o", tmp_path / "o.png"],

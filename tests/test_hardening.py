@@ -214,12 +214,13 @@ def test_fit_truncated_raw_is_one_line_on_the_real_stderr(tmp_path, capfd, rng):
     """LibRaw prints on the C stderr (fd 2): capfd sees what capsys would miss."""
     from rendspace_photo._fixtures.dng import write_dng
 
-    from rendspace_photo import RenderingSpace
+    from rendspace_photo import RenderingSpace, save_space
     from rendspace_photo.cli import main
 
     h, w = 96, 128    # big enough for LibRaw to print "Unexpected end of file" on fd 2
     space = tmp_path / "s.exr"
-    RenderingSpace(rng.uniform(0.1, 1, (2, h, w, 3)).astype(np.float32), ["a", "b"]).save(space)
+    save_space(RenderingSpace(rng.uniform(0.1, 1, (2, h, w, 3)).astype(np.float32), ["a", "b"]),
+               space)
 
     t = tmp_path / "t.dng"
     write_dng(t, rng.uniform(0, 0.5, (h, w, 3)), time=1 / 60, noise=False)
@@ -362,12 +363,12 @@ def test_zero_fit_target_warns(tmp_path, cli, space):
 
 
 def test_fit_and_info_agree_on_exact_duplicates(tmp_path, cli, rng):
-    from rendspace_photo import RenderingSpace
+    from rendspace_photo import RenderingSpace, save_space
 
     a = rng.uniform(0.1, 1, (H, W, 3)).astype(np.float32)
     b = rng.uniform(0.1, 1, (H, W, 3)).astype(np.float32)
-    RenderingSpace(np.stack([a, a, b]), ["a", "a2", "b"]).save(tmp_path / "s.exr",
-                                                               storage="float")
+    save_space(RenderingSpace(np.stack([a, a, b]), ["a", "a2", "b"]), tmp_path / "s.exr",
+               storage="float")
     t = write_exr(tmp_path / "t.exr", a + b)
     info = json.loads(cli("info", tmp_path / "s.exr", "--json").out)
     res = cli("fit", tmp_path / "s.exr", t, "-o", tmp_path / "f.json", "--json")

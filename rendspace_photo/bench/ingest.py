@@ -99,7 +99,9 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
             space, rep = ingest(plan_from_args(args, align="off"))
             sp_path = d / "space.exr"
             t1 = time.perf_counter()
-            space.save(sp_path, force=True)
+            from ..io.store import save_space
+
+            save_space(space, sp_path, force=True)
             total = time.perf_counter() - t0
             if total < best:
                 best, stages = total, {**rep["seconds"], "write": time.perf_counter() - t1}

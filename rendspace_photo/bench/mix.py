@@ -214,8 +214,10 @@ def _first_picture(cfg, say, tools, n, mp) -> dict:
     case = f"{n} lights × {mp:g} MP space"
     try:
         path = Path(tmp) / "space.exr"
-        RenderingSpace(synthetic_basis(n, w, h, seed=cfg.seed),
-                       [f"light{i:02d}" for i in range(n)]).save(path)
+        from ..io.store import save_space
+
+        save_space(RenderingSpace(synthetic_basis(n, w, h, seed=cfg.seed),
+                                  [f"light{i:02d}" for i in range(n)]), path)
         say(f"  mix first picture: {case} written")
         sync_playwright, exe = tools
         with sync_playwright() as pw:

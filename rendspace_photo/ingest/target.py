@@ -25,37 +25,14 @@ curve instead, as the space's own frames did.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import FormatError, InputError
+from ..inverse.target import TargetImage
 
-__all__ = ["TargetImage", "load_target", "raw_target", "video_targets"]
-
-
-@dataclass
-class TargetImage:
-    """A decoded fit target.
-
-    Attributes
-    ----------
-    image : (H, W, C) ndarray of float32
-        Linear, in the space's colour space (and, for RAW with known exposures, its scale).
-    info : dict
-        How it was read (JSON-compatible): ``kind`` (``linear``, ``display``, ``raw``, ``video``),
-        ``path`` and the decode details (see :func:`raw_target`, :func:`video_targets`).
-    clipped : (H, W) ndarray of bool, optional
-        Pixels to leave out of a fit (clipped RAW photosites); ``None`` when none are known.
-    warnings : list of str
-        Things the user should know about the decode (fallback white balance or scale).
-    """
-
-    image: np.ndarray
-    info: dict
-    clipped: np.ndarray | None = None
-    warnings: list = field(default_factory=list)
+__all__ = ["TargetImage", "load_target", "read_target", "raw_target", "video_targets"]
 
 
 def _from_srgb(img: np.ndarray, colour_space: str, what: str) -> tuple[np.ndarray, str | None]:
@@ -127,6 +104,15 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
         if conv is not None:
             info["converted_to"] = conv
     return TargetImage(img, info)
+
+
+def read_target(path, *, colour_space: str, provenance: dict | None = None
+                ) -> tuple[np.ndarray, dict]:
+    """A target image as linear values in ``colour_space``: the ``image`` and ``info`` of
+    :func:`load_target` (which also returns the decode's warnings and a RAW target's clipped
+    pixels)."""
+    t = load_target(path, colour_space=colour_space, provenance=provenance)
+    return t.image, t.info
 
 
 def _fraction(v) -> str:

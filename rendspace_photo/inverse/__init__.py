@@ -1,6 +1,7 @@
 """Inverse problems: fit module weights to a target image (paper §7)."""
-from .fit import HUBER_K, FitResult, fit, read_mask, read_target
+from .fit import HUBER_K, FitResult, fit, read_mask
 from .normal import MODES
 from .solve import Constraints
+from .target import TargetImage
 
-__all__ = ["fit", "FitResult", "Constraints", "read_target", "read_mask", "MODES", "HUBER_K"]
+__all__ = ["fit", "FitResult", "Constraints", "TargetImage", "read_mask", "MODES", "HUBER_K"]

@@ -21,8 +21,9 @@ from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
 from .normal import MODES, gram_pass, qr_pass
 from .solve import RANK_RTOL, Constraints, solve_problem
+from .target import TargetImage
 
-__all__ = ["FitResult", "fit", "read_target", "read_mask", "HUBER_K"]
+__all__ = ["FitResult", "fit", "read_mask", "HUBER_K", "TargetImage", "target_array"]
 
 #: Huber threshold in units of the robust residual scale (95% efficiency for Gaussian noise).
 HUBER_K = 1.345
@@ -52,7 +53,7 @@ class FitResult:
     contribution : dict
         Per light, its share ``⟨W_n B_n, fit⟩_w / ‖fit‖²_w`` of the fitted image (sums to 1).
     target_info : dict or None
-        How a target file was decoded (:attr:`~rendspace_photo.ingest.target.TargetImage.info`:
+        How a target file was decoded (:attr:`~rendspace_photo.inverse.target.TargetImage.info`:
         white balance, exposure scale, clipped pixels of a RAW target); ``None`` for an array.
     """
 
@@ -102,21 +103,20 @@ class FitResult:
         }
 
 
-def read_target(path, *, colour_space: str, provenance: dict | None = None
-                ) -> tuple[np.ndarray, dict]:
-    """A target image as linear values in ``colour_space``.
+def target_array(target):
+    """``target`` itself, refusing a file name: files are decoded by the ingest layer.
 
-    Linear float files are taken as they are; 8/16-bit display-referred files (a paint-over, a
-    JPEG) are decoded with the sRGB EOTF and converted from sRGB primaries to ``colour_space``;
-    RAW files are decoded with the white balance, colour space and exposure of the space whose
-    ``provenance`` is given. The image and its ``info`` of
-    :func:`rendspace_photo.ingest.target.load_target`, which also returns the decode's warnings
-    and the clipped pixels of a RAW target.
+    Raises
+    ------
+    InputError
+        For a path: decode it with :func:`rendspace_photo.ingest.target.load_target` first.
     """
-    from ..ingest.target import load_target
-
-    t = load_target(path, colour_space=colour_space, provenance=provenance)
-    return t.image, t.info
+    if isinstance(target, (str, bytes)) or hasattr(target, "__fspath__"):
+        raise InputError(f"a fit target is an image array or a TargetImage, got the file name "
+                         f"{str(target)!r}: decode it with rendspace_photo.ingest.target."
+                         "load_target(path, colour_space=space.colour_space, "
+                         "provenance=space.provenance)")
+    return target
 
 
 def read_mask(path) -> np.ndarray:
@@ -242,12 +242,12 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     Parameters
     ----------
     space : RenderingSpace
-    target : (H, W, C) array_like, path-like or TargetImage
-        Linear target in the space's colour space. A path is read with
-        :func:`~rendspace_photo.ingest.target.load_target` and the space's provenance: a RAW
-        target is decoded with the space's white balance and brought to its reference exposure,
-        so the weights are in the space's units. NaN/Inf pixels, and the clipped pixels of a RAW
-        target, are left out of the fit and counted.
+    target : (H, W, C) array_like or TargetImage
+        Linear target in the space's colour space. A file is decoded first with
+        :func:`rendspace_photo.ingest.target.load_target` and the space's provenance (a RAW
+        target with the space's white balance, brought to its reference exposure, so the weights
+        are in the space's units). NaN/Inf pixels, and the clipped pixels of a RAW target, are
+        left out of the fit and counted.
     mode : {'scalar', 'rgb', 'matrix'}, optional
         One weight per light; one per light and band; or a 3×3 matrix per light (RGB spaces).
     nonneg : bool, optional
@@ -281,11 +281,7 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     if mode == "matrix" and C != 3:
         raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
                          f"one has {C} bands (use scalar or rgb)")
-    from ..ingest.target import TargetImage, load_target
-
-    if isinstance(target, (str, Path)):
-        target = load_target(target, colour_space=space.colour_space,
-                             provenance=space.provenance)
+    target = target_array(target)
     target_info, exclude, warnings = None, None, []
     if isinstance(target, TargetImage):
         target_info, exclude, warnings = target.info, target.clipped, list(target.warnings)

@@ -24,15 +24,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..gram import RANK_RTOL  # shared with `info` (rendspace_photo.analysis)
 
 __all__ = ["Constraints", "Solution", "solve_problem", "GRAM_CONDITION_LIMIT", "RANK_RTOL",
            "DEAD_RTOL"]
 
 #: Above this condition number of the scaled design the Gram path is replaced by the QR path.
 GRAM_CONDITION_LIMIT = 1e5
-#: Singular values of the scaled design below this fraction of the largest are treated as zero
-#: (``fit`` uses at least the basis storage's machine epsilon: 2⁻²³ float32, 2⁻¹⁰ half).
-RANK_RTOL = 1e-10
 #: A column whose norm is below this fraction of the largest column norm is a dead light.
 DEAD_RTOL = 1e-7
 
@@ -113,8 +111,6 @@ def _small_from_gram(Gs, bs, lam, V, rtol=RANK_RTOL):
 
 def _solve_small(R, q, box, ridge_rows, rtol=RANK_RTOL):
     """min ‖R y − q‖² (+ ridge) subject to a box, per right-hand side column."""
-    from scipy.optimize import lsq_linear, nnls
-
     k = R.shape[1]
     if ridge_rows is not None:
         R = np.vstack([R, ridge_rows])
@@ -127,8 +123,12 @@ def _solve_small(R, q, box, ridge_rows, rtol=RANK_RTOL):
         elif np.isneginf(lo).all() and np.isposinf(hi).all():
             y, *_ = np.linalg.lstsq(R, q[:, j], rcond=rtol)
         elif np.all(lo == 0) and np.isposinf(hi).all():
+            from scipy.optimize import nnls   # only here: scipy.optimize takes ~0.3 s to import
+
             y, _ = nnls(R, q[:, j], maxiter=50 * k)
         else:
+            from scipy.optimize import lsq_linear
+
             y = lsq_linear(R, q[:, j], bounds=(lo, hi), method="bvls", tol=1e-12).x
         out[:, j] = y
     return out

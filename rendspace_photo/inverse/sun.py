@@ -177,7 +177,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     ----------
     space : RenderingSpace
         With lights of kind ``sun`` (capture directions); other lights are fitted freely.
-    target : (H, W, C) array_like or path-like
+    target : (H, W, C) array_like or TargetImage
     sky, order, basis : optional
         Steering as in :func:`rendspace_photo.daylight.daylight_weights`.
     mask : optional
@@ -194,7 +194,8 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     """
     from scipy.optimize import minimize
 
-    from .fit import _pixel_weights, read_target
+    from .fit import _pixel_weights, target_array
+    from .target import TargetImage
     from .normal import gram_pass
 
     if cloudiness is not None and not (isinstance(cloudiness, str) and cloudiness == "fit"):
@@ -202,8 +203,9 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     if not any(k == "sun" for k in space.kinds):
         raise InputError("--sun needs a space with sun captures (lights of kind 'sun' with a "
                          "direction; see 'rendspace ingest --sun')")
-    if isinstance(target, (str, bytes)) or hasattr(target, "__fspath__"):
-        target, _ = read_target(target, colour_space=space.colour_space)
+    target = target_array(target)
+    if isinstance(target, TargetImage):
+        target = target.image
     T = np.asarray(target, dtype=np.float32)
     if T.ndim == 2:
         T = T[:, :, None]

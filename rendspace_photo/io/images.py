@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colourspaces import colourspace, is_rgb_space
+from ..colourspaces import chromaticities, is_rgb_space
 from ..display import OIIO_COLOUR_SPACE, to_display
 from ..errors import FormatError, InputError, NonFiniteError
 from ..space import HALF_MAX
@@ -217,10 +217,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
         spec.channelnames = tuple(bands)
         spec.attribute("compression", "zip")
         if M == 3 and colour_space is not None and is_rgb_space(colour_space):
-            cs = colourspace(colour_space)
-            prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
-            spec.attribute("chromaticities", "float[8]",
-                           tuple(prim + np.asarray(cs.whitepoint, dtype=np.float64).tolist()))
+            spec.attribute("chromaticities", "float[8]", chromaticities(colour_space))
         attrs.setdefault("rendspace/colour_space", colour_space or "unspecified")
         attrs.setdefault("rendspace/linear", "true")
         data = img.astype(np.float16) if half else img

@@ -9,7 +9,7 @@ Layout
   storage and provenance — see :func:`header`;
 * the standard ``chromaticities`` attribute for RGB spaces with known primaries;
 * in the same JSON, under ``gram``, the cross-band Gram matrix of the stored values (for
-  ``N·C ≤ 192``), so fits need one pass instead of two (see :mod:`rendspace_photo.inverse.cache`);
+  ``N·C ≤ 192``), so fits need one pass instead of two (see :mod:`rendspace_photo.gram`);
 * pixel type half (default) or float. Half keeps 11 significant bits: relative rounding error
   ≤ 2⁻¹¹ ≈ 4.9e-4 for |x| ≥ 2⁻¹⁴ ≈ 6.1e-5, absolute error ≤ 2⁻²⁵ below that, and values above
   65504 cannot be stored (an error: use float). Float round-trips exactly.
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colourspaces import colourspace, is_rgb_space
-from ..inverse.cache import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
+from ..colourspaces import chromaticities, is_rgb_space
 from ..errors import FormatError, InputError, RendspaceWarning
+from ..gram import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
@@ -126,10 +126,7 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
         meta["gram"] = encode_gram(cross_gram(data))
     spec.attribute(HEADER_KEY, json.dumps(meta, sort_keys=True))
     if is_rgb_space(space.colour_space):
-        cs = colourspace(space.colour_space)
-        prim = np.asarray(cs.primaries, dtype=np.float64).ravel().tolist()
-        wp = np.asarray(cs.whitepoint, dtype=np.float64).tolist()
-        spec.attribute("chromaticities", "float[8]", tuple(prim + wp))
+        spec.attribute("chromaticities", "float[8]", chromaticities(space.colour_space))
     with atomic_output(p, force=force) as tmp:
         write_pixels(tmp, spec, inter, final=p)
     report["bytes"] = p.stat().st_size

@@ -1,5 +1,14 @@
-"""Relighting: module weights (paper §5.3) and the weighted-sum kernel (paper eq. 4)."""
+"""Relighting: module weights (paper §5.3) and the weighted-sum kernel (paper eq. 4).
+
+This subpackage is callable: ``rendspace_photo.relight(space, weights)`` is :func:`relight`.
+It is what ``from rendspace_photo import relight`` gives, so the public function and the
+subpackage (``rendspace_photo.relight.kernel``, ``.weights``, ``.look``) are one name, never
+one hiding the other.
+"""
 from __future__ import annotations
+
+import sys
+import types
 
 import numpy as np
 
@@ -71,3 +80,14 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
     activity = space_activity(space) if skip_empty_tiles else None
     return weighted_sum(space.images, W, activity=activity)
+
+
+class _CallableModule(types.ModuleType):
+    """The module type of this subpackage: calling it is :func:`relight`."""
+
+    def __call__(self, space, weights=None, **options) -> np.ndarray:
+        return relight(space, weights, **options)
+
+
+_CallableModule.__call__.__doc__ = relight.__doc__
+sys.modules[__name__].__class__ = _CallableModule

@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from ..colour_data import ILLUMINANTS_XY, PLANCKIAN_MIRED, PLANCKIAN_XY
 from ..colourspaces import xy_to_rgb
 from ..errors import WeightError
 
@@ -49,37 +50,54 @@ _MODIFIER_KEYS = ("intensity", "ev")
 
 
 def kelvin_xy(kelvin: float) -> np.ndarray:
-    """CIE 1931 xy of a Planckian radiator at ``kelvin`` [K] (colour-science, Ohno 2013)."""
+    """CIE 1931 xy of a Planckian radiator at ``kelvin`` [K] (colour-science's Ohno 2013).
+
+    Interpolated (4-point Lagrange, in mired) in the table
+    :data:`rendspace_photo.colour_data.PLANCKIAN_XY` of colour-science's values: within 1e-9 of
+    ``colour.temperature.CCT_to_uv_Ohno2013`` (tested), ~10⁴× below float32 resolution, without
+    importing colour-science.
+    """
     k = float(kelvin)
     if not (KELVIN_RANGE[0] <= k <= KELVIN_RANGE[1]):
         raise WeightError(
             f"colour temperature {k:g} K is outside {KELVIN_RANGE[0]:g}–{KELVIN_RANGE[1]:g} K"
         )
-    return np.array(_kelvin_xy(k))
+    return _planck_xy(1e6 / k)
 
 
-@functools.lru_cache(maxsize=4096)
-def _kelvin_xy(k: float) -> tuple[float, float]:
-    # Cached: Ohno 2013 costs ~0.6 ms a call, and the mixer resolves every light each frame.
-    from colour import UCS_uv_to_xy
-    from colour.temperature import CCT_to_uv_Ohno2013
+@functools.lru_cache(maxsize=1)
+def _planck_table() -> np.ndarray:
+    return np.array(PLANCKIAN_XY, dtype=np.float64)
 
-    xy = np.asarray(UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([k, 0.0]))), dtype=np.float64)
-    return float(xy[0]), float(xy[1])
+
+def _planck_xy(mired: float) -> np.ndarray:
+    first, last, n = PLANCKIAN_MIRED
+    h = (last - first) / (n - 1)
+    i = min(max(int(math.floor((mired - first) / h)) - 1, 0), n - 4)
+    x = first + h * np.arange(i, i + 4)
+    lag = np.array([np.prod([(mired - x[j]) / (x[m] - x[j]) for j in range(4) if j != m])
+                    for m in range(4)])
+    return lag @ _planck_table()[i:i + 4]
+
+
+#: Lower-case illuminant name → colour-science's spelling (names are matched case-insensitively).
+_ILLUMINANT_NAMES = {k.lower(): k for k in ILLUMINANTS_XY}
 
 
 def illuminant_xy(name: str) -> np.ndarray:
-    """CIE 1931 xy of a named CIE illuminant (``"A"``, ``"D50"``, ``"D65"``, ``"FL2"``, …)."""
-    from colour import CCS_ILLUMINANTS
+    """CIE 1931 xy of a named CIE illuminant (``"A"``, ``"D50"``, ``"D65"``, ``"FL2"``, …).
 
-    table = CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]
-    for key in table:
-        if key.lower() == str(name).lower():
-            return np.asarray(table[key], dtype=np.float64)
-    common = [k for k in ("A", "D50", "D55", "D65", "D75", "E", "FL2", "FL11") if k in table]
+    The names and values of ``colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]``
+    (stored in :data:`rendspace_photo.colour_data.ILLUMINANTS_XY`, tested equal).
+    """
+    key = _ILLUMINANT_NAMES.get(str(name).lower())
+    if key is not None:
+        return np.array(ILLUMINANTS_XY[key], dtype=np.float64)
+    common = [k for k in ("A", "D50", "D55", "D65", "D75", "E", "FL2", "FL11")
+              if k in ILLUMINANTS_XY]
     raise WeightError(
         f"unknown CIE illuminant {name!r}; e.g. {', '.join(common)} "
-        f"({len(table)} names, those of colour.CCS_ILLUMINANTS)"
+        f"({len(ILLUMINANTS_XY)} names, those of colour.CCS_ILLUMINANTS)"
     )
 
 

@@ -15,7 +15,8 @@ import pytest
 
 from rendspace_photo import RenderingSpace
 from rendspace_photo.errors import InputError, ShapeError
-from rendspace_photo.inverse import FitResult, fit, read_mask, read_target
+from rendspace_photo.ingest.target import load_target, read_target
+from rendspace_photo.inverse import FitResult, fit, read_mask
 from rendspace_photo.relight import relight
 from tests.conftest import RTOL_FLOAT32_SUM, write_exr
 
@@ -205,7 +206,8 @@ def test_target_and_mask_paths(tmp_path, room_space):
     assert buf.write(str(tmp_path / "m.png"))
     m = read_mask(tmp_path / "m.png")
     np.testing.assert_allclose(m, code / 255.0, atol=1e-7)  # code values, no transfer function
-    a = fit(room_space, tpath, mode="rgb", mask=tmp_path / "m.png")
+    a = fit(room_space, load_target(tpath, colour_space="linear-srgb"), mode="rgb",
+            mask=tmp_path / "m.png")
     b = fit(room_space, target, mode="rgb", mask=code / 255.0)
     np.testing.assert_allclose(a.matrices, b.matrices, rtol=1e-12, atol=1e-14)
     assert a.pixels_used == int(np.count_nonzero(code))
@@ -234,7 +236,7 @@ def test_display_referred_target_is_decoded_with_the_srgb_eotf(tmp_path, room_sp
     assert info["decoded"] == "sRGB EOTF"
     ref = np.asarray(colour.cctf_decoding(code / 255.0, function="sRGB"))
     np.testing.assert_allclose(img, ref, rtol=1e-5, atol=1e-7)
-    res = fit(room_space, png)
+    res = fit(room_space, load_target(png, colour_space="linear-srgb"))
     np.testing.assert_allclose(res.matrices, fit(room_space, ref.astype(np.float32)).matrices,
                                rtol=0, atol=1e-5)  # float32 rounding of the decode
     # 8-bit quantisation only: the weights (rescaled by 0.9 / max) come back to 0.5 %
@@ -284,18 +286,26 @@ def test_unreadable_raw_target(tmp_path, room_space):
     from rendspace_photo.errors import FormatError
 
     with pytest.raises(FormatError, match="no such file"):
-        fit(room_space, tmp_path / "IMG_0001.CR3")
+        load_target(tmp_path / "IMG_0001.CR3", colour_space="linear-srgb")
     (tmp_path / "IMG_0002.CR3").write_bytes(b"not a raw file")
     with pytest.raises(FormatError, match="could not be read as a RAW file"):
-        fit(room_space, tmp_path / "IMG_0002.CR3")
+        load_target(tmp_path / "IMG_0002.CR3", colour_space="linear-srgb")
 
 
 def test_video_path_is_not_one_target(tmp_path, room_space):
     (tmp_path / "clip.mp4").write_bytes(b"")
     with pytest.raises(InputError, match="is a video"):
-        fit(room_space, tmp_path / "clip.mp4")
+        load_target(tmp_path / "clip.mp4", colour_space="linear-srgb")
 
 
 def test_missing_target_file(tmp_path, room_space):
     with pytest.raises(InputError, match="does not exist"):
-        fit(room_space, tmp_path / "nosuch.exr")
+        load_target(tmp_path / "nosuch.exr", colour_space="linear-srgb")
+
+
+def test_fit_refuses_a_file_name(tmp_path, room_space):
+    """Decoding files is the ingest layer's (the library's fit takes arrays): the error says how."""
+    write_exr(tmp_path / "t.exr", np.zeros(room_space.shape + (3,), np.float32))
+    for target in (tmp_path / "t.exr", str(tmp_path / "t.exr")):
+        with pytest.raises(InputError, match="load_target"):
+            fit(room_space, target)

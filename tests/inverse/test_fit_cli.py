@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rendspace_photo import RenderingSpace, load_space
+from rendspace_photo import RenderingSpace, load_space, save_space
 from rendspace_photo.inverse import fit
 from tests.conftest import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, read_pixels,
                             snapshot, write_exr)
@@ -84,7 +84,7 @@ def work(tmp_path, room):
     """tmp_path with space.exr (the room, float storage) and its in-memory copy."""
     space = RenderingSpace(room.images, room.names, kinds=room.kinds)
     path = tmp_path / "space.exr"
-    space.save(path, storage="float")
+    save_space(space, path, storage="float")
     return tmp_path, path, load_space(path)
 
 
@@ -249,7 +249,7 @@ def test_dead_and_duplicate_lights_are_reported(tmp_path, cli, rng):
     B[1] = B[0]
     B[3] = 0.0
     sp = RenderingSpace(B, ["a", "a2", "b", "off"])
-    sp.save(tmp_path / "s.exr", storage="float")
+    save_space(sp, tmp_path / "s.exr", storage="float")
     t = write_exr(tmp_path / "t.exr", B[0] + 0.5 * B[2])
     res = cli("fit", tmp_path / "s.exr", t, "-o", tmp_path / "FIT.json", "--json")
     assert res.code == 0, res.err
@@ -265,8 +265,8 @@ def test_dead_and_duplicate_lights_are_reported(tmp_path, cli, rng):
 
 
 def test_infinite_condition_is_null_in_strict_json(tmp_path, cli):
-    RenderingSpace(np.zeros((2, 6, 8, 3), np.float32), ["a", "b"]).save(tmp_path / "s.exr",
-                                                                        storage="float")
+    save_space(RenderingSpace(np.zeros((2, 6, 8, 3), np.float32), ["a", "b"]), tmp_path / "s.exr",
+               storage="float")
     t = write_exr(tmp_path / "t.exr", np.ones((6, 8, 3)))
     res = cli("fit", tmp_path / "s.exr", t, "-o", tmp_path / "FIT.json", "--json")
     assert res.code == 0, res.err
@@ -380,8 +380,8 @@ def _case(kind, d, sp_path, tpath, rng):
     if kind == "mask_missing":
         return base + ["--mask", d / "nomask.png"], "does not exist", out
     if kind == "matrix_on_spectral":
-        RenderingSpace(rng.uniform(0, 1, (2, H, W, 5)).astype(np.float32), ["a", "b"]).save(
-            d / "spectral.exr", storage="float")
+        save_space(RenderingSpace(rng.uniform(0, 1, (2, H, W, 5)).astype(np.float32),
+                                  ["a", "b"]), d / "spectral.exr", storage="float")
         return [d / "spectral.exr", tpath, "-o", out, "--mode", "matrix"], "3-band", out
     if kind == "sun":
         return base + ["--sun"], "sun captures", out
@@ -428,8 +428,8 @@ def _case(kind, d, sp_path, tpath, rng):
     if kind == "residual_no_extension":
         return base + ["--residual", d / "res"], "unknown output format", out
     if kind == "image_png_of_spectral":
-        RenderingSpace(rng.uniform(0, 1, (2, H, W, 5)).astype(np.float32), ["a", "b"]).save(
-            d / "spectral.exr", storage="float")
+        save_space(RenderingSpace(rng.uniform(0, 1, (2, H, W, 5)).astype(np.float32),
+                                  ["a", "b"]), d / "spectral.exr", storage="float")
         return [d / "spectral.exr", tpath, "-o", out, "--image", d / "fit.png"], "EXR", out
     if kind == "dir_output_not_a_directory":
         (d / "targets").mkdir()

@@ -10,8 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from rendspace_photo import RenderingSpace, load_space
+from rendspace_photo import RenderingSpace, load_space, save_space
 from rendspace_photo.ingest import ingest, plan_from_args
+from rendspace_photo.ingest.target import load_target
 from rendspace_photo.inverse import fit
 from rendspace_photo._fixtures.dng import CameraModel, exposure_value, write_dng
 from tests.inverse.test_fit_cli import write_video
@@ -44,6 +45,11 @@ RTOL_8BIT = 5e-3
 RTOL_LOSSY = 0.12
 
 
+def _decoded(space, path):
+    """A target file decoded as ``rendspace fit`` does: in the space's units (ingest layer)."""
+    return load_target(path, colour_space=space.colour_space, provenance=space.provenance)
+
+
 @pytest.fixture(scope="module")
 def scene():
     """The room at 128×96, blurred (soft light: demosaicing is near-exact), brightest light at
@@ -68,7 +74,7 @@ def raw_space(tmp_path_factory, scene):
         write_dng(d / f"{n}.dng", im, time=t, f_number=f, iso=iso, rng=rng)
         args.append(f"{n}={d / f'{n}.dng'}")
     space, _ = ingest(plan_from_args(args, white_balance=SPACE_WB))
-    space.save(d / "space.exr")
+    save_space(space, d / "space.exr")
     return d / "space.exr", load_space(d / "space.exr")
 
 
@@ -115,14 +121,14 @@ def test_raw_target_recovers_the_weights_in_the_space_units(tmp_path, cli, scene
     assert read["white_balance"]["source"] == "space"
     assert read["scale"] == pytest.approx(exposure_value(*REF) / exposure_value(t, f, iso),
                                           rel=1e-6)
-    py = fit(space, tmp_path / "target.dng")
+    py = fit(space, _decoded(space, tmp_path / "target.dng"))
     tol = _tolerance(space, py) + RTOL_DEMOSAIC * w
     got = _vector(obj["weights"], names)
     assert np.all(np.abs(got - w) <= tol), (got, w, tol)
     assert _vector(py.weights, names) == pytest.approx(got, rel=1e-9)
     # every band's weight is the light's weight: the target is decoded with the space's white
     # balance (its own daylight multipliers would tint the bands by 8–13 %)
-    rgb = fit(space, tmp_path / "target.dng", mode="rgb")
+    rgb = fit(space, _decoded(space, tmp_path / "target.dng"), mode="rgb")
     bands = np.array([rgb.weights[n] for n in names])
     tol = _tolerance(space, rgb) + RTOL_BAND * w[:, None]
     assert np.all(np.abs(bands - w[:, None]) <= tol), (bands, w, tol)
@@ -135,7 +141,7 @@ def test_raw_target_keeps_the_bright_parts_out_when_clipped(tmp_path, scene, raw
     rad = np.tensordot(w, imgs, 1)
     rad[10:30, 20:60] = 4.0  # a window blown out in the target only
     write_dng(tmp_path / "hot.dng", rad, time=1 / 60, rng=rng)
-    res = fit(space, tmp_path / "hot.dng")
+    res = fit(space, _decoded(space, tmp_path / "hot.dng"))
     n = res.target_info["clipped_pixels"]
     assert n >= 20 * 40
     assert res.warnings == [f"{n} clipped target pixel(s) left out of the fit"]
@@ -158,7 +164,7 @@ def test_raw_target_without_exposure_keeps_its_own_scale(tmp_path, cli, scene, r
     obj = json.loads(res.out)
     assert obj["target_read"]["scale"] == 1.0 and not obj["target_read"]["normalised"]
     ratio = exposure_value(*shot) / exposure_value(*REF)
-    fitted = fit(space, tmp_path / "noiso.dng")
+    fitted = fit(space, _decoded(space, tmp_path / "noiso.dng"))
     tol = ratio * (_tolerance(space, fitted) + RTOL_DEMOSAIC * w)
     assert np.all(np.abs(_vector(obj["weights"], names) - ratio * w) <= tol)
 
@@ -169,7 +175,7 @@ def test_raw_target_for_a_space_without_raw_provenance(tmp_path, scene):
     space = RenderingSpace(imgs.astype(np.float32), names)
     w = np.array([0.6, 1.3, 0.8, 0.4, 1.1])
     write_dng(tmp_path / "t.dng", np.tensordot(w, imgs, 1), time=1 / 50, noise=False)
-    res = fit(space, tmp_path / "t.dng", mode="rgb")
+    res = fit(space, _decoded(space, tmp_path / "t.dng"), mode="rgb")
     assert len(res.warnings) == 2
     assert res.warnings[0].startswith("the space records no RAW white balance: the target is "
                                       "decoded with its own daylight multipliers")
@@ -191,7 +197,7 @@ def test_raw_target_of_a_half_size_space(tmp_path, scene, rng):
     space, _ = ingest(plan_from_args(args, half_size=True))
     w = np.array([0.6, 1.3, 0.8, 0.4, 1.1])
     write_dng(tmp_path / "t.dng", np.tensordot(w, imgs, 1), time=1 / 50, rng=rng)
-    res = fit(space, tmp_path / "t.dng")
+    res = fit(space, _decoded(space, tmp_path / "t.dng"))
     assert res.target_info["half_size"] and res.warnings == []
     tol = _tolerance(space, res) + RTOL_DEMOSAIC * w
     assert np.all(np.abs(_vector(res.weights, names) - w) <= tol)
@@ -213,7 +219,7 @@ def clip(tmp_path, room128):
 
     room = room128
     space = RenderingSpace(room.images, room.names, kinds=room.kinds)
-    space.save(tmp_path / "space.exr", storage="float")
+    save_space(space, tmp_path / "space.exr", storage="float")
     t = np.linspace(0, 1, 8)
     W = np.stack([1.2 - 0.9 * t, 0.5 + 0 * t, 0.3 + 0.6 * t, 0.2 + 1.5 * t ** 2,
                   0.8 + 0.2 * np.sin(6 * t)], axis=1)

@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from rendspace_photo import save_space
 from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
@@ -74,7 +75,7 @@ def test_bad_sun_input(scene, rng):
 
 def test_fit_cli_sun(tmp_path, cli, scene):
     space, s, truth = scene
-    space.save(tmp_path / "sun.exr", storage="float")
+    save_space(space, tmp_path / "sun.exr", storage="float")
     tgt = write_exr(tmp_path / "t.exr", truth)
     res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "fit.json", "--sun",
               "--order", "3", "--date", "2026-06-21", "--utc-offset", "+02:00",
@@ -135,7 +136,7 @@ def test_cloudiness_fit_stays_in_bounds_and_fixed_value(scene):
 
 def test_fit_cli_cloudiness(tmp_path, cli, scene):
     space, s, _ = scene
-    space.save(tmp_path / "sun.exr", storage="float")
+    save_space(space, tmp_path / "sun.exr", storage="float")
     tgt = write_exr(tmp_path / "t.exr", _cloudy_truth(s, 0.4))
     res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "fit.json", "--sun",
               "--order", "3", "--cloudiness", "fit", "--json")

@@ -13,12 +13,12 @@ from rendspace_photo.bench.mix import CHROMIUM_ARGS  # headless WebGL2 in softwa
 @pytest.fixture(scope="session")
 def plain_space_file(room, tmp_path_factory):
     """The room, enlarged 3× (192×144: three pyramid levels), stored as half like ingest does."""
-    from rendspace_photo import LightInfo, RenderingSpace
+    from rendspace_photo import LightInfo, RenderingSpace, save_space
 
     imgs = np.repeat(np.repeat(room.images, 3, axis=1), 3, axis=2)
     sp = RenderingSpace(imgs, room.names, lights=[LightInfo(kind=k) for k in room.kinds])
     path = tmp_path_factory.mktemp("mix") / "room.exr"
-    sp.save(path)
+    save_space(sp, path)
     return path
 
 
@@ -32,7 +32,7 @@ def dome():
 @pytest.fixture(scope="session")
 def sun_space_file(dome, tmp_path_factory):
     """12 sun captures of the dome (clear sky) and one artificial lamp."""
-    from rendspace_photo import LightInfo, RenderingSpace
+    from rendspace_photo import LightInfo, RenderingSpace, save_space
     from rendspace_photo.daylight.patches import fibonacci_hemisphere
     from rendspace_photo._fixtures.dome import sun_capture_space
 
@@ -44,16 +44,17 @@ def sun_space_file(dome, tmp_path_factory):
     sp = RenderingSpace(imgs, list(sun.names) + ["lamp"], lights=lights,
                         colour_space="linear-srgb")
     path = tmp_path_factory.mktemp("mix") / "sun.exr"
-    sp.save(path)
+    save_space(sp, path)
     return path
 
 
 @pytest.fixture(scope="session")
 def patch_space_file(dome, tmp_path_factory):
+    from rendspace_photo import save_space
     from rendspace_photo._fixtures.dome import patch_space
 
     path = tmp_path_factory.mktemp("mix") / "patches.exr"
-    patch_space(dome).save(path)
+    save_space(patch_space(dome), path)
     return path
 
 

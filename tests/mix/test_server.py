@@ -141,12 +141,12 @@ def test_cli_refuses_bad_arguments(cli, plain_space_file, argv, needle):
 
 
 def test_cli_refuses_a_non_rgb_space(cli, tmp_path):
-    from rendspace_photo import RenderingSpace
+    from rendspace_photo import RenderingSpace, save_space
     from tests.conftest import assert_clean_error
 
     sp = RenderingSpace(np.ones((2, 8, 8, 4), np.float32), ["a", "b"], colour_space="spectral",
                         bands=["b0", "b1", "b2", "b3"])
-    sp.save(tmp_path / "s.exr")
+    save_space(sp, tmp_path / "s.exr")
     assert_clean_error(cli("mix", tmp_path / "s.exr", "--no-browser"), contains="RGB")
 
 

@@ -1,0 +1,125 @@
+"""The Gram matrices of a basis, in one place: ``info``'s, the fit's and the space file's.
+
+* :func:`gram_matrix` — the scalar Gram ``G_ij = I_i · I_j`` (paper §7: the sum over all pixels
+  and bands of the pointwise product), behind ``rendspace info`` and the scalar fit;
+* :func:`cross_gram` — the *cross-band* Gram ``F[(n, c), (m, d)] = Σ_p B_n[p, c] B_m[p, d]``
+  (index ``n·C + c``), which holds the Gram matrices of every fit mode without a mask
+  (:func:`grams_from_cross`): ``matrix`` ``F`` itself, ``rgb`` ``F[c::C, c::C]`` per band,
+  ``scalar`` their sum;
+* :func:`band_energy` — the diagonal of ``F`` from the pixels, the check that a Gram stored in a
+  space file (:func:`encode_gram`, :func:`decode_gram`) still matches them (:func:`attach_gram`);
+* :data:`RANK_RTOL` — the relative singular-value tolerance of rank decisions, shared by the fit
+  and ``info``.
+
+Everything is accumulated in float64, in chunks of :data:`CHUNK_PIXELS` pixels (the extra
+memory is a few MB per light), with numpy (BLAS for the products): no compiled kernel, so
+loading a space or describing it compiles nothing. :mod:`rendspace_photo.io.store` stores
+``F`` in the space file, :mod:`rendspace_photo.inverse` uses it, :mod:`rendspace_photo.analysis`
+reports the rank and conditioning of ``G``.
+"""
+from __future__ import annotations
+
+import base64
+
+import numpy as np
+
+__all__ = ["gram_matrix", "cross_gram", "band_energy", "grams_from_cross", "encode_gram",
+           "decode_gram", "attach_gram", "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
+
+#: Largest ``N·C`` whose cross Gram is stored in the header (192² float64 ≈ 300 kB).
+MAX_STORED_UNKNOWNS = 192
+#: Singular values of a scaled design below this fraction of the largest are treated as zero
+#: (``fit`` and ``info`` use at least the basis storage's machine epsilon: 2⁻²³ float32,
+#: 2⁻¹⁰ half).
+RANK_RTOL = 1e-10
+#: Pixels per chunk of the float64 passes.
+CHUNK_PIXELS = 16384
+
+
+def _pixel_chunks(images, chunk_pixels: int):
+    """(N, p, C) float64 blocks of consecutive pixels of an (N, …, C) basis."""
+    imgs = np.asarray(images)
+    flat = imgs.reshape(imgs.shape[0], -1, imgs.shape[-1])
+    step = max(1, int(chunk_pixels))
+    for p0 in range(0, flat.shape[1], step):
+        yield flat[:, p0:p0 + step].astype(np.float64)
+
+
+def gram_matrix(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
+    """Gram matrix of the basis images, float64.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) array_like
+    chunk_pixels : int, optional
+        Pixels per light converted to float64 at a time (bounds the extra memory).
+
+    Returns
+    -------
+    (N, N) ndarray of float64
+        ``G[i, j] = Σ_{pixels, bands} B_i · B_j``.
+    """
+    N = np.shape(images)[0]
+    G = np.zeros((N, N))
+    for X in _pixel_chunks(images, chunk_pixels):
+        A = X.reshape(N, -1)
+        G += A @ A.T
+    return G
+
+
+def cross_gram(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
+    """``F`` of a basis: ``(N·C, N·C)`` float64, index ``n·C + c``, one chunked pass."""
+    N, C = np.shape(images)[0], np.shape(images)[-1]
+    F = np.zeros((N * C, N * C))
+    for X in _pixel_chunks(images, chunk_pixels):
+        A = X.transpose(1, 0, 2).reshape(-1, N * C)              # column n·C + c
+        F += A.T @ A
+    return F
+
+
+def grams_from_cross(F: np.ndarray, C: int) -> dict:
+    """Per-mode lists of Gram matrices, as :func:`rendspace_photo.inverse.normal.gram_pass`
+    returns them (``G`` of each sub-problem)."""
+    per_band = [np.ascontiguousarray(F[c::C, c::C]) for c in range(C)]
+    return {"matrix": [F.copy()], "rgb": per_band, "scalar": [np.sum(per_band, axis=0)]}
+
+
+def band_energy(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
+    """``Σ_p B_n[p, c]²`` per light and band, float64, shape (N, C) — the diagonal of ``F``."""
+    N, C = np.shape(images)[0], np.shape(images)[-1]
+    out = np.zeros((N, C))
+    for X in _pixel_chunks(images, chunk_pixels):
+        out += np.einsum("npc,npc->nc", X, X)
+    return out
+
+
+def encode_gram(F: np.ndarray) -> dict:
+    """JSON-able form of ``F`` (little-endian float64, base64)."""
+    return {"layout": "n*C+c", "shape": list(F.shape),
+            "float64_le_base64": base64.b64encode(np.ascontiguousarray(F, "<f8").tobytes())
+            .decode("ascii")}
+
+
+def decode_gram(obj, k: int) -> np.ndarray | None:
+    """``F`` from :func:`encode_gram`'s form, or None if it is malformed or of the wrong size."""
+    try:
+        if obj.get("layout") != "n*C+c" or list(obj["shape"]) != [k, k]:
+            return None
+        F = np.frombuffer(base64.b64decode(obj["float64_le_base64"]), "<f8").reshape(k, k)
+    except (AttributeError, KeyError, TypeError, ValueError):
+        return None
+    return F.astype(np.float64) if np.all(np.isfinite(F)) else None
+
+
+def attach_gram(space, F: np.ndarray, *, rtol: float = 1e-9) -> bool:
+    """Keep ``F`` with ``space`` (``space.derived["gram"]``) if its diagonal matches the pixels.
+
+    ``rtol``: both sides are float64 sums of the same float32/half values in different orders,
+    so they agree to ~``P·2⁻⁵³`` relative; 1e-9 catches any edit of the pixels.
+    """
+    e = band_energy(space.images).reshape(-1)
+    d = np.diag(F)
+    if not np.allclose(d, e, rtol=rtol, atol=rtol * max(float(e.max(initial=0.0)), 1e-300)):
+        return False
+    space.derived["gram"] = grams_from_cross(np.asarray(F), space.n_bands)
+    return True

@@ -1,0 +1,103 @@
+"""The stored colour-science results (rendspace_photo.colour_data) equal colour-science's own.
+
+The package never imports colour-science at run time; these tests do, and fail when a stored
+value, or a formula that re-derives colour-science's matrices from them, drifts from the
+library (regenerate with ``scripts/make_colour_data.py``).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+colour = pytest.importorskip("colour")
+
+from colour.temperature import CCT_to_uv_Ohno2013  # noqa: E402
+
+from rendspace_photo import colour_data  # noqa: E402
+from rendspace_photo.colourspaces import (COLOUR_SPACES, chromaticities, is_rgb_space,  # noqa: E402
+                                          rgb_to_xyz, srgb_eotf, srgb_eotf_inverse,
+                                          srgb_to_working_matrix)
+
+RGB_SPACES = [n for n in COLOUR_SPACES if is_rgb_space(n)]
+
+
+def _ohno(kelvin):
+    k = np.atleast_1d(np.asarray(kelvin, np.float64))
+    uv = CCT_to_uv_Ohno2013(np.stack([k, np.zeros_like(k)], axis=1))
+    return np.asarray(colour.UCS_uv_to_xy(uv)).reshape(-1, 2)
+
+
+def test_primaries_whitepoints_bradford_and_illuminants_are_colour_sciences():
+    for name, key in COLOUR_SPACES.items():
+        if key is None:
+            continue
+        cs = colour.RGB_COLOURSPACES[key]
+        np.testing.assert_array_equal(colour_data.PRIMARIES[key], cs.primaries)
+        np.testing.assert_array_equal(colour_data.WHITEPOINTS[key], cs.whitepoint)
+        assert chromaticities(name) == tuple(np.r_[cs.primaries.ravel(), cs.whitepoint])
+    np.testing.assert_array_equal(
+        colour_data.BRADFORD, colour.adaptation.CHROMATIC_ADAPTATION_TRANSFORMS["Bradford"])
+    table = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]
+    assert list(colour_data.ILLUMINANTS_XY) == list(table)
+    for k, v in table.items():
+        np.testing.assert_array_equal(colour_data.ILLUMINANTS_XY[k], v)
+
+
+@pytest.mark.parametrize("name", RGB_SPACES)
+def test_matrices_equal_colour_sciences(name):
+    cs = colour.RGB_COLOURSPACES[COLOUR_SPACES[name]]
+    # colour-science's formula on the stored primaries: equal to a few ulp (float64 rounding of
+    # the white point's XYZ and one 3×3 inverse)
+    np.testing.assert_allclose(rgb_to_xyz(name),
+                               colour.normalised_primary_matrix(cs.primaries, cs.whitepoint),
+                               rtol=0, atol=1e-15)
+    srgb = colour.RGB_COLOURSPACES["sRGB"]
+    cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(
+        colour.xy_to_XYZ(srgb.whitepoint), colour.xy_to_XYZ(cs.whitepoint), transform="Bradford")
+    ref = (np.eye(3) if name == "linear-srgb" else
+           np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb")))
+    # 3×3 products and one solve in float64: a few ulp
+    np.testing.assert_allclose(srgb_to_working_matrix(name), ref, rtol=0, atol=1e-15)
+
+
+def test_planckian_table_is_ohno_2013():
+    first, last, n = colour_data.PLANCKIAN_MIRED
+    mired = np.linspace(first, last, n)
+    np.testing.assert_array_equal(np.asarray(colour_data.PLANCKIAN_XY), _ohno(1e6 / mired))
+
+
+def test_kelvin_xy_interpolates_within_1e9():
+    from rendspace_photo.relight.weights import KELVIN_RANGE, kelvin_xy
+
+    ks = np.r_[np.random.default_rng(7).uniform(*KELVIN_RANGE, 300), KELVIN_RANGE,
+               1001.0, 1500, 2700, 2856, 3200, 4000, 5600, 6500, 10000, 24999]
+    got = np.array([kelvin_xy(k) for k in ks])
+    # 4-point Lagrange in mired at step h ≈ 1.9 mired: error ~h⁴·|f⁗|/24, measured < 3e-10;
+    # float32 resolution of the resulting weights is ~6e-8
+    np.testing.assert_allclose(got, _ohno(ks), rtol=0, atol=1e-9)
+
+
+def test_srgb_transfer_functions_are_colour_sciences():
+    v = np.r_[np.linspace(0, 1, 4097), 0.0031308, 0.0031308 * 12.92, 0.04045,
+              np.nextafter(0.0031308, 1), np.nextafter(0.0031308 * 12.92, 0)]
+    np.testing.assert_array_equal(srgb_eotf_inverse(v),
+                                  np.asarray(colour.cctf_encoding(v, function="sRGB"), np.float32))
+    np.testing.assert_array_equal(srgb_eotf(v),
+                                  np.asarray(colour.models.eotf_sRGB(v), np.float32))
+
+
+@pytest.mark.parametrize("display", ["srgb", "display-p3"])
+@pytest.mark.parametrize("name", RGB_SPACES)
+def test_display_matrix_is_colour_sciences(name, display):
+    from rendspace_photo.display import DISPLAYS, _display_matrix
+
+    src = colour.RGB_COLOURSPACES[COLOUR_SPACES[name]]
+    dst = colour.RGB_COLOURSPACES[COLOUR_SPACES[DISPLAYS[display][0]]]
+    if src.name == dst.name:
+        ref = np.eye(3)
+    else:
+        npm = colour.normalised_primary_matrix
+        ref = np.linalg.solve(npm(dst.primaries, dst.whitepoint),
+                              npm(src.primaries, src.whitepoint))
+        ref[np.abs(ref) < 1e-12] = 0.0
+    np.testing.assert_allclose(_display_matrix(name, display), ref, rtol=0, atol=1e-15)

@@ -1,0 +1,116 @@
+"""Start-up: a command imports only what it uses (docs/architecture.md, start-up).
+
+Each command runs in a fresh interpreter; the test reads ``sys.modules`` afterwards. The table
+says which heavy modules a command must *not* have imported, and why each one is heavy or
+unneeded:
+
+* ``numpy`` — ``--help`` parses arguments only;
+* ``numba``/``llvmlite`` (≈0.3 s to import, more to load a cached kernel) — only commands that
+  run a compiled kernel: relight, fit, ingest, mix, daylight; ``info`` reads the space and
+  computes its Gram matrix with numpy;
+* ``colour`` (colour-science, 2–3 s: it imports most of itself) — no command: primaries, white
+  points, illuminants and the Planckian locus are stored constants (rendspace_photo.colour_data,
+  tested against colour-science in tests/test_colour_data.py);
+* ``cv2`` (OpenCV) — video and the day animation's MP4, response recovery, alignment: ingest,
+  fit of a video, daylight --frames;
+* ``rawpy`` — RAW decoding: ingest of RAW files, a RAW fit target;
+* ``pvlib``/``pandas`` — sun positions: sun, plan, daylight --time, fit --sun --date;
+* ``scipy.optimize`` — constrained fits (--nonneg, --bounds) and sun recovery;
+* ``skimage`` — alignment (ingest --align).
+
+``relight`` may import ``scipy.linalg``: numba's CPU target imports it (BLAS check of
+``numba.np.arraymath``) when it loads any compiled kernel.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rendspace_photo import LightInfo, RenderingSpace, save_space
+
+ROOT = Path(__file__).resolve().parents[1]
+_NEVER = ["colour", "cv2", "rawpy", "pvlib", "pandas", "skimage", "scipy.optimize"]
+#: command → modules it must not import.
+FORBIDDEN = {
+    "help": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
+    "version": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
+    "info": _NEVER + ["numba", "llvmlite", "scipy"],
+    "relight_kelvin_png": _NEVER,
+    "relight_illuminant_exr": _NEVER,
+    "fit_scalar": _NEVER,
+}
+
+
+@pytest.fixture(scope="module")
+def space_file(tmp_path_factory):
+    d = tmp_path_factory.mktemp("startup")
+    rng = np.random.default_rng(3)
+    imgs = rng.uniform(0.01, 0.4, (3, 24, 32, 3)).astype(np.float32)
+    sp = RenderingSpace(imgs, ["key", "fill", "amb"],
+                        lights=[LightInfo(), LightInfo(), LightInfo(kind="ambient")])
+    save_space(sp, d / "space.exr")
+    from rendspace_photo.io.images import write_image
+
+    write_image(d / "target.exr", np.tensordot([0.5, 1.0, 2.0], imgs, 1),
+                colour_space="linear-srgb")
+    return d
+
+
+def _modules_after(argv, tmp_path) -> set:
+    out = tmp_path / "modules.json"
+    code = ("import json, sys\n"
+            "from rendspace_photo.cli import main\n"
+            "try:\n"
+            f"    rc = main({argv!r})\n"
+            "except SystemExit as e:\n"
+            "    rc = e.code\n"
+            f"open({str(out)!r}, 'w').write(json.dumps([rc, sorted(sys.modules)]))\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT)] + sys.path)}
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True,
+                   cwd=tmp_path)
+    rc, mods = json.loads(out.read_text())
+    assert rc in (0, None), rc
+    return set(mods)
+
+
+def _argv(case, d, tmp_path):
+    sp = str(d / "space.exr")
+    return {
+        "help": ["--help"],
+        "version": ["--version"],
+        "info": ["info", sp],
+        "relight_kelvin_png": ["relight", sp, "--set", "key=3200K", "-o",
+                               str(tmp_path / "x.png")],
+        "relight_illuminant_exr": ["relight", sp, "--set", "key=D50*2", "--set", "fill=0.5",
+                                   "-o", str(tmp_path / "x.exr")],
+        "fit_scalar": ["fit", sp, str(d / "target.exr"), "-o", str(tmp_path / "FIT.json")],
+    }[case]
+
+
+@pytest.mark.parametrize("case", sorted(FORBIDDEN))
+def test_command_imports_only_what_it_uses(case, space_file, tmp_path):
+    mods = _modules_after(_argv(case, space_file, tmp_path), tmp_path)
+    bad = [m for m in FORBIDDEN[case] if m in mods]
+    assert not bad, f"{case} imported {bad}"
+    if case.startswith("relight") or case.startswith("fit"):
+        assert "numba" in mods           # the table is not vacuous: the kernel did run
+        assert (tmp_path / ("FIT.json" if case.startswith("fit") else
+                            "x.png" if "png" in case else "x.exr")).is_file()
+    if case == "info":
+        assert "OpenImageIO" in mods and "rendspace_photo.io.store" in mods
+
+
+def test_import_of_the_package_is_light():
+    code = ("import json, sys, rendspace_photo\n"
+            "from rendspace_photo import relight, load_space, RenderingSpace\n"
+            "print(json.dumps(sorted(sys.modules)))")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT)] + sys.path)}
+    mods = set(json.loads(subprocess.run([sys.executable, "-c", code], check=True, env=env,
+                                         capture_output=True, text=True).stdout))
+    assert not [m for m in ["colour", "cv2", "rawpy", "pvlib", "scipy.optimize"] if m in mods]
