@@ -15,6 +15,8 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[test]"
+	# compile the numba kernels once into the user cache, so no command pays it (rendspace warmup)
+	$(VENV)/bin/rendspace warmup
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -273,6 +273,19 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_warmup(args) -> int:
+    from .warmup import GROUPS, warmup
+
+    groups = [g.strip() for g in args.only.split(",")] if args.only else GROUPS
+    result = warmup(groups,
+                    progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+    text = (f"compiled kernels in {result['total_seconds']:.1f} s, cached in "
+            f"{result['cache_dir'] or 'numba default (beside the sources)'}: "
+            + ", ".join(f"{k} {v:.1f} s" for k, v in result["seconds"].items()))
+    _emit(args, result, text)
+    return 0
+
+
 # --- parser ---------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     # --json/--debug work before or after the command: the sub-parsers' copies default to
@@ -500,6 +513,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--megapixels", type=float, default=None, help="image size (default 4)")
     s.add_argument("--repeats", type=int, default=None, help="timing repeats (best is kept)")
     s.set_defaults(func=_cmd_bench)
+
+    s = sub.add_parser("warmup", parents=[common], help="compile the kernels once (set-up)",
+                       description="Compile every numba kernel the commands use, on tiny "
+                       "inputs, into the user cache (NUMBA_CACHE_DIR, default "
+                       "~/.cache/rendspace_photo/numba), so no command pays the compilation; "
+                       "'make setup' runs it. A second run only loads the cache.")
+    s.add_argument("--only", metavar="G1,G2", help="groups: relight, store, fit, mix, ingest "
+                   "(default all)")
+    s.set_defaults(func=_cmd_warmup)
     return p
 
 
@@ -529,7 +551,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             raise _UsageError("a command is required: ingest, info, relight, mix, fit, sun, "
-                              "plan, daylight, demo or bench (see 'rendspace --help')")
+                              "plan, daylight, demo, bench or warmup (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:
