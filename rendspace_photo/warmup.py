@@ -46,16 +46,20 @@ def _spaces():
 
 
 def _relight(spaces):
-    from .relight import relight
+    # the kernels themselves: relight() sums bases this small in numpy (relight/small.py)
+    from .relight import resolve_for, space_activity
+    from .relight.kernel import weighted_sum
 
     for sp in spaces:
         C = sp.n_bands
-        relight(sp, {"a": 0.5})                                          # scalar
-        relight(sp, {"a": [0.5 + 0.1 * i for i in range(C)]})            # per band / RGB
-        relight(sp, {"a": {"matrix": np.eye(C).tolist()}})                # M×N (M = C)
-        relight(sp, {"a": {"matrix": np.ones((3, C)).tolist()},          # M×N (M ≠ C)
-                     "b": {"matrix": np.ones((3, C)).tolist()}})
-        relight(sp, {"a": 0.5}, skip_empty_tiles=False)
+        act = space_activity(sp)
+        for w in ({"a": 0.5},                                          # scalar
+                  {"a": [0.5 + 0.1 * i for i in range(C)]},            # per band / RGB
+                  {"a": {"matrix": np.eye(C).tolist()}},                # M×N (M = C)
+                  {n: {"matrix": np.ones((3, C)).tolist()} for n in sp.names}):  # M ≠ C
+            W = resolve_for(sp, w)
+            weighted_sum(sp.images, W, activity=act)
+            weighted_sum(sp.images, W)
 
 
 def _store(spaces):

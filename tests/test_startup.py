@@ -5,9 +5,10 @@ says which heavy modules a command must *not* have imported, and why each one is
 unneeded:
 
 * ``numpy`` — ``--help`` parses arguments only;
-* ``numba``/``llvmlite`` (≈0.3 s to import, more to load a cached kernel) — only commands that
-  run a compiled kernel: relight, fit, ingest, mix, daylight; ``info`` reads the space and
-  computes its Gram matrix with numpy;
+* ``numba``/``llvmlite`` (≈0.3 s to import, as much again to load a cached kernel) — only
+  commands that run a compiled kernel: fit, ingest, mix, and relight/daylight of bases above
+  ``relight.small.SMALL_VALUES`` (the small test space here is summed in numpy); ``info``
+  reads the space and computes its Gram matrix with numpy;
 * ``colour`` (colour-science, 2–3 s: it imports most of itself) — no command: primaries, white
   points, illuminants and the Planckian locus are stored constants (rendspace_photo.colour_data,
   tested against colour-science in tests/test_colour_data.py);
@@ -18,7 +19,7 @@ unneeded:
 * ``scipy.optimize`` — constrained fits (--nonneg, --bounds) and sun recovery;
 * ``skimage`` — alignment (ingest --align).
 
-``relight`` may import ``scipy.linalg``: numba's CPU target imports it (BLAS check of
+``fit`` may import ``scipy.linalg``: numba's CPU target imports it (BLAS check of
 ``numba.np.arraymath``) when it loads any compiled kernel.
 """
 from __future__ import annotations
@@ -41,8 +42,8 @@ FORBIDDEN = {
     "help": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
     "version": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
     "info": _NEVER + ["numba", "llvmlite", "scipy"],
-    "relight_kelvin_png": _NEVER,
-    "relight_illuminant_exr": _NEVER,
+    "relight_kelvin_png": _NEVER + ["numba", "llvmlite", "scipy"],
+    "relight_illuminant_exr": _NEVER + ["numba", "llvmlite", "scipy"],
     "fit_scalar": _NEVER,
 }
 
@@ -99,9 +100,10 @@ def test_command_imports_only_what_it_uses(case, space_file, tmp_path):
     bad = [m for m in FORBIDDEN[case] if m in mods]
     assert not bad, f"{case} imported {bad}"
     if case.startswith("relight") or case.startswith("fit"):
-        assert "numba" in mods           # the table is not vacuous: the kernel did run
         assert (tmp_path / ("FIT.json" if case.startswith("fit") else
                             "x.png" if "png" in case else "x.exr")).is_file()
+    if case.startswith("fit"):
+        assert "numba" in mods           # the table is not vacuous: a kernel did run
     if case == "info":
         assert "OpenImageIO" in mods and "rendspace_photo.io.store" in mods
 

@@ -12,8 +12,8 @@ import types
 
 import numpy as np
 
-from .kernel import TILE_PIXELS, tile_activity, tile_layout, weighted_sum
 from .look import Look, load_look, parse_look
+from .small import SMALL_VALUES, numpy_weighted_sum
 from .weights import parse_value, resolve_weights, weight_matrix
 
 __all__ = [
@@ -32,9 +32,22 @@ __all__ = [
     "parse_look",
 ]
 
+#: Names of the compiled kernel module, imported on first use (numba takes ~0.3 s to import).
+_KERNEL_NAMES = ("TILE_PIXELS", "tile_activity", "tile_layout", "weighted_sum")
+
+
+def __getattr__(name):
+    if name in _KERNEL_NAMES:
+        from . import kernel
+
+        return getattr(kernel, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 def space_activity(space) -> np.ndarray:
     """The tile-activity map of a space, computed once and kept with it (its basis is read-only)."""
+    from .kernel import tile_activity
+
     act = space.derived.get("tile_activity")
     if act is None:
         act = space.derived["tile_activity"] = tile_activity(space.images)
@@ -71,6 +84,9 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
     skip_empty_tiles : bool, optional
         Skip tiles where a light is exactly zero (default True). Only the order of the
         float32 additions changes, so results agree to rounding (≤ N·2⁻²⁴ relative).
+        Bases of at most :data:`~rendspace_photo.relight.small.SMALL_VALUES` values are summed
+        in numpy instead of the compiled kernel (:mod:`rendspace_photo.relight.small`: no
+        kernel start-up for a one-shot relight), with the same rounding bound.
 
     Returns
     -------
@@ -78,6 +94,10 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
         Linear, in the space's colour space (``M = C`` unless matrices change it).
     """
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
+    if space.images.size <= SMALL_VALUES:
+        return numpy_weighted_sum(space.images, W)
+    from .kernel import weighted_sum
+
     activity = space_activity(space) if skip_empty_tiles else None
     return weighted_sum(space.images, W, activity=activity)
 
