@@ -17,6 +17,7 @@ not ``rendspace_photo.relight.kernel`` was imported first.
 import warnings as _warnings
 
 from . import _numba_cache  # noqa: F401  (NUMBA_CACHE_DIR before numba is imported)
+from ._lazy import lazy_exports as _lazy_exports
 
 # colour-science warns on import when matplotlib, for its plotting, is missing; rendspace never
 # plots through colour, and matplotlib is only the optional `docs` extra.
@@ -35,28 +36,13 @@ __all__ = [
     "__version__",
 ]
 
-#: Public name → the module that defines it (imported on first use).
-_LAZY = {
+#: Public name → the module that defines it (imported on first use); ``relight`` is the
+#: callable subpackage itself.
+__getattr__, __dir__ = _lazy_exports(__name__, {
     "RenderingSpace": ".space",
     "LightInfo": ".space",
     "load_space": ".io.store",
     "save_space": ".io.store",
     "RendspaceError": ".errors",
     "InputError": ".errors",
-}
-
-
-def __getattr__(name):
-    import importlib
-
-    if name == "relight":   # the callable subpackage itself (see the module docstring)
-        return importlib.import_module(".relight", __name__)
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+}, modules=("relight",))

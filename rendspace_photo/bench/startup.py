@@ -39,9 +39,10 @@ def _env(**extra) -> dict:
 
 
 def _wall(argv, env) -> float:
+    # cwd: a neutral folder, since `python -c` puts the working folder first on sys.path
     t0 = time.perf_counter()
     subprocess.run(argv, env=env, check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
+                   stderr=subprocess.DEVNULL, cwd=tempfile.gettempdir())
     return time.perf_counter() - t0
 
 
