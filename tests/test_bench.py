@@ -45,3 +45,15 @@ def test_format_and_config(result):
         run_bench(only=["nope"])
     with pytest.raises(InputError):
         run_bench(lights=0)
+
+
+def test_startup_rows(result):
+    """The start-up rows time each command beside python -c pass (times reported, not tested)."""
+    rows = {r["method"]: r for r in result["rows"] if r["bench"] == "startup"}
+    assert list(rows)[:2] == ["python -c pass", 'python -c "import numpy"']
+    assert {"rendspace --help", "rendspace info", "rendspace relight 3200K → PNG",
+            "rendspace fit (scalar)"} <= set(rows)
+    assert rows["python -c pass"]["ratio_to_python"] == 1.0
+    for r in rows.values():
+        assert r["seconds"] > 0 and r["ratio_to_python"] > 0
+    assert not [r for r in result["rows"] if r["case"].startswith("first run")]   # quick

@@ -78,7 +78,7 @@ def _row(method, seconds, base, note=None, **extra):
 def bench_startup(cfg: BenchConfig, say) -> list[dict]:
     py = sys.executable
     env = _env()
-    reps = max(2, cfg.repeats)
+    reps = min(cfg.repeats, 2) if cfg.quick else max(2, cfg.repeats)
     rows = []
     with tempfile.TemporaryDirectory(prefix="rendspace-bench-startup-") as tmp:
         d = Path(tmp)

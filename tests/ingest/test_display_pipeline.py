@@ -81,13 +81,15 @@ def test_single_srgb_frames_are_decoded_with_the_srgb_eotf(tmp_path, rng):
 
 def test_jpeg_target_goes_through_the_space_response_curve(tmp_path, radiance):
     """A JPEG from the camera whose bracket made the space is linearised like its frames."""
+    from rendspace_photo.ingest.target import load_target
     from rendspace_photo.inverse import fit
 
     br = display_bracket(radiance, TIMES, gain=1.0 / TIMES[2], noise=0.0, seed=5)
     paths = write_bracket(tmp_path, br, ext=".jpg", quality=95)
     space, _ = ingest(plan_from_args([f"key={p}" for p in paths], align="off"))
     assert space.provenance["response_curve"]["method"] == "debevec"
-    res = fit(space, paths[2])
+    res = fit(space, load_target(paths[2], colour_space=space.colour_space,
+                                 provenance=space.provenance))
     assert res.target_info["decoded"] == "camera response of the space"
     from rendspace_photo.ingest.response import srgb_decode
 
