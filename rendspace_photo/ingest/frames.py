@@ -122,10 +122,9 @@ def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response
             img = response.linearise(codes)
             info["decoded"] = f"response curve ({response.method})"
         else:
-            import colour
+            from ..colourspaces import srgb_eotf   # colour-science's, without its import
 
-            img = np.asarray(colour.cctf_decoding(codes.astype(np.float32) / top,
-                                                  function="sRGB"), np.float32)
+            img = srgb_eotf(codes.astype(np.float32) / top)
             info["decoded"] = "sRGB EOTF"
         level = codes.max(axis=2).astype(np.float32) / top
         clipped = level >= DISPLAY_CLIP

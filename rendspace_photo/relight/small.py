@@ -41,14 +41,17 @@ def numpy_weighted_sum(images: np.ndarray, weights: np.ndarray) -> np.ndarray:
     out = np.zeros((H, Wd, M), np.float32)
     tmp = np.empty((H, Wd, C), np.float32)
     eye = np.eye(C, dtype=np.float32)
-    for n in range(N):
-        w = W32[n]
-        if not np.any(w):
-            continue
-        np.copyto(tmp, images[n], casting="unsafe")        # half → float32, exact
-        if M == C and not np.any(w * (1 - eye)):           # diagonal: scalar or per band
-            d = np.diagonal(w)
-            out += tmp * (d[0] if np.all(d == d[0]) else d)
-        else:
-            out += tmp @ w.T
+    # a sum beyond float32 becomes ±Inf as in the kernel, silently: the writers refuse
+    # non-finite images (io/images.py), so no numpy overflow warning here
+    with np.errstate(over="ignore", invalid="ignore"):
+        for n in range(N):
+            w = W32[n]
+            if not np.any(w):
+                continue
+            np.copyto(tmp, images[n], casting="unsafe")        # half → float32, exact
+            if M == C and not np.any(w * (1 - eye)):           # diagonal: scalar or per band
+                d = np.diagonal(w)
+                out += tmp * (d[0] if np.all(d == d[0]) else d)
+            else:
+                out += tmp @ w.T
     return out
