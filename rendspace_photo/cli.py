@@ -38,10 +38,54 @@ class _Parser(argparse.ArgumentParser):
 _INGEST_DEFAULTS = {"colour_space": "linear-srgb", "align": "off"}
 
 
+def _globs(values) -> tuple[str, ...]:
+    return tuple(g.strip() for v in values or () for g in v.split(",") if g.strip())
+
+
+def _layer_line(ly: dict) -> str:
+    use = (f"light {ly['light']!r}" if ly["light"] else "the frame" if ly["frame"]
+           else f"excluded ({ly['kind']})")
+    return (f"    {ly['name']}: {use}; {ly['reason']}; part {ly['part']}, channels "
+            f"{','.join(ly['channels'])}, {'/'.join(ly['pixel_types'])}")
+
+
+def _cmd_ingest_list(args) -> int:
+    from .ingest.layers import describe_file
+
+    if not args.files or args.manifest or args.output:
+        raise _UsageError("--list takes input files only (no --manifest, no -o)")
+    files = [describe_file(f) for f in args.files]
+    lines = []
+    for d in files:
+        if d["format"] != "openexr":
+            lines.append(f"{d['path']}: {d['format']}, {d['width']}×{d['height']}, "
+                         f"{d['pixel_type']}, channels {','.join(d['channels'])}: one frame")
+            continue
+        lines.append(f"{d['path']}: OpenEXR, {len(d['parts'])} part(s)"
+                     + (", DEEP: refused (flatten it first)" if d["deep"] else "")
+                     + (f"; lights: {', '.join(d['default'])}" if d["default"]
+                        else f"; one frame (layer {d['frame']})" if d["frame"] else ""))
+        for pt in d["parts"]:
+            dw, fw = pt["data_window"], pt["display_window"]
+            lines.append(f"  part {pt['index']}" + (f" {pt['name']!r}" if pt["name"] else "")
+                         + f": data window {dw[0]},{dw[1]}–{dw[2]},{dw[3]}, display window "
+                         f"{fw[0]},{fw[1]}–{fw[2]},{fw[3]}, {'/'.join(pt['pixel_types'])}"
+                         + (", deep" if pt["deep"] else "")
+                         + ("" if pt["chromaticities"] is None else ", chromaticities "
+                            + " ".join(f"{v:.4g}" for v in pt["chromaticities"])))
+        lines += [_layer_line(ly) for ly in d["layers"]]
+    _emit(args, {"files": files}, "\n".join(lines))
+    return 0
+
+
 def _cmd_ingest(args) -> int:
     from .ingest import ingest, load_manifest, plan_from_args
     from .io.atomic import check_not_input, check_output
 
+    if args.list:
+        return _cmd_ingest_list(args)
+    if not args.output:
+        raise _UsageError("the following arguments are required: -o/--output")
     if Path(args.output).suffix.lower() != ".exr":
         raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
     if bool(args.manifest) == bool(args.files):
@@ -63,6 +107,9 @@ def _cmd_ingest(args) -> int:
         if args.ambient or args.sun:
             raise _UsageError("--ambient and --sun go into the manifest (role, sun) with "
                               "--manifest")
+        if args.layers or args.exclude_layers:
+            raise _UsageError("--layers and --exclude-layers go into the manifest ([space] "
+                              "layers, exclude_layers) with --manifest")
         plan = load_manifest(args.manifest)
         for k, v in options.items():  # command-line options override the manifest's [space]
             setattr(plan, k, v)
@@ -75,6 +122,8 @@ def _cmd_ingest(args) -> int:
                 raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
             suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
         plan = plan_from_args(args.files, ambient=args.ambient or (), suns=suns,
+                              layers=_globs(args.layers),
+                              exclude_layers=_globs(args.exclude_layers),
                               **{**_INGEST_DEFAULTS, **options})
         plan.validate()
     inputs = [p for li in plan.lights for p in li.files]
@@ -100,6 +149,7 @@ def _cmd_ingest(args) -> int:
               "alignment_reference": report["alignment_reference"],
               "white_balance": report["white_balance"], "response": report["response"],
               "light_reports": report["lights"], "warnings": warned,
+              "canvas": report["canvas"],
               **{k: v for k, v in rep.items() if k != "path"}}
     text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
             f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
@@ -116,6 +166,13 @@ def _cmd_ingest(args) -> int:
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
+    canvas = report.get("canvas")
+    if canvas and canvas["placed"]:
+        text += (f"; EXR frames placed on their display window {canvas['width']}×"
+                 f"{canvas['height']} at {canvas['window'][0]},{canvas['window'][1]} ("
+                 + ", ".join(f"{p['light']}: {100 * p['padded_fraction']:.1f}% zero-padded"
+                             + (f", {p['cropped_px']} px cropped" if p["cropped_px"] else "")
+                             for p in canvas["placed"]) + ")")
     _emit(args, result, text)
     return 0
 
@@ -295,7 +352,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "or a TOML manifest. Frames are linearised, exposure-normalised, merged "
                        "and aligned.")
     s.add_argument("files", nargs="*", metavar="[NAME=]FILE")
-    s.add_argument("-o", "--output", required=True, metavar="SPACE.exr")
+    s.add_argument("-o", "--output", default=None, metavar="SPACE.exr")
+    s.add_argument("--list", action="store_true",
+                   help="list every part and layer of the files (light, or excluded and why), "
+                   "their channels, pixel types and windows; write nothing")
+    s.add_argument("--layers", action="append", metavar="GLOB[,GLOB]",
+                   help="EXR layers to use as lights (globs on the names --list shows; default: "
+                   "the renderer's light groups, else every plain colour layer)")
+    s.add_argument("--exclude-layers", action="append", metavar="GLOB[,GLOB]",
+                   help="EXR layers to leave out (globs)")
     s.add_argument("--manifest", metavar="M.toml", help="read the lights from a TOML manifest")
     s.add_argument("--float", action="store_true", help="store float32 (default half)")
     s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")

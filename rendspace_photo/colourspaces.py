@@ -13,7 +13,12 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "rgb_to_xyz", "xy_to_rgb",
-           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf"]
+           "luminance_weights", "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf",
+           "chromaticities_matrix", "CHROMATICITY_TOLERANCE"]
+
+#: Chromaticities within this of a working space's (per coordinate) are that space: files store
+#: them as float32, and a rendspace EXR writes its own space's primaries.
+CHROMATICITY_TOLERANCE = 1e-4
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -81,6 +86,56 @@ def srgb_to_working_matrix(name: str) -> np.ndarray:
     cat = colour.adaptation.matrix_chromatic_adaptation_VonKries(w_src, w_dst,
                                                                  transform="Bradford")
     return np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb"))
+
+
+def chromaticities_matrix(chromaticities, name: str) -> np.ndarray | None:
+    """(3, 3) matrix from RGB with an EXR's ``chromaticities`` into working space ``name``.
+
+    A :class:`colour.RGB_Colourspace` is built from the file's primaries and white, and
+    :func:`colour.matrix_RGB_to_RGB` gives the matrix, Bradford-adapted from the file's white to
+    the working space's (as :func:`srgb_to_working_matrix`); both spaces use matrices derived
+    from their primaries.
+
+    Parameters
+    ----------
+    chromaticities : sequence of 8 float
+        ``Rx Ry Gx Gy Bx By Wx Wy`` (CIE 1931 xy), the OpenEXR attribute.
+    name : str
+        Working colour space (an RGB space with primaries).
+
+    Returns
+    -------
+    (3, 3) ndarray of float64, or None
+        None when the chromaticities are the working space's within
+        :data:`CHROMATICITY_TOLERANCE` (nothing to convert).
+
+    Raises
+    ------
+    InputError
+        Malformed chromaticities (not 8 finite numbers, a zero-area gamut), or a working space
+        without primaries.
+    """
+    import colour
+
+    c = np.asarray(chromaticities, dtype=np.float64)
+    if c.shape != (8,) or not np.all(np.isfinite(c)):
+        raise InputError(f"chromaticities must be 8 finite numbers, got {list(np.ravel(c))}")
+    c = c.reshape(4, 2)
+    area = np.cross(c[1] - c[0], c[2] - c[0])
+    if abs(area) < 1e-6 or c[3, 1] <= 0:
+        raise InputError(f"chromaticities {c.ravel().tolist()} do not span a gamut with a white")
+    dst = colourspace(name)
+    if (np.allclose(c[:3], dst.primaries, atol=CHROMATICITY_TOLERANCE, rtol=0)
+            and np.allclose(c[3], dst.whitepoint, atol=CHROMATICITY_TOLERANCE, rtol=0)):
+        return None
+    src = colour.RGB_Colourspace("file chromaticities", c[:3], c[3],
+                                 use_derived_matrix_RGB_to_XYZ=True,
+                                 use_derived_matrix_XYZ_to_RGB=True)
+    dst = colour.RGB_Colourspace(name, dst.primaries, dst.whitepoint,
+                                 use_derived_matrix_RGB_to_XYZ=True,
+                                 use_derived_matrix_XYZ_to_RGB=True)
+    return np.asarray(colour.matrix_RGB_to_RGB(src, dst, chromatic_adaptation_transform="Bradford"),
+                      dtype=np.float64)
 
 
 def srgb_image_to(image: np.ndarray, name: str) -> np.ndarray:

@@ -106,12 +106,14 @@ class RawPrefetch:
 
 
 def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
-            prefetch: RawPrefetch) -> Frame:
-    if light.layer is not None:
+                 prefetch: RawPrefetch, exr=None, canvas=None) -> Frame:
+    """Decode one file of a light; ``exr`` is the :class:`~.layers.LayerRef` of an EXR frame
+    (a light-group layer, or a single-frame file's beauty), placed on ``canvas``."""
+    if exr is not None:
         from .layers import read_layer
 
-        img = read_layer(path, light.layer)
-        return Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
+        img, info = read_layer(path, exr, canvas=canvas, colour_space=plan.colour_space)
+        return Frame(img, None, None, "linear", info)
     if is_raw(path):
         f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)
         lvl = np.where(f.clipped, np.float32(1.0), f.level)

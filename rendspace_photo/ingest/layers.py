@@ -1,74 +1,333 @@
-"""Multi-layer EXRs whose layers are light groups: one light per layer.
+"""Renderer EXRs → light frames: every part and layer found, the light groups selected, their
+pixels placed on one canvas in the working space.
 
-Two namings are recognised:
-
-- Blender light groups: ``<ViewLayer>.Combined_<group>.R/G/B`` — one light per group; the plain
-  ``Combined`` pass (the beauty, the sum of the groups) and other passes are ignored;
-- plain layers: ``<name>.R/G/B`` (other renderers, and rendspace's own space files).
-
-OpenEXR sorts channels by name, so the order of lights is the order of the layer names.
+- **Parts.** Every part of a multi-part file is read (:mod:`rendspace_photo.io.exr_parts`); the
+  layers of all parts are classified by :mod:`.passes` (light group, beauty, component, data).
+- **Selection.** By default the renderer's light groups are the lights (or, in a file without
+  any, every plain colour layer); ``layers`` globs choose layers explicitly (the beauty and
+  shading components included — non-additive data is refused), ``exclude_layers`` globs drop
+  some. A glob matches a layer's listing name, its last name component or its light name.
+- **Windows.** Frames are placed on one canvas, their common display window, with zeros where a
+  frame has no data (an autocropped pass) and data outside it (overscan) cropped; the report
+  says so per frame. Frames whose display windows differ are refused (different pictures).
+- **Colour.** A file's ``chromaticities`` are converted into the working space
+  (:func:`rendspace_photo.colourspaces.chromaticities_matrix`); a file without them is taken to
+  be in the working space. A lone ``Y`` layer is achromatic: R = G = B = Y.
+- **Deep** files are refused: their pixels hold several samples each.
 """
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError
+from ..errors import FormatError, InputError
+from ..io.exr_parts import ExrPart, read_part_channels, read_parts
+from .passes import Layer, classify, group_layers
 
-__all__ = ["light_layers", "read_layer"]
+__all__ = ["LayerRef", "scan_exr", "light_layers", "frame_layer", "find_layer",
+           "frame_canvas", "read_layer", "describe_exr", "describe_file", "safe_light_name", "is_exr"]
 
-_BLENDER = re.compile(r"^(?:.+\.)?Combined_(?P<group>[^.]+)$")
+
+@dataclass(frozen=True)
+class LayerRef:
+    """Where one light's pixels are inside an EXR file."""
+
+    name: str                     # the layer's listing name (``rendspace ingest --list``)
+    part: int
+    channels: tuple[str, ...]     # R, G, B channel names, or a lone Y
+    kind: str
+
+    def to_json(self) -> dict:
+        return {"layer": self.name, "part": self.part, "channels": list(self.channels),
+                "layer_kind": self.kind}
 
 
-def _channels(path) -> tuple[list[str], object]:
+def is_exr(path) -> bool:
+    return Path(path).suffix.lower() == ".exr"
+
+
+_UNSAFE = re.compile(r"[.,=\s]+")
+
+
+def safe_light_name(name: str) -> str:
+    """A light name the space and the command line accept: ``.``, ``,``, ``=`` and white space
+    become ``_`` (``render.0001`` → ``render_0001``); control characters are dropped."""
+    clean = "".join(c for c in str(name) if c.isprintable())
+    return _UNSAFE.sub("_", clean.strip()).strip("_") or "light"
+
+
+def scan_exr(path) -> tuple[list[ExrPart], list[Layer]]:
+    """Every part of an EXR and every layer in it, classified (no pixels are read)."""
+    parts = read_parts(path)
+    layers = []
+    for name, pi, chans, types in group_layers(parts):
+        layer = classify(name, pi, chans, types, cryptomatte_names=parts[pi].cryptomatte_names)
+        if parts[pi].deep:
+            layer = Layer(layer.name, pi, layer.channels, layer.read, layer.pixel_types, "data",
+                          layer.renderer, layer.group, "deep samples: flatten the file first")
+        layers.append(layer)
+    return parts, layers
+
+
+def _refuse_deep(path, parts) -> None:
+    deep = [str(p.name or p.index) for p in parts if p.deep]
+    if deep:
+        raise FormatError(f"{str(path)!r} is a deep OpenEXR (part(s) {', '.join(deep)}): its "
+                          "pixels hold many samples each, not one value; flatten it first "
+                          f"(oiiotool {Path(path).name} --flatten -o flat.exr)")
+
+
+def _matches(layer: Layer, globs) -> bool:
+    keys = {layer.name, layer.name.rpartition("/")[2].rpartition(".")[2]}
+    if layer.group:
+        keys.add(layer.group)
+    return any(fnmatchcase(k, g) for g in globs for k in keys)
+
+
+def _light_name(layer: Layer) -> str:
+    return layer.group or layer.name.rpartition("/")[2].rpartition(".")[2]
+
+
+def _check_light(path, layer: Layer) -> None:
+    if layer.kind == "data" or not layer.read:
+        raise InputError(f"layer {layer.name!r} of {str(path)!r} is {layer.reason}; it cannot be "
+                         "a light (see rendspace ingest --list)")
+
+
+def _listing(layers) -> str:
+    return ", ".join(f"{ly.name} ({ly.kind})" for ly in layers) or "none"
+
+
+def light_layers(path, *, layers=(), exclude_layers=()) -> dict[str, LayerRef]:
+    """The light layers of an EXR: ``{light name: LayerRef}``; {} when the file is one frame.
+
+    Parameters
+    ----------
+    path : path-like
+        Any file; only ``.exr`` files can have layers.
+    layers : sequence of str, optional
+        Globs that choose the layers explicitly (any kind but data). Default: the renderer's
+        light groups, else every plain colour layer.
+    exclude_layers : sequence of str, optional
+        Globs of layers to leave out.
+
+    Raises
+    ------
+    FormatError
+        A deep file; an unreadable one.
+    InputError
+        ``layers`` that match nothing, or that choose data (IDs, depth, normals …).
+    """
+    if not is_exr(path):
+        return {}
+    parts, found = scan_exr(path)
+    _refuse_deep(path, parts)
+    if layers:
+        chosen = [ly for ly in found if _matches(ly, layers)]
+        if not chosen:
+            raise InputError(f"no layer of {str(path)!r} matches --layers {','.join(layers)}; "
+                             f"layers: {_listing(found)}")
+        for ly in chosen:
+            _check_light(path, ly)
+    else:
+        chosen = ([ly for ly in found if ly.kind == "light"]
+                  or [ly for ly in found if ly.kind == "plain"])
+    chosen = [ly for ly in chosen if not _matches(ly, exclude_layers)]
+    if not chosen and layers:
+        raise InputError(f"--exclude-layers leaves no layer of {str(path)!r} chosen by --layers")
+    if not chosen:
+        return {}
+    names = [safe_light_name(_light_name(ly)) for ly in chosen]
+    dup = {n for n in names if names.count(n) > 1}
+    names = [safe_light_name(ly.name.replace("/", "-")) if n in dup else n
+             for n, ly in zip(names, chosen)]
+    return {n: LayerRef(ly.name, ly.part, ly.read, ly.kind) for n, ly in zip(names, chosen)}
+
+
+def find_layer(path, name: str) -> LayerRef:
+    """One layer of an EXR by its listing name or light name (a manifest's ``layer = …``)."""
+    if not is_exr(path):
+        raise InputError(f"no layer {name!r} in {str(path)!r}: only EXR files have layers")
+    parts, found = scan_exr(path)
+    _refuse_deep(path, parts)
+    hits = [ly for ly in found if name in (ly.name, ly.group, _light_name(ly))]
+    if not hits:
+        raise InputError(f"no layer {name!r} in {str(path)!r}; layers: {_listing(found)}")
+    ly = hits[0]
+    _check_light(path, ly)
+    return LayerRef(ly.name, ly.part, ly.read, ly.kind)
+
+
+def frame_layer(path) -> LayerRef:
+    """The one frame of an EXR given as a single light: its beauty, else its only colour layer.
+
+    Raises
+    ------
+    FormatError
+        A deep file, or one without a colour (R, G, B) or luminance (Y) image.
+    """
+    parts, found = scan_exr(path)
+    _refuse_deep(path, parts)
+    beauty = [ly for ly in found if ly.kind == "beauty" and ly.read]
+    colour = [ly for ly in found if ly.read and ly.kind != "data"]
+    pick = beauty[:1] or (colour if len(colour) == 1 else [])
+    if not pick:
+        raise FormatError(f"{str(path)!r} has no R, G, B (or Y) image to use as one frame; "
+                          f"layers: {_listing(found)} (choose some with --layers)")
+    ly = pick[0]
+    return LayerRef(ly.name, ly.part, ly.read, ly.kind)
+
+
+def frame_canvas(refs) -> tuple[int, int, int, int] | None:
+    """The canvas of EXR frames: their common display window.
+
+    ``refs`` are ``(path, part index)`` pairs; None when there are none. Data windows may be
+    anything (placed, zero-padded, cropped); display windows must agree — frames of different
+    sizes are different pictures, not offsets of one.
+
+    Raises
+    ------
+    InputError
+        Two frames with different display windows.
+    """
+    first = None
+    cache: dict = {}
+    for path, part in refs:
+        key = str(path)
+        if key not in cache:
+            cache[key] = read_parts(path)
+        w = cache[key][part].display_window
+        if first is None:
+            first = (w, key, part)
+        elif w != first[0]:
+            raise InputError(
+                f"{key!r} (part {part}) has a different size (display window {_win(w)}) than "
+                f"{first[1]!r} (part {first[2]}, {_win(first[0])}): frames must share one "
+                "display window")
+    return None if first is None else first[0]
+
+
+def _win(w) -> str:
+    return f"{w[0]},{w[1]}–{w[2]},{w[3]}"
+
+
+def _size(w) -> tuple[int, int]:
+    return (w[2] - w[0], w[3] - w[1])
+
+
+def read_layer(path, ref: LayerRef, *, canvas=None,
+               colour_space: str = "linear-srgb") -> tuple[np.ndarray, dict]:
+    """One layer's pixels on the canvas, in the working space.
+
+    Parameters
+    ----------
+    path : path-like
+    ref : LayerRef
+    canvas : (x0, y0, x1, y1), optional
+        Default the part's display window.
+    colour_space : str, optional
+        The working space the file's ``chromaticities`` are converted into.
+
+    Returns
+    -------
+    image : (H, W, 3) ndarray of float32
+        Linear; zeros where the part has no data.
+    info : dict
+        ``format``, ``pixel_type``, the layer (``layer``, ``part``, ``channels``), ``window``
+        (data and display windows, canvas, padded fraction, cropped pixels) when the data window
+        is not the canvas, ``chromaticities`` (the file's, and whether they were converted),
+        ``luminance`` for a Y layer.
+    """
+    parts = read_parts(path)
+    _refuse_deep(path, parts)
+    part = parts[ref.part]
+    info: dict = {"format": "openexr", **ref.to_json(),
+                  "pixel_type": "/".join(sorted({part.pixel_types[part.channels.index(c)]
+                                                 for c in ref.channels}))}
+    matrix = None
+    if part.chromaticities is not None:
+        from ..colourspaces import chromaticities_matrix, is_rgb_space
+
+        if not is_rgb_space(colour_space):
+            raise InputError(f"{str(path)!r} declares chromaticities (its primaries); colour space "
+                             f"{colour_space!r} has none to convert them to: choose an RGB "
+                             "working space (linear-srgb, acescg, …)")
+        matrix = chromaticities_matrix(part.chromaticities, colour_space)
+        info["chromaticities"] = {"file": list(part.chromaticities),
+                                  "converted": matrix is not None,
+                                  "to": colour_space}
+    data = read_part_channels(path, ref.part, ref.channels)
+    if len(ref.channels) == 1:
+        data = np.repeat(data, 3, axis=2)
+        info["luminance"] = "Y → R = G = B (achromatic)"
+    if matrix is not None:
+        data = (data.reshape(-1, 3) @ matrix.T.astype(np.float32)).reshape(data.shape)
+    canvas = tuple(canvas) if canvas is not None else part.display_window
+    dw = part.data_window
+    if dw == canvas:
+        return np.ascontiguousarray(data, np.float32), info
+    W, H = _size(canvas)
+    out = np.zeros((H, W, 3), np.float32)
+    x0, y0 = max(dw[0], canvas[0]), max(dw[1], canvas[1])
+    x1, y1 = min(dw[2], canvas[2]), min(dw[3], canvas[3])
+    inside = 0
+    if x1 > x0 and y1 > y0:
+        out[y0 - canvas[1]:y1 - canvas[1], x0 - canvas[0]:x1 - canvas[0]] = \
+            data[y0 - dw[1]:y1 - dw[1], x0 - dw[0]:x1 - dw[0]]
+        inside = (x1 - x0) * (y1 - y0)
+    dwW, dwH = _size(dw)
+    info["window"] = {"data": list(dw), "display": list(part.display_window),
+                      "canvas": list(canvas), "padded_fraction": 1.0 - inside / float(W * H),
+                      "cropped_px": dwW * dwH - inside}
+    return out, info
+
+
+def describe_file(path) -> dict:
+    """:func:`describe_exr` for an EXR; for any other image, its format and size as one frame."""
+    if is_exr(path):
+        return describe_exr(path)
     from ..io.oiio_files import open_input
 
     inp = open_input(Path(path))
     try:
-        spec = inp.spec()
-        return list(spec.channelnames), spec
+        spec, fmt = inp.spec(), inp.format_name()
     finally:
         inp.close()
+    return {"path": str(path), "format": fmt, "width": spec.width, "height": spec.height,
+            "channels": list(spec.channelnames), "pixel_type": str(spec.format),
+            "parts": [], "layers": [], "deep": False, "default": [], "frame": "image"}
 
 
-def light_layers(path) -> dict[str, list[str]]:
-    """Light-group layers of an EXR: ``{light name: [R, G, B channel names]}``, {} if none.
+def describe_exr(path) -> dict:
+    """Every part and layer of an EXR with its classification (``rendspace ingest --list``).
 
-    A file with plain ``R, G, B`` channels (a single frame) has no layers.
+    Returns
+    -------
+    dict
+        ``path``, ``parts`` (:meth:`ExrPart.to_json`), ``layers`` (:meth:`Layer.to_json` with
+        ``light``: the light name it would get, or None when it is not a default light),
+        ``deep``, ``default`` (the lights a plain ingest makes, or ``[]`` for one frame).
     """
-    if Path(path).suffix.lower() != ".exr":
-        return {}
-    names, _ = _channels(path)
-    layers: dict[str, dict[str, str]] = {}
-    for ch in names:
-        prefix, dot, band = ch.rpartition(".")
-        if dot and band in ("R", "G", "B"):
-            layers.setdefault(prefix, {})[band] = ch
-    full = {k: [v["R"], v["G"], v["B"]] for k, v in sorted(layers.items()) if len(v) == 3}
-    groups = {m.group("group"): chans for k, chans in full.items() if (m := _BLENDER.match(k))}
-    if groups:
-        return groups
-    return {k: chans for k, chans in full.items() if "." not in k}
-
-
-def read_layer(path, channels) -> np.ndarray:
-    """The (H, W, 3) float32 pixels of three named channels of a multi-layer EXR."""
-    from ..io.oiio_files import open_input
-
-    p = Path(path)
-    inp = open_input(p)
-    try:
-        spec = inp.spec()
-        names = list(spec.channelnames)
-        missing = [c for c in channels if c not in names]
-        if missing:
-            raise FormatError(f"{str(p)!r} has no channel(s) {', '.join(missing)}")
-        data = inp.read_image(0, 0, 0, spec.nchannels, "float")
-        if data is None or inp.geterror():
-            raise FormatError(f"{str(p)!r} is corrupt or truncated: {inp.geterror()}")
-    finally:
-        inp.close()
-    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
-    return np.ascontiguousarray(data[:, :, [names.index(c) for c in channels]])
+    parts, found = scan_exr(path)
+    deep = any(p.deep for p in parts)
+    chosen = {} if deep else light_layers(path)
+    by_layer = {ref.name: n for n, ref in chosen.items()}
+    frame = None
+    if not chosen and not deep:
+        try:
+            frame = frame_layer(path).name
+        except FormatError:
+            frame = None
+    layers = []
+    for ly in found:
+        d = ly.to_json()
+        d["light"] = by_layer.get(ly.name)
+        d["frame"] = ly.name == frame
+        layers.append(d)
+    return {"path": str(path), "format": "openexr", "parts": [p.to_json() for p in parts],
+            "layers": layers,
+            "deep": deep, "default": list(chosen), "frame": frame}

@@ -12,6 +12,8 @@ A manifest (``rendspace ingest --manifest M.toml``)::
     flicker = false              # robust gain correction between the frames of a bracket
     response = "curve.json"      # camera response for 8-bit files (else sRGB decoding)
     half_size = false            # RAW half-size preview decode
+    layers = ["*Combined_*"]     # EXR layers to use as lights (globs; default: light groups)
+    exclude_layers = ["*Env*"]   # EXR layers to leave out (globs)
 
     [site]                       # for sun captures given by time
     latitude = 48.85
@@ -24,6 +26,13 @@ A manifest (``rendspace ingest --manifest M.toml``)::
     name = "lamp"
     files = ["lamp.jpg"]
     exposure = { time = 0.01, f_number = 8.0, iso = 100 }  # fill or replace EXIF
+    [[light]]
+    name = "cg"
+    files = ["render.exr"]       # a multi-layer EXR: one light per layer, named cg-<layer>
+    [[light]]
+    name = "sky"
+    files = ["render.exr"]
+    layer = "Combined_Sky"       # one layer of it (the beauty is layer "beauty")
     [[light]]
     name = "noon"
     files = ["noon.dng"]
@@ -48,7 +57,8 @@ __all__ = ["LightPlan", "IngestPlan", "load_manifest", "check_light_name", "ALIG
 ROLES = ("light", "ambient", "sun")
 ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
 _SPACE_KEYS = {"reference", "colour_space", "white_balance", "align", "subtract_ambient",
-               "flicker", "response", "half_size", "align_threshold_px", "sky_patches"}
+               "flicker", "response", "half_size", "align_threshold_px", "sky_patches",
+               "layers", "exclude_layers"}
 _SITE_KEYS = {"latitude", "longitude", "elevation", "pressure", "temperature"}
 _LIGHT_KEYS = {"name", "files", "file", "role", "exposure", "sun", "layer"}
 _SUN_KEYS = {"time", "direction"}
@@ -63,7 +73,7 @@ class LightPlan:
     role: str = "light"
     exposures: list[dict | None] = field(default_factory=list)   # one override per file
     sun: dict | None = None          # {"time": …} or {"direction": (x, y, z)}
-    layer: list[str] | None = None   # R, G, B channel names inside a multi-layer EXR
+    layer: object | None = None      # a layers.LayerRef: one layer of a multi-layer EXR
 
     def __post_init__(self):
         if not self.exposures:
@@ -71,8 +81,9 @@ class LightPlan:
 
 
 #: Characters a light name may not hold: the command line's grammar (``--set NAME=VALUE``,
-#: ``--only A,B``, ``NAME=FILE``) splits on them, so such a light could not be addressed.
-RESERVED_NAME_CHARS = ",="
+#: ``--only A,B``, ``NAME=FILE``) splits on ``,`` and ``=``, and ``.`` separates an EXR layer's
+#: name from its channel's, so such a light could not be addressed or stored.
+RESERVED_NAME_CHARS = ",=."
 
 
 def check_light_name(name) -> str:
@@ -81,7 +92,8 @@ def check_light_name(name) -> str:
     Raises
     ------
     InputError
-        An empty name, one with leading or trailing white space, or one holding ``,`` or ``=``.
+        An empty name, one with leading or trailing white space, or one holding ``,``, ``=``
+        or ``.``.
     """
     if not isinstance(name, str) or not name.strip():
         raise InputError(f"light name {name!r} is empty")
@@ -90,7 +102,8 @@ def check_light_name(name) -> str:
     bad = sorted({c for c in name if c in RESERVED_NAME_CHARS or not c.isprintable()})
     if bad:
         raise InputError(f"light name {name!r} holds {' '.join(map(repr, bad))}: light names "
-                         "may not contain ',' or '=' (--only and --set split on them)")
+                         "may not contain ',' or '=' (--only and --set split on them) or '.' (the EXR "
+                         "layer separator)")
     return name
 
 
@@ -122,6 +135,9 @@ class IngestPlan:
     half_size: bool = False
     site: dict | None = None
     sky_patches: str | None = None           # the lights are sky patches, in patch order
+    notes: list[str] = field(default_factory=list)  # how names were derived, said by ingest
+    layers: tuple[str, ...] = ()             # EXR layer globs chosen as lights
+    exclude_layers: tuple[str, ...] = ()     # EXR layer globs left out
     source: str = "cli"
 
     def validate(self) -> None:
@@ -201,16 +217,42 @@ def _typed(value, types, what, path):
     return value
 
 
-def _layer_channels(paths, layer: str, where: str, path) -> list[str]:
-    from .layers import light_layers
+def _layer_ref(paths, layer: str, where: str, path):
+    from .layers import find_layer
 
     if len(paths) != 1 or not paths[0].is_file():
         raise InputError(f"{str(path)!r}: {where} layer needs exactly one existing EXR file")
-    layers = light_layers(paths[0])
-    if layer not in layers:
-        raise InputError(f"{str(path)!r}: {where}: no layer {layer!r} in {str(paths[0])!r}; "
-                         f"layers: {', '.join(layers) or 'none'}")
-    return layers[layer]
+    return find_layer(paths[0], layer)
+
+
+def _globs(space: dict, key: str, path) -> tuple[str, ...]:
+    value = space.get(key, [])
+    value = [value] if isinstance(value, str) else value
+    if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+        raise InputError(f"{str(path)!r}: [space] {key} must be a glob or a list of globs")
+    return tuple(value)
+
+
+def _expand_layers(lights: list, include, exclude) -> list:
+    """A light whose one file is a multi-layer EXR (and no ``layer``) → one light per layer,
+    named ``<name>-<layer light name>``."""
+    from .layers import light_layers
+
+    out = []
+    for li in lights:
+        if li.layer is None and len(li.files) == 1 and li.files[0].is_file():
+            found = light_layers(li.files[0], layers=include, exclude_layers=exclude)
+            if found:
+                if li.role == "sun":
+                    raise InputError(f"light {li.name!r}: a sun capture is one frame, and "
+                                     f"{str(li.files[0])!r} has {len(found)} light layers; "
+                                     "choose one with layer = …")
+                out += [LightPlan(name=f"{li.name}-{n}", files=list(li.files), role=li.role,
+                                  exposures=list(li.exposures), layer=ref)
+                        for n, ref in found.items()]
+                continue
+        out.append(li)
+    return out
 
 
 def load_manifest(path) -> IngestPlan:
@@ -292,7 +334,7 @@ def load_manifest(path) -> IngestPlan:
         role = li.get("role", "sun" if sun is not None else "light")
         layer = None
         if "layer" in li:
-            layer = _layer_channels(paths, _typed(li["layer"], str, f"{where} layer", p), where, p)
+            layer = _layer_ref(paths, _typed(li["layer"], str, f"{where} layer", p), where, p)
         lights.append(LightPlan(name=name, files=paths, role=_typed(role, str, f"{where} role", p),
                                 exposures=exposures, sun=sun, layer=layer))
     wb = space.get("white_balance", "daylight")
@@ -304,8 +346,9 @@ def load_manifest(path) -> IngestPlan:
     if numbers:
         wb = tuple(float(v) for v in wb)
     response = space.get("response")
+    include, exclude = _globs(space, "layers", p), _globs(space, "exclude_layers", p)
     plan = IngestPlan(
-        lights=lights,
+        lights=_expand_layers(lights, include, exclude), layers=include, exclude_layers=exclude,
         reference=space.get("reference"),
         colour_space=_typed(space.get("colour_space", "linear-srgb"), str, "colour_space", p),
         white_balance=wb,

@@ -57,32 +57,52 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
     return out
 
 
+def _stem_name(path: str, notes: list) -> str:
+    """A light name from a file stem: dots (the EXR layer separator) become ``_``, and the
+    derived name is noted (``cat.0.png`` → ``cat_0``)."""
+    stem = Path(path).stem
+    if "." not in stem:
+        return stem
+    name = stem.replace(".", "_")
+    notes.append(f"light {name!r} is named after {Path(path).name!r} with '.' replaced by '_' "
+                 "(a light name may not hold '.'); name it with NAME=FILE to choose")
+    return name
+
+
 def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=None,
+                   layers: Sequence[str] = (), exclude_layers: Sequence[str] = (),
                    **options) -> IngestPlan:
     """An :class:`IngestPlan` from CLI-style ``[NAME=]FILE`` arguments.
 
     Files given the same explicit ``NAME=`` form one bracket; plain paths with the same stem are
-    an error (a bracket must be named). A multi-layer EXR of light groups given as a plain path
-    becomes one light per layer (``NAME=`` prefixes the layer names as ``NAME-layer``).
+    an error (a bracket must be named); a stem with dots gives a name with ``_`` for them. A
+    multi-layer EXR given as a plain path becomes one light per light layer (``NAME=`` prefixes
+    the layer names as ``NAME-layer``); ``layers``/``exclude_layers`` are globs that choose them
+    (:func:`rendspace_photo.ingest.layers.light_layers`).
     """
-    from .layers import light_layers
+    from .layers import is_exr, light_layers
 
     lights: dict[str, LightPlan] = {}
     order: list[str] = []
     stems: set[str] = set()
+    notes: list[str] = []
+    layers, exclude_layers = tuple(layers), tuple(exclude_layers)
     for a in args:
         m = _NAME_ARG.match(a)
         named = bool(m and not Path(a).exists())
-        name, path = (m.group(1), m.group(2)) if named else (Path(a).stem, a)
-        layers = light_layers(path) if Path(path).is_file() else {}
-        if layers:
-            for lname, chans in layers.items():
-                full = f"{name}-{lname}" if named else lname
+        path = m.group(2) if named else a
+        found = {}
+        if Path(path).is_file() and is_exr(path):
+            found = light_layers(path, layers=layers, exclude_layers=exclude_layers)
+        if found:
+            for lname, ref in found.items():
+                full = f"{m.group(1)}-{lname}" if named else lname
                 if full in lights:
                     raise InputError(f"duplicate light name(s) {full}: layers of two files clash")
-                lights[full] = LightPlan(name=full, files=[Path(path)], layer=chans)
+                lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
                 order.append(full)
             continue
+        name = m.group(1) if named else _stem_name(a, notes)
         if name in lights:
             if not named or name in stems:
                 raise InputError(f"duplicate light name(s) {name}: name files with NAME=FILE "
@@ -110,7 +130,8 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
     for n, d in suns.items():
         lights[n].role = "sun"
         lights[n].sun = {"direction": tuple(d)}
-    plan = IngestPlan(lights=[lights[n] for n in order], **options)
+    plan = IngestPlan(lights=[lights[n] for n in order], layers=layers,
+                      exclude_layers=exclude_layers, notes=notes, **options)
     return plan
 
 
@@ -230,13 +251,31 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
     return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
 
 
+def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
+    """The EXR layer of every EXR file of the plan, and the canvas they are placed on (their
+    common display window; None without EXR files). Headers only."""
+    from .layers import frame_canvas, frame_layer, is_exr
+
+    refs = {}
+    for li in plan.lights:
+        for f in li.files:
+            if li.layer is not None:
+                refs[(li.name, str(f))] = li.layer
+            elif is_exr(f):
+                refs[(li.name, str(f))] = frame_layer(f)
+    canvas = frame_canvas([(k[1], r.part) for k, r in refs.items()])
+    return refs, canvas
+
+
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
-                first: dict, secs: dict, warn, tick) -> tuple[np.ndarray, dict]:
+                first: dict, secs: dict, warn, tick, exr_refs=None,
+                canvas=None) -> tuple[np.ndarray, dict]:
     """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
     frames, levels, exps, infos = [], [], [], []
     for f in li.files:
         t = time.perf_counter()
-        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch)
+        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch,
+                          exr=(exr_refs or {}).get((li.name, str(f))), canvas=canvas)
         secs["decode"] += time.perf_counter() - t
         t = time.perf_counter()
         if not first:
@@ -282,6 +321,18 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
              + ("" if len(frames) > 1 else "; bracket it with a shorter exposure"))
     secs["merge"] += time.perf_counter() - t
     return image, entry
+
+
+def _canvas_report(canvas, entries) -> dict | None:
+    """Where EXR frames were placed: the canvas and the frames padded with zeros or cropped."""
+    if canvas is None:
+        return None
+    moved = [{"light": e["name"], "path": f["path"], **f["window"]}
+             for e in entries for f in e["files"] if "window" in f]
+    return {"window": list(canvas), "width": canvas[2] - canvas[0],
+            "height": canvas[3] - canvas[1],
+            "rule": "the frames' display window; data windows placed on it, zero-padded",
+            "placed": moved}
 
 
 def _unit(info: dict, ref_exp) -> str:
@@ -337,10 +388,13 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     """
     plan.validate()
     warn = warn or (lambda msg: None)
+    for note in plan.notes:
+        warn(note)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
         metas, exposures = _metadata(plan)
+        exr_refs, canvas = _exr_frames(plan)
         wb, wb_source = _white_balance(plan)
         response, response_source = _response(plan, exposures)
         ref_name = plan.reference_name
@@ -367,7 +421,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,
                                            ref_exp=ref_exp, first=first, secs=secs, warn=warn,
-                                           tick=tick)
+                                           tick=tick, exr_refs=exr_refs, canvas=canvas)
                 images[li.name] = image
                 report_lights.append(entry)
     for line in dict.fromkeys(caught.lines):
@@ -458,7 +512,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),
         "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
-                                         ("path", "format", "pixel_type", "scale")}}
+                                         ("path", "format", "pixel_type", "scale", "layer",
+                                         "part")}}
                   for e in report_lights for f in e["files"]],
     }
     space = RenderingSpace(stack, [li.name for li in plan.lights], lights=lights,
@@ -469,6 +524,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
               "alignment_reference": None if plan.align == "off" else align_ref,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,
+              "canvas": _canvas_report(canvas, report_lights), "notes": list(plan.notes),
               "seconds": secs}
     return space, report
 

@@ -86,8 +86,8 @@ def test_multi_layer_light_group_exr_becomes_one_light_per_layer(tmp_path, cli, 
     # A manifest can pick one layer.
     (tmp_path / "m.toml").write_text('[[light]]\nname = "k"\nfiles = ["groups.exr"]\n'
                                      'layer = "Key"\n')
-    assert load_manifest(tmp_path / "m.toml").lights[0].layer == [
-        f"ViewLayer.Combined_Key.{b}" for b in "RGB"]
+    assert load_manifest(tmp_path / "m.toml").lights[0].layer.channels == tuple(
+        f"ViewLayer.Combined_Key.{b}" for b in "RGB")
 
 
 def _bad(kind, d, tmp_path, rng):

@@ -1,0 +1,123 @@
+"""The parts (subimages) of an OpenEXR file: headers, windows, and the pixels of named channels.
+
+An OpenEXR 2 file holds one or more *parts*, each with its own channels, pixel types, *data
+window* (the pixels stored) and *display window* (the frame they belong to); renderers write one
+part per pass or per light group, and crop passes to their non-empty pixels (autocrop). This
+module reads what is there and nothing more: which channels are light is decided by
+:mod:`rendspace_photo.ingest.passes`, and where a part's pixels go on a common canvas by
+:mod:`rendspace_photo.ingest.layers`.
+
+Windows are ``(x0, y0, x1, y1)`` in pixels, ``x1``/``y1`` exclusive (OpenEXR stores inclusive
+maxima; OpenImageIO gives origin and size).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatError
+from .oiio_files import open_input
+
+__all__ = ["ExrPart", "read_parts", "read_part_channels"]
+
+
+@dataclass(frozen=True)
+class ExrPart:
+    """The header of one part of an OpenEXR file."""
+
+    index: int
+    name: str | None                       # the part's ``name`` attribute (multi-part files)
+    channels: tuple[str, ...]
+    pixel_types: tuple[str, ...]            # one per channel: half, float, uint
+    data_window: tuple[int, int, int, int]  # (x0, y0, x1, y1), x1/y1 exclusive
+    display_window: tuple[int, int, int, int]
+    deep: bool
+    chromaticities: tuple[float, ...] | None  # Rx Ry Gx Gy Bx By Wx Wy, or None
+    cryptomatte_names: tuple[str, ...] = field(default=())  # cryptomatte/<key>/name values
+
+    def to_json(self) -> dict:
+        return {"index": self.index, "name": self.name, "channels": list(self.channels),
+                "pixel_types": sorted(set(self.pixel_types)),
+                "data_window": list(self.data_window),
+                "display_window": list(self.display_window), "deep": self.deep,
+                "chromaticities": (None if self.chromaticities is None
+                                   else list(self.chromaticities))}
+
+
+def _window(x, y, w, h) -> tuple[int, int, int, int]:
+    return (int(x), int(y), int(x) + int(w), int(y) + int(h))
+
+
+def read_parts(path) -> list[ExrPart]:
+    """The headers of every part of an OpenEXR file, in file order (no pixels are read).
+
+    Raises
+    ------
+    FormatError
+        Missing, unreadable or non-OpenEXR file.
+    """
+    p = Path(path)
+    inp = open_input(p)
+    try:
+        if inp.format_name() != "openexr":
+            raise FormatError(f"{str(p)!r} is not an OpenEXR file ({inp.format_name()})")
+        parts = []
+        i = 0
+        while inp.seek_subimage(i, 0):
+            spec = inp.spec()
+            types = tuple(str(t) for t in spec.channelformats) or (str(spec.format),) * \
+                spec.nchannels
+            chroma = spec.getattribute("chromaticities")
+            crypto = tuple(sorted(str(a.value) for a in spec.extra_attribs
+                                  if a.name.startswith("cryptomatte/")
+                                  and a.name.endswith("/name")))
+            name = spec.getattribute("oiio:subimagename") or spec.getattribute("name")
+            parts.append(ExrPart(
+                index=i, name=str(name) if name else None,
+                channels=tuple(spec.channelnames), pixel_types=types,
+                data_window=_window(spec.x, spec.y, spec.width, spec.height),
+                display_window=_window(spec.full_x, spec.full_y, spec.full_width,
+                                       spec.full_height),
+                deep=bool(spec.deep),
+                chromaticities=None if chroma is None else tuple(float(v) for v in chroma),
+                cryptomatte_names=crypto))
+            i += 1
+        inp.geterror()      # seeking past the last part leaves a message; it is not an error
+    finally:
+        inp.close()
+    if not parts:
+        raise FormatError(f"{str(p)!r} has no image parts")
+    return parts
+
+
+def read_part_channels(path, part: int, channels) -> np.ndarray:
+    """The pixels of named channels of one part over its data window, ``(h, w, k)`` float32.
+
+    Raises
+    ------
+    FormatError
+        A missing channel, a deep part, or a corrupt or truncated file.
+    """
+    p = Path(path)
+    inp = open_input(p)
+    try:
+        if not inp.seek_subimage(part, 0):
+            raise FormatError(f"{str(p)!r} has no part {part}")
+        spec = inp.spec()
+        if spec.deep:
+            raise FormatError(f"{str(p)!r} part {part} is a deep image: flatten it first")
+        names = list(spec.channelnames)
+        missing = [c for c in channels if c not in names]
+        if missing:
+            raise FormatError(f"{str(p)!r} part {part} has no channel(s) {', '.join(missing)}")
+        data = inp.read_image(part, 0, 0, spec.nchannels, "float")
+        err = inp.geterror()
+        if data is None or err:
+            raise FormatError(f"{str(p)!r} is corrupt or truncated: "
+                              f"{(err or 'no pixels').splitlines()[0]}")
+    finally:
+        inp.close()
+    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    return np.ascontiguousarray(data[:, :, [names.index(c) for c in channels]])
