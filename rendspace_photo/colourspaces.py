@@ -121,7 +121,8 @@ def chromaticities_matrix(chromaticities, name: str) -> np.ndarray | None:
     if c.shape != (8,) or not np.all(np.isfinite(c)):
         raise InputError(f"chromaticities must be 8 finite numbers, got {list(np.ravel(c))}")
     c = c.reshape(4, 2)
-    area = np.cross(c[1] - c[0], c[2] - c[0])
+    (ax, ay), (bx, by) = c[1] - c[0], c[2] - c[0]
+    area = ax * by - ay * bx
     if abs(area) < 1e-6 or c[3, 1] <= 0:
         raise InputError(f"chromaticities {c.ravel().tolist()} do not span a gamut with a white")
     dst = colourspace(name)

@@ -29,7 +29,8 @@ from ..io.exr_parts import ExrPart, read_part_channels, read_parts
 from .passes import Layer, classify, group_layers
 
 __all__ = ["LayerRef", "scan_exr", "light_layers", "frame_layer", "find_layer",
-           "frame_canvas", "read_layer", "describe_exr", "describe_file", "safe_light_name", "is_exr"]
+           "frame_canvas", "read_layer", "describe_exr", "describe_file", "safe_light_name",
+           "is_exr"]
 
 
 @dataclass(frozen=True)

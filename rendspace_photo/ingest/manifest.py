@@ -102,8 +102,8 @@ def check_light_name(name) -> str:
     bad = sorted({c for c in name if c in RESERVED_NAME_CHARS or not c.isprintable()})
     if bad:
         raise InputError(f"light name {name!r} holds {' '.join(map(repr, bad))}: light names "
-                         "may not contain ',' or '=' (--only and --set split on them) or '.' (the EXR "
-                         "layer separator)")
+                         "may not contain ',' or '=' (--only and --set split on them) or '.' "
+                         "(the EXR layer separator)")
     return name
 
 

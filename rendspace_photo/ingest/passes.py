@@ -105,23 +105,36 @@ def _band(channel: str) -> str:
     return _BAND.get(last.lower(), last)
 
 
+def _own_channels(names: list[str]) -> set[str]:
+    """Which unprefixed channels of a part form its own image: R, G, B, A; else Y (and A);
+    else all of them (a data image such as X, Y, Z)."""
+    bands = {c: _band(c) for c in names}
+    if {"R", "G", "B"} <= set(bands.values()):
+        return {c for c, b in bands.items() if b in ("R", "G", "B", "A")}
+    if "Y" in bands.values() and not {"X", "Z"} & set(bands.values()):
+        return {c for c, b in bands.items() if b in ("Y", "A")}
+    return set(names)
+
+
 def group_layers(parts: list[ExrPart]) -> list[tuple[str, int, tuple[str, ...], tuple[str, ...]]]:
     """Channels of each part grouped into layers: ``(name, part, channels, pixel types)``.
 
-    Unprefixed channels: R, G, B, A (and a lone Y) are the part's own layer — named after the
-    part in a multi-part file, else :data:`BEAUTY_NAME`; any other unprefixed channel (``Z``,
-    ``ID``) is a layer of its own. Layer names that repeat across parts are qualified with the
-    part's name (``part/layer``).
+    Unprefixed channels of a named part of a multi-part file are the part's layer, named after
+    the part. Elsewhere R, G, B, A (else a lone Y) are the beauty (:data:`BEAUTY_NAME`) and any
+    other unprefixed channel (``Z``, ``ID``) is a layer of its own. Layer names that repeat
+    across parts are qualified with the part's name (``part/layer``).
     """
     out = []
     multi = len(parts) > 1
     for part in parts:
+        plain = [c for c in part.channels if "." not in c]
+        own = set(plain) if multi and part.name else _own_channels(plain)
+        own_name = part.name if multi and part.name else BEAUTY_NAME
         groups: dict[str, list[int]] = {}
         for i, ch in enumerate(part.channels):
             prefix, dot, last = ch.rpartition(".")
             if not dot:
-                own = last.lower() in _BAND or last == "Y"
-                prefix = ((part.name if multi and part.name else BEAUTY_NAME) if own else last)
+                prefix = own_name if ch in own else last
             groups.setdefault(prefix, []).append(i)
         for name, idx in groups.items():
             out.append((name, part.index, tuple(part.channels[i] for i in idx),

@@ -95,6 +95,9 @@ def read_parts(path) -> list[ExrPart]:
 def read_part_channels(path, part: int, channels) -> np.ndarray:
     """The pixels of named channels of one part over its data window, ``(h, w, k)`` float32.
 
+    Only the channel range spanning ``channels`` is read (a layer's channels are adjacent: OpenEXR
+    sorts them by name), so memory is bounded by the layer, not by the part's other passes.
+
     Raises
     ------
     FormatError
@@ -112,12 +115,14 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
         missing = [c for c in channels if c not in names]
         if missing:
             raise FormatError(f"{str(p)!r} part {part} has no channel(s) {', '.join(missing)}")
-        data = inp.read_image(part, 0, 0, spec.nchannels, "float")
+        idx = [names.index(c) for c in channels]
+        lo, hi = min(idx), max(idx) + 1
+        data = inp.read_image(part, 0, lo, hi, "float")
         err = inp.geterror()
         if data is None or err:
             raise FormatError(f"{str(p)!r} is corrupt or truncated: "
                               f"{(err or 'no pixels').splitlines()[0]}")
     finally:
         inp.close()
-    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
-    return np.ascontiguousarray(data[:, :, [names.index(c) for c in channels]])
+    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, hi - lo)
+    return np.ascontiguousarray(data[:, :, [i - lo for i in idx]])
