@@ -166,6 +166,11 @@ def _cmd_ingest(args) -> int:
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
+    converted = sorted({f["path"] for e in report["lights"] for f in e["files"]
+                        if f.get("chromaticities", {}).get("converted")})
+    if converted:
+        text += (f"; chromaticities of {len(converted)} file(s) converted to "
+                 f"{space.colour_space}")
     canvas = report.get("canvas")
     if canvas and canvas["placed"]:
         text += (f"; EXR frames placed on their display window {canvas['width']}×"

@@ -140,6 +140,8 @@ def test_xyz_chromaticities_are_converted_to_the_working_space(tmp_path, cli, rn
     np.testing.assert_allclose(space.images[1], 0.25, rtol=1e-6)   # neutral stays neutral
     chroma = rep["light_reports"][0]["files"][0]["chromaticities"]
     assert chroma["converted"] and chroma["to"] == "linear-srgb"
+    text = cli("ingest", p, "-o", tmp_path / "t.exr").out
+    assert "chromaticities of 1 file(s) converted to linear-srgb" in text
 
 
 def test_working_space_chromaticities_leave_pixels_untouched(tmp_path, cli, rng):
