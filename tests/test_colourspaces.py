@@ -2,6 +2,8 @@
 import numpy as np
 import pytest
 
+from rendspace_photo.errors import InputError
+
 
 @pytest.mark.parametrize("name", ["linear-srgb", "acescg", "linear-rec2020", "linear-p3"])
 def test_xy_to_rgb_is_colour_sciences_conversion(name):
@@ -30,3 +32,26 @@ def test_kelvin_cache_returns_fresh_arrays():
     a[:] = 0
     np.testing.assert_array_equal(kelvin_xy(2700),
                                   UCS_uv_to_xy(CCT_to_uv_Ohno2013(np.array([2700.0, 0.0]))))
+
+
+def test_chromaticities_matrix_converts_foreign_primaries_and_keeps_the_working_ones():
+    from rendspace_photo.colourspaces import chromaticities_matrix, colourspace, \
+        srgb_to_working_matrix
+
+    srgb = list(np.ravel(colourspace("linear-srgb").primaries)) + list(
+        colourspace("linear-srgb").whitepoint)
+    assert chromaticities_matrix(srgb, "linear-srgb") is None
+    # sRGB-tagged frames into ACEScg: the same matrix as every other sRGB input (RAW, 8-bit)
+    np.testing.assert_allclose(chromaticities_matrix(srgb, "acescg"),
+                               srgb_to_working_matrix("acescg"), atol=1e-9)
+    m = chromaticities_matrix((1, 0, 0, 1, 0, 0, 1 / 3, 1 / 3), "linear-srgb")
+    np.testing.assert_allclose(m @ np.ones(3), 1.0, atol=1e-9)     # white E → D65 white
+
+
+@pytest.mark.parametrize("bad", [(1, 0, 0, 1, 0, 0, 0.3), (0.3, 0.3) * 4,
+                                 (1, 0, 0, 1, 0, 0, 0.3, float("nan"))])
+def test_chromaticities_matrix_refuses_malformed_attributes(bad):
+    from rendspace_photo.colourspaces import chromaticities_matrix
+
+    with pytest.raises(InputError):
+        chromaticities_matrix(bad, "linear-srgb")
