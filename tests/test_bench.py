@@ -37,6 +37,15 @@ def test_mix_rows(result):
     assert mix["rendspace mix → first picture"]["path"] in ("server", "gpu")
 
 
+def test_exr_rows(result):
+    """Both ways of reading the renderer EXR find exactly the light groups, exactly."""
+    exr = {r["method"]: r for r in result["rows"] if r["bench"] == "exr"}
+    assert set(exr) == {"rendspace ingest", "OpenImageIO read_image + numpy"}
+    for r in exr.values():
+        assert r["max_rel_error"] == 0.0 and r["peak_mb"] > 0
+        assert r["lights_found"] == [f"light{i:02d}" for i in range(5)]
+
+
 def test_format_and_config(result):
     text = format_bench(result)
     assert "read bound" in text and "rendspace kernel" in text

@@ -106,13 +106,15 @@ class RawPrefetch:
 
 
 def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response,
-                 prefetch: RawPrefetch, exr=None, canvas=None) -> Frame:
+                 prefetch: RawPrefetch, exr=None, canvas=None, exr_reader=None) -> Frame:
     """Decode one file of a light; ``exr`` is the :class:`~.layers.LayerRef` of an EXR frame
-    (a light-group layer, or a single-frame file's beauty), placed on ``canvas``."""
+    (a light-group layer, or a single-frame file's beauty), placed on ``canvas`` and read
+    through ``exr_reader`` (a :class:`~.layers.LayerReader`)."""
     if exr is not None:
         from .layers import read_layer
 
-        img, info = read_layer(path, exr, canvas=canvas, colour_space=plan.colour_space)
+        img, info = read_layer(path, exr, canvas=canvas, colour_space=plan.colour_space,
+                               reader=exr_reader)
         return Frame(img, None, None, "linear", info)
     if is_raw(path):
         f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)

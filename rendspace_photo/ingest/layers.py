@@ -29,8 +29,8 @@ from ..io.exr_parts import ExrPart, read_part_channels, read_parts
 from .passes import Layer, classify, group_layers
 
 __all__ = ["LayerRef", "scan_exr", "light_layers", "frame_layer", "find_layer",
-           "frame_canvas", "read_layer", "describe_exr", "describe_file", "safe_light_name",
-           "is_exr"]
+           "frame_canvas", "LayerReader", "read_layer", "describe_exr", "describe_file",
+           "safe_light_name", "is_exr"]
 
 
 @dataclass(frozen=True)
@@ -220,8 +220,56 @@ def _size(w) -> tuple[int, int]:
     return (w[2] - w[0], w[3] - w[1])
 
 
-def read_layer(path, ref: LayerRef, *, canvas=None,
-               colour_space: str = "linear-srgb") -> tuple[np.ndarray, dict]:
+class LayerReader:
+    """Reads the layers an ingest needs, each file's part once for all its lights.
+
+    OpenEXR decompresses whole chunks (every channel of a run of scanlines), so reading each
+    light group's three channels separately would decompress the file once per light. The
+    reader reads, per (file, part), the channel range spanning every channel of the layers
+    registered for it, hands out each layer's slice, and lets the range go once every layer of
+    it has been read: memory is that range (about the lights' own pixels), time one pass.
+
+    Parameters
+    ----------
+    layers : iterable of (path, LayerRef)
+        Every layer that will be read, each once.
+    """
+
+    def __init__(self, layers=()):
+        self._want: dict = {}
+        self._left: dict = {}
+        self._data: dict = {}
+        self._parts: dict = {}
+        for path, ref in layers:
+            key = (str(path), ref.part)
+            self._want.setdefault(key, set()).update(ref.channels)
+            self._left[key] = self._left.get(key, 0) + 1
+
+    def parts(self, path) -> list[ExrPart]:
+        key = str(path)
+        if key not in self._parts:
+            self._parts[key] = read_parts(path)
+        return self._parts[key]
+
+    def channels(self, path, ref: LayerRef) -> np.ndarray:
+        """``ref``'s channels over the part's data window, ``(h, w, k)`` float32."""
+        key = (str(path), ref.part)
+        if key not in self._want:
+            return read_part_channels(path, ref.part, ref.channels)
+        if key not in self._data:
+            names = self.parts(path)[ref.part].channels
+            span = sorted(self._want[key], key=names.index)
+            self._data[key] = (span, read_part_channels(path, ref.part, span))
+        span, data = self._data[key]
+        out = np.ascontiguousarray(data[:, :, [span.index(c) for c in ref.channels]])
+        self._left[key] -= 1
+        if self._left[key] <= 0:
+            del self._data[key], self._want[key]
+        return out
+
+
+def read_layer(path, ref: LayerRef, *, canvas=None, colour_space: str = "linear-srgb",
+               reader: LayerReader | None = None) -> tuple[np.ndarray, dict]:
     """One layer's pixels on the canvas, in the working space.
 
     Parameters
@@ -232,6 +280,8 @@ def read_layer(path, ref: LayerRef, *, canvas=None,
         Default the part's display window.
     colour_space : str, optional
         The working space the file's ``chromaticities`` are converted into.
+    reader : LayerReader, optional
+        Shares one read of a file among its layers (the ingest passes one).
 
     Returns
     -------
@@ -243,7 +293,8 @@ def read_layer(path, ref: LayerRef, *, canvas=None,
         is not the canvas, ``chromaticities`` (the file's, and whether they were converted),
         ``luminance`` for a Y layer.
     """
-    parts = read_parts(path)
+    reader = reader or LayerReader()
+    parts = reader.parts(path)
     _refuse_deep(path, parts)
     part = parts[ref.part]
     info: dict = {"format": "openexr", **ref.to_json(),
@@ -261,7 +312,7 @@ def read_layer(path, ref: LayerRef, *, canvas=None,
         info["chromaticities"] = {"file": list(part.chromaticities),
                                   "converted": matrix is not None,
                                   "to": colour_space}
-    data = read_part_channels(path, ref.part, ref.channels)
+    data = reader.channels(path, ref)
     if len(ref.channels) == 1:
         data = np.repeat(data, 3, axis=2)
         info["luminance"] = "Y → R = G = B (achromatic)"

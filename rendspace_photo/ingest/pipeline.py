@@ -268,14 +268,15 @@ def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
 
 
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
-                first: dict, secs: dict, warn, tick, exr_refs=None,
-                canvas=None) -> tuple[np.ndarray, dict]:
+                first: dict, secs: dict, warn, tick, exr_refs=None, canvas=None,
+                exr_reader=None) -> tuple[np.ndarray, dict]:
     """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
     frames, levels, exps, infos = [], [], [], []
     for f in li.files:
         t = time.perf_counter()
         fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch,
-                          exr=(exr_refs or {}).get((li.name, str(f))), canvas=canvas)
+                          exr=(exr_refs or {}).get((li.name, str(f))), canvas=canvas,
+                          exr_reader=exr_reader)
         secs["decode"] += time.perf_counter() - t
         t = time.perf_counter()
         if not first:
@@ -416,12 +417,16 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         images: dict[str, np.ndarray] = {}
         report_lights: list[dict] = []
         first: dict = {}
+        from .layers import LayerReader
+
+        exr_reader = LayerReader((k[1], r) for k, r in exr_refs.items())
         with RawPrefetch(plan, wb) as prefetch:
             for li in plan.lights:
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,
                                            ref_exp=ref_exp, first=first, secs=secs, warn=warn,
-                                           tick=tick, exr_refs=exr_refs, canvas=canvas)
+                                           tick=tick, exr_refs=exr_refs, canvas=canvas,
+                                           exr_reader=exr_reader)
                 images[li.name] = image
                 report_lights.append(entry)
     for line in dict.fromkeys(caught.lines):

@@ -96,7 +96,8 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
     """The pixels of named channels of one part over its data window, ``(h, w, k)`` float32.
 
     Only the channel range spanning ``channels`` is read (a layer's channels are adjacent: OpenEXR
-    sorts them by name), so memory is bounded by the layer, not by the part's other passes.
+    sorts them by name, and light groups sort together), so memory is bounded by those layers,
+    not by the part's other passes.
 
     Raises
     ------

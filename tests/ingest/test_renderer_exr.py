@@ -278,3 +278,25 @@ def test_layer_names_that_clash_across_view_layers_are_qualified(tmp_path, cli, 
     space, _, _ = _ingest(cli, tmp_path, p)
     assert space.names == ("Day_Combined_Key", "Night_Combined_Key")
     np.testing.assert_array_equal(space.images[1], imgs[1])
+
+
+def test_a_file_is_read_once_for_all_its_light_groups(tmp_path, monkeypatch, rng):
+    """OpenEXR decompresses every channel of a chunk: one read per file, not one per light,
+    and only the channel range of the light groups (not the Cryptomatte or depth channels)."""
+    import rendspace_photo.ingest.layers as layers
+    from rendspace_photo.ingest import ingest, plan_from_args
+
+    p = tmp_path / "vray.exr"
+    truth = write_renderer_exr("vray", p, rng=rng, height=H, width=W, groups=("a", "b", "c"))
+    calls = []
+    real = layers.read_part_channels
+
+    def spy(path, part, channels):
+        calls.append(list(channels))
+        return real(path, part, channels)
+
+    monkeypatch.setattr(layers, "read_part_channels", spy)
+    space, _ = ingest(plan_from_args([str(p)]))
+    assert len(calls) == 1 and len(calls[0]) == 9, calls
+    for name, img in zip(space.names, space.images):
+        np.testing.assert_array_equal(img, truth[name])
