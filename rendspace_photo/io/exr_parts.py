@@ -126,4 +126,6 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
     finally:
         inp.close()
     data = np.asarray(data, np.float32).reshape(spec.height, spec.width, hi - lo)
+    if idx == list(range(lo, hi)):
+        return data                       # the range itself, in order: no copy
     return np.ascontiguousarray(data[:, :, [i - lo for i in idx]])
