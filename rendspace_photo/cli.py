@@ -45,8 +45,9 @@ def _globs(values) -> tuple[str, ...]:
 def _layer_line(ly: dict) -> str:
     use = (f"light {ly['light']!r}" if ly["light"] else "the frame" if ly["frame"]
            else f"excluded ({ly['kind']})")
-    return (f"    {ly['name']}: {use}; {ly['reason']}; part {ly['part']}, channels "
-            f"{','.join(ly['channels'])}, {'/'.join(ly['pixel_types'])}")
+    bands = ",".join(c.rpartition(".")[2] for c in ly["channels"])
+    return (f"    {ly['name']}: {use}; {ly['reason']}; part {ly['part']}, channels {bands}, "
+            f"{'/'.join(ly['pixel_types'])}")
 
 
 def _cmd_ingest_list(args) -> int:
@@ -149,7 +150,7 @@ def _cmd_ingest(args) -> int:
               "alignment_reference": report["alignment_reference"],
               "white_balance": report["white_balance"], "response": report["response"],
               "light_reports": report["lights"], "warnings": warned,
-              "canvas": report["canvas"],
+              "canvas": report["canvas"], "exr_left_out": report["exr_left_out"],
               **{k: v for k, v in rep.items() if k != "path"}}
     text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
             f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
@@ -166,6 +167,11 @@ def _cmd_ingest(args) -> int:
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
+    left = [ly for lys in report["exr_left_out"].values() for ly in lys]
+    if left:
+        kinds = sorted({ly["kind"] for ly in left})
+        text += (f"; {len(left)} EXR layer(s) left out ({', '.join(kinds)}; "
+                 "'rendspace ingest --list' says why)")
     converted = sorted({f["path"] for e in report["lights"] for f in e["files"]
                         if f.get("chromaticities", {}).get("converted")})
     if converted:

@@ -98,7 +98,9 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
             for lname, ref in found.items():
                 full = f"{m.group(1)}-{lname}" if named else lname
                 if full in lights:
-                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash")
+                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash; "
+                                     "name the files (A=FILE B=FILE) to prefix their layers "
+                                     "(A-Key, B-Key)")
                 lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
                 order.append(full)
             continue
@@ -265,6 +267,18 @@ def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
                 refs[(li.name, str(f))] = frame_layer(f)
     canvas = frame_canvas([(k[1], r.part) for k, r in refs.items()])
     return refs, canvas
+
+
+def _exr_left_out(refs: dict) -> dict:
+    """Per EXR file, the layers no light uses, with their kind and the reason."""
+    from .layers import scan_exr
+
+    used: dict = {}
+    for (_, path), ref in refs.items():
+        used.setdefault(path, set()).add(ref.name)
+    return {path: [{"layer": ly.name, "kind": ly.kind, "reason": ly.reason}
+                   for ly in scan_exr(path)[1] if ly.name not in names]
+            for path, names in used.items()}
 
 
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
@@ -530,6 +544,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,
               "canvas": _canvas_report(canvas, report_lights), "notes": list(plan.notes),
+              "exr_left_out": _exr_left_out(exr_refs),
               "seconds": secs}
     return space, report
 

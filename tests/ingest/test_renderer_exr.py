@@ -34,6 +34,9 @@ def test_each_renderer_ingests_to_exactly_its_light_groups(tmp_path, cli, rng, r
         np.testing.assert_array_equal(img, truth[name])   # float stored, float read: exact
     layers = {e["name"]: e["files"][0]["layer"] for e in rep["light_reports"]}
     assert all(name in layers[name] for name in truth), layers
+    left = rep["exr_left_out"][str(p)]             # everything else is said, with a reason
+    assert {ly["kind"] for ly in left} >= {"beauty", "data"} and all(ly["reason"] for ly in left)
+    assert not {ly["layer"] for ly in left} & set(layers.values())
 
 
 def test_vray_cryptomatte_file_stores_half_without_overflow(tmp_path, cli, rng):
@@ -300,3 +303,14 @@ def test_a_file_is_read_once_for_all_its_light_groups(tmp_path, monkeypatch, rng
     assert len(calls) == 1 and len(calls[0]) == 9, calls
     for name, img in zip(space.names, space.images):
         np.testing.assert_array_equal(img, truth[name])
+
+
+def test_two_renders_with_the_same_groups_need_names(tmp_path, cli, rng):
+    a, b = tmp_path / "karma.exr", tmp_path / "vray.exr"
+    ta = write_renderer_exr("karma", a, rng=rng, height=H, width=W, groups=("Key",))
+    tb = write_renderer_exr("vray", b, rng=rng, height=H, width=W, groups=("Key",))
+    assert_clean_error(cli("ingest", a, b, "-o", tmp_path / "x.exr"), contains="name the files")
+    space, _, _ = _ingest(cli, tmp_path, f"day={a}", f"night={b}")
+    assert space.names == ("day-Key", "night-Key")
+    np.testing.assert_array_equal(space.images[0], ta["Key"])
+    np.testing.assert_array_equal(space.images[1], tb["Key"])
