@@ -112,7 +112,7 @@ def _own_channels(names: list[str]) -> set[str]:
     if {"R", "G", "B"} <= set(bands.values()):
         return {c for c, b in bands.items() if b in ("R", "G", "B", "A")}
     if "Y" in bands.values() and not {"X", "Z"} & set(bands.values()):
-        return {c for c, b in bands.items() if b in ("Y", "A")}
+        return {c for c, b in bands.items() if b in ("Y", "A", "RY", "BY")}
     return set(names)
 
 
@@ -180,6 +180,9 @@ def classify(name: str, part: int, channels, pixel_types, *,
     for what, pat in _DATA:
         if pat.match(low) and not (low == "a" and read):
             return make("data", f"{what}: not additive light")
+    if not read and {"RY", "BY"} & {_band(c) for c in channels}:
+        return make("data", "a luminance/chroma image (Y, RY, BY, chroma subsampled): convert "
+                            "it to R, G, B first")
     if not read:
         bands = ", ".join(dict.fromkeys(_band(c) for c in channels))
         return make("data", f"channels {bands} are neither R, G, B nor a lone Y: data, not light")

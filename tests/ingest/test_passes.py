@@ -63,3 +63,14 @@ def test_luminance_and_lowercase_bands():
     ly = _c("grey", ("Y",))
     assert ly.kind == "plain" and ly.luminance
     assert _c("key", ("red", "green", "blue")).read == ("key.red", "key.green", "key.blue")
+
+
+def test_luminance_chroma_images_are_refused_as_one_layer():
+    from rendspace_photo.ingest.passes import group_layers
+    from rendspace_photo.io.exr_parts import ExrPart
+
+    part = ExrPart(0, None, ("BY", "RY", "Y"), ("half",) * 3, (0, 0, 4, 4), (0, 0, 4, 4), False,
+                   None)
+    [(name, _, chans, types)] = group_layers([part])
+    ly = classify(name, 0, chans, types)
+    assert name == "beauty" and ly.kind == "data" and "luminance/chroma" in ly.reason
