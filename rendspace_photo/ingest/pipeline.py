@@ -5,8 +5,9 @@ pixels, because the paper's linear algebra holds only then:
 
 1. **decode** — RAW through rawpy with one set of white-balance multipliers for the whole space
    (:mod:`.raw`); 8/16-bit files through the camera response (:mod:`.response`: a recovered or
-   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; light-group layers of
-   multi-layer EXRs as one light each (:mod:`.layers`);
+   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; the light groups of
+   renderer EXRs (every part; :mod:`.layers`, :mod:`.passes`) as one light each, EXR frames
+   placed on their display window, their ``chromaticities`` converted to the working space;
 2. **normalise** exposure — ``signal · E_ref / E`` with ``E = t·ISO/100/N²`` from EXIF or the
    manifest (:mod:`.metadata`); ``E_ref`` is the reference light's exposure, so 1.0 is the
    sensor's full scale at that exposure;
@@ -394,7 +395,10 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     report : dict
         Per light: files, exposure used, scale, clipped fraction, merge report, alignment
         (transform, residual, skipped), negative fraction after ambient subtraction; the
-        reference exposure, white balance, response; ``seconds`` per stage (:data:`STAGES`).
+        reference exposure, white balance, response; ``canvas`` (the display window EXR frames
+        are placed on, and the frames zero-padded or cropped), ``exr_left_out`` (per EXR file,
+        the layers no light uses, with kind and reason), ``notes`` (derived light names);
+        ``seconds`` per stage (:data:`STAGES`).
 
     Raises
     ------
