@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .cli_common import emit as _emit
 from .cli_common import end_bar as _end_bar
+from .cli_common import error_line, option_namer
 from .cli_common import one_line as _one_line
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
@@ -419,7 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--pressure", type=float, default=None, help="air pressure [hPa] "
                    "(default: standard atmosphere at the elevation)")
     s.add_argument("--temperature", type=float, default=12.0, help="air temperature [°C]")
-    s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
+    s.add_argument("--delta-t", type=float, default=None,
+                   help="TT − UT1 [s] (default: from the date, pvlib's calculate_deltat)")
     s.set_defaults(func=_later("cmd_sun"))
 
     s = sub.add_parser("daylight", parents=[common],
@@ -522,6 +524,7 @@ def main(argv=None) -> int:
 
     warnings.showwarning = _show
     parser = build_parser()
+    args = None
     try:
         _check_option_values(argv)
         args = parser.parse_args(argv)
@@ -533,7 +536,8 @@ def main(argv=None) -> int:
         if debug:
             raise
         _end_bar()
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        option = option_namer(parser, getattr(args, "command", None))
+        print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
@@ -554,7 +558,8 @@ def main(argv=None) -> int:
         if debug:
             raise
         _end_bar()
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        option = option_namer(parser, getattr(args, "command", None))
+        print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug: say so in one line, the traceback is behind --debug
         if debug:

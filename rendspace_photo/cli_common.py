@@ -19,6 +19,54 @@ def one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
+#: Library parameters whose option has another name (parameter → argparse ``dest``).
+PARAMETER_OPTIONS = {"suns": "sun", "weights": "set", "start": "date", "end": "until",
+                     "step_minutes": "step"}
+#: A parameter with a value that one option stands for.
+VALUE_OPTIONS = {("storage", "'float'"): "--float", ("storage", "'half'"): "omit --float"}
+
+
+def option_namer(parser, command: str | None):
+    """``option(name, value)`` for :meth:`RendspaceError.message`: a library parameter named
+    in an error → the option of ``command`` that sets it (None: keep the library's name).
+
+    A ``store_true`` option given with ``True`` is the flag itself, with ``False`` "omit" it.
+    """
+    import argparse
+
+    actions = list(parser._actions)
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction) and command in a.choices:
+            actions += a.choices[command]._actions
+    by_dest: dict = {}
+    for a in actions:
+        if a.option_strings:
+            by_dest.setdefault(a.dest, (a, max(a.option_strings, key=len)))
+
+    def option(name: str, value: str | None) -> str | None:
+        if (name, value) in VALUE_OPTIONS:
+            return VALUE_OPTIONS[(name, value)]
+        hit = by_dest.get(PARAMETER_OPTIONS.get(name, name))
+        if hit is None:
+            return None
+        action, flag = hit
+        if value is None:
+            return flag
+        if action.nargs == 0:
+            return flag if value == "True" else f"omit {flag}"
+        return f"{flag} {value.strip(chr(39))}"
+
+    return option
+
+
+def error_line(exc, option=None) -> str:
+    """The one line of ``exc`` the command line prints, parameters spelled as its options."""
+    from .errors import RendspaceError
+
+    text = exc.message(option) if isinstance(exc, RendspaceError) else str(exc)
+    return " ".join(text.split())
+
+
 def finite_json(o):
     """Strict JSON: non-finite floats (an infinite condition number) become null."""
     import math

@@ -2,10 +2,19 @@
 
 Every error a user can cause by what they pass in derives from :class:`InputError`; the command line
 turns those into one ``error: …`` line on stderr and exit status 2.
+
+Messages name the library's parameters, not the command line's options: a parameter is written
+with :func:`param`, which reads ``count`` (or ``storage='float'``) in ``str(exc)`` and which the
+command line renders as its own option (``--count``, ``--float``) through :func:`render`.
 """
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+
 __all__ = [
+    "param",
+    "render",
     "RendspaceError",
     "InputError",
     "FormatError",
@@ -19,8 +28,59 @@ __all__ = [
 ]
 
 
+_MARK = "\x1f"   # ASCII unit separator: never part of a message a user typed
+_PARAM_RE = re.compile(f"{_MARK}([A-Za-z_][A-Za-z0-9_]*){_MARK}([^{_MARK}]*){_MARK}")
+
+
+def param(name: str, value=None) -> str:
+    """A library parameter, as named in a message.
+
+    Parameters
+    ----------
+    name : str
+        The keyword of the function the caller called (``count``, ``step_minutes``).
+    value : optional
+        A value to show with it: ``param("storage", "float")`` reads ``storage='float'``.
+
+    Returns
+    -------
+    str
+        A marked fragment for an f-string; :func:`render` (and ``str()`` of a
+        :class:`RendspaceError`) turns it into text.
+    """
+    return f"{_MARK}{name}{_MARK}{'' if value is None else repr(value)}{_MARK}"
+
+
+def render(message: str, option: Callable[[str, str | None], str | None] | None = None) -> str:
+    """``message`` with each :func:`param` fragment written out.
+
+    Parameters
+    ----------
+    message : str
+    option : callable, optional
+        ``option(name, value_repr)`` → the command line's spelling (``"--float"``), or None to
+        keep the library's (``name`` or ``name=value``).
+    """
+    def one(m: re.Match) -> str:
+        name, value = m.group(1), m.group(2) or None
+        shown = option(name, value) if option is not None else None
+        if shown:
+            return shown
+        return name if value is None else f"{name}={value}"
+
+    return _PARAM_RE.sub(one, message)
+
+
 class RendspaceError(Exception):
-    """Base class of every error raised on purpose by rendspace_photo."""
+    """Base class of every error raised on purpose by rendspace_photo. ``str()`` names the
+    library's parameters (see :func:`param`); :meth:`message` lets a caller rename them."""
+
+    def __str__(self) -> str:
+        return render(super().__str__())
+
+    def message(self, option: Callable[[str, str | None], str | None] | None = None) -> str:
+        """The message, with parameters spelled by ``option`` (see :func:`render`)."""
+        return render(super().__str__(), option)
 
 
 class InputError(RendspaceError, ValueError):

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import re
 import unicodedata
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .colourspaces import COLOUR_SPACES, is_rgb_space
-from .errors import InputError, NonFiniteError, ShapeError
+from .errors import InputError, NonFiniteError, ShapeError, param
 
 __all__ = ["RenderingSpace", "LightInfo", "LIGHT_KINDS", "HALF_MAX", "HALF_RELATIVE_ERROR"]
 
@@ -105,8 +106,8 @@ def _check_name(name, what: str) -> str:
 
 def _unique(names, what: str) -> tuple[str, ...]:
     names = tuple(_check_name(n, what) for n in names)
-    seen: set[str] = set()
-    dups = [n for n in names if n in seen or seen.add(n)]
+    counts = Counter(names)
+    dups = [n for n, k in counts.items() if k > 1]
     if dups:
         raise InputError(f"duplicate {what}(s): {', '.join(sorted(set(dups)))}")
     return names
@@ -207,7 +208,7 @@ class RenderingSpace:
                 per = [int(arr[n].size - np.count_nonzero(finite[n])) for n in range(N)]
                 where = ", ".join(f"{self._names[n]}: {c}" for n, c in enumerate(per) if c)
                 raise NonFiniteError(f"{bad} NaN/Inf value(s) in the basis ({where}); pass "
-                                     "allow_nonfinite (--allow-nonfinite) to replace them by 0")
+                                     f"{param('allow_nonfinite', True)} to replace them by 0")
             arr = np.where(finite, arr, arr.dtype.type(0))
         del finite
         self.nonfinite_count = bad

@@ -126,7 +126,7 @@ def store(params: Mapping, arrays: Mapping[str, np.ndarray]) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, **payload)
+            np.savez(f, **payload)  # type: ignore[arg-type]  # numpy's stub types **kwds as bool
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -42,7 +42,7 @@ import numpy as np  # noqa: E402
 
 if not hasattr(np, "infty"):
     # pyrender 0.1.45 reads ``np.infty`` (removed in numpy 2) in Mesh.bounds.
-    np.infty = np.inf
+    np.infty = np.inf  # type: ignore[attr-defined]
 
 import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, param
 from .steer import RANK_RTOL, basis_functions
 
 __all__ = ["select_captures", "uniform_in_time"]
@@ -102,9 +102,10 @@ def select_captures(candidates, targets, *, count: int, order: int = 2, starts=(
     Tg = np.asarray(targets, dtype=np.float64)
     needed = (order + 1) ** 2
     if count < needed:
-        raise InputError(f"order {order} needs at least {needed} captures; --count is {count}")
+        raise InputError(f"order {order} needs at least {needed} captures; {param('count')} is "
+                         f"{count}")
     if count > len(C):
-        raise InputError(f"--count {count} is more than the {len(C)} candidate times")
+        raise InputError(f"{param('count')} {count} is more than the {len(C)} candidate times")
     Q = _target_frame(Tg, order)
     Xc = basis_functions(C, order=order, basis="sh") @ Q         # (C, r)
     XtT = np.ascontiguousarray((basis_functions(Tg, order=order, basis="sh") @ Q).T)
@@ -268,5 +269,6 @@ def _best_exchange(Xc, XtT, S, i, free, best):
 def uniform_in_time(n_candidates: int, count: int) -> np.ndarray:
     """Indices of ``count`` candidates spread evenly over the ``n_candidates`` daylight times."""
     if count > n_candidates:
-        raise InputError(f"--count {count} is more than the {n_candidates} candidate times")
+        raise InputError(f"{param('count')} {count} is more than the {n_candidates} candidate "
+                         "times")
     return np.unique(np.linspace(0, n_candidates - 1, count).round().astype(int))

@@ -79,7 +79,7 @@ from datetime import tzinfo
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, param
 from .exchange import (_MAX_PASSES, _PRUNE_TARGETS, _spread, _target_frame, select_captures,
                        uniform_in_time)
 from .patches import fibonacci_hemisphere
@@ -186,7 +186,7 @@ def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> 
         ``exchange_flops`` (floating-point operations of the exchange search, at most
         :data:`_MAX_PASSES` passes from each of two starts), ``seconds`` (a pessimistic run
         time [s]; measured runs took a tenth to a half of it) and
-        ``limiting``: the option that drives it (``"--count"`` or ``"--step"``).
+        ``limiting``: the parameter that drives it (``"count"`` or ``"step_minutes"``).
     """
     per_day = int(np.floor(24 * 60 / step_minutes))
     grid = days * per_day
@@ -197,8 +197,8 @@ def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> 
     per_position = (2 * C * r * r + 2 * n * r * (C + T) + 2 * r * r * (T + n) + r ** 3
                     + 8 * n * C * _PRUNE_TARGETS + 8 * n * T * 64 + 2 * n * r * r)
     flops = 2 * _MAX_PASSES * n * per_position + 2 * n * C * r * r
-    times = {"--step": grid * 0.5e-6 + nodes * 10e-6 + thinned * (POOL_SIZE + TARGET_SIZE) * 6e-9,
-             "--count": flops / 1e9}
+    grid_seconds = grid * 0.5e-6 + nodes * 10e-6 + thinned * (POOL_SIZE + TARGET_SIZE) * 6e-9
+    times = {"step_minutes": grid_seconds, "count": flops / 1e9}
     return {"grid_times": grid, "thinned": thinned, "sun_nodes": nodes, "exchange_flops": flops,
             "seconds": 1.0 + sum(times.values()), "limiting": max(times, key=times.get)}
 
@@ -210,16 +210,16 @@ def _check_cost(days, step_minutes, order, count) -> dict:
         return cost
     est = cost["seconds"]
     took = f"{est / 60:.0f} min" if est < 5400 else f"{est / 3600:.0f} h"
-    if cost["limiting"] == "--count":
+    if cost["limiting"] == "count":
         lo, hi = (order + 1) ** 2, int(count)        # the largest count within the bound
         while hi - lo > 1:
             mid = (lo + hi) // 2
             ok = estimate_cost(days=days, step_minutes=step_minutes, order=order,
                                count=mid)["seconds"] <= MAX_SECONDS
             lo, hi = (mid, hi) if ok else (lo, mid)
-        advice = f"lower --count to at most {lo} at order {order}"
+        advice = f"lower {param('count')} to at most {lo} at order {order}"
     else:
-        advice = "raise --step or shorten the date range"
+        advice = f"raise {param('step_minutes')} or shorten the date range"
     raise InputError(f"this plan would take about {took} (estimated for {count} captures at "
                      f"order {order}, {cost['grid_times']} grid times; the limit is "
                      f"{MAX_SECONDS:g} s): {advice}")
@@ -270,14 +270,14 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         :data:`MAX_SECONDS` (before any work; the message names the option to change).
     """
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= 8:
-        raise InputError(f"--order must be an integer in 0 … 8, got {order!r}")
+        raise InputError(f"{param('order')} must be an integer in 0 … 8, got {order!r}")
     needed = (order + 1) ** 2
     count = needed + 1 if count is None else count
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise InputError(f"--count must be a positive integer, got {count!r}")
+        raise InputError(f"{param('count')} must be a positive integer, got {count!r}")
     if count < needed:
-        raise InputError(f"order {order} needs at least {needed} captures; --count is {count} "
-                         f"(lower --order or raise --count)")
+        raise InputError(f"order {order} needs at least {needed} captures; {param('count')} is "
+                         f"{count} (lower {param('order')} or raise {param('count')})")
     d0, d1, n_days = _check_range(date, until, step_minutes, min_altitude)
     cost = _check_cost(n_days, step_minutes, order, count)
 
@@ -306,8 +306,8 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
             thin = np.flatnonzero(flat % grid.per_day % m == 0)
         D_thin = path.direction(secs[thin])
     if count > n_day:
-        raise InputError(f"--count {count} is more than the {n_day} daylight times on the grid "
-                         f"(use a finer --step)")
+        raise InputError(f"{param('count')} {count} is more than the {n_day} daylight times on "
+                         f"the grid (use a finer {param('step_minutes')})")
     say(1, total, f"farthest-point sampling of {len(thin)} of {n_day} daylight times")
     uni = uniform_in_time(n_day, count)
     pool = np.unique(np.concatenate([thin[_spread(D_thin, POOL_SIZE)], uni]))

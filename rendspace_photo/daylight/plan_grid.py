@@ -15,7 +15,7 @@ from datetime import datetime, timedelta, timezone, tzinfo
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, param
 from .sun import Site, spa_frame, sun_position
 
 __all__ = ["parse_date", "parse_zone", "candidate_times", "MAX_DAYS", "NODE_MINUTES"]
@@ -29,21 +29,21 @@ _EDGE_DEG = 1e-3          # [°] daylight decisions this close to a threshold ar
 
 
 # --- inputs ---------------------------------------------------------------------------------
-def parse_date(text, what: str = "--date") -> _date:
+def parse_date(text, what: str = "date") -> _date:
     """A calendar date ``YYYY-MM-DD``."""
     if isinstance(text, _date) and not isinstance(text, datetime):
         return text
     try:
         return _date.fromisoformat(str(text).strip())
     except ValueError:
-        raise InputError(f"{what}: cannot read date {text!r}; expected YYYY-MM-DD") from None
+        raise InputError(f"{param(what)}: cannot read date {text!r}; expected YYYY-MM-DD") from None
 
 
 def parse_zone(*, utc_offset=None, tz=None) -> tzinfo:
     """The zone of the plan: a fixed ``±HH:MM`` offset or an IANA name (``Europe/Paris``)."""
     if (utc_offset is None) == (tz is None):
-        raise InputError("give the zone of the dates: one of --utc-offset ±HH:MM or --tz NAME "
-                         "(naive times are ambiguous)")
+        raise InputError(f"give the zone of the dates: one of {param('utc_offset')} ±HH:MM or "
+                         f"{param('tz')} NAME (naive times are ambiguous)")
     if tz is not None:
         from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -66,17 +66,20 @@ def parse_zone(*, utc_offset=None, tz=None) -> tzinfo:
 
 def _check_range(start, end, step_minutes, min_altitude):
     """Validated first and last day and their number of days."""
-    d0 = parse_date(start, "--date")
-    d1 = d0 if end is None else parse_date(end, "--until")
+    d0 = parse_date(start, "start")
+    d1 = d0 if end is None else parse_date(end, "end")
     if d1 < d0:
-        raise InputError(f"--until {d1.isoformat()} is before --date {d0.isoformat()}")
+        raise InputError(f"{param('end')} {d1.isoformat()} is before {param('start')} "
+                         f"{d0.isoformat()}")
     n_days = (d1 - d0).days + 1
     if n_days > MAX_DAYS:
         raise InputError(f"the date range has {n_days} days; at most {MAX_DAYS}")
     if not (isinstance(step_minutes, (int, float)) and 0.5 <= step_minutes <= 240):
-        raise InputError(f"--step must be between 0.5 and 240 minutes, got {step_minutes!r}")
+        raise InputError(f"{param('step_minutes')} must be between 0.5 and 240 minutes, got "
+                         f"{step_minutes!r}")
     if not (isinstance(min_altitude, (int, float)) and -1.0 <= min_altitude < 90.0):
-        raise InputError(f"--min-altitude must be in [-1, 90) degrees, got {min_altitude!r}")
+        raise InputError(f"{param('min_altitude')} must be in [-1, 90) degrees, got "
+                         f"{min_altitude!r}")
     return d0, d1, n_days
 
 

@@ -23,7 +23,7 @@ from datetime import datetime
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, param
 
 __all__ = ["Site", "SunPosition", "parse_time", "sun_position", "spa_frame",
            "direction_from_angles",
@@ -181,10 +181,11 @@ def angles_from_direction(direction) -> tuple[np.ndarray, np.ndarray]:
     return zen, az
 
 
-def spa_frame(index, site: Site, *, delta_t: float = 67.0):
+def spa_frame(index, site: Site, *, delta_t: float | None = None):
     """pvlib's NREL SPA (``spa_python``) at a UTC ``pandas.DatetimeIndex``: its DataFrame
     (``apparent_zenith``, ``zenith``, ``elevation``, ``azimuth`` … [°]). The one SPA call of
-    the package (:func:`sun_position`, the planner's sun path)."""
+    the package (:func:`sun_position`, the planner's sun path). ``delta_t=None``: pvlib's
+    ``spa.calculate_deltat`` for each instant's year and month."""
     from pvlib.solarposition import spa_python
 
     return spa_python(index, site.latitude, site.longitude, altitude=site.elevation,
@@ -192,7 +193,8 @@ def spa_frame(index, site: Site, *, delta_t: float = 67.0):
                       delta_t=delta_t)
 
 
-def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) -> SunPosition:
+def sun_position(times: Sequence | str, site: Site, *,
+                 delta_t: float | None = None) -> SunPosition:
     """Sun position at each instant (vectorised).
 
     Parameters
@@ -201,8 +203,10 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
         Zone-aware instants (see :func:`parse_time`).
     site : Site
     delta_t : float, optional
-        TT − UT1 [s] for the SPA (67 s is the 2003 value of the SPA worked example; ~69 s in
-        the 2020s; it moves the sun by ~0.004° per second of error only in longitude).
+        TT − UT1 [s] for the SPA. Default: from each instant's date through pvlib's
+        ``spa.calculate_deltat`` (Espenak & Meeus polynomials: 64.5 s in October 2003, where
+        the SPA worked example fixes 67 s; 75.7 s in December 2026). An error of one second
+        moves the sun by about 0.004°, in hour angle only.
 
     Returns
     -------
@@ -210,9 +214,9 @@ def sun_position(times: Sequence | str, site: Site, *, delta_t: float = 67.0) ->
     """
     import pandas as pd
 
-    dt = float(delta_t)
-    if not (math.isfinite(dt) and abs(dt) <= DELTA_T_MAX):
-        raise InputError(f"delta-t {delta_t!r} s is not a finite number within "
+    dt = None if delta_t is None else float(delta_t)
+    if dt is not None and not (math.isfinite(dt) and abs(dt) <= DELTA_T_MAX):
+        raise InputError(f"{param('delta_t')} {delta_t!r} s is not a finite number within "
                          f"±{DELTA_T_MAX:g} s")
     if isinstance(times, (str, datetime)):
         times = [times]

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, param
 
 __all__ = ["LightPlan", "IngestPlan", "load_manifest", "check_light_name", "ALIGN_MODES", "ROLES",
            "RESERVED_NAME_CHARS"]
@@ -90,7 +90,8 @@ def check_light_name(name) -> str:
     bad = sorted({c for c in name if c in RESERVED_NAME_CHARS or not c.isprintable()})
     if bad:
         raise InputError(f"light name {name!r} holds {' '.join(map(repr, bad))}: light names "
-                         "may not contain ',' or '=' (--only and --set split on them)")
+                         "may not contain ',' or '=' ('rendspace relight --only/--set' split "
+                         "on them)")
     return name
 
 
@@ -173,8 +174,8 @@ class IngestPlan:
 
             sub = get_subdivision(self.sky_patches)
             if len(self.lights) != sub.n_patches:
-                raise InputError(f"--sky-patches {sub.name}: {sub.n_patches} patch images are "
-                                 f"needed, got {len(self.lights)} lights")
+                raise InputError(f"{param('sky_patches')} {sub.name}: {sub.n_patches} patch "
+                                 f"images are needed, got {len(self.lights)} lights")
             odd = [li.name for li in self.lights if li.role != "light" or len(li.files) > 1]
             if odd:
                 raise InputError(f"sky patches are single rendered frames of role 'light': "

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError
+from ..errors import InputError, ShapeError, param
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
@@ -97,7 +97,7 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
             lights[name] = LightPlan(name=name, files=[Path(path)])
             order.append(name)
     suns = dict(suns or {})
-    for flag, given in (("--ambient", list(ambient)), ("--sun", list(suns))):
+    for flag, given in ((param("ambient"), list(ambient)), (param("suns"), list(suns))):
         unknown = [a for a in given if a not in lights]
         if unknown:
             raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "

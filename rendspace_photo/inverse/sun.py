@@ -45,7 +45,7 @@ from ..daylight.relight import check_cloudiness, overcast_alpha
 from ..daylight.sky import get_sky
 from ..daylight.steer import design
 from ..daylight.sun import angles_from_direction, direction_from_angles
-from ..errors import InputError
+from ..errors import InputError, param
 
 __all__ = ["SunFit", "recover_sun", "sun_times"]
 
@@ -200,8 +200,8 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     if cloudiness is not None and not (isinstance(cloudiness, str) and cloudiness == "fit"):
         cloudiness = check_cloudiness(cloudiness)
     if not any(k == "sun" for k in space.kinds):
-        raise InputError("--sun needs a space with sun captures (lights of kind 'sun' with a "
-                         "direction; see 'rendspace ingest --sun')")
+        raise InputError("sun recovery needs a space with sun captures (lights of kind 'sun' "
+                         "with a direction; see 'rendspace ingest --sun')")
     if isinstance(target, (str, bytes)) or hasattr(target, "__fspath__"):
         target, _ = read_target(target, colour_space=space.colour_space)
     T = np.asarray(target, dtype=np.float32)
@@ -310,7 +310,7 @@ def sun_times(direction, date: str, site, *, utc_offset: str, uncertainty_deg: f
     try:
         day0 = parse_time(f"{date}T00:00:00{utc_offset}")
     except InputError as exc:
-        raise InputError(f"--date/--utc-offset: {exc}") from None
+        raise InputError(f"{param('date')}/{param('utc_offset')}: {exc}") from None
     d = np.asarray(direction, dtype=np.float64)
     d = d / np.linalg.norm(d)
     n = int(round(24 * 60 / step_minutes)) + 1

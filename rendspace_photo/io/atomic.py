@@ -20,7 +20,7 @@ import secrets
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-from ..errors import InputError, OutputExistsError
+from ..errors import InputError, OutputExistsError, param
 
 __all__ = ["atomic_output", "output_group", "check_output", "check_not_input",
            "temporary_name"]
@@ -91,7 +91,8 @@ def check_output(path, *, force: bool = False) -> Path:
     if p.is_dir():
         raise InputError(f"output {str(p)!r} is a directory")
     if p.exists() and not force:
-        raise OutputExistsError(f"output {str(p)!r} exists (use --force to replace it)")
+        raise OutputExistsError(f"output {str(p)!r} exists "
+                                f"(use {param('force', True)} to replace it)")
     _probe_writable(parent)
     return p
 
@@ -136,7 +137,8 @@ def _fsync_dir(directory: Path) -> None:
 
 def _place(tmp: Path, final: Path, force: bool) -> None:
     if final.exists() and not force:  # appeared while we worked
-        raise OutputExistsError(f"output {str(final)!r} exists (use --force to replace it)")
+        raise OutputExistsError(f"output {str(final)!r} exists "
+                                f"(use {param('force', True)} to replace it)")
     os.replace(tmp, final)
 
 
@@ -144,7 +146,8 @@ def _commit(pending: list) -> None:
     """Rename every (temporary, final, force) into place; on a failure undo the new ones."""
     for _, final, force in pending:
         if final.exists() and not force:
-            raise OutputExistsError(f"output {str(final)!r} exists (use --force to replace it)")
+            raise OutputExistsError(f"output {str(final)!r} exists "
+                                f"(use {param('force', True)} to replace it)")
     placed = []
     try:
         for tmp, final, force in pending:
@@ -173,7 +176,7 @@ def output_group() -> Iterator[None]:
         yield
         return
     pending: list = []
-    token = _GROUP.set(pending)
+    token: contextvars.Token | None = _GROUP.set(pending)
     try:
         yield
         _GROUP.reset(token)

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
 from ..display import OIIO_COLOUR_SPACE, to_display
-from ..errors import FormatError, InputError, NonFiniteError
+from ..errors import FormatError, InputError, NonFiniteError, param
 from ..space import HALF_MAX
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
@@ -211,7 +211,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
             amax = float(np.max(np.abs(img))) if img.size else 0.0
             if amax > HALF_MAX:
                 raise InputError(f"value {amax:.6g} exceeds the half-float maximum {HALF_MAX:g}; "
-                                 "write float32 (omit --half) or lower the exposure")
+                                 f"write float32 ({param('half', False)}) or lower the exposure")
         pixel = oiio.HALF if half else oiio.FLOAT
         spec = oiio.ImageSpec(W, H, M, pixel)
         spec.channelnames = tuple(bands)

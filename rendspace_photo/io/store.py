@@ -24,7 +24,7 @@ import numpy as np
 
 from ..colourspaces import colourspace, is_rgb_space
 from ..inverse.cache import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
-from ..errors import FormatError, InputError, RendspaceWarning
+from ..errors import FormatError, InputError, RendspaceWarning, param
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
@@ -58,7 +58,7 @@ def _half_report(images: np.ndarray) -> tuple[np.ndarray, dict]:
     if st["max_abs"] > HALF_MAX:
         raise InputError(
             f"basis value {st['max_abs']:.6g} exceeds the half-float maximum {HALF_MAX:g}: save "
-            "with storage='float' (--float), or normalise the exposure to a smaller scale"
+            f"with {param('storage', 'float')}, or normalise the exposure to a smaller scale"
         )
     return inter, {
         "relative_error_bound": HALF_RELATIVE_ERROR,

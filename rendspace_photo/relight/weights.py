@@ -30,7 +30,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from ..colourspaces import xy_to_rgb
-from ..errors import WeightError
+from ..errors import WeightError, param
 
 __all__ = [
     "parse_value",
@@ -299,23 +299,25 @@ def resolve_weights(
             )
 
     for n in weights:
-        _known(n, "weights")
+        _known(n, param("weights"))
     keep = None
     if only is not None:
         only = list(only)
         if not only:
-            raise WeightError("--only needs at least one light name")
+            raise WeightError(f"{param('only')} needs at least one light name")
         if any(not str(n).strip() for n in only):
-            raise WeightError(f"--only has an empty light name in {','.join(map(str, only))!r}")
+            raise WeightError(f"{param('only')} has an empty light name in "
+                              f"{','.join(map(str, only))!r}")
         if len(set(only)) != len(only):
-            raise WeightError("--only names a light twice")
+            raise WeightError(f"{param('only')} names a light twice")
         for n in only:
-            _known(n, "--only")
+            _known(n, param("only"))
         keep = set(only)
         stray = [n for n in weights if n not in keep]
         if stray:
             raise WeightError(
-                f"light(s) {', '.join(stray)} given a weight but not listed in --only")
+                f"light(s) {', '.join(stray)} given a weight but not listed in "
+                f"{param('only')}")
     ev = _finite_number(exposure, "exposure")
     if abs(ev) > 64:
         raise WeightError(f"exposure {ev:g} EV is outside ±64 stops")

@@ -59,7 +59,7 @@ def test_directions_agree_with_pvlib_angles(lat, lon, hours, offset):
     site = Site(latitude=lat, longitude=lon)
     p = sun_position([t], site)
     ref = spa_python(pd.DatetimeIndex([pd.Timestamp(t)]), lat, lon, pressure=site.pressure_pa,
-                     temperature=12.0)
+                     temperature=12.0, delta_t=None)   # ΔT from the date, as sun_position
     assert abs(p.zenith[0] - ref["apparent_zenith"].iloc[0]) < 1e-9
     zen, az = angles_from_direction(p.direction[0])
     assert abs(zen - p.zenith[0]) < 1e-9
