@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .colourspaces import COLOUR_SPACES, is_rgb_space
+from .directions import unit_vectors
 from .errors import InputError, NonFiniteError, ShapeError, param
 
 __all__ = ["RenderingSpace", "LightInfo", "LIGHT_KINDS", "HALF_MAX", "HALF_RELATIVE_ERROR"]
@@ -54,13 +55,7 @@ class LightInfo:
         if self.kind not in LIGHT_KINDS:
             raise InputError(f"unknown light kind {self.kind!r}; valid: {', '.join(LIGHT_KINDS)}")
         if self.direction is not None:
-            d = np.asarray(self.direction, dtype=np.float64)
-            if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-                raise InputError(
-                    f"sun direction must be a finite non-zero 3-vector, got {self.direction!r}")
-            norm = np.linalg.norm(d)
-            if abs(norm - 1.0) > 8 * np.finfo(np.float64).eps:  # keep unit vectors bit-exact
-                d = d / norm
+            d = unit_vectors(self.direction, single=True)
             object.__setattr__(self, "direction", tuple(float(x) for x in d))
         if self.kind != "sun" and (self.direction is not None or self.time is not None):
             raise InputError(f"only 'sun' lights carry a direction or time (kind {self.kind!r})")

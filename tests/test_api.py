@@ -29,6 +29,8 @@ def test_error_hierarchy():
     assert issubclass(rendspace_photo.InputError, ValueError)
     for name in errors.__all__:
         cls = getattr(errors, name)
+        if name in ("param", "render"):   # the message helpers, not classes
+            continue
         if name == "RendspaceWarning":  # the one warning category, not an error
             assert (issubclass(cls, UserWarning)
                     and not issubclass(cls, rendspace_photo.RendspaceError))

@@ -52,6 +52,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..directions import unit_vectors
 from ..errors import InputError
 from ..space import LightInfo
 from .patches import get_subdivision, patch_index
@@ -85,10 +86,7 @@ def _suns(sun_direction, sky) -> tuple[np.ndarray, bool]:
     s = np.atleast_2d(s)
     if s.ndim != 2 or s.shape[1] != 3 or s.shape[0] == 0:
         raise InputError(f"sun direction must be (3,) or (T, 3), got shape {s.shape}")
-    norm = np.linalg.norm(s, axis=1, keepdims=True)
-    if not np.all(np.isfinite(s)) or np.any(norm == 0):
-        raise InputError("sun directions must be finite non-zero 3-vectors")
-    s = s / norm
+    s = unit_vectors(s, what="sun directions")
     if np.any(s[:, 2] < 0):
         raise InputError("the sun is below the horizon (s_z < 0): the sky models describe "
                          "daylight skies only")

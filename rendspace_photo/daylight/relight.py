@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..directions import unit_vectors
 from ..errors import InputError
 from .patches import fibonacci_hemisphere
 from .sky import get_sky
@@ -131,10 +132,7 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     if not idx:
         raise InputError("the space has no sun captures (lights of kind 'sun' with a direction)")
     caps = np.array([space.lights[i].direction for i in idx], dtype=np.float64)
-    s = np.asarray(direction, dtype=np.float64)
-    if s.shape != (3,) or not np.all(np.isfinite(s)) or not np.linalg.norm(s) > 0:
-        raise InputError(f"sun direction must be a finite non-zero 3-vector, got {direction!r}")
-    s = s / np.linalg.norm(s)
+    s = unit_vectors(direction, single=True)
     model = get_sky(sky)
     d = design(caps, order=order, basis=basis)
     alpha = model.l1(s) * d.alpha(s)

@@ -23,6 +23,7 @@ from datetime import datetime
 
 import numpy as np
 
+from ..directions import unit_vectors
 from ..errors import InputError, param
 
 __all__ = ["Site", "SunPosition", "parse_time", "sun_position", "spa_frame",
@@ -159,14 +160,7 @@ def unit_direction(direction, what: str = "the sun direction") -> np.ndarray:
     InputError
         Not three finite numbers, or the zero vector.
     """
-    d = np.asarray(direction, dtype=np.float64)
-    if d.shape != (3,) or not np.all(np.isfinite(d)):
-        raise InputError(f"{what} must be three finite numbers, got {np.ravel(d).tolist()}")
-    peak = float(np.max(np.abs(d)))
-    if peak == 0.0:
-        raise InputError(f"{what} is the zero vector")
-    d = d / peak                     # max |d_i| = 1: the norm neither overflows nor underflows
-    return d / np.linalg.norm(d)
+    return unit_vectors(direction, what=what, single=True)
 
 
 def angles_from_direction(direction) -> tuple[np.ndarray, np.ndarray]:

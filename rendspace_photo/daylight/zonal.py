@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..directions import unit_vectors
 from ..errors import InputError
 from .sky import get_sky
 from .steer import basis_functions
@@ -196,11 +197,7 @@ def zonal_weights(sky, order: int, directions) -> np.ndarray:
     """
     K = _order(order)
     model = _sky(sky)
-    s = np.asarray(directions, dtype=np.float64)
-    if (s.shape[-1:] != (3,) or not np.all(np.isfinite(s))
-            or np.any(np.linalg.norm(s, axis=-1) == 0)):
-        raise InputError("sun directions must be finite non-zero 3-vectors")
-    s = s / np.linalg.norm(s, axis=-1, keepdims=True)
+    s = unit_vectors(directions, what="sun directions")
     c = l3_series(model, K, kind="legendre")
     deg = np.concatenate([np.full(2 * lev + 1, lev) for lev in range(K + 1)])
     scale = c[deg] * 4.0 * np.pi / (2 * deg + 1)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..directions import unit_vectors
 from ..errors import InputError, ShapeError, param
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
@@ -204,14 +205,12 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
 
     sun = light.sun or {}
     if "direction" in sun:
-        d = np.asarray(sun["direction"], float)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            raise InputError(f"light {light.name!r}: sun direction must be a finite non-zero "
-                             f"3-vector, got {sun['direction']!r}")
-        if d[2] / np.linalg.norm(d) <= 0:
+        d = unit_vectors(sun["direction"], what=f"light {light.name!r}: sun direction",
+                         single=True)
+        if d[2] <= 0:
             raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
                              "horizon")
-        return tuple(d / np.linalg.norm(d)), None, "given"
+        return tuple(d), None, "given"
     if "time" in sun:
         when, source = parse_time(sun["time"]), "manifest"
     else:

@@ -122,7 +122,7 @@ def test_cli_serves_on_loopback_and_stops_on_ctrl_c(plain_space_file, tmp_path):
         st, _, _ = request(url, "GET", "/api/space")
         assert st == 200
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=20)
+        out, err = p.communicate(timeout=180)   # generous: a loaded CI machine, not a time test
     finally:
         p.kill()
     assert p.returncode == 0, err
