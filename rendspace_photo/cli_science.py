@@ -37,7 +37,7 @@ def _parse_bounds(text):
 
 
 def _parse_cloudiness(text, *, allow_fit=False):
-    """``--cloudiness``: a number in [0, 1] (or ``fit`` where fitting is offered)."""
+    """``--cloudiness`` text: ``fit`` where fitting is offered, else the library's check."""
     from .daylight.relight import check_cloudiness
 
     if text is None:
@@ -48,13 +48,11 @@ def _parse_cloudiness(text, *, allow_fit=False):
     try:
         value = float(t)
     except ValueError:
-        raise InputError(f"--cloudiness expects {'fit or ' if allow_fit else ''}a number in "
-                         f"[0, 1], got {text!r}") from None
-    try:
-        return check_cloudiness(value)
-    except InputError:
-        raise InputError(f"--cloudiness must be in [0, 1] (0 clear, 1 overcast), got {text!r}"
-                         ) from None
+        if allow_fit:
+            raise InputError(f"--cloudiness expects fit or a number in [0, 1], got {text!r}"
+                             ) from None
+        value = text     # refused by the library's check, with its reason
+    return check_cloudiness(value)
 
 
 def _write_json(path, obj, *, force):

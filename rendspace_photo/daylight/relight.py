@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..directions import unit_vectors
-from ..errors import InputError
+from ..errors import InputError, param
 from .patches import fibonacci_hemisphere
 from .sky import get_sky
 from .steer import design
@@ -72,8 +72,8 @@ def check_cloudiness(value) -> float:
     except (TypeError, ValueError):
         c = float("nan")
     if not 0.0 <= c <= 1.0:
-        raise InputError(f"cloudiness must be a number in [0, 1] (0 clear, 1 overcast), "
-                         f"got {value!r}")
+        raise InputError(f"{param('cloudiness')} must be a number in [0, 1] (0 clear, "
+                         f"1 overcast), got {value!r}")
     return c
 
 
