@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.rendspace-installed
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: setup demo test bench docs-figures screenshots clean
+.PHONY: setup demo test test-quick lint hooks bench docs-figures screenshots clean
 
 EGL_DEBS     := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2
 BROWSER_DEBS := chromium
@@ -25,6 +25,18 @@ demo: setup
 test: setup
 	bash scripts/ensure-debs.sh $(BROWSER_DEBS)
 	$(PY) -m pytest
+
+# the subset for a save-and-check loop: no browser, no bench, no renders of seconds each
+test-quick: setup
+	$(PY) -m pytest -q -m "not slow"
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+hooks: setup
+	$(PY) -m pip install -q pre-commit
+	$(VENV)/bin/pre-commit install --hook-type pre-commit --hook-type pre-push
 
 bench: setup
 	$(VENV)/bin/rendspace bench

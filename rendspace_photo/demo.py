@@ -184,13 +184,13 @@ def _photograph(out: Path, room, *, exposure: float, force: bool) -> tuple[dict,
              '[space]\nreference = "fill"\nalign = "off"   # a fixed virtual camera\n']
     for name, img in zip(room.names, room.images):
         frame = img * k if name == "ambient" else img * k + amb   # the ambient is always there
-        files = []
+        dngs = []
         for j, t in enumerate(_SHUTTER[name]):
             fn = f"{name}_{j}.dng" if len(_SHUTTER[name]) > 1 else f"{name}.dng"
             with atomic_output(cap / fn, force=force) as tmp:
                 write_dng(tmp, frame, time=t, f_number=8.0, iso=100, rng=rng)
-            files.append(fn)
-        lines.append(f'\n[[light]]\nname = "{name}"\nfiles = {json.dumps(files)}\n'
+            dngs.append(fn)
+        lines.append(f'\n[[light]]\nname = "{name}"\nfiles = {json.dumps(dngs)}\n'
                      + ('role = "ambient"\n' if name == "ambient" else ""))
     with atomic_output(cap / "manifest.toml", force=force) as tmp:
         tmp.write_text("".join(lines))

@@ -4,6 +4,8 @@ import pytest
 from rendspace_photo.bench import format_bench, run_bench
 from rendspace_photo.errors import InputError
 
+pytestmark = pytest.mark.slow   # the whole module: see CONTRIBUTING.md
+
 
 @pytest.fixture(scope="module")
 def result():

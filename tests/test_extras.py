@@ -5,6 +5,7 @@ import sys
 from importlib.metadata import requires
 
 import numpy as np
+import pytest
 
 from rendspace_photo.extras import RENDERER_MODULES
 
@@ -35,6 +36,7 @@ def test_base_requirements_name_no_renderer_or_plotting():
     assert {"llvmlite", "pandas", "numba"} <= names        # imported, so declared
 
 
+@pytest.mark.slow
 def test_cli_works_without_the_extras(tmp_path):
     from rendspace_photo import RenderingSpace
 
@@ -53,6 +55,7 @@ def test_cli_works_without_the_extras(tmp_path):
     assert not (tmp_path / "d").exists()
 
 
+@pytest.mark.slow
 def test_bench_says_which_entries_need_the_extra():
     r = _run("import json, sys; from rendspace_photo.bench import run_bench\n"
              "res = run_bench(quick=True, only=['sun', 'dome'])\n"

@@ -142,7 +142,7 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
     cfa = counts.astype(np.uint16)
     neutral = 1.0 / camera.white_balance_raw()
     cm = np.asarray(camera.color_matrix, float)
-    tags = [
+    tags: list = [
         (50706, "B", 4, (1, 4, 0, 0), True),                       # DNGVersion
         (50708, "s", 0, "Rendspace Synthetic Camera", True),       # UniqueCameraModel
         (271, "s", 0, "Rendspace", True),                          # Make

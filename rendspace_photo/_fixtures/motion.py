@@ -222,8 +222,8 @@ def moved_pair(reference, moving, matrix, *, margin: int = 16, texture=None,
     """
     import cv2
 
-    ref = np.asarray(reference, np.float32)
-    mov = np.asarray(moving, np.float32)
+    ref: np.ndarray = np.asarray(reference, np.float32)
+    mov: np.ndarray = np.asarray(moving, np.float32)
     if ref.shape != mov.shape:
         raise ValueError(f"frames differ in shape: {ref.shape} vs {mov.shape}")
     if texture is not None:

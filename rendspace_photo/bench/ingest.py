@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..space import RenderingSpace
 from . import BenchConfig, best_time, register
 
 __all__ = ["bench_ingest", "textured_scene"]
@@ -93,7 +94,7 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
         t_def = best_time(libraw_default, reps) / n
         stages = {}
         best = float("inf")
-        space = None
+        space: RenderingSpace | None = None
         for _ in range(reps + 1):
             t0 = time.perf_counter()
             space, rep = ingest(plan_from_args(args, align="off"))
@@ -104,6 +105,7 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
             if total < best:
                 best, stages = total, {**rep["seconds"], "write": time.perf_counter() - t1}
         truth_ok = rad.max(axis=3) > 0.02
+        assert space is not None           # reps + 1 ≥ 1 runs
         err = max(_median_rel(space.images[i], rad[i], truth_ok[i]) for i in range(n))
         per = best / n
         rows.append({"bench": "ingest", "case": f"{n} RAW × {width * height / 1e6:.2f} MP",

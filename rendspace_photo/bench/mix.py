@@ -145,7 +145,7 @@ def _page_error(page, session, level) -> float:
 
 def _browser_rows(cfg, say, cases, tools) -> list[dict]:
     sync_playwright, exe = tools
-    rows = []
+    rows: list[dict] = []
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=exe, args=CHROMIUM_ARGS)
         try:
@@ -227,6 +227,7 @@ def _first_picture(cfg, say, tools, n, mp) -> dict:
                     [sys.executable, "-m", "rendspace_photo.cli", "mix", str(path), "--json",
                      "--no-browser", "--port", "0", "--dir", tmp], stdout=subprocess.PIPE,
                     stderr=subprocess.DEVNULL, text=True, env=dict(os.environ))
+                assert proc.stdout is not None   # stdout=PIPE
                 try:
                     url = json.loads(proc.stdout.readline())["url"]
                     t_url = time.perf_counter() - t0

@@ -200,7 +200,7 @@ def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> 
     grid_seconds = grid * 0.5e-6 + nodes * 10e-6 + thinned * (POOL_SIZE + TARGET_SIZE) * 6e-9
     times = {"step_minutes": grid_seconds, "count": flops / 1e9}
     return {"grid_times": grid, "thinned": thinned, "sun_nodes": nodes, "exchange_flops": flops,
-            "seconds": 1.0 + sum(times.values()), "limiting": max(times, key=times.get)}
+            "seconds": 1.0 + sum(times.values()), "limiting": max(times, key=lambda k: times[k])}
 
 
 def _check_cost(days, step_minutes, order, count) -> dict:

@@ -149,9 +149,10 @@ class _Grid:
             k = int(k)
             first = self.time(k * self.per_day)
             last = self.time(k * self.per_day + self.per_day - 1)
-            if first.utcoffset() == last.utcoffset():
+            off = first.utcoffset()
+            if off is not None and off == last.utcoffset():
                 base = ((self.d0 + timedelta(days=k)).toordinal() - epoch) * 86400.0
-                out[row] = base + slots - first.utcoffset().total_seconds()
+                out[row] = base + slots - off.total_seconds()
             else:   # a zone transition on this day: each time with its own offset
                 out[row] = [self.time(k * self.per_day + i).timestamp()
                             for i in range(self.per_day)]

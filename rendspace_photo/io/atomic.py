@@ -176,14 +176,15 @@ def output_group() -> Iterator[None]:
         yield
         return
     pending: list = []
-    token: contextvars.Token | None = _GROUP.set(pending)
+    token = _GROUP.set(pending)
+    reset = False
     try:
         yield
         _GROUP.reset(token)
-        token = None
+        reset = True
         _commit(pending)
     finally:
-        if token is not None:
+        if not reset:
             _GROUP.reset(token)
         for tmp, _, _ in pending:
             with contextlib.suppress(FileNotFoundError):

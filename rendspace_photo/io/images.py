@@ -223,7 +223,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
                            tuple(prim + np.asarray(cs.whitepoint, dtype=np.float64).tolist()))
         attrs.setdefault("rendspace/colour_space", colour_space or "unspecified")
         attrs.setdefault("rendspace/linear", "true")
-        data = img.astype(np.float16) if half else img
+        data: np.ndarray = img.astype(np.float16) if half else img
         report.update({"linear": True, "pixel_type": "half" if half else "float"})
     else:
         if colour_space is None:

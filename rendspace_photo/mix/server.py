@@ -66,6 +66,7 @@ def _no_constant(name):
 
 
 class _Handler(BaseHTTPRequestHandler):
+    server: MixServer   # the server that made this handler (typed for the checker)
     protocol_version = "HTTP/1.1"       # keep-alive: live frames reuse one connection
     server_version = "rendspace-mix"
 
@@ -237,13 +238,13 @@ class MixServer(ThreadingHTTPServer):
         self._log = log
         self._log_lock = threading.Lock()
         super().__init__((host, port), _Handler)
-        h, p = self.server_address[:2]
+        h, p = str(self.server_address[0]), int(self.server_address[1])
         shown = f"[{h}]" if ":" in h else h
         self.url = f"http://{shown}:{p}/"
         names = {shown, "localhost", "127.0.0.1", "[::1]"} if h in ("127.0.0.1", "::1") \
             else {shown}
         if h in ("0.0.0.0", "::"):   # bound everywhere on purpose: any Host with this port
-            self.allowed_hosts = _AnyHost(p)
+            self.allowed_hosts: _AnyHost | set[str] = _AnyHost(p)
         else:
             self.allowed_hosts = {f"{n}:{p}" for n in names}
 

@@ -274,15 +274,14 @@ class MixSession:
             rgba, counts = encode_rgba(img, M * 2.0 ** look.exposure)
         if counts["nonfinite"]:
             raise WeightError(f"the mix has {counts['nonfinite']} non-finite pixels")
-        if fmt == "jpeg":
-            rgba = _jpeg(rgba)
+        payload = _jpeg(rgba) if fmt == "jpeg" else rgba.tobytes()
         info.update({"clipped": (counts["over"] + counts["under"]) / counts["pixels"],
                      "over": counts["over"] / counts["pixels"],
                      "under": counts["under"] / counts["pixels"],
                      "shares": self.shares(W if obj.get("view", "mix") == "mix" else
                                            np.broadcast_to(np.eye(3), W.shape)),
                      "total_ms": 1e3 * (time.perf_counter() - t0)})
-        return rgba.tobytes() if fmt == "rgba8" else rgba, info
+        return payload, info
 
     def basis(self, level: int, region=None) -> tuple[bytes, dict]:
         """Half-float bytes ``(N, h, w, 3)`` of a level region, for the WebGL path."""
@@ -324,20 +323,20 @@ class MixSession:
             s = unit_direction(d, "direction")
             sun = {"direction": s.tolist(), "above_horizon": bool(s[2] > 0)}
         else:
-            site = {k: obj.get(k) for k in ("latitude", "longitude", "elevation")}
-            if site["latitude"] is None or site["longitude"] is None:
+            given = {k: obj.get(k) for k in ("latitude", "longitude", "elevation")}
+            if given["latitude"] is None or given["longitude"] is None:
                 raise InputError("the sun needs a time and the site's latitude and longitude")
-            for k, v in site.items():
+            for k, v in given.items():
                 if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
                     raise InputError(f"site {k} must be a number")
-            site = Site(latitude=float(site["latitude"]), longitude=float(site["longitude"]),
-                        elevation=float(site["elevation"] or 0.0))
+            site = Site(latitude=float(given["latitude"]), longitude=float(given["longitude"]),
+                        elevation=float(given["elevation"] or 0.0))
             if not isinstance(obj.get("time"), str):
                 raise InputError("time must be an ISO 8601 string with a UTC offset")
             sun = sun_position([obj["time"]], site).to_json()[0]
             s = np.asarray(sun["direction"], dtype=np.float64)
         names = self.patch_names or self.sun_names
-        result = {"sun": sun, "names": names, "warnings": []}
+        result: dict = {"sun": sun, "names": names, "warnings": []}
         if not sun["above_horizon"]:
             result["weights"] = {n: 0.0 for n in names}
             result["warnings"].append("the sun is below the horizon: daylight is off")

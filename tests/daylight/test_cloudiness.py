@@ -45,6 +45,7 @@ def test_zero_is_clear_one_is_overcast_and_linear(sky_space):
         np.testing.assert_allclose(wb, (1 - b) * clear + b * w1, atol=EXACT)
 
 
+@pytest.mark.slow
 def test_overcast_end_matches_the_overcast_image(sky_space):
     space, u, T = sky_space
     truth = T @ get_sky("overcast").radiance(u, [0, 0, 1])

@@ -28,6 +28,7 @@ def patch_exr(tmp_path, dome):
     return write_exr(tmp_path / "patches.exr", data, channels=chans)
 
 
+@pytest.mark.slow
 def test_patch_space_relights_any_sky_exactly(tmp_path, dome, patch_exr, cli):
     sp = tmp_path / "sky.exr"
     res = cli("ingest", patch_exr, "--sky-patches", "tregenza", "--float", "-o", sp)

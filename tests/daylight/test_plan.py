@@ -208,6 +208,7 @@ def test_fast_planner_equals_exhaustive_when_nothing_is_thinned():
 
 
 @pytest.mark.parametrize("order", [2, 4])
+@pytest.mark.slow
 def test_thinned_planner_keeps_the_optimum(order):
     # January 2026 at a 1-minute grid (13,728 daylight times), the farthest-point sampling on
     # every 4th time of a day (4 minutes, as at the longest range and finest step) against the
@@ -229,6 +230,7 @@ def test_thinned_planner_keeps_the_optimum(order):
     assert sky_thin["sky_error_median"] <= 1.10 * sky_full["sky_error_median"]
 
 
+@pytest.mark.slow
 def test_longest_range_at_the_finest_step_runs():
     # the documented extreme range and step (1098 days, 0.5 min: 3.2 million grid times, 1.4
     # million in daylight; the order 8 took > 600 s, now seconds): order 2 here

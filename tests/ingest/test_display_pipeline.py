@@ -79,6 +79,7 @@ def test_single_srgb_frames_are_decoded_with_the_srgb_eotf(tmp_path, rng):
     assert rep["lights"][0]["files"][0]["decoded"] == "sRGB EOTF"
 
 
+@pytest.mark.slow
 def test_jpeg_target_goes_through_the_space_response_curve(tmp_path, radiance):
     """A JPEG from the camera whose bracket made the space is linearised like its frames."""
     from rendspace_photo.inverse import fit

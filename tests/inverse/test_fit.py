@@ -74,6 +74,7 @@ def unknowns(Wm, mode):
 
 
 @pytest.mark.parametrize("mode", MODES)
+@pytest.mark.slow
 def test_noiseless_weights_are_recovered(room_space, mode):
     Wt = true_matrices(mode, room_space.n_lights)
     target = make_target(room_space, Wt)
@@ -164,6 +165,7 @@ def test_gram_cache_does_not_leak_between_modes_or_masks(room):
     np.testing.assert_allclose(e.matrices, Wt, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_spectral_space_scalar_and_rgb(room):
     """Any number of bands in scalar and per-band mode (a 5-band 'spectral' space)."""
     r = np.random.default_rng(6)
@@ -182,6 +184,7 @@ def test_spectral_space_scalar_and_rgb(room):
         fit(space, np.zeros((48, 64, 5), np.float32), mode="matrix")
 
 
+@pytest.mark.slow
 def test_single_band_space_takes_a_2d_target(room):
     space = RenderingSpace(room.images[..., 1:2], room.names)
     x = np.linspace(0.5, 1.5, 5)

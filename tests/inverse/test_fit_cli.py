@@ -275,6 +275,7 @@ def test_infinite_condition_is_null_in_strict_json(tmp_path, cli):
     assert "Infinity" not in text and "NaN" not in text
 
 
+@pytest.mark.slow
 def test_space_made_by_ingest(tmp_path, cli, room):
     """A half-stored space from `rendspace ingest`: targets made of its values fit exactly."""
     frames = [write_exr(tmp_path / f"{n}.exr", room.images[i]) for i, n in enumerate(room.names)]

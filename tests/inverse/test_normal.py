@@ -8,6 +8,7 @@ from rendspace_photo.inverse.normal import gram_pass, rhs_pass
 @pytest.mark.parametrize("C", [1, 3, 5, 7])
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("weighted", [False, True])
+@pytest.mark.slow
 def test_rhs_kernel_matches_reference(rng, C, dtype, weighted):
     B = rng.uniform(-1, 2, (4, 37, 29, C)).astype(dtype)
     T = rng.uniform(-1, 2, (37, 29, C)).astype(np.float32)

@@ -328,6 +328,7 @@ def check_against_well_posed_lstsq(space, target, mode, res):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("e", range(0, 13))
+@pytest.mark.slow
 def test_condition_sweep_1_to_1e12(e, dtype):
     """κ grows like 10^e until the difference of the pair drops below the storage's rounding."""
     space, target = near_duplicate_space(e, 10.0 ** -e, dtype)
@@ -343,6 +344,7 @@ def test_condition_sweep_1_to_1e12(e, dtype):
 @FEW
 @given(seed=st.integers(0, 2**32 - 1), e=st.integers(0, 12),
        mode=st.sampled_from(MODES), half=st.booleans())
+@pytest.mark.slow
 def test_condition_property(seed, e, mode, half):
     space, target = near_duplicate_space(seed, 10.0 ** -e, np.float16 if half else np.float32)
     res = fit(space, target, mode=mode)

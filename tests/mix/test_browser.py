@@ -10,6 +10,8 @@ from rendspace_photo.relight import relight
 from tests.conftest import read_pixels
 from tests.mix.conftest import open_mixer, pixels, shown
 
+pytestmark = pytest.mark.slow   # the whole module: see CONTRIBUTING.md
+
 #: pixels() against the reduced full-resolution relight: the level's half rounding (2⁻¹¹)
 #: plus float32 sums, well inside the 1e-3 the mixer promises.
 RTOL_PAGE = 1e-3

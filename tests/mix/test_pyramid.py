@@ -39,6 +39,7 @@ def test_level_shapes_and_choice():
     assert level_for(6000, 1, n) == n - 1
 
 
+@pytest.mark.slow
 def test_mixed_level_equals_reduced_full_relight(rng):
     """Light adds linearly and the box mean is linear: Σ W B^(k) = reduce^k(Σ W B), to the
     half rounding of the level (2⁻¹¹ relative for non-negative weights and bases)."""

@@ -110,6 +110,7 @@ def test_oversized_body_and_second_export(serve, plain_space_file):
     assert st == 200 and sha(s.session.folder / "e.exr") != first
 
 
+@pytest.mark.slow
 def test_cli_serves_on_loopback_and_stops_on_ctrl_c(plain_space_file, tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "rendspace_photo.cli", "mix", str(plain_space_file),

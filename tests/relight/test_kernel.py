@@ -26,6 +26,7 @@ def diag(w):
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("shape", [(5, 37, 53, 3), (16, 64, 96, 3), (1, 1, 1, 3), (3, 7, 11, 1),
                                    (4, 9, 13, 7), (7, 50, 70, 3)])
+@pytest.mark.slow
 def test_per_band_weights_match_float64(rng, dtype, shape, scalar):
     """Scalar, RGB and general per-band kernels, with tails and light counts not a multiple of 4."""
     N, H, W, C = shape
@@ -38,6 +39,7 @@ def test_per_band_weights_match_float64(rng, dtype, shape, scalar):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("M", [3, 1, 4])
+@pytest.mark.slow
 def test_matrix_weights_match_float64(rng, dtype, M):
     N, H, W, C = 6, 33, 41, 3
     B = rng.random((N, H, W, C)).astype(dtype)
