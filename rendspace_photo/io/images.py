@@ -20,6 +20,7 @@ from ..display import OIIO_COLOUR_SPACE, to_display
 from ..errors import FormatError, InputError, NonFiniteError, param
 from ..space import HALF_MAX
 from .atomic import atomic_output
+from .oiio_files import oiio as _oiio
 from .oiio_files import open_input, write_pixels
 
 __all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS",
@@ -29,12 +30,6 @@ __all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OU
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
                   ".jpeg": ("uint8", False), ".tif": ("uint16", False), ".tiff": ("uint16", False)}
 LINEAR_INPUTS = (".exr", ".tif", ".tiff")
-
-
-def _oiio():
-    import OpenImageIO as oiio
-
-    return oiio
 
 
 def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, dict]:

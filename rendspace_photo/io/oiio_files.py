@@ -7,13 +7,18 @@ import numpy as np
 
 from ..errors import FormatError
 
-__all__ = ["open_input", "write_pixels"]
+__all__ = ["oiio", "open_input", "write_pixels"]
 
 
-def _oiio():
-    import OpenImageIO as oiio
+def oiio():
+    """The ``OpenImageIO`` module, imported on first use (0.1–0.2 s: commands that read no
+    image never pay it). The one import of OpenImageIO in the library."""
+    import OpenImageIO
 
-    return oiio
+    return OpenImageIO
+
+
+_oiio = oiio
 
 
 def open_input(path):
