@@ -276,7 +276,7 @@ def _cmd_bench(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     # --json/--debug work before or after the command: the sub-parsers' copies default to
     # SUPPRESS so they do not overwrite a value the main parser already set.
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks")
     common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,

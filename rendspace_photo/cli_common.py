@@ -23,7 +23,8 @@ def one_line(exc) -> str:
 PARAMETER_OPTIONS = {"suns": "sun", "weights": "set", "start": "date", "end": "until",
                      "step_minutes": "step"}
 #: A parameter with a value that one option stands for.
-VALUE_OPTIONS = {("storage", "'float'"): "--float", ("storage", "'half'"): "omit --float"}
+VALUE_OPTIONS: dict[tuple[str, str | None], str] = {("storage", "'float'"): "--float",
+                                                    ("storage", "'half'"): "omit --float"}
 
 
 def option_namer(parser, command: str | None):
