@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError
+from ..directions import unit_vectors
+from ..errors import InputError, ShapeError, param
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
@@ -120,7 +121,7 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
             lights[name] = LightPlan(name=name, files=[Path(path)])
             order.append(name)
     suns = dict(suns or {})
-    for flag, given in (("--ambient", list(ambient)), ("--sun", list(suns))):
+    for flag, given in ((param("ambient"), list(ambient)), (param("suns"), list(suns))):
         unknown = [a for a in given if a not in lights]
         if unknown:
             raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "
@@ -228,14 +229,12 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
 
     sun = light.sun or {}
     if "direction" in sun:
-        d = np.asarray(sun["direction"], float)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            raise InputError(f"light {light.name!r}: sun direction must be a finite non-zero "
-                             f"3-vector, got {sun['direction']!r}")
-        if d[2] / np.linalg.norm(d) <= 0:
+        d = unit_vectors(sun["direction"], what=f"light {light.name!r}: sun direction",
+                         single=True)
+        if d[2] <= 0:
             raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
                              "horizon")
-        return tuple(d / np.linalg.norm(d)), None, "given"
+        return tuple(d), None, "given"
     if "time" in sun:
         when, source = parse_time(sun["time"]), "manifest"
     else:
