@@ -35,10 +35,10 @@ def _raised_strings(tree):
         name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
         if not (isinstance(node, ast.Raise) or name == "warn"):
             continue
-        for arg in call.args:
-            for sub in ast.walk(arg):
-                if isinstance(sub, ast.Constant) and isinstance(sub.value, str):
-                    yield sub.lineno, sub.value
+        pieces = [sub.value for arg in call.args for sub in ast.walk(arg)
+                  if isinstance(sub, ast.Constant) and isinstance(sub.value, str)]
+        if pieces:   # the message's literal text, its f-string pieces joined
+            yield call.lineno, "".join(pieces)
 
 
 def test_library_messages_name_no_command_line_option():
@@ -48,8 +48,8 @@ def test_library_messages_name_no_command_line_option():
         if rel.parts[0] in FRONT_ENDS:
             continue
         for line, text in _raised_strings(ast.parse(path.read_text(), str(path))):
-            # "see 'rendspace ingest --sun'" points at another command: that is not a parameter
-            if "rendspace " not in text and OPTION.search(text):
+            # "see 'rendspace ingest --sun'" or "oiiotool … --flatten" is another command's option
+            if not any(c in text for c in ("rendspace ", "oiiotool")) and OPTION.search(text):
                 found.append(f"{rel}:{line}: {text!r}")
     assert not found, "library errors that name options (use errors.param):\n" + "\n".join(found)
 

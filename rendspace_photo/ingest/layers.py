@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, InputError
+from ..errors import FormatError, InputError, param
 from ..io.exr_parts import ExrPart, read_part_channels, read_parts
 from .passes import Layer, classify, group_layers
 
@@ -130,7 +130,8 @@ def light_layers(path, *, layers=(), exclude_layers=()) -> dict[str, LayerRef]:
     if layers:
         chosen = [ly for ly in found if _matches(ly, layers)]
         if not chosen:
-            raise InputError(f"no layer of {str(path)!r} matches --layers {','.join(layers)}; "
+            raise InputError(f"no layer of {str(path)!r} matches {param('layers')} "
+                             f"{','.join(layers)}; "
                              f"layers: {_listing(found)}")
         for ly in chosen:
             _check_light(path, ly)
@@ -139,7 +140,8 @@ def light_layers(path, *, layers=(), exclude_layers=()) -> dict[str, LayerRef]:
                   or [ly for ly in found if ly.kind == "plain"])
     chosen = [ly for ly in chosen if not _matches(ly, exclude_layers)]
     if not chosen and layers:
-        raise InputError(f"--exclude-layers leaves no layer of {str(path)!r} chosen by --layers")
+        raise InputError(f"{param('exclude_layers')} leaves no layer of {str(path)!r} chosen by "
+                         f"{param('layers')}")
     if not chosen:
         return {}
     names = [safe_light_name(_light_name(ly)) for ly in chosen]
@@ -178,7 +180,7 @@ def frame_layer(path) -> LayerRef:
     pick = beauty[:1] or (colour if len(colour) == 1 else [])
     if not pick:
         raise FormatError(f"{str(path)!r} has no R, G, B (or Y) image to use as one frame; "
-                          f"layers: {_listing(found)} (choose some with --layers)")
+                          f"layers: {_listing(found)} (choose some with {param('layers')})")
     ly = pick[0]
     return LayerRef(ly.name, ly.part, ly.read, ly.kind)
 
