@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .cli_common import emit as _emit
 from .cli_common import end_bar as _end_bar
+from .cli_common import error_line, option_namer
 from .cli_common import one_line as _one_line
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
@@ -38,11 +39,56 @@ class _Parser(argparse.ArgumentParser):
 _INGEST_DEFAULTS = {"colour_space": "linear-srgb", "align": "off"}
 
 
+def _globs(values) -> tuple[str, ...]:
+    return tuple(g.strip() for v in values or () for g in v.split(",") if g.strip())
+
+
+def _layer_line(ly: dict) -> str:
+    use = (f"light {ly['light']!r}" if ly["light"] else "the frame" if ly["frame"]
+           else f"excluded ({ly['kind']})")
+    bands = ",".join(c.rpartition(".")[2] for c in ly["channels"])
+    return (f"    {ly['name']}: {use}; {ly['reason']}; part {ly['part']}, channels {bands}, "
+            f"{'/'.join(ly['pixel_types'])}")
+
+
+def _cmd_ingest_list(args) -> int:
+    from .ingest.layers import describe_file
+
+    if not args.files or args.manifest or args.output:
+        raise _UsageError("--list takes input files only (no --manifest, no -o)")
+    files = [describe_file(f) for f in args.files]
+    lines = []
+    for d in files:
+        if d["format"] != "openexr":
+            lines.append(f"{d['path']}: {d['format']}, {d['width']}×{d['height']}, "
+                         f"{d['pixel_type']}, channels {','.join(d['channels'])}: one frame")
+            continue
+        lines.append(f"{d['path']}: OpenEXR, {len(d['parts'])} part(s)"
+                     + (", DEEP: refused (flatten it first)" if d["deep"] else "")
+                     + (f"; lights: {', '.join(d['default'])}" if d["default"]
+                        else f"; one frame (layer {d['frame']})" if d["frame"] else ""))
+        for pt in d["parts"]:
+            dw, fw = pt["data_window"], pt["display_window"]
+            lines.append(f"  part {pt['index']}" + (f" {pt['name']!r}" if pt["name"] else "")
+                         + f": data window {dw[0]},{dw[1]}–{dw[2]},{dw[3]}, display window "
+                         f"{fw[0]},{fw[1]}–{fw[2]},{fw[3]}, {'/'.join(pt['pixel_types'])}"
+                         + (", deep" if pt["deep"] else "")
+                         + ("" if pt["chromaticities"] is None else ", chromaticities "
+                            + " ".join(f"{v:.4g}" for v in pt["chromaticities"])))
+        lines += [_layer_line(ly) for ly in d["layers"]]
+    _emit(args, {"files": files}, "\n".join(lines))
+    return 0
+
+
 def _cmd_ingest(args) -> int:
     from .ingest import ingest, load_manifest, plan_from_args
     from .io.atomic import check_not_input, check_output
     from .io.store import save_space
 
+    if args.list:
+        return _cmd_ingest_list(args)
+    if not args.output:
+        raise _UsageError("the following arguments are required: -o/--output")
     if Path(args.output).suffix.lower() != ".exr":
         raise InputError(f"a rendering space is stored as .exr, got {args.output!r}")
     if bool(args.manifest) == bool(args.files):
@@ -64,6 +110,9 @@ def _cmd_ingest(args) -> int:
         if args.ambient or args.sun:
             raise _UsageError("--ambient and --sun go into the manifest (role, sun) with "
                               "--manifest")
+        if args.layers or args.exclude_layers:
+            raise _UsageError("--layers and --exclude-layers go into the manifest ([space] "
+                              "layers, exclude_layers) with --manifest")
         plan = load_manifest(args.manifest)
         for k, v in options.items():  # command-line options override the manifest's [space]
             setattr(plan, k, v)
@@ -76,6 +125,8 @@ def _cmd_ingest(args) -> int:
                 raise InputError(f"--sun expects NAME=X,Y,Z, got {item!r}")
             suns[name.strip()] = _parse_vector(vec, f"--sun {name.strip()}")
         plan = plan_from_args(args.files, ambient=args.ambient or (), suns=suns,
+                              layers=_globs(args.layers),
+                              exclude_layers=_globs(args.exclude_layers),
                               **{**_INGEST_DEFAULTS, **options})
         plan.validate()
     inputs = [p for li in plan.lights for p in li.files]
@@ -102,6 +153,7 @@ def _cmd_ingest(args) -> int:
               "alignment_reference": report["alignment_reference"],
               "white_balance": report["white_balance"], "response": report["response"],
               "light_reports": report["lights"], "warnings": warned,
+              "canvas": report["canvas"], "exr_left_out": report["exr_left_out"],
               **{k: v for k, v in rep.items() if k != "path"}}
     text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
             f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
@@ -118,6 +170,23 @@ def _cmd_ingest(args) -> int:
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
+    left = [ly for lys in report["exr_left_out"].values() for ly in lys]
+    if left:
+        kinds = sorted({ly["kind"] for ly in left})
+        text += (f"; {len(left)} EXR layer(s) left out ({', '.join(kinds)}; "
+                 "'rendspace ingest --list' says why)")
+    converted = sorted({f["path"] for e in report["lights"] for f in e["files"]
+                        if f.get("chromaticities", {}).get("converted")})
+    if converted:
+        text += (f"; chromaticities of {len(converted)} file(s) converted to "
+                 f"{space.colour_space}")
+    canvas = report.get("canvas")
+    if canvas and canvas["placed"]:
+        text += (f"; EXR frames placed on their display window {canvas['width']}×"
+                 f"{canvas['height']} at {canvas['window'][0]},{canvas['window'][1]} ("
+                 + ", ".join(f"{p['light']}: {100 * p['padded_fraction']:.1f}% zero-padded"
+                             + (f", {p['cropped_px']} px cropped" if p["cropped_px"] else "")
+                             for p in canvas["placed"]) + ")")
     _emit(args, result, text)
     return 0
 
@@ -290,7 +359,7 @@ def _cmd_warmup(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     # --json/--debug work before or after the command: the sub-parsers' copies default to
     # SUPPRESS so they do not overwrite a value the main parser already set.
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show tracebacks")
     common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
@@ -310,7 +379,15 @@ def build_parser() -> argparse.ArgumentParser:
                        "or a TOML manifest. Frames are linearised, exposure-normalised, merged "
                        "and aligned.")
     s.add_argument("files", nargs="*", metavar="[NAME=]FILE")
-    s.add_argument("-o", "--output", required=True, metavar="SPACE.exr")
+    s.add_argument("-o", "--output", default=None, metavar="SPACE.exr")
+    s.add_argument("--list", action="store_true",
+                   help="list every part and layer of the files (light, or excluded and why), "
+                   "their channels, pixel types and windows; write nothing")
+    s.add_argument("--layers", action="append", metavar="GLOB[,GLOB]",
+                   help="EXR layers to use as lights (globs on the names --list shows; default: "
+                   "the renderer's light groups, else every plain colour layer)")
+    s.add_argument("--exclude-layers", action="append", metavar="GLOB[,GLOB]",
+                   help="EXR layers to leave out (globs)")
     s.add_argument("--manifest", metavar="M.toml", help="read the lights from a TOML manifest")
     s.add_argument("--float", action="store_true", help="store float32 (default half)")
     s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")
@@ -434,7 +511,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--pressure", type=float, default=None, help="air pressure [hPa] "
                    "(default: standard atmosphere at the elevation)")
     s.add_argument("--temperature", type=float, default=12.0, help="air temperature [°C]")
-    s.add_argument("--delta-t", type=float, default=67.0, help="TT − UT1 [s]")
+    s.add_argument("--delta-t", type=float, default=None,
+                   help="TT − UT1 [s] (default: from the date, pvlib's calculate_deltat)")
     s.set_defaults(func=_later("cmd_sun"))
 
     s = sub.add_parser("daylight", parents=[common],
@@ -546,6 +624,7 @@ def main(argv=None) -> int:
 
     warnings.showwarning = _show
     parser = build_parser()
+    args = None
     try:
         _check_option_values(argv)
         args = parser.parse_args(argv)
@@ -557,7 +636,8 @@ def main(argv=None) -> int:
         if debug:
             raise
         _end_bar()
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        option = option_namer(parser, getattr(args, "command", None))
+        print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
@@ -578,7 +658,8 @@ def main(argv=None) -> int:
         if debug:
             raise
         _end_bar()
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        option = option_namer(parser, getattr(args, "command", None))
+        print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug: say so in one line, the traceback is behind --debug
         if debug:

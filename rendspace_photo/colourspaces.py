@@ -20,7 +20,12 @@ from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "primaries", "whitepoint",
            "chromaticities", "rgb_to_xyz", "xy_to_rgb", "xy_to_xyz", "luminance_weights",
-           "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf", "srgb_eotf_inverse"]
+           "srgb_to_working_matrix", "srgb_image_to", "srgb_eotf", "srgb_eotf_inverse",
+           "chromaticities_matrix", "CHROMATICITY_TOLERANCE"]
+
+#: Chromaticities within this of a working space's (per coordinate) are that space: files store
+#: them as float32, and a rendspace EXR writes its own space's primaries.
+CHROMATICITY_TOLERANCE = 1e-4
 
 #: Working-space names and the colour-science colourspace each one maps to (``None``: no primaries).
 COLOUR_SPACES: dict[str, str | None] = {
@@ -117,10 +122,66 @@ def srgb_to_working_matrix(name: str) -> np.ndarray:
         return np.eye(3)
     # From the primaries (see rgb_to_xyz), not colour-science's rounded tabulated matrices;
     # the von Kries adaptation as colour.adaptation.matrix_chromatic_adaptation_VonKries.
-    M = np.array(BRADFORD, dtype=np.float64)
-    d = (M @ xy_to_xyz(whitepoint(name))) / (M @ xy_to_xyz(whitepoint("linear-srgb")))
-    cat = np.matmul(np.matmul(np.linalg.inv(M), np.diag(d)), M)
+    cat = _bradford(xy_to_xyz(whitepoint("linear-srgb")), xy_to_xyz(whitepoint(name)))
     return np.linalg.solve(rgb_to_xyz(name), cat @ rgb_to_xyz("linear-srgb"))
+
+
+def _bradford(xyz_src: np.ndarray, xyz_dst: np.ndarray) -> np.ndarray:
+    """(3, 3) von Kries adaptation in Bradford cone space, white ``xyz_src`` → ``xyz_dst``
+    (``colour.adaptation.matrix_chromatic_adaptation_VonKries``)."""
+    M = np.array(BRADFORD, dtype=np.float64)
+    d = (M @ xyz_dst) / (M @ xyz_src)
+    return np.matmul(np.matmul(np.linalg.inv(M), np.diag(d)), M)
+
+
+def _npm(p: np.ndarray, w) -> np.ndarray:
+    """RGB→XYZ of primaries ``p`` (3, 2) and white ``w`` (``colour.normalised_primary_matrix``,
+    step for step)."""
+    P = np.transpose(np.hstack([p, (1.0 - p[:, 0] - p[:, 1])[:, None]]))
+    k = np.dot(np.linalg.inv(P), xy_to_xyz(w))
+    return np.dot(P, np.diagflat(k))
+
+
+def chromaticities_matrix(chromaticities, name: str) -> np.ndarray | None:
+    """(3, 3) matrix from RGB with an EXR's ``chromaticities`` into working space ``name``.
+
+    ``N_dst⁻¹ · CAT · N_src``, both RGB→XYZ matrices derived from primaries and white
+    (:func:`rgb_to_xyz`'s formula), Bradford-adapted from the file's white to the working space's
+    (as :func:`srgb_to_working_matrix`): what :func:`colour.matrix_RGB_to_RGB` gives for two
+    colourspaces with derived matrices (tested equal), without importing colour-science.
+
+    Parameters
+    ----------
+    chromaticities : sequence of 8 float
+        ``Rx Ry Gx Gy Bx By Wx Wy`` (CIE 1931 xy), the OpenEXR attribute.
+    name : str
+        Working colour space (an RGB space with primaries).
+
+    Returns
+    -------
+    (3, 3) ndarray of float64, or None
+        None when the chromaticities are the working space's within
+        :data:`CHROMATICITY_TOLERANCE` (nothing to convert).
+
+    Raises
+    ------
+    InputError
+        Malformed chromaticities (not 8 finite numbers, a zero-area gamut), or a working space
+        without primaries.
+    """
+    c = np.asarray(chromaticities, dtype=np.float64)
+    if c.shape != (8,) or not np.all(np.isfinite(c)):
+        raise InputError(f"chromaticities must be 8 finite numbers, got {list(np.ravel(c))}")
+    c = c.reshape(4, 2)
+    (ax, ay), (bx, by) = c[1] - c[0], c[2] - c[0]
+    area = ax * by - ay * bx
+    if abs(area) < 1e-6 or c[3, 1] <= 0:
+        raise InputError(f"chromaticities {c.ravel().tolist()} do not span a gamut with a white")
+    if (np.allclose(c[:3], primaries(name), atol=CHROMATICITY_TOLERANCE, rtol=0)
+            and np.allclose(c[3], whitepoint(name), atol=CHROMATICITY_TOLERANCE, rtol=0)):
+        return None
+    cat = _bradford(xy_to_xyz(c[3]), xy_to_xyz(whitepoint(name)))
+    return np.linalg.inv(rgb_to_xyz(name)) @ cat @ _npm(c[:3], c[3])
 
 
 def srgb_image_to(image: np.ndarray, name: str) -> np.ndarray:
@@ -143,11 +204,7 @@ def rgb_to_xyz(name: str) -> np.ndarray:
 
 @functools.lru_cache(maxsize=None)
 def _rgb_to_xyz(name: str) -> np.ndarray:
-    # colour.normalised_primary_matrix, step for step (tested equal)
-    p = primaries(name)
-    P = np.transpose(np.hstack([p, (1.0 - p[:, 0] - p[:, 1])[:, None]]))
-    k = np.dot(np.linalg.inv(P), xy_to_xyz(whitepoint(name)))
-    return np.dot(P, np.diagflat(k))
+    return _npm(primaries(name), whitepoint(name))
 
 
 def xy_to_rgb(xy, name: str) -> np.ndarray:

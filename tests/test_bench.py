@@ -4,6 +4,8 @@ import pytest
 from rendspace_photo.bench import format_bench, run_bench
 from rendspace_photo.errors import InputError
 
+pytestmark = pytest.mark.slow   # the whole module: see CONTRIBUTING.md
+
 
 @pytest.fixture(scope="module")
 def result():
@@ -35,6 +37,15 @@ def test_mix_rows(result):
     for m in ("page, server path", "page, WebGL2 path"):
         assert mix[m]["max_rel_error"] < 1e-5 and mix[m]["fps"] > 0 and mix[m]["frames"] > 0
     assert mix["rendspace mix → first picture"]["path"] in ("server", "gpu")
+
+
+def test_exr_rows(result):
+    """Both ways of reading the renderer EXR find exactly the light groups, exactly."""
+    exr = {r["method"]: r for r in result["rows"] if r["bench"] == "exr"}
+    assert set(exr) == {"rendspace ingest", "OpenImageIO read_image + numpy"}
+    for r in exr.values():
+        assert r["max_rel_error"] == 0.0 and r["peak_mb"] > 0
+        assert r["lights_found"] == [f"light{i:02d}" for i in range(5)]
 
 
 def test_format_and_config(result):

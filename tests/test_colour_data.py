@@ -101,3 +101,22 @@ def test_display_matrix_is_colour_sciences(name, display):
                               npm(src.primaries, src.whitepoint))
         ref[np.abs(ref) < 1e-12] = 0.0
     np.testing.assert_allclose(_display_matrix(name, display), ref, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", RGB_SPACES)
+def test_chromaticities_matrix_is_colour_sciences(name):
+    from rendspace_photo.colourspaces import chromaticities_matrix
+
+    dst_cs = colour.RGB_COLOURSPACES[COLOUR_SPACES[name]]
+    dst = colour.RGB_Colourspace(name, dst_cs.primaries, dst_cs.whitepoint,
+                                 use_derived_matrix_RGB_to_XYZ=True,
+                                 use_derived_matrix_XYZ_to_RGB=True)
+    for c in [(0.7, 0.3, 0.2, 0.75, 0.14, 0.05, 0.33, 0.34),      # a wide camera-like gamut
+              (1, 0, 0, 1, 0, 0, 1 / 3, 1 / 3)]:                  # XYZ primaries, white E
+        c = np.asarray(c, np.float64)
+        src = colour.RGB_Colourspace("file", c[:6].reshape(3, 2), c[6:],
+                                     use_derived_matrix_RGB_to_XYZ=True,
+                                     use_derived_matrix_XYZ_to_RGB=True)
+        ref = colour.matrix_RGB_to_RGB(src, dst, chromatic_adaptation_transform="Bradford")
+        # products of a few 3×3 float64 matrices and one inverse: ~1e-15
+        np.testing.assert_allclose(chromaticities_matrix(c, name), ref, rtol=0, atol=1e-14)

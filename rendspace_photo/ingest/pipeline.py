@@ -5,8 +5,9 @@ pixels, because the paper's linear algebra holds only then:
 
 1. **decode** — RAW through rawpy with one set of white-balance multipliers for the whole space
    (:mod:`.raw`); 8/16-bit files through the camera response (:mod:`.response`: a recovered or
-   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; light-group layers of
-   multi-layer EXRs as one light each (:mod:`.layers`);
+   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; the light groups of
+   renderer EXRs (every part; :mod:`.layers`, :mod:`.passes`) as one light each, EXR frames
+   placed on their display window, their ``chromaticities`` converted to the working space;
 2. **normalise** exposure — ``signal · E_ref / E`` with ``E = t·ISO/100/N²`` from EXIF or the
    manifest (:mod:`.metadata`); ``E_ref`` is the reference light's exposure, so 1.0 is the
    sensor's full scale at that exposure;
@@ -27,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError
+from ..directions import unit_vectors
+from ..errors import InputError, ShapeError, param
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
@@ -57,32 +59,54 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
     return out
 
 
+def _stem_name(path: str, notes: list) -> str:
+    """A light name from a file stem: dots (the EXR layer separator) become ``_``, and the
+    derived name is noted (``cat.0.png`` → ``cat_0``)."""
+    stem = Path(path).stem
+    if "." not in stem:
+        return stem
+    name = stem.replace(".", "_")
+    notes.append(f"light {name!r} is named after {Path(path).name!r} with '.' replaced by '_' "
+                 "(a light name may not hold '.'); name it with NAME=FILE to choose")
+    return name
+
+
 def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=None,
+                   layers: Sequence[str] = (), exclude_layers: Sequence[str] = (),
                    **options) -> IngestPlan:
     """An :class:`IngestPlan` from CLI-style ``[NAME=]FILE`` arguments.
 
     Files given the same explicit ``NAME=`` form one bracket; plain paths with the same stem are
-    an error (a bracket must be named). A multi-layer EXR of light groups given as a plain path
-    becomes one light per layer (``NAME=`` prefixes the layer names as ``NAME-layer``).
+    an error (a bracket must be named); a stem with dots gives a name with ``_`` for them. A
+    multi-layer EXR given as a plain path becomes one light per light layer (``NAME=`` prefixes
+    the layer names as ``NAME-layer``); ``layers``/``exclude_layers`` are globs that choose them
+    (:func:`rendspace_photo.ingest.layers.light_layers`).
     """
-    from .layers import light_layers
+    from .layers import is_exr, light_layers
 
     lights: dict[str, LightPlan] = {}
     order: list[str] = []
     stems: set[str] = set()
+    notes: list[str] = []
+    layers, exclude_layers = tuple(layers), tuple(exclude_layers)
     for a in args:
         m = _NAME_ARG.match(a)
         named = bool(m and not Path(a).exists())
-        name, path = (m.group(1), m.group(2)) if named else (Path(a).stem, a)
-        layers = light_layers(path) if Path(path).is_file() else {}
-        if layers:
-            for lname, chans in layers.items():
-                full = f"{name}-{lname}" if named else lname
+        path = m.group(2) if named else a
+        found = {}
+        if Path(path).is_file() and is_exr(path):
+            found = light_layers(path, layers=layers, exclude_layers=exclude_layers)
+        if found:
+            for lname, ref in found.items():
+                full = f"{m.group(1)}-{lname}" if named else lname
                 if full in lights:
-                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash")
-                lights[full] = LightPlan(name=full, files=[Path(path)], layer=chans)
+                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash; "
+                                     "name the files (A=FILE B=FILE) to prefix their layers "
+                                     "(A-Key, B-Key)")
+                lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
                 order.append(full)
             continue
+        name = m.group(1) if named else _stem_name(a, notes)
         if name in lights:
             if not named or name in stems:
                 raise InputError(f"duplicate light name(s) {name}: name files with NAME=FILE "
@@ -97,7 +121,7 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
             lights[name] = LightPlan(name=name, files=[Path(path)])
             order.append(name)
     suns = dict(suns or {})
-    for flag, given in (("--ambient", list(ambient)), ("--sun", list(suns))):
+    for flag, given in ((param("ambient"), list(ambient)), (param("suns"), list(suns))):
         unknown = [a for a in given if a not in lights]
         if unknown:
             raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "
@@ -110,7 +134,8 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
     for n, d in suns.items():
         lights[n].role = "sun"
         lights[n].sun = {"direction": tuple(d)}
-    plan = IngestPlan(lights=[lights[n] for n in order], **options)
+    plan = IngestPlan(lights=[lights[n] for n in order], layers=layers,
+                      exclude_layers=exclude_layers, notes=notes, **options)
     return plan
 
 
@@ -204,14 +229,12 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
 
     sun = light.sun or {}
     if "direction" in sun:
-        d = np.asarray(sun["direction"], float)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-            raise InputError(f"light {light.name!r}: sun direction must be a finite non-zero "
-                             f"3-vector, got {sun['direction']!r}")
-        if d[2] / np.linalg.norm(d) <= 0:
+        d = unit_vectors(sun["direction"], what=f"light {light.name!r}: sun direction",
+                         single=True)
+        if d[2] <= 0:
             raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
                              "horizon")
-        return tuple(d / np.linalg.norm(d)), None, "given"
+        return tuple(d), None, "given"
     if "time" in sun:
         when, source = parse_time(sun["time"]), "manifest"
     else:
@@ -230,13 +253,44 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
     return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
 
 
+def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
+    """The EXR layer of every EXR file of the plan, and the canvas they are placed on (their
+    common display window; None without EXR files). Headers only."""
+    from .layers import frame_canvas, frame_layer, is_exr
+
+    refs = {}
+    for li in plan.lights:
+        for f in li.files:
+            if li.layer is not None:
+                refs[(li.name, str(f))] = li.layer
+            elif is_exr(f):
+                refs[(li.name, str(f))] = frame_layer(f)
+    canvas = frame_canvas([(k[1], r.part) for k, r in refs.items()])
+    return refs, canvas
+
+
+def _exr_left_out(refs: dict) -> dict:
+    """Per EXR file, the layers no light uses, with their kind and the reason."""
+    from .layers import scan_exr
+
+    used: dict = {}
+    for (_, path), ref in refs.items():
+        used.setdefault(path, set()).add(ref.name)
+    return {path: [{"layer": ly.name, "kind": ly.kind, "reason": ly.reason}
+                   for ly in scan_exr(path)[1] if ly.name not in names]
+            for path, names in used.items()}
+
+
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
-                first: dict, secs: dict, warn, tick) -> tuple[np.ndarray, dict]:
+                first: dict, secs: dict, warn, tick, exr_refs=None, canvas=None,
+                exr_reader=None) -> tuple[np.ndarray, dict]:
     """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
     frames, levels, exps, infos = [], [], [], []
     for f in li.files:
         t = time.perf_counter()
-        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch)
+        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch,
+                          exr=(exr_refs or {}).get((li.name, str(f))), canvas=canvas,
+                          exr_reader=exr_reader)
         secs["decode"] += time.perf_counter() - t
         t = time.perf_counter()
         if not first:
@@ -284,6 +338,18 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
     return image, entry
 
 
+def _canvas_report(canvas, entries) -> dict | None:
+    """Where EXR frames were placed: the canvas and the frames padded with zeros or cropped."""
+    if canvas is None:
+        return None
+    moved = [{"light": e["name"], "path": f["path"], **f["window"]}
+             for e in entries for f in e["files"] if "window" in f]
+    return {"window": list(canvas), "width": canvas[2] - canvas[0],
+            "height": canvas[3] - canvas[1],
+            "rule": "the frames' display window; data windows placed on it, zero-padded",
+            "placed": moved}
+
+
 def _unit(info: dict, ref_exp) -> str:
     """What 1.0 means for a frame of this kind, after exposure normalisation."""
     at = " at the reference exposure" if ref_exp is not None and info.get("exposure") else ""
@@ -328,7 +394,10 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     report : dict
         Per light: files, exposure used, scale, clipped fraction, merge report, alignment
         (transform, residual, skipped), negative fraction after ambient subtraction; the
-        reference exposure, white balance, response; ``seconds`` per stage (:data:`STAGES`).
+        reference exposure, white balance, response; ``canvas`` (the display window EXR frames
+        are placed on, and the frames zero-padded or cropped), ``exr_left_out`` (per EXR file,
+        the layers no light uses, with kind and reason), ``notes`` (derived light names);
+        ``seconds`` per stage (:data:`STAGES`).
 
     Raises
     ------
@@ -337,10 +406,13 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     """
     plan.validate()
     warn = warn or (lambda msg: None)
+    for note in plan.notes:
+        warn(note)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
         metas, exposures = _metadata(plan)
+        exr_refs, canvas = _exr_frames(plan)
         wb, wb_source = _white_balance(plan)
         response, response_source = _response(plan, exposures)
         ref_name = plan.reference_name
@@ -362,12 +434,16 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         images: dict[str, np.ndarray] = {}
         report_lights: list[dict] = []
         first: dict = {}
+        from .layers import LayerReader
+
+        exr_reader = LayerReader((k[1], r) for k, r in exr_refs.items())
         with RawPrefetch(plan, wb) as prefetch:
             for li in plan.lights:
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,
                                            ref_exp=ref_exp, first=first, secs=secs, warn=warn,
-                                           tick=tick)
+                                           tick=tick, exr_refs=exr_refs, canvas=canvas,
+                                           exr_reader=exr_reader)
                 images[li.name] = image
                 report_lights.append(entry)
     for line in dict.fromkeys(caught.lines):
@@ -458,7 +534,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),
         "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
-                                         ("path", "format", "pixel_type", "scale")}}
+                                         ("path", "format", "pixel_type", "scale", "layer",
+                                         "part")}}
                   for e in report_lights for f in e["files"]],
     }
     space = RenderingSpace(stack, [li.name for li in plan.lights], lights=lights,
@@ -469,6 +546,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
               "alignment_reference": None if plan.align == "off" else align_ref,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,
+              "canvas": _canvas_report(canvas, report_lights), "notes": list(plan.notes),
+              "exr_left_out": _exr_left_out(exr_refs),
               "seconds": secs}
     return space, report
 

@@ -17,9 +17,10 @@ import numpy as np
 
 from ..colourspaces import chromaticities, is_rgb_space
 from ..display import OIIO_COLOUR_SPACE, to_display
-from ..errors import FormatError, InputError, NonFiniteError
+from ..errors import FormatError, InputError, NonFiniteError, param
 from ..space import HALF_MAX
 from .atomic import atomic_output
+from .oiio_files import oiio as _oiio
 from .oiio_files import open_input, write_pixels
 
 __all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS",
@@ -29,12 +30,6 @@ __all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OU
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
                   ".jpeg": ("uint8", False), ".tif": ("uint16", False), ".tiff": ("uint16", False)}
 LINEAR_INPUTS = (".exr", ".tif", ".tiff")
-
-
-def _oiio():
-    import OpenImageIO as oiio
-
-    return oiio
 
 
 def read_linear(path, *, display_referred: str = "refuse") -> tuple[np.ndarray, dict]:
@@ -211,7 +206,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
             amax = float(np.max(np.abs(img))) if img.size else 0.0
             if amax > HALF_MAX:
                 raise InputError(f"value {amax:.6g} exceeds the half-float maximum {HALF_MAX:g}; "
-                                 "write float32 (omit --half) or lower the exposure")
+                                 f"write float32 ({param('half', False)}) or lower the exposure")
         pixel = oiio.HALF if half else oiio.FLOAT
         spec = oiio.ImageSpec(W, H, M, pixel)
         spec.channelnames = tuple(bands)
@@ -220,7 +215,7 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
             spec.attribute("chromaticities", "float[8]", chromaticities(colour_space))
         attrs.setdefault("rendspace/colour_space", colour_space or "unspecified")
         attrs.setdefault("rendspace/linear", "true")
-        data = img.astype(np.float16) if half else img
+        data: np.ndarray = img.astype(np.float16) if half else img
         report.update({"linear": True, "pixel_type": "half" if half else "float"})
     else:
         if colour_space is None:
