@@ -58,7 +58,9 @@ def _cmd_ingest(args) -> int:
         options["white_balance"] = tuple(_parse_vector(options["white_balance"],
                                                        "--white-balance"))
     if "response" in options:
-        options["response"] = Path(options["response"])
+        from .ingest.transfer import parse_response
+
+        options["response"] = parse_response(options["response"])
     if args.manifest:
         if args.ambient or args.sun:
             raise _UsageError("--ambient and --sun go into the manifest (role, sun) with "
@@ -78,7 +80,7 @@ def _cmd_ingest(args) -> int:
                               **{**_INGEST_DEFAULTS, **options})
         plan.validate()
     inputs = [p for li in plan.lights for p in li.files]
-    if plan.response is not None:
+    if isinstance(plan.response, Path):
         inputs.append(plan.response)
     if args.manifest:
         inputs.append(Path(args.manifest))
@@ -319,9 +321,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--align-threshold", type=float, default=None, metavar="PX",
                    help="motion below this is not resampled (default 0.1 px: below what "
                    "alignment can measure)")
-    s.add_argument("--response", default=None, metavar="CURVE.json",
-                   help="camera response for 8-bit files (default: recovered from an 8-bit "
-                   "bracket, else sRGB decoding)")
+    s.add_argument("--response", default=None, metavar="srgb|linear|rec709|gamma:G|CURVE.json",
+                   help="how 8- and 16-bit files are linearised: a transfer function or a "
+                   "response-curve file (default: recovered from an 8-bit bracket, else srgb)")
     s.add_argument("--flicker", action="store_true",
                    help="correct exposure flicker between the frames of a bracket")
     s.add_argument("--half-size", action="store_true", help="RAW half-size decode (preview)")

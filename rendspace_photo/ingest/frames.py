@@ -18,6 +18,7 @@ from ..errors import FormatError, InputError
 from ..io.images import read_codes
 from .manifest import IngestPlan, LightPlan
 from .raw import is_raw, libraw_decode, to_working
+from .transfer import decode_codes
 
 __all__ = ["Frame", "RawPrefetch", "decode_frame", "is_display", "DISPLAY_CLIP"]
 
@@ -118,15 +119,7 @@ def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response
         return Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if is_display(path):
         codes, top, info = read_codes(path)
-        if response is not None and top == 255:   # a response table maps the 256 8-bit codes
-            img = response.linearise(codes)
-            info["decoded"] = f"response curve ({response.method})"
-        else:
-            import colour
-
-            img = np.asarray(colour.cctf_decoding(codes.astype(np.float32) / top,
-                                                  function="sRGB"), np.float32)
-            info["decoded"] = "sRGB EOTF"
+        img, info["decoded"] = decode_codes(codes, top, response)
         level = codes.max(axis=2).astype(np.float32) / top
         clipped = level >= DISPLAY_CLIP
         return Frame(_srgb_to(plan.colour_space, np.asarray(img, np.float32)), level, clipped,

@@ -10,7 +10,9 @@ A manifest (``rendspace ingest --manifest M.toml``)::
     align = "auto"               # off | auto | translation | euclidean | affine | homography
     subtract_ambient = true      # subtract role="ambient" frames from the light frames
     flicker = false              # robust gain correction between the frames of a bracket
-    response = "curve.json"      # camera response for 8-bit files (else sRGB decoding)
+    response = "curve.json"      # 8/16-bit decoding: srgb | linear | rec709 | gamma:G | a
+                                 # response-curve file (default: recovered from an 8-bit
+                                 # bracket, else srgb)
     half_size = false            # RAW half-size preview decode
 
     [site]                       # for sun captures given by time
@@ -118,7 +120,7 @@ class IngestPlan:
     align_threshold_px: float = 0.1
     subtract_ambient: bool = False
     flicker: bool = False
-    response: Path | None = None
+    response: object = None                  # None | Path (a curve file) | transfer.Transfer
     half_size: bool = False
     site: dict | None = None
     sky_patches: str | None = None           # the lights are sky patches, in patch order
@@ -166,8 +168,10 @@ class IngestPlan:
                              f"{list(wb)}")
         if self.align not in ALIGN_MODES:
             raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
-        if self.response is not None and not Path(self.response).is_file():
-            raise InputError(f"response file {str(self.response)!r} does not exist")
+        if self.response is not None:
+            from .transfer import parse_response
+
+            self.response = parse_response(self.response)
         if self.sky_patches is not None:
             from ..daylight.patches import get_subdivision
 
@@ -211,6 +215,15 @@ def _layer_channels(paths, layer: str, where: str, path) -> list[str]:
         raise InputError(f"{str(path)!r}: {where}: no layer {layer!r} in {str(paths[0])!r}; "
                          f"layers: {', '.join(layers) or 'none'}")
     return layers[layer]
+
+
+def _response(value: str, base: Path, path):
+    from .transfer import parse_response
+
+    try:
+        return parse_response(value, base=base)
+    except InputError as exc:
+        raise InputError(f"{str(path)!r}: [space] {exc}") from None
 
 
 def load_manifest(path) -> IngestPlan:
@@ -316,7 +329,8 @@ def load_manifest(path) -> IngestPlan:
                                           any(li.role == "ambient" for li in lights)), bool,
                                 "subtract_ambient", p),
         flicker=_typed(space.get("flicker", False), bool, "flicker", p),
-        response=None if response is None else base / _typed(response, str, "response", p),
+        response=None if response is None else _response(_typed(response, str, "response", p),
+                                                         base, p),
         half_size=_typed(space.get("half_size", False), bool, "half_size", p),
         sky_patches=(None if space.get("sky_patches") is None
                      else _typed(space["sky_patches"], str, "sky_patches", p)),

@@ -34,6 +34,7 @@ from .frames import RawPrefetch, decode_frame, is_display
 from .manifest import IngestPlan, LightPlan
 from .metadata import capture_time, read_metadata, resolve_exposure
 from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
+from .transfer import Transfer, parse_response
 
 __all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
 
@@ -160,7 +161,10 @@ def _response(plan: IngestPlan, exposures: dict):
     from . import response as resp
 
     if plan.response is not None:
-        return resp.load_response(plan.response), f"file {plan.response}"
+        given = parse_response(plan.response)
+        if isinstance(given, Transfer):
+            return given, f"given: {given.label}"
+        return resp.load_response(given), f"file {given}"
     for li in plan.lights:
         disp = [f for f in li.files if is_display(f)]
         if len(disp) >= 2 and len(disp) == len(li.files):
@@ -290,9 +294,12 @@ def _unit(info: dict, ref_exp) -> str:
     if info["kind"] == "raw":
         return "1.0 = sensor full scale" + at
     if info["kind"] == "display":
-        if str(info.get("decoded", "")).startswith("response"):
+        decoded = str(info.get("decoded", ""))
+        if decoded.startswith("response"):
             return "1.0 = code 128 through the camera response" + at
-        return "1.0 = display white through the sRGB EOTF" + at
+        if decoded == "linear":
+            return "1.0 = the top code (linear codes)" + at
+        return f"1.0 = display white through the {decoded}" + at
     return "as read (linear file)" + at
 
 
@@ -453,7 +460,9 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "white_balance": None if wb is None else {"multipliers": wb.tolist(),
                                                   "source": wb_source},
         "response": response_source,
-        "response_curve": None if response is None else response.to_json(),
+        "response_curve": (None if response is None or isinstance(response, Transfer)
+                           else response.to_json()),
+        **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),

@@ -18,9 +18,10 @@ demosaicing footprint) are marked so the fit leaves them out.
 
 8/16-bit files and video frames are display-referred: their code values ``v / (2^bits − 1)`` go
 through the sRGB EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries;
-their scale is whatever the display encoding made it. An 8-bit file fitted to a space that was
-ingested through a camera response curve (recovered from a bracket or given) goes through that
-curve instead, as the space's own frames did.
+their scale is whatever the display encoding made it. An 8/16-bit file fitted to a space that was
+ingested through a camera response curve (recovered from a bracket or given) or a given transfer
+function (``--response linear``, ``rec709``, ``gamma:G``) goes through that response instead, as
+the space's own frames did (:mod:`.transfer`).
 """
 from __future__ import annotations
 
@@ -102,20 +103,27 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
     if is_video(p):
         raise InputError(f"{str(p)!r} is a video: read its frames with video_targets (or give it "
                          "to 'rendspace fit' with -o DIRECTORY)")
-    curve = (provenance or {}).get("response_curve")
-    if curve is not None and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
+    prov = provenance or {}
+    curve, transfer = prov.get("response_curve"), prov.get("response_transfer")
+    if (curve or transfer) and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
         from ..io.images import read_codes
         from .response import ResponseCurve
+        from .transfer import Transfer, decode_codes
 
         try:
             codes, top, _ = read_codes(p)
         except FormatError:
             codes, top = None, None          # a float file: linear, read below
-        if top == 255:
-            # 8-bit like the space's own frames: through the camera response they went through
-            img = ResponseCurve.from_json(curve).linearise(codes)
-            info = {"path": str(p), "kind": "display", "decoded": "camera response of the space",
-                    "bits": 8}
+        if top is not None:
+            # 8/16-bit like the space's own frames: through the response they went through
+            response = (ResponseCurve.from_json(curve) if curve
+                        else Transfer(transfer["name"], transfer.get("gamma")))
+            img, label = decode_codes(codes, top, response)
+            label = ("camera response of the space" + (", interpolated for 16-bit codes"
+                                                        if top != 255 else "")
+                     if curve else f"{label}, the response of the space")
+            info = {"path": str(p), "kind": "display", "decoded": label,
+                    "bits": 8 if top == 255 else 16}
             img, conv = _from_srgb(img, colour_space, repr(str(p)))
             if conv is not None:
                 info["converted_to"] = conv
