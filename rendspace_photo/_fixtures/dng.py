@@ -90,7 +90,8 @@ def _rational(v: float, max_den: int = 1_000_000) -> tuple[int, int]:
 
 def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float = 100.0,
               camera: CameraModel = CameraModel(), rng=None, noise: bool = True,
-              timestamp: datetime | None = None, iso_tag: bool = True) -> dict:
+              timestamp: datetime | None = None, iso_tag: bool = True,
+              exif_values: dict | None = None, color_matrix: bool = True) -> dict:
     """Write one synthetic RAW capture of ``radiance`` as a DNG.
 
     Parameters
@@ -111,6 +112,13 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
         Written as DateTime/DateTimeOriginal, with OffsetTimeOriginal if it is time-zone aware.
     iso_tag : bool, optional
         Leave ISOSpeedRatings out when False (a file with missing metadata).
+    exif_values : dict, optional
+        Values written instead of the true ones, ``{"ExposureTime": v, "FNumber": v,
+        "ISOSpeedRatings": v}`` (``None`` leaves the tag out): placeholders such as 0, as
+        cameras without the data write them. The signal still follows ``time``/``f_number``/``iso``.
+    color_matrix : bool, optional
+        Leave ColorMatrix1 and CalibrationIlluminant1 out when False (a camera LibRaw holds
+        no matrix for).
 
     Returns
     -------
@@ -160,6 +168,14 @@ def write_dng(path, radiance, *, time: float, f_number: float = 8.0, iso: float 
     ]
     if iso_tag:
         tags.append((34855, "H", 1, (int(round(iso)),), True))     # ISOSpeedRatings
+    for name, v in (exif_values or {}).items():
+        code = {"ExposureTime": 33434, "FNumber": 33437, "ISOSpeedRatings": 34855}[name]
+        tags = [t for t in tags if t[0] != code]
+        if v is not None:
+            tags.append((code, "H", 1, (int(v),), True) if code == 34855 else
+                        (code, 10 if v < 0 else 5, 1, (0, 1) if v == 0 else _rational(v), True))
+    if not color_matrix:
+        tags = [t for t in tags if t[0] not in (50721, 50778)]
     if timestamp is not None:
         stamp = timestamp.strftime("%Y:%m:%d %H:%M:%S")
         tags += [(306, "s", 0, stamp, True), (36867, "s", 0, stamp, True)]

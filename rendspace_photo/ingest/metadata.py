@@ -21,10 +21,19 @@ from pathlib import Path
 
 from ..errors import FormatError, InputError
 
-__all__ = ["Exposure", "read_metadata", "resolve_exposure", "capture_time", "EXPOSURE_KEYS"]
+__all__ = ["Exposure", "read_metadata", "resolve_exposure", "resolve_exposures", "capture_time",
+           "EXPOSURE_KEYS", "PLAUSIBLE"]
 
 #: Keys of a manifest ``exposure = {…}`` override.
 EXPOSURE_KEYS = ("time", "f_number", "iso", "scale")
+#: Values of the metadata taken as real (inclusive ranges); anything else is a placeholder:
+#: exposure time [s] from 1 µs to a day, f-number from f/0.5 to f/512, ISO from 1 to 10⁷.
+PLAUSIBLE = {"exposure_time": (1e-6, 86400.0), "f_number": (0.5, 512.0), "iso": (1.0, 1e7)}
+#: EXIF names of the exposure fields, for messages.
+_EXIF = {"time": "ExposureTime", "f_number": "FNumber", "iso": "ISO"}
+_META_KEY = {"time": "exposure_time", "f_number": "f_number", "iso": "iso"}
+#: Neutral values of fields assumed equal across a set (they cancel in E_ref / E).
+_NEUTRAL = {"time": 1.0, "f_number": 1.0, "iso": 100.0}
 
 
 @dataclass(frozen=True)
@@ -40,17 +49,23 @@ class Exposure:
     iso: float | None = None
     scale: float | None = None
     source: str = "exif"
+    assumed: tuple = ()
 
     @property
     def value(self) -> float:
-        """Relative exposure [s] (``t·ISO/100/N²``, or ``scale``)."""
+        """Relative exposure [s] (``t·ISO/100/N²``, or ``scale``); a field in ``assumed`` (missing
+        in every frame of the set, so equal for all) counts with its neutral value (1 s, f/1,
+        ISO 100), which cancels in ``E_ref / E``."""
         if self.scale is not None:
             return float(self.scale)
-        return self.time * self.iso / 100.0 / self.f_number ** 2
+        t, n, iso = (_NEUTRAL[k] if getattr(self, k) is None else getattr(self, k)
+                     for k in ("time", "f_number", "iso"))
+        return t * iso / 100.0 / n ** 2
 
     def to_json(self) -> dict:
         return {"time": self.time, "f_number": self.f_number, "iso": self.iso,
-                "scale": self.scale, "value": self.value, "source": self.source}
+                "scale": self.scale, "value": self.value, "source": self.source,
+                "assumed": list(self.assumed)}
 
 
 def _rational(v):
@@ -64,9 +79,21 @@ def _rational(v):
         return None
 
 
-def _pos(v):
-    v = _rational(v)
-    return v if v is not None and math.isfinite(v) and v > 0 else None
+def _exposure_fields(get: dict, names: dict) -> dict:
+    """``exposure_time``, ``f_number``, ``iso`` from tags (``names``: key → tag names), the
+    implausible ones as ``None`` and listed in ``placeholders`` with the value found."""
+    out: dict = {"placeholders": {}}
+    for key, tags in names.items():
+        raw = next((get[t] for t in tags if get.get(t) is not None), None)
+        v = None if raw is None else _rational(raw)
+        lo, hi = PLAUSIBLE[key]
+        if v is not None and math.isfinite(v) and lo <= v <= hi:
+            out[key] = v
+        else:
+            out[key] = None
+            if raw is not None:
+                out["placeholders"][key] = v if v is None or math.isfinite(v) else str(v)
+    return out
 
 
 def _tiff_tags(path) -> dict:
@@ -84,9 +111,9 @@ def _tiff_tags(path) -> dict:
             gps = merged.pop("GPSTag", None)
     except (tifffile.TiffFileError, OSError, ValueError, IndexError, KeyError):
         return out
-    out["exposure_time"] = _pos(merged.get("ExposureTime"))
-    out["f_number"] = _pos(merged.get("FNumber"))
-    out["iso"] = _pos(merged.get("ISOSpeedRatings", merged.get("PhotographicSensitivity")))
+    out.update(_exposure_fields(merged, {"exposure_time": ("ExposureTime",),
+                                         "f_number": ("FNumber",),
+                                         "iso": ("ISOSpeedRatings", "PhotographicSensitivity")}))
     out["datetime"] = merged.get("DateTimeOriginal") or merged.get("DateTime")
     out["offset"] = merged.get("OffsetTimeOriginal")
     if isinstance(gps, dict):
@@ -125,9 +152,9 @@ def _oiio_tags(path) -> dict:
     finally:
         inp.close()
     return {
-        "exposure_time": _pos(get.get("ExposureTime")),
-        "f_number": _pos(get.get("FNumber")),
-        "iso": _pos(get.get("Exif:PhotographicSensitivity", get.get("Exif:ISOSpeedRatings"))),
+        **_exposure_fields(get, {"exposure_time": ("ExposureTime",), "f_number": ("FNumber",),
+                                 "iso": ("Exif:PhotographicSensitivity",
+                                         "Exif:ISOSpeedRatings")}),
         "datetime": get.get("Exif:DateTimeOriginal") or get.get("DateTime"),
         "offset": get.get("Exif:OffsetTimeOriginal"),
         "gps": _gps(get.get("GPS:Latitude"), get.get("GPS:LatitudeRef"),
@@ -149,20 +176,140 @@ def read_metadata(path, *, raw_meta: dict | None = None) -> dict:
     dict
         ``exposure_time`` [s], ``f_number``, ``iso``, ``datetime`` (EXIF text
         ``YYYY:MM:DD HH:MM:SS`` or ISO), ``offset`` (``±HH:MM``), ``gps`` (``{latitude,
-        longitude}`` [°]); any may be ``None``.
+        longitude}`` [°]); any may be ``None``. ``placeholders``: the exposure fields the file
+        holds with an implausible value (zero, negative, outside :data:`PLAUSIBLE`), which are
+        ``None`` above.
     """
     keys = ("exposure_time", "f_number", "iso", "datetime", "offset", "gps")
     if raw_meta is not None:
         tags = _tiff_tags(path)
         out = {k: tags.get(k) for k in keys}
+        out["placeholders"] = dict(tags.get("placeholders", {}))
         for k in ("exposure_time", "f_number", "iso"):
-            if raw_meta.get(k) is not None:
-                out[k] = raw_meta[k]
+            v = raw_meta.get(k)
+            if v is None or k in out["placeholders"]:
+                continue    # LibRaw's value derived from a placeholder tag is no better
+            lo, hi = PLAUSIBLE[k]
+            if lo <= v <= hi:
+                out[k] = v
+            else:
+                out[k] = None
+                out["placeholders"][k] = v
         if out["datetime"] is None and raw_meta.get("timestamp"):
             out["datetime"] = raw_meta["timestamp"]
         return out
     tags = _oiio_tags(path)
-    return {k: tags.get(k) for k in keys}
+    return {**{k: tags.get(k) for k in keys}, "placeholders": tags.get("placeholders", {})}
+
+
+def _check_override(path, override) -> dict:
+    override = dict(override or {})
+    unknown = sorted(set(override) - set(EXPOSURE_KEYS))
+    if unknown:
+        raise InputError(f"{str(path)!r}: unknown exposure key(s) {', '.join(unknown)}; valid: "
+                         f"{', '.join(EXPOSURE_KEYS)}")
+    for k, v in override.items():
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0 \
+                or not math.isfinite(v):
+            raise InputError(f"{str(path)!r}: exposure {k} must be a positive number, got {v!r}")
+    return override
+
+
+def _fields(meta: dict, override: dict) -> dict:
+    fields = {k: meta.get(m) for k, m in _META_KEY.items()}
+    fields.update({k: float(v) for k, v in override.items()})
+    return fields
+
+
+def _placeholder_note(items) -> str:
+    notes = [f"{Path(path).name}: {_EXIF[k]} {v!r}" for _, path, meta, _ in items
+             for m, v in (meta.get("placeholders") or {}).items()
+             for k in _META_KEY if _META_KEY[k] == m]
+    return (" (placeholders, taken as missing: " + ", ".join(notes[:4])
+            + (" …" if len(notes) > 4 else "") + ")") if notes else ""
+
+
+def _names(items, limit=4) -> str:
+    names = [Path(path).name for _, path, _, _ in items]
+    return ", ".join(names[:limit]) + (f" and {len(names) - limit} more" if len(names) > limit
+                                       else "")
+
+
+def resolve_exposures(frames, *, brackets=(), warn=None) -> dict:
+    """The exposures of a whole set of frames, resolved together.
+
+    Parameters
+    ----------
+    frames : sequence of (key, path, meta, override)
+        Every frame of the set: a hashable key, its path (for messages), its metadata
+        (:func:`read_metadata`, ``{}`` for a file without any) and its manifest override.
+    brackets : collection of keys
+        Frames that belong to a bracket (their exposures must be known to merge them).
+    warn : callable, optional
+        ``warn(message)`` for the assumptions made.
+
+    Returns
+    -------
+    dict
+        ``key → Exposure``, or ``key → None`` for every frame when no frame has exposure data
+        (equal exposures: the frames keep their values as read).
+
+    Raises
+    ------
+    InputError
+        A field known for some frames and missing for others (the message names both groups and
+        the placeholders found); manifest scales mixed with frames without exposure data; a
+        bracket without exposure data; bad overrides.
+    """
+    warn = warn or (lambda msg: None)
+    frames = list(frames)
+    out: dict = {}
+    plain = []
+    for key, path, meta, override in frames:
+        ov = _check_override(path, override)
+        if "scale" in ov:
+            out[key] = resolve_exposure(path, meta, ov)
+        else:
+            plain.append((key, path, meta, _fields(meta, ov), len(ov)))
+    if not plain:
+        return out
+    items = [(k, p, m, None) for k, p, m, _, _ in plain]
+    missing_everywhere = []
+    for f in ("time", "f_number", "iso"):
+        known = [it for it, (_, _, _, fl, _) in zip(items, plain) if fl[f] is not None]
+        lacking = [it for it, (_, _, _, fl, _) in zip(items, plain) if fl[f] is None]
+        if known and lacking:
+            raise InputError(
+                f"{_EXIF[f]} is known for {len(known)} of {len(items)} frames ({_names(known)}) "
+                f"but missing for {len(lacking)} ({_names(lacking)})"
+                f"{_placeholder_note(lacking)}: frames without it cannot be put on the others' "
+                f"scale; give it in the manifest (exposure = {{ {f} = … }}) for those frames")
+        if lacking:
+            missing_everywhere.append(f)
+    if len(missing_everywhere) == 3:
+        if out:
+            raise InputError(f"{len(out)} frame(s) have a manifest exposure scale but "
+                             f"{_names(items)} no exposure data: give each frame one or none")
+        in_bracket = [it for it in items if it[0] in set(brackets)]
+        if in_bracket:
+            raise InputError(f"{str(in_bracket[0][1])!r}: a bracket needs the exposure of each "
+                             f"frame and no frame has ExposureTime, FNumber or ISO"
+                             f"{_placeholder_note(in_bracket)}; give them in the manifest: "
+                             "exposure = { time = …, f_number = …, iso = … }")
+        if len(items) > 1:
+            warn(f"no frame has exposure data (ExposureTime, FNumber, ISO)"
+                 f"{_placeholder_note(items)}: the {len(items)} frames are ingested as equal "
+                 "exposures, with their values as read")
+        return {**out, **{it[0]: None for it in items}}
+    if missing_everywhere and len(items) > 1:
+        warn(f"{', '.join(_EXIF[f] for f in missing_everywhere)} missing in every frame"
+             f"{_placeholder_note(items)}: assumed equal for all {len(items)} frames")
+    for key, path, meta, fl, n_override in plain:
+        source = ("exif" if n_override == 0 else "manifest" if n_override == 3
+                  else "exif+manifest")
+        out[key] = Exposure(time=fl["time"], f_number=fl["f_number"], iso=fl["iso"],
+                            source=source, assumed=tuple(missing_everywhere))
+    return out
 
 
 def resolve_exposure(path, meta: dict, override: dict | None = None, *,
@@ -187,15 +334,7 @@ def resolve_exposure(path, meta: dict, override: dict | None = None, *,
         Unknown override keys, non-positive values, or (``required``) a missing field — the
         message names the file and the field.
     """
-    override = dict(override or {})
-    unknown = sorted(set(override) - set(EXPOSURE_KEYS))
-    if unknown:
-        raise InputError(f"{str(path)!r}: unknown exposure key(s) {', '.join(unknown)}; valid: "
-                         f"{', '.join(EXPOSURE_KEYS)}")
-    for k, v in override.items():
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0 \
-                or not math.isfinite(v):
-            raise InputError(f"{str(path)!r}: exposure {k} must be a positive number, got {v!r}")
+    override = _check_override(path, override)
     if "scale" in override:
         if len(override) > 1:
             raise InputError(f"{str(path)!r}: exposure scale replaces time/f_number/iso; give "

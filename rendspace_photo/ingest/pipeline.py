@@ -22,17 +22,18 @@ from __future__ import annotations
 
 import re
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError
+from ..errors import InputError, RendspaceWarning, ShapeError
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
 from .manifest import IngestPlan, LightPlan
-from .metadata import capture_time, read_metadata, resolve_exposure
+from .metadata import capture_time, read_metadata, resolve_exposures
 from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
 from .transfer import Transfer, parse_response
 
@@ -117,10 +118,12 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
 
 # --- frames -----------------------------------------------------------------------------------
 # --- stages -----------------------------------------------------------------------------------
-def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
-    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded."""
+def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
+    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded
+    (:func:`.metadata.resolve_exposures`: all frames together)."""
     metas: dict = {}
-    exposures: dict = {}
+    frames = []
+    brackets = set()
     for li in plan.lights:
         for f, override in zip(li.files, li.exposures):
             key = (li.name, str(f))
@@ -131,16 +134,10 @@ def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
             else:
                 meta = read_metadata(f)
             metas[key] = meta
-            exposures[key] = resolve_exposure(f, meta, override,
-                                              required=is_raw(f) or len(li.files) > 1)
-    known = [k for k, e in exposures.items() if e is not None]
-    if known and len(known) != len(exposures):
-        name, path = next(k for k, e in exposures.items() if e is None)
-        # Some frames have exposures and this one has none: it cannot be put on their scale.
-        light = next(li for li in plan.lights if li.name == name)
-        override = light.exposures[[str(f) for f in light.files].index(path)]
-        resolve_exposure(path, metas[(name, path)], override, required=True)
-    return metas, exposures
+            frames.append((key, f, meta, override))
+            if len(li.files) > 1:
+                brackets.add(key)
+    return metas, resolve_exposures(frames, brackets=brackets, warn=notice)
 
 
 def _white_balance(plan: IngestPlan):
@@ -173,7 +170,7 @@ def _response(plan: IngestPlan, exposures: dict):
                 continue           # 16-bit files: no 256-code table; they use the sRGB EOTF
             codes = [c for c, _, _ in read]
             exps = [exposures[(li.name, str(f))] for f in disp]
-            if any(e.time is None for e in exps):
+            if any(e is None or e.time is None for e in exps):
                 raise InputError(f"light {li.name!r}: response recovery needs exposure times")
             times = [e.value for e in exps]
             curve = resp.recover_response(codes, times)
@@ -343,11 +340,14 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         Bad manifests and files (see the module doc); every message names the file or light.
     """
     plan.validate()
+    # The assumptions made for the user (equal exposures, a camera-space decode) are
+    # RendspaceWarnings when no ``warn`` is given; other remarks go to ``warn`` only.
+    notice = warn or (lambda msg: warnings.warn(msg, RendspaceWarning, stacklevel=3))
     warn = warn or (lambda msg: None)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
-        metas, exposures = _metadata(plan)
+        metas, exposures = _metadata(plan, notice)
         wb, wb_source = _white_balance(plan)
         response, response_source = _response(plan, exposures)
         ref_name = plan.reference_name

@@ -206,6 +206,9 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
         warnings.append(f"no {', '.join(missing)} in the target's metadata: {own}")
     elif ref is None or ref.get("value") is None:
         warnings.append(f"the space records no reference exposure: {own}")
+    elif ref.get("assumed"):
+        warnings.append(f"the space's reference exposure assumed {', '.join(ref['assumed'])} "
+                        f"(missing in every frame): {own}")
     elif ref.get("scale") is not None:
         warnings.append(f"the space's reference exposure is a manifest scale, not t·ISO/100/N²: "
                         f"{own}")

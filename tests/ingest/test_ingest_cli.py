@@ -106,7 +106,8 @@ def _bad(kind, d, tmp_path, rng):
         return ["ingest", key, d / "small.dng", "-o", out], "different size"
     if kind == "missing_exposure":
         write_dng(d / "noiso.dng", np.full((H, W, 3), 0.2), time=1 / 60, rng=rng, iso_tag=False)
-        return ["ingest", key, d / "noiso.dng", "-o", out], "noiso.dng': no ISO"
+        return (["ingest", key, d / "noiso.dng", "-o", out],
+                "ISO is known for 1 of 2 frames (key.dng) but missing for 1 (noiso.dng)")
     if kind == "unknown_key":
         m.write_text(f'[space]\nalignment = "auto"\n[[light]]\nname = "k"\nfiles = ["{key}"]\n')
         return ["ingest", "--manifest", m, "-o", out], "unknown key(s) alignment in [space]"

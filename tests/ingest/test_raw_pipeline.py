@@ -200,11 +200,13 @@ def test_ambient_is_subtracted_without_clamping(tmp_path, scene, rng):
     assert space.kinds == ("light", "light", "ambient")
 
 
-def test_missing_iso_names_the_file_and_the_field_and_an_override_fills_it(tmp_path, scene, rng):
+def test_a_lone_dng_without_iso_ingests_and_an_override_fills_it(tmp_path, scene, rng):
     imgs, _, _ = scene
     write_dng(tmp_path / "a.dng", imgs[0], time=1 / 60, rng=rng, iso_tag=False)
-    with pytest.raises(InputError, match=r"a\.dng.*no ISO.*iso = …"):
-        ingest(plan_from_args([f"a={tmp_path / 'a.dng'}"]))
+    space, rep = ingest(plan_from_args([f"a={tmp_path / 'a.dng'}"]))
+    exp = rep["lights"][0]["files"][0]["exposure"]
+    assert exp["iso"] is None and exp["assumed"] == ["iso"] and exp["time"] == pytest.approx(1 / 60)
+    assert rep["lights"][0]["files"][0]["scale"] == 1.0
     (tmp_path / "m.toml").write_text('[[light]]\nname = "a"\nfiles = ["a.dng"]\n'
                                      'exposure = { iso = 100 }\n')
     space, rep = ingest(load_manifest(tmp_path / "m.toml"))
