@@ -52,11 +52,17 @@ def _cmd_ingest(args) -> int:
         ("align_threshold_px", args.align_threshold), ("white_balance", args.white_balance),
         ("response", args.response), ("half_size", args.half_size or None),
         ("flicker", args.flicker or None), ("subtract_ambient", args.subtract_ambient or None),
-        ("sky_patches", args.sky_patches),
+        ("sky_patches", args.sky_patches), ("camera_matrix", args.camera_matrix),
         ("reference", args.reference)) if v is not None}
     if "white_balance" in options and "," in options["white_balance"]:
         options["white_balance"] = tuple(_parse_vector(options["white_balance"],
                                                        "--white-balance"))
+    if "camera_matrix" in options:
+        try:
+            options["camera_matrix"] = [float(v) for v in options["camera_matrix"].split(",")]
+        except ValueError:
+            raise InputError(f"--camera-matrix expects 9 numbers M11,M12,…,M33, got "
+                             f"{options['camera_matrix']!r}") from None
     if "response" in options:
         from .ingest.transfer import parse_response
 
@@ -324,6 +330,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--response", default=None, metavar="srgb|linear|rec709|gamma:G|CURVE.json",
                    help="how 8- and 16-bit files are linearised: a transfer function or a "
                    "response-curve file (default: recovered from an 8-bit bracket, else srgb)")
+    s.add_argument("--camera-matrix", default=None, metavar="M11,M12,…,M33",
+                   help="camera RGB → CIE XYZ (D65), 9 numbers row by row, for RAW frames "
+                   "(replaces LibRaw's; needed for a camera LibRaw has no matrix for, which "
+                   "otherwise decodes in camera space with a warning)")
     s.add_argument("--flicker", action="store_true",
                    help="correct exposure flicker between the frames of a bracket")
     s.add_argument("--half-size", action="store_true", help="RAW half-size decode (preview)")

@@ -114,7 +114,8 @@ def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response
         img = read_layer(path, light.layer)
         return Frame(img, None, None, "linear", {"format": "openexr", "layer": light.layer})
     if is_raw(path):
-        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)
+        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space,
+                       camera_matrix=plan.camera_matrix)
         lvl = np.where(f.clipped, np.float32(1.0), f.level)
         return Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if is_display(path):

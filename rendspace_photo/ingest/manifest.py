@@ -14,6 +14,8 @@ A manifest (``rendspace ingest --manifest M.toml``)::
                                  # response-curve file (default: recovered from an 8-bit
                                  # bracket, else srgb)
     half_size = false            # RAW half-size preview decode
+    camera_matrix = [[0.41, 0.36, 0.18], [0.21, 0.72, 0.07], [0.02, 0.12, 0.95]]
+                                 # camera RGB → XYZ (D65), for cameras LibRaw has no matrix for
 
     [site]                       # for sun captures given by time
     latitude = 48.85
@@ -50,7 +52,8 @@ __all__ = ["LightPlan", "IngestPlan", "load_manifest", "check_light_name", "ALIG
 ROLES = ("light", "ambient", "sun")
 ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
 _SPACE_KEYS = {"reference", "colour_space", "white_balance", "align", "subtract_ambient",
-               "flicker", "response", "half_size", "align_threshold_px", "sky_patches"}
+               "flicker", "response", "half_size", "align_threshold_px", "sky_patches",
+               "camera_matrix"}
 _SITE_KEYS = {"latitude", "longitude", "elevation", "pressure", "temperature"}
 _LIGHT_KEYS = {"name", "files", "file", "role", "exposure", "sun", "layer"}
 _SUN_KEYS = {"time", "direction"}
@@ -124,6 +127,7 @@ class IngestPlan:
     half_size: bool = False
     site: dict | None = None
     sky_patches: str | None = None           # the lights are sky patches, in patch order
+    camera_matrix: object = None             # (3, 3) camera RGB → XYZ (D65), for RAW frames
     source: str = "cli"
 
     def validate(self) -> None:
@@ -168,6 +172,13 @@ class IngestPlan:
                              f"{list(wb)}")
         if self.align not in ALIGN_MODES:
             raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
+        if self.camera_matrix is not None:
+            from .raw import check_camera_matrix
+
+            self.camera_matrix = tuple(map(tuple, check_camera_matrix(self.camera_matrix)))
+            if self.colour_space == "camera":
+                raise InputError("a camera matrix converts camera RGB to a working space; it "
+                                 "has no use with colour space 'camera'")
         if self.response is not None:
             from .transfer import parse_response
 
@@ -215,6 +226,24 @@ def _layer_channels(paths, layer: str, where: str, path) -> list[str]:
         raise InputError(f"{str(path)!r}: {where}: no layer {layer!r} in {str(paths[0])!r}; "
                          f"layers: {', '.join(layers) or 'none'}")
     return layers[layer]
+
+
+def _camera_matrix(value, path):
+    if value is None:
+        return None
+    flat = value
+    if isinstance(value, list) and all(isinstance(r, list) for r in value):
+        flat = [v for r in value for v in r]
+    if not (isinstance(flat, list) and all(isinstance(v, (int, float))
+                                           and not isinstance(v, bool) for v in flat)):
+        raise InputError(f"{str(path)!r}: [space] camera_matrix must be 3 rows of 3 numbers "
+                         "(camera RGB → XYZ)")
+    from .raw import check_camera_matrix
+
+    try:
+        return tuple(map(tuple, check_camera_matrix(value)))
+    except InputError as exc:
+        raise InputError(f"{str(path)!r}: [space] {exc}") from None
 
 
 def _response(value: str, base: Path, path):
@@ -332,6 +361,7 @@ def load_manifest(path) -> IngestPlan:
         response=None if response is None else _response(_typed(response, str, "response", p),
                                                          base, p),
         half_size=_typed(space.get("half_size", False), bool, "half_size", p),
+        camera_matrix=_camera_matrix(space.get("camera_matrix"), p),
         sky_patches=(None if space.get("sky_patches") is None
                      else _typed(space["sky_patches"], str, "sky_patches", p)),
         site=site, source=str(p))

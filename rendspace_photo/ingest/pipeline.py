@@ -20,6 +20,7 @@ pixels, because the paper's linear algebra holds only then:
 """
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
 import warnings
@@ -130,7 +131,9 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
             if li.layer is not None:
                 meta = {}
             elif is_raw(f):
-                meta = read_metadata(f, raw_meta=raw_metadata(f))
+                rm = raw_metadata(f)
+                meta = {**read_metadata(f, raw_meta=rm), "colour_matrix": rm["colour_matrix"],
+                        "camera_white_balance": rm["camera_white_balance"]}
             else:
                 meta = read_metadata(f)
             metas[key] = meta
@@ -140,7 +143,20 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
     return metas, resolve_exposures(frames, brackets=brackets, warn=notice)
 
 
-def _white_balance(plan: IngestPlan):
+def _camera_space(plan: IngestPlan, metas: dict, notice) -> IngestPlan:
+    """Decode in camera space when a RAW frame has no colour matrix and none is given."""
+    bare = [path for (_, path), m in metas.items() if m.get("colour_matrix") is False]
+    if not bare or plan.colour_space == "camera" or plan.camera_matrix is not None:
+        return plan
+    names = ", ".join(Path(b).name for b in bare[:3]) + (" …" if len(bare) > 3 else "")
+    notice(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
+           f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
+           f"of {plan.colour_space}; give the camera RGB → XYZ matrix (--camera-matrix, "
+           "manifest camera_matrix) to decode in a working space")
+    return dataclasses.replace(plan, colour_space="camera")
+
+
+def _white_balance(plan: IngestPlan, metas: dict):
     wb = plan.white_balance
     if not isinstance(wb, str):
         w = np.asarray(wb, float).reshape(3)
@@ -148,10 +164,24 @@ def _white_balance(plan: IngestPlan):
             raise InputError(f"white-balance multipliers must be positive, got {list(wb)}")
         return w / w[1], "given"
     order = sorted(plan.lights, key=lambda li: li.name != plan.reference_name)
-    raws = [f for li in order for f in li.files if is_raw(f)]
+    raws = [(li.name, f) for li in order for f in li.files if is_raw(f)]
     if not raws:
         return None, None
-    return raw_white_balance(raws[0], source=wb), f"{wb} of {raws[0].name}"
+    name, first = raws[0]
+    meta = metas.get((name, str(first)), {})
+    if wb == "daylight" and meta.get("colour_matrix") is False:
+        # LibRaw's daylight multipliers come from the matrix; without one they are 1, 1, 1.
+        if plan.camera_matrix is not None:
+            from .raw import matrix_white_balance
+
+            return matrix_white_balance(plan.camera_matrix), "daylight of the given camera matrix"
+        # Otherwise the decode is in camera space (_camera_space): any one set of multipliers
+        # for all frames keeps it linear; the report says which.
+        shot = meta.get("camera_white_balance")
+        if shot is not None:
+            return np.asarray(shot, float), f"camera of {first.name} (no daylight without a matrix)"
+        return np.ones(3), "unit (no matrix, no as-shot multipliers)"
+    return raw_white_balance(first, source=wb), f"{wb} of {first.name}"
 
 
 def _response(plan: IngestPlan, exposures: dict):
@@ -348,7 +378,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     t = time.perf_counter()
     with libraw_messages() as caught:
         metas, exposures = _metadata(plan, notice)
-        wb, wb_source = _white_balance(plan)
+        plan = _camera_space(plan, metas, notice)
+        wb, wb_source = _white_balance(plan, metas)
         response, response_source = _response(plan, exposures)
         ref_name = plan.reference_name
         ref_light = next(li for li in plan.lights if li.name == ref_name)
@@ -463,6 +494,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "response_curve": (None if response is None or isinstance(response, Transfer)
                            else response.to_json()),
         **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
+        "camera_matrix": (None if plan.camera_matrix is None
+                          else [list(r) for r in plan.camera_matrix]),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),

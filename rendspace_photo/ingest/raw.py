@@ -15,6 +15,17 @@ float:
 
 with ``c`` the raw counts, ``b``/``w_l`` the black and white levels, ``w`` the multipliers
 (green = 1) and ``M_{sRGB←cam}`` LibRaw's ``rgb_cam`` (derived from the camera's XYZ matrix).
+
+A camera LibRaw holds no colour matrix for (an old Kodak DC50, a DNG without ColorMatrix1)
+decodes in camera space (``colour_space='camera'``: white-balanced camera RGB, no matrix), or
+through a matrix the user gives (``camera_matrix``, :func:`check_camera_matrix`): 3×3, **camera
+RGB → CIE XYZ** (D65 white, Y = 1 for the white), applied to the camera signal as a fraction of
+full scale *before* white balance, so the result does not depend on the multipliers:
+
+.. math:: \\rho_{work} = M_{work \\leftarrow XYZ}\\, M_{user}\\, \\frac{c - b}{w_l - b}
+
+(``M_{work←XYZ}`` Bradford-adapted from D65 to the working space's white). A colour-checker
+calibration gives such a matrix directly; a DNG ColorMatrix (XYZ → camera) is its inverse.
 """
 from __future__ import annotations
 
@@ -27,7 +38,8 @@ import numpy as np
 from ..errors import FormatError, InputError
 
 __all__ = ["RAW_EXTENSIONS", "RawFrame", "LibRawOutput", "decode_raw", "libraw_decode",
-           "to_working", "libraw_messages", "raw_metadata", "raw_white_balance", "is_raw"]
+           "to_working", "libraw_messages", "raw_metadata", "raw_white_balance", "is_raw",
+           "check_camera_matrix", "matrix_white_balance", "usable_matrix"]
 
 #: File extensions decoded through rawpy.
 RAW_EXTENSIONS = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".raf", ".orf",
@@ -128,12 +140,64 @@ def raw_white_balance(path, *, source: str = "daylight") -> np.ndarray:
     return w
 
 
-def _working_matrix(colour_space: str, rgb_cam: np.ndarray) -> np.ndarray:
+def usable_matrix(rgb_cam) -> bool:
+    """Whether LibRaw's ``rgb_cam`` is a real matrix (LibRaw gives zeros for unknown cameras)."""
+    m = np.asarray(rgb_cam, float)
+    return bool(m.shape == (3, 3) and np.all(np.isfinite(m)) and abs(np.linalg.det(m)) >= 1e-8)
+
+
+def check_camera_matrix(values) -> np.ndarray:
+    """A user's camera RGB → XYZ matrix: 9 numbers (row-major) or 3×3 → (3, 3) float64.
+
+    Raises
+    ------
+    InputError
+        Not 3×3 numbers, not finite, or singular (no inverse: some colours would merge).
+    """
+    try:
+        m = np.asarray(values, float)
+    except (TypeError, ValueError):
+        raise InputError(f"camera matrix must be 9 numbers (camera RGB → XYZ, row by row), got "
+                         f"{values!r}") from None
+    if m.size != 9 or m.ndim not in (1, 2) or (m.ndim == 2 and m.shape != (3, 3)):
+        raise InputError(f"camera matrix must be 3×3 (9 numbers, camera RGB → XYZ, row by "
+                         f"row), got shape {m.shape}")
+    m = m.reshape(3, 3)
+    if not np.all(np.isfinite(m)):
+        raise InputError("camera matrix holds NaN or infinite values")
+    if abs(np.linalg.det(m)) < 1e-8 * max(1.0, float(np.abs(m).max()) ** 3):
+        raise InputError("camera matrix is singular (determinant ≈ 0): it maps different "
+                         "colours to the same XYZ")
+    return m
+
+
+def matrix_white_balance(camera_matrix) -> np.ndarray:
+    """Daylight multipliers (R, G, B), green = 1, of a camera RGB → XYZ matrix: those that make
+    the camera's signal of the D65 white neutral, ``w ∝ 1 / (M⁻¹ · XYZ_{D65})``."""
+    from ..colourspaces import rgb_to_xyz
+
+    white = rgb_to_xyz("linear-srgb") @ np.ones(3)       # D65, Y = 1
+    signal = np.linalg.solve(check_camera_matrix(camera_matrix), white)
+    if np.any(signal <= 0):
+        raise InputError("camera matrix gives a non-positive camera signal for the D65 white; "
+                         "give the white balance (R,G,B multipliers)")
+    w = 1.0 / signal
+    return w / w[1]
+
+
+def _working_matrix(colour_space: str, rgb_cam, camera_matrix=None, wb=None) -> np.ndarray:
     """(3, 3) white-balanced camera RGB → working space."""
     if colour_space == "camera":
         return np.eye(3)
-    from ..colourspaces import srgb_to_working_matrix
+    from ..colourspaces import rgb_to_xyz, srgb_to_working_matrix
 
+    if camera_matrix is not None:
+        xyz_to_work = srgb_to_working_matrix(colour_space) @ np.linalg.inv(
+            rgb_to_xyz("linear-srgb"))
+        return xyz_to_work @ check_camera_matrix(camera_matrix) @ np.diag(1.0 / np.asarray(wb))
+    if rgb_cam is None:
+        raise InputError("no usable camera colour matrix: decode with colour space 'camera' or "
+                         "give the matrix (--camera-matrix, camera RGB → XYZ)")
     return srgb_to_working_matrix(colour_space) @ rgb_cam
 
 
@@ -144,6 +208,7 @@ def _meta(raw) -> dict:
         "camera_white_balance": _list_or_none(_normalised_wb(raw.camera_whitebalance)),
         "daylight_white_balance": _list_or_none(_normalised_wb(raw.daylight_whitebalance)),
         "rgb_cam": np.asarray(raw.color_matrix, float)[:, :3].tolist(),
+        "colour_matrix": usable_matrix(np.asarray(raw.color_matrix, float)[:, :3]),
         "exposure_time": _positive_or_none(other.shutter_speed),
         "f_number": _positive_or_none(other.aperture),
         "iso": _positive_or_none(other.iso_speed),
@@ -172,7 +237,8 @@ class LibRawOutput:
     path: Path
     rgb: np.ndarray              # (H, W, 3) uint16, camera RGB × wb / max(wb), 65535 = full scale
     mosaic_clip: np.ndarray      # (H_raw, W_raw) bool, photosites at the saturation level
-    rgb_cam: np.ndarray          # (3, 3) LibRaw's sRGB ← white-balanced camera matrix
+    rgb_cam: np.ndarray | None   # (3, 3) LibRaw's sRGB ← white-balanced camera matrix (None:
+    #                              LibRaw has none for this camera)
     white_balance: np.ndarray    # (3,) the multipliers applied (green = 1)
     meta: dict
     half_size: bool
@@ -235,18 +301,30 @@ def libraw_decode(path, *, white_balance, half_size: bool = False) -> LibRawOutp
         except rawpy.LibRawError as exc:
             raise FormatError(f"{str(p)!r}: LibRaw could not decode it ({type(exc).__name__}: "
                               f"{exc})") from None
-    if not np.all(np.isfinite(rgb_cam)) or abs(np.linalg.det(rgb_cam)) < 1e-8:
-        raise FormatError(f"{str(p)!r} has no usable camera colour matrix")
+    if not usable_matrix(rgb_cam):
+        rgb_cam = None         # camera space or a user's matrix only (to_working)
     return LibRawOutput(p, np.ascontiguousarray(rgb), mosaic_clip, rgb_cam, wb, meta, half_size)
 
 
-def to_working(out: LibRawOutput, *, colour_space: str = "linear-srgb") -> RawFrame:
-    """The float part of :func:`decode_raw`: camera → working matrix, levels, clip mask."""
+def to_working(out: LibRawOutput, *, colour_space: str = "linear-srgb",
+               camera_matrix=None) -> RawFrame:
+    """The float part of :func:`decode_raw`: camera → working matrix, levels, clip mask.
+
+    Raises
+    ------
+    InputError
+        The camera has no usable colour matrix, and neither ``colour_space='camera'`` nor a
+        ``camera_matrix`` was given.
+    """
     wb = out.white_balance
     top = float(wb.max())
     # rgb = signal · wb / max(wb) · 65535: undo the 1/max(wb) in the matrix, and the whole
     # multiplier for the level (the signal as a fraction of full scale, before balance).
-    m = (_working_matrix(colour_space, out.rgb_cam) * (top / 65535.0)).astype(np.float32)
+    try:
+        work = _working_matrix(colour_space, out.rgb_cam, camera_matrix, wb)
+    except InputError as exc:
+        raise InputError(f"{str(out.path)!r}: {exc}") from None
+    m = (work * (top / 65535.0)).astype(np.float32)
     inv = (top / wb / 65535.0).astype(np.float32)
     image = np.empty(out.rgb.shape, np.float32)
     level = np.empty(out.rgb.shape[:2], np.float32)
@@ -265,7 +343,7 @@ def to_working(out: LibRawOutput, *, colour_space: str = "linear-srgb") -> RawFr
 
 
 def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
-               half_size: bool = False) -> RawFrame:
+               half_size: bool = False, camera_matrix=None) -> RawFrame:
     """Decode a RAW file to linear float in the working space.
 
     Parameters
@@ -281,9 +359,14 @@ def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
     half_size : bool, optional
         LibRaw's half-size decode (one pixel per 2×2 CFA tile, no demosaicing): a quarter of the
         pixels, for previews.
+    camera_matrix : (3, 3) array_like, optional
+        Camera RGB → XYZ (D65) in place of LibRaw's matrix (see the module notes); needed for a
+        camera without one unless ``colour_space='camera'``.
 
     Raises
     ------
+    InputError
+        No usable colour matrix and neither ``camera`` nor ``camera_matrix``.
     FormatError
         Missing, unreadable, truncated or unsupported files, and LibRaw errors during decoding
         (with what LibRaw printed, see :func:`libraw_messages`).
@@ -293,7 +376,7 @@ def decode_raw(path, *, white_balance, colour_space: str = "linear-srgb",
         raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
     with libraw_messages():
         out = libraw_decode(path, white_balance=wb, half_size=half_size)
-    return to_working(out, colour_space=colour_space)
+    return to_working(out, colour_space=colour_space, camera_matrix=camera_matrix)
 
 
 class libraw_messages:  # noqa: N801 (a context manager used like a function)

@@ -193,7 +193,8 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
         warnings.append("the space records no RAW white balance: the target is decoded with its "
                         f"own daylight multipliers ({', '.join(_fraction(v) for v in wb)})")
     half = bool(prov.get("half_size", False))
-    frame = decode_raw(p, white_balance=wb, colour_space=colour_space, half_size=half)
+    frame = decode_raw(p, white_balance=wb, colour_space=colour_space, half_size=half,
+                       camera_matrix=prov.get("camera_matrix"))
     meta = read_metadata(p, raw_meta=frame.meta)
     exposure = resolve_exposure(p, meta, None, required=False)
     ref = prov.get("reference_exposure") or None
