@@ -153,43 +153,123 @@ def _cmd_info(args) -> int:
     return 0
 
 
-def _cmd_relight(args) -> int:
+def _relight_outputs(args) -> tuple[list[Path], Path | None, bool]:
+    """The output file of each look: ``-o FILE`` for one look, ``-o DIR/`` for any number
+    (``DIR/<look stem>.<--format>``); the directory to create, if any; whether it is a batch."""
+    looks = [Path(p) for p in args.look or ()]
+    out = Path(args.output)
+    batch = str(args.output).endswith(("/", "\\")) or out.is_dir() or len(looks) > 1
+    if not batch:
+        if args.format is not None:
+            raise InputError("--format goes with -o DIR/ (the extension of -o says the format)")
+        return [out], None, False
+    if not looks:
+        raise InputError("-o DIR/ writes one file per --look; give at least one --look")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"with several --look, -o is a directory; {str(out)!r} is a file")
+    if not out.is_dir() and not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise InputError(f"output directory {str(out.parent)!r} does not exist")
+    stems = [p.stem for p in looks]
+    twins = sorted({t for t in stems if stems.count(t) > 1})
+    if twins:
+        raise InputError(f"looks {', '.join(twins)} have the same name and would write the same "
+                         f"file in {str(out)!r}; rename one")
+    ext = "." + (args.format or "exr")
+    return [out / f"{t}{ext}" for t in stems], (None if out.is_dir() else out), True
+
+
+def _relight_jobs(args, outputs) -> tuple:
+    """Validate the outputs and looks, load the space once: the space and one job per look."""
     from .io.atomic import check_not_input, check_output
     from .io.store import load_space
     from .relight import load_look
-    from .relight.output import relight_to_file
 
-    check_output(args.output, force=args.force)
-    is_exr = Path(args.output).suffix.lower() == ".exr"
+    for o in outputs:
+        check_output(o, force=args.force)
+    is_exr = outputs[0].suffix.lower() == ".exr"
     if args.half and not is_exr:
         raise InputError("--half applies to EXR output only")
     if args.display is not None and is_exr:
         raise InputError("--display applies to PNG/JPEG/TIFF output; EXR stays linear")
-    inputs = [args.space] + ([args.look] if args.look else [])
-    check_not_input(args.output, inputs)
-    look = load_look(args.look) if args.look else None
+    inputs = [args.space] + list(args.look or ())
+    for o in outputs:
+        check_not_input(o, inputs)
+    looks = [load_look(p) for p in args.look] if args.look else [None]
     space = load_space(args.space)
-    weights = dict(look.weights) if look else {}
-    weights.update(_parse_sets(args.set))
-    if args.only is not None:
-        only = args.only.split(",")
+    sets = _parse_sets(args.set)
+    jobs = []
+    for o, look in zip(outputs, looks):
+        weights = dict(look.weights) if look else {}
+        weights.update(sets)
+        if args.only is not None:
+            only = args.only.split(",")
+        else:
+            only = list(look.only) if look and look.only else None
+        jobs.append({"path": o, "weights": weights, "only": only,
+                     "exposure": (look.exposure if look else 0.0) + args.exposure,
+                     "output_matrix": look.output_matrix if look else None,
+                     "output_colour_space": look.output_colour_space if look else None})
+    return space, jobs
+
+
+def _cmd_relight(args) -> int:
+    from .relight.output import relight_many
+
+    outputs, new_dir, batch = _relight_outputs(args)
+    if new_dir is not None:
+        new_dir.mkdir()
+    try:
+        space, jobs = _relight_jobs(args, outputs)
+        reps = relight_many(space, jobs, half=args.half, display=args.display or "srgb",
+                            force=args.force, source=str(args.space))
+    except BaseException:
+        if new_dir is not None and not any(new_dir.iterdir()):
+            new_dir.rmdir()     # the folder this command made goes with its outputs
+        raise
+    texts = []
+    for rep, job, look_path in zip(reps, jobs, args.look or [None]):
+        rep.update({"space": str(args.space), "weights": dict(job["weights"]),
+                    "only": job["only"], "look": None if look_path is None else str(look_path)})
+        text = f"wrote {rep['path']} ({rep['format']}, {rep['width']}×{rep['height']}"
+        if rep.get("clipped"):
+            c = rep["clipped"]
+            text += (f", {c['display']}" if "display" in c else f", {rep['display']}")
+            text += (f"; clipped: {100 * c['over_fraction']:.2f}% over, "
+                     f"{100 * c['under_fraction']:.2f}% under")
+        texts.append(text + f") in {rep['relight_seconds'] * 1000:.1f} ms")
+    if not batch:
+        _emit(args, reps[0], texts[0])
     else:
-        only = list(look.only) if look and look.only else None
-    exposure = (look.exposure if look else 0.0) + args.exposure
-    rep = relight_to_file(space, args.output, weights=weights, only=only, exposure=exposure,
-                          output_matrix=look.output_matrix if look else None,
-                          output_colour_space=look.output_colour_space if look else None,
-                          half=args.half, display=args.display or "srgb", force=args.force,
-                          source=str(args.space))
-    t_relight = rep["relight_seconds"]
-    rep.update({"space": str(args.space), "weights": dict(weights), "only": only})
-    text = f"wrote {args.output} ({rep['format']}, {rep['width']}×{rep['height']}"
-    if rep.get("clipped"):
-        c = rep["clipped"]
-        text += (f", {c['display']}" if "display" in c else f", {rep['display']}")
-        text += (f"; clipped: {100 * c['over_fraction']:.2f}% over, "
-                 f"{100 * c['under_fraction']:.2f}% under")
-    text += f") in {t_relight * 1000:.1f} ms"
+        _emit(args, {"outputs": reps, "space": str(args.space)}, "\n".join(texts))
+    return 0
+
+
+def _cmd_sheet(args) -> int:
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+    from .relight import load_look
+    from .relight.sheet import space_sheet
+
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg", ".tif", ".tiff"):
+        raise InputError(f"a contact sheet is a display image: -o must be .png, .jpg or .tif, "
+                         f"got {args.output!r}")
+    check_output(out, force=args.force)
+    check_not_input(out, [args.space, *(args.look or ())])
+    looks = [(Path(p).stem, load_look(p)) for p in args.look or ()]
+    space = load_space(args.space)
+    sheet, info = space_sheet(space, looks, tile_width=args.tile_width, exposure=args.exposure,
+                              columns=args.columns, progress=_progress(args.json))
+    _end_bar()
+    rep = write_image(out, sheet, colour_space=space.colour_space, display=args.display,
+                      force=args.force, metadata={"rendspace/source": str(args.space)})
+    rep.update(info, space=str(args.space),
+               note="display-encoded preview of linear data (one exposure for every tile)")
+    text = (f"wrote {out}: {len(info['tiles'])} tiles ({space.n_lights} lights alone, "
+            f"{len(looks)} looks) of {info['tile_size'][0]}×{info['tile_size'][1]} px, a "
+            f"{args.display} preview of linear data at exposure {info['exposure']:+.2f} EV "
+            f"({info['exposure_source']})")
     _emit(args, rep, text)
     return 0
 
@@ -354,9 +434,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Relight: every light keeps weight 1 unless set; "
                        "VALUE is 1.5, 0.5,0.4,0.3, 3200K, +1ev, D65, or factors joined by '*'.")
     s.add_argument("space", metavar="SPACE.exr")
-    s.add_argument("-o", "--output", required=True, metavar="OUT.(exr|png|jpg|tif)")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.(exr|png|jpg|tif)|DIR/",
+                   help="the image; a directory for one file per --look (DIR/<look>.<format>)")
     s.add_argument("--set", action="append", metavar="NAME=VALUE", help="weight of one light")
-    s.add_argument("--look", metavar="LOOK.json", help='{"weights": {...}} file')
+    s.add_argument("--look", action="append", metavar="LOOK.json",
+                   help='{"weights": {...}} file; repeat it with -o DIR/ for several looks of '
+                   "one load of the space, written all or none")
+    s.add_argument("--format", default=None, choices=["exr", "png", "jpg", "tif"],
+                   help="file type of the looks in -o DIR/ (default exr, linear)")
     s.add_argument("--only", metavar="N1,N2", help="keep only these lights")
     s.add_argument("--exposure", type=float, default=0.0, metavar="EV",
                    help="global exposure in stops (use --exposure=-1 for negatives)")
@@ -365,6 +450,23 @@ def build_parser() -> argparse.ArgumentParser:
                    help="display encoding of PNG/JPEG/TIFF output (default srgb)")
     s.add_argument("--force", action="store_true", help="replace an existing output")
     s.set_defaults(func=_cmd_relight)
+
+    s = sub.add_parser("sheet", parents=[common], help="contact sheet of the lights and looks",
+                       description="One image of every light alone and every --look, labelled: "
+                       "a display-encoded preview of the linear data, every tile at one "
+                       "exposure (default: the all-lights-on image's 99.5th percentile at 0.9).")
+    s.add_argument("space", metavar="SPACE.exr")
+    s.add_argument("-o", "--output", required=True, metavar="SHEET.(png|jpg|tif)")
+    s.add_argument("--look", action="append", metavar="LOOK.json", help="add a look's tile "
+                   "(repeatable)")
+    s.add_argument("--tile-width", type=int, default=320, metavar="PX",
+                   help="tile width (default 320; smaller frames are not enlarged)")
+    s.add_argument("--columns", type=int, default=None, help="tiles per row")
+    s.add_argument("--exposure", type=float, default=None, metavar="EV",
+                   help="display exposure of every tile (default: automatic, reported)")
+    s.add_argument("--display", default="srgb", choices=["srgb", "display-p3"])
+    s.add_argument("--force", action="store_true", help="replace an existing output")
+    s.set_defaults(func=_cmd_sheet)
 
     s = sub.add_parser("mix", parents=[common], help="live light mixer in the browser",
                        description="Serve a page that relights the space live (sliders per "
@@ -399,6 +501,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ridge λ relative to the Gram's mean diagonal")
     s.add_argument("--mask", metavar="M.png", help="fit where white, ignore where black")
     s.add_argument("--robust", choices=["huber"], help="IRLS against outliers")
+    s.add_argument("--exclude", action="append", metavar="NAME",
+                   help="leave this light out of the basis (repeatable; leave-one-out "
+                   "evaluation without re-ingesting); FIT.json gives it weight 0")
     s.add_argument("--image", metavar="OUT", help="also write the fitted image")
     s.add_argument("--residual", metavar="OUT", help="also write the residual (|r| for PNG)")
     s.add_argument("--sun", action="store_true", help="also recover the sun direction of a "
@@ -538,8 +643,8 @@ def main(argv=None) -> int:
         _check_option_values(argv)
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise _UsageError("a command is required: ingest, info, relight, mix, fit, sun, "
-                              "plan, daylight, demo or bench (see 'rendspace --help')")
+            raise _UsageError("a command is required: ingest, info, relight, sheet, mix, fit, "
+                              "sun, plan, daylight, demo or bench (see 'rendspace --help')")
         return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

@@ -107,6 +107,9 @@ def cmd_fit(args) -> int:
         site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
     if args.cloudiness is not None and not args.sun:
         raise InputError("--cloudiness goes with --sun")
+    if args.exclude and args.sun:
+        raise InputError("--exclude fits the other lights' weights; --sun recovers the sun from "
+                         "every sun capture: use one or the other")
     cloudiness = _parse_cloudiness(args.cloudiness, allow_fit=True)
     bounds = _parse_bounds(args.bounds)
     if args.ridge < 0:
@@ -158,6 +161,10 @@ def cmd_fit(args) -> int:
                          f"{args.output!r} (the fitted image goes to --image)")
     _check_extra_formats(extra)
     space = load_space(args.space)
+    unknown = [n for n in args.exclude or () if n not in space.names]
+    if unknown:
+        raise InputError(f"--exclude names unknown light(s) {', '.join(unknown)}; lights: "
+                         f"{', '.join(space.names)}")
     from .colourspaces import is_rgb_space
 
     if len({Path(o).resolve() for o in outs + extra}) != len(outs + extra):
@@ -172,7 +179,7 @@ def cmd_fit(args) -> int:
     for t, tgt, o in _fit_targets(args, space, target, targets, outs, file_warnings.append):
         t0 = time.perf_counter()
         res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
-                  ridge=args.ridge, mask=mask, robust=args.robust)
+                  ridge=args.ridge, mask=mask, robust=args.robust, leave_out=args.exclude or ())
         obj = res.to_json()
         if args.sun:
             from .inverse.sun import recover_sun, sun_times

@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .colourspaces import luminance_weights
 from .errors import InputError
 from .io.atomic import atomic_output
 from .io.images import write_image
 from .io.store import load_space
 from .relight import relight
+from .relight.sheet import auto_exposure as _auto_exposure
+from .relight.sheet import contact_sheet
 from .space import LightInfo, RenderingSpace
 
 __all__ = ["run_demo", "DEMO_LOOKS", "contact_sheet"]
@@ -39,41 +40,6 @@ DEMO_LOOKS: dict[str, dict] = {
                 "lamp": {"kelvin": 2700, "intensity": 6.0}, "ambient": 0.5},
     "key_negative": {"key": -0.4, "fill": {"ev": 1}},
 }
-
-
-def _label(tile: np.ndarray, text: str) -> np.ndarray:
-    import cv2
-
-    out = tile.copy()
-    h = max(14, tile.shape[0] // 14)
-    out[:h] *= 0.35
-    scale = h / 30.0
-    mask = np.zeros(out.shape[:2], np.uint8)  # OpenCV draws text on 8-bit images only
-    cv2.putText(mask, text, (4, int(h * 0.78)), cv2.FONT_HERSHEY_SIMPLEX, scale, 255,
-                max(1, int(round(scale * 1.5))), cv2.LINE_AA)
-    a = (mask.astype(np.float32) / 255.0)[:, :, None]
-    return out * (1.0 - a) + a  # white text, anti-aliased
-
-
-def contact_sheet(tiles: list[tuple[str, np.ndarray]], *, columns: int,
-                  gap: int = 4) -> np.ndarray:
-    """Labelled grid of linear ``(H, W, 3)`` images, linear (encode it for display)."""
-    H, W, _ = tiles[0][1].shape
-    rows = -(-len(tiles) // columns)
-    sheet = np.zeros((rows * H + (rows + 1) * gap, columns * W + (columns + 1) * gap, 3),
-                     np.float32)
-    for i, (name, img) in enumerate(tiles):
-        r, c = divmod(i, columns)
-        y, x = gap + r * (H + gap), gap + c * (W + gap)
-        sheet[y:y + H, x:x + W] = _label(np.asarray(img, np.float32), name)
-    return sheet
-
-
-def _auto_exposure(img: np.ndarray, colour_space: str) -> float:
-    """Stops that put the 99.5th percentile of luminance at 0.9 (display only, reported)."""
-    Y = img.reshape(-1, 3) @ luminance_weights(colour_space)
-    p = float(np.percentile(Y, 99.5))
-    return float(np.log2(0.9 / p)) if p > 0 else 0.0
 
 
 def run_demo(directory="demo_out", *, force: bool = False, width: int = 480, height: int = 360,

@@ -415,7 +415,9 @@ def _case_ingest(kind, tmp_path, paths, rng):
         spec.attribute("Exif:PhotographicSensitivity", 100)
         buf = oiio.ImageBuf(spec)
         assert buf.write(str(d / "photo.jpg"))
-        return [k, d / "photo.jpg", "-o", out], "key.exr': no ExposureTime, FNumber, ISO", out
+        return ([k, d / "photo.jpg", "-o", out],
+                "ExposureTime is known for 1 of 2 frames (photo.jpg) but missing for 1 (key.exr)",
+                out)
     if kind == "sizes_differ":
         small = write_exr(d / "small.exr", rng.uniform(0.1, 1, (H // 2, W, 3)))
         return [k, small, "-o", out], "different size", out

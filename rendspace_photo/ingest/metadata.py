@@ -235,7 +235,7 @@ def _names(items, limit=4) -> str:
                                        else "")
 
 
-def resolve_exposures(frames, *, brackets=(), warn=None) -> dict:
+def resolve_exposures(frames, *, brackets=(), linear=(), warn=None) -> dict:
     """The exposures of a whole set of frames, resolved together.
 
     Parameters
@@ -245,6 +245,9 @@ def resolve_exposures(frames, *, brackets=(), warn=None) -> dict:
         (:func:`read_metadata`, ``{}`` for a file without any) and its manifest override.
     brackets : collection of keys
         Frames that belong to a bracket (their exposures must be known to merge them).
+    linear : collection of keys
+        Linear float frames (EXR, float TIFF, layers: renders), for which no exposure data is the
+        rule: a set of them alone ingests as equal exposures without a warning.
     warn : callable, optional
         ``warn(message)`` for the assumptions made.
 
@@ -293,10 +296,10 @@ def resolve_exposures(frames, *, brackets=(), warn=None) -> dict:
         in_bracket = [it for it in items if it[0] in set(brackets)]
         if in_bracket:
             raise InputError(f"{str(in_bracket[0][1])!r}: a bracket needs the exposure of each "
-                             f"frame and no frame has ExposureTime, FNumber or ISO"
+                             f"frame: no ExposureTime, FNumber or ISO in any frame"
                              f"{_placeholder_note(in_bracket)}; give them in the manifest: "
                              "exposure = { time = …, f_number = …, iso = … }")
-        if len(items) > 1:
+        if len(items) > 1 and any(it[0] not in set(linear) for it in items):
             warn(f"no frame has exposure data (ExposureTime, FNumber, ISO)"
                  f"{_placeholder_note(items)}: the {len(items)} frames are ingested as equal "
                  "exposures, with their values as read")

@@ -124,7 +124,7 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
     (:func:`.metadata.resolve_exposures`: all frames together)."""
     metas: dict = {}
     frames = []
-    brackets = set()
+    brackets, linear = set(), set()
     for li in plan.lights:
         for f, override in zip(li.files, li.exposures):
             key = (li.name, str(f))
@@ -136,11 +136,13 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
                         "camera_white_balance": rm["camera_white_balance"]}
             else:
                 meta = read_metadata(f)
+            if li.layer is not None or not (is_raw(f) or is_display(f)):
+                linear.add(key)
             metas[key] = meta
             frames.append((key, f, meta, override))
             if len(li.files) > 1:
                 brackets.add(key)
-    return metas, resolve_exposures(frames, brackets=brackets, warn=notice)
+    return metas, resolve_exposures(frames, brackets=brackets, linear=linear, warn=notice)
 
 
 def _camera_space(plan: IngestPlan, metas: dict, notice) -> IngestPlan:

@@ -12,6 +12,7 @@ solved through the Gram matrix ``G_ij = I_i · I_j`` and ``c_i = I · I_i`` (pap
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,6 +55,9 @@ class FitResult:
     target_info : dict or None
         How a target file was decoded (:attr:`~rendspace_photo.ingest.target.TargetImage.info`:
         white balance, exposure scale, clipped pixels of a RAW target); ``None`` for an array.
+    excluded : list of str
+        Lights left out of the fit (``leave_out``): weight 0 in ``weights`` (so the look relights
+        without them), absent from ``matrices`` and ``image``, which are those of the others.
     """
 
     weights: dict
@@ -73,6 +77,7 @@ class FitResult:
     robust: dict | None = None
     warnings: list = field(default_factory=list)
     target_info: dict | None = None
+    excluded: list = field(default_factory=list)
     _space: object = field(default=None, repr=False)
     _target: np.ndarray | None = field(default=None, repr=False)
     _image: np.ndarray | None = field(default=None, repr=False)
@@ -99,6 +104,7 @@ class FitResult:
             "dead": self.dead, "pixels_used": self.pixels_used,
             "nonfinite_target_pixels": self.nonfinite_target_pixels, "robust": self.robust,
             "warnings": self.warnings, "target_read": self.target_info,
+            **({"excluded": self.excluded} if self.excluded else {}),
         }
 
 
@@ -189,6 +195,30 @@ def _look_weights(mode, W, names):
     return out
 
 
+def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
+    """:func:`fit` on the space without the lights ``leave_out``; they get weight 0."""
+    from ..space import RenderingSpace
+
+    unknown = [n for n in leave_out if n not in space.names]
+    if unknown:
+        raise InputError(f"cannot leave out unknown light(s) {', '.join(unknown)}; lights: "
+                         f"{', '.join(space.names)}")
+    gone = set(leave_out)
+    keep = [i for i, n in enumerate(space.names) if n not in gone]
+    if not keep:
+        raise InputError("every light is left out: nothing remains to fit with")
+    sub = RenderingSpace(space.images[keep], [space.names[i] for i in keep],
+                         lights=[space.lights[i] for i in keep], colour_space=space.colour_space,
+                         bands=space.bands, provenance=space.provenance)
+    res = fit(sub, target, **options)
+    C = space.n_bands
+    zero = {"scalar": 0.0, "rgb": [0.0] * C, "matrix": {"matrix": np.zeros((C, C)).tolist()}}
+    res.weights = {n: res.weights[n] if n not in gone else zero[res.mode] for n in space.names}
+    res.contribution = {n: res.contribution.get(n, 0.0) for n in space.names}
+    res.excluded = [n for n in space.names if n in gone]
+    return res
+
+
 def _solve_all(space, mode, target, w, cons, gram):
     names = list(space.names)
     N, C = space.n_lights, space.n_bands
@@ -236,7 +266,7 @@ def _cached_gram(space, mode):
 
 def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=None,
         ridge: float = 0.0, mask=None, robust: str | None = None, max_iter: int = 20,
-        tol: float = 1e-6) -> FitResult:
+        tol: float = 1e-6, leave_out: Sequence[str] = ()) -> FitResult:
     """Fit module weights of ``space`` to a target image.
 
     Parameters
@@ -265,11 +295,19 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         between frames stop pulling. The reported residuals are then the Huber-weighted ones.
     max_iter, tol : optional
         IRLS iterations and the relative weight-change that stops them.
+    leave_out : sequence of str, optional
+        Lights to leave out of the basis (leave-one-out evaluation: how well do the others
+        explain a target?). They get weight 0 in the result's look; memory: a copy of the
+        other lights' images for the duration of the fit.
 
     Returns
     -------
     FitResult
     """
+    if leave_out:
+        return _fit_leaving_out(space, target, list(leave_out), mode=mode, nonneg=nonneg,
+                                bounds=bounds, ridge=ridge, mask=mask, robust=robust,
+                                max_iter=max_iter, tol=tol)
     if mode not in MODES:
         raise InputError(f"unknown fit mode {mode!r}; valid: {', '.join(MODES)}")
     if robust is not None and robust not in _ROBUST:
