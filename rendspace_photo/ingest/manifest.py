@@ -128,6 +128,7 @@ class IngestPlan:
     site: dict | None = None
     sky_patches: str | None = None           # the lights are sky patches, in patch order
     camera_matrix: object = None             # (3, 3) camera RGB → XYZ (D65), for RAW frames
+    derived_names: dict = field(default_factory=dict)   # light name → the file stem it came from
     source: str = "cli"
 
     def validate(self) -> None:

@@ -38,7 +38,8 @@ from .metadata import capture_time, read_metadata, resolve_exposures
 from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
 from .transfer import Transfer, parse_response
 
-__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
+__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "light_name_of",
+           "STAGES"]
 
 _NAME_ARG = re.compile(r"^([^=/\\]+)=(.+)$")
 #: The timed stages of an ingest, in order (``report["seconds"]``).
@@ -46,7 +47,8 @@ STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stac
 
 
 def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
-    """``[NAME=]FILE`` arguments → ``(name, path)`` pairs; a plain path is named by its stem.
+    """``[NAME=]FILE`` arguments → ``(name, path)`` pairs; a plain path is named by its stem
+    (made valid by :func:`light_name_of`).
 
     An argument that names an existing file is a plain path even if it contains ``=``.
     """
@@ -56,7 +58,7 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
         if m and not Path(a).exists():
             out.append((m.group(1), m.group(2)))
         else:
-            out.append((Path(a).stem, a))
+            out.append((light_name_of(Path(a).stem), a))
     return out
 
 
@@ -73,10 +75,13 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
     lights: dict[str, LightPlan] = {}
     order: list[str] = []
     stems: set[str] = set()
+    derived: dict[str, str] = {}
     for a in args:
         m = _NAME_ARG.match(a)
         named = bool(m and not Path(a).exists())
-        name, path = (m.group(1), m.group(2)) if named else (Path(a).stem, a)
+        name, path = (m.group(1), m.group(2)) if named else (light_name_of(Path(a).stem), a)
+        if not named and name != Path(a).stem:
+            derived[name] = Path(a).stem
         layers = light_layers(path) if Path(path).is_file() else {}
         if layers:
             for lname, chans in layers.items():
@@ -114,7 +119,19 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
         lights[n].role = "sun"
         lights[n].sun = {"direction": tuple(d)}
     plan = IngestPlan(lights=[lights[n] for n in order], **options)
+    plan.derived_names = derived
     return plan
+
+
+def light_name_of(stem: str) -> str:
+    """A valid light name from a file stem: ``.`` (the EXR layer separator), ``,`` and ``=``
+    (the command line's separators) and control characters become ``_``; ``cat.0`` → ``cat_0``,
+    ``render.0001`` → ``render_0001``."""
+    import unicodedata
+
+    out = "".join("_" if ch in ".,=" or unicodedata.category(ch).startswith("C") else ch
+                  for ch in stem).strip()
+    return out or "_"
 
 
 # --- frames -----------------------------------------------------------------------------------
@@ -379,6 +396,9 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
+        for name, stem in plan.derived_names.items():
+            warn(f"light {name!r} named from the file stem {stem!r} (light names hold no '.', "
+                 "',' or '='; name it with NAME=FILE)")
         metas, exposures = _metadata(plan, notice)
         plan = _camera_space(plan, metas, notice)
         wb, wb_source = _white_balance(plan, metas)
@@ -510,6 +530,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                            allow_nonfinite=allow_nonfinite)
     secs["stack"] = time.perf_counter() - t
     report = {"lights": report_lights, "reference": ref_name,
+              "derived_names": dict(plan.derived_names),
               "alignment_reference": None if plan.align == "off" else align_ref,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,
