@@ -45,3 +45,12 @@ def test_format_and_config(result):
         run_bench(only=["nope"])
     with pytest.raises(InputError):
         run_bench(lights=0)
+
+
+def test_batch_rows(result):
+    """One relight -o DIR/ writes the same files as one command per look (times not tested)."""
+    batch = {r["method"]: r for r in result["rows"] if r["bench"] == "batch"}
+    assert set(batch) == {"relight --look ×K -o DIR/ (one load)",
+                          "K × relight --look (a load each)"}
+    one = batch["relight --look ×K -o DIR/ (one load)"]
+    assert one["max_rel_error"] == 0.0 and one["seconds"] > 0 and one["speedup"] > 0
