@@ -158,16 +158,20 @@ def _relight_outputs(args) -> tuple[list[Path], Path | None, bool]:
     (``DIR/<look stem>.<--format>``); the directory to create, if any; whether it is a batch."""
     looks = [Path(p) for p in args.look or ()]
     out = Path(args.output)
-    batch = str(args.output).endswith(("/", "\\")) or out.is_dir() or len(looks) > 1
+    try:
+        is_dir = out.is_dir()
+    except OSError:             # a name too long for the file system: check_output says so
+        is_dir = False
+    batch = str(args.output).endswith(("/", "\\")) or is_dir or len(looks) > 1
     if not batch:
         if args.format is not None:
             raise InputError("--format goes with -o DIR/ (the extension of -o says the format)")
         return [out], None, False
     if not looks:
         raise InputError("-o DIR/ writes one file per --look; give at least one --look")
-    if out.exists() and not out.is_dir():
+    if not is_dir and out.exists():
         raise InputError(f"with several --look, -o is a directory; {str(out)!r} is a file")
-    if not out.is_dir() and not (out.parent if str(out.parent) else Path(".")).is_dir():
+    if not is_dir and not (out.parent if str(out.parent) else Path(".")).is_dir():
         raise InputError(f"output directory {str(out.parent)!r} does not exist")
     stems = [p.stem for p in looks]
     twins = sorted({t for t in stems if stems.count(t) > 1})
@@ -175,7 +179,7 @@ def _relight_outputs(args) -> tuple[list[Path], Path | None, bool]:
         raise InputError(f"looks {', '.join(twins)} have the same name and would write the same "
                          f"file in {str(out)!r}; rename one")
     ext = "." + (args.format or "exr")
-    return [out / f"{t}{ext}" for t in stems], (None if out.is_dir() else out), True
+    return [out / f"{t}{ext}" for t in stems], (None if is_dir else out), True
 
 
 def _relight_jobs(args, outputs) -> tuple:
