@@ -10,10 +10,14 @@ A manifest (``rendspace ingest --manifest M.toml``)::
     align = "auto"               # off | auto | translation | euclidean | affine | homography
     subtract_ambient = true      # subtract role="ambient" frames from the light frames
     flicker = false              # robust gain correction between the frames of a bracket
-    response = "curve.json"      # camera response for 8-bit files (else sRGB decoding)
+    response = "curve.json"      # 8/16-bit decoding: srgb | linear | rec709 | gamma:G | a
+                                 # response-curve file (default: recovered from an 8-bit
+                                 # bracket, else srgb)
     half_size = false            # RAW half-size preview decode
     layers = ["*Combined_*"]     # EXR layers to use as lights (globs; default: light groups)
     exclude_layers = ["*Env*"]   # EXR layers to leave out (globs)
+    camera_matrix = [[0.41, 0.36, 0.18], [0.21, 0.72, 0.07], [0.02, 0.12, 0.95]]
+                                 # camera RGB → XYZ (D65), for cameras LibRaw has no matrix for
 
     [site]                       # for sun captures given by time
     latitude = 48.85
@@ -58,7 +62,7 @@ ROLES = ("light", "ambient", "sun")
 ALIGN_MODES = ("off", "auto", "translation", "euclidean", "affine", "homography")
 _SPACE_KEYS = {"reference", "colour_space", "white_balance", "align", "subtract_ambient",
                "flicker", "response", "half_size", "align_threshold_px", "sky_patches",
-               "layers", "exclude_layers"}
+               "layers", "exclude_layers", "camera_matrix"}
 _SITE_KEYS = {"latitude", "longitude", "elevation", "pressure", "temperature"}
 _LIGHT_KEYS = {"name", "files", "file", "role", "exposure", "sun", "layer"}
 _SUN_KEYS = {"time", "direction"}
@@ -131,13 +135,15 @@ class IngestPlan:
     align_threshold_px: float = 0.1
     subtract_ambient: bool = False
     flicker: bool = False
-    response: Path | None = None
+    response: object = None                  # None | Path (a curve file) | transfer.Transfer
     half_size: bool = False
     site: dict | None = None
     sky_patches: str | None = None           # the lights are sky patches, in patch order
     notes: list[str] = field(default_factory=list)  # how names were derived, said by ingest
     layers: tuple[str, ...] = ()             # EXR layer globs chosen as lights
     exclude_layers: tuple[str, ...] = ()     # EXR layer globs left out
+    camera_matrix: object = None             # (3, 3) camera RGB → XYZ (D65), for RAW frames
+    derived_names: dict = field(default_factory=dict)   # light name → the file stem it came from
     source: str = "cli"
 
     def validate(self) -> None:
@@ -182,8 +188,17 @@ class IngestPlan:
                              f"{list(wb)}")
         if self.align not in ALIGN_MODES:
             raise InputError(f"unknown alignment {self.align!r}; valid: {', '.join(ALIGN_MODES)}")
-        if self.response is not None and not Path(self.response).is_file():
-            raise InputError(f"response file {str(self.response)!r} does not exist")
+        if self.camera_matrix is not None:
+            from .raw import check_camera_matrix
+
+            self.camera_matrix = tuple(map(tuple, check_camera_matrix(self.camera_matrix)))
+            if self.colour_space == "camera":
+                raise InputError("a camera matrix converts camera RGB to a working space; it "
+                                 "has no use with colour space 'camera'")
+        if self.response is not None:
+            from .transfer import parse_response
+
+            self.response = parse_response(self.response)
         if self.sky_patches is not None:
             from ..daylight.patches import get_subdivision
 
@@ -253,6 +268,33 @@ def _expand_layers(lights: list, include, exclude) -> list:
                 continue
         out.append(li)
     return out
+
+
+def _camera_matrix(value, path):
+    if value is None:
+        return None
+    flat = value
+    if isinstance(value, list) and all(isinstance(r, list) for r in value):
+        flat = [v for r in value for v in r]
+    if not (isinstance(flat, list) and all(isinstance(v, (int, float))
+                                           and not isinstance(v, bool) for v in flat)):
+        raise InputError(f"{str(path)!r}: [space] camera_matrix must be 3 rows of 3 numbers "
+                         "(camera RGB → XYZ)")
+    from .raw import check_camera_matrix
+
+    try:
+        return tuple(map(tuple, check_camera_matrix(value)))
+    except InputError as exc:
+        raise InputError(f"{str(path)!r}: [space] {exc}") from None
+
+
+def _response(value: str, base: Path, path):
+    from .transfer import parse_response
+
+    try:
+        return parse_response(value, base=base)
+    except InputError as exc:
+        raise InputError(f"{str(path)!r}: [space] {exc}") from None
 
 
 def load_manifest(path) -> IngestPlan:
@@ -359,8 +401,10 @@ def load_manifest(path) -> IngestPlan:
                                           any(li.role == "ambient" for li in lights)), bool,
                                 "subtract_ambient", p),
         flicker=_typed(space.get("flicker", False), bool, "flicker", p),
-        response=None if response is None else base / _typed(response, str, "response", p),
+        response=None if response is None else _response(_typed(response, str, "response", p),
+                                                         base, p),
         half_size=_typed(space.get("half_size", False), bool, "half_size", p),
+        camera_matrix=_camera_matrix(space.get("camera_matrix"), p),
         sky_patches=(None if space.get("sky_patches") is None
                      else _typed(space["sky_patches"], str, "sky_patches", p)),
         site=site, source=str(p))

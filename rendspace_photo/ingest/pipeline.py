@@ -21,23 +21,27 @@ pixels, because the paper's linear algebra holds only then:
 """
 from __future__ import annotations
 
+import dataclasses
 import re
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from ..directions import unit_vectors
-from ..errors import InputError, ShapeError, param
+from ..errors import InputError, RendspaceWarning, ShapeError, param
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
 from .manifest import IngestPlan, LightPlan
-from .metadata import capture_time, read_metadata, resolve_exposure
+from .metadata import capture_time, read_metadata, resolve_exposures
 from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
+from .transfer import Transfer, parse_response
 
-__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "STAGES"]
+__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "light_name_of",
+           "STAGES"]
 
 _NAME_ARG = re.compile(r"^([^=/\\]+)=(.+)$")
 #: The timed stages of an ingest, in order (``report["seconds"]``).
@@ -45,7 +49,8 @@ STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stac
 
 
 def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
-    """``[NAME=]FILE`` arguments → ``(name, path)`` pairs; a plain path is named by its stem.
+    """``[NAME=]FILE`` arguments → ``(name, path)`` pairs; a plain path is named by its stem
+    (made valid by :func:`light_name_of`).
 
     An argument that names an existing file is a plain path even if it contains ``=``.
     """
@@ -55,20 +60,8 @@ def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
         if m and not Path(a).exists():
             out.append((m.group(1), m.group(2)))
         else:
-            out.append((Path(a).stem, a))
+            out.append((light_name_of(Path(a).stem), a))
     return out
-
-
-def _stem_name(path: str, notes: list) -> str:
-    """A light name from a file stem: dots (the EXR layer separator) become ``_``, and the
-    derived name is noted (``cat.0.png`` → ``cat_0``)."""
-    stem = Path(path).stem
-    if "." not in stem:
-        return stem
-    name = stem.replace(".", "_")
-    notes.append(f"light {name!r} is named after {Path(path).name!r} with '.' replaced by '_' "
-                 "(a light name may not hold '.'); name it with NAME=FILE to choose")
-    return name
 
 
 def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=None,
@@ -88,6 +81,7 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
     order: list[str] = []
     stems: set[str] = set()
     notes: list[str] = []
+    derived: dict[str, str] = {}
     layers, exclude_layers = tuple(layers), tuple(exclude_layers)
     for a in args:
         m = _NAME_ARG.match(a)
@@ -106,7 +100,11 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
                 lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
                 order.append(full)
             continue
-        name = m.group(1) if named else _stem_name(a, notes)
+        name = m.group(1) if named else light_name_of(Path(a).stem)
+        if not named and name != Path(a).stem:
+            derived[name] = Path(a).stem
+            notes.append(f"light {name!r} named from the file stem {Path(a).stem!r} (light "
+                         "names hold no '.', ',' or '='; name it with NAME=FILE)")
         if name in lights:
             if not named or name in stems:
                 raise InputError(f"duplicate light name(s) {name}: name files with NAME=FILE "
@@ -136,38 +134,63 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
         lights[n].sun = {"direction": tuple(d)}
     plan = IngestPlan(lights=[lights[n] for n in order], layers=layers,
                       exclude_layers=exclude_layers, notes=notes, **options)
+    plan.derived_names = derived
     return plan
+
+
+def light_name_of(stem: str) -> str:
+    """A valid light name from a file stem: ``.`` (the EXR layer separator), ``,`` and ``=``
+    (the command line's separators) and control characters become ``_``; ``cat.0`` → ``cat_0``,
+    ``render.0001`` → ``render_0001``."""
+    import unicodedata
+
+    out = "".join("_" if ch in ".,=" or unicodedata.category(ch).startswith("C") else ch
+                  for ch in stem).strip()
+    return out or "_"
 
 
 # --- frames -----------------------------------------------------------------------------------
 # --- stages -----------------------------------------------------------------------------------
-def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
-    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded."""
+def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
+    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded
+    (:func:`.metadata.resolve_exposures`: all frames together)."""
     metas: dict = {}
-    exposures: dict = {}
+    frames = []
+    brackets, linear = set(), set()
     for li in plan.lights:
         for f, override in zip(li.files, li.exposures):
             key = (li.name, str(f))
             if li.layer is not None:
                 meta = {}
             elif is_raw(f):
-                meta = read_metadata(f, raw_meta=raw_metadata(f))
+                rm = raw_metadata(f)
+                meta = {**read_metadata(f, raw_meta=rm), "colour_matrix": rm["colour_matrix"],
+                        "camera_white_balance": rm["camera_white_balance"]}
             else:
                 meta = read_metadata(f)
+            if li.layer is not None or not (is_raw(f) or is_display(f)):
+                linear.add(key)
             metas[key] = meta
-            exposures[key] = resolve_exposure(f, meta, override,
-                                              required=is_raw(f) or len(li.files) > 1)
-    known = [k for k, e in exposures.items() if e is not None]
-    if known and len(known) != len(exposures):
-        name, path = next(k for k, e in exposures.items() if e is None)
-        # Some frames have exposures and this one has none: it cannot be put on their scale.
-        light = next(li for li in plan.lights if li.name == name)
-        override = light.exposures[[str(f) for f in light.files].index(path)]
-        resolve_exposure(path, metas[(name, path)], override, required=True)
-    return metas, exposures
+            frames.append((key, f, meta, override))
+            if len(li.files) > 1:
+                brackets.add(key)
+    return metas, resolve_exposures(frames, brackets=brackets, linear=linear, warn=notice)
 
 
-def _white_balance(plan: IngestPlan):
+def _camera_space(plan: IngestPlan, metas: dict, notice) -> IngestPlan:
+    """Decode in camera space when a RAW frame has no colour matrix and none is given."""
+    bare = [path for (_, path), m in metas.items() if m.get("colour_matrix") is False]
+    if not bare or plan.colour_space == "camera" or plan.camera_matrix is not None:
+        return plan
+    names = ", ".join(Path(b).name for b in bare[:3]) + (" …" if len(bare) > 3 else "")
+    notice(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
+           f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
+           f"of {plan.colour_space}; give the camera RGB → XYZ matrix (--camera-matrix, "
+           "manifest camera_matrix) to decode in a working space")
+    return dataclasses.replace(plan, colour_space="camera")
+
+
+def _white_balance(plan: IngestPlan, metas: dict):
     wb = plan.white_balance
     if not isinstance(wb, str):
         w = np.asarray(wb, float).reshape(3)
@@ -175,17 +198,34 @@ def _white_balance(plan: IngestPlan):
             raise InputError(f"white-balance multipliers must be positive, got {list(wb)}")
         return w / w[1], "given"
     order = sorted(plan.lights, key=lambda li: li.name != plan.reference_name)
-    raws = [f for li in order for f in li.files if is_raw(f)]
+    raws = [(li.name, f) for li in order for f in li.files if is_raw(f)]
     if not raws:
         return None, None
-    return raw_white_balance(raws[0], source=wb), f"{wb} of {raws[0].name}"
+    name, first = raws[0]
+    meta = metas.get((name, str(first)), {})
+    if wb == "daylight" and meta.get("colour_matrix") is False:
+        # LibRaw's daylight multipliers come from the matrix; without one they are 1, 1, 1.
+        if plan.camera_matrix is not None:
+            from .raw import matrix_white_balance
+
+            return matrix_white_balance(plan.camera_matrix), "daylight of the given camera matrix"
+        # Otherwise the decode is in camera space (_camera_space): any one set of multipliers
+        # for all frames keeps it linear; the report says which.
+        shot = meta.get("camera_white_balance")
+        if shot is not None:
+            return np.asarray(shot, float), f"camera of {first.name} (no daylight without a matrix)"
+        return np.ones(3), "unit (no matrix, no as-shot multipliers)"
+    return raw_white_balance(first, source=wb), f"{wb} of {first.name}"
 
 
 def _response(plan: IngestPlan, exposures: dict):
     from . import response as resp
 
     if plan.response is not None:
-        return resp.load_response(plan.response), f"file {plan.response}"
+        given = parse_response(plan.response)
+        if isinstance(given, Transfer):
+            return given, f"given: {given.label}"
+        return resp.load_response(given), f"file {given}"
     for li in plan.lights:
         disp = [f for f in li.files if is_display(f)]
         if len(disp) >= 2 and len(disp) == len(li.files):
@@ -194,7 +234,7 @@ def _response(plan: IngestPlan, exposures: dict):
                 continue           # 16-bit files: no 256-code table; they use the sRGB EOTF
             codes = [c for c, _, _ in read]
             exps = [exposures[(li.name, str(f))] for f in disp]
-            if any(e.time is None for e in exps):
+            if any(e is None or e.time is None for e in exps):
                 raise InputError(f"light {li.name!r}: response recovery needs exposure times")
             times = [e.value for e in exps]
             curve = resp.recover_response(codes, times)
@@ -356,9 +396,12 @@ def _unit(info: dict, ref_exp) -> str:
     if info["kind"] == "raw":
         return "1.0 = sensor full scale" + at
     if info["kind"] == "display":
-        if str(info.get("decoded", "")).startswith("response"):
+        decoded = str(info.get("decoded", ""))
+        if decoded.startswith("response"):
             return "1.0 = code 128 through the camera response" + at
-        return "1.0 = display white through the sRGB EOTF" + at
+        if decoded == "linear":
+            return "1.0 = the top code (linear codes)" + at
+        return f"1.0 = display white through the {decoded}" + at
     return "as read (linear file)" + at
 
 
@@ -405,15 +448,19 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         Bad manifests and files (see the module doc); every message names the file or light.
     """
     plan.validate()
+    # The assumptions made for the user (equal exposures, a camera-space decode) are
+    # RendspaceWarnings when no ``warn`` is given; other remarks go to ``warn`` only.
+    notice = warn or (lambda msg: warnings.warn(msg, RendspaceWarning, stacklevel=3))
     warn = warn or (lambda msg: None)
     for note in plan.notes:
         warn(note)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
-        metas, exposures = _metadata(plan)
+        metas, exposures = _metadata(plan, notice)
+        plan = _camera_space(plan, metas, notice)
         exr_refs, canvas = _exr_frames(plan)
-        wb, wb_source = _white_balance(plan)
+        wb, wb_source = _white_balance(plan, metas)
         response, response_source = _response(plan, exposures)
         ref_name = plan.reference_name
         ref_light = next(li for li in plan.lights if li.name == ref_name)
@@ -529,7 +576,11 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
         "white_balance": None if wb is None else {"multipliers": wb.tolist(),
                                                   "source": wb_source},
         "response": response_source,
-        "response_curve": None if response is None else response.to_json(),
+        "response_curve": (None if response is None or isinstance(response, Transfer)
+                           else response.to_json()),
+        **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
+        "camera_matrix": (None if plan.camera_matrix is None
+                          else [list(r) for r in plan.camera_matrix]),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),
@@ -543,6 +594,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                            allow_nonfinite=allow_nonfinite)
     secs["stack"] = time.perf_counter() - t
     report = {"lights": report_lights, "reference": ref_name,
+              "derived_names": dict(plan.derived_names),
               "alignment_reference": None if plan.align == "off" else align_ref,
               "reference_exposure": provenance["reference_exposure"],
               "white_balance": provenance["white_balance"], "response": response_source,

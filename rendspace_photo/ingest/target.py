@@ -18,9 +18,10 @@ demosaicing footprint) are marked so the fit leaves them out.
 
 8/16-bit files and video frames are display-referred: their code values ``v / (2^bits − 1)`` go
 through the sRGB EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries;
-their scale is whatever the display encoding made it. An 8-bit file fitted to a space that was
-ingested through a camera response curve (recovered from a bracket or given) goes through that
-curve instead, as the space's own frames did.
+their scale is whatever the display encoding made it. An 8/16-bit file fitted to a space that was
+ingested through a camera response curve (recovered from a bracket or given) or a given transfer
+function (``--response linear``, ``rec709``, ``gamma:G``) goes through that response instead, as
+the space's own frames did (:mod:`.transfer`).
 """
 from __future__ import annotations
 
@@ -102,20 +103,27 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
     if is_video(p):
         raise InputError(f"{str(p)!r} is a video: read its frames with video_targets (or give it "
                          "to 'rendspace fit' with -o DIRECTORY)")
-    curve = (provenance or {}).get("response_curve")
-    if curve is not None and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
+    prov = provenance or {}
+    curve, transfer = prov.get("response_curve"), prov.get("response_transfer")
+    if (curve or transfer) and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
         from ..io.images import read_codes
         from .response import ResponseCurve
+        from .transfer import Transfer, decode_codes
 
         try:
             codes, top, _ = read_codes(p)
         except FormatError:
             codes, top = None, None          # a float file: linear, read below
-        if top == 255:
-            # 8-bit like the space's own frames: through the camera response they went through
-            img = ResponseCurve.from_json(curve).linearise(codes)
-            info = {"path": str(p), "kind": "display", "decoded": "camera response of the space",
-                    "bits": 8}
+        if top is not None:
+            # 8/16-bit like the space's own frames: through the response they went through
+            response = (ResponseCurve.from_json(curve) if curve
+                        else Transfer(transfer["name"], transfer.get("gamma")))
+            img, label = decode_codes(codes, top, response)
+            label = ("camera response of the space" + (", interpolated for 16-bit codes"
+                                                        if top != 255 else "")
+                     if curve else f"{label}, the response of the space")
+            info = {"path": str(p), "kind": "display", "decoded": label,
+                    "bits": 8 if top == 255 else 16}
             img, conv = _from_srgb(img, colour_space, repr(str(p)))
             if conv is not None:
                 info["converted_to"] = conv
@@ -185,7 +193,8 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
         warnings.append("the space records no RAW white balance: the target is decoded with its "
                         f"own daylight multipliers ({', '.join(_fraction(v) for v in wb)})")
     half = bool(prov.get("half_size", False))
-    frame = decode_raw(p, white_balance=wb, colour_space=colour_space, half_size=half)
+    frame = decode_raw(p, white_balance=wb, colour_space=colour_space, half_size=half,
+                       camera_matrix=prov.get("camera_matrix"))
     meta = read_metadata(p, raw_meta=frame.meta)
     exposure = resolve_exposure(p, meta, None, required=False)
     ref = prov.get("reference_exposure") or None
@@ -198,6 +207,9 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
         warnings.append(f"no {', '.join(missing)} in the target's metadata: {own}")
     elif ref is None or ref.get("value") is None:
         warnings.append(f"the space records no reference exposure: {own}")
+    elif ref.get("assumed"):
+        warnings.append(f"the space's reference exposure assumed {', '.join(ref['assumed'])} "
+                        f"(missing in every frame): {own}")
     elif ref.get("scale") is not None:
         warnings.append(f"the space's reference exposure is a manifest scale, not t·ISO/100/N²: "
                         f"{own}")
