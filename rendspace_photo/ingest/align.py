@@ -34,9 +34,59 @@ on the reference grid by sampling it at ``M · p`` for every reference pixel ``p
 (:func:`apply_alignment`). This is OpenCV's convention for ``findTransformECC`` with the reference
 as template, and that of :mod:`rendspace_photo._fixtures.motion`.
 
-Resampling blurs (even Lanczos-4 attenuates the highest frequencies), so a frame whose estimated
-motion is below ``skip_below_px`` is reported ``skipped`` and :func:`apply_alignment` leaves it as
-it is.
+Where ECC fails (NaN, a correlation it would have to minimise, too few overlapping pixels at a
+pyramid level, a degenerate transform) or does not converge, the phase-correlation translation is
+the estimate instead, and :attr:`Alignment.fallback` says why; the uncertainty below then decides
+about it like about any other estimate. A phase-correlation peak that correlates worse than no
+motion is not used as ECC's start (the identity is).
+
+Is the motion significant?
+--------------------------
+Resampling blurs (even Lanczos-4 attenuates the highest frequencies), and differently lit frames
+of a static camera still give a nonzero estimate. A frame is resampled only when its motion is
+*significant*: larger than ``SIGNIFICANCE`` times its standard uncertainty, at least the caller's
+``skip_below_px``, and better than no motion (``correlation_after > correlation_before``).
+Otherwise it is reported ``skipped`` and :func:`apply_alignment` leaves it as it is.
+
+The uncertainty is that of the estimate as an M-estimator, by the sandwich (cluster-robust,
+Liang–Zeger) covariance over image tiles. On ECC's images (the lighting-robust images ``a``
+(reference) and ``b`` (the moving one warped by the estimate), both pre-filtered as ECC does and
+standardised over the fitted pixels), ECC's optimum is, to first order, the least-squares fit of
+``a ≈ β b(δ)`` over a small extra motion ``δ`` (k parameters, :func:`_local_basis`: displacements
+[px] at the frame's corners) and a gain ``β``. With ``G = ∇b · ∂u/∂δ`` (n × k, projected off the
+constant and off ``b``, since ECC is invariant to offset and gain) and the residual
+``e = a − β b``, one Gauss-Newton step is
+
+.. math:: \\hat\\delta = \frac{1}{\beta} H^{-1} \\sum_t s_t, \\qquad
+          H = G^\\mathsf{T} G, \\quad s_t = G_t^\\mathsf{T} e_t,
+
+the sum over tiles ``t`` of ``UNCERTAINTY_TILE_PX``² pixels. If the tiles' scores ``s_t`` are
+independent with mean zero (the disagreement between two lights — noise, shading, a shadow's
+detail — points no consistent way), :math:`\\operatorname{Var}\\sum_t s_t = \\sum_t
+E[s_t s_t^\\mathsf{T}]`,
+estimated by the scores at the estimate (they sum to ~0 at ECC's optimum; a fallback that is not
+one keeps its nonzero sum, which inflates the estimate), with the small-sample factor
+``T / (T − k)`` for ``T`` tiles:
+
+.. math:: \\operatorname{Cov}\\hat\\delta = \frac{T}{T-k}\\,\frac{1}{\beta^2}\\, H^{-1}
+          \\Big(\\sum_t s_t s_t^\\mathsf{T}\\Big) H^{-1}.
+
+This is, to first order, what a bootstrap over the tiles would give, without refitting. The
+displacement at a point ``p`` has covariance :math:`J_p \\operatorname{Cov}\\hat\\delta\\,
+J_p^\\mathsf{T}` (``J_p = L ∂u/∂δ(p)``, ``L`` the linear part of the estimate), and
+:attr:`Alignment.uncertainty_px` is the square root of its largest eigenvalue, maximised over the
+frame's corners and centre — the points ``shift_px`` is measured at, so ``shift_px >
+SIGNIFICANCE · uncertainty_px`` means that the motion at its worst point exceeds ``SIGNIFICANCE``
+standard uncertainties in its own direction. Fewer than ``k + 2`` tiles, a singular ``H``,
+``β ≤ 0`` or too few pixels give ``inf`` (unmeasurable: never significant).
+
+What the tiles cannot see is an error common to the whole frame — a light that moves every edge
+the same way. The measured null distribution (static frames of the synthetic room, 10 albedo seeds
+× 8 pairs of lights × 2 models, three noise levels) is therefore heavier-tailed than a Gaussian:
+its largest ``shift_px / uncertainty_px`` above the ``skip_below_px`` floor was 4.1, and its
+translation estimates reached 9 σ at 0.02 px, below the floor. ``SIGNIFICANCE = 5`` is above the
+first; the floor (0.1 px, issue 3's accuracy between differently lit frames) covers the second.
+docs/capture.md has the figures.
 
 References
 ----------
@@ -48,6 +98,7 @@ algorithms", Optics Letters 33(2), 156–158, 2008. doi:10.1364/OL.33.000156
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -95,6 +146,14 @@ OUTLIER_ROUNDS = 3
 OUTLIER_MADS = 2.5
 #: Phase-correlation upsampling: the start is known to 1/PCC_UPSAMPLE px.
 PCC_UPSAMPLE = 20
+#: Side [px] of the tiles whose score contributions are taken as independent by the motion's
+#: uncertainty: several times the reach of the residual's correlation (the local normalisation's
+#: σ = 1.5 px, ECC's 5-px pre-filter, the lens's blur), small enough for dozens of tiles.
+UNCERTAINTY_TILE_PX = 32
+#: Motion is significant when it exceeds this many standard uncertainties
+#: (:attr:`Alignment.uncertainty_px`); chosen from the measured null distribution (static
+#: frames under different lights, docs/capture.md).
+SIGNIFICANCE = 5.0
 
 
 def _cv2():
@@ -146,10 +205,24 @@ class Alignment:
         One more ECC (Gauss-Newton) step from the result, on the same pixels, moves the corners and
         centre of the bounding box of the fitted pixels by at most ``CONVERGED_STEP_PX``.
     skipped : bool
-        ``shift_px < skip_below_px``: the frame is static and should not be resampled.
+        Not to be resampled (``reason`` says why): only a significant motion (``shift_px >
+        SIGNIFICANCE · uncertainty_px``), at least ``skip_below_px``, that raises the correlation
+        to ``min_correlation`` or more is resampled.
     valid_fraction : float
         Fraction of reference pixels that entered the final fit: usable in both frames, inside the
         overlap and not rejected as outliers.
+    uncertainty_px : float
+        Standard uncertainty [px] of the motion: the largest 1-σ displacement error (in its worst
+        direction) at the corners and centre of the frame, from the tile-clustered sandwich
+        covariance of the estimate (module docstring); ``inf`` where the frames cannot measure it.
+    fallback : str or None
+        Why ECC's result was not used (it failed or did not converge) and the phase-correlation
+        translation was kept instead; None when ECC's result is the estimate.
+    reason : str
+        Why the frame is resampled (``"significant"``) or not: ``"not significant"``, ``"below
+        the threshold"`` (``skip_below_px``), ``"no better than no motion"`` (the correlation
+        does not rise) or ``"untrustworthy: …"`` (the correlation after alignment is below
+        ``min_correlation``).
     """
 
     matrix: np.ndarray
@@ -163,6 +236,24 @@ class Alignment:
     converged: bool
     skipped: bool
     valid_fraction: float
+    uncertainty_px: float = 0.0
+    fallback: str | None = None
+    reason: str = ""
+
+    @property
+    def significance(self) -> float:
+        """``shift_px / uncertainty_px``: the motion in standard uncertainties (``inf`` for an
+        exact, nonzero estimate; 0 for no motion or an unmeasurable one)."""
+        if self.shift_px == 0 or math.isinf(self.uncertainty_px):
+            return 0.0
+        if self.uncertainty_px == 0:
+            return math.inf
+        return self.shift_px / self.uncertainty_px
+
+    @property
+    def significant(self) -> bool:
+        """The motion exceeds ``SIGNIFICANCE`` standard uncertainties."""
+        return self.significance > SIGNIFICANCE
 
     def to_json(self) -> dict:
         """JSON-compatible dict of every field (``matrix`` as a nested list, row-major)."""
@@ -174,8 +265,17 @@ class Alignment:
                 "correlation_after": float(self.correlation_after),
                 "converged": bool(self.converged), "skipped": bool(self.skipped),
                 "valid_fraction": float(self.valid_fraction),
+                "uncertainty_px": _json_number(self.uncertainty_px),
+                "significance": _json_number(self.significance),
+                "significance_threshold": SIGNIFICANCE, "significant": self.significant,
+                "fallback": self.fallback, "reason": self.reason,
                 "convention": "reference (x, y, 1) -> moving, x right, y down, pixel centres at "
                               "integers"}
+
+
+def _json_number(value: float):
+    """A float for JSON: infinity (an unmeasurable uncertainty) is ``None``."""
+    return float(value) if math.isfinite(value) else None
 
 
 def _as_frame(image, what: str) -> np.ndarray:
@@ -358,6 +458,14 @@ def _outliers(ref_r, mov_r, ref_ok, mov_ok, m):
     return cv2.dilate(out, np.ones((5, 5), np.uint8)).astype(bool)
 
 
+def _cv_message(exc) -> str:
+    """OpenCV's reason, without its version, source path and function: ``(-7:…) NaN …``."""
+    text = str(exc).strip()
+    last = text.splitlines()[-1] if text else type(exc).__name__
+    m = re.search(r"error: \(-?\d+:([^)]*)\)\s*(.*?)(?: in function .*)?$", last)
+    return f"{m.group(2).strip()} ({m.group(1).strip()})" if m else last
+
+
 def _ecc(ref_r, mov_r, ref_ok, mov_ok, m, motion, criteria, mask=None):
     """One ``findTransformECC`` run from ``m``: the refined 3×3 matrix and the input mask used."""
     cv2 = _cv2()
@@ -370,8 +478,7 @@ def _ecc(ref_r, mov_r, ref_ok, mov_ok, m, motion, criteria, mask=None):
     try:
         _, warp = cv2.findTransformECC(ref_r, mov_r, warp, motion, criteria, mask, ECC_GAUSS_SIZE)
     except cv2.error as exc:
-        msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        raise AlignmentError(f"ECC refinement failed: {msg}") from None
+        raise AlignmentError(f"ECC refinement failed: {_cv_message(exc)}") from None
     out = np.eye(3)
     out[: warp.shape[0]] = warp
     if not np.all(np.isfinite(out)) or abs(np.linalg.det(out)) < 1e-6:
@@ -405,10 +512,12 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
     model : {"auto", "translation", "euclidean", "affine", "homography"}, optional
         Motion model. Every model starts from a phase-correlation translation and is refined by
         ECC; ``auto`` refines a euclidean motion (rotation + shift), the usual case of a camera
-        bumped on its tripod.
+        bumped on its tripod. Where ECC fails, the phase-correlation translation is the estimate
+        (:attr:`Alignment.fallback`).
     skip_below_px : float, optional
         Motion [px] (largest displacement of a corner or the centre) below which the frame is
-        reported ``skipped``: static, not to be resampled (default :data:`SKIP_BELOW_PX`).
+        reported ``skipped`` even when significant (default :data:`SKIP_BELOW_PX`): the floor for
+        errors common to the whole frame, which the uncertainty cannot see (module docstring).
     max_iterations : int, optional
         ECC iterations per pyramid level.
     eps : float, optional
@@ -416,16 +525,20 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
     mask : (H, W) ndarray of bool, optional
         Reference pixels that may be used (True); e.g. exclude something that moved in the scene.
     min_correlation : float, optional
-        Lowest trusted correlation of the robust images after alignment (``correlation_after``).
+        Lowest trusted correlation of the robust images after alignment (``correlation_after``):
+        a significant motion that correlates less is reported ``untrustworthy`` and skipped.
     dark_fraction : float, optional
         Dark-pixel level of :func:`lighting_robust_image`, per frame.
     require_convergence : bool, optional
-        Raise if ECC has not converged (see :attr:`Alignment.converged`); otherwise return the
-        result flagged ``converged=False``.
+        Fall back to the phase-correlation translation if ECC has not converged (see
+        :attr:`Alignment.converged`); otherwise return ECC's result flagged ``converged=False``.
 
     Returns
     -------
     Alignment
+        With its motion (``shift_px``), uncertainty (``uncertainty_px``) and whether to resample
+        (``skipped``, ``reason``). A static pair of differently lit frames gives ``skipped``;
+        ECC's failures and non-convergence are fallbacks, not errors.
 
     Raises
     ------
@@ -434,10 +547,9 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
     InputError
         Unknown ``model``, non-float frames, or a bad option.
     AlignmentError
-        No trustworthy alignment: too few usable pixels (dark, clipped or non-finite frames), ECC
-        failed or did not converge, or the aligned correlation is below ``min_correlation``.
+        A frame has too few usable pixels (fewer than ``MIN_VALID_FRACTION`` of the frame:
+        dark, clipped, masked or non-finite) — a broken capture, said before any work.
     """
-    cv2 = _cv2()
     if model not in ALIGNMENT_MODELS:
         raise InputError(f"unknown alignment model {model!r}; valid: {', '.join(ALIGNMENT_MODELS)}")
     ref = _as_frame(reference, "reference")
@@ -472,7 +584,68 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
     start = np.eye(3)
     start[0, 2], start[1, 2] = -float(shift_yx[1]), -float(shift_yx[0])
     before, _ = _correlation(ref_r, mov_r, ref_ok, mov_ok, np.eye(3))
+    at_start, _ = _correlation(ref_r, mov_r, ref_ok, mov_ok, start)
+    if not at_start >= before:
+        # A phase-correlation peak on the wrong structure (a frame lit in a small part) is worse
+        # than no motion at all; the pyramid reaches a few pixels from the identity.
+        start = np.eye(3)
 
+    fallback = None
+    try:
+        m, use, converged, step = _refine(ref_r, mov_r, ref_ok, mov_ok, start, motion,
+                                          max_iterations=max_iterations, eps=eps)
+        if not converged and require_convergence:
+            fallback = (f"ECC did not converge in {max_iterations} iterations (last step "
+                        f"{step:.3g} px)")
+    except AlignmentError as exc:
+        fallback, converged = str(exc), False
+    if fallback is not None:
+        # The phase-correlation translation is the estimate that cannot fail; its uncertainty
+        # (below) decides, like any other, whether it is worth resampling for.
+        m, use, fitted = start, ref_ok, "translation"
+        fallback += "; the phase-correlation translation is used instead"
+    sigma = _uncertainty_px(ref_r, mov_r, use, mov_ok, m, fitted)
+    after, n = _correlation(ref_r, mov_r, ref_ok, mov_ok, m)
+    shift = _max_move(m, np.eye(3), _frame_box(shape))
+    reason = _verdict(shift, sigma, skip_below_px, before, after, min_correlation)
+    _, used = _correlation(ref_r, mov_r, use, mov_ok, m)
+    return Alignment(matrix=m, model=fitted, requested_model=model, shift_px=shift,
+                     rotation_deg=_rotation_deg(m),
+                     initial_shift_px=(float(start[0, 2]), float(start[1, 2])),
+                     correlation_before=before, correlation_after=after, converged=converged,
+                     skipped=reason != "significant", valid_fraction=used / ref_ok.size,
+                     uncertainty_px=sigma, fallback=fallback, reason=reason)
+
+
+def _verdict(shift, sigma, floor, before, after, min_correlation) -> str:
+    """Why a frame is resampled (``significant``) or left as captured (:attr:`Alignment.reason`).
+
+    Significant, above the caller's floor, better than no motion (a translation locked onto the
+    wrong structure lowers the correlation) and trustworthy: a local uncertainty cannot see a
+    second, unrelated optimum, which is what an estimate correlating below ``min_correlation``
+    is taken to be.
+    """
+    if not shift > SIGNIFICANCE * sigma:
+        return "not significant"
+    if shift < floor:
+        return "below the threshold"
+    if not after > before:
+        return "no better than no motion"
+    if not after >= min_correlation:
+        return (f"untrustworthy: correlation {after:.3f} after alignment < {min_correlation} "
+                f"(before: {before:.3f})")
+    return "significant"
+
+
+def _refine(ref_r, mov_r, ref_ok, mov_ok, start, motion, *, max_iterations, eps):
+    """ECC from ``start``, coarse to fine, then outlier rounds at full resolution.
+
+    Returns the matrix, the reference pixels of the final fit, whether it converged and the
+    last probe step [px]. Raises :class:`AlignmentError` where ECC fails (NaN, a correlation
+    that would be minimised, too few overlapping pixels, a degenerate transform).
+    """
+    cv2 = _cv2()
+    shape = ref_r.shape
     criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, int(max_iterations), float(eps))
     levels = 1
     while levels < MAX_PYRAMID_LEVELS and min(shape) / 2 ** levels >= PYRAMID_MIN_SIDE:
@@ -496,23 +669,93 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
                     mask=mask)
     ys, xs = np.nonzero(use)
     step = _max_move(probe, m, (xs.min(), ys.min(), xs.max(), ys.max()))
-    converged = step <= CONVERGED_STEP_PX
-    if not converged and require_convergence:
-        raise AlignmentError(f"ECC did not converge in {max_iterations} iterations (last step "
-                             f"{step:.3g} px)")
+    return m, use, step <= CONVERGED_STEP_PX, step
 
-    after, n = _correlation(ref_r, mov_r, ref_ok, mov_ok, m)
-    if not after >= min_correlation:
-        raise AlignmentError(f"alignment untrustworthy: correlation of the lighting-robust images "
-                             f"after alignment is {after:.3f} < {min_correlation} "
-                             f"(before: {before:.3f}; {n} pixels overlap)")
-    _, used = _correlation(ref_r, mov_r, use, mov_ok, m)
-    shift = _max_move(m, np.eye(3), _frame_box(shape))
-    return Alignment(matrix=m, model=fitted, requested_model=model, shift_px=shift,
-                     rotation_deg=_rotation_deg(m),
-                     initial_shift_px=(float(start[0, 2]), float(start[1, 2])),
-                     correlation_before=before, correlation_after=after, converged=converged,
-                     skipped=shift < skip_below_px, valid_fraction=used / ref_ok.size)
+
+def _local_basis(shape, model):
+    """Per-pixel displacement basis of a model's small motions: (H, W, 2, k), [px per unit].
+
+    Coordinates are centred on the frame and scaled by its half-diagonal ``s``, so every
+    parameter is a displacement [px] at the frame's corners: translation ``(1, 0), (0, 1)``;
+    euclidean adds the rotation ``(−ŷ, x̂)``; affine has ``x̂, ŷ`` in each coordinate; homography
+    adds the first-order perspective terms ``(x̂, ŷ)·x̂`` and ``(x̂, ŷ)·ŷ``.
+    """
+    h, w = shape
+    s = 0.5 * math.hypot(w - 1, h - 1)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    x, y = (xs - (w - 1) / 2) / s, (ys - (h - 1) / 2) / s
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    cols = [(one, zero), (zero, one)]
+    if model == "euclidean":
+        cols.append((-y, x))
+    elif model in ("affine", "homography"):
+        cols += [(x, zero), (y, zero), (zero, x), (zero, y)]
+        if model == "homography":
+            cols += [(x * x, x * y), (x * y, y * y)]
+    return np.stack([np.stack(c, axis=-1) for c in cols], axis=-1)
+
+
+def _uncertainty_px(ref_r, mov_r, use, mov_ok, m, model) -> float:
+    """Standard uncertainty [px] of the motion estimated as ``m`` (module docstring, *Is the
+    motion significant?*): the largest 1-σ displacement error, in its worst direction, at the
+    corners and centre of the frame, from the tile-clustered sandwich covariance."""
+    cv2 = _cv2()
+    shape = ref_r.shape
+    warped, ok = _warp_to_reference(mov_r, mov_ok, m)
+
+    def smooth(a):  # the pre-filter ECC applies (gaussFiltSize), so the model sees ECC's images
+        return cv2.GaussianBlur(a, (ECC_GAUSS_SIZE, ECC_GAUSS_SIZE), 0)
+
+    a, b = smooth(ref_r), smooth(warped)
+    gy, gx = np.gradient(b)
+    ring = ECC_GAUSS_SIZE // 2 + 1
+    both = cv2.erode((use & ok).astype(np.uint8), np.ones((2 * ring + 1,) * 2, np.uint8),
+                     borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    n = int(np.count_nonzero(both))
+    basis = _local_basis(shape, model)
+    k = basis.shape[-1]
+    ty, tx = np.nonzero(both)
+    tile = (ty // UNCERTAINTY_TILE_PX) * (shape[1] // UNCERTAINTY_TILE_PX + 1) \
+        + tx // UNCERTAINTY_TILE_PX
+    tiles, tile = np.unique(tile, return_inverse=True)
+    if n < MIN_VALID_PIXELS or tiles.size <= k + 1:
+        return math.inf
+    av, bv = a[both].astype(np.float64), b[both].astype(np.float64)
+    av, bv = av - av.mean(), bv - bv.mean()
+    if av.std() == 0 or bv.std() == 0:
+        return math.inf
+    av, bv = av / av.std(), bv / bv.std()
+    scale = 1.0 / np.std(b[both])  # b was divided by its std: so is its gradient
+    g = np.stack([gx[both], gy[both]], axis=-1).astype(np.float64) * scale  # (n, 2)
+    jac = np.einsum("nc,nck->nk", g, basis[both].astype(np.float64))       # (n, k)
+    jac -= jac.mean(axis=0)
+    jac -= np.outer(bv, bv @ jac) / (bv @ bv)     # the gain is fitted: no motion along b
+    beta = float(av @ bv) / float(bv @ bv)
+    if not beta > 0:
+        return math.inf
+    resid = av - beta * bv
+    hess = jac.T @ jac
+    scores = np.zeros((tiles.size, k))
+    np.add.at(scores, tile, jac * resid[:, None])
+    try:
+        hinv = np.linalg.inv(hess)
+    except np.linalg.LinAlgError:
+        return math.inf
+    # The scores' mean is the Gauss-Newton step still to go (~0 at ECC's optimum, not at a
+    # fallback): its square is added as the known bias, the rest is the tiles' spread.
+    step = hinv @ scores.sum(axis=0) / beta
+    spread = scores - scores.mean(axis=0)
+    meat = spread.T @ spread * tiles.size / (tiles.size - k)
+    cov = hinv @ meat @ hinv / beta ** 2 + np.outer(step, step)
+    if not np.all(np.isfinite(cov)):
+        return math.inf
+    worst = 0.0
+    lin = m[:2, :2]
+    for x, y in _points(_frame_box(shape))[:2].T:
+        jp = lin @ basis[int(round(y)), int(round(x))].astype(np.float64)   # (2, k)
+        c = jp @ cov @ jp.T
+        worst = max(worst, float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
+    return math.sqrt(max(worst, 0.0))
 
 
 def apply_alignment(image, alignment: Alignment, *, interpolation: str = "lanczos4"):

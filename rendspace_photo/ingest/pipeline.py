@@ -462,22 +462,27 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
 
         align_ref = plan.reference or _broadest(images)
         ref_img = images[align_ref]
-        for li in plan.lights:
-            if li.name == align_ref:
-                by_name[li.name]["alignment"] = {"reference": True}
-                continue
+        moving = [li.name for li in plan.lights if li.name != align_ref]
+        by_name[align_ref]["alignment"] = {"reference": True}
+        for j, name in enumerate(moving):
+            if progress is not None:
+                progress(j, len(moving), f"aligning {name} to {align_ref}")
             try:
-                al = estimate_alignment(ref_img, images[li.name], model=plan.align,
+                al = estimate_alignment(ref_img, images[name], model=plan.align,
                                         skip_below_px=plan.align_threshold_px)
             except AlignmentError as exc:
-                raise AlignmentError(f"light {li.name!r}: alignment to {align_ref!r} failed: "
+                raise AlignmentError(f"light {name!r}: alignment to {align_ref!r} failed: "
                                      f"{exc}") from None
+            if progress is not None:
+                progress(j + 1, len(moving), f"aligned {name}")
+            if al.fallback is not None:
+                warn(f"light {name!r}: {al.fallback}")
             rep = al.to_json()
             if not al.skipped:
-                warped, valid = apply_alignment(images[li.name], al)
-                images[li.name] = warped
+                warped, valid = apply_alignment(images[name], al)
+                images[name] = warped
                 rep["invalid_fraction"] = float(1.0 - valid.mean())
-            by_name[li.name]["alignment"] = rep
+            by_name[name]["alignment"] = rep
     secs["align"] = time.perf_counter() - t
     # Ambient subtraction.
     t = time.perf_counter()

@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 from rendspace_photo.errors import AlignmentError, InputError, ShapeError
-from rendspace_photo.ingest.align import (ALIGNMENT_MODELS, Alignment, apply_alignment,
-                                          estimate_alignment, lighting_robust_image)
+from rendspace_photo.ingest import align as align_module
+from rendspace_photo.ingest.align import (ALIGNMENT_MODELS, SIGNIFICANCE, SKIP_BELOW_PX,
+                                          Alignment, apply_alignment, estimate_alignment,
+                                          lighting_robust_image)
 from rendspace_photo._fixtures.motion import (affine_matrix, albedo_texture, corner_error_px,
                                        euclidean_matrix, moved_pair, warp_frame)
 
@@ -200,14 +202,17 @@ def test_to_json(frames, texture):
     assert doc["skipped"] is False and doc["converged"] is True
 
 
-def test_noise_does_not_align(frames, texture, rng):
+def test_noise_is_not_resampled(frames, texture, rng):
+    """A frame of noise shares no structure with the reference: whatever is estimated is not
+    significant, or correlates too little to be trusted; nothing is resampled, nothing fails."""
     p = pair(frames, texture, np.eye(3))
-    noise = rng.uniform(0.0, 1.0, p.reference.shape).astype(np.float32)
-    with pytest.raises(AlignmentError, match="ECC|correlation|converge"):
-        estimate_alignment(p.reference, noise)
-    with pytest.raises(AlignmentError, match="ECC|correlation|converge"):
-        estimate_alignment(p.reference, np.abs(rng.standard_normal(p.reference.shape)),
-                           model="translation")
+    for junk, model in ((rng.uniform(0.0, 1.0, p.reference.shape).astype(np.float32), "auto"),
+                        (np.abs(rng.standard_normal(p.reference.shape)), "translation")):
+        a = estimate_alignment(p.reference, junk, model=model)
+        assert a.skipped
+        assert a.reason == "not significant" or a.reason.startswith("untrustworthy")
+        out, _ = apply_alignment(junk, a)
+        np.testing.assert_array_equal(out, junk.astype(np.float32))
 
 
 def test_black_frame_does_not_align(frames, texture):
@@ -282,3 +287,113 @@ def test_bad_options_and_dtypes(frames, texture):
         apply_alignment(p.moving, a, interpolation="bicubic")
     with pytest.raises(InputError, match="Alignment"):
         apply_alignment(p.moving, a.matrix)
+
+
+#: Ten seeds of a static set: albedo texture, noise draw, noise level and the pair of lights all
+#: change with the seed; every pair is lit by two different lights.
+STATIC_PAIRS = [("ambient", "key"), ("ambient", "fill"), ("ambient", "rim"), ("fill", "key"),
+                ("fill", "rim"), ("key", "fill"), ("rim", "fill"), ("ambient", "lamp"),
+                ("key", "ambient"), ("rim", "key")]
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_static_set_is_never_resampled(frames, seed):
+    """The truth is no motion: every frame is reported with its motion and uncertainty, none is
+    significant, none is resampled, and nothing raises (ECC failures fall back)."""
+    ref, mov = STATIC_PAIRS[seed]
+    tex = albedo_texture((HEIGHT, WIDTH), seed=100 + seed)
+    p = moved_pair(frames[ref], frames[mov], np.eye(3), margin=MARGIN, texture=tex,
+                   noise_sigma=(0.0, 0.005, 0.02)[seed % 3], seed=seed)
+    for model in ("auto", "translation"):
+        a = estimate_alignment(p.reference, p.moving, model=model)
+        assert a.skipped, (model, a.shift_px, a.uncertainty_px)
+        assert a.uncertainty_px > 0
+        out, valid = apply_alignment(p.moving, a)
+        assert valid.all()
+        np.testing.assert_array_equal(out, p.moving)
+
+
+@pytest.mark.parametrize("shift", [(0.37, -0.81), (-0.13, 0.26), (6.3, 4.55)])
+def test_real_motion_is_many_uncertainties(frames, texture, shift):
+    """Moved frames: the motion is significant, and the uncertainty is not absurdly large (the
+    estimate's actual error is below a few uncertainties plus the floor)."""
+    truth = euclidean_matrix(shift=shift)
+    p = pair(frames, texture, truth, ref="ambient", mov="fill")   # the broadest light: the
+    a = estimate_alignment(p.reference, p.moving)                 # pipeline's reference
+    assert a.significant and a.significance > SIGNIFICANCE and a.reason == "significant"
+    assert 0 < a.uncertainty_px < 0.05   # a textured, noiseless pair: a few hundredths of a px
+    assert (corner_error_px(a.matrix, truth, p.reference.shape)
+            < SIGNIFICANCE * a.uncertainty_px + SKIP_BELOW_PX)
+
+
+def _failing_ecc(message):
+    import cv2
+
+    def ecc(*args, **kwargs):
+        raise cv2.error(f"OpenCV(5.1.0) /io/opencv/modules/video/src/ecc.cpp:589: error: "
+                        f"(-7:Iterations do not converge) {message} in function "
+                        f"'findTransformECCWithMask'\n")
+    return ecc
+
+
+def test_ecc_nan_falls_back_to_phase_correlation(frames, texture, monkeypatch):
+    """ECC's 'NaN encountered': the phase-correlation translation is used, and said; a real
+    shift is still found and corrected, to the accuracy of phase correlation on differently lit
+    frames (0.32 px here), which its uncertainty covers (the Gauss-Newton step still to go is
+    part of it)."""
+    import cv2
+
+    truth = euclidean_matrix(shift=(2.35, -1.6))
+    p = pair(frames, texture, truth)
+    monkeypatch.setattr(cv2, "findTransformECC", _failing_ecc("NaN encountered."))
+    a = estimate_alignment(p.reference, p.moving)
+    assert a.fallback.startswith("ECC refinement failed: NaN encountered.")
+    assert "phase-correlation translation is used" in a.fallback
+    assert a.model == "translation" and a.requested_model == "auto" and not a.converged
+    assert not a.skipped and a.reason == "significant"
+    err = corner_error_px(a.matrix, truth, p.reference.shape)
+    assert err < 0.5 and err < 2 * a.uncertainty_px
+    assert a.to_json()["fallback"] == a.fallback
+
+
+def test_ecc_failure_on_a_static_pair_is_no_motion(frames, texture, monkeypatch):
+    import cv2
+
+    p = pair(frames, texture, np.eye(3), ref="ambient", mov="fill")
+    monkeypatch.setattr(cv2, "findTransformECC", _failing_ecc("NaN encountered."))
+    a = estimate_alignment(p.reference, p.moving)
+    assert a.fallback is not None and a.skipped
+
+
+def test_non_convergence_falls_back(frames, texture, monkeypatch):
+    """ECC not converged (here: any last step counts as too large): no exception, the fallback
+    is said; without ``require_convergence`` ECC's result is returned, flagged, instead."""
+    truth = euclidean_matrix(angle_deg=0.5, shift=(1.2, 0.4), centre=CENTRE)
+    p = pair(frames, texture, truth)
+    monkeypatch.setattr(align_module, "CONVERGED_STEP_PX", 0.0)
+    a = estimate_alignment(p.reference, p.moving, max_iterations=7)
+    assert a.fallback.startswith("ECC did not converge in 7 iterations")
+    assert a.model == "translation" and not a.converged
+    b = estimate_alignment(p.reference, p.moving, max_iterations=7, require_convergence=False)
+    assert b.fallback is None and not b.converged and b.model == "euclidean"
+
+
+def test_uncertainty_grows_with_noise(frames, texture):
+    truth = euclidean_matrix(shift=(0.8, 0.3))
+    clean = estimate_alignment(*_pair_frames(frames, texture, truth, 0.0))
+    noisy = estimate_alignment(*_pair_frames(frames, texture, truth, 0.03))
+    assert noisy.uncertainty_px > 2 * clean.uncertainty_px
+
+
+def _pair_frames(frames, texture, truth, noise):
+    p = pair(frames, texture, truth, ref="ambient", mov="fill", noise_sigma=noise, seed=3)
+    return p.reference, p.moving
+
+
+def test_json_reports_motion_and_uncertainty(frames, texture):
+    p = pair(frames, texture, np.eye(3), ref="ambient", mov="fill")
+    doc = json.loads(json.dumps(estimate_alignment(p.reference, p.moving).to_json()))
+    assert doc["skipped"] is True and doc["significant"] is False
+    assert doc["significance_threshold"] == SIGNIFICANCE
+    assert doc["significance"] == pytest.approx(doc["shift_px"] / doc["uncertainty_px"])
+    assert doc["fallback"] is None
