@@ -165,6 +165,10 @@ def _cmd_ingest(args) -> int:
     if plan.align != "off":
         text += (f"; aligned {len(aligned)} of {space.n_lights - 1} frames to "
                  f"{report['alignment_reference']}")
+        motions = [_motion_text(e["name"], e["alignment"]) for e in report["lights"]
+                   if e.get("alignment") and not e["alignment"].get("reference")]
+        if motions:
+            text += "; motion ± uncertainty: " + ", ".join(motions)
     brackets = [e["name"] for e in report["lights"] if "merge" in e]
     if brackets:
         text += f"; merged brackets: {', '.join(brackets)}"
@@ -187,6 +191,14 @@ def _cmd_ingest(args) -> int:
                              for p in canvas["placed"]) + ")")
     _emit(args, result, text)
     return 0
+
+
+def _motion_text(name: str, al: dict) -> str:
+    """``key 0.058 ± 0.055 px (not significant)``: one frame's alignment for the text report."""
+    sigma = al["uncertainty_px"]
+    verdict = "resampled" if not al["skipped"] else al["reason"].split(":")[0]
+    return (f"{name} {al['shift_px']:.3g} ± {'∞' if sigma is None else f'{sigma:.2g}'} px "
+            f"({verdict}{', fallback' if al['fallback'] else ''})")
 
 
 def _cmd_info(args) -> int:

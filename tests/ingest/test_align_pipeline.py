@@ -57,9 +57,47 @@ def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit,
 
 
 def test_alignment_failure_names_the_frame(tmp_path, lit, rng):
+    """A frame with nothing to align on (blown out: one clipped plateau) is a broken capture."""
+    frames, tex = lit
+    args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
+            _write(tmp_path, "blown", np.full(frames["fill"].shape, 50.0), rng)]
+    with pytest.raises(AlignmentError, match="light 'blown': alignment to 'fill' failed: the "
+                                             "moving frame has too few usable pixels"):
+        ingest(plan_from_args(args, align="auto", reference="fill"))
+
+
+def test_noise_frame_is_left_as_captured_with_a_warning(tmp_path, lit, rng):
+    """A frame that shares no structure with the reference: nothing significant, nothing
+    resampled, no failure; where ECC failed on the way, a warning says so."""
     frames, tex = lit
     noise = rng.uniform(0.05, 0.3, frames["fill"].shape)
     args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
             _write(tmp_path, "junk", noise, rng)]
-    with pytest.raises(AlignmentError, match="light 'junk': alignment to 'fill' failed"):
-        ingest(plan_from_args(args, align="auto", reference="fill"))
+    warned = []
+    space, rep = ingest(plan_from_args(args, align="auto", reference="fill"), warn=warned.append)
+    junk = rep["lights"][1]["alignment"]
+    assert junk["skipped"] and junk["reason"] != "significant"
+    assert all(w.startswith("light 'junk': ") for w in warned)
+    assert (junk["fallback"] is not None) == bool(warned)
+
+
+@pytest.mark.parametrize("size", [(480, 360), (240, 180)])
+def test_demo_captures_have_no_significant_motion(tmp_path, size):
+    """The demo's own RAW captures (a fixed virtual camera; plain, noisy surfaces on which ECC
+    fails) at the demo's size and at half of it: `--align auto` concludes "no significant motion"
+    for every frame and the space is exactly the unaligned one."""
+    from rendspace_photo.demo import run_demo
+    from rendspace_photo.ingest import load_manifest
+
+    run_demo(tmp_path / "d", width=size[0], height=size[1])
+    manifest = tmp_path / "d" / "captures" / "manifest.toml"
+    plan = load_manifest(manifest)
+    plan.align = "auto"
+    warned = []
+    space, rep = ingest(plan, warn=warned.append)
+    plain, _ = ingest(load_manifest(manifest))
+    for e in rep["lights"]:
+        al = e["alignment"]
+        assert al.get("reference") or (al["skipped"] and al["reason"] == "not significant"), al
+    np.testing.assert_array_equal(space.images, plain.images)
+    assert all("phase-correlation translation is used instead" in w for w in warned)

@@ -135,9 +135,9 @@ def _bad(kind, d, tmp_path, rng):
     if kind == "bad_white_balance":
         return ["ingest", key, "--white-balance", "tungsten", "-o", out], "tungsten"
     if kind == "alignment_fails":
-        write_dng(d / "noise.dng", rng.uniform(0.05, 0.4, (H, W, 3)), time=1 / 60, rng=rng)
-        return ["ingest", key, d / "noise.dng", "--align", "auto", "--reference", "key", "-o",
-                out], "light 'noise': alignment to 'key' failed"
+        write_dng(d / "blown.dng", np.full((H, W, 3), 50.0), time=1 / 60, rng=rng)
+        return ["ingest", key, d / "blown.dng", "--align", "auto", "--reference", "key", "-o",
+                out], "light 'blown': alignment to 'key' failed"
     if kind == "camera_space_with_jpeg":
         import OpenImageIO as oiio
 
