@@ -56,3 +56,15 @@ def test_format_and_config(result):
         run_bench(only=["nope"])
     with pytest.raises(InputError):
         run_bench(lights=0)
+
+
+def test_align_rows(result):
+    """Static pairs are never resampled by the significance rule; moved pairs are found and
+    corrected to issue 3's 0.1 px (times not tested)."""
+    rows = {(r["case"].split(",")[0], r["method"].split(" (")[0]): r
+            for r in result["rows"] if r["bench"] == "align"}
+    assert rows[("static", "significance")]["resampled_fraction"] == 0
+    assert rows[("static", "significance")]["errors"] == 0
+    moved = rows[("moved", "significance")]
+    assert moved["resampled_fraction"] == 1 and moved["max_corner_error_px"] < 0.1
+    assert {m for _, m in rows} == {"significance", "0.1 px threshold"}

@@ -104,6 +104,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import ingest as _ingest  # noqa: F401
     from . import mix as _mix  # noqa: F401
     from . import exr as _exr  # noqa: F401
+    from . import align as _align  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,
