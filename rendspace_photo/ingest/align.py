@@ -656,12 +656,7 @@ def _refine(ref_r, mov_r, ref_ok, mov_ok, start, motion, *, max_iterations, eps)
     for k in reversed(range(levels)):
         s = np.diag([2.0 ** k, 2.0 ** k, 1.0])  # pyrDown: coarse pixel i is centred on fine 2i
         (r_k, ok_k), (mr_k, mok_k) = pyr_ref[k], pyr_mov[k]
-        try:
-            m_k, _ = _ecc(r_k, mr_k, ok_k, mok_k, np.linalg.inv(s) @ m @ s, motion, criteria)
-        except AlignmentError:
-            if k == 0:
-                raise
-            continue  # a frame lit in a small part may have too little at a coarse level
+        m_k, _ = _ecc(r_k, mr_k, ok_k, mok_k, np.linalg.inv(s) @ m @ s, motion, criteria)
         m = s @ m_k @ np.linalg.inv(s)
     # Lighting-specific structure (a crease shaded differently by each light, a shadow detail)
     # is an outlier of the shared texture: drop pixels whose residual is large and refit.
