@@ -13,8 +13,9 @@ pixels, because the paper's linear algebra holds only then:
    sensor's full scale at that exposure;
 3. **merge** brackets (several files of one light) in the linear domain, excluding clipped and
    near-black pixels (:mod:`.merge`), optionally correcting aperture flicker first;
-4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); a
-   frame whose motion is below the threshold is not resampled;
+4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); only
+   a frame whose motion is significant (beyond its uncertainty, and the threshold) is
+   resampled, and ECC's failures fall back to phase correlation with a warning;
 5. **subtract** the ambient frame from every light frame (``role = "ambient"``), keeping small
    negative noise and reporting it;
 6. stack into a :class:`~rendspace_photo.space.RenderingSpace` whose provenance records all of it.
@@ -383,7 +384,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     allow_nonfinite : bool, optional
         Replace NaN/Inf by 0 (counted) instead of refusing.
     progress : callable, optional
-        ``progress(i, n, what)`` after each file.
+        ``progress(i, n, what)`` after each file (``n`` files), then before (``i`` done) and after
+        (``i + 1``) each frame's alignment (``n`` frames to align).
     warn : callable, optional
         ``warn(message)`` for things the user should know (heavy clipping, negative ambient
         residue, alignment residuals); default: no warnings.
@@ -393,7 +395,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     space : RenderingSpace
     report : dict
         Per light: files, exposure used, scale, clipped fraction, merge report, alignment
-        (transform, residual, skipped), negative fraction after ambient subtraction; the
+        (:meth:`.align.Alignment.to_json`: transform, motion and its uncertainty, why it was or
+        was not resampled, fallback), negative fraction after ambient subtraction; the
         reference exposure, white balance, response; ``canvas`` (the display window EXR frames
         are placed on, and the frames zero-padded or cropped), ``exr_left_out`` (per EXR file,
         the layers no light uses, with kind and reason), ``notes`` (derived light names);

@@ -39,9 +39,14 @@ def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit,
     args = [_write(tmp_path, "key", static.moving, rng),
             _write(tmp_path, "fill", moved.moving, rng),
             _write(tmp_path, "ambient", moved.reference, rng, t=1 / 15)]
-    space, rep = ingest(plan_from_args(args, align="auto"))
+    calls = []
+    space, rep = ingest(plan_from_args(args, align="auto"),
+                        progress=lambda i, n, what: calls.append((i, n, what)))
     # The ambient lights most of the frame: it is the default alignment reference.
     assert rep["alignment_reference"] == "ambient"
+    # Progress: every file, then every frame's alignment (before and after it).
+    assert calls[-4:] == [(0, 2, "aligning key to ambient"), (1, 2, "aligned key"),
+                          (1, 2, "aligning fill to ambient"), (2, 2, "aligned fill")]
     fill = rep["lights"][1]["alignment"]
     assert not fill["skipped"]
     assert corner_error_px(np.asarray(fill["matrix"]), truth, space.shape) < TOL_PX

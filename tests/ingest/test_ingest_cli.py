@@ -200,3 +200,23 @@ def test_mixing_raw_and_8bit_frames_warns_that_units_differ(shots, tmp_path):
     warned.clear()
     ingest(plan_from_args([str(d / "key.dng"), str(d / "fill.dng")]), warn=warned.append)
     assert warned == []
+
+
+def test_align_auto_reports_motion_and_uncertainty_per_frame(shots, tmp_path, cli):
+    """A static set (a smooth scene, shot noise): `--align auto` succeeds, resamples nothing, and
+    says each frame's motion ± uncertainty in the text and the JSON report."""
+    d, _ = shots
+    files = [d / "key.dng", d / "fill.dng", d / "amb.dng"]
+    res = cli("ingest", *files, "--align", "auto", "-o", tmp_path / "a.exr")
+    assert res.code == 0, res.err
+    assert "aligned 0 of 2 frames to" in res.out and "motion ± uncertainty: " in res.out
+    text = res.out.split("motion ± uncertainty: ")[1]
+    res = cli("ingest", *files, "--align", "auto", "-o", tmp_path / "b.exr", "--json")
+    rep = json.loads(res.out)
+    moved = [e for e in rep["light_reports"] if not e["alignment"].get("reference")]
+    assert len(moved) == 2
+    for e in moved:
+        al = e["alignment"]
+        assert al["skipped"] and al["reason"] != "significant"
+        assert al["shift_px"] >= 0 and (al["uncertainty_px"] is None or al["uncertainty_px"] > 0)
+        assert f"{e['name']} {al['shift_px']:.3g} ± " in text
