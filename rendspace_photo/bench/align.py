@@ -17,8 +17,11 @@ Two decisions on the same estimates (:func:`~rendspace_photo.ingest.align.estima
 
 Each row gives ``resampled_fraction`` (static: the false-resample rate; moved: the detection
 rate), ``errors``, ``max_corner_error_px`` (moved frames that were resampled: the worst error left
-after the correction, against the truth), ``max_uncertainty_px`` and ``seconds`` per frame (the
-mean time of one estimate). ``max_rel_error`` is left empty.
+after the correction, against the truth), ``max_uncertainty_px``, the distribution of the
+significance ``shift_px / uncertainty_px`` (``significance_median``, ``significance_p99``,
+``significance_max_above_floor``: the largest among estimates of 0.1 px or more — on static pairs
+the null distribution ``SIGNIFICANCE`` is chosen from) and ``seconds`` per frame (the mean time
+of one estimate). ``max_rel_error`` is left empty.
 """
 from __future__ import annotations
 
@@ -35,6 +38,11 @@ PAIRS = (("ambient", "fill"), ("fill", "key"), ("ambient", "key"), ("ambient", "
          ("fill", "rim"), ("ambient", "lamp"))
 #: The rule before: every estimate of at least this much [px] was resampled.
 THRESHOLD_PX = 0.1
+
+
+def _finite(value: float):
+    """JSON has no infinity: an unmeasurable uncertainty is None."""
+    return float(value) if np.isfinite(value) else None
 
 
 def _cases(cfg: BenchConfig):
@@ -76,6 +84,11 @@ def bench_align(cfg: BenchConfig, say) -> list[dict]:
             results.append((a, secs, corner_error_px(a.matrix, truth, p.reference.shape)))
         n = len(results)
         secs = float(np.mean([s for _, s, _ in results]))
+        z = np.array([a.significance for a, _, _ in results])
+        above = [a.significance for a, _, _ in results if a.shift_px >= THRESHOLD_PX]
+        spread = {"significance_median": float(np.median(z)),
+                  "significance_p99": float(np.percentile(z, 99)),
+                  "significance_max_above_floor": max(above) if above else None}
         decisions = {
             f"significance ({SIGNIFICANCE:g}σ, {THRESHOLD_PX:g} px floor)":
                 ([not a.skipped for a, _, _ in results], 0),
@@ -94,7 +107,8 @@ def bench_align(cfg: BenchConfig, say) -> list[dict]:
                 "method": method, "seconds": secs, "max_rel_error": None,
                 "resampled_fraction": rate, "errors": errors,
                 "max_corner_error_px": worst,
-                "max_uncertainty_px": max(a.uncertainty_px for a, _, _ in results),
+                "max_uncertainty_px": _finite(max(a.uncertainty_px for a, _, _ in results)),
+                **spread,
                 "note": f"align, {kind} pairs of differently lit frames: {method} resamples "
                         f"{sum(resampled)} of {n} ({what}), {errors} errors"
                         + (f", worst corner error after correction {worst:.3f} px"

@@ -83,9 +83,10 @@ standard uncertainties in its own direction. Fewer than ``k + 2`` tiles, a singu
 What the tiles cannot see is an error common to the whole frame — a light that moves every edge
 the same way. The measured null distribution (static frames of the synthetic room, 10 albedo seeds
 × 8 pairs of lights × 2 models, three noise levels) is therefore heavier-tailed than a Gaussian:
-its largest ``shift_px / uncertainty_px`` above the ``skip_below_px`` floor was 4.1, and its
-translation estimates reached 9 σ at 0.02 px, below the floor. ``SIGNIFICANCE = 5`` is above the
-first; the floor (0.1 px, issue 3's accuracy between differently lit frames) covers the second.
+its largest ``shift_px / uncertainty_px`` above the ``skip_below_px`` floor was 4.0, and the
+few above 5 (up to 6.9) were motions of 0.015–0.04 px, below the floor. ``SIGNIFICANCE = 5`` is
+above the first; the floor (0.1 px, issue 3's accuracy between differently lit frames) covers the
+second.
 docs/capture.md has the figures.
 
 References
@@ -216,8 +217,9 @@ class Alignment:
         direction) at the corners and centre of the frame, from the tile-clustered sandwich
         covariance of the estimate (module docstring); ``inf`` where the frames cannot measure it.
     fallback : str or None
-        Why ECC's result was not used (it failed or did not converge) and the phase-correlation
-        translation was kept instead; None when ECC's result is the estimate.
+        Why ECC's result was not used (it failed or did not converge) and what was kept instead:
+        the phase-correlation translation, or no motion where that correlated worse than none;
+        None when ECC's result is the estimate.
     reason : str
         Why the frame is resampled (``"significant"``) or not: ``"not significant"``, ``"below
         the threshold"`` (``skip_below_px``), ``"no better than no motion"`` (the correlation
@@ -585,10 +587,13 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
     start[0, 2], start[1, 2] = -float(shift_yx[1]), -float(shift_yx[0])
     before, _ = _correlation(ref_r, mov_r, ref_ok, mov_ok, np.eye(3))
     at_start, _ = _correlation(ref_r, mov_r, ref_ok, mov_ok, start)
+    kept = "the phase-correlation translation is used instead"
     if not at_start >= before:
         # A phase-correlation peak on the wrong structure (a frame lit in a small part) is worse
         # than no motion at all; the pyramid reaches a few pixels from the identity.
         start = np.eye(3)
+        kept = ("no motion is kept instead (the phase-correlation peak correlated worse than no "
+                "motion)")
 
     fallback = None
     try:
@@ -603,9 +608,9 @@ def estimate_alignment(reference, moving, *, model: str = "auto",
         # The phase-correlation translation is the estimate that cannot fail; its uncertainty
         # (below) decides, like any other, whether it is worth resampling for.
         m, use, fitted = start, ref_ok, "translation"
-        fallback += "; the phase-correlation translation is used instead"
+        fallback += f"; {kept}"
     sigma = _uncertainty_px(ref_r, mov_r, use, mov_ok, m, fitted)
-    after, n = _correlation(ref_r, mov_r, ref_ok, mov_ok, m)
+    after, _ = _correlation(ref_r, mov_r, ref_ok, mov_ok, m)
     shift = _max_move(m, np.eye(3), _frame_box(shape))
     reason = _verdict(shift, sigma, skip_below_px, before, after, min_correlation)
     _, used = _correlation(ref_r, mov_r, use, mov_ok, m)

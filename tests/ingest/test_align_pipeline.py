@@ -105,4 +105,5 @@ def test_demo_captures_have_no_significant_motion(tmp_path, size):
         al = e["alignment"]
         assert al.get("reference") or (al["skipped"] and al["reason"] == "not significant"), al
     np.testing.assert_array_equal(space.images, plain.images)
-    assert all("phase-correlation translation is used instead" in w for w in warned)
+    assert all(w.startswith("light ") and w.endswith(" instead")
+               or "instead (the phase-correlation peak" in w for w in warned)
