@@ -52,7 +52,7 @@ The uncertainty is that of the estimate as an M-estimator, by the sandwich (clus
 Liang–Zeger) covariance over image tiles. On ECC's images (the lighting-robust images ``a``
 (reference) and ``b`` (the moving one warped by the estimate), both pre-filtered as ECC does and
 standardised over the fitted pixels), ECC's optimum is, to first order, the least-squares fit of
-``a ≈ β b(δ)`` over a small extra motion ``δ`` (k parameters, :func:`_local_basis`: displacements
+``a ≈ β b(δ)`` over a small extra motion ``δ`` (k parameters, :func:`_displacements`: displacements
 [px] at the frame's corners) and a gain ``β``. With ``G = ∇b · ∂u/∂δ`` (n × k, projected off the
 constant and off ``b``, since ECC is invariant to offset and gain) and the residual
 ``e = a − β b``, one Gauss-Newton step is
@@ -677,8 +677,9 @@ def _refine(ref_r, mov_r, ref_ok, mov_ok, start, motion, *, max_iterations, eps)
     return m, use, step <= CONVERGED_STEP_PX, step
 
 
-def _local_basis(shape, model):
-    """Per-pixel displacement basis of a model's small motions: (H, W, 2, k), [px per unit].
+def _displacements(xs, ys, shape, model):
+    """Displacement fields of a model's small motions at pixels ``(xs, ys)``: k pairs
+    ``(u_x, u_y)`` of arrays shaped like ``xs`` [px per unit parameter].
 
     Coordinates are centred on the frame and scaled by its half-diagonal ``s``, so every
     parameter is a displacement [px] at the frame's corners: translation ``(1, 0), (0, 1)``;
@@ -687,7 +688,6 @@ def _local_basis(shape, model):
     """
     h, w = shape
     s = 0.5 * math.hypot(w - 1, h - 1)
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
     x, y = (xs - (w - 1) / 2) / s, (ys - (h - 1) / 2) / s
     one, zero = np.ones_like(x), np.zeros_like(x)
     cols = [(one, zero), (zero, one)]
@@ -697,13 +697,16 @@ def _local_basis(shape, model):
         cols += [(x, zero), (y, zero), (zero, x), (zero, y)]
         if model == "homography":
             cols += [(x * x, x * y), (x * y, y * y)]
-    return np.stack([np.stack(c, axis=-1) for c in cols], axis=-1)
+    return cols
 
 
 def _uncertainty_px(ref_r, mov_r, use, mov_ok, m, model) -> float:
     """Standard uncertainty [px] of the motion estimated as ``m`` (module docstring, *Is the
     motion significant?*): the largest 1-σ displacement error, in its worst direction, at the
-    corners and centre of the frame, from the tile-clustered sandwich covariance."""
+    corners and centre of the frame, from the tile-clustered sandwich covariance.
+
+    Memory: a few (H, W) float32 images and (n, k) float64 for the n fitted pixels.
+    """
     cv2 = _cv2()
     shape = ref_r.shape
     warped, ok = _warp_to_reference(mov_r, mov_ok, m)
@@ -711,37 +714,45 @@ def _uncertainty_px(ref_r, mov_r, use, mov_ok, m, model) -> float:
     def smooth(a):  # the pre-filter ECC applies (gaussFiltSize), so the model sees ECC's images
         return cv2.GaussianBlur(a, (ECC_GAUSS_SIZE, ECC_GAUSS_SIZE), 0)
 
-    a, b = smooth(ref_r), smooth(warped)
-    gy, gx = np.gradient(b)
+    b_img = smooth(warped)
     ring = ECC_GAUSS_SIZE // 2 + 1
     both = cv2.erode((use & ok).astype(np.uint8), np.ones((2 * ring + 1,) * 2, np.uint8),
                      borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
-    n = int(np.count_nonzero(both))
-    basis = _local_basis(shape, model)
-    k = basis.shape[-1]
     ty, tx = np.nonzero(both)
-    tile = (ty // UNCERTAINTY_TILE_PX) * (shape[1] // UNCERTAINTY_TILE_PX + 1) \
-        + tx // UNCERTAINTY_TILE_PX
-    tiles, tile = np.unique(tile, return_inverse=True)
+    n = ty.size
+    tiles_x = shape[1] // UNCERTAINTY_TILE_PX + 1
+    tiles, tile = np.unique((ty // UNCERTAINTY_TILE_PX) * tiles_x + tx // UNCERTAINTY_TILE_PX,
+                            return_inverse=True)
+    k = len(_displacements(np.zeros(1), np.zeros(1), shape, model))
     if n < MIN_VALID_PIXELS or tiles.size <= k + 1:
         return math.inf
-    av, bv = a[both].astype(np.float64), b[both].astype(np.float64)
+    av = smooth(ref_r)[both].astype(np.float64)
+    bv = b_img[both].astype(np.float64)
     av, bv = av - av.mean(), bv - bv.mean()
     if av.std() == 0 or bv.std() == 0:
         return math.inf
-    av, bv = av / av.std(), bv / bv.std()
-    scale = 1.0 / np.std(b[both])  # b was divided by its std: so is its gradient
-    g = np.stack([gx[both], gy[both]], axis=-1).astype(np.float64) * scale  # (n, 2)
-    jac = np.einsum("nc,nck->nk", g, basis[both].astype(np.float64))       # (n, k)
+    scale = 1.0 / bv.std()  # b is standardised below: so is its gradient
+    av, bv = av / av.std(), bv * scale
+    gy, gx = np.gradient(b_img)
+    gx, gy = gx[both].astype(np.float64) * scale, gy[both].astype(np.float64) * scale
+    del b_img, warped
+    jac = np.empty((n, k))
+    for j, (ux, uy) in enumerate(_displacements(tx.astype(np.float64), ty.astype(np.float64),
+                                                shape, model)):
+        jac[:, j] = gx * ux + gy * uy
+    del gx, gy
     jac -= jac.mean(axis=0)
-    jac -= np.outer(bv, bv @ jac) / (bv @ bv)     # the gain is fitted: no motion along b
+    along_b = (bv @ jac) / (bv @ bv)
+    for j in range(k):                            # the gain is fitted: no motion along b
+        jac[:, j] -= along_b[j] * bv
     beta = float(av @ bv) / float(bv @ bv)
     if not beta > 0:
         return math.inf
     resid = av - beta * bv
+    del av, bv
     hess = jac.T @ jac
-    scores = np.zeros((tiles.size, k))
-    np.add.at(scores, tile, jac * resid[:, None])
+    scores = np.stack([np.bincount(tile, weights=jac[:, j] * resid, minlength=tiles.size)
+                       for j in range(k)], axis=1)
     try:
         hinv = np.linalg.inv(hess)
     except np.linalg.LinAlgError:
@@ -754,10 +765,11 @@ def _uncertainty_px(ref_r, mov_r, use, mov_ok, m, model) -> float:
     cov = hinv @ meat @ hinv / beta ** 2 + np.outer(step, step)
     if not np.all(np.isfinite(cov)):
         return math.inf
+    px, py = _points(_frame_box(shape))[:2]
+    cols = _displacements(px, py, shape, model)
     worst = 0.0
-    lin = m[:2, :2]
-    for x, y in _points(_frame_box(shape))[:2].T:
-        jp = lin @ basis[int(round(y)), int(round(x))].astype(np.float64)   # (2, k)
+    for i in range(px.size):
+        jp = m[:2, :2] @ np.array([[ux[i] for ux, _ in cols], [uy[i] for _, uy in cols]])
         c = jp @ cov @ jp.T
         worst = max(worst, float(np.linalg.eigvalsh(0.5 * (c + c.T))[-1]))
     return math.sqrt(max(worst, 0.0))

@@ -397,3 +397,20 @@ def test_json_reports_motion_and_uncertainty(frames, texture):
     assert doc["significance_threshold"] == SIGNIFICANCE
     assert doc["significance"] == pytest.approx(doc["shift_px"] / doc["uncertainty_px"])
     assert doc["fallback"] is None
+
+
+def test_memory_is_bounded(frames, texture):
+    """Peak of the traced (numpy) allocations of one estimate, in (H, W) float32 images: 154
+    measured, set by phase correlation's upsampled complex FFTs; the uncertainty (its (n, k)
+    float64 Jacobian and per-pixel vectors, 28 images for euclidean) stays below that peak."""
+    import tracemalloc
+
+    p = pair(frames, texture, euclidean_matrix(shift=(0.5, 0.3)), ref="ambient", mov="fill")
+    image = p.reference.shape[0] * p.reference.shape[1] * 4
+    tracemalloc.start()
+    try:
+        estimate_alignment(p.reference, p.moving)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 200 * image
