@@ -86,6 +86,7 @@ def test_noise_frame_is_left_as_captured_with_a_warning(tmp_path, lit, rng):
     assert (junk["fallback"] is not None) == bool(warned)
 
 
+@pytest.mark.slow   # renders the demo room and ingests it twice (6–19 s here)
 @pytest.mark.parametrize("size", [(480, 360), (240, 180)])
 def test_demo_captures_have_no_significant_motion(tmp_path, size):
     """The demo's own RAW captures (a fixed virtual camera; plain, noisy surfaces on which ECC
