@@ -13,8 +13,9 @@ pixels, because the paper's linear algebra holds only then:
    sensor's full scale at that exposure;
 3. **merge** brackets (several files of one light) in the linear domain, excluding clipped and
    near-black pixels (:mod:`.merge`), optionally correcting aperture flicker first;
-4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); a
-   frame whose motion is below the threshold is not resampled;
+4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); only
+   a frame whose motion is significant (beyond its uncertainty, and the threshold) is
+   resampled, and ECC's failures fall back to phase correlation with a warning;
 5. **subtract** the ambient frame from every light frame (``role = "ambient"``), keeping small
    negative noise and reporting it;
 6. stack into a :class:`~rendspace_photo.space.RenderingSpace` whose provenance records all of it.
@@ -426,7 +427,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     allow_nonfinite : bool, optional
         Replace NaN/Inf by 0 (counted) instead of refusing.
     progress : callable, optional
-        ``progress(i, n, what)`` after each file.
+        ``progress(i, n, what)`` after each file (``n`` files), then before (``i`` done) and after
+        (``i + 1``) each frame's alignment (``n`` frames to align).
     warn : callable, optional
         ``warn(message)`` for things the user should know (heavy clipping, negative ambient
         residue, alignment residuals); default: no warnings.
@@ -436,7 +438,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     space : RenderingSpace
     report : dict
         Per light: files, exposure used, scale, clipped fraction, merge report, alignment
-        (transform, residual, skipped), negative fraction after ambient subtraction; the
+        (:meth:`.align.Alignment.to_json`: transform, motion and its uncertainty, why it was or
+        was not resampled, fallback), negative fraction after ambient subtraction; the
         reference exposure, white balance, response; ``canvas`` (the display window EXR frames
         are placed on, and the frames zero-padded or cropped), ``exr_left_out`` (per EXR file,
         the layers no light uses, with kind and reason), ``notes`` (derived light names);
@@ -509,22 +512,27 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
 
         align_ref = plan.reference or _broadest(images)
         ref_img = images[align_ref]
-        for li in plan.lights:
-            if li.name == align_ref:
-                by_name[li.name]["alignment"] = {"reference": True}
-                continue
+        moving = [li.name for li in plan.lights if li.name != align_ref]
+        by_name[align_ref]["alignment"] = {"reference": True}
+        for j, name in enumerate(moving):
+            if progress is not None:
+                progress(j, len(moving), f"aligning {name} to {align_ref}")
             try:
-                al = estimate_alignment(ref_img, images[li.name], model=plan.align,
+                al = estimate_alignment(ref_img, images[name], model=plan.align,
                                         skip_below_px=plan.align_threshold_px)
             except AlignmentError as exc:
-                raise AlignmentError(f"light {li.name!r}: alignment to {align_ref!r} failed: "
+                raise AlignmentError(f"light {name!r}: alignment to {align_ref!r} failed: "
                                      f"{exc}") from None
+            if progress is not None:
+                progress(j + 1, len(moving), f"aligned {name}")
+            if al.fallback is not None:
+                warn(f"light {name!r}: {al.fallback}")
             rep = al.to_json()
             if not al.skipped:
-                warped, valid = apply_alignment(images[li.name], al)
-                images[li.name] = warped
+                warped, valid = apply_alignment(images[name], al)
+                images[name] = warped
                 rep["invalid_fraction"] = float(1.0 - valid.mean())
-            by_name[li.name]["alignment"] = rep
+            by_name[name]["alignment"] = rep
     secs["align"] = time.perf_counter() - t
     # Ambient subtraction.
     t = time.perf_counter()

@@ -136,9 +136,9 @@ def _bad(kind, d, tmp_path, rng):
     if kind == "bad_white_balance":
         return ["ingest", key, "--white-balance", "tungsten", "-o", out], "tungsten"
     if kind == "alignment_fails":
-        write_dng(d / "noise.dng", rng.uniform(0.05, 0.4, (H, W, 3)), time=1 / 60, rng=rng)
-        return ["ingest", key, d / "noise.dng", "--align", "auto", "--reference", "key", "-o",
-                out], "light 'noise': alignment to 'key' failed"
+        write_dng(d / "blown.dng", np.full((H, W, 3), 50.0), time=1 / 60, rng=rng)
+        return ["ingest", key, d / "blown.dng", "--align", "auto", "--reference", "key", "-o",
+                out], "light 'blown': alignment to 'key' failed"
     if kind == "camera_space_with_jpeg":
         import OpenImageIO as oiio
 
@@ -201,3 +201,23 @@ def test_mixing_raw_and_8bit_frames_warns_that_units_differ(shots, tmp_path):
     warned.clear()
     ingest(plan_from_args([str(d / "key.dng"), str(d / "fill.dng")]), warn=warned.append)
     assert warned == []
+
+
+def test_align_auto_reports_motion_and_uncertainty_per_frame(shots, tmp_path, cli):
+    """A static set (a smooth scene, shot noise): `--align auto` succeeds, resamples nothing, and
+    says each frame's motion ± uncertainty in the text and the JSON report."""
+    d, _ = shots
+    files = [d / "key.dng", d / "fill.dng", d / "amb.dng"]
+    res = cli("ingest", *files, "--align", "auto", "-o", tmp_path / "a.exr")
+    assert res.code == 0, res.err
+    assert "aligned 0 of 2 frames to" in res.out and "motion ± uncertainty: " in res.out
+    text = res.out.split("motion ± uncertainty: ")[1]
+    res = cli("ingest", *files, "--align", "auto", "-o", tmp_path / "b.exr", "--json")
+    rep = json.loads(res.out)
+    moved = [e for e in rep["light_reports"] if not e["alignment"].get("reference")]
+    assert len(moved) == 2
+    for e in moved:
+        al = e["alignment"]
+        assert al["skipped"] and al["reason"] != "significant"
+        assert al["shift_px"] >= 0 and (al["uncertainty_px"] is None or al["uncertainty_px"] > 0)
+        assert f"{e['name']} {al['shift_px']:.3g} ± " in text
