@@ -67,7 +67,7 @@ def test_paths_agree_and_auto_picks_the_faster(serve, page, plain_space_file):
     s = serve(plain_space_file)
     open_mixer(page, s.url)
     st = page.evaluate("window.rendspaceMixer.state()")
-    t = st["timing"]
+    t = st["measured"]      # the timings the choice was made on (st["timing"] moves per frame)
     assert t["server"] is not None and t["gpu"] is not None      # both measured
     assert st["path"] == ("gpu" if t["gpu"] < t["server"] else "server")
     page.evaluate("w => window.rendspaceMixer.set({weights: w})", WEIGHTS)

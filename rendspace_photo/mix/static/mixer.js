@@ -10,6 +10,7 @@
     path: "server", day: null, version: 0, shown: -1, requested: -1, inflight: 0, waiters: [], busy: false,
     vp: { z: 1, cx: 0, cy: 0, fitted: true }, last: null, message: "",
     timing: { server: null, gpu: null },
+    measured: { server: null, gpu: null },
   };
 
   // --- weights: the look-file grammar -------------------------------------------------------
@@ -370,6 +371,7 @@
       try { if (GPU.usable(g)) { await GPU.upload(g); gpu = await time(() => GPU.render(look, g)); } } catch (e) { gpu = null; say(`WebGL2: ${e.message}`); }
     }
     S.timing.gpu = gpu;
+    S.measured = { server: S.timing.server, gpu };   // what the choice was made on (timing moves on)
     if (S.pathWanted === "gpu" && gpu !== null) S.path = "gpu";
     else if (S.pathWanted === "server" || gpu === null) S.path = "server";
     else S.path = gpu < S.timing.server ? "gpu" : "server";
@@ -611,7 +613,7 @@
     },
     state() {
       const g = S.last ? S.last.g : viewGeometry();
-      return { path: S.path, exact: !!S.exact, frames: S.frames || 0, timing: S.timing, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent };
+      return { path: S.path, exact: !!S.exact, frames: S.frames || 0, timing: S.timing, measured: S.measured, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent };
     },
     view(opts) {          // {fit: true} or {zoom: device px per image px, cx, cy}
       if (opts.fit) S.vp.fitted = true;
