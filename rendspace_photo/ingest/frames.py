@@ -18,6 +18,7 @@ from ..errors import FormatError, InputError
 from ..io.images import read_codes
 from .manifest import IngestPlan, LightPlan
 from .raw import is_raw, libraw_decode, to_working
+from .transfer import decode_codes
 
 __all__ = ["Frame", "RawPrefetch", "decode_frame", "is_display", "DISPLAY_CLIP"]
 
@@ -117,19 +118,13 @@ def decode_frame(light: LightPlan, path: Path, *, plan: IngestPlan, wb, response
                                reader=exr_reader)
         return Frame(img, None, None, "linear", info)
     if is_raw(path):
-        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space)
+        f = to_working(prefetch.get(light.name, path), colour_space=plan.colour_space,
+                       camera_matrix=plan.camera_matrix)
         lvl = np.where(f.clipped, np.float32(1.0), f.level)
         return Frame(f.image, lvl, f.clipped, "raw", {"format": "raw", "decode": f.meta})
     if is_display(path):
         codes, top, info = read_codes(path)
-        if response is not None and top == 255:   # a response table maps the 256 8-bit codes
-            img = response.linearise(codes)
-            info["decoded"] = f"response curve ({response.method})"
-        else:
-            from ..colourspaces import srgb_eotf   # colour-science's, without its import
-
-            img = srgb_eotf(codes.astype(np.float32) / top)
-            info["decoded"] = "sRGB EOTF"
+        img, info["decoded"] = decode_codes(codes, top, response)
         level = codes.max(axis=2).astype(np.float32) / top
         clipped = level >= DISPLAY_CLIP
         return Frame(_srgb_to(plan.colour_space, np.asarray(img, np.float32)), level, clipped,

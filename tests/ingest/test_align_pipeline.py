@@ -39,9 +39,14 @@ def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit,
     args = [_write(tmp_path, "key", static.moving, rng),
             _write(tmp_path, "fill", moved.moving, rng),
             _write(tmp_path, "ambient", moved.reference, rng, t=1 / 15)]
-    space, rep = ingest(plan_from_args(args, align="auto"))
+    calls = []
+    space, rep = ingest(plan_from_args(args, align="auto"),
+                        progress=lambda i, n, what: calls.append((i, n, what)))
     # The ambient lights most of the frame: it is the default alignment reference.
     assert rep["alignment_reference"] == "ambient"
+    # Progress: every file, then every frame's alignment (before and after it).
+    assert calls[-4:] == [(0, 2, "aligning key to ambient"), (1, 2, "aligned key"),
+                          (1, 2, "aligning fill to ambient"), (2, 2, "aligned fill")]
     fill = rep["lights"][1]["alignment"]
     assert not fill["skipped"]
     assert corner_error_px(np.asarray(fill["matrix"]), truth, space.shape) < TOL_PX
@@ -57,9 +62,49 @@ def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit,
 
 
 def test_alignment_failure_names_the_frame(tmp_path, lit, rng):
+    """A frame with nothing to align on (blown out: one clipped plateau) is a broken capture."""
+    frames, tex = lit
+    args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
+            _write(tmp_path, "blown", np.full(frames["fill"].shape, 50.0), rng)]
+    with pytest.raises(AlignmentError, match="light 'blown': alignment to 'fill' failed: the "
+                                             "moving frame has too few usable pixels"):
+        ingest(plan_from_args(args, align="auto", reference="fill"))
+
+
+def test_noise_frame_is_left_as_captured_with_a_warning(tmp_path, lit, rng):
+    """A frame that shares no structure with the reference: nothing significant, nothing
+    resampled, no failure; where ECC failed on the way, a warning says so."""
     frames, tex = lit
     noise = rng.uniform(0.05, 0.3, frames["fill"].shape)
     args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
             _write(tmp_path, "junk", noise, rng)]
-    with pytest.raises(AlignmentError, match="light 'junk': alignment to 'fill' failed"):
-        ingest(plan_from_args(args, align="auto", reference="fill"))
+    warned = []
+    space, rep = ingest(plan_from_args(args, align="auto", reference="fill"), warn=warned.append)
+    junk = rep["lights"][1]["alignment"]
+    assert junk["skipped"] and junk["reason"] != "significant"
+    assert all(w.startswith("light 'junk': ") for w in warned)
+    assert (junk["fallback"] is not None) == bool(warned)
+
+
+@pytest.mark.slow   # renders the demo room and ingests it twice (6–19 s here)
+@pytest.mark.parametrize("size", [(480, 360), (240, 180)])
+def test_demo_captures_have_no_significant_motion(tmp_path, size):
+    """The demo's own RAW captures (a fixed virtual camera; plain, noisy surfaces on which ECC
+    fails) at the demo's size and at half of it: `--align auto` concludes "no significant motion"
+    for every frame and the space is exactly the unaligned one."""
+    from rendspace_photo.demo import run_demo
+    from rendspace_photo.ingest import load_manifest
+
+    run_demo(tmp_path / "d", width=size[0], height=size[1])
+    manifest = tmp_path / "d" / "captures" / "manifest.toml"
+    plan = load_manifest(manifest)
+    plan.align = "auto"
+    warned = []
+    space, rep = ingest(plan, warn=warned.append)
+    plain, _ = ingest(load_manifest(manifest))
+    for e in rep["lights"]:
+        al = e["alignment"]
+        assert al.get("reference") or (al["skipped"] and al["reason"] == "not significant"), al
+    np.testing.assert_array_equal(space.images, plain.images)
+    assert all(w.startswith("light ") and w.endswith(" instead")
+               or "instead (the phase-correlation peak" in w for w in warned)

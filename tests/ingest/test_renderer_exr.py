@@ -261,7 +261,7 @@ def test_dotted_stems_give_a_valid_light_name_and_say_so(tmp_path, cli, rng, ste
     p = write_exr(tmp_path / f"{stem}.exr", rng.uniform(0, 1, (H, W, 3)))
     space, rep, res = _ingest(cli, tmp_path, p)
     assert space.names == (name,)
-    assert f"light {name!r} is named after '{stem}.exr'" in res.err
+    assert f"light {name!r} named from the file stem {stem!r}" in res.err
     assert rep["warnings"] and name in rep["warnings"][0]
 
 
