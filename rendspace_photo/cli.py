@@ -440,7 +440,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--azimuth", type=float, help="sun azimuth [°], clockwise from north")
     s.add_argument("--sky", default="clear", help="clear, overcast or cie:1 … cie:15 (its L1 "
                    "normalises the captures)")
-    s.add_argument("--order", type=int, default=2, help="steering order K")
+    s.add_argument("--method", default=None, choices=["sky", "paper"],
+                   help="steering: 'sky' (default) matches the captured skies to the target sky "
+                   "in spherical harmonics; 'paper' is eq. 11-12 of order --order (the default "
+                   "with --frames)")
+    s.add_argument("--degree", type=int, default=8, help="SH degree of --method sky")
+    s.add_argument("--noise", type=float, default=None, metavar="SIGMA",
+                   help="--method sky: the captures' noise per value (image units); default: "
+                   "estimated from the captures")
+    s.add_argument("--order", type=int, default=2, help="steering order K (--method paper)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),
                    help="a day animation: ISO times with offsets and a step in minutes (15, "
@@ -448,8 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cloudiness", metavar="B", default="0", help="partly cloudy sky (paper "
                    "§6.7): 0 clear (default) … 1 overcast, a linear blend of the steering")
     s.add_argument("--sun-irradiance", type=float, default=0.0, metavar="E",
-                   help="direct sun for spaces of sky-patch images (daylight coefficients): "
-                   "normal irradiance in the sky's units × sr, added to the sun's patch")
+                   help="direct sun: for spaces of sky-patch images, normal irradiance in the "
+                   "sky's units × sr added to the sun's patch; for --method sky, the sun's disc "
+                   "in the captures and the target")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",

@@ -300,7 +300,11 @@ def cmd_daylight(args) -> int:
     cloudiness = _parse_cloudiness(args.cloudiness)
     _check_sun_irradiance(args.sun_irradiance)
     if args.frames is not None:
+        if args.method == "sky":
+            raise InputError("--frames steers by --method paper (the day animation has no sky "
+                             "method yet)")
         return _day_animation(args, cloudiness)
+    method = args.method or "sky"
     given = [args.direction is not None, args.time is not None,
              args.zenith is not None or args.azimuth is not None]
     if sum(given) != 1:
@@ -328,11 +332,12 @@ def cmd_daylight(args) -> int:
     space = load_space(args.space)
     from .daylight.coefficients import has_patch_lights
 
-    _check_patch_options(args, has_patch_lights(space))
+    _check_patch_options(args, has_patch_lights(space), method)
     if has_patch_lights(space):
         return _daylight_coefficients(args, space, s, sun, cloudiness)
     dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis,
-                          cloudiness=cloudiness)
+                          cloudiness=cloudiness, method=method, degree=args.degree,
+                          sun_irradiance=args.sun_irradiance, noise=args.noise)
     sets = _parse_sets(args.set)
     steered = [k for k in sets if k in dw.weights]
     if steered:
@@ -344,13 +349,18 @@ def cmd_daylight(args) -> int:
         print(f"warning: {w}", file=sys.stderr)
     image = relight(space, weights, only=only, exposure=args.exposure)
     rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
-    rep.update({"sun": sun, "steering": dw.design, "sky": dw.sky,
+    rep.update({"sun": sun, "method": dw.method, "steering": dw.design, "sky": dw.sky,
                 "cloudiness": dw.cloudiness, "outside_span": dw.outside_span, "weights": weights,
                 "warnings": list(dw.warnings)})
+    if dw.method == "sky":
+        how = (f"sky steering (SH degree {dw.design['degree']}, w_l = (1+l)^-"
+               f"{dw.design['power']:g}, noise {dw.design['noise_rms']:.2e}), sky mismatch "
+               f"{dw.outside_span:.2e}")
+    else:
+        how = (f"order {dw.design['order']} ({dw.design['basis']}), rank "
+               f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
     text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in dw.direction)}), "
-            f"{dw.sky} sky{f', cloudiness {dw.cloudiness:g}' if dw.cloudiness else ''}, "
-            f"order {dw.design['order']} ({dw.design['basis']}), rank "
-            f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
+            f"{dw.sky} sky{f', cloudiness {dw.cloudiness:g}' if dw.cloudiness else ''}, {how}")
     _emit(args, rep, text)
     return 0
 
@@ -360,11 +370,16 @@ def _check_sun_irradiance(value) -> None:
         raise InputError(f"--sun-irradiance must be a finite number ≥ 0, got {value:g}")
 
 
-def _check_patch_options(args, patches: bool) -> None:
+def _check_patch_options(args, patches: bool, method: str = "paper") -> None:
     """Options of sky-patch spaces are refused on others rather than ignored."""
-    if not patches and args.sun_irradiance:
+    if not patches and args.sun_irradiance and method != "sky":
         raise InputError("--sun-irradiance applies to a space of sky-patch images (ingest "
-                         "--sky-patches); this space steers sun captures")
+                         "--sky-patches) or to --method sky; --method paper has no sun disc")
+    noise = getattr(args, "noise", None)
+    if noise is not None and not (math.isfinite(noise) and noise >= 0):
+        raise InputError(f"--noise must be a finite number ≥ 0, got {noise:g}")
+    if noise is not None and (patches or method != "sky"):
+        raise InputError("--noise goes with --method sky on a space of sun captures")
 
 
 #: Highest MP4 frame rate of a day animation.

@@ -29,6 +29,11 @@ of ``M^#``, of the captures' own normalised illuminants ``L2(u) L3(u·s_n)`` tha
 the zonal terms ``1, s_z, s_z²``; the full row space is basis-independent and measured better
 (relative RMS image error of the steered overcast on the analytic scene: 4.7% against 5.5% at
 order 2 with 10 captures, 1.7% against 2.5% at order 3 with 16).
+
+**Methods.** ``method='paper'`` is eq. 11–12 as above; ``method='sky'`` matches the captured skies
+to the target sky in spherical harmonics through a smooth-transport prior
+(:mod:`.skymatch`, docs/maths.md): no ``L1`` division, no polynomial order, the cloudiness blend
+applied to the target sky itself, and the sun's disc (``sun_irradiance``) in captures and target.
 """
 from __future__ import annotations
 
@@ -39,10 +44,14 @@ import numpy as np
 from ..errors import InputError
 from .patches import fibonacci_hemisphere
 from .sky import get_sky
+from .skymatch import SKY_DEGREE, sky_alpha, sky_coefficients, sky_steering
 from .steer import design
 
 __all__ = ["DaylightWeights", "daylight_weights", "overcast_alpha", "check_cloudiness",
-           "SPAN_WARNING", "OVERCAST_SKY"]
+           "check_method", "sky_mismatch", "SPAN_WARNING", "OVERCAST_SKY", "METHODS"]
+
+#: Steering methods: sky-aware (:mod:`.skymatch`) and the paper's eq. 11–12.
+METHODS = ("sky", "paper")
 
 #: Warn when the requested sun's basis vector lies this far (relative) outside the captures' span.
 SPAN_WARNING = 1e-2
@@ -62,6 +71,7 @@ class DaylightWeights:
     sky: str
     warnings: tuple
     cloudiness: float = 0.0
+    method: str = "paper"
 
 
 def check_cloudiness(value) -> float:
@@ -74,6 +84,26 @@ def check_cloudiness(value) -> float:
         raise InputError(f"cloudiness must be a number in [0, 1] (0 clear, 1 overcast), "
                          f"got {value!r}")
     return c
+
+
+def check_method(method) -> str:
+    """``method`` if it is one of :data:`METHODS`, else :class:`InputError`."""
+    if method not in METHODS:
+        raise InputError(f"unknown steering method {method!r}; valid: {', '.join(METHODS)}")
+    return method
+
+
+def sky_mismatch(steering, alpha, target) -> np.ndarray:
+    """Relative weighted SH residual ``‖W(ℓ − Aᵀα)‖ / ‖Wℓ‖`` of steered skies (T,).
+
+    0: the captures' combination is the target sky to the expansion's degree; the sky method's
+    counterpart of :meth:`.steer.SteeringDesign.outside_span`.
+    """
+    from .skymatch import frequency_weights
+
+    w = frequency_weights(steering.degree, steering.prior.power)
+    r = (np.atleast_2d(target) - np.atleast_2d(alpha) @ steering.coeffs) * w
+    return np.linalg.norm(r, axis=1) / np.linalg.norm(np.atleast_2d(target) * w, axis=1)
 
 
 def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
@@ -104,7 +134,9 @@ def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
 
 
 def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
-                     basis: str = "sh", cloudiness: float = 0.0) -> DaylightWeights:
+                     basis: str = "sh", cloudiness: float = 0.0, method: str = "paper",
+                     degree: int = SKY_DEGREE, sun_irradiance: float = 0.0,
+                     noise=None) -> DaylightWeights:
     """Weights of the ``sun`` lights of ``space`` that steer them to sun ``direction``.
 
     Parameters
@@ -120,6 +152,17 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     cloudiness : float, optional
         In [0, 1]: 0 the captures' (clear) sky, 1 the overcast sky of eq. 5, linear blend of the
         steering weights in between (paper §6.7, module docstring).
+    method : {'paper', 'sky'}, optional
+        eq. 11–12 (``order``, ``basis``), or sky-aware steering (``degree``, ``sun_irradiance``,
+        ``noise``; :mod:`.skymatch`).
+    degree : int, optional
+        ``sky`` only: SH degree of the skies' expansion.
+    sun_irradiance : float, optional
+        ``sky`` only: the sun's disc in the captures and the target (sky units × sr); with
+        ``sky='sun'`` the captures are sun-only.
+    noise : float, optional
+        ``sky`` only: the captures' noise standard deviation per value (image units); by
+        default estimated with the prior from the captures (``design['noise_rms']``).
 
     Returns
     -------
@@ -127,6 +170,7 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
         ``weights`` is a look-file mapping for :func:`rendspace_photo.relight`.
     """
     c = check_cloudiness(cloudiness)
+    check_method(method)
     idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
     if not idx:
         raise InputError("the space has no sun captures (lights of kind 'sun' with a direction)")
@@ -135,6 +179,12 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     if s.shape != (3,) or not np.all(np.isfinite(s)) or not np.linalg.norm(s) > 0:
         raise InputError(f"sun direction must be a finite non-zero 3-vector, got {direction!r}")
     s = s / np.linalg.norm(s)
+    if method == "sky":
+        return _sky_weights(space, idx, caps, s, sky=sky, degree=degree, cloudiness=c,
+                            sun_irradiance=sun_irradiance, noise=noise)
+    if sun_irradiance:
+        raise InputError("the sun's irradiance goes with method 'sky' (the paper's steering "
+                         "normalises by the sky's L1 and has no sun disc)")
     model = get_sky(sky)
     d = design(caps, order=order, basis=basis)
     alpha = model.l1(s) * d.alpha(s)
@@ -155,3 +205,23 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
                            direction=tuple(float(v) for v in s), outside_span=out,
                            design=d.to_json(), sky=model.name, warnings=tuple(warnings),
                            cloudiness=c)
+
+
+def _sky_weights(space, idx, caps, s, *, sky, degree, cloudiness, sun_irradiance, noise):
+    """``daylight_weights(method='sky')``: :mod:`.skymatch` on the space's sun captures."""
+    st = sky_steering(caps, space.images[idx], sky=sky, degree=degree,
+                      sun_irradiance=sun_irradiance, noise_rms=noise)
+    target = sky_coefficients(st.model, s, degree=st.degree, sun_irradiance=st.sun_irradiance,
+                              cloudiness=cloudiness)
+    alpha = sky_alpha(st.coeffs, target, st.prior, degree=st.degree)[0]
+    out = float(sky_mismatch(st, alpha, target)[0])
+    warnings = []
+    if out > SPAN_WARNING and cloudiness < 1:
+        warnings.append(f"the captured skies match the requested one only to {100 * out:.1f}% "
+                        "(weighted SH residual): the steered image is unreliable there")
+    if s[2] <= 0:
+        warnings.append("the requested sun is below the horizon")
+    return DaylightWeights(weights={space.names[i]: float(alpha[k]) for k, i in enumerate(idx)},
+                           direction=tuple(float(v) for v in s), outside_span=out,
+                           design=st.to_json(), sky=st.sky, warnings=tuple(warnings),
+                           cloudiness=cloudiness, method="sky")

@@ -35,7 +35,13 @@ def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):
     res = cli("daylight", space, f"--direction={s[0]},{s[1]},{s[2]}", "-o", out, "--json")
     assert res.code == 0, res.err
     rep = json.loads(res.out)
-    assert rep["steering"]["rank"] == 9 and rep["sky"] == "clear"
+    assert rep["method"] == "sky" and rep["steering"]["degree"] == 8 and rep["sky"] == "clear"
+    paper = tmp_path / "p.exr"
+    res = cli("daylight", space, f"--direction={s[0]},{s[1]},{s[2]}", "--method", "paper",
+              "-o", paper, "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["method"] == "paper" and rep["steering"]["rank"] == 9
     import OpenImageIO as oiio
 
     inp = oiio.ImageInput.open(str(out))
@@ -59,7 +65,12 @@ def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):
     (["--time", "2026-06-21T12:00:00", "--lat", "1", "--lon", "2"], "UTC offset"),
     (["--zenith", "10"], "together"),
     (["--direction=0,0,1", "--sky", "sunny"], "unknown sky"),
-    (["--direction=0,0,1", "--order", "3"], "at least 16"),
+    (["--direction=0,0,1", "--order", "3", "--method", "paper"], "at least 16"),
+    (["--direction=0,0,1", "--method", "sky", "--degree", "-1"], "degree"),
+    (["--direction=0,0,1", "--noise", "-1"], "--noise"),
+    (["--direction=0,0,1", "--noise", "0.1", "--method", "paper"], "--method sky"),
+    (["--direction=0,0,1", "--sun-irradiance", "5", "--method", "paper"], "--method paper"),
+    (["--direction=0,0,1", "--sky", "sun"], "irradiance"),
     (["--direction=0,0,1", "--set", "s0=2"], "steered"),
 ])
 def test_daylight_bad_input(tmp_path, cli, sun_space, argv, needle):
@@ -115,7 +126,10 @@ def test_day_animation(tmp_path, cli, sun_space):
     assert res.code == 0, res.err
     single = tmp_path / "single.exr"
     assert cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
-               "--lon", "2.35", "-o", single).code == 0
+               "--lon", "2.35", "--method", "paper", "-o", single).code == 0
+    assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
+                           "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
+                           "--method", "sky", "-o", tmp_path / "two"), contains="--method paper")
     np.testing.assert_allclose(read_pixels(tmp_path / "one" / "frame_0000.exr")[0],
                                read_pixels(single)[0], rtol=1e-5, atol=1e-6)
     # existing frames are not overwritten without --force
