@@ -16,7 +16,13 @@ product. Rows:
 * ``animation`` — frames per second of a day (48 instants, Paris midsummer, the sun above the
   horizon) by steering (``steering_matrix`` + ``day_frames``) and by daylight coefficients
   (``sky_patch_weights`` for all frames + ``day_frames`` over the patch basis);
-* ``dome render`` — rendering the 145 patches (or loading them from the fixture cache).
+* ``dome render`` — rendering the 145 patches (or loading them from the fixture cache);
+* ``sky vs paper …`` — sky-aware steering (:mod:`rendspace_photo.daylight.skymatch`) against the
+  paper's eq. 11–12 at every order the captures allow (K = 2 … 4: (K+1)² ≤ n) and the oracle, for
+  10 / 16 / 25 Fibonacci captures under clear, overcast, CIE 9, CIE 14 and the 50% cloudiness
+  blend (clear captures): medians and worst errors, ``sky_over_paper`` = median sky error / median
+  error of the paper's best order, ``worst_sun_ratio`` = the largest per-sun ratio of sky error to
+  the error of the paper's best order at that number of captures (≤ 1: never worse at any sun).
 
 Steering errors leave ``max_rel_error`` empty (they are approximation errors, not rounding).
 """
@@ -28,7 +34,8 @@ import numpy as np
 
 from . import BenchConfig, best_time, register
 
-__all__ = ["bench_dome", "steering_vs_dome", "N_CAPTURES", "DOME_SIZE"]
+__all__ = ["bench_dome", "steering_vs_dome", "sky_vs_paper", "N_CAPTURES", "DOME_SIZE",
+           "SKY_CASES", "CAPTURE_COUNTS"]
 
 #: Sun captures on a Fibonacci spiral (enough for order 4: (4 + 1)² = 25).
 N_CAPTURES = 25
@@ -39,6 +46,13 @@ DOME_SIZE = (96, 72)
 def _rel_rms(a, b):
     """Relative RMS error per row of (T, L) arrays."""
     return np.sqrt(((a - b) ** 2).mean(axis=1)) / np.sqrt((b ** 2).mean(axis=1))
+
+
+#: (label, capture sky, cloudiness of the target) of the sky-vs-paper rows.
+SKY_CASES = (("clear", "clear", 0.0), ("overcast", "overcast", 0.0), ("cie:9", "cie:9", 0.0),
+             ("cie:14", "cie:14", 0.0), ("clear, 50% cloudiness", "clear", 0.5))
+#: Capture counts of the sky-vs-paper rows (Fibonacci spirals).
+CAPTURE_COUNTS = (10, 16, 25)
 
 
 def held_out_suns(n: int) -> np.ndarray:
@@ -95,6 +109,92 @@ def steering_vs_dome(dome, *, sky="clear", orders=(1, 2, 3, 4), captures=None, s
         out["steered"][k] = st.reshape(truth.shape)
         out["error"][k] = _rel_rms(st, tr)
     return out
+
+
+def sky_vs_paper(dome, *, sky="clear", cloudiness=0.0, captures, suns) -> dict:
+    """Sky-aware steering, the paper's at every order ``(K+1)² ≤ n`` (K ≤ 4) and the oracle.
+
+    Parameters
+    ----------
+    dome : rendspace_photo._fixtures.dome.Dome
+    sky : str
+        The captures' sky (and the target's, blended with ``cloudiness`` of overcast).
+    cloudiness : float
+    captures : (n, 3) array_like
+    suns : (T, 3) array_like
+        Held-out target suns.
+
+    Returns
+    -------
+    dict
+        ``sky`` (T,), ``paper`` {K: (T,)}, ``oracle`` (T,) relative RMS errors, ``steering``
+        (the :class:`~rendspace_photo.daylight.skymatch.SkySteering`).
+    """
+    from rendspace_photo._fixtures.dome import sun_capture_space
+
+    from ..daylight.animate import steering_matrix
+    from ..daylight.skymatch import sky_steering
+
+    caps = np.asarray(captures, float)
+    suns = np.atleast_2d(np.asarray(suns, float))
+    space = sun_capture_space(dome, caps, sky=sky)
+    truth = dome.under(sky, suns).reshape(len(suns), -1)
+    if cloudiness:
+        truth = (1 - cloudiness) * truth + cloudiness * dome.under("overcast", suns).reshape(
+            len(suns), -1)
+    C = space.images.reshape(len(caps), -1).astype(np.float64)
+    coef, *_ = np.linalg.lstsq(C.T, truth.T, rcond=None)
+    st = sky_steering(caps, space.images, sky=sky)
+    out = {"oracle": _rel_rms(coef.T @ C, truth), "steering": st,
+           "sky": _rel_rms(st.alpha(suns, cloudiness=cloudiness) @ C, truth), "paper": {},
+           "space": space}
+    for k in (2, 3, 4):
+        if (k + 1) ** 2 <= len(caps):
+            W, _ = steering_matrix(space, suns, sky=sky, order=k, cloudiness=cloudiness)
+            out["paper"][k] = _rel_rms(W @ C, truth)
+    return out
+
+
+def _sky_rows(dome, cfg, say) -> list[dict]:
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
+
+    from ..daylight import daylight_weights
+
+    suns = held_out_suns(24 if cfg.quick else 60)
+    cases = SKY_CASES[::2] if cfg.quick else SKY_CASES
+    counts = (16,) if cfg.quick else CAPTURE_COUNTS
+    rows = []
+    for label, sky, cloud in cases:
+        for n in counts:
+            r = sky_vs_paper(dome, sky=sky, cloudiness=cloud, captures=fibonacci_hemisphere(n),
+                             suns=suns)
+            e, eo = r["sky"], r["oracle"]
+            med = {k: float(np.median(v)) for k, v in r["paper"].items()}
+            kb = min(med, key=med.get)
+            floor = np.abs(r["paper"][kb]) + 1e-12      # the exact skies (overcast): 0 vs 0
+            worst_ratio = float(np.max((e + 1e-12) / floor))
+            ratio = float((np.median(e) + 1e-12) / (med[kb] + 1e-12))
+            space = r["space"]
+            t = best_time(lambda: daylight_weights(space, suns[0], sky=sky, cloudiness=cloud,
+                                                   method="sky"), cfg.repeats)
+            paper = ", ".join(f"K={k} {100 * med[k]:.3f}% (worst "
+                              f"{100 * r['paper'][k].max():.3f}%)" for k in sorted(med))
+            rows.append({
+                "bench": "dome", "case": f"sky vs paper, {label}, {n} caps", "storage": "float32",
+                "method": "daylight_weights(method='sky')", "seconds": t, "max_rel_error": None,
+                "rel_rms_median": float(np.median(e)), "rel_rms_worst": float(e.max()),
+                "paper_median": {str(k): v for k, v in med.items()},
+                "paper_worst": {str(k): float(v.max()) for k, v in r["paper"].items()},
+                "oracle_median": float(np.median(eo)), "sky_over_paper": ratio,
+                "paper_best_order": kb, "worst_sun_ratio": worst_ratio,
+                "prior": r["steering"].prior.to_json(),
+                "note": f"{label}, {n} Fibonacci captures, {len(suns)} held-out suns: sky "
+                        f"steering median {100 * np.median(e):.3f}% (worst {100 * e.max():.3f}%), "
+                        f"paper {paper}, oracle {100 * np.median(eo):.3f}%; sky/paper(K={kb}) "
+                        f"{ratio:.2f}×, worst per-sun ratio {worst_ratio:.2f}"})
+            say(f"  {label}, {n} captures: sky {100 * np.median(e):.3f}%, paper K={kb} "
+                f"{100 * med[kb]:.3f}% ({ratio:.2f}×, worst sun {worst_ratio:.2f})")
+    return rows
 
 
 @register("dome")
@@ -156,6 +256,8 @@ def bench_dome(cfg: BenchConfig, say) -> list[dict]:
                              f"{100 * e.max():.2f}%; steering/oracle median "
                              f"{np.median(ratio):.2f}×"})
         say(f"  order {k}: median {100 * np.median(e):.2f}% (oracle ×{np.median(ratio):.2f})")
+
+    rows += _sky_rows(dome, cfg, say)
 
     pspace = patch_space(dome)
     skies = ("clear", "overcast", "cie:1", "cie:15") if cfg.quick else SKY_NAMES
