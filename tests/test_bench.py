@@ -37,6 +37,16 @@ def test_mix_rows(result):
     assert mix["rendspace mix → first picture"]["path"] in ("server", "gpu")
 
 
+def test_sky_vs_paper_rows(result):
+    """Quick rows: 16 captures, clear / CIE 9 / 50% cloudiness; sky steering ≤ 0.7× the paper."""
+    rows = [r for r in result["rows"] if r["case"].startswith("sky vs paper")]
+    assert len(rows) == 3
+    for r in rows:
+        assert r["rel_rms_median"] <= 0.7 * min(r["paper_median"].values()), r["note"]
+        assert r["oracle_median"] <= r["rel_rms_median"]       # the oracle is the floor
+        assert r["prior"]["chosen"] == "likelihood"
+
+
 def test_format_and_config(result):
     text = format_bench(result)
     assert "read bound" in text and "rendspace kernel" in text
