@@ -16,6 +16,9 @@ It writes
   ``rgb`` and ``rgb`` + Huber weights, shown as target | fitted | ``|residual|`` (×4);
 * ``docs/images/daylight_dome.png`` — steering error vs order against the dome ground truth
   and the oracle, and the truth vs steered images for one sun (``docs/daylight.md``);
+* ``docs/images/daylight_sky_vs_paper.png`` — sky-aware steering against the paper's eq. 11–12:
+  median dome error against the paper's order K and the sky method's SH degree D, for 10 / 16 /
+  25 captures, with the oracle (``docs/daylight.md``);
 * ``docs/images/daylight_day.png`` — a summer day in Paris steered from 25 dome captures,
   against the dome truth, and noon from clear to overcast (``docs/daylight.md``);
 * ``docs/images/ingest_align_merge.png`` — alignment and bracket merge of synthetic RAW captures
@@ -54,6 +57,7 @@ FIT_PICTURE = "fit_match.png"
 DOME_PICTURE = "daylight_dome.png"
 INGEST_PICTURE = "ingest_align_merge.png"
 DAY_PICTURE = "daylight_day.png"
+SKY_PICTURE = "daylight_sky_vs_paper.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -231,6 +235,61 @@ def dome_figure(path: Path = IMAGES / DOME_PICTURE) -> dict:
           + f"; oracle {100 * float(np.median(orc)):.2f}%", file=sys.stderr)
     return {"orders": orders, "median_percent": med, "worst_percent": worst,
             "oracle_median_percent": 100 * float(np.median(orc))}
+
+
+def sky_figure(path: Path = IMAGES / SKY_PICTURE, *, sky: str = "clear") -> dict:
+    """Median dome error against order: the paper's K and the sky method's SH degree D.
+
+    The dome under ``sky``; 10 / 16 / 25 captures on Fibonacci spirals; 60 held-out suns
+    (:func:`rendspace_photo.bench.dome.held_out_suns`); the oracle of each capture set dotted.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
+    from rendspace_photo._fixtures.dome import render_dome, sun_capture_space
+
+    from rendspace_photo.bench.dome import DOME_SIZE, _rel_rms, held_out_suns
+    from rendspace_photo.daylight.animate import steering_matrix
+    from rendspace_photo.daylight.skymatch import sky_steering
+
+    w, h = DOME_SIZE
+    dome = render_dome(width=w, height=h)
+    suns = held_out_suns(60)
+    truth = dome.under(sky, suns).reshape(len(suns), -1)
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    out = {}
+    for n, colour in zip((10, 16, 25), ("tab:orange", "tab:blue", "tab:green")):
+        caps = fibonacci_hemisphere(n)
+        space = sun_capture_space(dome, caps, sky=sky)
+        C = space.images.reshape(n, -1).astype(np.float64)
+        orders = [k for k in (1, 2, 3, 4) if (k + 1) ** 2 <= n]
+        paper = [100 * float(np.median(_rel_rms(
+            steering_matrix(space, suns, sky=sky, order=k)[0] @ C, truth))) for k in orders]
+        degrees = list(range(2, 9))
+        skym = [100 * float(np.median(_rel_rms(
+            sky_steering(caps, space.images, sky=sky, degree=d).alpha(suns) @ C, truth)))
+            for d in degrees]
+        coef, *_ = np.linalg.lstsq(C.T, truth.T, rcond=None)
+        oracle = 100 * float(np.median(_rel_rms(coef.T @ C, truth)))
+        ax.semilogy(orders, paper, "s--", color=colour, label=f"paper eq. 11–12, {n} captures")
+        ax.semilogy(degrees, skym, "o-", color=colour, label=f"sky steering, {n} captures")
+        ax.axhline(oracle, color=colour, linestyle=":", linewidth=1)
+        out[n] = {"paper": dict(zip(orders, paper)), "sky": dict(zip(degrees, skym)),
+                  "oracle": oracle}
+    ax.set_xlabel("order: paper's K (squares) / sky method's SH degree D (circles)")
+    ax.set_ylabel("median relative RMS image error [%]")
+    ax.set_title(f"dome truth, {sky} sky, {len(suns)} held-out suns (dotted: oracle)", fontsize=9)
+    ax.grid(which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print(f"wrote {path.relative_to(DOCS.parent)}", file=sys.stderr)
+    return out
 
 
 # --- (a2b) a day of daylight ------------------------------------------------------------------
@@ -591,6 +650,7 @@ def main(argv=None) -> int:
     if not args.skip_demo:
         demo_pictures()
     dome_figure()
+    sky_figure()
     day_figure()
     ingest_figure()
     if args.figures_only:

@@ -41,9 +41,10 @@ from .steer import basis_functions
 __all__ = ["SKY_DEGREE", "POWERS", "RIDGES", "DEFAULT_POWER", "SkyPrior", "sky_coefficients",
            "frequency_weights", "select_prior", "sky_alpha", "SkySteering", "sky_steering"]
 
-#: SH degree of the sky expansion. Measured on the dome (clear sky, 10/16/25 Fibonacci captures,
-#: p chosen by likelihood): degree 6 and 8 agree to 1% of the error, 4 is 2–5% worse; above 8 the
-#: weights ``(1+l)^-p`` leave nothing (``9^-3`` of the l = 0 weight).
+#: SH degree of the sky expansion. Measured on the dome (clear sky, 54 held-out suns, p chosen
+#: by likelihood), median error at D = 4 / 6 / 8: 1.36 / 1.35 / 1.35% (10 captures), 0.70 / 0.65 /
+#: 0.65% (16), 0.59 / 0.36 / 0.35% (25); beyond 8 the weights ``(1+l)^-p`` leave little
+#: (``10^-3`` of the l = 0 weight at p = 3).
 SKY_DEGREE = 8
 #: Grid of the frequency-weight exponent ``p`` in ``w_l = (1 + l)^-p`` (likelihood choice).
 POWERS = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0)

@@ -1,4 +1,4 @@
-"""Sky-aware steering: the skies' SH expansion, the likelihood prior, and the dome against eq. 11."""
+"""Sky-aware steering: the skies' SH expansion, the likelihood prior, the dome against eq. 11."""
 import numpy as np
 import pytest
 from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
@@ -68,7 +68,7 @@ def test_a_capture_sun_gives_that_capture(sky, sun):
     st = sky_steering(caps, sky=sky, sun_irradiance=sun)
     A = st.coeffs
     alpha = sky_alpha(A, A[[3, 11]], FLOOR)
-    # conditioning of G (trace-scaled, eigenvalues down to 1e-9 here) bounds the identity
+    # conditioning of G (smallest/largest eigenvalue 1e-8 for 16 clear captures) bounds it
     np.testing.assert_allclose(alpha, np.eye(16)[[3, 11]], atol=1e-5)
 
 
