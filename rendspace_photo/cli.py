@@ -398,7 +398,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lon", type=float, help="site longitude [°] (with --date)")
     s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
     s.add_argument("--sky", default="clear", help="sky model of the steering (with --sun)")
-    s.add_argument("--order", type=int, default=2, help="steering order K (with --sun)")
+    s.add_argument("--steering", default="sky", choices=["sky", "paper"],
+                   help="with --sun: the steering model searched, sky-aware (default) or the "
+                   "paper's eq. 11-12 of order --order")
+    s.add_argument("--order", type=int, default=2, help="steering order K (with --sun "
+                   "--steering paper)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--cloudiness", metavar="fit|B", help="with --sun: 'fit' to recover the "
                    "cloudiness too, or a fixed B in [0, 1] (0 clear, 1 overcast; default 0)")

@@ -178,12 +178,14 @@ def cmd_fit(args) -> int:
             from .inverse.sun import recover_sun, sun_times
 
             sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
-                             mask=_sun_mask(mask, tgt), cloudiness=cloudiness)
+                             mask=_sun_mask(mask, tgt), cloudiness=cloudiness,
+                             method=args.steering)
             if site is not None:
                 sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
                                      uncertainty_deg=sf.uncertainty_deg)
             obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
-                                         "order": args.order, "basis": args.basis}
+                                         "steering": args.steering, "order": args.order,
+                                         "basis": args.basis}
             obj["warnings"] = obj["warnings"] + sf.warnings
         secs = time.perf_counter() - t0
         obj.update({"space": str(args.space), "target": str(t), "seconds": secs})

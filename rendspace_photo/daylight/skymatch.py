@@ -35,7 +35,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..errors import InputError
-from .sky import get_sky
+from .sky import SkyModel, get_sky
 from .steer import basis_functions
 
 __all__ = ["SKY_DEGREE", "POWERS", "RIDGES", "DEFAULT_POWER", "SkyPrior", "sky_coefficients",
@@ -56,6 +56,7 @@ RIDGES = (3.6e-15, 1e-12, 1e-10, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
 DEFAULT_POWER = 3.0
 _NZ, _NPHI = 48, 96          # hemisphere quadrature: Gauss–Legendre in u_z × uniform azimuth
 _GRAM_VALUES = 1 << 18       # pixel values sampled for the captures' Gram (likelihood only)
+_SUN_GROUP = 512             # suns per quadrature group (512 × 4608 float64: 19 MB a matrix)
 
 
 @lru_cache(maxsize=8)
@@ -129,14 +130,32 @@ def sky_coefficients(sky, suns, *, degree: int = SKY_DEGREE, sun_irradiance: flo
     out = np.zeros((len(s), (D + 1) ** 2))
     if sky is not None:
         model = get_sky(sky) if isinstance(sky, str) else sky
-        L = np.stack([model.radiance(u, si) for si in s])                 # (T, Q)
-        out += (1.0 - c)[:, None] * ((L * w) @ Y)
+        out += (1.0 - c)[:, None] * _project(model, s, u, w, Y)
         if np.any(c > 0):
             ov = (get_sky("overcast").radiance(u, np.array([0.0, 0.0, 1.0])) * w) @ Y
             out += c[:, None] * ov[None, :]
     if sun_irradiance > 0:
         ys = basis_functions(s, order=D, basis="sh") * (s[:, 2:3] > 0)
         out += (1.0 - c)[:, None] * sun_irradiance * ys
+    return out
+
+
+def _project(model, s, u, w, Y) -> np.ndarray:
+    """``∫ L(u; s) Y(u) dω`` (T, nb) by the quadrature, in groups of suns.
+
+    A :class:`~.sky.SkyModel` factors as ``L1(s) L2(u) L3(u·s)``: ``L2`` once, ``L3`` on the
+    (group, Q) matrix of ``u·s``; any other object with ``radiance(u, s)`` is called per sun.
+    """
+    out = np.empty((len(s), Y.shape[1]))
+    if not isinstance(model, SkyModel):
+        for t, si in enumerate(s):
+            out[t] = (model.radiance(u, si) * w) @ Y
+        return out
+    grad_w = model.gradation(u[:, 2]) * w                                   # (Q,)
+    for g in range(0, len(s), _SUN_GROUP):
+        sg = s[g:g + _SUN_GROUP]
+        L3 = model.indicatrix(sg @ u.T)                                     # (G, Q)
+        out[g:g + _SUN_GROUP] = np.asarray(model.l1(sg))[:, None] * ((L3 * grad_w) @ Y)
     return out
 
 

@@ -78,7 +78,30 @@ class SunFit:
                 "warnings": self.warnings}
 
 
-def _objective_factory(space, G, b, tt, sky, order, basis, cloudiness):
+def _sky_steering_weights(space, sun_idx, caps, sky):
+    """Clear-sky weight function ``S (T, 3) → (T, n)``, overcast weights (n,) and the mismatch.
+
+    Sky-aware steering (:mod:`rendspace_photo.daylight.skymatch`) of the space's sun captures.
+    """
+    from ..daylight.relight import sky_mismatch
+    from ..daylight.skymatch import sky_alpha, sky_coefficients, sky_steering
+
+    st = sky_steering(caps, space.images[sun_idx], sky=sky)
+
+    def clear(S):
+        return st.alpha(S)
+
+    w_ov = st.alpha([0.0, 0.0, 1.0], cloudiness=1.0)[0]
+
+    def mismatch(s):
+        target = sky_coefficients(st.model, s, degree=st.degree)
+        return float(sky_mismatch(st, sky_alpha(st.coeffs, target, st.prior,
+                                                degree=st.degree), target)[0])
+
+    return clear, w_ov, mismatch
+
+
+def _objective_factory(space, G, b, tt, sky, order, basis, cloudiness, method="paper"):
     """Variable-projection objective over the sun direction.
 
     The sun part of the model is ``A_sun (c_cl w_cl(s) + c_ov w_ov)`` with the clear and overcast
@@ -90,18 +113,24 @@ def _objective_factory(space, G, b, tt, sky, order, basis, cloudiness):
     sun_idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
     art_idx = [i for i, k in enumerate(space.kinds) if k != "sun"]
     caps = np.array([space.lights[i].direction for i in sun_idx])
-    model = get_sky(sky)
-    dsg = design(caps, order=order, basis=basis)
-    l1_caps = model.l1(caps)
     N = len(space.names)
     fit_c = cloudiness == "fit"
     c_fixed = 0.0 if cloudiness is None or fit_c else float(cloudiness)
-    w_ov = overcast_alpha(caps, dsg, sky=model) / l1_caps if (fit_c or c_fixed > 0) else None
     n_sun = 2 if fit_c else 1
     n_art = len(art_idx)
+    if method == "sky":
+        clear_weights, w_ov, span = _sky_steering_weights(space, sun_idx, caps, sky)
+    else:
+        model = get_sky(sky)
+        dsg = design(caps, order=order, basis=basis)
+        l1_caps = model.l1(caps)
+        w_ov = overcast_alpha(caps, dsg, sky=model) / l1_caps if (fit_c or c_fixed > 0) else None
 
-    def clear_weights(S):
-        return model.l1(S)[..., None] * dsg.alpha(S) / l1_caps
+        def clear_weights(S):
+            return model.l1(S)[..., None] * dsg.alpha(S) / l1_caps
+
+        def span(s):
+            return float(dsg.outside_span(s))
 
     def sun_columns(S):
         """(T, n_sun_lights, n_sun) steering columns."""
@@ -166,11 +195,12 @@ def _objective_factory(space, G, b, tt, sky, order, basis, cloudiness):
         x[art_idx] = theta[0][n_sun:]
         return float(f[0]), theta[0], x
 
-    return solve, solve_many, dsg, n_sun, gram
+    return solve, solve_many, span, n_sun, gram
 
 
 def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str = "sh",
-                mask=None, grid_deg: float = 1.0, cloudiness=None) -> SunFit:
+                mask=None, grid_deg: float | None = None, cloudiness=None,
+                method: str = "paper") -> SunFit:
     """Sun direction (and intensity) whose steered image best matches ``target``.
 
     Parameters
@@ -183,10 +213,17 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     mask : optional
         Per-pixel weights (see :func:`rendspace_photo.inverse.fit`).
     grid_deg : float, optional
-        Spacing [°] of the global search before refinement.
+        Spacing [°] of the global search before refinement: default 1° for ``paper``, 2° for
+        ``sky`` (its weights cost a sky expansion per direction, 0.5 ms; the refinement then
+        starts within 1.4° of the grid's best and reached the same minimum on the dome).
     cloudiness : None, float or 'fit', optional
         ``None`` (default): the captures' clear sky (cloudiness 0, not modelled); a number in
         [0, 1]: that fixed blend with the overcast sky; ``'fit'``: recovered with the direction.
+    method : {'paper', 'sky'}, optional
+        The steering model searched: eq. 11–12 of ``order`` (``basis``), or sky-aware steering
+        (:mod:`rendspace_photo.daylight.skymatch`; ``order`` and ``basis`` unused). The sky
+        method's cloudiness blend is the target sky's, so ``k w(s, c)`` stays linear in
+        ``k (1 − c, c)`` as above.
 
     Returns
     -------
@@ -197,6 +234,11 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     from .fit import _pixel_weights, read_target
     from .normal import gram_pass
 
+    from ..daylight.relight import check_method
+
+    check_method(method)
+    if grid_deg is None:
+        grid_deg = 2.0 if method == "sky" else 1.0
     if cloudiness is not None and not (isinstance(cloudiness, str) and cloudiness == "fit"):
         cloudiness = check_cloudiness(cloudiness)
     if not any(k == "sun" for k in space.kinds):
@@ -215,8 +257,8 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     plain = mask is None and _bad == 0
     prob = gram_pass("scalar", space.images, Tc, None if plain else w)[0]
     G, b, tt = prob.G, prob.b[:, 0], float(prob.tt[0])
-    solve, solve_many, dsg, n_sun, gram = _objective_factory(space, G, b, tt, sky, order, basis,
-                                                       cloudiness)
+    solve, solve_many, span, n_sun, gram = _objective_factory(space, G, b, tt, sky, order, basis,
+                                                              cloudiness, method)
 
     # global search on a zenith/azimuth grid over the upper hemisphere, then Nelder–Mead
     grid = []
@@ -267,7 +309,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
         unc = float("inf")
     if not np.isfinite(unc):
         warnings.append("the fit does not constrain the sun direction (flat objective)")
-    out = float(dsg.outside_span(s))
+    out = span(s)
     if out > 1e-2:
         warnings.append(f"the recovered sun lies {100 * out:.1f}% outside what the captures span")
     intensity, cloud, cloud_unc = float(theta[0]), cloudiness, None

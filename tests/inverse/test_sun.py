@@ -151,3 +151,38 @@ def test_fit_cli_cloudiness(tmp_path, cli, scene):
         assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
                                *argv), contains=needle)
         assert not (tmp_path / "f2.json").exists()
+
+
+@pytest.fixture(scope="module")
+def dome():
+    from rendspace_photo._fixtures.dome import render_dome
+
+    return render_dome(width=96, height=72)      # the bench's size: one cache entry
+
+
+def test_sky_steering_recovers_the_sun_better_on_the_dome(dome):
+    """Same search, sky-aware model: closer to the true sun than the paper's order 4."""
+    from rendspace_photo.bench.sun import dome_sun_errors
+
+    from rendspace_photo.bench.dome import held_out_suns
+
+    suns = held_out_suns(24)[[4, 8, 18]]
+    res = dome_sun_errors(dome, suns, methods=(("paper", {"order": 4}),
+                                               ("sky", {"method": "sky"})))
+    # measured 0.12 / 0.15 / 0.05° (sky) against 0.25 / 0.41 / 0.30° (K = 4) at 0.5% noise
+    assert np.median(res["sky"][0]) <= 0.7 * np.median(res["paper"][0])
+    assert res["sky"][0].max() < 0.5
+
+
+def test_sun_steering_option(tmp_path, cli, scene):
+    space, s, truth = scene
+    with pytest.raises(InputError, match="unknown steering method"):
+        recover_sun(space, truth.astype(np.float32), method="polynomial")
+    space.save(tmp_path / "sun.exr", storage="float")
+    tgt = write_exr(tmp_path / "t.exr", truth)
+    res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "fit.json", "--sun", "--json")
+    assert res.code == 0, res.err
+    sun = json.loads(res.out)["sun"]
+    assert sun["steering"] == "sky" and _angle(sun["direction"], s) < ANGLE_TOL
+    assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
+                           "--sun", "--steering", "magic"), contains="--steering")
