@@ -449,9 +449,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "in spherical harmonics; 'paper' is eq. 11-12 of order --order (the default "
                    "with --frames)")
     s.add_argument("--degree", type=int, default=8, help="SH degree of --method sky")
-    s.add_argument("--noise", type=float, default=None, metavar="SIGMA",
-                   help="--method sky: the captures' noise per value (image units); default: "
-                   "estimated from the captures")
+    s.add_argument("--noise", default=None, metavar="SIGMA|estimate",
+                   help="the captures' noise per value (image units): --method sky sets its "
+                   "ridge by it (default: estimated with the prior); --method paper keeps the "
+                   "rank that minimises the expected error (default: the fixed tolerance)")
     s.add_argument("--order", type=int, default=2, help="steering order K (--method paper)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),

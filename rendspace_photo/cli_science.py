@@ -378,10 +378,24 @@ def _check_patch_options(args, patches: bool, method: str = "paper") -> None:
         raise InputError("--sun-irradiance applies to a space of sky-patch images (ingest "
                          "--sky-patches) or to --method sky; --method paper has no sun disc")
     noise = getattr(args, "noise", None)
-    if noise is not None and not (math.isfinite(noise) and noise >= 0):
-        raise InputError(f"--noise must be a finite number ≥ 0, got {noise:g}")
-    if noise is not None and (patches or method != "sky"):
-        raise InputError("--noise goes with --method sky on a space of sun captures")
+    if noise is not None:
+        args.noise = _parse_noise(noise)
+        if patches:
+            raise InputError("--noise goes with a space of sun captures (daylight coefficients "
+                             "are exact)")
+
+
+def _parse_noise(text):
+    """``--noise``: a finite number ≥ 0 or ``estimate``."""
+    if str(text).strip().lower() == "estimate":
+        return "estimate"
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v >= 0):
+        raise InputError(f"--noise must be a finite number ≥ 0 or 'estimate', got {text!r}")
+    return v
 
 
 #: Highest MP4 frame rate of a day animation.

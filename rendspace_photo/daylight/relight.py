@@ -160,9 +160,12 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     sun_irradiance : float, optional
         ``sky`` only: the sun's disc in the captures and the target (sky units × sr); with
         ``sky='sun'`` the captures are sun-only.
-    noise : float, optional
-        ``sky`` only: the captures' noise standard deviation per value (image units); by
-        default estimated with the prior from the captures (``design['noise_rms']``).
+    noise : float or 'estimate', optional
+        The captures' noise standard deviation per value (image units). ``sky``: by default
+        estimated with the prior from the captures (``design['noise_rms']``; ``'estimate'`` is
+        the same). ``paper``: the rank is then the one minimising the expected error at that
+        noise (:func:`.noise.noise_rank`; ``'estimate'`` from the images,
+        :func:`.noise.estimate_noise`) instead of the fixed :data:`.steer.RANK_RTOL`.
 
     Returns
     -------
@@ -179,14 +182,28 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     if s.shape != (3,) or not np.all(np.isfinite(s)) or not np.linalg.norm(s) > 0:
         raise InputError(f"sun direction must be a finite non-zero 3-vector, got {direction!r}")
     s = s / np.linalg.norm(s)
+    if noise is not None and not isinstance(noise, str):
+        if isinstance(noise, bool) or not (np.isfinite(noise) and noise >= 0):
+            raise InputError(f"noise must be a finite number ≥ 0 or 'estimate', got {noise!r}")
+    elif noise not in (None, "estimate"):
+        raise InputError(f"noise must be a finite number ≥ 0 or 'estimate', got {noise!r}")
     if method == "sky":
         return _sky_weights(space, idx, caps, s, sky=sky, degree=degree, cloudiness=c,
-                            sun_irradiance=sun_irradiance, noise=noise)
+                            sun_irradiance=sun_irradiance,
+                            noise=None if noise == "estimate" else noise)
     if sun_irradiance:
         raise InputError("the sun's irradiance goes with method 'sky' (the paper's steering "
                          "normalises by the sky's L1 and has no sun disc)")
     model = get_sky(sky)
-    d = design(caps, order=order, basis=basis)
+    by_noise = None
+    if noise is not None:
+        from .noise import estimate_noise, noise_rank
+
+        sigma = estimate_noise(space.images[idx]) if noise == "estimate" else float(noise)
+        by_noise = noise_rank(caps, space.images[idx], order=order, sigma=sigma,
+                              l1=model.l1(caps))
+    d = design(caps, order=order, basis=basis,
+               rank=None if by_noise is None else by_noise.rank)
     alpha = model.l1(s) * d.alpha(s)
     if c > 0:
         alpha = (1.0 - c) * alpha + c * overcast_alpha(caps, d, sky=model)
@@ -203,8 +220,9 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
         warnings.append("the requested sun is below the horizon")
     return DaylightWeights(weights={space.names[i]: float(w[k]) for k, i in enumerate(idx)},
                            direction=tuple(float(v) for v in s), outside_span=out,
-                           design=d.to_json(), sky=model.name, warnings=tuple(warnings),
-                           cloudiness=c)
+                           design=d.to_json() | ({} if by_noise is None
+                                                 else by_noise.to_json()),
+                           sky=model.name, warnings=tuple(warnings), cloudiness=c)
 
 
 def _sky_weights(space, idx, caps, s, *, sky, degree, cloudiness, sun_irradiance, noise):

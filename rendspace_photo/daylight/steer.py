@@ -136,8 +136,12 @@ class SteeringDesign:
                 "rank": self.rank, "needed": self.needed, "condition": self.condition}
 
 
-def design(directions, *, order: int, basis: str = "sh", rtol: float = RANK_RTOL) -> SteeringDesign:
+def design(directions, *, order: int, basis: str = "sh", rtol: float = RANK_RTOL,
+           rank: int | None = None) -> SteeringDesign:
     """Design matrix and pseudo-inverse of capture directions for steering of order ``order``.
+
+    ``rank`` keeps that many singular directions instead of those above ``rtol`` (the rank by
+    noise of :func:`.noise.noise_rank`); it is capped by the directions above 1e-12.
 
     Raises
     ------
@@ -168,7 +172,10 @@ def design(directions, *, order: int, basis: str = "sh", rtol: float = RANK_RTOL
     # badly scaled, so their singular values say little); both bases then keep that many
     S_sh = np.linalg.svd(M if basis == "sh" else basis_functions(d, order=order, basis="sh"),
                          compute_uv=False)
-    rank = int(np.count_nonzero(S_sh > S_sh[0] * rtol))
+    if rank is None:
+        rank = int(np.count_nonzero(S_sh > S_sh[0] * rtol))
+    else:
+        rank = max(1, min(int(rank), int(np.count_nonzero(S_sh > S_sh[0] * 1e-12))))
     U, S, Vt = np.linalg.svd(M, full_matrices=False)
     keep = np.arange(S.size) < rank
     pinv = (Vt[keep].T / S[keep]) @ U[:, keep].T

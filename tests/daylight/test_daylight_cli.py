@@ -68,7 +68,7 @@ def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):
     (["--direction=0,0,1", "--order", "3", "--method", "paper"], "at least 16"),
     (["--direction=0,0,1", "--method", "sky", "--degree", "-1"], "degree"),
     (["--direction=0,0,1", "--noise", "-1"], "--noise"),
-    (["--direction=0,0,1", "--noise", "0.1", "--method", "paper"], "--method sky"),
+    (["--direction=0,0,1", "--noise", "lots"], "'estimate'"),
     (["--direction=0,0,1", "--sun-irradiance", "5", "--method", "paper"], "--method paper"),
     (["--direction=0,0,1", "--sky", "sun"], "irradiance"),
     (["--direction=0,0,1", "--set", "s0=2"], "steered"),
