@@ -22,7 +22,11 @@ product. Rows:
   10 / 16 / 25 Fibonacci captures under clear, overcast, CIE 9, CIE 14 and the 50% cloudiness
   blend (clear captures): medians and worst errors, ``sky_over_paper`` = median sky error / median
   error of the paper's best order, ``worst_sun_ratio`` = the largest per-sun ratio of sky error to
-  the error of the paper's best order at that number of captures (≤ 1: never worse at any sun).
+  the error of the paper's best order at that number of captures (≤ 1: never worse at any sun);
+* ``noisy captures …`` — 25 captures with Gaussian noise (0.5%, 2% of their RMS): the paper's
+  order 4 with the fixed rank tolerance, with the rank by noise (σ given, and estimated from the
+  images by :func:`~rendspace_photo.daylight.noise.estimate_noise`), and sky steering with its
+  likelihood ridge: median error and the rank / noise each chose.
 
 Steering errors leave ``max_rel_error`` empty (they are approximation errors, not rounding).
 """
@@ -197,6 +201,53 @@ def _sky_rows(dome, cfg, say) -> list[dict]:
     return rows
 
 
+def _noise_rows(dome, cfg, say) -> list[dict]:
+    from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere
+    from rendspace_photo._fixtures.dome import sun_capture_space
+
+    from ..daylight.noise import estimate_noise, noise_rank
+    from ..daylight.skymatch import sky_steering
+    from ..daylight.sky import get_sky
+    from ..daylight.steer import basis_functions, design
+
+    n, K, m = 25, 4, get_sky("clear")
+    caps = fibonacci_hemisphere(n)
+    space = sun_capture_space(dome, caps)
+    suns = held_out_suns(24 if cfg.quick else 60)
+    truth = dome.under("clear", suns).reshape(len(suns), -1)
+    C = space.images.reshape(n, -1).astype(np.float64)
+    v = basis_functions(suns, order=K)
+    rng = np.random.default_rng(cfg.seed + 14)
+    rows = []
+    for frac in ((0.02,) if cfg.quick else (0.005, 0.02)):
+        sigma = frac * float(np.sqrt(np.mean(C ** 2)))
+        noisy = C + rng.normal(scale=sigma, size=C.shape)
+        est = estimate_noise(noisy.reshape(space.images.shape))
+        res = {}
+        for label, sig in (("fixed tolerance", None), ("noise given", sigma),
+                           ("noise estimated", est)):
+            rank = None if sig is None else noise_rank(caps, noisy, order=K, sigma=sig,
+                                                       l1=m.l1(caps)).rank
+            d = design(caps, order=K, rank=rank)
+            W = m.l1(suns)[:, None] * (v @ d.pinv) / m.l1(caps)
+            res[f"paper K=4, {label}"] = (_rel_rms(W @ noisy, truth), f"rank {d.rank}")
+        st = sky_steering(caps, noisy)
+        res["sky, likelihood ridge"] = (_rel_rms(st.alpha(suns) @ noisy, truth),
+                                        f"σ̂ {st.prior.noise_rms:.2e}")
+        base = float(np.median(res["paper K=4, fixed tolerance"][0]))
+        for label, (e, what) in res.items():
+            rows.append({"bench": "dome", "case": f"noisy captures {100 * frac:g}%, {label}",
+                         "storage": "float32", "method": label, "seconds": None,
+                         "max_rel_error": None, "rel_rms_median": float(np.median(e)),
+                         "rel_rms_worst": float(e.max()), "over_fixed": float(np.median(e)) / base,
+                         "note": f"25 captures, noise σ = {sigma:.2e} ({100 * frac:g}% of the "
+                                 f"RMS; estimated from the images {est:.2e}), {label}: {what}, "
+                                 f"median {100 * np.median(e):.3f}% "
+                                 f"({np.median(e) / base:.2f}× the fixed tolerance)"})
+            say(f"  noise {100 * frac:g}%, {label}: {what}, median {100 * np.median(e):.3f}%")
+    return rows
+
+
 @register("dome")
 def bench_dome(cfg: BenchConfig, say) -> list[dict]:
     from rendspace_photo._fixtures import cache as fixture_cache
@@ -258,6 +309,7 @@ def bench_dome(cfg: BenchConfig, say) -> list[dict]:
         say(f"  order {k}: median {100 * np.median(e):.2f}% (oracle ×{np.median(ratio):.2f})")
 
     rows += _sky_rows(dome, cfg, say)
+    rows += _noise_rows(dome, cfg, say)
 
     pspace = patch_space(dome)
     skies = ("clear", "overcast", "cie:1", "cie:15") if cfg.quick else SKY_NAMES
