@@ -216,7 +216,7 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
         relative to the images' scale, which then must be given).
     noise_rms : float, optional
         Known noise standard deviation per value [image units]; fixes ``σ`` and leaves the
-        likelihood only ``p`` and ``σ_T`` to choose.
+        likelihood only ``p`` and ``σ_T`` to choose (0: ``λ`` the smallest of ``ridges``).
 
     Returns
     -------
@@ -238,14 +238,19 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
         ev, V = np.linalg.eigh(G)
         ev = np.maximum(ev, 0.0)
         q = np.maximum(np.einsum("ij,jk,ki->i", V.T, S, V), 0.0)    # diag(Vᵀ S V) ≥ 0
-        if noise_rms is not None:
+        if noise_rms is not None and noise_rms > 0:
             # σ fixed: profile σ_T² on a grid of λ (σ_T² = σ²/λ)
             cands = []
             for lam in ridges:
-                st2 = (float(noise_rms) ** 2 / lam) if noise_rms > 0 else q.sum() / (n * P)
+                st2 = float(noise_rms) ** 2 / lam
                 var = st2 * (ev + lam)
                 cands.append((-0.5 * (P * np.log(var).sum() + (q / var).sum()), lam, st2))
             ll, lam, st2 = max(cands)
+        elif noise_rms is not None:
+            # no noise: the float32 floor, σ_T² by likelihood
+            lam = float(min(ridges))
+            st2 = (q / (ev + lam)).sum() / (n * P)
+            ll = -0.5 * P * (np.log(ev + lam).sum() + n * np.log(st2))
         else:
             ll, lam, st2 = max((-0.5 * P * (np.log(ev + lam).sum()
                                             + n * np.log((q / (ev + lam)).sum() / (n * P))),

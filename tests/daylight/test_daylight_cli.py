@@ -151,3 +151,21 @@ def test_day_animation_bad_input(tmp_path, cli, sun_space, frames, needle):
               "-o", tmp_path / "anim")
     assert_clean_error(res, contains=needle)
     assert not (tmp_path / "anim").exists()
+
+
+def test_daylight_noise_and_sun_options(tmp_path, cli, sun_space):
+    space, (u, T, sky) = sun_space
+    res = cli("daylight", space, "--direction=0.2,-0.3,0.9", "--method", "paper", "--noise",
+              "estimate", "-o", tmp_path / "p.exr", "--json")
+    assert res.code == 0, res.err
+    steering = json.loads(res.out)["steering"]
+    assert steering["rank_by"] == "noise" and steering["rank"] <= 9
+    res = cli("daylight", space, "--direction=0.2,-0.3,0.9", "--noise", "0", "-o",
+              tmp_path / "s.exr", "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["method"] == "sky" and rep["steering"]["chosen"] == "likelihood, noise given"
+    res = cli("daylight", space, "--direction=0.2,-0.3,0.9", "--sun-irradiance", "4", "-o",
+              tmp_path / "d.exr", "--json")
+    assert res.code == 0, res.err
+    assert json.loads(res.out)["steering"]["sun_irradiance"] == 4.0

@@ -169,3 +169,12 @@ def test_frequency_weights():
 def test_bad_input(call, needle):
     with pytest.raises(InputError, match=needle):
         call()
+
+
+def test_known_zero_noise_takes_the_float_floor(dome):
+    from rendspace_photo._fixtures.dome import sun_capture_space
+
+    caps = fibonacci_hemisphere(16)
+    space = sun_capture_space(dome, caps)
+    st = sky_steering(caps, space.images, noise_rms=0.0)
+    assert st.prior.ridge == RIDGES[0] and st.prior.noise_rms < 1e-6
