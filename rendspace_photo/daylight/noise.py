@@ -43,23 +43,29 @@ _VALUES = 1 << 18          # pixel values sampled for the projections
 _STRUCTURAL = 1e-12        # singular values below this fraction of the largest are exactly 0
 
 
-def estimate_noise(images) -> float:
+def estimate_noise(images, idx=None) -> float:
     """Noise standard deviation per value [image units] of captures (n, H, W[, C]).
 
     The median over captures and bands of ``median|N * I| / (6 · 0.6745)`` (module docstring).
+    ``idx`` selects captures; they are read one at a time (float32, as stored).
     """
-    a = np.asarray(images, dtype=np.float64)
-    if a.ndim == 3:
-        a = a[..., None]
-    if a.ndim != 4 or a.shape[1] < 3 or a.shape[2] < 3:
-        raise InputError(f"noise estimation needs images (n, H, W[, C]) of at least 3 × 3 "
-                         f"pixels, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InputError("the captures hold non-finite values")
-    r = (a[:, :-2, :-2] - 2 * a[:, :-2, 1:-1] + a[:, :-2, 2:]
-         - 2 * a[:, 1:-1, :-2] + 4 * a[:, 1:-1, 1:-1] - 2 * a[:, 1:-1, 2:]
-         + a[:, 2:, :-2] - 2 * a[:, 2:, 1:-1] + a[:, 2:, 2:])
-    per = np.median(np.abs(r).reshape(a.shape[0], -1, a.shape[3]), axis=1)   # (n, C)
+    idx = range(len(images)) if idx is None else idx
+    per = []
+    for i in idx:
+        a = np.asarray(images[i], dtype=np.float32)
+        if a.ndim == 2:
+            a = a[..., None]
+        if a.ndim != 3 or a.shape[0] < 3 or a.shape[1] < 3:
+            raise InputError(f"noise estimation needs images (n, H, W[, C]) of at least 3 × 3 "
+                             f"pixels, got shape {a.shape} per capture")
+        if not np.all(np.isfinite(a)):
+            raise InputError("the captures hold non-finite values")
+        r = (a[:-2, :-2] - 2 * a[:-2, 1:-1] + a[:-2, 2:]
+             - 2 * a[1:-1, :-2] + 4 * a[1:-1, 1:-1] - 2 * a[1:-1, 2:]
+             + a[2:, :-2] - 2 * a[2:, 1:-1] + a[2:, 2:])
+        per.extend(np.median(np.abs(r).reshape(-1, a.shape[2]), axis=0))
+    if not per:
+        raise InputError("no captures to estimate the noise of")
     return float(np.median(per) / (6.0 * MAD_GAUSS))
 
 

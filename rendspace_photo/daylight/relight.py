@@ -44,7 +44,7 @@ import numpy as np
 from ..errors import InputError
 from .patches import fibonacci_hemisphere
 from .sky import get_sky
-from .skymatch import SKY_DEGREE, sky_alpha, sky_coefficients, sky_steering
+from .skymatch import SKY_DEGREE, sample_captures, sky_alpha, sky_coefficients, sky_steering
 from .steer import design
 
 __all__ = ["DaylightWeights", "daylight_weights", "overcast_alpha", "check_cloudiness",
@@ -199,9 +199,10 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     if noise is not None:
         from .noise import estimate_noise, noise_rank
 
-        sigma = estimate_noise(space.images[idx]) if noise == "estimate" else float(noise)
-        by_noise = noise_rank(caps, space.images[idx], order=order, sigma=sigma,
-                              l1=model.l1(caps))
+        sigma = (estimate_noise(space.images, idx) if noise == "estimate"
+                 else float(noise))
+        by_noise = noise_rank(caps, sample_captures(space.images, idx), order=order,
+                              sigma=sigma, l1=model.l1(caps))
     d = design(caps, order=order, basis=basis,
                rank=None if by_noise is None else by_noise.rank)
     alpha = model.l1(s) * d.alpha(s)
@@ -210,7 +211,10 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     w = alpha / model.l1(caps)
     out = float(d.outside_span(s))
     warnings = []
-    if not d.full_rank:
+    if by_noise is not None and by_noise.rank < d.needed:
+        warnings.append(f"rank {d.rank} of {d.needed} kept: at noise {by_noise.noise_rms:.3g} "
+                        "the other directions would add more noise than signal")
+    elif not d.full_rank:
         warnings.append(f"the {len(idx)} sun captures span rank {d.rank} of the {d.needed} "
                         f"dimensions order {order} needs (e.g. all from one day)")
     if out > SPAN_WARNING and c < 1:
@@ -227,7 +231,7 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
 
 def _sky_weights(space, idx, caps, s, *, sky, degree, cloudiness, sun_irradiance, noise):
     """``daylight_weights(method='sky')``: :mod:`.skymatch` on the space's sun captures."""
-    st = sky_steering(caps, space.images[idx], sky=sky, degree=degree,
+    st = sky_steering(caps, sample_captures(space.images, idx), sky=sky, degree=degree,
                       sun_irradiance=sun_irradiance, noise_rms=noise)
     target = sky_coefficients(st.model, s, degree=st.degree, sun_irradiance=st.sun_irradiance,
                               cloudiness=cloudiness)

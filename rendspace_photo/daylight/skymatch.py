@@ -38,8 +38,9 @@ from ..errors import InputError
 from .sky import SkyModel, get_sky
 from .steer import basis_functions
 
-__all__ = ["SKY_DEGREE", "POWERS", "RIDGES", "DEFAULT_POWER", "SkyPrior", "sky_coefficients",
-           "frequency_weights", "select_prior", "sky_alpha", "SkySteering", "sky_steering"]
+__all__ = ["sample_captures", "SKY_DEGREE", "POWERS", "RIDGES", "DEFAULT_POWER", "SkyPrior",
+           "sky_coefficients", "frequency_weights", "select_prior", "sky_alpha", "SkySteering",
+           "sky_steering"]
 
 #: SH degree of the sky expansion. Measured on the dome (clear sky, 54 held-out suns, p chosen
 #: by likelihood), median error at D = 4 / 6 / 8: 1.36 / 1.35 / 1.35% (10 captures), 0.70 / 0.65 /
@@ -190,6 +191,20 @@ def _scaled_gram(coeffs, power, degree):
     if not tr > 0:
         raise InputError("the captured skies are all zero (sun below the horizon, no sky?)")
     return G * (len(G) / tr), len(G) / tr, w2
+
+
+def sample_captures(images, idx=None, *, values: int = _GRAM_VALUES) -> np.ndarray:
+    """At most ``values`` evenly strided values of each capture, (n, ≤ values) float64.
+
+    ``images`` is indexed one capture at a time (``images[i]`` for ``i`` in ``idx``, default
+    all), so a space's basis is never copied whole.
+    """
+    idx = range(len(images)) if idx is None else idx
+    rows = []
+    for i in idx:
+        flat = np.asarray(images[i]).reshape(-1)
+        rows.append(flat[::max(1, flat.size // values)][:values].astype(np.float64))
+    return np.stack(rows)
 
 
 def _sample_gram(images) -> tuple[np.ndarray, int]:

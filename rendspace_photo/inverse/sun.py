@@ -84,9 +84,9 @@ def _sky_steering_weights(space, sun_idx, caps, sky):
     Sky-aware steering (:mod:`rendspace_photo.daylight.skymatch`) of the space's sun captures.
     """
     from ..daylight.relight import sky_mismatch
-    from ..daylight.skymatch import sky_alpha, sky_coefficients, sky_steering
+    from ..daylight.skymatch import sample_captures, sky_alpha, sky_coefficients, sky_steering
 
-    st = sky_steering(caps, space.images[sun_idx], sky=sky)
+    st = sky_steering(caps, sample_captures(space.images, sun_idx), sky=sky)
 
     def clear(S):
         return st.alpha(S)

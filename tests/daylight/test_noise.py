@@ -14,7 +14,8 @@ def test_noise_of_a_noisy_ramp():
     rng = np.random.default_rng(4)
     y, x = np.mgrid[0:120, 0:160]
     ramp = (0.2 + 0.003 * x + 0.001 * y)[None, :, :, None].repeat(4, 0).repeat(3, 3)
-    assert estimate_noise(ramp) < 1e-14        # a linear image: the kernel gives 0 (rounding)
+    # a linear image: the kernel gives 0 but for float32 rounding, ≤ 16 · ½ ulp(0.8) / (6 · 0.6745)
+    assert estimate_noise(ramp) < 16 * 2.0 ** -25 / (6 * 0.6745)
     noisy = ramp + rng.normal(scale=0.01, size=ramp.shape)
     # 4 × 3 medians of 18 644 values each: the median's relative spread is about 1%
     assert estimate_noise(noisy) == pytest.approx(0.01, rel=0.05)
@@ -87,3 +88,15 @@ def test_design_rank_override():
     assert design(caps, order=2, rank=5).rank == 5
     assert design(caps, order=2, rank=50).rank == 9      # capped by the structural rank
     assert design(caps, order=2, rank=0).rank == 1
+
+
+def test_captures_are_read_one_at_a_time():
+    """The estimators index captures singly: a list of views works, nothing is stacked."""
+    from rendspace_photo.daylight.skymatch import sample_captures
+
+    rng = np.random.default_rng(9)
+    imgs = [rng.normal(scale=0.02, size=(30, 40, 3)).astype(np.float32) for _ in range(3)]
+    assert estimate_noise(imgs, [0, 2]) == pytest.approx(0.02, rel=0.1)
+    s = sample_captures(imgs, [1, 2], values=100)
+    assert s.shape == (2, 100) and s.dtype == np.float64
+    np.testing.assert_array_equal(s[0], imgs[1].reshape(-1)[::36][:100])
