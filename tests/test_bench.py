@@ -49,8 +49,8 @@ def test_sky_vs_paper_rows(result):
 
 def test_dome_sun_rows(result):
     """Quick: two dome suns at 0.5% noise, paper K=4 and sky steering; both within a degree."""
-    rows = {r["case"]: r for r in result["rows"] if r["case"].startswith("dome, noise")}
-    assert set(rows) == {"dome, noise 0.5%, paper K=4", "dome, noise 0.5%, sky"}
+    rows = {r["case"]: r for r in result["rows"] if r["case"].startswith("sun recovery")}
+    assert set(rows) == {"sun recovery, noise 0.5%, paper K=4", "sun recovery, noise 0.5%, sky"}
     for r in rows.values():
         assert 0 <= r["angle_error_median_deg"] <= r["angle_error_deg"] < 1.0
 

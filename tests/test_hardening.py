@@ -124,8 +124,9 @@ def test_daylight_zenith_outside_0_180_is_refused(tmp_path, cli, sun_space, angl
 
 def test_sun_irradiance_on_a_steered_space_is_refused(tmp_path, cli, sun_space):  # noqa: F811
     sp, _ = sun_space
+    # the paper's steering has no sun disc (the default sky method takes one)
     _refused(cli, tmp_path, ["daylight", sp, "-o", tmp_path / "d.exr", "--direction=0,0,1",
-                             "--sun-irradiance", "3"], "sky-patch")
+                             "--method", "paper", "--sun-irradiance", "3"], "sky-patch")
     _refused(cli, tmp_path, ["daylight", sp, "-o", tmp_path / "d.exr", "--direction=0,0,1",
                              "--sun-irradiance=-1"], "sun-irradiance")
 

@@ -26,7 +26,8 @@ product. Rows:
 * ``noisy captures …`` — 25 captures with Gaussian noise (0.5%, 2% of their RMS): the paper's
   order 4 with the fixed rank tolerance, with the rank by noise (σ given, and estimated from the
   images by :func:`~rendspace_photo.daylight.noise.estimate_noise`), and sky steering with its
-  likelihood ridge: median error and the rank / noise each chose.
+  likelihood ridge: median error and the rank / noise each chose;
+* ``sun recovery, noise 0.5%, …`` — :func:`rendspace_photo.bench.sun.dome_sun_rows`.
 
 Steering errors leave ``max_rel_error`` empty (they are approximation errors, not rounding).
 """
@@ -310,6 +311,9 @@ def bench_dome(cfg: BenchConfig, say) -> list[dict]:
 
     rows += _sky_rows(dome, cfg, say)
     rows += _noise_rows(dome, cfg, say)
+    from .sun import dome_sun_rows
+
+    rows += dome_sun_rows(dome, cfg, say)
 
     pspace = patch_space(dome)
     skies = ("clear", "overcast", "cie:1", "cie:15") if cfg.quick else SKY_NAMES

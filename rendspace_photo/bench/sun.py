@@ -8,7 +8,8 @@ image for a held-out sun times an unknown exposure (2.5) plus Gaussian noise of 
 of the mean. ``max_rel_error`` is left empty; ``angle_error_deg`` is the angle between the
 recovered and the true direction and ``uncertainty_deg`` what the fit estimated.
 
-``dome, noise 0.5%`` rows: the rendered dome (``rendspace_photo._fixtures.dome``, clear sky, 25
+The ``dome`` bench (it needs the renderer) adds ``sun recovery, noise 0.5%, …`` rows made here
+(:func:`dome_sun_rows`): the rendered dome (``rendspace_photo._fixtures.dome``, clear sky, 25
 Fibonacci captures), targets at held-out suns (:func:`~rendspace_photo.bench.dome.held_out_suns`)
 times 2.5 plus Gaussian noise of 0.5% of the mean; the same search over the paper's model
 (orders 3 and 4) and over sky-aware steering (``method='sky'``): median and worst angle error.
@@ -21,7 +22,7 @@ import numpy as np
 
 from . import BenchConfig, register
 
-__all__ = ["bench_sun", "dome_sun_errors", "DOME_SUN_NOISE"]
+__all__ = ["bench_sun", "dome_sun_errors", "dome_sun_rows", "DOME_SUN_NOISE"]
 
 #: Noise of the dome sun-recovery rows, a fraction of the target's mean.
 DOME_SUN_NOISE = 0.005
@@ -98,26 +99,24 @@ def bench_sun(cfg: BenchConfig, say) -> list[dict]:
                              f"{max(errs):.3f}° over {len(suns)} suns "
                              f"(estimated ±{max(uncs):.3f}°), "
                              f"{np.mean(secs):.2f} s per target"})
-    rows += _dome_rows(cfg, say)
     return rows
 
 
-def _dome_rows(cfg, say) -> list[dict]:
-    from rendspace_photo._fixtures.dome import render_dome
+def dome_sun_rows(dome, cfg, say) -> list[dict]:
+    """The ``dome`` bench's sun-recovery rows (module docstring)."""
+    from .dome import held_out_suns
 
-    from .dome import DOME_SIZE, held_out_suns
-
-    w, h = DOME_SIZE
     suns = held_out_suns(24)
     suns = suns[[3, 12]] if cfg.quick else suns
     methods = _DOME_METHODS[1:] if cfg.quick else _DOME_METHODS
-    res = dome_sun_errors(render_dome(width=w, height=h), suns, methods=methods)
+    res = dome_sun_errors(dome, suns, methods=methods)
     paper = min((k for k in res if k.startswith("paper")), key=lambda k: np.median(res[k][0]))
     rows = []
     for label, (e, t) in res.items():
         ratio = float(np.median(e) / np.median(res[paper][0]))
         say(f"  dome sun recovery, {label}: median {np.median(e):.3f}°, worst {e.max():.3f}°")
-        rows.append({"bench": "sun", "case": f"dome, noise {100 * DOME_SUN_NOISE:g}%, {label}",
+        rows.append({"bench": "dome",
+                     "case": f"sun recovery, noise {100 * DOME_SUN_NOISE:g}%, {label}",
                      "storage": "float32", "method": f"recover_sun ({label}, 25 captures)",
                      "seconds": float(np.mean(t)), "max_rel_error": None,
                      "angle_error_deg": float(e.max()), "angle_error_median_deg": float(
