@@ -608,7 +608,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--lon", type=float, help="site longitude [°] (with --date)")
     s.add_argument("--elevation", type=float, default=0.0, help="site elevation [m]")
     s.add_argument("--sky", default="clear", help="sky model of the steering (with --sun)")
-    s.add_argument("--order", type=int, default=2, help="steering order K (with --sun)")
+    s.add_argument("--steering", default="sky", choices=["sky", "paper"],
+                   help="with --sun: the steering model searched, sky-aware (default) or the "
+                   "paper's eq. 11-12 of order --order")
+    s.add_argument("--order", type=int, default=2, help="steering order K (with --sun "
+                   "--steering paper)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--cloudiness", metavar="fit|B", help="with --sun: 'fit' to recover the "
                    "cloudiness too, or a fixed B in [0, 1] (0 clear, 1 overcast; default 0)")
@@ -651,7 +655,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--azimuth", type=float, help="sun azimuth [°], clockwise from north")
     s.add_argument("--sky", default="clear", help="clear, overcast or cie:1 … cie:15 (its L1 "
                    "normalises the captures)")
-    s.add_argument("--order", type=int, default=2, help="steering order K")
+    s.add_argument("--method", default=None, choices=["sky", "paper"],
+                   help="steering: 'sky' (default) matches the captured skies to the target sky "
+                   "in spherical harmonics; 'paper' is eq. 11-12 of order --order (the default "
+                   "with --frames)")
+    s.add_argument("--degree", type=int, default=8, help="SH degree of --method sky")
+    s.add_argument("--noise", default=None, metavar="SIGMA|estimate",
+                   help="the captures' noise per value (image units): --method sky sets its "
+                   "ridge by it (default: estimated with the prior); --method paper keeps the "
+                   "rank that minimises the expected error (default: the fixed tolerance)")
+    s.add_argument("--order", type=int, default=2, help="steering order K (--method paper)")
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),
                    help="a day animation: ISO times with offsets and a step in minutes (15, "
@@ -659,8 +672,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--cloudiness", metavar="B", default="0", help="partly cloudy sky (paper "
                    "§6.7): 0 clear (default) … 1 overcast, a linear blend of the steering")
     s.add_argument("--sun-irradiance", type=float, default=0.0, metavar="E",
-                   help="direct sun for spaces of sky-patch images (daylight coefficients): "
-                   "normal irradiance in the sky's units × sr, added to the sun's patch")
+                   help="direct sun: for spaces of sky-patch images, normal irradiance in the "
+                   "sky's units × sr added to the sun's patch; for --method sky, the sun's disc "
+                   "in the captures and the target")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",

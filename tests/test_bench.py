@@ -48,6 +48,24 @@ def test_exr_rows(result):
         assert r["lights_found"] == [f"light{i:02d}" for i in range(5)]
 
 
+def test_sky_vs_paper_rows(result):
+    """Quick rows: 16 captures, clear / CIE 9 / 50% cloudiness; sky steering ≤ 0.7× the paper."""
+    rows = [r for r in result["rows"] if r["case"].startswith("sky vs paper")]
+    assert len(rows) == 3
+    for r in rows:
+        assert r["rel_rms_median"] <= 0.7 * min(r["paper_median"].values()), r["note"]
+        assert r["oracle_median"] <= r["rel_rms_median"]       # the oracle is the floor
+        assert r["prior"]["chosen"] == "likelihood"
+
+
+def test_dome_sun_rows(result):
+    """Quick: two dome suns at 0.5% noise, paper K=4 and sky steering; both within a degree."""
+    rows = {r["case"]: r for r in result["rows"] if r["case"].startswith("sun recovery")}
+    assert set(rows) == {"sun recovery, noise 0.5%, paper K=4", "sun recovery, noise 0.5%, sky"}
+    for r in rows.values():
+        assert 0 <= r["angle_error_median_deg"] <= r["angle_error_deg"] < 1.0
+
+
 def test_format_and_config(result):
     text = format_bench(result)
     assert "read bound" in text and "rendspace kernel" in text
