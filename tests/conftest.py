@@ -1,20 +1,14 @@
-"""Shared fixtures: small linear room renders, a CLI runner, file helpers, tolerances."""
+"""Shared fixtures: small linear room renders, a CLI runner, a sun-capture space. The helpers
+they use (and the tests import) are in tests/helpers.py."""
 from __future__ import annotations
 
-import hashlib
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.helpers import CliResult, fib, sky_images, sky_scene, write_exr
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-
-#: One tolerance per kind of check.
-RTOL_FLOAT32_SUM = 1e-5      # float32 weighted sums of ≤ 16 lights vs float64
-RTOL_RENDER = 1e-5           # sum of single-light renders vs the single-pass all-on render
-HALF_REL = 2.0 ** -11        # half-float storage rounding (relative, normal range)
-
 
 @pytest.fixture(scope="session")
 def room():
@@ -36,28 +30,6 @@ def rng():
     return np.random.default_rng(12345)
 
 
-def sha(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def snapshot(root) -> dict:
-    """Every file under ``root`` with its sha256: equal snapshots mean nothing written or
-    changed."""
-    return {str(p.relative_to(root)): sha(p) for p in sorted(Path(root).rglob("*")) if p.is_file()}
-
-
-def assert_untouched(root, before: dict) -> None:
-    """No file created, removed or changed under ``root`` since ``before``, no partial file."""
-    after = snapshot(root)
-    assert not [p for p in after if ".partial" in p], after
-    assert after == before, (sorted(set(after) ^ set(before)), "files created, removed or changed")
-
-
-class CliResult:
-    def __init__(self, code, out, err):
-        self.code, self.out, self.err = code, out, err
-
-
 @pytest.fixture
 def cli(capsys):
     """Run ``rendspace`` in-process; returns exit code, stdout, stderr."""
@@ -71,44 +43,22 @@ def cli(capsys):
     return run
 
 
-def assert_clean_error(res, *, contains: str | None = None):
-    """The error contract: exit 2, one line 'error: …' on stderr, no traceback."""
-    assert res.code == 2, (res.code, res.err)
-    lines = [ln for ln in res.err.splitlines() if ln.strip()]
-    assert len(lines) == 1, res.err
-    assert lines[0].startswith("error: "), res.err
-    assert "Traceback" not in res.err
-    if contains is not None:
-        assert contains.lower() in lines[0].lower(), lines[0]
+@pytest.fixture
+def sun_space(tmp_path, rng, cli):
+    """A float space of 12 clear-sky sun captures of the analytic scene and one lamp, ingested
+    by the CLI: (path, (directions, transport, sky))."""
+    from rendspace_photo.daylight.sky import get_sky
 
-
-def read_pixels(path):
-    """Pixels (H, W, C) in the file's own type, and the format, channels and attributes."""
-    import OpenImageIO as oiio
-
-    inp = oiio.ImageInput.open(str(path))
-    assert inp is not None, oiio.geterror()
-    try:
-        spec = inp.spec()
-        data = inp.read_image(0, 0, 0, spec.nchannels, spec.format)
-        info = {"format": str(spec.format), "channels": list(spec.channelnames),
-                "attrs": {a.name: a.value for a in spec.extra_attribs}}
-    finally:
-        inp.close()
-    return np.asarray(data).reshape(spec.height, spec.width, spec.nchannels), info
-
-
-def write_exr(path, img, *, channels=None, pixel="float"):
-    """Write an (H, W, C) float image as a plain EXR (test inputs)."""
-    import OpenImageIO as oiio
-
-    img = np.asarray(img, np.float32)
-    H, W, C = img.shape
-    spec = oiio.ImageSpec(W, H, C, oiio.HALF if pixel == "half" else oiio.FLOAT)
-    if channels is not None:
-        spec.channelnames = tuple(channels)
-    out = oiio.ImageOutput.create(str(path))
-    assert out.open(str(path), spec)
-    assert out.write_image(img)
-    out.close()
-    return Path(path)
+    u, T = sky_scene(rng)
+    caps = fib(12)
+    sky = get_sky("clear")
+    imgs = sky_images(u, T, caps, sky).reshape(12, 20, 20, 1).repeat(3, axis=3)
+    args = []
+    for i, (img, c) in enumerate(zip(imgs, caps)):
+        write_exr(tmp_path / f"s{i}.exr", img)
+        args += [f"--sun=s{i}={c[0]:.12f},{c[1]:.12f},{c[2]:.12f}"]
+    lamp = write_exr(tmp_path / "lamp.exr", np.full((20, 20, 3), 0.25, np.float32))
+    res = cli("ingest", *[tmp_path / f"s{i}.exr" for i in range(12)], lamp, *args,
+              "--float", "-o", tmp_path / "sun.exr")
+    assert res.code == 0, res.err
+    return tmp_path / "sun.exr", (u, T, sky)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import (HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched,
+from tests.helpers import (HALF_REL, RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched,
                             read_pixels, sha, snapshot, write_exr)
 
 H, W = 12, 16

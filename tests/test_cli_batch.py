@@ -9,7 +9,7 @@ import pytest
 
 from rendspace_photo import LightInfo, RenderingSpace
 from rendspace_photo.io.store import save_space
-from tests.conftest import RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, snapshot
+from tests.helpers import RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, snapshot
 
 H, W = 48, 64
 NAMES = ("key", "fill", "rim")
@@ -59,7 +59,7 @@ def test_many_looks_one_load_each_file_right(work, cli, tmp_path, monkeypatch):
     assert len(loads) == 1
     rep = json.loads(res.out)
     assert [o["path"] for o in rep["outputs"]] == [str(out / f"{n}.exr") for n in looks]
-    from tests.conftest import read_pixels
+    from tests.helpers import read_pixels
 
     for n, p in looks.items():
         got = read_pixels(out / f"{n}.exr")[0]
@@ -206,7 +206,7 @@ def test_sheet_refuses_a_space_without_display_primaries(tmp_path, cli):
 # --- fit --exclude ---------------------------------------------------------------------------
 def test_fit_exclude_leaves_the_light_out_and_gives_it_weight_0(work, cli, tmp_path):
     sp, imgs, _ = work
-    from tests.conftest import write_exr
+    from tests.helpers import write_exr
 
     target = 0.7 * imgs[0] + 0.3 * imgs[1] + 0.5 * imgs[2]
     write_exr(tmp_path / "t.exr", target)
@@ -225,7 +225,7 @@ def test_fit_exclude_leaves_the_light_out_and_gives_it_weight_0(work, cli, tmp_p
     # and the look relights without it
     res = cli("relight", sp, "--look", tmp_path / "f.json", "-o", tmp_path / "r.exr")
     assert res.code == 0, res.err
-    from tests.conftest import read_pixels
+    from tests.helpers import read_pixels
 
     np.testing.assert_allclose(read_pixels(tmp_path / "r.exr")[0], (A @ x).reshape(H, W, 3),
                                rtol=1e-4, atol=1e-6)
@@ -241,7 +241,7 @@ def test_fit_exclude_leaves_the_light_out_and_gives_it_weight_0(work, cli, tmp_p
 ])
 def test_fit_exclude_refusals(work, cli, tmp_path, argv, fragment):
     sp, imgs, _ = work
-    from tests.conftest import write_exr
+    from tests.helpers import write_exr
 
     write_exr(tmp_path / "t.exr", imgs[0])
     before = snapshot(tmp_path)

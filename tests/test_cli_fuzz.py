@@ -26,7 +26,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.conftest import read_pixels, snapshot, write_exr
+from tests.helpers import read_pixels, snapshot, write_exr
 
 H, W = 6, 8
 NAMES = ("key", "fill", "amb")

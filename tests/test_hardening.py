@@ -14,8 +14,7 @@ import stat
 import numpy as np
 import pytest
 
-from tests.conftest import assert_clean_error, assert_untouched, read_pixels, snapshot, write_exr
-from tests.daylight.test_daylight_cli import sun_space  # noqa: F401  (fixture)
+from tests.helpers import assert_clean_error, assert_untouched, read_pixels, snapshot, write_exr
 
 H, W = 12, 16
 NAMES = ("key", "fill", "amb")

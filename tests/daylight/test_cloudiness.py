@@ -9,10 +9,8 @@ from rendspace_photo.daylight.animate import steering_matrix
 from rendspace_photo.daylight.relight import daylight_weights
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
-from tests.conftest import assert_clean_error, read_pixels
-from tests.daylight.test_daylight_cli import sun_space  # noqa: F401  (fixture)
-from tests.daylight.test_daylight_relight import _sky_images, _space
-from tests.daylight.test_steer import _fib, _scene
+from tests.helpers import assert_clean_error, read_pixels
+from tests.helpers import fib, sky_images, sky_scene, sun_capture_space
 
 EXACT = 1e-12        # identities of the weights (float64)
 OVERCAST_RMS = 0.06  # steered overcast vs the true overcast image, order 2 with 12 captures
@@ -21,9 +19,9 @@ OVERCAST_RMS = 0.06  # steered overcast vs the true overcast image, order 2 with
 @pytest.fixture(scope="module")
 def sky_space():
     rng = np.random.default_rng(7)
-    u, T = _scene(rng, n_dirs=3000)
-    caps = _fib(12)
-    return _space(_sky_images(u, T, caps, get_sky("clear")), caps), u, T
+    u, T = sky_scene(rng, n_dirs=3000)
+    caps = fib(12)
+    return sun_capture_space(sky_images(u, T, caps, get_sky("clear")), caps), u, T
 
 
 def _vec(dw):

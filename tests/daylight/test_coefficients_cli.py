@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.conftest import assert_clean_error, write_exr
+from tests.helpers import assert_clean_error, write_exr
 
 #: float32 storage and the float32 kernel against the float64 dome truth.
 RTOL_FLOAT32 = 1e-5
@@ -42,7 +42,7 @@ def test_patch_space_relights_any_sky_exactly(tmp_path, dome, patch_exr, cli):
         assert res.code == 0, res.err
         rep = json.loads(res.out)
         assert rep["method"] == "daylight coefficients" and rep["patches"] == 145
-        from tests.conftest import read_pixels
+        from tests.helpers import read_pixels
 
         img, _ = read_pixels(out)
         truth = dome.under(sky, s)

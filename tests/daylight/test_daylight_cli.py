@@ -4,27 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from rendspace_photo.daylight.sky import get_sky
-from tests.conftest import assert_clean_error, read_pixels, sha, write_exr
-from tests.daylight.test_daylight_relight import _sky_images
-from tests.daylight.test_steer import _fib, _scene
-
-
-@pytest.fixture
-def sun_space(tmp_path, rng, cli):
-    u, T = _scene(rng)
-    caps = _fib(12)
-    sky = get_sky("clear")
-    imgs = _sky_images(u, T, caps, sky).reshape(12, 20, 20, 1).repeat(3, axis=3)
-    args = []
-    for i, (img, c) in enumerate(zip(imgs, caps)):
-        write_exr(tmp_path / f"s{i}.exr", img)
-        args += [f"--sun=s{i}={c[0]:.12f},{c[1]:.12f},{c[2]:.12f}"]
-    lamp = write_exr(tmp_path / "lamp.exr", np.full((20, 20, 3), 0.25, np.float32))
-    res = cli("ingest", *[tmp_path / f"s{i}.exr" for i in range(12)], lamp, *args,
-              "--float", "-o", tmp_path / "sun.exr")
-    assert res.code == 0, res.err
-    return tmp_path / "sun.exr", (u, T, sky)
+from tests.helpers import assert_clean_error, read_pixels, sha, write_exr
 
 
 def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):

@@ -3,51 +3,35 @@ measured approximation error of the clear sky falls with the order."""
 import numpy as np
 import pytest
 
-from rendspace_photo import LightInfo, RenderingSpace, relight
+from rendspace_photo import RenderingSpace, relight
 from rendspace_photo.daylight.relight import daylight_weights
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
-from tests.daylight.test_steer import _fib, _render, _scene
-
-
-def _space(imgs, caps, extra=None):
-    n = len(caps)
-    B = imgs.reshape(n, 20, 20, 1).repeat(3, axis=3).astype(np.float32)
-    lights = [LightInfo(kind="sun", direction=tuple(c)) for c in caps]
-    names = [f"sun{i}" for i in range(n)]
-    if extra is not None:
-        B = np.concatenate([B, extra[None]])
-        lights.append(LightInfo())
-        names.append("lamp")
-    return RenderingSpace(B, names, lights=lights)
-
-
-def _sky_images(u, T, dirs, sky):
-    return np.stack([T @ sky.radiance(u, s) for s in dirs])
+from tests.helpers import fib, render_polynomial_sky, sky_images, sky_scene, sun_capture_space
 
 
 def test_polynomial_sky_exact_through_relight(rng):
-    u, T = _scene(rng)
-    caps = _fib(11)
+    u, T = sky_scene(rng)
+    caps = fib(11)
     coeffs = [0.5, 1.0, 0.7]
-    space = _space(_render(u, T, caps, coeffs), caps)
+    space = sun_capture_space(render_polynomial_sky(u, T, caps, coeffs), caps)
     s = np.array([0.3, -0.5, 0.8])
     dw = daylight_weights(space, s, sky="overcast", order=2)   # overcast: L1 ≡ 1
     out = relight(space, dw.weights)
-    truth = _render(u, T, s / np.linalg.norm(s), coeffs).reshape(20, 20)
+    truth = render_polynomial_sky(u, T, s / np.linalg.norm(s), coeffs).reshape(20, 20)
     assert np.max(np.abs(out[:, :, 0] - truth)) / truth.max() < 1e-5      # float32 basis
     assert dw.outside_span < 1e-9 and not dw.warnings
 
 
 def test_clear_sky_error_falls_with_order(rng):
-    u, T = _scene(rng, n_dirs=3000)
+    u, T = sky_scene(rng, n_dirs=3000)
     sky = get_sky("clear")
-    test = _fib(40)[5:] @ np.diag([-1, 1, 1])
-    truth = _sky_images(u, T, test, sky)
+    test = fib(40)[5:] @ np.diag([-1, 1, 1])
+    truth = sky_images(u, T, test, sky)
     errs = {}
     for order, n in ((2, 12), (3, 25), (4, 30)):
-        caps = _fib(n)
-        space = _space(_sky_images(u, T, caps, sky), caps)
+        caps = fib(n)
+        space = sun_capture_space(sky_images(u, T, caps, sky), caps)
         e = []
         for s, t in zip(test, truth):
             out = relight(space, daylight_weights(space, s, order=order).weights)[:, :, 0]
@@ -57,10 +41,10 @@ def test_clear_sky_error_falls_with_order(rng):
 
 
 def test_artificial_lights_mix_in_and_bad_input(rng):
-    u, T = _scene(rng)
-    caps = _fib(10)
+    u, T = sky_scene(rng)
+    caps = fib(10)
     lamp = rng.random((20, 20, 3)).astype(np.float32)
-    space = _space(_render(u, T, caps, [1, 1]), caps, extra=lamp)
+    space = sun_capture_space(render_polynomial_sky(u, T, caps, [1, 1]), caps, extra=lamp)
     dw = daylight_weights(space, [0, 0, 1], order=1)
     assert set(dw.weights) == {f"sun{i}" for i in range(10)}
     out = relight(space, {**dw.weights, "lamp": 2.0})

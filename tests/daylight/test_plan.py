@@ -15,7 +15,7 @@ from rendspace_photo.daylight.plan import (MAX_SECONDS, candidate_times, estimat
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.daylight.steer import design
 from rendspace_photo.errors import InputError
-from tests.conftest import assert_clean_error
+from tests.helpers import assert_clean_error
 
 PARIS = Site(latitude=48.85, longitude=2.35)
 ZONE = parse_zone(tz="Europe/Paris")

@@ -1,45 +1,26 @@
 """Steering: exact for polynomial skies, bases agree, honest rank for same-day captures."""
 import numpy as np
 import pytest
-from rendspace_photo._fixtures.analytic_sky import fibonacci_hemisphere, make_sky_scene
 
 from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.steer import basis_functions, basis_size, design
 from rendspace_photo.errors import InputError
+from tests.helpers import fib, render_polynomial_sky, sky_scene
 
 EXACT = 1e-9   # steering of an exactly polynomial sky, relative to the image max
-
-
-def _fib(n):
-    """n points on the upper hemisphere (Fibonacci spiral), a well-spread capture set."""
-    return fibonacci_hemisphere(n)
-
-
-def _scene(rng, n_px=400, n_dirs=1500):
-    """Lambertian points with random normals and random occluders, lit by a sky dome."""
-    sc = make_sky_scene(rng, n_px=n_px, n_dirs=n_dirs)
-    return sc.u, sc.transport
-
-
-def _render(u, transport, s, coeffs):
-    """Images for sun directions s (T, 3) under L(u; s) = L2(u) · Σ_k c_k (u·s)^k."""
-    L2 = 0.5 + u[:, 2]
-    cos = u @ np.atleast_2d(s).T                                          # (dirs, T)
-    L = L2[:, None] * sum(c * cos ** k for k, c in enumerate(coeffs))
-    return (transport @ L).T                                              # (T, px)
 
 
 @pytest.mark.parametrize("basis", ["sh", "monomial"])
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
 def test_polynomial_sky_is_steered_exactly(rng, order, basis):
-    u, T = _scene(rng)
+    u, T = sky_scene(rng)
     coeffs = rng.uniform(0.2, 1.0, order + 1)
-    caps = _fib((order + 1) ** 2 + 2)
+    caps = fib((order + 1) ** 2 + 2)
     d = design(caps, order=order, basis=basis)
     assert d.rank == (order + 1) ** 2 and d.full_rank
-    imgs = _render(u, T, caps, coeffs)
-    test = _fib(37) @ np.diag([1, -1, 1])                                  # held-out directions
-    truth = _render(u, T, test, coeffs)
+    imgs = render_polynomial_sky(u, T, caps, coeffs)
+    test = fib(37) @ np.diag([1, -1, 1])                                  # held-out directions
+    truth = render_polynomial_sky(u, T, test, coeffs)
     steered = d.alpha(test) @ imgs
     assert np.max(np.abs(steered - truth)) / np.abs(truth).max() < EXACT
     np.testing.assert_allclose(d.outside_span(test), 0.0, atol=1e-9)
@@ -62,7 +43,7 @@ def test_basis_sizes_and_paper_monomials():
     np.testing.assert_allclose(basis_functions(s, order=2, basis="monomial"),
                                [1, x, y, z, x * x, x * y, x * z, y * y, y * z, z * z])
     # 10 monomials, rank 9 on the sphere (paper footnote 3: M9#)
-    assert design(_fib(14), order=2, basis="monomial").rank == 9
+    assert design(fib(14), order=2, basis="monomial").rank == 9
 
 
 def test_sh_are_orthonormal_on_the_sphere():
@@ -96,12 +77,12 @@ def test_zenith_and_horizon_directions():
 
 
 @pytest.mark.parametrize("caps,order,needle", [
-    (_fib(3), 1, "at least 4"),
-    (np.vstack([_fib(8), _fib(8)[:1]]), 1, "same sun direction"),
+    (fib(3), 1, "at least 4"),
+    (np.vstack([fib(8), fib(8)[:1]]), 1, "same sun direction"),
     (np.array([[0, 0, 1.0], [0, 0, -1], [0, 0, 2], [0, 0, 0.5]]), 1, "same sun direction"),
     (np.array([[0, 0, 1.0], [0, 0, -1], [0, 0, 3], [0, 0.0, -2]]), 1, "same sun direction"),
-    (_fib(9), -1, "order"),
-    (_fib(9), 1.5, "order"),
+    (fib(9), -1, "order"),
+    (fib(9), 1.5, "order"),
     (np.zeros((5, 3)), 1, "zero"),
 ])
 def test_bad_designs(caps, order, needle):

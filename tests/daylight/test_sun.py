@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from rendspace_photo.daylight import (Site, angles_from_direction, direction_from_angles,
                                       parse_time, sun_position)
 from rendspace_photo.errors import InputError
-from tests.conftest import assert_clean_error
+from tests.helpers import assert_clean_error
 
 ANGLE_TOL = 1e-3  # [°] the tolerance on the SPA worked example
 

@@ -9,7 +9,7 @@ from rendspace_photo.daylight.zonal import (PAPER_FOURIER_L3, PAPER_FOURIER_SAMP
                                             l3_series, l3_truncation_error, series_polynomial,
                                             zonal_illuminants, zonal_weights)
 from rendspace_photo.errors import InputError
-from tests.daylight.test_steer import _fib, _scene
+from tests.helpers import fib, sky_scene
 
 PRINTED = np.array([5e-4] * 6 + [5e-3])   # half a unit in the paper's last printed digit
 EXACT = 1e-10
@@ -64,9 +64,9 @@ class PolySky:
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
 def test_polynomial_sky_reproduced_exactly(rng, order):
     sky = PolySky(tuple(rng.uniform(0.2, 1.0, order + 1)))
-    u, T = _scene(rng)
+    u, T = sky_scene(rng)
     basis = T @ zonal_illuminants(u, order=order, sky=sky)           # rendered basis (P, n)
-    suns = _fib(20)
+    suns = fib(20)
     w = zonal_weights(sky, order, suns)                               # (20, n)
     truth = np.stack([T @ (sky.l1(s) * sky.gradation(u[:, 2]) * sky.indicatrix(u @ s))
                       for s in suns])

@@ -10,7 +10,7 @@ import pytest
 from rendspace_photo.errors import RendspaceWarning
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo._fixtures.dng import CameraModel, write_dng
-from tests.conftest import assert_clean_error, assert_untouched, snapshot
+from tests.helpers import assert_clean_error, assert_untouched, snapshot
 
 #: Noise-free decode against the truth: LibRaw's 16-bit output and demosaicing of flat patches
 #: (as tests/ingest/test_raw_pipeline.py).

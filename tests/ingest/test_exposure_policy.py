@@ -13,7 +13,7 @@ from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo.ingest.metadata import read_metadata, resolve_exposures
 from rendspace_photo.ingest.raw import raw_metadata
 from rendspace_photo._fixtures.dng import write_dng
-from tests.conftest import assert_clean_error, assert_untouched, snapshot
+from tests.helpers import assert_clean_error, assert_untouched, snapshot
 
 H, W = 32, 48   # LibRaw refuses smaller DNGs
 FLAT = np.full((H, W, 3), 0.2)

@@ -10,7 +10,7 @@ import pytest
 from rendspace_photo.ingest import load_manifest
 from rendspace_photo.ingest.layers import light_layers
 from rendspace_photo._fixtures.dng import write_dng
-from tests.conftest import assert_clean_error, assert_untouched, snapshot, write_exr
+from tests.helpers import assert_clean_error, assert_untouched, snapshot, write_exr
 
 H, W = 32, 48
 

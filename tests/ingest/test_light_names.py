@@ -8,7 +8,7 @@ import pytest
 
 from rendspace_photo.ingest import parse_light_args
 from rendspace_photo.ingest.pipeline import light_name_of
-from tests.conftest import assert_clean_error, assert_untouched, snapshot, write_exr
+from tests.helpers import assert_clean_error, assert_untouched, snapshot, write_exr
 
 
 @pytest.mark.parametrize("stem,name", [("cat.0", "cat_0"), ("render.0001", "render_0001"),

@@ -12,7 +12,7 @@ import pytest
 from rendspace_photo._fixtures.renderer_exr import RENDERERS, Part, write_parts, \
     write_renderer_exr
 from rendspace_photo.io.store import load_space
-from tests.conftest import HALF_REL, assert_clean_error, assert_untouched, snapshot, write_exr
+from tests.helpers import HALF_REL, assert_clean_error, assert_untouched, snapshot, write_exr
 
 H, W = 12, 16
 

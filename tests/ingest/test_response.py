@@ -28,7 +28,7 @@ from rendspace_photo.ingest.response import (
     srgb_decode,
 )
 from rendspace_photo._fixtures.jpeg import DEFAULT_RESPONSE, display_bracket, write_bracket
-from tests.conftest import read_pixels
+from tests.helpers import read_pixels
 
 #: Median relative error of linearised, exposure-normalised frames vs truth (one global scale).
 RTOL_LINEARISE = 0.03

@@ -8,7 +8,7 @@ import pytest
 
 from rendspace_photo.errors import InputError
 from rendspace_photo.ingest.transfer import Transfer, decode_codes, parse_response
-from tests.conftest import assert_clean_error, assert_untouched, snapshot
+from tests.helpers import assert_clean_error, assert_untouched, snapshot
 
 H, W = 16, 24
 

@@ -17,7 +17,7 @@ from rendspace_photo import RenderingSpace
 from rendspace_photo.errors import InputError, ShapeError
 from rendspace_photo.inverse import FitResult, fit, read_mask, read_target
 from rendspace_photo.relight import relight
-from tests.conftest import RTOL_FLOAT32_SUM, write_exr
+from tests.helpers import RTOL_FLOAT32_SUM, write_exr
 
 MODES = ("scalar", "rgb", "matrix")
 FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual", "rank",

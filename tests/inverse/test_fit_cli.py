@@ -14,8 +14,8 @@ import pytest
 
 from rendspace_photo import RenderingSpace, load_space
 from rendspace_photo.inverse import fit
-from tests.conftest import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, read_pixels,
-                            snapshot, write_exr)
+from tests.helpers import (RTOL_FLOAT32_SUM, assert_clean_error, assert_untouched, read_pixels,
+                           snapshot, write_exr, write_png, write_video)
 
 H, W = 48, 64
 FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual", "rank",
@@ -23,34 +23,6 @@ FIT_KEYS = {"weights", "mode", "constraints", "residual_rms", "relative_residual
 
 
 # --- helpers ---------------------------------------------------------------------------------
-def write_png(path, code):
-    import OpenImageIO as oiio
-
-    code = np.ascontiguousarray(code, dtype=np.uint8)
-    if code.ndim == 2:
-        code = code[:, :, None]
-    h, w, c = code.shape
-    buf = oiio.ImageBuf(oiio.ImageSpec(w, h, c, oiio.UINT8))
-    buf.set_pixels(oiio.ROI(0, w, 0, h), code)
-    assert buf.write(str(path))
-    return Path(path)
-
-
-def write_video(path, codes, *, fourcc="mp4v", fps=10.0):
-    """Frames (F, H, W, 3) of RGB uint8 codes as a video; None where this OpenCV cannot write it."""
-    import cv2
-
-    codes = np.asarray(codes, np.uint8)
-    h, w = codes.shape[1:3]
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
-    if not out.isOpened():
-        return None
-    for c in codes:
-        out.write(np.ascontiguousarray(c[:, :, ::-1]))  # OpenCV wants BGR
-    out.release()
-    return Path(path)
-
-
 def true_weights(mode, names, seed=0):
     """(look-file weights, (N, 3, 3) matrices) of the kind ``mode`` fits."""
     r = np.random.default_rng(seed)

@@ -14,7 +14,7 @@ from rendspace_photo import RenderingSpace, load_space
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo.inverse import fit
 from rendspace_photo._fixtures.dng import CameraModel, exposure_value, write_dng
-from tests.inverse.test_fit_cli import write_video
+from tests.helpers import write_video
 
 #: The space's white balance: not the camera's daylight one, so a target decoded with its own
 #: daylight multipliers would come out ≈ 13 % too red and 8 % too blue against the basis.

@@ -29,7 +29,7 @@ from rendspace_photo.errors import InputError
 from rendspace_photo.inverse import fit
 from rendspace_photo.inverse.solve import RANK_RTOL
 from rendspace_photo.relight import relight
-from tests.conftest import RTOL_FLOAT32_SUM
+from tests.helpers import RTOL_FLOAT32_SUM
 
 #: Relative difference allowed between the fit's optimum residual and the reference's.
 RES_RTOL = 1e-4

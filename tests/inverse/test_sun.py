@@ -8,9 +8,8 @@ from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
 from rendspace_photo.inverse.sun import recover_sun, sun_times
-from tests.conftest import assert_clean_error, write_exr
-from tests.daylight.test_daylight_relight import _sky_images, _space
-from tests.daylight.test_steer import _fib, _scene
+from tests.helpers import assert_clean_error, write_exr
+from tests.helpers import fib, sky_images, sky_scene, sun_capture_space
 
 SITE = Site(latitude=48.85, longitude=2.35)
 TRUE_TIME = "2026-06-21T15:20:00+02:00"
@@ -20,10 +19,10 @@ ANGLE_TOL = 1.0   # [°] the issue's tolerance at realistic noise
 @pytest.fixture(scope="module")
 def scene():
     rng = np.random.default_rng(7)
-    u, T = _scene(rng, n_dirs=3000)
+    u, T = sky_scene(rng, n_dirs=3000)
     sky = get_sky("clear")
-    caps = _fib(16)
-    space = _space(_sky_images(u, T, caps, sky), caps)
+    caps = fib(16)
+    space = sun_capture_space(sky_images(u, T, caps, sky), caps)
     s = sun_position([TRUE_TIME], SITE).direction[0]
     truth = (T @ sky.radiance(u, s)).reshape(20, 20, 1).repeat(3, axis=2)
     return space, s, truth
@@ -98,7 +97,7 @@ CLOUD_TOL = 0.05   # recovered cloudiness (the issue's tolerance)
 
 def _cloudy_truth(s, b):
     rng = np.random.default_rng(7)
-    u, T = _scene(rng, n_dirs=3000)
+    u, T = sky_scene(rng, n_dirs=3000)
     img = (1 - b) * (T @ get_sky("clear").radiance(u, s)) + b * (T @ get_sky("overcast")
                                                                  .radiance(u, s))
     return img.reshape(20, 20, 1).repeat(3, axis=2)

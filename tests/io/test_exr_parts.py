@@ -9,7 +9,7 @@ import pytest
 from rendspace_photo._fixtures.renderer_exr import Part, write_parts
 from rendspace_photo.errors import FormatError
 from rendspace_photo.io.exr_parts import read_part_channels, read_parts
-from tests.conftest import write_exr
+from tests.helpers import write_exr
 
 
 def test_headers_of_every_part(tmp_path, rng):

@@ -10,7 +10,7 @@ from rendspace_photo import InputError
 from rendspace_photo.errors import FormatError, OutputExistsError
 from rendspace_photo.io import images as images_mod
 from rendspace_photo.io.images import read_linear, write_image
-from tests.conftest import HALF_REL, write_exr
+from tests.helpers import HALF_REL, write_exr
 
 H, W = 8, 12
 
@@ -126,7 +126,7 @@ def test_read_bad_files(tmp_path, rng, kind, match):
 
 
 def test_read_does_not_modify_input(tmp_path, rng):
-    from tests.conftest import sha
+    from tests.helpers import sha
 
     p = write_exr(tmp_path / "a.exr", rng.uniform(0, 1, (H, W, 3)))
     before = sha(p)

@@ -12,7 +12,7 @@ from rendspace_photo import InputError, LightInfo, RenderingSpace, load_space, s
 from rendspace_photo.errors import FormatError, OutputExistsError, RendspaceWarning
 from rendspace_photo.io import store
 from rendspace_photo.io.store import FORMAT_VERSION, HEADER_KEY, read_header
-from tests.conftest import HALF_REL, sha, write_exr
+from tests.helpers import HALF_REL, sha, write_exr
 
 H, W = 8, 12
 NAMES = ["zeta", "alpha", "mid"]  # not alphabetical: EXR sorts channels, the header keeps order

@@ -7,7 +7,7 @@ import pytest
 from rendspace_photo.io.store import load_space
 from rendspace_photo.mix.pyramid import downsample
 from rendspace_photo.relight import relight
-from tests.conftest import read_pixels
+from tests.helpers import read_pixels
 from tests.mix.conftest import open_mixer, pixels, shown
 
 pytestmark = pytest.mark.slow   # the whole module: see CONTRIBUTING.md

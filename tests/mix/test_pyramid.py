@@ -5,7 +5,7 @@ import pytest
 from rendspace_photo import RenderingSpace, relight
 from rendspace_photo.mix.pyramid import (MIN_LEVEL_SIZE, Pyramid, _reduce, downsample, level_for,
                                          level_shapes)
-from tests.conftest import HALF_REL
+from tests.helpers import HALF_REL
 
 
 @pytest.mark.parametrize("shape", [(8, 6, 3), (7, 5, 3), (1, 1, 3), (9, 1, 2), (2, 11, 1)])

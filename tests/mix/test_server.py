@@ -1,5 +1,4 @@
 """The mixer's HTTP server: 4xx for bad requests, one log line each, and it keeps serving."""
-import http.client
 import json
 import os
 import signal
@@ -10,20 +9,7 @@ from urllib.parse import urlsplit
 import numpy as np
 import pytest
 
-from tests.conftest import sha
-
-
-def request(url, method, path, body=None, *, headers=None, raw=None):
-    u = urlsplit(url)
-    c = http.client.HTTPConnection(u.hostname, u.port, timeout=30)
-    h = {"Content-Type": "application/json"} if body is not None or raw is not None else {}
-    h.update(headers or {})
-    data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
-    c.request(method, path, body=data, headers=h)
-    r = c.getresponse()
-    out = r.status, dict(r.getheaders()), r.read()
-    c.close()
-    return out
+from tests.helpers import request, sha
 
 
 def test_page_space_and_frames(serve, plain_space_file):
@@ -136,14 +122,14 @@ def test_cli_serves_on_loopback_and_stops_on_ctrl_c(plain_space_file, tmp_path):
     (["--look", "/nonexistent.json"], "does not exist"),
 ])
 def test_cli_refuses_bad_arguments(cli, plain_space_file, argv, needle):
-    from tests.conftest import assert_clean_error
+    from tests.helpers import assert_clean_error
 
     assert_clean_error(cli("mix", plain_space_file, "--no-browser", *argv), contains=needle)
 
 
 def test_cli_refuses_a_non_rgb_space(cli, tmp_path):
     from rendspace_photo import RenderingSpace
-    from tests.conftest import assert_clean_error
+    from tests.helpers import assert_clean_error
 
     sp = RenderingSpace(np.ones((2, 8, 8, 4), np.float32), ["a", "b"], colour_space="spectral",
                         bands=["b0", "b1", "b2", "b3"])
@@ -172,7 +158,7 @@ def test_concurrent_requests_are_served_consistently(serve, plain_space_file):
 def test_cli_port_in_use_is_a_clean_error(cli, plain_space_file, tmp_path):
     import socket
 
-    from tests.conftest import assert_clean_error
+    from tests.helpers import assert_clean_error
 
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tests.conftest import assert_clean_error, sha, snapshot
-from tests.mix.test_server import request
+from tests.helpers import assert_clean_error, sha, snapshot
+from tests.helpers import request
 
 FUZZ = settings(max_examples=60, derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,

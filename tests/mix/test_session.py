@@ -7,7 +7,7 @@ import pytest
 from rendspace_photo.errors import InputError, OutputExistsError, WeightError
 from rendspace_photo.mix import open_session
 from rendspace_photo.mix.session import PathOutsideError
-from tests.conftest import read_pixels, sha
+from tests.helpers import read_pixels, sha
 
 LOOK = {"weights": {"key": {"kelvin": 3200, "intensity": 1.7}, "fill": [0.5, 0.4, 0.3],
                     "rim": -0.25, "lamp": 0.0}, "exposure": -0.5}

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from tests.conftest import RTOL_FLOAT32_SUM, RTOL_RENDER
+from tests.helpers import RTOL_FLOAT32_SUM, RTOL_RENDER
 from rendspace_photo import RenderingSpace, relight
 from rendspace_photo.relight import resolve_for
 
