@@ -14,7 +14,7 @@ import pytest
 
 import rendspace_photo
 from rendspace_photo import LightInfo, RenderingSpace, save_space
-from tests.conftest import assert_clean_error
+from tests.helpers import assert_clean_error
 
 PKG = Path(rendspace_photo.__file__).resolve().parent
 ROOT = PKG.parent

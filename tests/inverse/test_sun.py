@@ -9,9 +9,8 @@ from rendspace_photo.daylight import Site, sun_position
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError
 from rendspace_photo.inverse.sun import recover_sun, sun_times
-from tests.conftest import assert_clean_error, write_exr
-from tests.daylight.test_daylight_relight import _sky_images, _space
-from tests.daylight.test_steer import _fib, _scene
+from tests.helpers import assert_clean_error, write_exr
+from tests.helpers import fib, sky_images, sky_scene, sun_capture_space
 
 SITE = Site(latitude=48.85, longitude=2.35)
 TRUE_TIME = "2026-06-21T15:20:00+02:00"
@@ -21,10 +20,10 @@ ANGLE_TOL = 1.0   # [°] the issue's tolerance at realistic noise
 @pytest.fixture(scope="module")
 def scene():
     rng = np.random.default_rng(7)
-    u, T = _scene(rng, n_dirs=3000)
+    u, T = sky_scene(rng, n_dirs=3000)
     sky = get_sky("clear")
-    caps = _fib(16)
-    space = _space(_sky_images(u, T, caps, sky), caps)
+    caps = fib(16)
+    space = sun_capture_space(sky_images(u, T, caps, sky), caps)
     s = sun_position([TRUE_TIME], SITE).direction[0]
     truth = (T @ sky.radiance(u, s)).reshape(20, 20, 1).repeat(3, axis=2)
     return space, s, truth
@@ -99,7 +98,7 @@ CLOUD_TOL = 0.05   # recovered cloudiness (the issue's tolerance)
 
 def _cloudy_truth(s, b):
     rng = np.random.default_rng(7)
-    u, T = _scene(rng, n_dirs=3000)
+    u, T = sky_scene(rng, n_dirs=3000)
     img = (1 - b) * (T @ get_sky("clear").radiance(u, s)) + b * (T @ get_sky("overcast")
                                                                  .radiance(u, s))
     return img.reshape(20, 20, 1).repeat(3, axis=2)
@@ -152,3 +151,38 @@ def test_fit_cli_cloudiness(tmp_path, cli, scene):
         assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
                                *argv), contains=needle)
         assert not (tmp_path / "f2.json").exists()
+
+
+@pytest.fixture(scope="module")
+def dome():
+    from rendspace_photo._fixtures.dome import render_dome
+
+    return render_dome(width=96, height=72)      # the bench's size: one cache entry
+
+
+def test_sky_steering_recovers_the_sun_better_on_the_dome(dome):
+    """Same search, sky-aware model: closer to the true sun than the paper's order 4."""
+    from rendspace_photo.bench.sun import dome_sun_errors
+
+    from rendspace_photo.bench.dome import held_out_suns
+
+    suns = held_out_suns(24)[[4, 8, 18]]
+    res = dome_sun_errors(dome, suns, methods=(("paper", {"order": 4}),
+                                               ("sky", {"method": "sky"})))
+    # measured 0.12 / 0.15 / 0.05° (sky) against 0.25 / 0.41 / 0.30° (K = 4) at 0.5% noise
+    assert np.median(res["sky"][0]) <= 0.7 * np.median(res["paper"][0])
+    assert res["sky"][0].max() < 0.5
+
+
+def test_sun_steering_option(tmp_path, cli, scene):
+    space, s, truth = scene
+    with pytest.raises(InputError, match="unknown steering method"):
+        recover_sun(space, truth.astype(np.float32), method="polynomial")
+    save_space(space, tmp_path / "sun.exr", storage="float")
+    tgt = write_exr(tmp_path / "t.exr", truth)
+    res = cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "fit.json", "--sun", "--json")
+    assert res.code == 0, res.err
+    sun = json.loads(res.out)["sun"]
+    assert sun["steering"] == "sky" and _angle(sun["direction"], s) < ANGLE_TOL
+    assert_clean_error(cli("fit", tmp_path / "sun.exr", tgt, "-o", tmp_path / "f2.json",
+                           "--sun", "--steering", "magic"), contains="--steering")
