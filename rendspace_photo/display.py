@@ -17,7 +17,7 @@ import numpy as np
 from .colourspaces import colourspace, is_rgb_space, rgb_to_xyz
 from .errors import InputError
 
-__all__ = ["DISPLAYS", "OIIO_COLOUR_SPACE", "ClipReport", "to_display"]
+__all__ = ["DISPLAYS", "OIIO_COLOUR_SPACE", "ClipReport", "to_display", "display_matrix"]
 
 #: Display name → (colour-science colourspace, transfer function name).
 DISPLAYS = {"srgb": ("sRGB", "sRGB"), "display-p3": ("Display P3", "sRGB")}
@@ -40,7 +40,9 @@ class ClipReport:
         return asdict(self)
 
 
-def _display_matrix(colour_space: str, display: str) -> np.ndarray:
+def display_matrix(colour_space: str, display: str = "srgb") -> np.ndarray:
+    """(3, 3) matrix from linear ``colour_space`` to the linear primaries of ``display``
+    (no chromatic adaptation: both displays are D65; see the module docstring)."""
     import colour
 
     if display not in DISPLAYS:
@@ -58,6 +60,9 @@ def _display_matrix(colour_space: str, display: str) -> np.ndarray:
     M = np.linalg.solve(npm(dst.primaries, dst.whitepoint), rgb_to_xyz(colour_space))
     M[np.abs(M) < 1e-12] = 0.0  # shared primaries (sRGB/P3 blue): exact zeros, not -6e-17
     return M
+
+
+_display_matrix = display_matrix  # the name the mixer imports
 
 
 def to_display(image, *, colour_space: str, display: str = "srgb",
@@ -85,7 +90,7 @@ def to_display(image, *, colour_space: str, display: str = "srgb",
     img = np.asarray(image, dtype=np.float32)
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"a display image needs 3 bands, got shape {img.shape}")
-    M = _display_matrix(colour_space, display) * (2.0 ** float(exposure))
+    M = display_matrix(colour_space, display) * (2.0 ** float(exposure))
     lin = img.reshape(-1, 3) @ M.T.astype(np.float32)
     over = int(np.count_nonzero(np.any(lin > 1.0, axis=1)))
     under = int(np.count_nonzero(np.any(lin < 0.0, axis=1)))

@@ -22,8 +22,8 @@ from ..space import HALF_MAX
 from .atomic import atomic_output
 from .oiio_files import open_input, write_pixels
 
-__all__ = ["read_linear", "read_codes", "write_image", "check_finite_image", "OUTPUT_FORMATS",
-           "LINEAR_INPUTS"]
+__all__ = ["read_linear", "read_codes", "write_image", "write_codes", "check_finite_image",
+           "OUTPUT_FORMATS", "LINEAR_INPUTS"]
 
 #: Output extension → (OpenImageIO pixel type name, linear?).
 OUTPUT_FORMATS = {".exr": ("float", True), ".png": ("uint8", False), ".jpg": ("uint8", False),
@@ -229,20 +229,60 @@ def write_image(path, image, *, colour_space: str | None, bands=None, half: bool
         if colour_space is None:
             raise InputError("the output's colour space is not known (its bands differ from the "
                              "space's): set output_colour_space in the look file, or write EXR")
-        enc, clip = to_display(img, colour_space=colour_space, display=display,
-                               exposure=exposure)
-        dtype = OUTPUT_FORMATS[ext][0]
-        top = 255.0 if dtype == "uint8" else 65535.0
-        data = np.round(enc * top).astype(np.uint8 if dtype == "uint8" else np.uint16)
-        pixel = oiio.UINT8 if dtype == "uint8" else oiio.UINT16
-        spec = oiio.ImageSpec(W, H, 3, pixel)
-        spec.attribute("oiio:ColorSpace", OIIO_COLOUR_SPACE[display])
-        if ext in (".jpg", ".jpeg"):
-            spec.attribute("Compression", "jpeg:95")
-        report.update({"linear": False, "display": display, "bits": 8 if top == 255 else 16,
+        if OUTPUT_FORMATS[ext][0] == "uint8":
+            from .display_codes import display_codes
+
+            data, clip = display_codes(img, colour_space=colour_space, display=display,
+                                       exposure=exposure)
+        else:
+            enc, clip = to_display(img, colour_space=colour_space, display=display,
+                                   exposure=exposure)
+            data = np.round(enc * 65535.0).astype(np.uint16)
+        report.update({"linear": False, "display": display, "bits": 8 * data.itemsize,
                        "clipped": clip.to_json()})
+        write_codes(p, data, display=display, force=force, metadata=attrs)
+        return report
     for k, v in attrs.items():
         spec.attribute(str(k), str(v))
     with atomic_output(p, force=force) as tmp:
         write_pixels(tmp, spec, data, final=p)
     return report
+
+
+def write_codes(path, codes, *, display: str = "srgb", force: bool = False,
+                metadata: dict | None = None) -> None:
+    """Write display codes as they are (no conversion): 8-bit PNG/JPEG or 16-bit TIFF.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.png``/``.jpg``/``.jpeg`` for uint8 codes, ``.tif``/``.tiff`` for uint16.
+    codes : (H, W, 3) ndarray of uint8 or uint16
+        Display-encoded values, e.g. from
+        :func:`rendspace_photo.io.display_codes.display_codes`.
+    display : {'srgb', 'display-p3'}, optional
+        Recorded as the file's colour space.
+    force : bool, optional
+        Replace an existing file.
+    metadata : dict, optional
+        String attributes to store in the file header.
+    """
+    oiio = _oiio()
+    p = Path(path)
+    ext = p.suffix.lower()
+    want = OUTPUT_FORMATS.get(ext, (None, True))
+    data = np.asarray(codes)
+    if want[1] or data.dtype != np.dtype(want[0]) or data.ndim != 3 or data.shape[2] != 3:
+        raise InputError(f"{p.suffix or '(none)'!r} takes (H, W, 3) {want[0] or 'display'} "
+                         f"codes; got {data.dtype} {data.shape}")
+    if display not in OIIO_COLOUR_SPACE:
+        raise InputError(f"unknown display {display!r}; valid: {', '.join(OIIO_COLOUR_SPACE)}")
+    H, W, _ = data.shape
+    spec = oiio.ImageSpec(W, H, 3, oiio.UINT8 if data.dtype == np.uint8 else oiio.UINT16)
+    spec.attribute("oiio:ColorSpace", OIIO_COLOUR_SPACE[display])
+    if ext in (".jpg", ".jpeg"):
+        spec.attribute("Compression", "jpeg:95")
+    for k, v in (metadata or {}).items():
+        spec.attribute(str(k), str(v))
+    with atomic_output(p, force=force) as tmp:
+        write_pixels(tmp, spec, data, final=p)

@@ -12,16 +12,9 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ..io.display_codes import LUT_SIZE, srgb_encode
+
 __all__ = ["srgb_encode", "encode_lut", "encode_rgba", "LUT_SIZE"]
-
-LUT_SIZE = 65536
-
-
-def srgb_encode(x) -> np.ndarray:
-    """IEC 61966-2-1 sRGB transfer function (inverse EOTF) of linear ``x`` in [0, 1], float64."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
 
 _LUT = None
 

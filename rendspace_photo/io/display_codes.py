@@ -1,0 +1,171 @@
+"""Linear float → 8-bit display codes in one compiled pass, exact to the sRGB formula.
+
+The view transform of :func:`rendspace_photo.display.to_display` — exposure, a 3×3 matrix to the
+display's primaries, clipping counted then applied, the IEC 61966-2-1 transfer function — fused
+with the quantisation ``round(255 · encode(v))`` that an 8-bit file stores. numpy and
+colour-science do this as half a dozen float64 passes (1.04 s per 6 MP frame measured on the
+development machine, issue 13); here it is one threaded pass over the pixels.
+
+The transfer function is not evaluated per value: the code of ``v`` is looked up in a
+65,536-entry table of the linear range (one step is at most 0.05 of a code) and then corrected
+against the 255 exact code boundaries (the float32 ``v`` at which ``round(255 · encode(v))``
+steps, found in float64), so the codes equal the float64 formula's for every float32 input,
+not only to ±1 code (``tests/io/test_display_codes.py``).
+"""
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ..display import ClipReport, display_matrix
+from ..errors import NonFiniteError
+
+__all__ = ["display_codes", "code_boundaries", "srgb_encode", "LUT_SIZE"]
+
+#: Entries of the linear-range lookup table.
+LUT_SIZE = 65536
+
+
+def srgb_encode(x) -> np.ndarray:
+    """IEC 61966-2-1 sRGB transfer function (inverse EOTF) of linear ``x`` in [0, 1], float64."""
+    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def _codes64(v) -> np.ndarray:
+    """``round(255 · encode(v))`` in float64 (the reference the kernel reproduces)."""
+    return np.round(255.0 * srgb_encode(v)).astype(np.int64)
+
+
+_TABLES: tuple | None = None
+
+
+def code_boundaries() -> tuple[np.ndarray, np.ndarray]:
+    """The lookup table and the exact code boundaries.
+
+    Returns
+    -------
+    lut : (LUT_SIZE,) ndarray of uint8
+        Code of ``i / (LUT_SIZE − 1)``.
+    edges : (257,) ndarray of float32
+        ``edges[k]`` (1 ≤ k ≤ 255) is the smallest float32 ``v`` whose code is ``k``;
+        ``edges[0] = −inf`` and ``edges[256] = +inf`` close the ends.
+    """
+    global _TABLES
+    if _TABLES is None:
+        lut = _codes64(np.arange(LUT_SIZE) / (LUT_SIZE - 1)).astype(np.uint8)
+        k = np.arange(1, 256)
+        # linear value of the half-way code (k − ½)/255 through the EOTF, then walked to the
+        # first float32 whose float64 code reaches k (a few ulps either way)
+        c = (k - 0.5) / 255.0
+        lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+        e = lin.astype(np.float32)
+        for _ in range(64):
+            lo = _codes64(e.astype(np.float64)) >= k
+            if not lo.any():
+                break
+            e = np.where(lo, np.nextafter(e, np.float32(-1)), e)
+        for _ in range(64):
+            hi = _codes64(e.astype(np.float64)) < k
+            if not hi.any():
+                break
+            e = np.where(hi, np.nextafter(e, np.float32(2)), e)
+        edges = np.concatenate([[-np.inf], e, [np.inf]]).astype(np.float32)
+        _TABLES = lut, edges
+    return _TABLES
+
+
+@nb.njit(parallel=True, cache=True)
+def _codes_kernel(img, M, lut, edges, out, counts):  # pragma: no cover (compiled)
+    P = img.shape[0]
+    chunks = counts.shape[0]
+    step = (P + chunks - 1) // chunks
+    top = np.float32(lut.shape[0] - 1)
+    for k in nb.prange(chunks):
+        over = 0
+        under = 0
+        bad = 0
+        for p in range(k * step, min(P, (k + 1) * step)):
+            r = img[p, 0]
+            g = img[p, 1]
+            b = img[p, 2]
+            hi = False
+            lo = False
+            nf = False
+            for c in range(3):
+                v = M[c, 0] * r + M[c, 1] * g + M[c, 2] * b
+                if not (v == v) or v == np.inf or v == -np.inf:
+                    nf = True
+                    v = np.float32(0.0)
+                elif v > 1.0:
+                    hi = True
+                    v = np.float32(1.0)
+                elif v < 0.0:
+                    lo = True
+                    v = np.float32(0.0)
+                q = np.int64(lut[int(v * top + np.float32(0.5))])
+                while v < edges[q]:
+                    q -= 1
+                while v >= edges[q + 1]:
+                    q += 1
+                out[p, c] = q
+            over += hi
+            under += lo
+            bad += nf
+        counts[k, 0] = over
+        counts[k, 1] = under
+        counts[k, 2] = bad
+
+
+def display_codes(image, *, colour_space: str, display: str = "srgb", exposure: float = 0.0,
+                  out: np.ndarray | None = None) -> tuple[np.ndarray, ClipReport]:
+    """8-bit display codes of a linear image (what a PNG or JPEG stores).
+
+    Parameters
+    ----------
+    image : (H, W, 3) array_like of float32, linear
+        In the working colour space ``colour_space``.
+    colour_space : str
+        Working space of ``image`` (one with primaries).
+    display : {'srgb', 'display-p3'}, optional
+    exposure : float, optional
+        Extra exposure [stops] applied before clipping.
+    out : (H, W, 3) ndarray of uint8, optional
+        Where to write the codes.
+
+    Returns
+    -------
+    codes : (H, W, 3) ndarray of uint8
+        ``round(255 · encode(clip(2^E · M · rgb, 0, 1)))``, M the matrix to the display's
+        primaries (:func:`rendspace_photo.display.display_matrix`).
+    report : ClipReport
+        Pixels with any channel above 1 or below 0 before clipping.
+
+    Raises
+    ------
+    NonFiniteError
+        The image holds NaN or infinite values (after the matrix): nothing is returned.
+    """
+    from ..errors import InputError
+
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputError(f"a display image needs 3 bands, got shape {img.shape}")
+    M = (display_matrix(colour_space, display) * (2.0 ** float(exposure))).astype(np.float32)
+    H, W = img.shape[:2]
+    flat = img.reshape(-1, 3)
+    if out is None:
+        out = np.empty((H, W, 3), np.uint8)
+    elif out.shape != (H, W, 3) or out.dtype != np.uint8 or not out.flags.c_contiguous:
+        raise InputError(f"out must be a C-contiguous ({H}, {W}, 3) uint8 array")
+    counts = np.zeros((max(1, min(64, flat.shape[0] // 4096)), 3), np.int64)
+    lut, edges = code_boundaries()
+    _codes_kernel(flat, np.ascontiguousarray(M), lut, edges, out.reshape(-1, 3), counts)
+    over, under, bad = (int(v) for v in counts.sum(axis=0))
+    if bad:
+        raise NonFiniteError(f"the result has NaN/Inf values in {bad} pixel(s) of "
+                             f"{flat.shape[0]} (weights or exposure beyond the float32 range?); "
+                             "nothing written")
+    n = flat.shape[0]
+    return out, ClipReport(pixels=n, over=over, under=under, over_fraction=over / max(n, 1),
+                           under_fraction=under / max(n, 1))
