@@ -367,16 +367,6 @@ def _check_patch_options(args, patches: bool) -> None:
                          "--sky-patches); this space steers sun captures")
 
 
-#: Highest MP4 frame rate of a day animation.
-MAX_FPS = 240.0
-
-
-def _check_fps(fps) -> float:
-    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
-        raise InputError(f"--fps must be a number in (0, {MAX_FPS:g}], got {fps:g}")
-    return float(fps)
-
-
 def _daylight_coefficients(args, space, s, sun, cloudiness) -> int:
     """``daylight`` on a space of sky-patch images: the exact image (Tregenza/Reinhart)."""
     import numpy as np
@@ -411,6 +401,7 @@ def _daylight_coefficients(args, space, s, sun, cloudiness) -> int:
 
 
 def _parse_step(text) -> float:
+    """``--frames`` STEP: minutes (``15``, ``15m``) or hours (``1h``)."""
     t = str(text).strip().lower()
     scale = 60.0 if t.endswith("h") else 1.0
     t = t.rstrip("hm").rstrip("mi")
@@ -426,114 +417,36 @@ def _parse_step(text) -> float:
 
 def _day_animation(args, cloudiness) -> int:
     """``daylight --frames START END STEP``: PNG/EXR frames and an MP4 of a day."""
-    from datetime import timedelta
-
-    import numpy as np
-
-    from .daylight import Site, sun_position
-    from .daylight.animate import steering_matrix
-    from .daylight.sun import parse_time
-    from .io.atomic import output_group
+    from .daylight import Site
+    from .daylight.animate import MAX_FPS, check_day_output, plan_day, render_day
     from .io.store import load_space
 
     if args.direction is not None or args.time is not None or args.zenith is not None:
         raise InputError("--frames replaces --direction/--time/--zenith")
     if args.lat is None or args.lon is None:
         raise InputError("--frames needs the site: --lat and --lon")
-    fps = _check_fps(args.fps)
-    start, end = parse_time(args.frames[0]), parse_time(args.frames[1])
+    if not (math.isfinite(args.fps) and 0 < args.fps <= MAX_FPS):
+        raise InputError(f"--fps must be a number in (0, {MAX_FPS:g}], got {args.fps:g}")
     step = _parse_step(args.frames[2])
-    if end < start:
-        raise InputError("--frames END is before START")
-    n = int((end - start).total_seconds() // (60 * step)) + 1
-    if n > 10000:
-        raise InputError(f"--frames would make {n} frames; at most 10000")
-    outdir = Path(args.output)
-    if outdir.exists() and not outdir.is_dir():
-        raise InputError(f"with --frames, -o is a directory; {str(outdir)!r} is a file")
-    if outdir.parent.exists() and not outdir.parent.is_dir():
-        raise InputError(f"output directory {str(outdir.parent)!r} is a file, not a directory")
-    if not outdir.parent.is_dir():
-        raise InputError(f"output directory {str(outdir.parent)!r} does not exist")
-    fmt = args.frame_format
-    times = [start + timedelta(minutes=step * i) for i in range(n)]
     site = Site(latitude=args.lat, longitude=args.lon, elevation=args.elevation)
-    pos = sun_position(times, site)
-    up = pos.zenith < 90.0
-    if not up.any():
-        raise InputError("the sun is below the horizon at every requested time")
-    names = [f"frame_{i:04d}.{fmt}" for i in range(int(up.sum()))] + ["day.mp4"]
-    if outdir.is_dir() and not args.force:
-        clash = [nm for nm in names if (outdir / nm).exists()]
-        if clash:
-            raise InputError(f"{str(outdir / clash[0])!r} exists (use --force to replace)")
-    space = load_space(args.space)
-    from .daylight.coefficients import coefficient_matrix, has_patch_lights
-
-    if has_patch_lights(space):
-        W = coefficient_matrix(space, args.sky, pos.direction[up], cloudiness=cloudiness,
-                               sun_irradiance=args.sun_irradiance)
-        notes = []
-    else:
-        W, notes = steering_matrix(space, pos.direction[up], sky=args.sky, order=args.order,
-                                   basis=args.basis, cloudiness=cloudiness)
-    from .relight.weights import weight_matrix
-
-    sets = _parse_sets(args.set)
-    for name, value in sets.items():
-        m = weight_matrix(value, n_bands=space.n_bands, colour_space=space.colour_space, name=name)
-        if not np.allclose(m, m[0, 0] * np.eye(space.n_bands)):
-            raise InputError(f"--set {name}: animations take scalar weights for artificial lights")
-        W[:, space.index(name)] = m[0, 0]
-    W *= 2.0 ** args.exposure
-    created = not outdir.exists()
-    outdir.mkdir(exist_ok=True)
     try:
-        with output_group():
-            secs = _write_day(args, space, W, outdir, names, fps)
-    except BaseException:
-        if created and not any(outdir.iterdir()):
-            outdir.rmdir()  # nothing written: leave no empty directory behind
-        raise
-    mp4 = outdir / "day.mp4"
-    skipped = [t.isoformat() for t, u in zip(times, up) if not u]
-    warned = sorted({w for ws in notes for w in ws})
-    for w in warned:
+        plan = plan_day(args.frames[0], args.frames[1], step, site=site)
+    except InputError as exc:
+        msg = str(exc).replace("the end of the animation is before its start",
+                               "--frames END is before START")
+        raise type(exc)(msg.replace("the animation would make", "--frames would make")) from None
+    check_day_output(args.output, plan.names(args.frame_format), force=args.force)
+    space = load_space(args.space)
+    res = render_day(space, plan, args.output, frame_format=args.frame_format, fps=args.fps,
+                     sky=args.sky, order=args.order, basis=args.basis, cloudiness=cloudiness,
+                     sun_irradiance=args.sun_irradiance, weights=_parse_sets(args.set),
+                     exposure=args.exposure, force=args.force)
+    for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
-    rep = {"directory": str(outdir), "frames": int(up.sum()), "video": str(mp4),
-           "sky": args.sky, "cloudiness": cloudiness,
-           "skipped_below_horizon": skipped, "seconds": secs,
-           "frames_per_second": float(up.sum()) / secs if secs > 0 else None,
-           "warnings": warned}
-    _emit(args, rep, f"wrote {rep['frames']} frames and {mp4} into {outdir} "
-                     f"({len(skipped)} times below the horizon skipped)")
+    rep = res.to_json() | {"sky": args.sky, "cloudiness": cloudiness}
+    _emit(args, rep, f"wrote {res.frames} frames and {res.video} into {res.directory} "
+                     f"({len(res.skipped)} times below the horizon skipped)")
     return 0
-
-
-def _write_day(args, space, W, outdir, names, fps) -> float:
-    """The frames and ``day.mp4`` of a day animation (all or none); returns the seconds."""
-    import cv2
-    import numpy as np
-
-    from .daylight.animate import day_frames
-    from .display import to_display
-    from .io.atomic import atomic_output
-    from .io.images import write_image
-
-    H, Wd = space.shape
-    with atomic_output(outdir / "day.mp4", force=args.force) as tmp:
-        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (Wd, H))
-        if not video.isOpened():
-            raise OSError("OpenCV cannot write MP4 here")
-        t0 = time.perf_counter()
-        for i, frame in enumerate(day_frames(space, W)):
-            write_image(outdir / names[i], frame, colour_space=space.colour_space,
-                        force=args.force)
-            enc, _ = to_display(frame, colour_space=space.colour_space)
-            video.write(np.ascontiguousarray((np.round(enc * 255).astype(np.uint8))[:, :, ::-1]))
-        secs = time.perf_counter() - t0
-        video.release()
-    return secs
 
 
 def cmd_plan(args) -> int:

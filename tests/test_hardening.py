@@ -204,7 +204,7 @@ def test_day_animation_failure_leaves_no_frames(tmp_path, cli, sun_space, monkey
     res = cli("daylight", sp, "-o", tmp_path / "day", *SITE, "--frames",
               "2026-06-21T10:00:00+02:00", "2026-06-21T12:00:00+02:00", "30")
     assert res.code == 1 and res.err.startswith("error: ") and "Traceback" not in res.err
-    assert len(calls) == 3
+    assert len(calls) >= 3   # frames are written by a thread pool: others may have started
     assert not (tmp_path / "day").exists()
     assert_untouched(tmp_path, before)
 

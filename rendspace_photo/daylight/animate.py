@@ -4,17 +4,41 @@ For ``T`` frames the steering weights form a ``(T, N)`` matrix ``Ω`` and the fr
 ``Ω · B`` with the basis viewed as ``(N, H·W·C)``. It is computed in groups of frames whose
 output fits a memory budget; each group is one pass over the basis in pixel chunks (a float32
 BLAS product per chunk), instead of ``T`` separate relights.
+
+:func:`render_day` is the whole animation behind ``rendspace daylight --frames``: the time grid
+and the sun positions (:func:`plan_day`), the weight matrix (:func:`day_weights`), the frames
+(:func:`day_frames`), one display conversion per frame
+(:func:`rendspace_photo.io.display_codes.display_codes`), and the frame files and the video
+encoded and written by a pool of threads while the next frames are computed (OpenImageIO and
+OpenCV release the GIL while they encode). The time is then the encoders' time (figures in
+``docs/benchmarks.md``, ``bench animation``).
 """
 from __future__ import annotations
 
+import math
+import os
 from collections.abc import Iterator
+from dataclasses import dataclass, field
+from datetime import timedelta
+from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
 from .relight import check_cloudiness, daylight_weights
 
-__all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES"]
+__all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES", "DayPlan", "DayResult",
+           "plan_day", "day_weights", "render_day", "check_day_output", "FRAME_FORMATS",
+           "MAX_FPS", "MAX_FRAMES", "VIDEO_NAME"]
+
+#: Frame file formats of an animation (display-referred but ``exr``, which stays linear).
+FRAME_FORMATS = ("png", "exr", "jpg", "tif")
+#: Highest video frame rate.
+MAX_FPS = 240.0
+#: Most frames one animation makes.
+MAX_FRAMES = 10000
+#: The video's file name in the output directory.
+VIDEO_NAME = "day.mp4"
 
 #: Output bytes computed per group of frames.
 FRAME_BUDGET_BYTES = 512 * 1024 ** 2
@@ -82,3 +106,342 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
             out[:, j:j + _CHUNK_VALUES] = Wg @ flat[:, j:j + _CHUNK_VALUES].astype(np.float32)
         for t in range(Wg.shape[0]):
             yield out[t].reshape(shape)
+
+
+@dataclass(frozen=True)
+class DayPlan:
+    """The instants of a day animation and where the sun is at each.
+
+    Attributes
+    ----------
+    times : tuple of datetime
+        Every requested instant, ``start, start + step, …`` up to ``end``.
+    above : (len(times),) ndarray of bool
+        Whether the sun is above the horizon (zenith < 90°) then; only those become frames.
+    directions : (frames, 3) ndarray of float64
+        Unit vectors towards the sun at the frames' instants (x east, y north, z up).
+    """
+
+    times: tuple
+    above: np.ndarray
+    directions: np.ndarray
+
+    @property
+    def frames(self) -> int:
+        return int(self.directions.shape[0])
+
+    @property
+    def skipped(self) -> list[str]:
+        """The instants left out, the sun below the horizon (ISO 8601)."""
+        return [t.isoformat() for t, u in zip(self.times, self.above) if not u]
+
+    def names(self, frame_format: str = "png") -> list[str]:
+        """The file names written: ``frame_0000.<fmt>`` … and :data:`VIDEO_NAME`."""
+        return [f"frame_{i:04d}.{frame_format}" for i in range(self.frames)] + [VIDEO_NAME]
+
+
+def plan_day(start, end, step_minutes: float, *, site, max_frames: int = MAX_FRAMES) -> DayPlan:
+    """The time grid of a day animation and the sun position (NREL SPA) at every instant.
+
+    Parameters
+    ----------
+    start, end : str or datetime
+        ISO 8601 instants with UTC offsets; ``end`` is included when the grid reaches it.
+    step_minutes : float
+        Time between frames [min], > 0.
+    site : Site
+    max_frames : int, optional
+        Most instants accepted.
+
+    Raises
+    ------
+    InputError
+        ``end`` before ``start``, a step that is not a positive number, more than
+        ``max_frames`` instants, or the sun below the horizon at every one of them.
+    """
+    from .sun import parse_time, sun_position
+
+    t0, t1 = parse_time(start), parse_time(end)
+    step = float(step_minutes)
+    if not (math.isfinite(step) and step > 0):
+        raise InputError(f"the time step must be a positive number of minutes, got "
+                         f"{step_minutes!r}")
+    if t1 < t0:
+        raise InputError("the end of the animation is before its start")
+    n = int((t1 - t0).total_seconds() // (60 * step)) + 1
+    if n > max_frames:
+        raise InputError(f"the animation would make {n} frames; at most {max_frames}")
+    times = tuple(t0 + timedelta(minutes=step * i) for i in range(n))
+    pos = sun_position(list(times), site)
+    up = np.asarray(pos.zenith < 90.0)
+    if not up.any():
+        raise InputError("the sun is below the horizon at every requested time")
+    return DayPlan(times=times, above=up, directions=np.asarray(pos.direction)[up])
+
+
+def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis: str = "sh",
+                cloudiness=0.0, sun_irradiance: float = 0.0, weights=None,
+                exposure: float = 0.0) -> tuple[np.ndarray, list[str]]:
+    """The ``(T, N)`` weight matrix of a day: steering (eq. 11) or daylight coefficients.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+        Sun captures (steered) or sky-patch images (daylight coefficients, exact for the sky).
+    directions : (T, 3) array_like
+        Sun directions of the frames.
+    sky, order, basis, cloudiness :
+        As :func:`steering_matrix` (``order``/``basis`` unused for sky patches).
+    sun_irradiance : float, optional
+        Sky-patch spaces: the direct sun's irradiance (see
+        :func:`~.coefficients.coefficient_matrix`).
+    weights : mapping of str to weight, optional
+        The other (artificial) lights: scalar weights only (look-file values), the same in
+        every frame.
+    exposure : float, optional
+        Global exposure [stops].
+
+    Returns
+    -------
+    W : (T, N) ndarray of float64
+    warnings : list of str
+        The distinct steering warnings of all frames.
+    """
+    from ..relight.weights import weight_matrix
+    from .coefficients import coefficient_matrix, has_patch_lights
+
+    d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+    if has_patch_lights(space):
+        W = coefficient_matrix(space, sky, d, cloudiness=cloudiness,
+                               sun_irradiance=sun_irradiance)
+        notes: list = []
+    else:
+        W, notes = steering_matrix(space, d, sky=sky, order=order, basis=basis,
+                                   cloudiness=cloudiness)
+    for name, value in (weights or {}).items():
+        idx = space.index(name)
+        info = space.lights[idx]
+        if "patch" in info.extra or info.kind == "sun":
+            raise InputError(f"{name}: the sky weights the "
+                             f"{'sky patches' if 'patch' in info.extra else 'sun captures'}; "
+                             "weights take the other lights")
+        m = weight_matrix(value, n_bands=space.n_bands, colour_space=space.colour_space, name=name)
+        if not np.allclose(m, m[0, 0] * np.eye(space.n_bands)):
+            raise InputError(f"{name}: animations take scalar weights for artificial lights")
+        W[:, idx] = m[0, 0]
+    W *= 2.0 ** float(exposure)
+    if not np.all(np.abs(W) <= np.finfo(np.float32).max):
+        from ..errors import NonFiniteError
+
+        raise NonFiniteError("the frames' weights exceed the float32 range (exposure too "
+                             "high?); nothing written")
+    return W, sorted({w for ws in notes for w in ws})
+
+
+def check_day_output(output_dir, names, *, force: bool = False) -> Path:
+    """Refuse an animation's output directory before any work.
+
+    ``output_dir`` may exist (a directory) or be created in an existing directory; its files
+    ``names`` need ``force`` to be replaced.
+    """
+    out = Path(output_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"the animation's output is a directory; {str(out)!r} is a file")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError(f"output directory {str(out.parent)!r} is a file, not a directory")
+    if not out.parent.is_dir():
+        raise InputError(f"output directory {str(out.parent)!r} does not exist")
+    if out.is_dir() and not force:
+        clash = [nm for nm in names if (out / nm).exists()]
+        if clash:
+            raise InputError(f"{str(out / clash[0])!r} exists (use --force to replace)")
+    return out
+
+
+def _check_fps(fps) -> float:
+    fps = float(fps)
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise InputError(f"the frame rate must be a number in (0, {MAX_FPS:g}], got {fps:g}")
+    return fps
+
+
+@dataclass
+class DayResult:
+    """What :func:`render_day` wrote."""
+
+    directory: Path
+    frames: int
+    video: Path | None
+    seconds: float
+    skipped: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    clipped_frames: int = 0
+
+    def to_json(self) -> dict:
+        return {"directory": str(self.directory), "frames": self.frames,
+                "video": None if self.video is None else str(self.video),
+                "skipped_below_horizon": list(self.skipped), "seconds": self.seconds,
+                "frames_per_second": self.frames / self.seconds if self.seconds > 0 else None,
+                "clipped_frames": self.clipped_frames, "warnings": list(self.warnings)}
+
+
+def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", fps: float = 12.0,
+               video: bool = True, sky: str = "clear", order: int = 2, basis: str = "sh",
+               cloudiness=0.0, sun_irradiance: float = 0.0, weights=None, exposure: float = 0.0,
+               display: str = "srgb", force: bool = False, threads: int | None = None,
+               budget_bytes: int = FRAME_BUDGET_BYTES // 2) -> DayResult:
+    """Write a day animation: one frame file per instant of ``plan`` and an MP4 of them.
+
+    The lighting of all frames is the product ``Ω · B`` (:func:`day_frames`, in groups bounded
+    by ``budget_bytes``); each frame is converted to display codes once (for its PNG/JPEG file
+    and for the video); frame files are encoded and written by ``threads`` threads and the video
+    by one more, while the next frames are computed. Every output is written atomically and as
+    a group: a failure leaves none of them, and no directory that was created for them.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+        Sun captures or sky-patch images (see :func:`day_weights`).
+    plan : DayPlan
+        From :func:`plan_day`.
+    output_dir : path-like
+        Directory of the frames (created if its parent exists).
+    frame_format : {'png', 'exr', 'jpg', 'tif'}, optional
+        ``exr`` frames are linear float (the video still shows display codes).
+    fps : float, optional
+        Video frame rate, in (0, :data:`MAX_FPS`].
+    video : bool, optional
+        Write :data:`VIDEO_NAME` (OpenCV, MPEG-4 ``mp4v``).
+    sky, order, basis, cloudiness, sun_irradiance, weights, exposure :
+        See :func:`day_weights`.
+    display : {'srgb', 'display-p3'}, optional
+        Display encoding of the display-referred frames and of the video.
+    force : bool, optional
+        Replace existing frames.
+    threads : int, optional
+        Frame writers (default: the CPU count).
+    budget_bytes : int, optional
+        Float output computed per group of frames.
+
+    Returns
+    -------
+    DayResult
+    """
+    import time
+
+    from ..io.atomic import output_group
+
+    if frame_format not in FRAME_FORMATS:
+        raise InputError(f"unknown frame format {frame_format!r}; valid: "
+                         f"{', '.join(FRAME_FORMATS)}")
+    fps = _check_fps(fps)
+    names = plan.names(frame_format)
+    out = check_day_output(output_dir, names if video else names[:-1], force=force)
+    if (video or frame_format != "exr") and space.n_bands != 3:
+        raise InputError(f"a {space.n_bands}-band space cannot be shown on a display: write "
+                         "EXR frames without a video")
+    if video or frame_format != "exr":
+        from ..display import display_matrix
+
+        display_matrix(space.colour_space, display)    # refuses spaces without primaries
+    W, notes = day_weights(space, plan.directions, sky=sky, order=order, basis=basis,
+                           cloudiness=cloudiness, sun_irradiance=sun_irradiance,
+                           weights=weights, exposure=exposure)
+    created = not out.exists()
+    out.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    try:
+        with output_group():
+            clipped = _write_frames(space, W, out, names, frame_format=frame_format, fps=fps,
+                                    video=video, display=display, force=force,
+                                    threads=threads or os.cpu_count() or 1,
+                                    budget_bytes=budget_bytes)
+    except BaseException:
+        if created and not any(out.iterdir()):
+            out.rmdir()   # nothing written: leave no empty directory behind
+        raise
+    secs = time.perf_counter() - t0
+    return DayResult(directory=out, frames=plan.frames, video=out / VIDEO_NAME if video else None,
+                     seconds=secs, skipped=plan.skipped, warnings=notes, clipped_frames=clipped)
+
+
+def _write_frames(space, W, out, names, *, frame_format, fps, video, display, force, threads,
+                  budget_bytes) -> int:
+    """Frames computed here, written by a thread pool, the video by its own thread, in order."""
+    import collections
+    import contextlib
+    import contextvars
+    import queue
+    from concurrent.futures import ThreadPoolExecutor
+
+    from ..io.display_codes import display_codes
+    from ..io.images import write_codes, write_image
+    from ..io.video import write_video
+
+    H, Wd = space.shape
+    frames_q: queue.Queue = queue.Queue(maxsize=2 * threads)
+    stop = object()
+
+    def from_queue():
+        while True:
+            item = frames_q.get()
+            if item is stop:
+                return
+            if item is _Abort:
+                raise RuntimeError("the animation failed; the video is abandoned")
+            yield item
+
+    def run(pool, fn, *args, **kw):   # each task in a copy of the context: the output group
+        return pool.submit(contextvars.copy_context().run, fn, *args, **kw)
+
+    clipped = 0
+    pending: collections.deque = collections.deque()
+    with ThreadPoolExecutor(max_workers=threads) as pool, \
+            ThreadPoolExecutor(max_workers=1) as vpool:
+        vid = (run(vpool, write_video, out / VIDEO_NAME, from_queue(), fps=fps, size=(Wd, H),
+                   force=force) if video else None)
+        try:
+            for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
+                codes = None
+                if video or frame_format != "exr":
+                    codes, clip = display_codes(frame, colour_space=space.colour_space,
+                                                display=display)
+                    clipped += clip.over > 0
+                if frame_format in ("png", "jpg"):
+                    task = run(pool, write_codes, out / names[i], codes, display=display,
+                               force=force)
+                else:   # linear EXR, or 16-bit TIFF (its own display conversion)
+                    task = run(pool, write_image, out / names[i], frame,
+                               colour_space=space.colour_space, display=display, force=force)
+                pending.append(task)
+                if video:
+                    while True:   # hand the codes on, unless the video writer has failed
+                        try:
+                            frames_q.put(codes, timeout=0.1)
+                            break
+                        except queue.Full:
+                            if vid.done():
+                                vid.result()
+                while len(pending) > 2 * threads or (pending and pending[0].done()):
+                    pending.popleft().result()
+            while pending:
+                pending.popleft().result()
+            if video:
+                frames_q.put(stop)
+                vid.result()
+        except BaseException:
+            for task in pending:
+                task.cancel()
+            while video:   # unblock the video writer: it takes the abort and writes nothing
+                try:
+                    frames_q.put_nowait(_Abort)
+                    break
+                except queue.Full:
+                    with contextlib.suppress(queue.Empty):
+                        frames_q.get_nowait()
+            raise
+    return clipped
+
+
+class _Abort:
+    """Put in the video's queue when the animation fails (the writer raises, writing nothing)."""

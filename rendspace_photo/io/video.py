@@ -1,11 +1,13 @@
-"""Video files through OpenCV's FFmpeg back end: frames as RGB code values.
+"""Video files through OpenCV's FFmpeg back end: frames as RGB code values, read and written.
 
-A video frame is display-referred (8-bit, BT.709/sRGB-like encoding); this module only reads its
-code values and turns OpenCV's BGR order into RGB. Linearising them is the caller's business (see
-:func:`rendspace_photo.ingest.target.video_targets`).
+A video frame is display-referred (8-bit, BT.709/sRGB-like encoding); this module only reads and
+writes code values and turns OpenCV's BGR order into RGB and back. Linearising them is the
+caller's business (see :func:`rendspace_photo.ingest.target.video_targets`); so is encoding
+them (:func:`rendspace_photo.io.display_codes.display_codes`).
 """
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,7 +16,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 
-__all__ = ["VIDEO_EXTENSIONS", "is_video", "read_video_frames"]
+__all__ = ["VIDEO_EXTENSIONS", "is_video", "read_video_frames", "write_video"]
 
 #: File extensions read as videos.
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
@@ -117,3 +119,68 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, war
     if ended and 0 < index < announced and warn is not None:
         warn(f"the video ends at frame {index} of the {announced} its header announces "
              "(truncated or damaged?)")
+
+
+def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None,
+                codec: str = "mp4v", force: bool = False) -> int:
+    """Encode RGB code frames into a video file, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+        The video (``.mp4``; the container follows the extension).
+    frames : iterable of (H, W, 3) ndarray of uint8
+        Display codes, RGB, in order; all of one size.
+    fps : float
+        Frame rate [1/s], > 0.
+    size : (width, height), optional
+        The frames' size, if known before the first frame (else taken from it).
+    codec : str, optional
+        FourCC; ``mp4v`` (MPEG-4 Part 2) is the one OpenCV's bundled FFmpeg encodes everywhere.
+    force : bool, optional
+        Replace an existing file.
+
+    Returns
+    -------
+    int
+        Frames written.
+
+    Raises
+    ------
+    InputError
+        A frame of another size or type; no frame at all.
+    OSError
+        OpenCV cannot open an encoder for ``path``.
+    """
+    import cv2
+
+    from .atomic import atomic_output
+
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(f"the frame rate must be a positive number, got {fps!r}")
+    it = iter(frames)
+    first = next(it, None) if size is None else None
+    if size is None:
+        if first is None:
+            raise InputError("a video needs at least one frame")
+        size = (first.shape[1], first.shape[0])
+    W, H = (int(v) for v in size)
+    n = 0
+    with atomic_output(path, force=force) as tmp:
+        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*codec), float(fps), (W, H))
+        if not video.isOpened():
+            raise OSError(f"OpenCV cannot write {Path(path).suffix or 'this'} video ({codec}) "
+                          "here")
+        try:
+            for frame in itertools.chain([] if first is None else [first], it):
+                a = np.asarray(frame)
+                if a.shape != (H, W, 3) or a.dtype != np.uint8:
+                    raise InputError(f"video frame {n} is {a.dtype} {a.shape}; expected "
+                                     f"uint8 ({H}, {W}, 3)")
+                video.write(cv2.cvtColor(a, cv2.COLOR_RGB2BGR))
+                n += 1
+        finally:
+            video.release()
+        if n == 0:
+            raise InputError("a video needs at least one frame")
+    return n

@@ -1,0 +1,162 @@
+"""daylight.animate: the day animation as a library call (plan_day, day_weights, render_day)."""
+import numpy as np
+import pytest
+
+from rendspace_photo.daylight import Site
+from rendspace_photo.daylight.animate import (VIDEO_NAME, day_frames, day_weights, plan_day,
+                                              render_day, steering_matrix)
+from rendspace_photo.daylight.sky import get_sky
+from rendspace_photo.errors import InputError, NonFiniteError
+from rendspace_photo.io.display_codes import display_codes
+from tests.conftest import assert_untouched, read_pixels, snapshot
+from tests.daylight.test_daylight_relight import _sky_images, _space
+from tests.daylight.test_steer import _fib, _scene
+
+PARIS = Site(latitude=48.85, longitude=2.35)
+DAY = ("2026-06-21T04:00:00+02:00", "2026-06-21T23:00:00+02:00")
+
+
+@pytest.fixture(scope="module")
+def space():
+    rng = np.random.default_rng(11)
+    u, T = _scene(rng, n_dirs=2000)
+    caps = _fib(12)
+    lamp = np.full((20, 20, 3), 0.25, np.float32)
+    return _space(_sky_images(u, T, caps, get_sky("clear")), caps, extra=lamp)
+
+
+def _video_frames(path):
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    cap.release()
+    return n
+
+
+def test_plan_day_grid_and_horizon():
+    plan = plan_day(*DAY, 60, site=PARIS)
+    assert len(plan.times) == 20 and plan.frames + len(plan.skipped) == 20
+    assert 10 < plan.frames < 20 and np.all(plan.directions[:, 2] > 0)
+    np.testing.assert_allclose(np.linalg.norm(plan.directions, axis=1), 1.0, atol=1e-12)
+    assert plan.names("exr")[:2] == ["frame_0000.exr", "frame_0001.exr"]
+    assert plan.names()[-1] == VIDEO_NAME
+
+
+@pytest.mark.parametrize("args,needle", [
+    ((DAY[1], DAY[0], 60), "before its start"),
+    ((*DAY, 0), "positive"), ((*DAY, float("nan")), "positive"),
+    ((*DAY, 0.001), "at most"),
+    (("2026-06-21T23:00:00+02:00", "2026-06-21T23:30:00+02:00", 10), "below the horizon"),
+])
+def test_plan_day_refuses(args, needle):
+    with pytest.raises(InputError, match=needle):
+        plan_day(*args, site=PARIS)
+
+
+def test_day_weights_sets_and_exposure(space):
+    plan = plan_day(*DAY, 60, site=PARIS)
+    W0, _ = steering_matrix(space, plan.directions)
+    W, notes = day_weights(space, plan.directions, weights={"lamp": 2.0}, exposure=1.0)
+    lamp = space.index("lamp")
+    np.testing.assert_array_equal(W[:, lamp], 4.0)
+    keep = np.arange(space.n_lights) != lamp
+    np.testing.assert_allclose(W[:, keep], 2.0 * W0[:, keep], rtol=1e-15)
+    with pytest.raises(InputError, match="scalar"):
+        day_weights(space, plan.directions, weights={"lamp": [1.0, 0.5, 0.5]})
+    with pytest.raises(InputError, match="sun captures"):
+        day_weights(space, plan.directions, weights={"sun0": 1.0})
+
+
+@pytest.mark.parametrize("fmt", ["png", "exr"])
+def test_render_day_frames_are_the_product(tmp_path, space, fmt):
+    plan = plan_day(*DAY, 60, site=PARIS)
+    res = render_day(space, plan, tmp_path / "day", frame_format=fmt, threads=3,
+                     budget_bytes=3 * 20 * 20 * 3 * 4)        # groups of 3 frames
+    assert res.frames == plan.frames and res.video == tmp_path / "day" / VIDEO_NAME
+    assert _video_frames(res.video) == plan.frames
+    W, _ = day_weights(space, plan.directions)
+    expect = list(day_frames(space, W))
+    for i in (0, plan.frames // 2, plan.frames - 1):
+        got, _ = read_pixels(tmp_path / "day" / f"frame_{i:04d}.{fmt}")
+        if fmt == "exr":
+            np.testing.assert_array_equal(got, expect[i])    # float32 written as is
+        else:
+            codes, _ = display_codes(expect[i], colour_space=space.colour_space)
+            np.testing.assert_array_equal(got, codes)          # one conversion, the same codes
+    # an existing animation is not replaced without force; with force it is
+    with pytest.raises(InputError, match="exists"):
+        render_day(space, plan, tmp_path / "day", frame_format=fmt)
+    assert render_day(space, plan, tmp_path / "day", frame_format=fmt, force=True,
+                      video=False).video is None
+
+
+def test_render_day_refuses_before_work(tmp_path, space, monkeypatch):
+    from rendspace_photo.daylight import animate
+
+    def boom(*a, **k):
+        raise AssertionError("rendered before validating")
+    monkeypatch.setattr(animate, "day_frames", boom)
+    plan = plan_day(*DAY, 60, site=PARIS)
+    before = snapshot(tmp_path)
+    for kw, needle in (({"fps": 0}, "frame rate"), ({"fps": float("inf")}, "frame rate"),
+                       ({"frame_format": "gif"}, "frame format"),
+                       ({"weights": {"nosuch": 1.0}}, "nosuch"),
+                       ({"display": "hdr"}, "display")):
+        with pytest.raises(InputError, match=needle):
+            render_day(space, plan, tmp_path / "day", **kw)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        render_day(space, plan, tmp_path / "file")
+    with pytest.raises(InputError, match="does not exist"):
+        render_day(space, plan, tmp_path / "no" / "day")
+    (tmp_path / "file").unlink()
+    assert_untouched(tmp_path, before)
+
+
+def test_render_day_failure_leaves_nothing(tmp_path, space, monkeypatch):
+    import errno
+
+    from rendspace_photo.io import images
+
+    real, calls = images.write_pixels, []
+
+    def fail_fourth(tmp, spec, data, *, final):
+        calls.append(final)
+        if len(calls) == 4:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(tmp, spec, data, final=final)
+    monkeypatch.setattr(images, "write_pixels", fail_fourth)
+    before = snapshot(tmp_path)
+    with pytest.raises(OSError, match="No space"):
+        render_day(space, plan_day(*DAY, 60, site=PARIS), tmp_path / "day", threads=2)
+    assert len(calls) >= 4
+    assert not (tmp_path / "day").exists()
+    assert_untouched(tmp_path, before)
+
+
+def test_render_day_non_finite_refused(tmp_path, space):
+    plan = plan_day(*DAY, 60, site=PARIS)
+    with pytest.raises(NonFiniteError, match="float32 range"):
+        render_day(space, plan, tmp_path / "day", exposure=200.0)   # 2^200 overflows float32
+    assert not (tmp_path / "day").exists()
+
+
+def test_write_video_checks_frames(tmp_path):
+    from rendspace_photo.io.video import write_video
+
+    frames = [np.full((16, 24, 3), 40 * i, np.uint8) for i in range(3)]
+    assert write_video(tmp_path / "v.mp4", iter(frames), fps=10.0) == 3
+    assert _video_frames(tmp_path / "v.mp4") == 3
+    with pytest.raises(InputError, match="exists"):
+        write_video(tmp_path / "v.mp4", frames, fps=10.0)
+    bad = frames[:1] + [np.zeros((16, 20, 3), np.uint8)]
+    with pytest.raises(InputError, match="frame 1"):
+        write_video(tmp_path / "w.mp4", bad, fps=10.0)
+    with pytest.raises(InputError, match="at least one"):
+        write_video(tmp_path / "w.mp4", [], fps=10.0)
+    with pytest.raises(InputError, match="frame rate"):
+        write_video(tmp_path / "w.mp4", frames, fps=0.0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]
