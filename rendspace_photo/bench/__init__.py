@@ -103,6 +103,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import dome as _dome  # noqa: F401
     from . import ingest as _ingest  # noqa: F401
     from . import mix as _mix  # noqa: F401
+    from . import animation as _animation  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

@@ -5,7 +5,9 @@ contiguous pixels, spread over threads. Diagonal weights (scalars, RGB triples, 
 temperatures) take one of three per-band kernels — scalars held in registers, RGB weights read
 per pixel group, or a weight row replicated along the block — in which blocks of 96 values live
 in L1 cache and take the contributions of the lights four at a time (four input streams per pass
-keep the memory system busy), then are written once. Matrix weights (3×3, M×N): each light's
+keep the memory system busy), then are written once. 3×3 matrix weights on RGB read blocks of 32
+pixels straight from the interleaved basis, two lights per pass, the nine weights of each in
+registers, into three band accumulators in L1 cache. Other matrix weights (M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
 contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
 is at most a few tile-sized planes per thread.
@@ -286,6 +288,84 @@ def _matrix_kernel(B, W, active, C, tile, out):
                 dst[p * M + mm] = acc[mm, p]
 
 
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _matrix3_kernel(B, W9, active, tile, out):
+    """3×3 weights on RGB: out[3p + m] = Σ_n Σ_c W9[n, 3m + c] · B[n, 3p + c].
+
+    Per block of 32 pixels the band values are read straight from the interleaved basis (LLVM
+    vectorises the stride-3 loads with shuffles), the nine weights of a light are scalars held
+    in registers, and two lights are taken per pass into three band accumulators of 32 values
+    in L1 cache, interleaved into the output once per block.
+    """
+    N, L = B.shape
+    P = _BLOCK // 3
+    for t in nb.prange(active.shape[1]):
+        idx = np.empty(N, np.int64)
+        m = _active_lights(active, t, idx)
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        a0 = np.zeros(P, np.float32)
+        a1 = np.zeros(P, np.float32)
+        a2 = np.zeros(P, np.float32)
+        n_full = (j1 - j0) // _BLOCK
+        for q in range(n_full if m else 0):
+            base = j0 + q * _BLOCK
+            for p in range(P):
+                a0[p] = 0.0
+                a1[p] = 0.0
+                a2[p] = 0.0
+            i = 0
+            while i + 2 <= m:
+                na, nb_ = idx[i], idx[i + 1]
+                x = B[na, base:base + _BLOCK]
+                y = B[nb_, base:base + _BLOCK]
+                wa = W9[na]
+                wb = W9[nb_]
+                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
+                                                               wa[5], wa[6], wa[7], wa[8])
+                yb0, yb1, yb2, yb3, yb4, yb5, yb6, yb7, yb8 = (wb[0], wb[1], wb[2], wb[3], wb[4],
+                                                               wb[5], wb[6], wb[7], wb[8])
+                for p in range(P):
+                    r = _to_f32(x[3 * p])
+                    g = _to_f32(x[3 * p + 1])
+                    b = _to_f32(x[3 * p + 2])
+                    r2 = _to_f32(y[3 * p])
+                    g2 = _to_f32(y[3 * p + 1])
+                    b2 = _to_f32(y[3 * p + 2])
+                    a0[p] += (xa0 * r + xa1 * g + xa2 * b) + (yb0 * r2 + yb1 * g2 + yb2 * b2)
+                    a1[p] += (xa3 * r + xa4 * g + xa5 * b) + (yb3 * r2 + yb4 * g2 + yb5 * b2)
+                    a2[p] += (xa6 * r + xa7 * g + xa8 * b) + (yb6 * r2 + yb7 * g2 + yb8 * b2)
+                i += 2
+            while i < m:
+                na = idx[i]
+                x = B[na, base:base + _BLOCK]
+                wa = W9[na]
+                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
+                                                               wa[5], wa[6], wa[7], wa[8])
+                for p in range(P):
+                    r = _to_f32(x[3 * p])
+                    g = _to_f32(x[3 * p + 1])
+                    b = _to_f32(x[3 * p + 2])
+                    a0[p] += xa0 * r + xa1 * g + xa2 * b
+                    a1[p] += xa3 * r + xa4 * g + xa5 * b
+                    a2[p] += xa6 * r + xa7 * g + xa8 * b
+                i += 1
+            dst = out[base:base + _BLOCK]
+            for p in range(P):
+                dst[3 * p] = a0[p]
+                dst[3 * p + 1] = a1[p]
+                dst[3 * p + 2] = a2[p]
+        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
+            p3 = j - j % 3
+            mm = j % 3
+            v = np.float32(0.0)
+            for i in range(m):
+                n = idx[i]
+                for c in range(3):
+                    v += W9[n, 3 * mm + c] * _to_f32(B[n, p3 + c])
+            out[j] = v
+
+
 def _as_kernel_input(images: np.ndarray) -> np.ndarray:
     if images.ndim != 4:
         raise ShapeError("basis must be (N, H, W, C)", expected="(N, H, W, C)",
@@ -361,6 +441,9 @@ def weighted_sum(
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, flat_out)
+    elif M == C == 3:
+        # 3×3 on RGB: nine scalar weights per light, stride-3 vector loads (`rendspace bench`)
+        _matrix3_kernel(B, np.ascontiguousarray(W32.reshape(N, 9)), active, tile, flat_out)
     else:
         _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out
