@@ -163,6 +163,111 @@ def _oiio_chain(bufs, w, shape):
     return acc
 
 
+def _general_matrix(B, Wt, out):
+    """The M×N matrix kernel on any weights (the 3×3 path before its own kernel)."""
+    from ..relight.kernel import _as_kernel_input, _matrix_kernel, tile_layout
+
+    Bk = _as_kernel_input(B)
+    N, C = B.shape[0], B.shape[-1]
+    tile, n_tiles = tile_layout(C, Bk.shape[1])
+    W = np.ascontiguousarray(np.asarray(Wt, np.float32).reshape(N, -1))
+    _matrix_kernel(Bk, W, np.ones((N, n_tiles), np.bool_), C, tile, out.reshape(-1))
+    return out
+
+
+def _scalar_sizes(cfg: BenchConfig, rng) -> list[dict]:
+    """Scalar float32 weights from 0.01 MP up: weighted_sum (BLAS where every light is lit
+    everywhere, else the numba kernel), the numba kernel alone, and numpy's tensordot."""
+    from ..relight.kernel import _scalar_kernel, tile_layout
+
+    rows = []
+    sizes = (0.01, cfg.megapixels) if cfg.quick else (0.01, 0.25, 1.0, cfg.megapixels)
+    for mp in dict.fromkeys(sizes):
+        c = BenchConfig(lights=cfg.lights, megapixels=mp, seed=cfg.seed)
+        B = make_basis(c)
+        N, H, W, C = B.shape
+        flat = B.reshape(N, -1)
+        ws = rng.uniform(-0.5, 1.5, N)
+        Wt = np.stack([np.eye(C) * x for x in ws])
+        ref = _reference(B, Wt)
+        out = np.empty((H, W, C), np.float32)
+        bound, _ = read_bound(B, cfg.repeats)
+        tile, n_tiles = tile_layout(C, flat.shape[1])
+        act = np.ones((N, n_tiles), np.bool_)
+        w32 = ws.astype(np.float32)
+        case = f"scalar {N}×{H * W / 1e6:.2g}MP"
+        reps = cfg.repeats if mp >= 0.25 else 20 * cfg.repeats   # tiny sizes: more repeats
+        res = {}
+        for method, fn in (
+                ("weighted_sum (dispatch)", lambda: weighted_sum(B, Wt, out=out)),
+                ("numba scalar kernel (before)",
+                 lambda: _scalar_kernel(flat, w32, act, tile, out.reshape(-1))),
+                ("numpy tensordot", lambda: res.__setitem__("o", np.tensordot(w32, flat, 1)))):
+            t = best_time(fn, reps)
+            o = res.pop("o").reshape(H, W, C) if "o" in res else out
+            rows.append(_row(case, "float32", method, t, B.nbytes, bound, _err(o, ref)))
+        blas = rows[-1]["seconds"]
+        for r in rows[-3:]:
+            r["ratio_to_blas"] = blas / r["seconds"]
+    return rows
+
+
+def _spectral(cfg: BenchConfig, rng) -> list[dict]:
+    """M×N weights: a 31-band basis to XYZ (3 × 31 per light), at a tenth of the pixels."""
+    c = BenchConfig(lights=cfg.lights, megapixels=cfg.megapixels / 10, seed=cfg.seed)
+    B3 = make_basis(c)
+    N, H, W, _ = B3.shape
+    B = np.repeat(B3, 11, axis=3)[..., :31] * np.linspace(0.5, 1.5, 31, dtype=np.float32)
+    Wt = rng.uniform(0, 1, (N, 3, 31))
+    ref = _reference(B, Wt)
+    out = np.empty((H, W, 3), np.float32)
+    bound, _ = read_bound(B, cfg.repeats)
+    case = f"31-band → 3 {N}×{H * W / 1e6:.2g}MP"
+    rows = [_row(case, "float32", "rendspace kernel (M×N)", best_time(
+        lambda: weighted_sum(B, Wt, out=out), cfg.repeats), B.nbytes, bound, _err(out, ref))]
+    res = {}
+    t = best_time(lambda: res.__setitem__("o", np.einsum("nhwc,nmc->hwm", B, Wt.astype(
+        np.float32), dtype=np.float32)), max(1, min(cfg.repeats, 2)))
+    rows.append(_row(case, "float32", "numpy einsum", t, B.nbytes, bound, _err(res["o"], ref)))
+    flat = B.reshape(N, H * W, 31)
+    t = best_time(lambda: res.__setitem__("o", np.tensordot(flat, Wt.astype(np.float32),
+                                                           axes=([0, 2], [0, 2]))),
+                  max(1, min(cfg.repeats, 2)))
+    rows.append(_row(case, "float32", "numpy tensordot (BLAS)", t, B.nbytes, bound,
+                     _err(res["o"].reshape(H, W, 3), ref)))
+    return rows
+
+
+def _first_relight(cfg: BenchConfig, B16) -> list[dict]:
+    """The first relight of a space (its tile-activity map built) against a repeat."""
+    import time
+
+    from ..relight import relight
+    from ..space import RenderingSpace
+
+    N = B16.shape[0]
+    names = [f"l{i}" for i in range(N)]
+    w = {n: [1.0, 0.8, 0.5] for n in names}
+    first, again = float("inf"), float("inf")
+    relight(RenderingSpace(B16.copy(), names), w)   # compiled and warm
+    for _ in range(cfg.repeats):
+        sp = RenderingSpace(B16.copy(), names)
+        t0 = time.perf_counter()
+        relight(sp, w)
+        t1 = time.perf_counter()
+        relight(sp, w)
+        t2 = time.perf_counter()
+        first, again = min(first, t1 - t0), min(again, t2 - t1)
+    case = f"first relight {N}×{B16[0, ..., 0].size / 1e6:.2g}MP"
+    return [{"bench": "relight", "case": case, "storage": "half", "method": "relight, first call",
+             "seconds": first, "max_rel_error": None, "ratio_to_repeat": first / again,
+             "note": f"the first relight of a space (tile-activity map built) takes "
+                     f"{first / again:.2f}× a repeat ({1e3 * first:.1f} against "
+                     f"{1e3 * again:.1f} ms)"},
+            {"bench": "relight", "case": case, "storage": "half", "method": "relight, repeat",
+             "seconds": again, "max_rel_error": None, "ratio_to_repeat": 1.0}]
+
+
 def _row(case, storage, method, seconds, nbytes, bound, err, **extra):
     row = {"bench": "relight", "case": case, "storage": storage, "method": method,
            "seconds": seconds, "gb_per_s": nbytes / seconds / 1e9,
@@ -239,6 +344,9 @@ def bench_relight(cfg: BenchConfig, say) -> list[dict]:
                 rows.append(_row(case, storage, "OpenCV addWeighted chain", t, nbytes, bound,
                                  _err(res["o"], ref)))
             if case == "3x3 matrix weights":
+                t = best_time(lambda: _general_matrix(B, Wt, out), R)
+                rows.append(_row(case, storage, "general M×N kernel (before)", t, nbytes, bound,
+                                 _err(out, ref)))
                 res = {}
                 t = best_time(lambda: res.__setitem__("o", np.einsum(
                     "nhwc,nmc->hwm", B, Wt.astype(np.float32), dtype=np.float32)), slow)
@@ -246,6 +354,9 @@ def bench_relight(cfg: BenchConfig, say) -> list[dict]:
                                  _err(res["o"], ref)))
         del ref_src
 
+    rows += _scalar_sizes(cfg, rng)
+    rows += _spectral(cfg, rng)
+    rows += _first_relight(cfg, B16)
     say("  sparse lights: tile skipping …")
     Bs = make_basis(cfg, sparse=True).astype(np.float16)
     act = tile_activity(Bs)

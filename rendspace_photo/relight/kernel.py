@@ -62,25 +62,28 @@ def tile_layout(n_bands: int, n_values: int) -> tuple[int, int]:
 
 
 @nb.njit(parallel=True, cache=_CACHE)
-def _activity_bits(B, mask, tile, n_tiles):
-    N, L = B.shape
-    act = np.zeros((N, n_tiles), np.bool_)
-    for t in nb.prange(n_tiles):
-        j0 = t * tile
-        j1 = min(L, j0 + tile)
-        for n in range(N):
-            row = B[n]
-            hit = False
-            for j in range(j0, j1):
-                if row[j] & mask:
-                    hit = True
-                    break
-            act[n, t] = hit
-    return act
+def _activity_pairs(B, mask, tile, pairs, act):
+    """Scan the (light, tile) ``pairs`` whose end values are zero; mark those with any non-zero."""
+    L = B.shape[1]
+    for k in nb.prange(pairs.shape[0]):
+        n = pairs[k, 0]
+        t = pairs[k, 1]
+        row = B[n]
+        hit = False
+        for j in range(t * tile, min(L, (t + 1) * tile)):
+            if row[j] & mask:
+                hit = True
+                break
+        act[n, t] = hit
 
 
 def tile_activity(images: np.ndarray) -> np.ndarray:
     """Which tiles of which lights hold any non-zero value.
+
+    The first and last value of every (light, tile) are looked at together (one vectorised
+    gather): a pair with either non-zero is active without reading the tile. Only the others —
+    tiles that begin and end dark — are scanned, in parallel, until their first non-zero value.
+    A dense basis thus costs microseconds, a basis of spot lights one read of its dark tiles.
 
     Parameters
     ----------
@@ -96,8 +99,19 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     flat = np.ascontiguousarray(images).reshape(N, -1)
     tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
     if flat.dtype == np.float16:
-        return _activity_bits(flat.view(np.uint16), np.uint16(0x7FFF), tile, n_tiles)
-    return _activity_bits(flat.view(np.uint32), np.uint32(0x7FFFFFFF), tile, n_tiles)
+        bits, mask = flat.view(np.uint16), np.uint16(0x7FFF)
+    else:
+        bits, mask = flat.view(np.uint32), np.uint32(0x7FFFFFFF)
+    L = bits.shape[1]
+    if L == 0:
+        return np.zeros((N, n_tiles), np.bool_)
+    starts = np.arange(n_tiles) * tile
+    ends = np.minimum(starts + tile, L) - 1
+    act = ((bits[:, starts] & mask) != 0) | ((bits[:, ends] & mask) != 0)
+    todo = np.argwhere(~act)
+    if todo.size:
+        _activity_pairs(bits, mask, tile, np.ascontiguousarray(todo, np.int64), act)
+    return act
 
 
 @nb.njit(inline="always")
@@ -431,8 +445,14 @@ def weighted_sum(
     diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
     d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2)) if diagonal else None  # (N, C)
     if diagonal and np.all(d == d[:, :1]):
-        # scalars: one register per light (the fastest path; figures in `rendspace bench`)
-        _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, flat_out)
+        ws = np.ascontiguousarray(d[:, 0])
+        if B.dtype == np.float32 and active.all():
+            # every light everywhere on float32: BLAS sgemv is the same read of the basis, and
+            # it starts no thread pool for a small image (`rendspace bench`, scalar rows)
+            np.dot(ws, B, out=flat_out)
+        else:
+            # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
+            _scalar_kernel(B, ws, active, tile, flat_out)
     elif diagonal and C == 3 and B.dtype == np.float32:
         # RGB triples on float32: weights read per pixel group, faster here than the replicated
         # row; on half the conversion dominates and the replicated row measured faster

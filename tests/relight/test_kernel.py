@@ -143,3 +143,22 @@ def test_random_shapes_property(n, h, w, c, kind, half, seed):
     ref = reference(B, Wt)
     scale = np.abs(B.astype(np.float64)).max() * np.abs(Wt).sum(axis=(0, 2)).max()
     assert np.max(np.abs(weighted_sum(B, Wt, activity=act) - ref)) <= RTOL * max(scale, 1e-30)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_tile_activity_against_a_full_scan(rng, dtype):
+    """Tiles dark at both ends but lit inside, lit only at one end, signed zeros, a short tail."""
+    N, H, W, C = 4, 61, 77, 3
+    B = np.zeros((N, H, W, C), dtype)
+    flat = B.reshape(N, -1)
+    tile, n_tiles = tile_layout(C, flat.shape[1])
+    flat[0] = rng.random(flat.shape[1])                  # lit everywhere
+    flat[1, tile + tile // 2] = 1.0                      # one value inside tile 1
+    flat[1, 3 * tile - 1] = 2.0                          # the last value of tile 2
+    flat[2, ::7] = -0.0                                  # signed zeros only
+    flat[3, -1] = 0.5                                    # the last value of the short tail tile
+    full = np.array([[np.any(flat[n, t * tile:(t + 1) * tile] != 0) for t in range(n_tiles)]
+                     for n in range(N)])
+    act = tile_activity(B)
+    np.testing.assert_array_equal(act, full)
+    assert act[1].sum() == 2 and not act[2].any() and act[3, -1] and act[3].sum() == 1
