@@ -148,10 +148,11 @@ def test_random_shapes_property(n, h, w, c, kind, half, seed):
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 def test_tile_activity_against_a_full_scan(rng, dtype):
     """Tiles dark at both ends but lit inside, lit only at one end, signed zeros, a short tail."""
-    N, H, W, C = 4, 61, 77, 3
+    N, H, W, C = 4, 101, 77, 3
     B = np.zeros((N, H, W, C), dtype)
     flat = B.reshape(N, -1)
     tile, n_tiles = tile_layout(C, flat.shape[1])
+    assert n_tiles == 4 and flat.shape[1] % tile      # the last tile is short
     flat[0] = rng.random(flat.shape[1])                  # lit everywhere
     flat[1, tile + tile // 2] = 1.0                      # one value inside tile 1
     flat[1, 3 * tile - 1] = 2.0                          # the last value of tile 2
