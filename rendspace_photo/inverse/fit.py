@@ -142,9 +142,14 @@ def read_mask(path) -> np.ndarray:
 
 def _pixel_weights(space, target, mask, exclude=None):
     H, W = space.shape
-    finite = np.all(np.isfinite(target), axis=2)
-    bad = int(finite.size - np.count_nonzero(finite))
-    w = finite.astype(np.float64)
+    if np.isfinite(np.max(target)) and np.isfinite(np.min(target)):
+        # two reductions without a temporary (NaN propagates, ±inf is an extreme): all finite
+        bad = 0
+        w = np.ones(target.shape[:2])
+    else:
+        finite = np.all(np.isfinite(target), axis=2)
+        bad = int(finite.size - np.count_nonzero(finite))
+        w = finite.astype(np.float64)
     if exclude is not None:
         w[exclude] = 0.0
     if mask is not None:
@@ -304,7 +309,8 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
     w, bad = _pixel_weights(space, target, mask, exclude)
     if bad:
         warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")
-    tclean = np.where(np.isfinite(target), target, 0.0).astype(np.float32)
+    tclean = (target if not bad else
+              np.where(np.isfinite(target), target, 0.0).astype(np.float32))
     plain = mask is None and bad == 0 and exclude is None
     wpass = None if plain else w
     gram = _cached_gram(space, mode) if plain else None

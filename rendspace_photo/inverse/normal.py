@@ -162,18 +162,35 @@ _RB = 96  # values per block of the per-band right-hand-side kernel
 
 @nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
 def _rhs_band_kernel(B, T, wv, C, use_w, n_chunks):
-    """Σ_j w_j B_n[j] T[j] split by band j mod C (per-band modes), float64, over 1-D slices.
+    """Σ_j w_j B_n[j] T[j] split by band j mod C (per-band modes), float64, over 1-D slices;
+    row ``N`` of the result is Σ_j w_j T[j]² by band.
 
     Blocks are a multiple of C values long, so offset q in every block has band q mod C.
     """
     N, L = B.shape
     rb = C * max(1, _RB // C)
-    part = np.zeros((n_chunks, N, C))
+    part = np.zeros((n_chunks, N + 1, C))   # row N: Σ_j w_j T[j]² by band (tᵀWt)
     step = ((L + n_chunks - 1) // n_chunks + rb - 1) // rb * rb
     for k in nb.prange(n_chunks):
         j0 = k * step
         j1 = min(L, j0 + step)
         acc = np.zeros(rb)
+        base = j0
+        while base + rb <= j1:
+            t = T[base:base + rb]
+            if use_w:
+                ww = wv[base:base + rb]
+                for q in range(rb):
+                    acc[q] += np.float64(t[q]) * np.float64(t[q]) * ww[q]
+            else:
+                for q in range(rb):
+                    acc[q] += np.float64(t[q]) * np.float64(t[q])
+            base += rb
+        for q in range(rb):
+            part[k, N, q % C] += acc[q]
+        for j in range(base, j1):
+            v = np.float64(T[j]) * np.float64(T[j])
+            part[k, N, j % C] += v * wv[j] if use_w else v
         for n in range(N):
             for q in range(rb):
                 acc[q] = 0.0
@@ -207,18 +224,19 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     flat = np.ascontiguousarray(images).reshape(N, -1)
     B = flat.view(np.uint16) if flat.dtype == np.float16 else flat
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
-    w = (np.ones(T.shape[0]) if weights is None
-         else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
-    if weights is None:
-        tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy of T
-    else:
-        tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
+    w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
     if mode == "matrix":
+        if w is None:
+            w = np.ones(T.shape[0])
+            tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,)
+        else:
+            tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
         R = _rhs_kernel(B, T, w, C, True, 64)                    # (N, C, M)
         return [R.reshape(N * C, -1)], [tt_band]
-    use_w = weights is not None
+    use_w = w is not None
     wv = np.repeat(w, C) if use_w else np.zeros(1)
-    D = _rhs_band_kernel(B, T.reshape(-1), wv, C, use_w, 64)      # (N, C)
+    D = _rhs_band_kernel(B, T.reshape(-1), wv, C, use_w, 64)      # (N + 1, C)
+    D, tt_band = D[:N], D[N]                                      # tᵀWt in the same pass
     if mode == "scalar":
         return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
