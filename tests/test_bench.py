@@ -45,3 +45,21 @@ def test_format_and_config(result):
         run_bench(only=["nope"])
     with pytest.raises(InputError):
         run_bench(lights=0)
+
+
+def test_animation_and_kernel_rows(result):
+    """The issue-13 rows are there, side by side with their alternatives (times not tested)."""
+    anim = {r["method"]: r for r in result["rows"] if r["bench"] == "animation"}
+    assert set(anim) == {"render_day", "from memory, parallel", "from memory, sequential",
+                         "0.1.0 path"}
+    assert anim["from memory, parallel"]["ratio_to_memory"] == 1.0
+    assert all(r["frames"] == anim["render_day"]["frames"] > 1 for r in anim.values())
+    rel = [r for r in result["rows"] if r["bench"] == "relight"]
+    cases = {r["case"].split(" ")[0] for r in rel}
+    assert {"scalar", "31-band", "first"} <= cases
+    scalar = [r for r in rel if r["case"].startswith("scalar ")]
+    assert {r["method"] for r in scalar} == {"weighted_sum (dispatch)",
+                                             "numba scalar kernel (before)", "numpy tensordot"}
+    for r in scalar + [r for r in rel if r["case"].startswith("31-band")]:
+        assert r["max_rel_error"] < 1e-5, r     # float32 sums of ≤ 16 terms
+    assert any(r["method"] == "general M×N kernel (before)" for r in rel)

@@ -20,7 +20,7 @@ import numpy as np
 from ..display import ClipReport, display_matrix
 from ..errors import NonFiniteError
 
-__all__ = ["display_codes", "code_boundaries", "srgb_encode", "LUT_SIZE"]
+__all__ = ["display_codes", "encode_into", "code_boundaries", "srgb_encode", "LUT_SIZE"]
 
 #: Entries of the linear-range lookup table.
 LUT_SIZE = 65536
@@ -109,12 +109,39 @@ def _codes_kernel(img, M, lut, edges, out, counts):  # pragma: no cover (compile
                 while v >= edges[q + 1]:
                     q += 1
                 out[p, c] = q
+            if out.shape[1] == 4:
+                out[p, 3] = 255
             over += hi
             under += lo
             bad += nf
         counts[k, 0] = over
         counts[k, 1] = under
         counts[k, 2] = bad
+
+
+def encode_into(pixels: np.ndarray, matrix, out: np.ndarray) -> tuple[int, int, int]:
+    """Display codes of linear pixels through a matrix, written into ``out``; nothing refused.
+
+    Parameters
+    ----------
+    pixels : (P, 3) ndarray of float32, C-contiguous
+    matrix : (3, 3) array_like
+        Working space → display primaries, the exposure ``2^E`` multiplied in.
+    out : (P, 3) or (P, 4) ndarray of uint8, C-contiguous
+        Codes; a fourth column is set to 255 (opaque alpha, for RGBA canvases).
+
+    Returns
+    -------
+    over, under, nonfinite : int
+        Pixels with any channel above 1 / below 0 before clipping, and pixels with a NaN/Inf
+        channel (encoded as 0).
+    """
+    counts = np.zeros((max(1, min(64, pixels.shape[0] // 4096)), 3), np.int64)
+    lut, edges = code_boundaries()
+    _codes_kernel(pixels, np.ascontiguousarray(matrix, dtype=np.float32), lut, edges, out,
+                  counts)
+    over, under, bad = (int(v) for v in counts.sum(axis=0))
+    return over, under, bad
 
 
 def display_codes(image, *, colour_space: str, display: str = "srgb", exposure: float = 0.0,
@@ -158,10 +185,7 @@ def display_codes(image, *, colour_space: str, display: str = "srgb", exposure: 
         out = np.empty((H, W, 3), np.uint8)
     elif out.shape != (H, W, 3) or out.dtype != np.uint8 or not out.flags.c_contiguous:
         raise InputError(f"out must be a C-contiguous ({H}, {W}, 3) uint8 array")
-    counts = np.zeros((max(1, min(64, flat.shape[0] // 4096)), 3), np.int64)
-    lut, edges = code_boundaries()
-    _codes_kernel(flat, np.ascontiguousarray(M), lut, edges, out.reshape(-1, 3), counts)
-    over, under, bad = (int(v) for v in counts.sum(axis=0))
+    over, under, bad = encode_into(flat, M, out.reshape(-1, 3))
     if bad:
         raise NonFiniteError(f"the result has NaN/Inf values in {bad} pixel(s) of "
                              f"{flat.shape[0]} (weights or exposure beyond the float32 range?); "
