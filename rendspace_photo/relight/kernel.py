@@ -422,19 +422,18 @@ def weighted_sum(
     Wt = np.asarray(weights, dtype=np.float64)
     if Wt.ndim != 3 or Wt.shape[0] != N or Wt.shape[2] != C:
         raise ShapeError("weights must be (N, M, C)", expected=(N, "M", C), actual=Wt.shape)
-    if not np.all(np.isfinite(Wt)):
+    if not np.isfinite(Wt).all():
         raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
     M = Wt.shape[1]
     tile, n_tiles = tile_layout(C, B.shape[1])
+    live = Wt.reshape(N, -1).any(axis=1)
     if activity is None:
-        active = np.ones((N, n_tiles), np.bool_)
+        active = np.repeat(live[:, None], n_tiles, axis=1)
     else:
         if activity.shape != (N, n_tiles):
             raise ShapeError("activity map does not match the basis", expected=(N, n_tiles),
                              actual=activity.shape)
-        active = np.array(activity, dtype=np.bool_, copy=True)
-    live = np.any(Wt != 0, axis=(1, 2))
-    active &= live[:, None]
+        active = np.asarray(activity, dtype=np.bool_) & live[:, None]   # a new array
     if out is None:
         out = np.empty((H, Wd, M), np.float32)
     elif out.shape != (H, Wd, M) or out.dtype != np.float32 or not out.flags.c_contiguous:
@@ -442,9 +441,13 @@ def weighted_sum(
                          actual=(out.shape, str(out.dtype)))
     flat_out = out.reshape(-1)
     W32 = Wt.astype(np.float32)
-    diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
-    d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2)) if diagonal else None  # (N, C)
-    if diagonal and np.all(d == d[:, :1]):
+    diagonal = False
+    if M == C:
+        d = W32.reshape(N, C * C)[:, ::C + 1]                       # (N, C) diagonals, a view
+        # off-diagonal all zero ⇔ the whole matrix has as many non-zeros as its diagonal
+        diagonal = np.count_nonzero(W32) == np.count_nonzero(d)
+        d = np.ascontiguousarray(d)
+    if diagonal and (d == d[:, :1]).all():
         ws = np.ascontiguousarray(d[:, 0])
         if B.dtype == np.float32 and active.all():
             # every light everywhere on float32: BLAS sgemv is the same read of the basis, and
