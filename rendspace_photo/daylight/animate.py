@@ -102,8 +102,10 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
     for g0 in range(0, W.shape[0], group):
         Wg = W[g0:g0 + group]
         out = np.empty((Wg.shape[0], L), np.float32)
-        for j in range(0, L, _CHUNK_VALUES):
-            out[:, j:j + _CHUNK_VALUES] = Wg @ flat[:, j:j + _CHUNK_VALUES].astype(np.float32)
+        for j in range(0, L, _CHUNK_VALUES):   # the product straight into its place (BLAS)
+            src = flat[:, j:j + _CHUNK_VALUES]
+            np.matmul(Wg, src if src.dtype == np.float32 else src.astype(np.float32),
+                      out=out[:, j:j + _CHUNK_VALUES])
         for t in range(Wg.shape[0]):
             yield out[t].reshape(shape)
 

@@ -160,3 +160,34 @@ def test_write_video_checks_frames(tmp_path):
     with pytest.raises(InputError, match="frame rate"):
         write_video(tmp_path / "w.mp4", frames, fps=0.0)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]
+
+
+def test_render_day_memory_is_bounded(tmp_path):
+    """Peak numpy memory: two groups of float frames and the codes in flight, not the day."""
+    import tracemalloc
+
+    from rendspace_photo.daylight.patches import fibonacci_hemisphere
+    from rendspace_photo.space import LightInfo, RenderingSpace
+
+    rng = np.random.default_rng(5)
+    n, H, W = 9, 120, 160
+    B = rng.uniform(0.0, 0.2, (n, H, W, 3)).astype(np.float32)
+    sp = RenderingSpace(B, [f"s{i}" for i in range(n)],
+                        lights=[LightInfo(kind="sun", direction=tuple(c))
+                                for c in fibonacci_hemisphere(n)])
+    plan = plan_day(*DAY, 20, site=PARIS)
+    frame = H * W * 3 * 4
+    budget, threads = 2 * frame, 2
+    render_day(sp, plan, tmp_path / "warm", threads=threads, budget_bytes=budget, video=False)
+    tracemalloc.start()   # after a first run: imports (colour-science, pvlib) are not counted
+    try:
+        res = render_day(sp, plan, tmp_path / "day", threads=threads, budget_bytes=budget)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert res.frames == plan.frames > 40
+    whole_day = plan.frames * frame
+    # two groups of float frames, one frame being encoded, codes queued for the video and held by
+    # pending writes (at most 2·threads each, a quarter of a float frame apiece), 1 MB of rest
+    bound = 2 * budget + frame + (4 * threads + 2) * frame // 4 + 2 ** 20
+    assert peak < bound < whole_day / 3, (peak, bound, whole_day)
