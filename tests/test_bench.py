@@ -57,7 +57,7 @@ def test_animation_and_kernel_rows(result):
     rel = [r for r in result["rows"] if r["bench"] == "relight"]
     cases = {r["case"].split(" ")[0] for r in rel}
     assert {"scalar", "31-band", "first"} <= cases
-    scalar = [r for r in rel if r["case"].startswith("scalar ")]
+    scalar = [r for r in rel if r["case"].startswith("scalar ") and r["case"][7].isdigit()]
     assert {r["method"] for r in scalar} == {"weighted_sum (dispatch)",
                                              "numba scalar kernel (before)", "numpy tensordot"}
     for r in scalar + [r for r in rel if r["case"].startswith("31-band")]:

@@ -452,7 +452,8 @@ def weighted_sum(
         if B.dtype == np.float32 and active.all():
             # every light everywhere on float32: BLAS sgemv is the same read of the basis, and
             # it starts no thread pool for a small image (`rendspace bench`, scalar rows)
-            np.dot(ws, B, out=flat_out)
+            with np.errstate(over="ignore", invalid="ignore"):   # as the numba kernels: an
+                np.dot(ws, B, out=flat_out)                      # overflow is the caller's check
         else:
             # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
             _scalar_kernel(B, ws, active, tile, flat_out)
