@@ -20,7 +20,7 @@ import numpy as np
 from .colourspaces import COLOUR_SPACES, is_rgb_space, rgb_to_xyz, srgb_eotf_inverse
 from .errors import InputError
 
-__all__ = ["DISPLAYS", "OIIO_COLOUR_SPACE", "ClipReport", "to_display"]
+__all__ = ["DISPLAYS", "OIIO_COLOUR_SPACE", "ClipReport", "to_display", "display_matrix"]
 
 #: Display name → (working-space name of its primaries, transfer function name).
 DISPLAYS = {"srgb": ("linear-srgb", "sRGB"), "display-p3": ("linear-p3", "sRGB")}
@@ -45,7 +45,9 @@ class ClipReport:
         return asdict(self)
 
 
-def _display_matrix(colour_space: str, display: str) -> np.ndarray:
+def display_matrix(colour_space: str, display: str = "srgb") -> np.ndarray:
+    """(3, 3) matrix from linear ``colour_space`` to the linear primaries of ``display``
+    (no chromatic adaptation: both displays are D65; see the module docstring)."""
     if display not in DISPLAYS:
         raise InputError(f"unknown display {display!r}; valid: {', '.join(DISPLAYS)}")
     if not is_rgb_space(colour_space):
@@ -59,6 +61,7 @@ def _display_matrix(colour_space: str, display: str) -> np.ndarray:
     M = np.linalg.solve(rgb_to_xyz(dst), rgb_to_xyz(colour_space))
     M[np.abs(M) < 1e-12] = 0.0  # shared primaries (sRGB/P3 blue): exact zeros, not -6e-17
     return M
+
 
 
 def to_display(image, *, colour_space: str, display: str = "srgb",
@@ -84,7 +87,7 @@ def to_display(image, *, colour_space: str, display: str = "srgb",
     img = np.asarray(image, dtype=np.float32)
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"a display image needs 3 bands, got shape {img.shape}")
-    M = _display_matrix(colour_space, display) * (2.0 ** float(exposure))
+    M = display_matrix(colour_space, display) * (2.0 ** float(exposure))
     lin = img.reshape(-1, 3) @ M.T.astype(np.float32)
     over = int(np.count_nonzero(np.any(lin > 1.0, axis=1)))
     under = int(np.count_nonzero(np.any(lin < 0.0, axis=1)))

@@ -94,8 +94,17 @@ def _mix(spaces):
     for sp in spaces:
         if sp.n_bands == 3:
             Pyramid(sp.images)
+    from .io._display_kernel import codes_kernel
+    from .io.display_codes import code_boundaries
+
     img = np.random.default_rng(1).uniform(0, 1, (12, 16, 3)).astype(np.float32)
     encode_rgba(img, np.eye(3))
+    # the compiled display pass (encode_rgba's small frames go through numpy)
+    lut, edges = code_boundaries()
+    flat = img.reshape(-1, 3)
+    for width in (3, 4):
+        codes_kernel(flat, np.eye(3, dtype=np.float32), lut, edges,
+                     np.empty((flat.shape[0], width), np.uint8), np.zeros((1, 3), np.int64))
 
 
 def _ingest(spaces):

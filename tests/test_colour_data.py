@@ -89,7 +89,8 @@ def test_srgb_transfer_functions_are_colour_sciences():
 @pytest.mark.parametrize("display", ["srgb", "display-p3"])
 @pytest.mark.parametrize("name", RGB_SPACES)
 def test_display_matrix_is_colour_sciences(name, display):
-    from rendspace_photo.display import DISPLAYS, _display_matrix
+    from rendspace_photo.display import DISPLAYS
+    from rendspace_photo.display import display_matrix as _display_matrix
 
     src = colour.RGB_COLOURSPACES[COLOUR_SPACES[name]]
     dst = colour.RGB_COLOURSPACES[COLOUR_SPACES[DISPLAYS[display][0]]]

@@ -62,7 +62,7 @@ def test_compiled_code_goes_to_the_user_cache_not_the_package(tmp_path):
             "encode_rgba(np.zeros((4, 4, 3), np.float32), np.eye(3))\n")
     subprocess.run([sys.executable, "-c", code], env=_env(XDG_CACHE_HOME=str(tmp_path)),
                    check=True, capture_output=True)
-    written = list((tmp_path / "rendspace_photo" / "numba").rglob("encode._encode_kernel*"))
+    written = list((tmp_path / "rendspace_photo" / "numba").rglob("_display_kernel.codes_kernel*"))
     assert any(p.suffix == ".nbi" for p in written) and any(p.suffix == ".nbc" for p in written)
     assert _package_cache_files() <= before
 

@@ -107,6 +107,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import batch as _batch  # noqa: F401
     from . import align as _align  # noqa: F401
     from . import startup as _startup  # noqa: F401
+    from . import animation as _animation  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

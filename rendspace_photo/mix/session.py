@@ -183,7 +183,7 @@ class MixSession:
             raise InputError(f"unknown display {display!r}; valid: {', '.join(DISPLAYS)}")
         key = (colour_space, display)
         if key not in self._display:
-            from ..display import _display_matrix
+            from ..display import display_matrix as _display_matrix
 
             self._display[key] = np.asarray(_display_matrix(colour_space, display), np.float64)
         return self._display[key]

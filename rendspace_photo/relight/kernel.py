@@ -5,7 +5,9 @@ contiguous pixels, spread over threads. Diagonal weights (scalars, RGB triples, 
 temperatures) take one of three per-band kernels — scalars held in registers, RGB weights read
 per pixel group, or a weight row replicated along the block — in which blocks of 96 values live
 in L1 cache and take the contributions of the lights four at a time (four input streams per pass
-keep the memory system busy), then are written once. Matrix weights (3×3, M×N): each light's
+keep the memory system busy), then are written once. 3×3 matrix weights on RGB read blocks of 32
+pixels straight from the interleaved basis, two lights per pass, the nine weights of each in
+registers, into three band accumulators in L1 cache. Other matrix weights (M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
 contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
 is at most a few tile-sized planes per thread.
@@ -60,25 +62,28 @@ def tile_layout(n_bands: int, n_values: int) -> tuple[int, int]:
 
 
 @nb.njit(parallel=True, cache=_CACHE)
-def _activity_bits(B, mask, tile, n_tiles):
-    N, L = B.shape
-    act = np.zeros((N, n_tiles), np.bool_)
-    for t in nb.prange(n_tiles):
-        j0 = t * tile
-        j1 = min(L, j0 + tile)
-        for n in range(N):
-            row = B[n]
-            hit = False
-            for j in range(j0, j1):
-                if row[j] & mask:
-                    hit = True
-                    break
-            act[n, t] = hit
-    return act
+def _activity_pairs(B, mask, tile, pairs, act):
+    """Scan the (light, tile) ``pairs`` whose end values are zero; mark those with any non-zero."""
+    L = B.shape[1]
+    for k in nb.prange(pairs.shape[0]):
+        n = pairs[k, 0]
+        t = pairs[k, 1]
+        row = B[n]
+        hit = False
+        for j in range(t * tile, min(L, (t + 1) * tile)):
+            if row[j] & mask:
+                hit = True
+                break
+        act[n, t] = hit
 
 
 def tile_activity(images: np.ndarray) -> np.ndarray:
     """Which tiles of which lights hold any non-zero value.
+
+    The first and last value of every (light, tile) are looked at together (one vectorised
+    gather): a pair with either non-zero is active without reading the tile. Only the others —
+    tiles that begin and end dark — are scanned, in parallel, until their first non-zero value.
+    A dense basis thus costs microseconds, a basis of spot lights one read of its dark tiles.
 
     Parameters
     ----------
@@ -94,8 +99,19 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     flat = np.ascontiguousarray(images).reshape(N, -1)
     tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
     if flat.dtype == np.float16:
-        return _activity_bits(flat.view(np.uint16), np.uint16(0x7FFF), tile, n_tiles)
-    return _activity_bits(flat.view(np.uint32), np.uint32(0x7FFFFFFF), tile, n_tiles)
+        bits, mask = flat.view(np.uint16), np.uint16(0x7FFF)
+    else:
+        bits, mask = flat.view(np.uint32), np.uint32(0x7FFFFFFF)
+    L = bits.shape[1]
+    if L == 0:
+        return np.zeros((N, n_tiles), np.bool_)
+    starts = np.arange(n_tiles) * tile
+    ends = np.minimum(starts + tile, L) - 1
+    act = ((bits[:, starts] & mask) != 0) | ((bits[:, ends] & mask) != 0)
+    todo = np.argwhere(~act)
+    if todo.size:
+        _activity_pairs(bits, mask, tile, np.ascontiguousarray(todo, np.int64), act)
+    return act
 
 
 @nb.njit(inline="always")
@@ -286,6 +302,84 @@ def _matrix_kernel(B, W, active, C, tile, out):
                 dst[p * M + mm] = acc[mm, p]
 
 
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
+def _matrix3_kernel(B, W9, active, tile, out):
+    """3×3 weights on RGB: out[3p + m] = Σ_n Σ_c W9[n, 3m + c] · B[n, 3p + c].
+
+    Per block of 32 pixels the band values are read straight from the interleaved basis (LLVM
+    vectorises the stride-3 loads with shuffles), the nine weights of a light are scalars held
+    in registers, and two lights are taken per pass into three band accumulators of 32 values
+    in L1 cache, interleaved into the output once per block.
+    """
+    N, L = B.shape
+    P = _BLOCK // 3
+    for t in nb.prange(active.shape[1]):
+        idx = np.empty(N, np.int64)
+        m = _active_lights(active, t, idx)
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        a0 = np.zeros(P, np.float32)
+        a1 = np.zeros(P, np.float32)
+        a2 = np.zeros(P, np.float32)
+        n_full = (j1 - j0) // _BLOCK
+        for q in range(n_full if m else 0):
+            base = j0 + q * _BLOCK
+            for p in range(P):
+                a0[p] = 0.0
+                a1[p] = 0.0
+                a2[p] = 0.0
+            i = 0
+            while i + 2 <= m:
+                na, nb_ = idx[i], idx[i + 1]
+                x = B[na, base:base + _BLOCK]
+                y = B[nb_, base:base + _BLOCK]
+                wa = W9[na]
+                wb = W9[nb_]
+                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
+                                                               wa[5], wa[6], wa[7], wa[8])
+                yb0, yb1, yb2, yb3, yb4, yb5, yb6, yb7, yb8 = (wb[0], wb[1], wb[2], wb[3], wb[4],
+                                                               wb[5], wb[6], wb[7], wb[8])
+                for p in range(P):
+                    r = _to_f32(x[3 * p])
+                    g = _to_f32(x[3 * p + 1])
+                    b = _to_f32(x[3 * p + 2])
+                    r2 = _to_f32(y[3 * p])
+                    g2 = _to_f32(y[3 * p + 1])
+                    b2 = _to_f32(y[3 * p + 2])
+                    a0[p] += (xa0 * r + xa1 * g + xa2 * b) + (yb0 * r2 + yb1 * g2 + yb2 * b2)
+                    a1[p] += (xa3 * r + xa4 * g + xa5 * b) + (yb3 * r2 + yb4 * g2 + yb5 * b2)
+                    a2[p] += (xa6 * r + xa7 * g + xa8 * b) + (yb6 * r2 + yb7 * g2 + yb8 * b2)
+                i += 2
+            while i < m:
+                na = idx[i]
+                x = B[na, base:base + _BLOCK]
+                wa = W9[na]
+                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
+                                                               wa[5], wa[6], wa[7], wa[8])
+                for p in range(P):
+                    r = _to_f32(x[3 * p])
+                    g = _to_f32(x[3 * p + 1])
+                    b = _to_f32(x[3 * p + 2])
+                    a0[p] += xa0 * r + xa1 * g + xa2 * b
+                    a1[p] += xa3 * r + xa4 * g + xa5 * b
+                    a2[p] += xa6 * r + xa7 * g + xa8 * b
+                i += 1
+            dst = out[base:base + _BLOCK]
+            for p in range(P):
+                dst[3 * p] = a0[p]
+                dst[3 * p + 1] = a1[p]
+                dst[3 * p + 2] = a2[p]
+        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
+            p3 = j - j % 3
+            mm = j % 3
+            v = np.float32(0.0)
+            for i in range(m):
+                n = idx[i]
+                for c in range(3):
+                    v += W9[n, 3 * mm + c] * _to_f32(B[n, p3 + c])
+            out[j] = v
+
+
 def _as_kernel_input(images: np.ndarray) -> np.ndarray:
     if images.ndim != 4:
         raise ShapeError("basis must be (N, H, W, C)", expected="(N, H, W, C)",
@@ -328,19 +422,18 @@ def weighted_sum(
     Wt = np.asarray(weights, dtype=np.float64)
     if Wt.ndim != 3 or Wt.shape[0] != N or Wt.shape[2] != C:
         raise ShapeError("weights must be (N, M, C)", expected=(N, "M", C), actual=Wt.shape)
-    if not np.all(np.isfinite(Wt)):
+    if not np.isfinite(Wt).all():
         raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
     M = Wt.shape[1]
     tile, n_tiles = tile_layout(C, B.shape[1])
+    live = Wt.reshape(N, -1).any(axis=1)
     if activity is None:
-        active = np.ones((N, n_tiles), np.bool_)
+        active = np.repeat(live[:, None], n_tiles, axis=1)
     else:
         if activity.shape != (N, n_tiles):
             raise ShapeError("activity map does not match the basis", expected=(N, n_tiles),
                              actual=activity.shape)
-        active = np.array(activity, dtype=np.bool_, copy=True)
-    live = np.any(Wt != 0, axis=(1, 2))
-    active &= live[:, None]
+        active = np.asarray(activity, dtype=np.bool_) & live[:, None]   # a new array
     if out is None:
         out = np.empty((H, Wd, M), np.float32)
     elif out.shape != (H, Wd, M) or out.dtype != np.float32 or not out.flags.c_contiguous:
@@ -348,11 +441,22 @@ def weighted_sum(
                          actual=(out.shape, str(out.dtype)))
     flat_out = out.reshape(-1)
     W32 = Wt.astype(np.float32)
-    diagonal = M == C and np.all(W32 * (1 - np.eye(C, dtype=np.float32)) == 0)
-    d = np.ascontiguousarray(np.diagonal(W32, axis1=1, axis2=2)) if diagonal else None  # (N, C)
-    if diagonal and np.all(d == d[:, :1]):
-        # scalars: one register per light (the fastest path; figures in `rendspace bench`)
-        _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, flat_out)
+    diagonal = False
+    if M == C:
+        d = W32.reshape(N, C * C)[:, ::C + 1]                       # (N, C) diagonals, a view
+        # off-diagonal all zero ⇔ the whole matrix has as many non-zeros as its diagonal
+        diagonal = np.count_nonzero(W32) == np.count_nonzero(d)
+        d = np.ascontiguousarray(d)
+    if diagonal and (d == d[:, :1]).all():
+        ws = np.ascontiguousarray(d[:, 0])
+        if B.dtype == np.float32 and active.all():
+            # every light everywhere on float32: BLAS sgemv is the same read of the basis, and
+            # it starts no thread pool for a small image (`rendspace bench`, scalar rows)
+            with np.errstate(over="ignore", invalid="ignore"):   # as the numba kernels: an
+                np.dot(ws, B, out=flat_out)                      # overflow is the caller's check
+        else:
+            # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
+            _scalar_kernel(B, ws, active, tile, flat_out)
     elif diagonal and C == 3 and B.dtype == np.float32:
         # RGB triples on float32: weights read per pixel group, faster here than the replicated
         # row; on half the conversion dominates and the replicated row measured faster
@@ -361,6 +465,9 @@ def weighted_sum(
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, flat_out)
+    elif M == C == 3:
+        # 3×3 on RGB: nine scalar weights per light, stride-3 vector loads (`rendspace bench`)
+        _matrix3_kernel(B, np.ascontiguousarray(W32.reshape(N, 9)), active, tile, flat_out)
     else:
         _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out

@@ -19,7 +19,7 @@ def test_encode_matches_to_display_within_one_code(rng):
     img = (rng.random((61, 47, 3)) * 1.4 - 0.1).astype(np.float32)
     for display in ("srgb", "display-p3"):
         for ev in (0.0, -1.0):
-            from rendspace_photo.display import _display_matrix
+            from rendspace_photo.display import display_matrix as _display_matrix
 
             M = _display_matrix("linear-srgb", display) * 2.0 ** ev
             rgba, counts = encode_rgba(img, M)
