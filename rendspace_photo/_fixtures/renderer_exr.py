@@ -55,6 +55,8 @@ def write_parts(path, parts: list[Part], *, attributes=None, deep: bool = False)
         assert buf.write(str(path)), buf.geterror()
         return Path(path)
     out = oiio.ImageOutput.create(str(path))
+    if out is None:                             # no writer for the extension
+        raise OSError(f"cannot write {str(path)!r}: {oiio.geterror()}")
     assert out.open(str(path), tuple(specs)), out.geterror()
     for i, (spec, p) in enumerate(zip(specs, parts)):
         if i:

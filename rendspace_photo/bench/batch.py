@@ -39,7 +39,7 @@ def bench_batch(cfg: BenchConfig, say) -> list[dict]:
     N, H, W, _ = B.shape
     names = [f"light{n:02d}" for n in range(N)]
     rng = np.random.default_rng(cfg.seed + 11)
-    looks = [{n: float(w) for n, w in zip(names, rng.uniform(0.0, 1.5, N))}
+    looks = [{n: float(w) for n, w in zip(names, rng.uniform(0.0, 1.5, (N,)))}
              for _ in range(LOOKS)]
     case = f"{LOOKS} looks, {N}×{H * W / 1e6:.2f}MP half space → EXR"
     say(f"  batch ({case}) …")

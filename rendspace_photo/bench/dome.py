@@ -175,7 +175,7 @@ def _sky_rows(dome, cfg, say) -> list[dict]:
                              suns=suns)
             e, eo = r["sky"], r["oracle"]
             med = {k: float(np.median(v)) for k, v in r["paper"].items()}
-            kb = min(med, key=med.get)
+            kb = min(med, key=med.__getitem__)
             floor = np.abs(r["paper"][kb]) + 1e-12      # the exact skies (overcast): 0 vs 0
             worst_ratio = float(np.max((e + 1e-12) / floor))
             ratio = float((np.median(e) + 1e-12) / (med[kb] + 1e-12))

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import tempfile
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -32,8 +34,10 @@ __all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS"]
 MAX_MEGAPIXELS = 0.5
 QUICK_MEGAPIXELS = 0.02
 
+_T = TypeVar("_T")
 
-def _peak(fn) -> tuple[object, float]:
+
+def _peak(fn: Callable[[], _T]) -> tuple[_T, float]:
     tracemalloc.start()
     try:
         out = fn()
@@ -74,11 +78,11 @@ def bench_exr(cfg: BenchConfig, progress) -> list[dict]:
         channels = 26 + 3 * len(groups)
         case = f"vray {len(groups)} groups {W}x{H}"
 
-        def ours():
+        def ours() -> dict[str, np.ndarray]:
             space, _ = ingest(plan_from_args([str(path)]))
             return dict(zip(space.names, space.images))
 
-        def theirs():
+        def theirs() -> dict[str, np.ndarray]:
             return _by_hand(path, groups)
 
         for method, fn in (("rendspace ingest", ours),

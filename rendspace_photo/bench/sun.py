@@ -43,7 +43,7 @@ def dome_sun_errors(dome, suns, *, seed: int = 5, methods=_DOME_METHODS) -> dict
 
     space = sun_capture_space(dome, fibonacci_hemisphere(25))
     rng = np.random.default_rng(seed)
-    out = {label: ([], []) for label, _ in methods}
+    out: dict[str, tuple[list[float], list[float]]] = {label: ([], []) for label, _ in methods}
     for s in suns:
         truth = dome.under("clear", s)
         tgt = (2.5 * truth + rng.normal(0, DOME_SUN_NOISE * 2.5 * truth.mean(), truth.shape))
