@@ -238,6 +238,9 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
     SkyPrior
     """
     A = np.asarray(coeffs, dtype=np.float64)
+    powers, ridges = tuple(powers), tuple(ridges)
+    if not powers or not ridges:
+        raise InputError("the likelihood needs at least one power and one ridge to choose from")
     if noise_rms is not None and not (np.isfinite(noise_rms) and noise_rms >= 0):
         raise InputError(f"noise must be a finite number ≥ 0, got {noise_rms!r}")
     if images is None:
@@ -272,6 +275,7 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
                                 lam, (q / (ev + lam)).sum() / (n * P)) for lam in ridges)
         if best is None or ll > best[0]:
             best = (ll, p, lam, st2)
+    assert best is not None            # powers is not empty (checked above)
     ll, p, lam, st2 = best
     return SkyPrior(power=float(p), ridge=float(lam), noise_rms=float(np.sqrt(lam * st2)),
                     log_likelihood=float(ll),

@@ -156,8 +156,8 @@ def design(directions, *, order: int, basis: str = "sh", rtol: float = RANK_RTOL
     if np.any(norms == 0):
         raise InputError("a capture direction is the zero vector")
     d = d / norms[:, None]
-    needed = (int(order) + 1) ** 2 if isinstance(order, (int, np.integer)) and order >= 0 else None
-    M = basis_functions(d, order=order, basis=basis)
+    M = basis_functions(d, order=order, basis=basis)   # refuses an order that is no integer ≥ 0
+    needed = (int(order) + 1) ** 2                       # an integral float (2.0) is that order
     if len(d) < needed:
         raise InputError(f"order {order} steering needs at least {needed} captures, got {len(d)}")
     cosang = np.clip(d @ d.T, -1.0, 1.0)

@@ -163,6 +163,8 @@ def test_frequency_weights():
     (lambda: sky_steering(fibonacci_hemisphere(4), np.ones((3, 5))), "3 capture images"),
     (lambda: sky_steering(fibonacci_hemisphere(4), np.ones((4, 5)), noise_rms=-1.0), "noise"),
     (lambda: select_prior(np.ones((2, 9)), None, noise_rms=0.1), "needs the capture"),
+    (lambda: select_prior(np.ones((2, 9)), np.ones((2, 5)), powers=()), "one power"),
+    (lambda: select_prior(np.ones((2, 9)), None, ridges=[]), "one ridge"),
     (lambda: sky_steering(fibonacci_hemisphere(2), np.full((2, 5), np.inf)), "non-finite"),
     (lambda: frequency_weights(2, -1.0), "power"),
 ])

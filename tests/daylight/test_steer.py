@@ -90,6 +90,15 @@ def test_bad_designs(caps, order, needle):
         design(caps, order=order)
 
 
+@pytest.mark.parametrize("order", [2.0, np.float64(2.0), np.int64(2)])
+def test_an_integral_order_of_another_type_is_that_order(order):
+    # basis_functions takes an order equal to an integer; design once crashed on 2.0 (TypeError
+    # comparing the capture count with None)
+    d, ref = design(fib(12), order=order), design(fib(12), order=2)
+    assert d.order == 2 and d.needed == 9 and d.rank == ref.rank
+    np.testing.assert_array_equal(d.pinv, ref.pinv)
+
+
 def test_antiparallel_only_is_refused():
     with pytest.raises(InputError, match="parallel"):
         design(np.array([[0, 0, 1.0], [0, 0, -1]]), order=0)
