@@ -15,6 +15,7 @@ import numpy as np
 
 from ..colourspaces import luminance_weights
 from ..errors import InputError
+from .look import Look
 
 __all__ = ["contact_sheet", "auto_exposure", "space_sheet", "TILE_WIDTH"]
 
@@ -85,7 +86,7 @@ def _shrink(img: np.ndarray, width: int) -> np.ndarray:
                       interpolation=cv2.INTER_AREA)
 
 
-def space_sheet(space, looks: Sequence[tuple[str, object]] = (), *, tile_width: int = TILE_WIDTH,
+def space_sheet(space, looks: Sequence[tuple[str, Look]] = (), *, tile_width: int = TILE_WIDTH,
                 exposure: float | None = None, columns: int | None = None,
                 progress=None) -> tuple[np.ndarray, dict]:
     """The contact sheet of a space: each light alone, then each look.
@@ -144,13 +145,13 @@ def space_sheet(space, looks: Sequence[tuple[str, object]] = (), *, tile_width: 
     source = "given"
     if exposure is None:
         exposure, source = auto_exposure(relight(space), space.colour_space), "auto"
-    jobs = [(f"{n} ({k})", {"only": [n]}) for n, k in zip(space.names, space.kinds)]
-    jobs += [(f"look: {n}", {"weights": lk.weights, "only": lk.only,
-                             "exposure_extra": lk.exposure}) for n, lk in looks]
+    # (label, weights, only, exposure added to the sheet's [stops]): each light, then each look
+    jobs: list[tuple[str, dict | None, Sequence[str] | None, float]]
+    jobs = [(f"{n} ({k})", None, [n], 0.0) for n, k in zip(space.names, space.kinds)]
+    jobs += [(f"look: {n}", lk.weights, lk.only, lk.exposure) for n, lk in looks]
     tiles = []
-    for i, (label, job) in enumerate(jobs):
-        img = relight(space, job.get("weights"), only=job.get("only"),
-                      exposure=exposure + job.get("exposure_extra", 0.0))
+    for i, (label, weights, only, extra) in enumerate(jobs):
+        img = relight(space, weights, only=only, exposure=exposure + extra)
         tiles.append((label, _shrink(img, tile_width)))
         if progress is not None:
             progress(i + 1, len(jobs), label)
