@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import FormatError, InputError
 from ..io.images import read_codes
 from .manifest import IngestPlan, LightPlan
-from .raw import is_raw, libraw_decode, to_working
+from .raw import LibRawOutput, is_raw, libraw_decode, to_working
 from .transfer import decode_codes
 
 __all__ = ["Frame", "RawPrefetch", "decode_frame", "is_display", "DISPLAY_CLIP"]
@@ -89,7 +89,7 @@ class RawPrefetch:
                                                  white_balance=self.white_balance,
                                                  half_size=self.half_size)
 
-    def get(self, name: str, path) -> object:
+    def get(self, name: str, path) -> LibRawOutput:
         if self.pool is None:
             return libraw_decode(path, white_balance=self.white_balance,
                                  half_size=self.half_size)

@@ -49,11 +49,17 @@ names and wrong types are errors that name the key and the file.
 from __future__ import annotations
 
 import tomllib
+from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import FormatError, InputError, param
+
+if TYPE_CHECKING:                        # layers is imported where EXRs are read, not here
+    from .layers import LayerRef
 
 __all__ = ["LightPlan", "IngestPlan", "load_manifest", "check_light_name", "ALIGN_MODES", "ROLES",
            "RESERVED_NAME_CHARS"]
@@ -77,7 +83,7 @@ class LightPlan:
     role: str = "light"
     exposures: list[dict | None] = field(default_factory=list)   # one override per file
     sun: dict | None = None          # {"time": …} or {"direction": (x, y, z)}
-    layer: object | None = None      # a layers.LayerRef: one layer of a multi-layer EXR
+    layer: LayerRef | None = None    # one layer of a multi-layer EXR
 
     def __post_init__(self):
         if not self.exposures:
@@ -130,7 +136,7 @@ class IngestPlan:
     lights: list[LightPlan]
     reference: str | None = None
     colour_space: str = "linear-srgb"
-    white_balance: object = "daylight"       # 'daylight' | 'camera' | (r, g, b)
+    white_balance: str | Sequence[float] = "daylight"   # 'daylight' | 'camera' | (r, g, b)
     align: str = "off"
     align_threshold_px: float = 0.1
     subtract_ambient: bool = False
@@ -151,8 +157,7 @@ class IngestPlan:
         if not self.lights:
             raise InputError("no input files")
         names = [li.name for li in self.lights]
-        seen: set[str] = set()
-        dups = sorted({n for n in names if n in seen or seen.add(n)})
+        dups = sorted(n for n, count in Counter(names).items() if count > 1)
         if dups:
             raise InputError(f"duplicate light name(s) {', '.join(dups)}: give each light one "
                              "name (several files of one light form a bracket)")
@@ -347,6 +352,7 @@ def load_manifest(path) -> IngestPlan:
         files = [files] if isinstance(files, str) else _typed(files, list, f"{where} files", p)
         paths = [base / _typed(f, str, f"{where} files", p) for f in files]
         exp = li.get("exposure")
+        exposures: list[dict | None]
         if exp is None:
             exposures = [None] * len(paths)
         elif isinstance(exp, dict):

@@ -103,7 +103,9 @@ def _tiff_tags(path) -> dict:
     out: dict = {}
     try:
         with tifffile.TiffFile(str(path)) as tf:
-            tags = tf.pages[0].tags
+            page = tf.pages[0]
+            assert isinstance(page, tifffile.TiffPage)   # tifffile reads page 0 as a TiffPage
+            tags = page.tags
             merged = {t.name: t.value for t in tags.values()}
             exif = merged.pop("ExifTag", None)
             if isinstance(exif, dict):
@@ -183,7 +185,7 @@ def read_metadata(path, *, raw_meta: dict | None = None) -> dict:
     keys = ("exposure_time", "f_number", "iso", "datetime", "offset", "gps")
     if raw_meta is not None:
         tags = _tiff_tags(path)
-        out = {k: tags.get(k) for k in keys}
+        out: dict = {k: tags.get(k) for k in keys}
         out["placeholders"] = dict(tags.get("placeholders", {}))
         for k in ("exposure_time", "f_number", "iso"):
             v = raw_meta.get(k)

@@ -73,7 +73,7 @@ _GROUPS = (  # (renderer, pattern of the last name component); the group is name
     ("renderman", re.compile(r"^(?:beauty|Ci)_(?P<g>.+)$")),
 )
 _BEAUTY = {"", "combined", "rgba", "rgb", "c", "ci", "beauty", "vraydenoiser", "denoised"}
-_DATA = (  # (what, pattern of the lower-cased last name component)
+_DATA_PATTERNS = (  # (what, pattern of the lower-cased last name component)
     ("an ID pass (object/material IDs, mattes)",
      r"(index(ob|ma)|id|.*[_ ]id|object_?id|material_?id|render_?id|vray(object|mtl|render)id"
      r"|multimatte.*|puzzle_?matte.*|.*wire_?colou?r|.*coverage|.*matte)"),
@@ -91,7 +91,7 @@ _DATA = (  # (what, pattern of the lower-cased last name component)
     ("render statistics", r"(cputime|raycount|.*sample_?rate|.*variance.*|.*noise_?level"
                           r"|heatmap|debug.*|denoising (depth|data))"),
 )
-_DATA = tuple((what, re.compile(f"^(?:{pat})$")) for what, pat in _DATA)
+_DATA = tuple((what, re.compile(f"^(?:{pat})$")) for what, pat in _DATA_PATTERNS)
 _COMPONENT = re.compile(
     r"^(vray.*|(diff|gloss|trans|volume|subsurface)(dir|ind)|emit|env|environment|direct"
     r"|indirect|emission|background|noisy image|lightselect.*|light_?select.*"
@@ -149,7 +149,7 @@ def group_layers(parts: list[ExrPart]) -> list[tuple[str, int, tuple[str, ...], 
 
 def _colour_channels(channels) -> tuple[str, ...] | None:
     """The R, G, B channels of a layer (in that order), a lone Y, or None."""
-    by = {}
+    by: dict[str, str] = {}                  # band → the first channel of it
     for c in channels:
         by.setdefault(_band(c), c)
     if all(b in by for b in "RGB"):

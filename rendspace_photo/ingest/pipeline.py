@@ -27,7 +27,9 @@ import re
 import time
 import warnings
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +42,9 @@ from .manifest import IngestPlan, LightPlan
 from .metadata import capture_time, read_metadata, resolve_exposures
 from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
 from .transfer import Transfer, parse_response
+
+if TYPE_CHECKING:                        # layers is imported where EXRs are read
+    from .layers import LayerRef
 
 __all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "light_name_of",
            "STAGES"]
@@ -86,14 +91,14 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
     layers, exclude_layers = tuple(layers), tuple(exclude_layers)
     for a in args:
         m = _NAME_ARG.match(a)
-        named = bool(m and not Path(a).exists())
-        path = m.group(2) if named else a
+        prefix, path = (m.group(1), m.group(2)) if m and not Path(a).exists() else (None, a)
+        named = prefix is not None                  # NAME=FILE (not a file with '=' in its name)
         found = {}
         if Path(path).is_file() and is_exr(path):
             found = light_layers(path, layers=layers, exclude_layers=exclude_layers)
         if found:
             for lname, ref in found.items():
-                full = f"{m.group(1)}-{lname}" if named else lname
+                full = f"{prefix}-{lname}" if named else lname
                 if full in lights:
                     raise InputError(f"duplicate light name(s) {full}: layers of two files clash; "
                                      "name the files (A=FILE B=FILE) to prefix their layers "
@@ -101,7 +106,7 @@ def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=Non
                 lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
                 order.append(full)
             continue
-        name = m.group(1) if named else light_name_of(Path(a).stem)
+        name = prefix if prefix is not None else light_name_of(Path(a).stem)
         if not named and name != Path(a).stem:
             derived[name] = Path(a).stem
             notes.append(f"light {name!r} named from the file stem {Path(a).stem!r} (light "
@@ -276,6 +281,7 @@ def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
             raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
                              "horizon")
         return tuple(d), None, "given"
+    when: datetime | None
     if "time" in sun:
         when, source = parse_time(sun["time"]), "manifest"
     else:
@@ -299,7 +305,7 @@ def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
     common display window; None without EXR files). Headers only."""
     from .layers import frame_canvas, frame_layer, is_exr
 
-    refs = {}
+    refs: dict[tuple[str, str], LayerRef] = {}
     for li in plan.lights:
         for f in li.files:
             if li.layer is not None:
@@ -353,7 +359,7 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
                                            else float(fr.clipped.mean())), **fr.info})
         tick(f"{li.name}: {Path(f).name}")
     t = time.perf_counter()
-    entry = {"name": li.name, "role": li.role, "files": infos}
+    entry: dict = {"name": li.name, "role": li.role, "files": infos}
     if len(frames) > 1:
         if any(lv is None for lv in levels):
             raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
@@ -588,7 +594,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
                            else response.to_json()),
         **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
         "camera_matrix": (None if plan.camera_matrix is None
-                          else [list(r) for r in plan.camera_matrix]),
+                          else np.asarray(plan.camera_matrix, float).tolist()),
         "align": plan.align, "subtract_ambient": plan.subtract_ambient,
         "half_size": plan.half_size,
         **({"site": dict(plan.site)} if plan.site else {}),

@@ -280,6 +280,7 @@ def libraw_decode(path, *, white_balance, half_size: bool = False) -> LibRawOutp
     if not np.all(np.isfinite(wb)) or np.any(wb <= 0):
         raise InputError(f"white-balance multipliers must be positive, got {wb.tolist()}")
     p = Path(path)
+    rgb_cam: np.ndarray | None
     with _open(p) as raw:
         try:
             black = float(np.mean(raw.black_level_per_channel))
@@ -326,18 +327,20 @@ def to_working(out: LibRawOutput, *, colour_space: str = "linear-srgb",
         raise InputError(f"{str(out.path)!r}: {exc}") from None
     m = (work * (top / 65535.0)).astype(np.float32)
     inv = (top / wb / 65535.0).astype(np.float32)
-    image = np.empty(out.rgb.shape, np.float32)
+    # annotated: numpy's stubs type empty() of a shape of unknown length as 0-d
+    image: np.ndarray = np.empty(out.rgb.shape, np.float32)
     level = np.empty(out.rgb.shape[:2], np.float32)
     _camera_to_working(out.rgb, m, inv, image, level)
     if out.half_size:
         h, w = image.shape[:2]
         clip = out.mosaic_clip[: 2 * h, : 2 * w].reshape(h, 2, w, 2).any(axis=(1, 3))
+        assert isinstance(clip, np.ndarray)  # (h, w): the stubs allow a scalar for any axis
     else:
         import cv2
 
         k = 2 * AHD_REACH + 1
-        clip = cv2.dilate(out.mosaic_clip.astype(np.uint8), np.ones((k, k), np.uint8))
-        clip = clip[: image.shape[0], : image.shape[1]].astype(bool)
+        reach = cv2.dilate(out.mosaic_clip.astype(np.uint8), np.ones((k, k), np.uint8))
+        clip = reach[: image.shape[0], : image.shape[1]].astype(bool)
     return RawFrame(image=image, level=level, clipped=clip,
                     meta={**out.meta, "white_balance": wb.tolist()})
 

@@ -116,8 +116,12 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
             codes, top = None, None          # a float file: linear, read below
         if top is not None:
             # 8/16-bit like the space's own frames: through the response they went through
-            response = (ResponseCurve.from_json(curve) if curve
-                        else Transfer(transfer["name"], transfer.get("gamma")))
+            response: ResponseCurve | Transfer
+            if curve:
+                response = ResponseCurve.from_json(curve)
+            else:
+                assert transfer                 # the space has a curve or a transfer (above)
+                response = Transfer(transfer["name"], transfer.get("gamma"))
             img, label = decode_codes(codes, top, response)
             label = ("camera response of the space" + (", interpolated for 16-bit codes"
                                                         if top != 255 else "")

@@ -72,6 +72,7 @@ class Transfer:
             return v
         if self.name == "rec709":
             return np.where(v < 0.081, v / 4.5, ((v + 0.099) / 1.099) ** (1 / 0.45))
+        assert self.gamma is not None        # 'gamma' always has its G (__post_init__)
         return v ** float(self.gamma)
 
     @property
