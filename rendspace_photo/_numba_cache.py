@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 from pathlib import Path
 
 __all__ = ["cache_dir", "configure"]
@@ -46,7 +47,7 @@ def configure() -> str | None:
     except (OSError, RuntimeError):   # no home folder, read-only file system: numba's default
         return None
     os.environ["NUMBA_CACHE_DIR"] = str(path)
-    config = sys.modules.get("numba.core.config")
+    config: Any = sys.modules.get("numba.core.config")
     if config is not None and not getattr(config, "CACHE_DIR", ""):
         config.CACHE_DIR = str(path)   # numba was imported first: it read the environment already
     return str(path)

@@ -173,7 +173,8 @@ def cmd_fit(args) -> int:
             raise InputError(f"a {space.colour_space!r} image cannot be written as "
                              f"{p.suffix}: write EXR")
     mask = None if args.mask is None else read_mask(args.mask)
-    results, file_warnings = [], []
+    results: list[tuple] = []
+    file_warnings: list[str] = []
     for t, tgt, o in _fit_targets(args, space, target, targets, outs, file_warnings.append):
         t0 = time.perf_counter()
         res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
@@ -210,9 +211,9 @@ def cmd_fit(args) -> int:
         if not many:
             _write_fit_images(args, results[0][3], space.colour_space)
     _print_fit_warnings(results, video)
-    results = [(o, obj, res) for _, o, obj, res in results]
+    written = [(o, obj, res) for _, o, obj, res in results]
     if not many:
-        o, obj, res = results[0]
+        o, obj, res = written[0]
         text = (f"wrote {o}: {args.mode} fit, relative residual {obj['relative_residual']:.3e}, "
                 f"RMS {obj['residual_rms']:.4g}, rank {obj['rank']}, condition "
                 f"{obj['condition']:.3g} ({obj['solver']}) in {obj['seconds'] * 1000:.0f} ms")
@@ -232,7 +233,7 @@ def cmd_fit(args) -> int:
         summary = [{"target": obj["target"], "output": str(o),
                     "relative_residual": obj["relative_residual"]}
                    | ({"frame": obj["frame"], "time": obj["time"]} if video else {})
-                   for o, obj, _ in results]
+                   for o, obj, _ in written]
         _emit(args, {"fits": summary},
               "\n".join(f"wrote {s['output']}: relative residual {s['relative_residual']:.3e}"
                         for s in summary))

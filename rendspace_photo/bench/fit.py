@@ -134,11 +134,11 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
 
     # --- scalar -------------------------------------------------------------------------------
     say(f"  fit scalar ({size}) …")
-    x_true = rng.uniform(0.2, 1.5, N)
+    x_true = np.asarray(rng.uniform(0.2, 1.5, N))
     warm = make_target(B, np.repeat(rng.uniform(0.2, 1.5, (N, 1)), C, axis=1), rng)
     T = make_target(B, np.repeat(x_true[:, None], C, axis=1), rng)
     fit(space, warm)                                         # fills the scalar Gram cache
-    res = {}
+    res: dict = {}
     t_fit = best_time(lambda: res.__setitem__("r", fit(space, T)), R)
     r = res["r"]
     x_fit = _weights(r, names)
@@ -172,7 +172,7 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
 
     # --- nonneg (same design) -----------------------------------------------------------------
     say(f"  fit nonneg ({size}) …")
-    x_nn = rng.uniform(0.2, 1.5, N)
+    x_nn = np.asarray(rng.uniform(0.2, 1.5, N))
     x_nn[rng.choice(N, max(1, N // 4), replace=False)] = 0.0   # lights that are off
     Tn = make_target(B, np.repeat(x_nn[:, None], C, axis=1), rng)
     tv = Tn.reshape(-1).astype(np.float64)
@@ -199,7 +199,7 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
                           f"bound 0; residual norms differ by {diff:.1e} (relative)"))
     rows.append(_row(case, "scipy.optimize.nnls", t_nnls, None, relative_residual=r_ref / tn,
                      design_seconds=t_design, weight_error_vs_true=_rel(xr, x_nn)))
-    A = t = tv = None  # free the float64 design (≈ 8 bytes × N × H·W·C)
+    A, t, tv = np.empty((0, 0)), np.empty(0), np.empty(0)  # free the float64 design (8·N·H·W·C B)
 
     # --- rgb ----------------------------------------------------------------------------------
     say(f"  fit rgb ({size}) …")
@@ -227,7 +227,7 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
                               for c, (a, b) in enumerate(zip(As, ts)))))
     r_ref = float(np.sqrt(sum(np.linalg.norm(a @ x_ref[:, c] - b) ** 2
                               for c, (a, b) in enumerate(zip(As, ts)))))
-    As = ts = None
+    As, ts = [], []   # free the per-band designs
     diff = abs(r_fit - r_ref) / r_ref
     err = _rel(x_fit, x_ref)
     case = f"rgb {size}"
@@ -248,7 +248,7 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
 
     # --- robust -------------------------------------------------------------------------------
     say(f"  fit robust ({size}) …")
-    x_true = rng.uniform(0.2, 1.5, N)
+    x_true = np.asarray(rng.uniform(0.2, 1.5, N))
     T = make_target(B, np.repeat(x_true[:, None], C, axis=1), rng)
     moved = _blobs((H, W), OUTLIER_FRACTION, rng)
     bright = np.float32(3.0 * np.percentile(T, 99))

@@ -88,7 +88,7 @@ def read_bound(B: np.ndarray, repeats: int) -> tuple[float, str]:
     else:
         u = flat.view(np.uint16)
         cands["numba threaded sum"] = best_time(lambda: _sum_u16(u), repeats)
-    name = min(cands, key=cands.get)
+    name = min(cands, key=lambda k: cands[k])
     return cands[name], name
 
 
@@ -197,7 +197,7 @@ def _scalar_sizes(cfg: BenchConfig, rng) -> list[dict]:
         w32 = ws.astype(np.float32)
         case = f"scalar {N}×{H * W / 1e6:.2g}MP"
         reps = cfg.repeats if mp >= 0.25 else 20 * cfg.repeats   # tiny sizes: more repeats
-        res = {}
+        res: dict = {}
         for method, fn in (
                 ("weighted_sum (dispatch)", lambda: weighted_sum(B, Wt, out=out)),
                 ("numba scalar kernel (before)",
@@ -225,7 +225,7 @@ def _spectral(cfg: BenchConfig, rng) -> list[dict]:
     case = f"31-band → 3 {N}×{H * W / 1e6:.2g}MP"
     rows = [_row(case, "float32", "rendspace kernel (M×N)", best_time(
         lambda: weighted_sum(B, Wt, out=out), cfg.repeats), B.nbytes, bound, _err(out, ref))]
-    res = {}
+    res: dict = {}
     t = best_time(lambda: res.__setitem__("o", np.einsum("nhwc,nmc->hwm", B, Wt.astype(
         np.float32), dtype=np.float32)), max(1, min(cfg.repeats, 2)))
     rows.append(_row(case, "float32", "numpy einsum", t, B.nbytes, bound, _err(res["o"], ref)))
@@ -316,7 +316,7 @@ def bench_relight(cfg: BenchConfig, say) -> list[dict]:
                              **extra))
             slow = max(1, min(R, 2))
             if w is not None and case == "rgb weights":
-                res = {}
+                res: dict = {}
                 t = best_time(lambda: res.setdefault("o", np.einsum(
                     "nhwc,nc->hwc", B, w.astype(np.float32), dtype=np.float32)), slow)
                 rows.append(_row(case, storage, "numpy einsum", t, nbytes, bound,
@@ -334,6 +334,7 @@ def bench_relight(cfg: BenchConfig, say) -> list[dict]:
                                  _err(res["o"].get_pixels(oiio.FLOAT), ref)))
                 del bufs
             if case == "scalar weights":
+                assert w is not None
                 res = {}
                 flat = B.reshape(N, -1)
                 ws = w[:, 0].astype(np.float32)

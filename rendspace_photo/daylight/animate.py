@@ -416,7 +416,7 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
                     task = run(pool, write_image, out / names[i], frame,
                                colour_space=space.colour_space, display=display, force=force)
                 pending.append(task)
-                if video:
+                if vid is not None:
                     while True:   # hand the codes on, unless the video writer has failed
                         try:
                             frames_q.put(codes, timeout=0.1)
@@ -428,7 +428,7 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
                     pending.popleft().result()
             while pending:
                 pending.popleft().result()
-            if video:
+            if vid is not None:
                 frames_q.put(stop)
                 vid.result()
         except BaseException:

@@ -263,11 +263,11 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
                                                               cloudiness, method)
 
     # global search on a zenith/azimuth grid over the upper hemisphere, then Nelder–Mead
-    grid = []
+    nodes = []
     for z in np.arange(0.5 * grid_deg, 90.0, grid_deg):
         n_az = max(4, int(round(360.0 * np.sin(np.radians(z)) / grid_deg)))
-        grid += [(z, a) for a in np.arange(n_az) * (360.0 / n_az)]
-    grid = np.array(grid)
+        nodes += [(z, a) for a in np.arange(n_az) * (360.0 / n_az)]
+    grid = np.array(nodes)
     f_grid = np.concatenate([solve_many(direction_from_angles(g[:, 0], g[:, 1]))[0]
                              for g in np.array_split(grid, max(1, len(grid) // 2000))])
     k = int(np.argmin(f_grid))

@@ -52,7 +52,7 @@ def _open(path):
 
 
 def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, warn=None
-                      ) -> Iterator[tuple[int, float, np.ndarray, int]]:
+                      ) -> Iterator[tuple[int, float | None, np.ndarray, int]]:
     """Decode every ``step``-th frame of a video.
 
     Parameters
@@ -90,8 +90,8 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, war
         raise InputError(f"the number of frames must be a whole number ≥ 1, got {max_frames!r}")
     cap = _open(path)
     try:
-        fps = float(cap.get(cv2.CAP_PROP_FPS))
-        fps = fps if np.isfinite(fps) and fps > 0 else None
+        rate = float(cap.get(cv2.CAP_PROP_FPS))
+        fps = rate if np.isfinite(rate) and rate > 0 else None
         announced = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         index, kept, ended = 0, 0, False
         while max_frames is None or kept < max_frames:
@@ -167,7 +167,8 @@ def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None
     W, H = (int(v) for v in size)
     n = 0
     with atomic_output(path, force=force) as tmp:
-        video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*codec), float(fps), (W, H))
+        fourcc = cv2.VideoWriter.fourcc(*codec)   # cv2.VideoWriter_fourcc, typed
+        video = cv2.VideoWriter(str(tmp), fourcc, float(fps), (W, H))
         if not video.isOpened():
             raise OSError(f"OpenCV cannot write {Path(path).suffix or 'this'} video ({codec}) "
                           "here")

@@ -8,9 +8,8 @@ from rendspace_photo.daylight.animate import (VIDEO_NAME, day_frames, day_weight
 from rendspace_photo.daylight.sky import get_sky
 from rendspace_photo.errors import InputError, NonFiniteError
 from rendspace_photo.io.display_codes import display_codes
-from tests.conftest import assert_untouched, read_pixels, snapshot
-from tests.daylight.test_daylight_relight import _sky_images, _space
-from tests.daylight.test_steer import _fib, _scene
+from tests.helpers import (assert_untouched, fib, read_pixels, sky_images, sky_scene, snapshot,
+                           sun_capture_space)
 
 PARIS = Site(latitude=48.85, longitude=2.35)
 DAY = ("2026-06-21T04:00:00+02:00", "2026-06-21T23:00:00+02:00")
@@ -19,10 +18,10 @@ DAY = ("2026-06-21T04:00:00+02:00", "2026-06-21T23:00:00+02:00")
 @pytest.fixture(scope="module")
 def space():
     rng = np.random.default_rng(11)
-    u, T = _scene(rng, n_dirs=2000)
-    caps = _fib(12)
+    u, T = sky_scene(rng, n_dirs=2000)
+    caps = fib(12)
     lamp = np.full((20, 20, 3), 0.25, np.float32)
-    return _space(_sky_images(u, T, caps, get_sky("clear")), caps, extra=lamp)
+    return sun_capture_space(sky_images(u, T, caps, get_sky("clear")), caps, extra=lamp)
 
 
 def _video_frames(path):
