@@ -20,7 +20,7 @@ from .cli_common import one_line as _one_line
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
 from .cli_common import progress as _progress
-from .errors import InputError, RendspaceError
+from .errors import InputError, RendspaceError, collect_warnings
 
 __all__ = ["main", "build_parser"]
 
@@ -143,14 +143,14 @@ def _cmd_ingest(args) -> int:
     if args.manifest:
         inputs.append(Path(args.manifest))
     check_not_input(args.output, inputs)
-    warned: list[str] = []
     t0 = time.perf_counter()
-    space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite, warn=warned.append,
-                           progress=_progress(args.json or len(inputs) < 2))
-    t = time.perf_counter()
-    rep = save_space(space, args.output, storage="float" if args.float else "half",
-                     force=args.force)
-    report["seconds"]["write"] = time.perf_counter() - t
+    with collect_warnings() as warned:
+        space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite,
+                               progress=_progress(args.json or len(inputs) < 2))
+        t = time.perf_counter()
+        rep = save_space(space, args.output, storage="float" if args.float else "half",
+                         force=args.force)
+        report["seconds"]["write"] = time.perf_counter() - t
     for w in warned:
         print(f"warning: {_one_line(w)}", file=sys.stderr)
     result = {"output": str(args.output), "lights": list(space.names), "kinds": list(space.kinds),

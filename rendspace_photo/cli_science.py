@@ -10,10 +10,11 @@ from pathlib import Path
 from .cli_common import emit as _emit
 from .cli_common import finite_json as _finite_json
 from .cli_common import json_default as _json_default
+from .cli_common import one_line as _one_line
 from .cli_common import parse_sets as _parse_sets
 from .cli_common import parse_vector as _parse_vector
 from .cli_common import progress as _progress
-from .errors import InputError
+from .errors import InputError, collect_warnings
 
 __all__ = ["cmd_fit", "cmd_sun", "cmd_daylight", "cmd_plan"]
 
@@ -63,15 +64,14 @@ def _write_json(path, obj, *, force):
         tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n", encoding="utf-8")
 
 
-def _fit_targets(args, space, target, targets, outs, warn):
+def _fit_targets(args, space, target, targets, outs):
     """``(label, TargetImage, output)`` per target, decoded one at a time."""
     from .ingest.target import load_target, video_targets
 
     if targets is None:  # a video: its frames, named by their index in the file
         outdir = Path(args.output)
         for tgt in video_targets(target, colour_space=space.colour_space,
-                                 step=args.frame_step or 1, max_frames=args.max_frames,
-                                 warn=warn):
+                                 step=args.frame_step or 1, max_frames=args.max_frames):
             yield target, tgt, outdir / f"frame_{tgt.info['frame']:06d}.fit.json"
         return
     for t, o in zip(targets, outs):
@@ -174,37 +174,38 @@ def cmd_fit(args) -> int:
                              f"{p.suffix}: write EXR")
     mask = None if args.mask is None else read_mask(args.mask)
     results: list[tuple] = []
-    file_warnings: list[str] = []
-    for t, tgt, o in _fit_targets(args, space, target, targets, outs, file_warnings.append):
-        t0 = time.perf_counter()
-        res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
-                  ridge=args.ridge, mask=mask, robust=args.robust, leave_out=args.exclude or ())
-        obj = res.to_json()
-        if args.sun:
-            from .inverse.sun import recover_sun, sun_times
+    with collect_warnings() as file_warnings:   # the reader's (a truncated video)
+        for t, tgt, o in _fit_targets(args, space, target, targets, outs):
+            t0 = time.perf_counter()
+            res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
+                      ridge=args.ridge, mask=mask, robust=args.robust,
+                      leave_out=args.exclude or ())
+            obj = res.to_json()
+            if args.sun:
+                from .inverse.sun import recover_sun, sun_times
 
-            sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
-                             mask=_sun_mask(mask, tgt), cloudiness=cloudiness,
-                             method=args.steering)
-            if site is not None:
-                sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
-                                     uncertainty_deg=sf.uncertainty_deg)
-            obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
-                                         "steering": args.steering, "order": args.order,
-                                         "basis": args.basis}
-            obj["warnings"] = obj["warnings"] + sf.warnings
-        secs = time.perf_counter() - t0
-        obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
-        if video:
-            obj.update({"frame": tgt.info["frame"], "time": tgt.info["time"]})
-        del tgt
-        results.append((t, o, obj, res if not many else None))
+                sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
+                                 mask=_sun_mask(mask, tgt), cloudiness=cloudiness,
+                                 method=args.steering)
+                if site is not None:
+                    sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
+                                         uncertainty_deg=sf.uncertainty_deg)
+                obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
+                                             "steering": args.steering, "order": args.order,
+                                             "basis": args.basis}
+                obj["warnings"] = obj["warnings"] + sf.warnings
+            secs = time.perf_counter() - t0
+            obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
+            if video:
+                obj.update({"frame": tgt.info["frame"], "time": tgt.info["time"]})
+            del tgt
+            results.append((t, o, obj, res if not many else None))
     if video:  # the frames are known only now: refuse any clash before writing one of them
         for _, o, _, _ in results:
             check_output(o, force=args.force)
     # every target fitted: only now write (a bad target leaves no outputs behind)
     for w in file_warnings:
-        print(f"warning: {target.name}: {w}", file=sys.stderr)
+        print(f"warning: {_one_line(w)}", file=sys.stderr)
     with output_group():  # FIT.json files, --image and --residual: all or none
         for t, o, obj, _ in results:
             _write_json(o, obj, force=args.force)

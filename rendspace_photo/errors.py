@@ -9,12 +9,16 @@ command line renders as its own option (``--count``, ``--float``) through :func:
 """
 from __future__ import annotations
 
+import contextlib
 import re
-from collections.abc import Callable
+import warnings as _warnings
+from collections.abc import Callable, Iterator
 
 __all__ = [
     "param",
     "render",
+    "warn",
+    "collect_warnings",
     "RendspaceError",
     "InputError",
     "FormatError",
@@ -134,3 +138,33 @@ class RendspaceWarning(UserWarning):
 
 class MissingExtraError(RendspaceError):
     """An optional dependency is not installed (CLI exit status 1, with the pip command)."""
+
+
+def warn(message: str, *, stacklevel: int = 2) -> None:
+    """Tell the caller something about a usable result: the one way the package warns.
+
+    ``warnings.warn(message, RendspaceWarning)``; the command line prints each as one
+    ``warning: …`` line and lists them in its JSON reports (:func:`collect_warnings`).
+    """
+    _warnings.warn(message, RendspaceWarning, stacklevel=stacklevel + 1)
+
+
+@contextlib.contextmanager
+def collect_warnings() -> Iterator[list[str]]:
+    """Collect the :class:`RendspaceWarning` messages raised inside the block, in order.
+
+    Yields a list that holds them when the block ends (for a report). Other warnings are not
+    collected: filters that turn them into errors still apply, and the rest are shown after the
+    block as they would have been.
+    """
+    collected: list[str] = []
+    with _warnings.catch_warnings(record=True) as caught:
+        _warnings.simplefilter("always", RendspaceWarning)
+        try:
+            yield collected
+        finally:
+            others = [w for w in caught if not issubclass(w.category, RendspaceWarning)]
+            collected.extend(str(w.message) for w in caught
+                             if issubclass(w.category, RendspaceWarning))
+    for w in others:
+        _warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

@@ -29,7 +29,7 @@ def test_error_hierarchy():
     assert issubclass(rendspace_photo.InputError, ValueError)
     for name in errors.__all__:
         cls = getattr(errors, name)
-        if name in ("param", "render"):   # the message helpers, not classes
+        if name in ("param", "render", "warn", "collect_warnings"):   # functions, not classes
             continue
         if name == "RendspaceWarning":  # the one warning category, not an error
             assert (issubclass(cls, UserWarning)

@@ -93,7 +93,8 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     Returns
     -------
     dict
-        ``config``, ``machine`` and ``rows``.
+        ``config``, ``machine``, ``rows`` and ``warnings`` (per entry, the distinct
+        :class:`RendspaceWarning` messages its runs raised).
     """
     from ..errors import InputError
     from . import relight as _relight  # noqa: F401  (registers its entries)
@@ -127,13 +128,19 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
         raise InputError(f"unknown bench(es) {', '.join(unknown)}; valid: {', '.join(BENCHES)}")
     say = progress or (lambda m: None)
     rows = []
-    from ..errors import MissingExtraError
+    warned: dict[str, list[str]] = {}
+    from ..errors import MissingExtraError, collect_warnings
     from ..extras import requires_extra
 
     for name in names:
         say(f"bench {name} …")
         try:
-            rows.extend(BENCHES[name](cfg, say))
+            # the synthetic inputs clip on purpose: what the library says about them is kept
+            # with the result (``warnings``), not printed among the rows
+            with collect_warnings() as said:
+                rows.extend(BENCHES[name](cfg, say))
+            if said:
+                warned[name] = list(dict.fromkeys(said))
         except ImportError as exc:   # the rendered ground truths need the demo extra
             err = requires_extra(exc, f"the {name} bench")
             if not isinstance(err, MissingExtraError):
@@ -141,7 +148,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
             say(f"  skipped: {err}")
             rows.append({"bench": name, "case": "skipped", "storage": "", "method": "—",
                          "seconds": None, "max_rel_error": None, "note": str(err)})
-    return {"config": cfg.__dict__, "machine": _machine(), "rows": rows}
+    return {"config": cfg.__dict__, "machine": _machine(), "rows": rows, "warnings": warned}
 
 
 def _fmt(v, spec):

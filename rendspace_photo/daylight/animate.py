@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, param
 from .relight import check_cloudiness, daylight_weights
 
 __all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES", "DayPlan", "DayResult",
@@ -256,7 +256,8 @@ def check_day_output(output_dir, names, *, force: bool = False) -> Path:
     if out.is_dir() and not force:
         clash = [nm for nm in names if (out / nm).exists()]
         if clash:
-            raise InputError(f"{str(out / clash[0])!r} exists (use --force to replace)")
+            raise InputError(f"{str(out / clash[0])!r} exists (use {param('force', True)} to "
+                             "replace it)")
     return out
 
 

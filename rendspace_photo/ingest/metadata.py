@@ -20,6 +20,7 @@ from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 from ..errors import FormatError, InputError
+from ..errors import warn
 
 __all__ = ["Exposure", "read_metadata", "resolve_exposure", "resolve_exposures", "capture_time",
            "EXPOSURE_KEYS", "PLAUSIBLE"]
@@ -237,7 +238,7 @@ def _names(items, limit=4) -> str:
                                        else "")
 
 
-def resolve_exposures(frames, *, brackets=(), linear=(), warn=None) -> dict:
+def resolve_exposures(frames, *, brackets=(), linear=()) -> dict:
     """The exposures of a whole set of frames, resolved together.
 
     Parameters
@@ -250,8 +251,6 @@ def resolve_exposures(frames, *, brackets=(), linear=(), warn=None) -> dict:
     linear : collection of keys
         Linear float frames (EXR, float TIFF, layers: renders), for which no exposure data is the
         rule: a set of them alone ingests as equal exposures without a warning.
-    warn : callable, optional
-        ``warn(message)`` for the assumptions made.
 
     Returns
     -------
@@ -266,7 +265,6 @@ def resolve_exposures(frames, *, brackets=(), linear=(), warn=None) -> dict:
         the placeholders found); manifest scales mixed with frames without exposure data; a
         bracket without exposure data; bad overrides.
     """
-    warn = warn or (lambda msg: None)
     frames = list(frames)
     out: dict = {}
     plain = []

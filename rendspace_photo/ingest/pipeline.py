@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import re
 import time
-import warnings
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
@@ -34,7 +33,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..directions import unit_vectors
-from ..errors import InputError, RendspaceWarning, ShapeError, param
+from ..errors import InputError, ShapeError, param
+from ..errors import warn as _warn
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
@@ -180,7 +180,7 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
             frames.append((key, f, meta, override))
             if len(li.files) > 1:
                 brackets.add(key)
-    return metas, resolve_exposures(frames, brackets=brackets, linear=linear, warn=notice)
+    return metas, resolve_exposures(frames, brackets=brackets, linear=linear)
 
 
 def _camera_space(plan: IngestPlan, metas: dict, notice) -> IngestPlan:
@@ -422,8 +422,8 @@ def _broadest(images: dict) -> str:
     return max(images, key=lambda n: lit(images[n]))
 
 
-def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
-           warn=None) -> tuple[RenderingSpace, dict]:
+def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
+           progress=None) -> tuple[RenderingSpace, dict]:
     """Run the ingest pipeline of an :class:`IngestPlan`.
 
     Parameters
@@ -435,9 +435,6 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     progress : callable, optional
         ``progress(i, n, what)`` after each file (``n`` files), then before (``i`` done) and after
         (``i + 1``) each frame's alignment (``n`` frames to align).
-    warn : callable, optional
-        ``warn(message)`` for things the user should know (heavy clipping, negative ambient
-        residue, alignment residuals); default: no warnings.
 
     Returns
     -------
@@ -455,12 +452,17 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False, progress=None,
     ------
     InputError, FormatError, ShapeError
         Bad manifests and files (see the module doc); every message names the file or light.
+
+    Warns
+    -----
+    RendspaceWarning
+        What the user should know about a usable space: assumptions made (equal exposures, a
+        camera-space decode, derived light names), heavy clipping, negative ambient residue,
+        alignment fallbacks, messages of the C libraries. Collect them for a report with
+        :func:`rendspace_photo.errors.collect_warnings`.
     """
     plan.validate()
-    # The assumptions made for the user (equal exposures, a camera-space decode) are
-    # RendspaceWarnings when no ``warn`` is given; other remarks go to ``warn`` only.
-    notice = warn or (lambda msg: warnings.warn(msg, RendspaceWarning, stacklevel=3))
-    warn = warn or (lambda msg: None)
+    notice = warn = _warn
     for note in plan.notes:
         warn(note)
     secs = dict.fromkeys(STAGES, 0.0)

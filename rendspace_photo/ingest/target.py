@@ -219,8 +219,8 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
     return TargetImage(image, info, frame.clipped if n_clip else None, warnings)
 
 
-def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | None = None,
-                  warn=None) -> Iterator[TargetImage]:
+def video_targets(path, *, colour_space: str, step: int = 1,
+                  max_frames: int | None = None) -> Iterator[TargetImage]:
     """The frames of a video as linear targets (sRGB EOTF, converted to ``colour_space``).
 
     Parameters
@@ -232,8 +232,6 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
     step, max_frames : optional
         Every ``step``-th frame, at most ``max_frames`` of them (see
         :func:`rendspace_photo.io.video.read_video_frames`).
-    warn : callable, optional
-        ``warn(message)`` about the file as a whole (it ends before its announced length).
 
     Yields
     ------
@@ -245,8 +243,7 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
     from .response import srgb_eotf
 
     what = repr(str(path))
-    for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames,
-                                                     warn=warn):
+    for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames):
         img, conv = _from_srgb(srgb_eotf(codes.astype(np.float32) / top), colour_space, what)
         info = {"kind": "video", "path": str(path), "frame": index, "time": t,
                 "decoded": "sRGB EOTF", "bits": 8 if top == 255 else 16}

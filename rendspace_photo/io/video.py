@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, InputError
+from ..errors import warn
 
 __all__ = ["VIDEO_EXTENSIONS", "is_video", "read_video_frames", "write_video"]
 
@@ -51,7 +52,7 @@ def _open(path):
     return cap
 
 
-def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, warn=None
+def read_video_frames(path, *, step: int = 1, max_frames: int | None = None
                       ) -> Iterator[tuple[int, float | None, np.ndarray, int]]:
     """Decode every ``step``-th frame of a video.
 
@@ -62,9 +63,6 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, war
         Keep frames 0, step, 2·step, … (the others are skipped without being converted).
     max_frames : int, optional
         Stop after this many kept frames.
-    warn : callable, optional
-        ``warn(message)`` when the file ends before the frame count its header announces (a
-        truncated or damaged file).
 
     Yields
     ------
@@ -116,9 +114,9 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None, war
         cap.release()
     if kept == 0:
         raise FormatError(f"{str(path)!r}: no frame could be decoded")
-    if ended and 0 < index < announced and warn is not None:
-        warn(f"the video ends at frame {index} of the {announced} its header announces "
-             "(truncated or damaged?)")
+    if ended and 0 < index < announced:
+        warn(f"{str(path)!r}: the video ends at frame {index} of the {announced} its header "
+             "announces (truncated or damaged?)")
 
 
 def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None,

@@ -4,11 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rendspace_photo.errors import AlignmentError
+from rendspace_photo.errors import AlignmentError, RendspaceWarning
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo._fixtures.dng import write_dng
 from rendspace_photo._fixtures.motion import (albedo_texture, corner_error_px, euclidean_matrix,
                                               moved_pair)
+from rendspace_photo.errors import collect_warnings
 
 #: Issue 3: known shifts and rotations recovered within 0.1 px (corners) and 0.05°.
 TOL_PX = 0.1
@@ -40,8 +41,9 @@ def test_moved_frame_is_registered_and_a_static_one_is_left_alone(tmp_path, lit,
             _write(tmp_path, "fill", moved.moving, rng),
             _write(tmp_path, "ambient", moved.reference, rng, t=1 / 15)]
     calls = []
-    space, rep = ingest(plan_from_args(args, align="auto"),
-                        progress=lambda i, n, what: calls.append((i, n, what)))
+    with pytest.warns(RendspaceWarning, match="'ambient': .* of pixels are clipped"):
+        space, rep = ingest(plan_from_args(args, align="auto"),
+                            progress=lambda i, n, what: calls.append((i, n, what)))
     # The ambient lights most of the frame: it is the default alignment reference.
     assert rep["alignment_reference"] == "ambient"
     # Progress: every file, then every frame's alignment (before and after it).
@@ -67,7 +69,8 @@ def test_alignment_failure_names_the_frame(tmp_path, lit, rng):
     args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
             _write(tmp_path, "blown", np.full(frames["fill"].shape, 50.0), rng)]
     with pytest.raises(AlignmentError, match="light 'blown': alignment to 'fill' failed: the "
-                                             "moving frame has too few usable pixels"):
+                                             "moving frame has too few usable pixels"), \
+            pytest.warns(RendspaceWarning, match="'blown': 100.0% of pixels are clipped"):
         ingest(plan_from_args(args, align="auto", reference="fill"))
 
 
@@ -78,8 +81,8 @@ def test_noise_frame_is_left_as_captured_with_a_warning(tmp_path, lit, rng):
     noise = rng.uniform(0.05, 0.3, frames["fill"].shape)
     args = [_write(tmp_path, "fill", frames["fill"] * tex, rng),
             _write(tmp_path, "junk", noise, rng)]
-    warned = []
-    space, rep = ingest(plan_from_args(args, align="auto", reference="fill"), warn=warned.append)
+    with collect_warnings() as warned:
+        space, rep = ingest(plan_from_args(args, align="auto", reference="fill"))
     junk = rep["lights"][1]["alignment"]
     assert junk["skipped"] and junk["reason"] != "significant"
     assert all(w.startswith("light 'junk': ") for w in warned)
@@ -99,9 +102,9 @@ def test_demo_captures_have_no_significant_motion(tmp_path, size):
     manifest = tmp_path / "d" / "captures" / "manifest.toml"
     plan = load_manifest(manifest)
     plan.align = "auto"
-    warned = []
-    space, rep = ingest(plan, warn=warned.append)
-    plain, _ = ingest(load_manifest(manifest))
+    with collect_warnings() as warned:
+        space, rep = ingest(plan)
+        plain, _ = ingest(load_manifest(manifest))
     for e in rep["lights"]:
         al = e["alignment"]
         assert al.get("reference") or (al["skipped"] and al["reason"] == "not significant"), al

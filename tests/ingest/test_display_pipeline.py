@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from rendspace_photo.errors import RendspaceWarning
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo._fixtures.jpeg import display_bracket, write_bracket
 
@@ -73,7 +74,8 @@ def test_single_srgb_frames_are_decoded_with_the_srgb_eotf(tmp_path, rng):
     assert out.open(str(p), oiio.ImageSpec(32, 24, 3, oiio.UINT8))
     assert out.write_image(codes)
     out.close()
-    space, rep = ingest(plan_from_args([str(p)]))
+    with pytest.warns(RendspaceWarning, match="'paint': .* of pixels are clipped"):
+        space, rep = ingest(plan_from_args([str(p)]))   # codes of 255 are clipped values
     ref = colour.cctf_decoding(codes / 255.0, function="sRGB")
     np.testing.assert_allclose(space.images[0], ref, rtol=1e-5, atol=1e-7)
     assert rep["lights"][0]["files"][0]["decoded"] == "sRGB EOTF"

@@ -14,6 +14,7 @@ from rendspace_photo.ingest.metadata import read_metadata, resolve_exposures
 from rendspace_photo.ingest.raw import raw_metadata
 from rendspace_photo._fixtures.dng import write_dng
 from tests.helpers import assert_clean_error, assert_untouched, snapshot
+from rendspace_photo.errors import collect_warnings
 
 H, W = 32, 48   # LibRaw refuses smaller DNGs
 FLAT = np.full((H, W, 3), 0.2)
@@ -78,9 +79,8 @@ def test_a_set_without_exposure_data_ingests_as_equal_exposures_with_a_warning(t
 def test_iso_missing_in_every_frame_is_assumed_equal_and_times_still_normalise(tmp_path):
     write_dng(tmp_path / "a.dng", FLAT, time=1 / 60, noise=False, iso_tag=False)
     write_dng(tmp_path / "b.dng", FLAT, time=1 / 15, noise=False, iso_tag=False)
-    said = []
-    space, rep = ingest(plan_from_args([str(tmp_path / "a.dng"), str(tmp_path / "b.dng")]),
-                        warn=said.append)
+    with collect_warnings() as said:
+        space, rep = ingest(plan_from_args([str(tmp_path / "a.dng"), str(tmp_path / "b.dng")]))
     assert any("ISO missing in every frame" in m and "assumed equal for all 2 frames" in m
                for m in said), said
     exps = [f["exposure"] for e in rep["lights"] for f in e["files"]]

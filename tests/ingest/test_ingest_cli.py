@@ -11,6 +11,7 @@ from rendspace_photo.ingest import load_manifest
 from rendspace_photo.ingest.layers import light_layers
 from rendspace_photo._fixtures.dng import write_dng
 from tests.helpers import assert_clean_error, assert_untouched, snapshot, write_exr
+from rendspace_photo.errors import collect_warnings
 
 H, W = 32, 48
 
@@ -193,13 +194,12 @@ def test_mixing_raw_and_8bit_frames_warns_that_units_differ(shots, tmp_path):
     buf = oiio.ImageBuf(spec)
     oiio.ImageBufAlgo.fill(buf, (0.5, 0.5, 0.5))
     assert buf.write(str(d / "lamp.jpg"))
-    warned = []
-    space, _ = ingest(plan_from_args([str(d / "key.dng"), str(d / "lamp.jpg")]),
-                      warn=warned.append)
+    with collect_warnings() as warned:
+        space, _ = ingest(plan_from_args([str(d / "key.dng"), str(d / "lamp.jpg")]))
     assert any("do not share one unit" in w for w in warned), warned
     assert isinstance(space.provenance["scale"], list)
-    warned.clear()
-    ingest(plan_from_args([str(d / "key.dng"), str(d / "fill.dng")]), warn=warned.append)
+    with collect_warnings() as warned:
+        ingest(plan_from_args([str(d / "key.dng"), str(d / "fill.dng")]))
     assert warned == []
 
 

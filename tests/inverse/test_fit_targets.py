@@ -13,6 +13,7 @@ import pytest
 from rendspace_photo import RenderingSpace, load_space, save_space
 from rendspace_photo.ingest import ingest, plan_from_args
 from rendspace_photo.ingest.target import load_target
+from rendspace_photo.errors import RendspaceWarning
 from rendspace_photo.inverse import fit
 from rendspace_photo._fixtures.dng import CameraModel, exposure_value, write_dng
 from tests.helpers import write_video
@@ -73,7 +74,8 @@ def raw_space(tmp_path_factory, scene):
     for n, im, (t, f, iso) in zip(names, imgs, SETTINGS):
         write_dng(d / f"{n}.dng", im, time=t, f_number=f, iso=iso, rng=rng)
         args.append(f"{n}={d / f'{n}.dng'}")
-    space, _ = ingest(plan_from_args(args, white_balance=SPACE_WB))
+    with pytest.warns(RendspaceWarning, match="'rim': .* of pixels are clipped"):
+        space, _ = ingest(plan_from_args(args, white_balance=SPACE_WB))
     save_space(space, d / "space.exr")
     return d / "space.exr", load_space(d / "space.exr")
 
@@ -312,5 +314,5 @@ def test_truncated_video_warns_and_fits_what_it_holds(cli, clip):
     assert res.code == 0, res.err
     n = len(json.loads(res.out)["fits"])
     assert 0 < n < 8
-    assert res.err == (f"warning: clip.avi: the video ends at frame {n} of the 8 its header "
-                       "announces (truncated or damaged?)\n")
+    assert res.err == (f"warning: {str(video)!r}: the video ends at frame {n} of the 8 its "
+                       "header announces (truncated or damaged?)\n")
