@@ -13,14 +13,38 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gram import RANK_RTOL, gram_matrix
+from .blocks import light_stats
+from .gram import RANK_RTOL, gram_matches, gram_matrix
 
-__all__ = ["gram_matrix", "space_report", "DEAD_TOLERANCE", "DUPLICATE_COSINE"]
+__all__ = ["gram_matrix", "gram_matches", "basis_stats", "space_report", "DEAD_TOLERANCE",
+           "DUPLICATE_COSINE"]
 
 #: A light whose largest |value| is at most this fraction of the basis maximum is dead.
 DEAD_TOLERANCE = 1e-7
 #: Two lights whose images have cosine similarity at least this are near-duplicates.
 DUPLICATE_COSINE = 0.999
+
+
+def basis_stats(space) -> dict:
+    """:func:`rendspace_photo.blocks.light_stats` of a space, computed once and kept in
+    ``space.derived['stats']`` (the basis is read-only)."""
+    st = space.derived.get("stats")
+    if st is None:
+        st = space.derived["stats"] = light_stats(space.basis)
+    return st
+
+
+def _scalar_gram(space, st) -> np.ndarray:
+    """The lights' Gram matrix: cached, from a stored cross-band Gram that matches the pixels,
+    or one streamed pass."""
+    cached = space.derived.get("gram", {}).get("scalar")   # verified against the pixels
+    if cached:
+        return np.array(cached[0])
+    F = space.derived.get("gram_stored")                  # read lazily, not yet verified
+    if F is not None and gram_matches(F, st["energy"]):
+        C = space.n_bands
+        return np.sum([F[c::C, c::C] for c in range(C)], axis=0)
+    return gram_matrix(space.basis)
 
 
 def _spectrum(G: np.ndarray, live: np.ndarray, rtol: float):
@@ -47,18 +71,16 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
         ``near_duplicates`` (pairs with their cosine), ``rank``, ``condition`` (of the
         column-scaled basis without dead lights; inf when rank-deficient), and size facts.
     """
-    imgs = space.images
     N = space.n_lights
-    cached = space.derived.get("gram", {}).get("scalar")   # verified against the pixels on load
-    G = np.array(cached[0]) if cached else gram_matrix(imgs)
-    maxabs = np.array([float(np.max(np.abs(imgs[n]))) for n in range(N)])
-    means = np.stack([imgs[n].reshape(-1, space.n_bands).astype(np.float64).mean(axis=0)
-                      for n in range(N)])
+    st = basis_stats(space)            # one streamed pass: maxima, means, energies
+    G = _scalar_gram(space, st)
+    maxabs = st["max"]
+    means = st["sum"] / st["pixels"]
     top = maxabs.max() if N else 0.0
     dead = maxabs <= dead_tolerance * top if top > 0 else np.ones(N, bool)
     live = ~dead
     # the same tolerance as the fit: a singular value below the storage's epsilon is rounding
-    rank, cond, Cos = _spectrum(G, live, max(RANK_RTOL, float(np.finfo(imgs.dtype).eps)))
+    rank, cond, Cos = _spectrum(G, live, max(RANK_RTOL, float(np.finfo(space.basis.dtype).eps)))
     idx = np.flatnonzero(live)
     dups = []
     for a in range(len(idx)):

@@ -468,6 +468,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="show tracebacks")
     common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
                         help="machine-readable output on stdout")
+    common.add_argument("--memory", metavar="SIZE", default=argparse.SUPPRESS,
+                        help="memory budget, e.g. 4G or 512M (default $RENDSPACE_MEMORY, else a "
+                             "quarter of RAM): spaces are streamed in blocks within it, and a "
+                             "job that cannot fit is refused before it starts")
 
     from . import __version__
 
@@ -780,7 +784,10 @@ def main(argv=None) -> int:
             raise _UsageError("a command is required: ingest, info, relight, sheet, mix, fit, "
                               "sun, plan, daylight, demo, bench or warmup (see 'rendspace "
                               "--help')")
-        return int(args.func(args) or 0)
+        from .budget import memory_limit
+
+        with memory_limit(getattr(args, "memory", None)):
+            return int(args.func(args) or 0)
     except InputError as exc:
         if debug:
             raise

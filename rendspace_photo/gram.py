@@ -23,8 +23,9 @@ import base64
 
 import numpy as np
 
-__all__ = ["gram_matrix", "cross_gram", "band_energy", "grams_from_cross", "encode_gram",
-           "decode_gram", "attach_gram", "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
+__all__ = ["gram_matrix", "gram_matches", "cross_gram", "band_energy", "grams_from_cross",
+           "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
+           "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
 
 #: Largest ``N·C`` whose cross Gram is stored in the header (192² float64 ≈ 300 kB).
 MAX_STORED_UNKNOWNS = 192
@@ -37,39 +38,54 @@ CHUNK_PIXELS = 16384
 
 
 def _pixel_chunks(images, chunk_pixels: int):
-    """(N, p, C) float64 blocks of consecutive pixels of an (N, …, C) basis."""
-    imgs = np.asarray(images)
-    flat = imgs.reshape(imgs.shape[0], -1, imgs.shape[-1])
-    step = max(1, int(chunk_pixels))
-    for p0 in range(0, flat.shape[1], step):
-        yield flat[:, p0:p0 + step].astype(np.float64)
+    """(N, p, C) float64 blocks of consecutive pixels of an (N, H, W, C) basis, in memory or
+    lazy (:func:`rendspace_photo.blocks.value_chunks`: the same chunks either way)."""
+    from .blocks import is_lazy, value_chunks
+
+    basis = images if is_lazy(images) else np.asarray(images)
+    N, C = basis.shape[0], basis.shape[-1]
+    for X in value_chunks(basis, max(1, int(chunk_pixels)) * C):
+        yield X.reshape(N, -1, C).astype(np.float64)
 
 
-def gram_matrix(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
+def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
     """Gram matrix of the basis images, float64.
 
     Parameters
     ----------
-    images : (N, H, W, C) array_like
-    chunk_pixels : int, optional
-        Pixels per light converted to float64 at a time (bounds the extra memory).
+    images : (N, H, W, C) array_like, or a lazy basis (:mod:`rendspace_photo.blocks`)
+    chunk_values : int, optional
+        Values per light converted to float64 at a time (bounds the extra memory; the same
+        chunks in memory and streamed, so the same sums).
 
     Returns
     -------
     (N, N) ndarray of float64
         ``G[i, j] = Σ_{pixels, bands} B_i · B_j``.
     """
-    N = np.shape(images)[0]
+    from .blocks import is_lazy, value_chunks
+
+    basis = images if is_lazy(images) else np.asarray(images)
+    N = basis.shape[0]
     G = np.zeros((N, N))
-    for X in _pixel_chunks(images, chunk_pixels):
-        A = X.reshape(N, -1)
-        G += A @ A.T
+    for X in value_chunks(basis, chunk_values):
+        X = X.astype(np.float64)
+        G += X @ X.T
     return G
+
+
+def gram_matches(F: np.ndarray, energy: np.ndarray, *, rtol: float = 1e-9) -> bool:
+    """Whether the diagonal of a cross-band Gram ``F`` equals the per-band energies ``energy``
+    (N, C) to ``rtol``: both are float64 sums of the same stored values in different orders, so
+    they agree to ~``P·2⁻⁵³`` relative; 1e-9 catches any edit of the pixels."""
+    e = np.asarray(energy, dtype=np.float64).reshape(-1)
+    return bool(np.allclose(np.diag(F), e, rtol=rtol,
+                            atol=rtol * max(float(e.max(initial=0.0)), 1e-300)))
 
 
 def cross_gram(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
     """``F`` of a basis: ``(N·C, N·C)`` float64, index ``n·C + c``, one chunked pass."""
-    N, C = np.shape(images)[0], np.shape(images)[-1]
+    N, C = images.shape[0], images.shape[-1]
     F = np.zeros((N * C, N * C))
     for X in _pixel_chunks(images, chunk_pixels):
         A = X.transpose(1, 0, 2).reshape(-1, N * C)              # column n·C + c
@@ -86,7 +102,7 @@ def grams_from_cross(F: np.ndarray, C: int) -> dict:
 
 def band_energy(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
     """``Σ_p B_n[p, c]²`` per light and band, float64, shape (N, C) — the diagonal of ``F``."""
-    N, C = np.shape(images)[0], np.shape(images)[-1]
+    N, C = images.shape[0], images.shape[-1]
     out = np.zeros((N, C))
     for X in _pixel_chunks(images, chunk_pixels):
         out += np.einsum("npc,npc->nc", X, X)
@@ -111,15 +127,20 @@ def decode_gram(obj, k: int) -> np.ndarray | None:
     return F.astype(np.float64) if np.all(np.isfinite(F)) else None
 
 
-def attach_gram(space, F: np.ndarray, *, rtol: float = 1e-9) -> bool:
-    """Keep ``F`` with ``space`` (``space.derived["gram"]``) if its diagonal matches the pixels.
-
-    ``rtol``: both sides are float64 sums of the same float32/half values in different orders,
-    so they agree to ~``P·2⁻⁵³`` relative; 1e-9 catches any edit of the pixels.
-    """
-    e = band_energy(space.images).reshape(-1)
-    d = np.diag(F)
-    if not np.allclose(d, e, rtol=rtol, atol=rtol * max(float(e.max(initial=0.0)), 1e-300)):
+def attach_gram(space, F: np.ndarray, *, rtol: float = 1e-9, energy=None) -> bool:
+    """Keep ``F`` with ``space`` (``space.derived["gram"]``) if its diagonal matches the pixels
+    (``energy``, (N, C), when already known — a streamed pass; otherwise computed from the
+    in-memory basis). See :func:`gram_matches` for ``rtol``."""
+    e = band_energy(space.images) if energy is None else energy
+    if not gram_matches(F, e, rtol=rtol):
         return False
     space.derived["gram"] = grams_from_cross(np.asarray(F), space.n_bands)
     return True
+
+
+def warn_gram_mismatch(path) -> None:
+    """The warning when a stored Gram matrix does not match the pixels (an edited file)."""
+    from .errors import warn
+
+    warn(f"{str(path)!r}: the stored Gram matrix does not match the pixels (was the file "
+         "edited?); fits will recompute it", stacklevel=3)

@@ -145,7 +145,8 @@ class RenderingSpace:
     def __init__(self, images, names: Sequence[str], *, lights=None, kinds=None,
                  colour_space: str | None = None, bands=None, provenance=None,
                  allow_nonfinite: bool = False):
-        arr = np.asarray(images)
+        self._lazy = images if hasattr(images, "read_rows") else None
+        arr = _LazyView(images) if self._lazy is not None else np.asarray(images)
         if arr.ndim != 4:
             raise ShapeError("basis images must be (N, H, W, C)", expected="(N, H, W, C)",
                              actual=arr.shape)
@@ -153,6 +154,9 @@ class RenderingSpace:
             raise ShapeError("basis images must be floating point (linear values); integers "
                              "would need a scale", expected="float32|float16",
                              actual=str(arr.dtype))
+        if self._lazy is not None and arr.dtype not in (np.float16, np.float32):
+            raise ShapeError("a lazy basis must be float16 or float32",
+                             expected="float32|float16", actual=str(arr.dtype))
         if arr.dtype == np.float64 or arr.dtype.itemsize > 4:
             with np.errstate(over="ignore"):
                 arr32 = arr.astype(np.float32)
@@ -194,7 +198,18 @@ class RenderingSpace:
         self._colour_space = colour_space
         self._provenance = dict(provenance or {})
         self._derived: dict = {}
+        self._shape = tuple(int(v) for v in arr.shape)
+        self._dtype = np.dtype(arr.dtype)
+        self._allow_nonfinite = bool(allow_nonfinite)
+        if self._lazy is not None:   # opened, not read: blocks are checked as they are read
+            self.nonfinite_count = 0
+            self._images = None
+            return
+        self._images = self._validated(arr)
 
+    def _validated(self, arr) -> np.ndarray:
+        N = arr.shape[0]
+        allow_nonfinite = self._allow_nonfinite
         arr = np.ascontiguousarray(arr)
         finite = np.isfinite(arr)
         bad = int(arr.size - np.count_nonzero(finite))
@@ -209,13 +224,42 @@ class RenderingSpace:
         self.nonfinite_count = bad
         arr = arr.view()  # a read-only view: the caller's array keeps its own flags
         arr.flags.writeable = False
-        self._images = arr
+        return arr
 
     # --- data -------------------------------------------------------------------------------
     @property
     def images(self) -> np.ndarray:
-        """(N, H, W, C) read-only ndarray of float32 or float16: the basis, as stored."""
+        """(N, H, W, C) read-only ndarray of float32 or float16: the basis, as stored.
+
+        For a space opened lazily (``load_space``), the first access reads the whole basis
+        from the file — :meth:`nbytes` bytes, refused with an InputError when that exceeds the
+        memory budget (:mod:`rendspace_photo.budget`) — and keeps it; the streaming functions
+        (relight, fit, info, daylight, the mixer) read :attr:`basis` in blocks instead.
+        """
+        if self._images is None:
+            from .budget import current_budget, format_bytes
+
+            budget = current_budget()
+            if self.nbytes() > budget:
+                raise InputError(
+                    f"reading the whole basis ({format_bytes(self.nbytes())}) exceeds the memory "
+                    f"budget ({format_bytes(budget)}); the streaming functions (relight, fit, "
+                    f"info, daylight) need no more than a block, or raise the budget "
+                    f"({param('memory')}, RENDSPACE_MEMORY)")
+            self._images = self._validated(self._lazy.read_all(check_finite=False))
         return self._images
+
+    @property
+    def basis(self):
+        """The basis for streaming passes (:mod:`rendspace_photo.blocks`): the in-memory array,
+        or — for a space opened lazily and not read whole yet — the lazy basis, which reads row
+        blocks on demand (:class:`rendspace_photo.io.lazy.LazyBasis`)."""
+        return self._images if self._images is not None else self._lazy
+
+    @property
+    def is_lazy(self) -> bool:
+        """True while the basis is read on demand (see :attr:`images`)."""
+        return self._images is None
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -257,21 +301,21 @@ class RenderingSpace:
 
     @property
     def n_lights(self) -> int:
-        return self._images.shape[0]
+        return self._shape[0]
 
     @property
     def shape(self) -> tuple[int, int]:
         """Image size ``(H, W)`` [px]."""
-        return self._images.shape[1:3]
+        return self._shape[1:3]
 
     @property
     def n_bands(self) -> int:
-        return self._images.shape[3]
+        return self._shape[3]
 
     @property
     def storage(self) -> str:
         """``'half'`` or ``'float'``: the dtype the basis is held in."""
-        return "half" if self._images.dtype == np.float16 else "float"
+        return "half" if self._dtype == np.float16 else "float"
 
     def index(self, name: str) -> int:
         """Position of light ``name`` in the basis."""
@@ -297,5 +341,15 @@ class RenderingSpace:
                 f"{self.n_bands} bands {self._colour_space}, {self.storage})")
 
     def nbytes(self) -> int:
-        return int(self._images.nbytes)
+        """Bytes of the basis in memory (``N·H·W·C·itemsize``), read or not."""
+        return int(np.prod(self._shape)) * self._dtype.itemsize
 
+
+
+class _LazyView:
+    """Shape and dtype of a lazy basis, for the constructor's checks (no pixels)."""
+
+    def __init__(self, lazy):
+        self.shape = tuple(int(v) for v in lazy.shape)
+        self.ndim = len(self.shape)
+        self.dtype = np.dtype(lazy.dtype)

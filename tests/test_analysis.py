@@ -35,12 +35,12 @@ def cosine(x, y):
 
 
 # --- Gram matrix -----------------------------------------------------------------------------
-@pytest.mark.parametrize("chunk", [1 << 16, 100, 7])
+@pytest.mark.parametrize("chunk", [1 << 18, 100, 7])
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 def test_gram_matrix_equals_float64_numpy(rng, chunk, dtype):
     imgs = rng.normal(0, 2, (5, H, W, C)).astype(dtype)
     X = imgs.reshape(5, -1).astype(np.float64)
-    G = gram_matrix(imgs, chunk_pixels=chunk)
+    G = gram_matrix(imgs, chunk_values=chunk)
     assert G.dtype == np.float64 and G.shape == (5, 5)
     np.testing.assert_allclose(G, X @ X.T, rtol=1e-12, atol=1e-9)
     np.testing.assert_array_equal(G, G.T)

@@ -109,6 +109,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import align as _align  # noqa: F401
     from . import startup as _startup  # noqa: F401
     from . import animation as _animation  # noqa: F401
+    from . import scale as _scale  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..blocks import block_rows, is_lazy, row_blocks, row_bytes, value_chunks
+from ..budget import require
 from ..errors import InputError, param
 from .relight import check_cloudiness, daylight_weights
 
@@ -43,6 +45,12 @@ VIDEO_NAME = "day.mp4"
 #: Output bytes computed per group of frames.
 FRAME_BUDGET_BYTES = 512 * 1024 ** 2
 _CHUNK_VALUES = 1 << 20
+_MIN_CHUNK = 1 << 12
+#: Passes over a lazy basis (one per group of frames) beyond which the frames are spooled to a
+#: temporary file instead: one decode, but every frame written to disk and read back. Measured
+#: (16 lights × 2 MP, 48 frames, 46 MiB budget, this machine's disk): 79 s spooled against 161 s
+#: for 48 passes; with 3 passes re-reading is cheaper than writing 1.1 GB.
+_MAX_PASSES = 4
 
 
 def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh", cloudiness=0.0):
@@ -89,23 +97,36 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
     W : (T, N) array_like
         Scalar weight of every light per frame (see :func:`steering_matrix`).
     budget_bytes : int, optional
-        Output computed per group (bounds the memory).
+        Output computed per group, at most (the memory budget, :mod:`rendspace_photo.budget`,
+        bounds it too). A lazy space (``load_space``) is read once per group, in row blocks;
+        when that would be more than four passes, the frames are spooled to a temporary file
+        after a single pass instead.
     """
     W = np.asarray(W, dtype=np.float32)
     N = space.n_lights
     if W.ndim != 2 or W.shape[1] != N:
         raise InputError(f"steering matrix must be (T, {N}), got {W.shape}")
-    flat = space.images.reshape(N, -1)
-    L = flat.shape[1]
-    shape = space.images.shape[1:]
-    group = max(1, int(budget_bytes // (4 * L)))
+    basis = space.basis
+    shape = tuple(basis.shape[1:])
+    H, Wd, C = shape
+    L = H * Wd * C
+    block = row_bytes(basis) if is_lazy(basis) else 0
+    avail = require(f"daylight frames of {N} lights × {Wd}×{H} px", 4 * L,
+                    block + N * _MIN_CHUNK * 4, advice="fewer lights", held_name="one frame")
+    # values per chunk: every output value is one dot product over the lights whatever the
+    # chunk, so the chunk may follow the budget (a quarter of what is left for it)
+    cv = int(min(_CHUNK_VALUES, max(_MIN_CHUNK, (avail - block) // 4 // (4 * N))))
+    group = max(1, int(min(budget_bytes, avail - block - N * cv * 4 + 4 * L) // (4 * L)))
+    if is_lazy(basis) and -(-W.shape[0] // group) > _MAX_PASSES:   # decode the file once
+        yield from _spooled(basis, W, avail, shape)
+        return
     for g0 in range(0, W.shape[0], group):
         Wg = W[g0:g0 + group]
         out = np.empty((Wg.shape[0], L), np.float32)
-        for j in range(0, L, _CHUNK_VALUES):   # the product straight into its place (BLAS)
-            src = flat[:, j:j + _CHUNK_VALUES]
-            np.matmul(Wg, src if src.dtype == np.float32 else src.astype(np.float32),
-                      out=out[:, j:j + _CHUNK_VALUES])
+        for i, X in enumerate(value_chunks(basis, cv)):   # the product into its place (BLAS)
+            j = i * cv
+            np.matmul(Wg, X if X.dtype == np.float32 else X.astype(np.float32),
+                      out=out[:, j:j + X.shape[1]])
         for t in range(Wg.shape[0]):
             yield out[t].reshape(shape)
 
@@ -448,3 +469,35 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
 
 class _Abort:
     """Put in the video's queue when the animation fails (the writer raises, writing nothing)."""
+
+
+def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
+    """The frames of a lazy basis whose frames do not fit the budget together: one pass over
+    the file's row blocks writes every frame's values to a temporary file (``T·H·W·C·4``
+    bytes on disk, removed afterwards), then the frames are read back one at a time. Each value
+    is the same dot product over the lights as in memory."""
+    import os
+    import tempfile
+
+    T, N = W.shape
+    L = int(np.prod(shape))
+    frame = 4 * L
+    share = max(1, (avail - frame) // 2)         # half for the block, half for its products
+    rows, _ = block_rows(basis, share)
+    cv = int(max(_MIN_CHUNK, min(_CHUNK_VALUES, share // (4 * (T + N)))))
+    with tempfile.TemporaryFile(prefix="rendspace-frames-") as spool:
+        fd = spool.fileno()
+        j0 = 0
+        for _, _, blk in row_blocks(basis, rows):
+            flat = blk.reshape(N, -1)
+            for c0 in range(0, flat.shape[1], cv):
+                Y = W @ flat[:, c0:c0 + cv].astype(np.float32)          # (T, n)
+                for t in range(T):
+                    os.pwrite(fd, Y[t].tobytes(), 4 * (t * L + j0 + c0))
+            j0 += flat.shape[1]
+            del blk, flat
+        for t in range(T):
+            out = np.empty(L, np.float32)
+            if os.preadv(fd, [memoryview(out).cast("B")], 4 * t * L) != frame:
+                raise OSError("the temporary frame file was cut short")
+            yield out.reshape(shape)

@@ -18,13 +18,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ..blocks import row_bytes
+from ..budget import require
 from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
-from .normal import MODES, gram_pass, qr_pass
+from ..relight.stream import streamed_sum
+from .cache import stored_gram
+from .normal import MODES, chunk_pixels, gram_pass, qr_pass
 from .solve import RANK_RTOL, Constraints, solve_problem
 from .target import TargetImage
 
-__all__ = ["FitResult", "fit", "read_mask", "HUBER_K", "TargetImage", "target_array"]
+__all__ = ["FitResult", "fit", "fit_memory", "read_mask", "HUBER_K", "TargetImage",
+           "target_array"]
 
 #: Huber threshold in units of the robust residual scale (95% efficiency for Gaussian noise).
 HUBER_K = 1.345
@@ -86,7 +91,7 @@ class FitResult:
     @property
     def image(self) -> np.ndarray:
         if self._image is None:
-            self._image = weighted_sum(self._space.images, self.matrices)
+            self._image = _weighted(self._space, self.matrices)
         return self._image
 
     @property
@@ -227,14 +232,14 @@ def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
 def _solve_all(space, mode, target, w, cons, gram):
     names = list(space.names)
     N, C = space.n_lights, space.n_bands
-    probs = gram_pass(mode, space.images, target, w, gram=gram)
+    probs = gram_pass(mode, space.basis, target, w, gram=gram)
     col_names = names if mode != "matrix" else [f"{n}.{b}" for n in names for b in space.bands]
     # a singular value below the storage's epsilon (relative) is rounding, not a distinct light
-    rtol = max(RANK_RTOL, float(np.finfo(space.images.dtype).eps))
+    rtol = max(RANK_RTOL, float(np.finfo(space.basis.dtype).eps))
     sols = []
     for i, prob in enumerate(probs):
         def factory(scale, i=i):
-            return qr_pass(mode, space.images, target, w, scale=[scale] * len(probs), only=i)[i]
+            return qr_pass(mode, space.basis, target, w, scale=[scale] * len(probs), only=i)[i]
         sols.append(solve_problem(prob, cons, qr_factory=factory, names=col_names,
                                   rank_rtol=rtol))
     return probs, sols, _matrices(mode, sols, N, C)
@@ -256,16 +261,30 @@ def _normal_residual(probs, sols) -> tuple[float, float]:
 
 def _residual(space, W, target, w):
     """Fitted image, per-pixel squared residual norm (float64) and ‖T‖²_w."""
-    img = weighted_sum(space.images, W.astype(np.float64))
+    img = _weighted(space, W.astype(np.float64))
     t64 = target.astype(np.float64)
     rr = np.sum((t64 - img) ** 2, axis=2)
     return img, rr, float(np.sum(w * np.sum(t64 ** 2, axis=2)))
 
 
+def fit_memory(H: int, W: int, C: int) -> int:
+    """Bytes a fit holds besides its blocks: the target and its cleaned copy, the fitted image
+    (float32), the pixel weights and squared residuals (float64)."""
+    return H * W * (3 * C * 4 + 3 * 8)
+
+
+def _weighted(space, W):
+    """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one."""
+    if space.is_lazy:
+        return streamed_sum(space.basis, W, what="fitted image")
+    return weighted_sum(space.images, W)
+
+
 def _cached_gram(space, mode):
+    stored_gram(space)   # a Gram matrix read lazily from the file: checked on this first use
     cache = space.derived.setdefault("gram", {})
     if mode not in cache:
-        cache[mode] = [p.G for p in gram_pass(mode, space.images, None)]
+        cache[mode] = [p.G for p in gram_pass(mode, space.basis, None)]
     return cache[mode]
 
 
@@ -340,6 +359,10 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
                          actual=target.shape[2])
     if isinstance(mask, (str, Path)):
         mask = read_mask(mask)
+    require(f"fit of {N} lights × {Wd}×{H} px", fit_memory(H, Wd, C),
+            N * chunk_pixels(N) * C * 8 * 3 + (row_bytes(space.basis) if space.is_lazy else 0),
+            advice="fit a crop of the space, or use fewer lights",
+            held_name="target, weights and fitted image")
     w, bad = _pixel_weights(space, target, mask, exclude)
     if bad:
         warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")

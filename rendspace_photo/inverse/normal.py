@@ -20,14 +20,28 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ..blocks import value_chunks
 from ..errors import InputError
 from ..halfbits import to_f32 as _to_f32
 
-__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS"]
+__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS",
+           "rhs_chunk_pixels", "chunk_pixels"]
 
 MODES = ("scalar", "rgb", "matrix")
-#: Pixels per chunk of the float64 passes (bounds the extra memory to a few MB per light).
+#: Pixels per chunk of the float64 passes (bounds the extra memory to a few MB per light), for up
+#: to 16 lights; more lights take fewer pixels per chunk (:func:`chunk_pixels`).
 CHUNK_PIXELS = 16384
+
+
+def chunk_pixels(n_lights: int) -> int:
+    """Pixels per chunk of the Gram and QR passes: :data:`CHUNK_PIXELS`, halved as often as
+    needed to keep a chunk's float64 design within 2¹⁸ pixel-lights (6 MiB for 3 bands; the
+    pass holds about three such copies), never below 1024. It depends on the light count only,
+    so in-memory and streamed passes sum the same chunks."""
+    p = CHUNK_PIXELS
+    while p > 1024 and p * int(n_lights) > 1 << 18:
+        p //= 2
+    return p
 
 
 def unknowns(mode: str, N: int, C: int) -> tuple[int, int, int]:
@@ -42,17 +56,21 @@ def unknowns(mode: str, N: int, C: int) -> tuple[int, int, int]:
 
 
 def _chunks(images, target, weights):
-    """Yield float64 design blocks per sub-problem layout for consecutive pixel chunks."""
+    """Yield float64 design blocks per sub-problem layout for consecutive pixel chunks.
+
+    ``images`` is an ndarray or a lazy basis (:mod:`rendspace_photo.blocks`): the chunks are the
+    same either way, so are the sums.
+    """
     N = images.shape[0]
     C = images.shape[-1]
-    flat = images.reshape(N, -1, C)
     tflat = target.reshape(-1, target.shape[-1])
     wflat = None if weights is None else weights.reshape(-1)
-    P = flat.shape[1]
-    for p0 in range(0, P, CHUNK_PIXELS):
-        X = flat[:, p0:p0 + CHUNK_PIXELS].astype(np.float64)          # (N, p, C)
-        T = tflat[p0:p0 + CHUNK_PIXELS].astype(np.float64)            # (p, M)
-        w = None if wflat is None else wflat[p0:p0 + CHUNK_PIXELS].astype(np.float64)
+    step = chunk_pixels(N)
+    for i, Xv in enumerate(value_chunks(images, step * C)):
+        p0 = i * step
+        X = Xv.reshape(N, -1, C).astype(np.float64)                    # (N, p, C)
+        T = tflat[p0:p0 + step].astype(np.float64)                    # (p, M)
+        w = None if wflat is None else wflat[p0:p0 + step].astype(np.float64)
         yield X, T, w
 
 
@@ -214,29 +232,45 @@ def _rhs_band_kernel(B, T, wv, C, use_w, n_chunks):
     return part.sum(axis=0)
 
 
+def rhs_chunk_pixels(n_lights: int) -> int:
+    """Pixels per chunk of :func:`rhs_pass`: about 2²⁰ values of all lights together (a power
+    of two, at least 4096), so a chunk's copy stays small whatever the light count."""
+    return max(4096, 1 << max(1, (1 << 20) // max(1, int(n_lights))).bit_length() - 1)
+
+
 def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     """``b = AᵀWt`` and ``tᵀWt`` of every sub-problem, reading the basis as stored (one pass).
 
     A threaded kernel with float64 accumulators reads float32 or half values directly: the
-    per-target cost of a fit whose Gram matrix is cached.
+    per-target cost of a fit whose Gram matrix is cached. The basis (an ndarray or a lazy basis)
+    is taken in chunks of :func:`rhs_chunk_pixels` pixels, summed in order, so a lazy and an
+    in-memory basis give the same sums.
     """
     N, C = images.shape[0], images.shape[-1]
-    flat = np.ascontiguousarray(images).reshape(N, -1)
-    B = flat.view(np.uint16) if flat.dtype == np.float16 else flat
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
     w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
+    use_w = w is not None
     if mode == "matrix":
         if w is None:
             w = np.ones(T.shape[0])
-            tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,)
+            tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy
         else:
             tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
-        R = _rhs_kernel(B, T, w, C, True, 64)                    # (N, C, M)
-        return [R.reshape(N * C, -1)], [tt_band]
-    use_w = w is not None
-    wv = np.repeat(w, C) if use_w else np.zeros(1)
-    D = _rhs_band_kernel(B, T.reshape(-1), wv, C, use_w, 64)      # (N + 1, C)
-    D, tt_band = D[:N], D[N]                                      # tᵀWt in the same pass
+    step = rhs_chunk_pixels(N)
+    total = None
+    for i, Xv in enumerate(value_chunks(images, step * C)):
+        p0, p1 = i * step, i * step + Xv.shape[1] // C
+        X = np.ascontiguousarray(Xv)
+        B = X.view(np.uint16) if X.dtype == np.float16 else X
+        if mode == "matrix":
+            part = _rhs_kernel(B, T[p0:p1], w[p0:p1], C, True, 16)             # (N, C, M)
+        else:   # (N + 1, C): row N is this chunk's tᵀWt by band, summed in the same pass
+            wv = np.repeat(w[p0:p1], C) if use_w else np.zeros(1)
+            part = _rhs_band_kernel(B, T[p0:p1].reshape(-1), wv, C, use_w, 16)
+        total = part if total is None else total + part
+    if mode == "matrix":
+        return [total.reshape(N * C, -1)], [tt_band]
+    D, tt_band = total[:N], total[N]
     if mode == "scalar":
         return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]

@@ -257,7 +257,7 @@ def recover_sun(space, target, *, sky: str = "clear", order: int = 2, basis: str
     w, _bad = _pixel_weights(space, T, mask)
     Tc = np.where(np.isfinite(T), T, 0.0).astype(np.float32)
     plain = mask is None and _bad == 0
-    prob = gram_pass("scalar", space.images, Tc, None if plain else w)[0]
+    prob = gram_pass("scalar", space.basis, Tc, None if plain else w)[0]
     G, b, tt = prob.G, prob.b[:, 0], float(prob.tt[0])
     solve, solve_many, span, n_sun, gram = _objective_factory(space, G, b, tt, sky, order, basis,
                                                               cloudiness, method)

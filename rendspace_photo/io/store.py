@@ -17,16 +17,17 @@ Layout
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..colourspaces import chromaticities, is_rgb_space
-from ..errors import FormatError, InputError, RendspaceWarning, param
-from ..gram import MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram
+from ..errors import FormatError, InputError, param
+from ..gram import (MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram,
+                    warn_gram_mismatch)
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
 from .atomic import atomic_output
+from .oiio_files import oiio as _oiio
 from .oiio_files import open_input, write_pixels
 
 __all__ = ["save_space", "load_space", "read_header", "HEADER_KEY", "FORMAT_VERSION"]
@@ -35,12 +36,6 @@ HEADER_KEY = "rendspace/space"
 FORMAT_NAME = "rendspace-space"
 FORMAT_VERSION = 1
 _STORAGES = ("half", "float")
-
-
-def _oiio():
-    import OpenImageIO as oiio
-
-    return oiio
 
 
 def _half_report(images: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -164,55 +159,65 @@ def _parse_header(spec, path) -> dict:
     return meta
 
 
-def load_space(path, *, allow_nonfinite: bool = False) -> RenderingSpace:
-    """Read a rendering space written by :func:`save_space`.
+def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> RenderingSpace:
+    """Open a rendering space written by :func:`save_space`.
 
     Parameters
     ----------
     path : path-like
     allow_nonfinite : bool, optional
-        Replace NaN/Inf by 0 instead of refusing the file.
+        Replace NaN/Inf by 0 instead of refusing the file (a lazy space: the blocks that hold
+        them, as they are read).
+    lazy : bool, optional
+        True (default): read the header only; the basis is a
+        :class:`~rendspace_photo.io.lazy.LazyBasis` that relight, fit, info, daylight and the
+        mixer read in row blocks within the memory budget, and ``space.images`` reads whole on
+        first access. The stored Gram matrix is checked against the pixels on its first use
+        (:func:`rendspace_photo.inverse.cache.stored_gram`). False: read every pixel now (one
+        block beyond the basis) and check the Gram matrix now.
 
     Returns
     -------
     RenderingSpace
-        With ``images`` float16 for half files and float32 for float files, as stored.
+        With the basis float16 for half files and float32 for float files, as stored.
     """
-    oiio = _oiio()
     inp = open_input(path)
     try:
         spec = inp.spec()
         meta = _parse_header(spec, path)
-        names, bands = list(meta["names"]), list(meta["bands"])
-        file_channels = list(spec.channelnames)
-        pos = {c: i for i, c in enumerate(file_channels)}
-        want = [f"{n}.{b}" for n in names for b in bands]
-        missing = [c for c in want if c not in pos]
-        if missing:
-            raise FormatError(f"{str(path)!r}: channel(s) {', '.join(missing[:6])} listed in the "
-                              "header are missing")
-        half = meta["storage"] == "half"
-        fmt = oiio.HALF if half else oiio.FLOAT
-        data = inp.read_image(0, 0, 0, spec.nchannels, fmt)
-        if data is None:
-            raise FormatError(f"cannot read pixels of {str(path)!r}: {inp.geterror()}")
     finally:
         inp.close()
-    H, W = spec.height, spec.width
-    data = np.asarray(data).reshape(H, W, spec.nchannels)
+    names, bands = list(meta["names"]), list(meta["bands"])
+    pos = {c: i for i, c in enumerate(spec.channelnames)}
+    want = [f"{n}.{b}" for n in names for b in bands]
+    missing = [c for c in want if c not in pos]
+    if missing:
+        raise FormatError(f"{str(path)!r}: channel(s) {', '.join(missing[:6])} listed in the "
+                          "header are missing")
+    if meta["storage"] not in _STORAGES:
+        raise FormatError(f"{str(path)!r}: unknown storage {meta['storage']!r}")
     N, C = len(names), len(bands)
-    order = np.array([pos[c] for c in want])
-    images = np.empty((N, H, W, C), np.float16 if half else np.float32)
-    for n in range(N):
-        images[n] = data[:, :, order[n * C:(n + 1) * C]]
-    del data
-    space = RenderingSpace(images, names, lights=meta["lights"],
+    from .lazy import LazyBasis
+
+    basis = LazyBasis(path, [pos[c] for c in want], (N, spec.height, spec.width, C),
+                      np.float16 if meta["storage"] == "half" else np.float32,
+                      allow_nonfinite=allow_nonfinite)
+    if not lazy:
+        basis = _read_whole(basis, path)
+    else:   # the last rows are the last chunk written: a truncated file fails here, cheaply
+        basis.read_rows(spec.height - 1, spec.height, check_finite=False)
+    space = RenderingSpace(basis, names, lights=meta["lights"],
                            colour_space=meta["colour_space"], bands=bands,
                            provenance=meta.get("provenance"), allow_nonfinite=allow_nonfinite)
-    if "gram" in meta and not space.nonfinite_count:
-        F = decode_gram(meta["gram"], N * C)
+    F = decode_gram(meta["gram"], N * C) if "gram" in meta else None
+    if "gram" in meta and lazy:
+        space.derived["gram_stored"] = F      # checked against the pixels on first use
+    elif "gram" in meta and not space.nonfinite_count:
         if F is None or not attach_gram(space, F):
-            warnings.warn(f"{str(path)!r}: the stored Gram matrix does not match the pixels (was "
-                          "the file edited?); fits will recompute it", RendspaceWarning,
-                          stacklevel=2)
+            warn_gram_mismatch(path)
     return space
+
+
+def _read_whole(basis, path) -> np.ndarray:
+    """Every pixel of a lazy basis, NaN/Inf kept for the space's own check (which counts them)."""
+    return basis.read_all(check_finite=False)

@@ -18,7 +18,9 @@ def open_session(space_path, *, look_path=None, folder=".", site=None) -> MixSes
     Parameters
     ----------
     space_path : path-like
-        A rendering space (``.exr``).
+        A rendering space (``.exr``). Read whole when its basis takes at most half the memory
+        budget (level-0 views come from memory); a larger one stays in the file, its preview
+        levels built from streamed row blocks and its level-0 views read on demand.
     look_path : path-like, optional
         The look the page starts with.
     folder : path-like, optional
@@ -35,6 +37,10 @@ def open_session(space_path, *, look_path=None, folder=".", site=None) -> MixSes
         look = parse_look(raw, source=f"look file {str(look_path)!r}")
         meta = raw.get("mixer")
     space = load_space(space_path)
+    from ..budget import current_budget
+
+    if 2 * space.nbytes() <= current_budget():   # fits easily: level-0 views from memory
+        space.images
     return MixSession(space, path=space_path, folder=folder, look=look, site=site,
                       look_mixer=meta if isinstance(meta, dict) else None)
 

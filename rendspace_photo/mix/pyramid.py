@@ -10,7 +10,7 @@ box mean is linear, so a mix of level ``k`` equals level ``k`` of the full-resol
 rounding (tested in ``tests/mix/test_pyramid.py``).
 
 The extra memory is a third of the half-float basis (¼ + ¹⁄₁₆ + …); building it reads the basis
-once.
+once (in row blocks for a lazy space: then level 0 stays in the file).
 """
 from __future__ import annotations
 
@@ -20,6 +20,8 @@ import threading
 import numba as nb
 import numpy as np
 
+from ..blocks import block_rows, is_lazy, row_blocks
+from ..budget import current_budget
 from ..errors import InputError
 from ..halfbits import to_f32 as _to_f32
 from ..relight.kernel import tile_activity
@@ -128,8 +130,10 @@ class Pyramid:
 
     Parameters
     ----------
-    images : (N, H, W, C) ndarray of float16 or float32
-        The basis (level 0; not copied).
+    images : (N, H, W, C) ndarray of float16 or float32, or a lazy basis
+        The basis (level 0; not copied). A lazy basis (``space.basis`` of a space opened by
+        ``load_space``) is read once in row blocks to build the levels, and its level-0 regions
+        are read from the file when asked for.
 
     Notes
     -----
@@ -144,23 +148,68 @@ class Pyramid:
             raise InputError(f"a basis is (N, H, W, C), got shape {images.shape}")
         N, H, W, C = images.shape
         self.shapes = level_shapes(H, W)
-        self.levels: list[np.ndarray] = [images]
+        self.levels: list = [images]
         for h, w in self.shapes[1:]:
             self.levels.append(np.empty((N, h, w, C), np.float16))
         #: Largest |value| of each light at level 0 (the mixer's overflow bound).
         self.light_max = np.zeros(N)
-        for n in range(N):
-            cur = images[n]
-            if len(self.shapes) == 1:            # nothing to reduce: one pass for the maximum
-                self.light_max[n] = float(np.max(np.abs(cur.astype(np.float32)), initial=0))
-            for k in range(1, len(self.shapes)):
-                cur, peak = _reduce(cur)         # float32, from the float32 level above
-                if k == 1:
-                    self.light_max[n] = peak
-                self.levels[k][n] = cur          # rounded to half once
+        if is_lazy(images):
+            self._build_streamed(images)
+        else:
+            for n in range(N):
+                cur = images[n]
+                if len(self.shapes) == 1:        # nothing to reduce: one pass for the maximum
+                    self.light_max[n] = float(np.max(np.abs(cur.astype(np.float32)), initial=0))
+                for k in range(1, len(self.shapes)):
+                    cur, peak = _reduce(cur)     # float32, from the float32 level above
+                    if k == 1:
+                        self.light_max[n] = peak
+                    self.levels[k][n] = cur      # rounded to half once
         self._regions: dict = {}
         self._order: list = []
         self._lock = threading.Lock()
+
+    def _build_streamed(self, basis) -> None:
+        """Levels 1… of a basis read in row blocks (a lazy space), equal to the in-memory build.
+
+        Each block's rows go down the float32 chain; a level whose rows in a block are odd keeps
+        its last row for the next block, so every 2×2 mean pairs the same rows as in memory.
+        """
+        N, H, W, C = basis.shape
+        K = len(self.shapes)
+        rows, _ = block_rows(basis, max(1, current_budget() // 4))
+        rows = max(2, rows - rows % 2)
+        carry = [[None] * N for _ in range(K)]    # carry[k][n]: a held row of level k, float32
+        pos = np.zeros((K, N), np.int64)          # rows written per level and light
+        for y0, y1, block in row_blocks(basis, rows):
+            last = y1 == H
+            for n in range(N):
+                cur = block[n]
+                if K == 1:
+                    self.light_max[n] = max(self.light_max[n], float(
+                        np.max(np.abs(cur.astype(np.float32)), initial=0)))
+                for k in range(1, K):
+                    held = carry[k - 1][n]
+                    if held is not None:
+                        cur = np.concatenate([held, cur.astype(np.float32)])
+                        carry[k - 1][n] = None
+                    if not last and cur.shape[0] % 2:
+                        carry[k - 1][n] = cur[-1:].astype(np.float32)
+                        cur = cur[:-1]
+                    if cur.shape[0] == 0:
+                        break
+                    cur, peak = _reduce(np.ascontiguousarray(cur))
+                    if k == 1:
+                        self.light_max[n] = max(self.light_max[n], peak)
+                    self.levels[k][n, pos[k, n]:pos[k, n] + cur.shape[0]] = cur
+                    pos[k, n] += cur.shape[0]
+            del block, cur                      # before the next block is read
+
+    def level_array(self, k: int) -> np.ndarray:
+        """Level ``k`` as an ndarray (level 0 of a lazy basis is read whole: the caller checks
+        that it is small)."""
+        lv = self.levels[k]
+        return lv if isinstance(lv, np.ndarray) else self.region(k)[0]
 
     @property
     def n_levels(self) -> int:
@@ -190,8 +239,11 @@ class Pyramid:
                 return hit
         k, x, y, w, h = key
         full = (x, y, w, h) == (0, 0, self.shapes[k][1], self.shapes[k][0])
-        block = self.levels[k] if full else np.ascontiguousarray(
-            self.levels[k][:, y:y + h, x:x + w])
+        if is_lazy(self.levels[k]):                # level 0 of a lazy basis: read the rows
+            block = np.ascontiguousarray(self.levels[k].read_rows(y, y + h)[:, :, x:x + w])
+        else:
+            block = self.levels[k] if full else np.ascontiguousarray(
+                self.levels[k][:, y:y + h, x:x + w])
         hit = (block, tile_activity(block))
         with self._lock:
             self._regions[key] = hit

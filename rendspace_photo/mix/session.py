@@ -87,7 +87,7 @@ class MixSession:
         if not self.folder.is_dir():
             raise InputError(f"output folder {str(folder)!r} does not exist")
         t0 = time.perf_counter()
-        self.pyramid = Pyramid(space.images)
+        self.pyramid = Pyramid(space.basis)
         self.pyramid_seconds = time.perf_counter() - t0
         # numba's parallel kernels, one caller at a time (its workqueue threading layer, the
         # fallback without OpenMP or TBB, aborts when two threads enter a parallel region)
@@ -98,7 +98,7 @@ class MixSession:
         # overflow bound), from the finest level of at most ~0.25 MP.
         k = next((i for i, (h, w) in enumerate(self.pyramid.shapes) if h * w <= 1 << 18),
                  self.pyramid.n_levels - 1)
-        lv = self.pyramid.levels[k].astype(np.float32)
+        lv = self.pyramid.level_array(k).astype(np.float32)
         self.means = lv.reshape(space.n_lights, -1, 3).mean(axis=1).astype(np.float64)
         self.light_max = self.pyramid.light_max
         recorded = space.provenance.get("site")      # an ingest manifest's [site]
@@ -218,7 +218,7 @@ class MixSession:
     def thumbnails(self) -> bytes:
         """RGBA8 thumbnails of every light, each exposed so its 99.5th percentile is 0.9."""
         t = self.thumb_shape()
-        lv = self.pyramid.levels[t["level"]].astype(np.float32)
+        lv = self.pyramid.level_array(t["level"]).astype(np.float32)
         M = self.display_matrix(self.space.colour_space, "srgb")
         out = []
         for n in range(self.space.n_lights):

@@ -92,10 +92,23 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
     -------
     (H, W, M) ndarray of float32
         Linear, in the space's colour space (``M = C`` unless matrices change it).
+
+    Notes
+    -----
+    A space opened lazily (``load_space``) is read in row blocks of the lights whose weight is
+    not zero, within the memory budget (:mod:`rendspace_photo.budget`), bit for bit the
+    in-memory result when the budget holds an aligned block (:mod:`.stream`).
     """
+    from ..budget import current_budget
+
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
-    if space.images.size <= SMALL_VALUES:
-        return numpy_weighted_sum(space.images, W)
+    if int(np.prod(space.basis.shape)) <= SMALL_VALUES and (
+            not space.is_lazy or 2 * space.nbytes() <= current_budget()):
+        return numpy_weighted_sum(space.images, W)   # small: read whole, summed in numpy
+    if space.is_lazy:   # opened, not read: row blocks of the lights used, within the budget
+        from .stream import streamed_sum
+
+        return streamed_sum(space.basis, W, skip_empty_tiles=skip_empty_tiles)
     from .kernel import weighted_sum
 
     activity = space_activity(space) if skip_empty_tiles else None

@@ -229,8 +229,18 @@ def test_nonfinite_in_file(tmp_path, rng):
     buf.setpixel(0, 0, [float("nan")] * 6)
     buf.write(str(tmp_path / "nan2.exr"))
     with pytest.raises(InputError, match="NaN"):
-        load_space(tmp_path / "nan2.exr")
-    assert load_space(tmp_path / "nan2.exr", allow_nonfinite=True).nonfinite_count == 6
+        load_space(tmp_path / "nan2.exr", lazy=False)
+    assert load_space(tmp_path / "nan2.exr", allow_nonfinite=True,
+                      lazy=False).nonfinite_count == 6
+    # opened lazily: the header is fine, the NaN is found when the rows holding it are read
+    lazy = load_space(tmp_path / "nan2.exr")
+    with pytest.raises(InputError, match="NaN"):
+        lazy.basis.read_rows(0, 1)
+    with pytest.raises(InputError, match="NaN"):
+        lazy.images
+    assert np.isfinite(lazy.basis.read_rows(1, H)).all()     # rows without one read fine
+    kept = load_space(tmp_path / "nan2.exr", allow_nonfinite=True)
+    assert kept.basis.read_rows(0, 1)[:, 0, 0].tolist() == [[0.0] * 3] * 2
 
 
 @pytest.mark.parametrize("kind", ["missing", "directory", "text", "truncated"])
@@ -346,11 +356,16 @@ def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage):
     save_space(RenderingSpace(B, ["a", "b", "c"]), p, storage=storage)
     meta = read_header(p)
     assert meta["gram"]["shape"] == [9, 9]
-    sp = load_space(p)
-    fresh = grams_from_cross(cross_gram(sp.images), 3)
-    for mode in ("scalar", "rgb", "matrix"):
-        for g, f in zip(sp.derived["gram"][mode], fresh[mode]):
-            np.testing.assert_allclose(g, f, rtol=1e-12)
+    from rendspace_photo.inverse.cache import stored_gram
+
+    for lazy in (False, True):       # checked on loading, or on first use of a lazy space
+        sp = load_space(p, lazy=lazy)
+        assert ("gram" in sp.derived) is not lazy
+        fresh = grams_from_cross(cross_gram(sp.basis), 3)
+        for mode in ("scalar", "rgb", "matrix"):
+            for g, f in zip(stored_gram(sp)[mode], fresh[mode]):
+                np.testing.assert_allclose(g, f, rtol=1e-12)
+        assert sp.is_lazy is lazy
 
 
 def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
@@ -370,5 +385,11 @@ def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
     assert out.write_image(px)
     out.close()
     with pytest.warns(RendspaceWarning, match="Gram"):
-        sp = load_space(q)
+        sp = load_space(q, lazy=False)
+    assert "gram" not in sp.derived
+    from rendspace_photo.inverse.cache import stored_gram
+
+    sp = load_space(q)                       # lazy: the same check on the Gram's first use
+    with pytest.warns(RendspaceWarning, match="Gram"):
+        assert stored_gram(sp) is None
     assert "gram" not in sp.derived

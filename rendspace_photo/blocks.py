@@ -1,0 +1,163 @@
+"""Row blocks and value chunks of a basis, in memory or opened lazily from its file.
+
+Every streaming pass takes a *basis*: an ``(N, H, W, C)`` ndarray, or an object that reads row
+blocks on demand (:class:`rendspace_photo.io.lazy.LazyBasis`, recognised by its ``read_rows``).
+Two ways to walk it:
+
+* :func:`row_blocks` — ``(y0, y1, block)`` with ``block`` ``(n, y1 − y0, W, C)``: the relight
+  kernel and the preview pyramid work on rows. :func:`block_rows` picks the rows per block from
+  a byte budget, aligned so that a block holds whole kernel tiles (then a streamed relight is
+  bit for bit the in-memory one).
+* :func:`value_chunks` — consecutive ``(N, n)`` runs of every light's flattened values, of a
+  fixed length ``n`` whatever the row blocks they are read in. The float64 reductions (Gram
+  matrices, right-hand sides, statistics) accumulate chunk by chunk, so their result does not
+  depend on the budget, nor on whether the basis was in memory: the summation order is the same.
+
+Memory of a pass: one block (twice, for a lazy read: the file's buffer and the copy in basis
+order) plus one chunk, both bounded by the budget (:mod:`rendspace_photo.budget`).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+
+from .budget import current_budget
+from .errors import InputError
+
+__all__ = ["is_lazy", "read_rows", "row_bytes", "block_rows", "row_blocks", "value_chunks",
+           "light_stats", "PIZ_ROWS", "STATS_CHUNK", "BLOCK_BYTES"]
+
+#: Scanlines per compressed PIZ chunk of an EXR file: blocks of a multiple decode each chunk once.
+PIZ_ROWS = 32
+#: Bytes of a row block of :func:`value_chunks` by default (reads of this size run at the
+#: decoder's full speed; larger ones gain nothing).
+BLOCK_BYTES = 64 << 20
+#: Values of all lights together per chunk of :func:`light_stats` (its float64 copy is 8 MiB).
+STATS_CHUNK = 1 << 20
+
+
+def is_lazy(basis) -> bool:
+    """True for a basis read on demand (it has ``read_rows``), False for an ndarray."""
+    return hasattr(basis, "read_rows")
+
+
+def read_rows(basis, y0: int, y1: int, lights=None) -> np.ndarray:
+    """Rows ``y0 … y1 − 1`` of ``lights`` (default all): a view in memory, a read otherwise."""
+    if is_lazy(basis):
+        return basis.read_rows(y0, y1, lights)
+    if lights is None:
+        return basis[:, y0:y1]
+    return basis[np.asarray(lights, dtype=np.int64), y0:y1]
+
+
+def row_bytes(basis, lights=None) -> int:
+    """Bytes a one-row block of ``lights`` (default all) holds while it is read: the row itself
+    in memory; for a lazy basis the file's buffer too (``LazyBasis.row_bytes``)."""
+    if is_lazy(basis):
+        return int(basis.row_bytes(lights))
+    N, _, W, C = basis.shape
+    n = N if lights is None else len(lights)
+    return n * W * C * np.dtype(basis.dtype).itemsize
+
+
+def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tuple[int, bool]:
+    """Rows per block for ``budget`` bytes, and whether the blocks are aligned.
+
+    Parameters
+    ----------
+    basis : ndarray or lazy basis
+    budget : int
+        Bytes a block may hold (see :func:`row_bytes`) [bytes].
+    lights : sequence of int, optional
+        Lights read per block (default all).
+    align_values : int, optional
+        Blocks should hold a multiple of this many values per light (the relight kernel's tile).
+
+    Returns
+    -------
+    rows : int
+        ≥ 1, and at most ``H``.
+    aligned : bool
+        Every block but the last holds a multiple of ``align_values`` values (always true when
+        one block holds the whole image).
+    """
+    _, H, W, C = basis.shape
+    rows = max(1, int(budget) // max(1, row_bytes(basis, lights)))
+    if rows >= H:
+        return H, True
+    unit = int(align_values) // math.gcd(W * C, int(align_values))   # rows per aligned step
+    if rows < unit:   # no aligned block fits: whole PIZ chunks at least, when they fit
+        return (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows), False
+    piz = unit * PIZ_ROWS // math.gcd(unit, PIZ_ROWS)
+    step = piz if rows >= piz else unit
+    return rows // step * step, True
+
+
+def row_blocks(basis, rows: int, *, lights=None) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yield ``(y0, y1, block)`` over the image, ``block`` ``(n, y1 − y0, W, C)`` as stored."""
+    H = basis.shape[1]
+    if rows < 1:
+        raise InputError(f"rows per block must be ≥ 1, got {rows}")
+    for y0 in range(0, H, rows):
+        y1 = min(H, y0 + rows)
+        yield y0, y1, read_rows(basis, y0, y1, lights)
+
+
+def value_chunks(basis, n_values: int, *, rows: int | None = None) -> Iterator[np.ndarray]:
+    """Yield ``(N, n)`` arrays of consecutive flattened values of every light, ``n = n_values``
+    (the last may be shorter), as stored.
+
+    In memory these are views of the basis; a lazy basis is read in blocks of ``rows`` rows
+    (default: blocks of :data:`BLOCK_BYTES`, or a quarter of the memory budget if less) and the
+    chunks cut from them, so the chunk sequence is the same whatever ``rows`` is.
+    """
+    N, H, W, C = basis.shape
+    n_values = int(n_values)
+    if not is_lazy(basis):
+        flat = np.asarray(basis).reshape(N, -1)
+        for j in range(0, flat.shape[1], n_values):
+            yield flat[:, j:j + n_values]
+        return
+    if rows is None:
+        rows, _ = block_rows(basis, min(BLOCK_BYTES, current_budget() // 4))
+    pending: list[np.ndarray] = []
+    have = 0
+    for _, _, block in row_blocks(basis, rows):
+        part = block.reshape(N, -1)
+        while part.shape[1]:
+            take = min(n_values - have, part.shape[1])
+            pending.append(part[:, :take])
+            have += take
+            part = part[:, take:]
+            if have == n_values:
+                yield pending[0] if len(pending) == 1 else np.concatenate(pending, axis=1)
+                pending, have = [], 0
+        del block, part                     # before the next block is read
+    if have:
+        yield pending[0] if len(pending) == 1 else np.concatenate(pending, axis=1)
+
+
+def light_stats(basis, *, rows: int | None = None) -> dict:
+    """Per light: the largest |value|, the sum and the sum of squares per band, in one pass.
+
+    Returns
+    -------
+    dict
+        ``max`` (N,) float64, ``sum`` (N, C) float64, ``energy`` (N, C) float64
+        (``Σ_p B_n[p, c]²``, the diagonal of the cross-band Gram), ``pixels`` (int).
+        Accumulated over chunks of about :data:`STATS_CHUNK` values (all lights), so the same
+        in memory and lazy.
+    """
+    N, H, W, C = basis.shape
+    chunk = C * max(256, STATS_CHUNK // (N * C))   # whole pixels; depends on the shape only
+    mx = np.zeros(N)
+    s = np.zeros((N, C))
+    e = np.zeros((N, C))
+    for X in value_chunks(basis, chunk, rows=rows):
+        x = X.astype(np.float64).reshape(N, -1, C)
+        mx = np.maximum(mx, np.abs(x).max(axis=(1, 2), initial=0.0))
+        s += x.sum(axis=1)
+        e += np.einsum("npc,npc->nc", x, x)
+    return {"max": mx, "sum": s, "energy": e, "pixels": H * W}

@@ -1,0 +1,79 @@
+"""The weighted sum over a basis read in row blocks (a lazy space), within the memory budget.
+
+:func:`streamed_sum` runs :func:`~rendspace_photo.relight.kernel.weighted_sum` on row blocks of
+the lights whose weight is not zero (only their channels are read), writing each block's rows of
+the output. Blocks hold whole kernel tiles (:func:`~rendspace_photo.relight.kernel.tile_layout`)
+whenever the budget allows one, and then the result is bit for bit the in-memory one: every
+value is summed over the same lights in the same order, and the tile-activity map of a block is
+the in-memory map's rows. A budget too small for an aligned block still streams, with results
+equal to rounding (≤ N·2⁻²⁴ relative: the tile tails are summed in another order).
+
+Memory: the ``(H, W, M)`` float32 output plus one block (see :mod:`rendspace_photo.blocks`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..blocks import block_rows, is_lazy, row_blocks, row_bytes
+from ..budget import current_budget, require
+from .kernel import tile_activity, tile_layout, weighted_sum
+
+__all__ = ["streamed_sum", "relight_memory"]
+
+
+def relight_memory(basis, n_outputs: int, lights=None) -> tuple[int, int]:
+    """(bytes held — the output —, bytes of a one-row block) of a streamed relight."""
+    _, H, W, _ = basis.shape
+    return H * W * int(n_outputs) * 4, row_bytes(basis, lights)
+
+
+def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int | None = None,
+                 what: str = "relight") -> np.ndarray:
+    """``Σ_n W_n · B_n`` of a basis read in row blocks.
+
+    Parameters
+    ----------
+    basis : (N, H, W, C) ndarray or lazy basis
+        See :mod:`rendspace_photo.blocks`.
+    weights : (N, M, C) array_like
+        One matrix per light (:func:`~rendspace_photo.relight.resolve_for`).
+    skip_empty_tiles : bool, optional
+        Skip the tiles where a light is exactly zero (its activity, per block).
+    budget : int, optional
+        Bytes for the output and one block (default :func:`~rendspace_photo.budget.current_budget`).
+    what : str, optional
+        The job's name in a refusal.
+
+    Returns
+    -------
+    (H, W, M) ndarray of float32
+
+    Raises
+    ------
+    InputError
+        When the output and a one-row block do not fit the budget (before any read).
+    """
+    Wt = np.asarray(weights, dtype=np.float64)
+    N, H, Wd, C = basis.shape
+    M = Wt.shape[1]
+    live = np.flatnonzero(np.any(Wt != 0, axis=(1, 2)))
+    held, row = relight_memory(basis, M, live)
+    budget = current_budget() if budget is None else budget
+    advice = ("fewer lights (--only)" if row > held else "") + (
+        "" if basis.dtype == np.float16 or row <= held else ", or the space stored as half")
+    avail = require(f"{what} of {N} lights × {Wd}×{H} px", held, row, budget=budget,
+                    advice=advice, held_name="the output")
+    out = np.zeros((H, Wd, M), np.float32)
+    if live.size == 0:
+        return out
+    if not is_lazy(basis):   # already in memory: one call, threads over the whole image
+        act = tile_activity(basis) if skip_empty_tiles else None
+        return weighted_sum(basis, Wt, activity=act, out=out)
+    tile, _ = tile_layout(C, 1)
+    rows, _ = block_rows(basis, avail, lights=live, align_values=tile)
+    Wl = Wt[live]
+    for y0, y1, block in row_blocks(basis, rows, lights=live):
+        act = tile_activity(block) if skip_empty_tiles else None
+        weighted_sum(block, Wl, activity=act, out=out[y0:y1])
+        del block, act                      # before the next block is read
+    return out
