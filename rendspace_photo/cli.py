@@ -675,6 +675,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="direct sun: for spaces of sky-patch images, normal irradiance in the "
                    "sky's units × sr added to the sun's patch; for --method sky, the sun's disc "
                    "in the captures and the target")
+    s.add_argument("--weather", metavar="FILE.epw|FILE.csv", help="a weather file (EPW or "
+                   "TMY3): the sun and the Perez all-weather sky of --hour-of-year")
+    s.add_argument("--hour-of-year", type=int, metavar="N", help="row N (1 … 8760) of "
+                   "--weather: hour 1 is January 1st, 00:00-01:00 local standard time")
+    s.add_argument("--units", default="luminance", choices=["luminance", "radiance"],
+                   help="--weather skies in cd/m² (sun in lx) or W/m²/sr (sun in W/m²)")
+    s.add_argument("--capture-zenith", type=float, default=1.0, metavar="L",
+                   help="--weather, sun captures: the captured skies' zenith radiance in "
+                   "--units (scales the frame to the captures' units)")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",

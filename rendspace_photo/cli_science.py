@@ -306,6 +306,8 @@ def cmd_daylight(args) -> int:
 
     cloudiness = _parse_cloudiness(args.cloudiness)
     _check_sun_irradiance(args.sun_irradiance)
+    if args.weather is not None or args.hour_of_year is not None:
+        return _weather_frame(args, cloudiness)
     if args.frames is not None:
         if args.method == "sky":
             raise InputError("--frames steers by --method paper (the day animation has no sky "
@@ -368,6 +370,102 @@ def cmd_daylight(args) -> int:
                f"{dw.design['rank']}/{dw.design['needed']}, outside span {dw.outside_span:.2e}")
     text = (f"wrote {args.output}: sun at ({', '.join(f'{v:+.4f}' for v in dw.direction)}), "
             f"{dw.sky} sky{f', cloudiness {dw.cloudiness:g}' if dw.cloudiness else ''}, {how}")
+    _emit(args, rep, text)
+    return 0
+
+
+def _weather_frame(args, cloudiness) -> int:
+    """``daylight --weather FILE --hour-of-year N``: one hour of a weather file's Perez sky."""
+    import numpy as np
+
+    from .daylight.annual import weather_weights
+    from .daylight.coefficients import has_patch_lights
+    from .daylight.weather import read_weather
+    from .io.atomic import check_not_input, check_output
+    from .io.images import write_image
+    from .io.store import load_space
+    from .relight import relight
+
+    if args.weather is None or args.hour_of_year is None:
+        raise InputError("--weather FILE and --hour-of-year N go together")
+    if args.frames is not None:
+        raise InputError("--weather with --frames is not built yet: relight the hours one by "
+                         "one (--hour-of-year), or use daylight.annual for a year's statistics")
+    given = [o for o, v in (("--direction", args.direction), ("--time", args.time),
+                            ("--zenith", args.zenith), ("--azimuth", args.azimuth))
+             if v is not None]
+    if given:
+        raise InputError(f"{', '.join(given)}: with --weather the sun comes from the weather "
+                         "file")
+    if cloudiness:
+        raise InputError("--cloudiness: with --weather the sky comes from the weather file "
+                         "(its Perez sky)")
+    if args.method == "paper":
+        raise InputError("--weather steers by --method sky (the paper's steering has no "
+                         "weather-driven sky)")
+    if not (math.isfinite(args.capture_zenith) and args.capture_zenith > 0):
+        raise InputError(f"--capture-zenith must be a finite number > 0, got "
+                         f"{args.capture_zenith:g}")
+    check_output(args.output, force=args.force)
+    check_not_input(args.output, [args.space, args.weather])
+    weather = read_weather(args.weather)
+    row = weather.index(args.hour_of_year)
+    if not weather.sun_up[row]:
+        raise InputError(f"hour {args.hour_of_year} ({weather.times[row]}) has no daylight: "
+                         f"sun zenith {weather.zenith[row]:.1f}°, direct normal "
+                         f"{weather.direct_normal[row]:g} W/m², diffuse horizontal "
+                         f"{weather.diffuse_horizontal[row]:g} W/m²")
+    space = load_space(args.space)
+    patches = has_patch_lights(space)
+    if patches and args.sun_irradiance:
+        raise InputError("--sun-irradiance: with --weather the sun's irradiance comes from "
+                         "the weather file")
+    if args.noise is not None:
+        args.noise = _parse_noise(args.noise)
+        if patches:
+            raise InputError("--noise goes with a space of sun captures (daylight "
+                             "coefficients are exact)")
+    ww = weather_weights(space, weather, [row], units=args.units, sky=args.sky,
+                         degree=args.degree, capture_sun_irradiance=args.sun_irradiance,
+                         capture_zenith=args.capture_zenith,
+                         noise=None if args.noise == "estimate" else args.noise)
+    if not ww.valid[0]:
+        raise InputError(f"hour {args.hour_of_year}: the Perez model has no valid sky for "
+                         f"ε {weather.epsilon[row]:.3g}, Δ {weather.delta[row]:.3g}")
+    sky = ww.skies[0]
+    weights = {n: float(w) for n, w in zip(space.names, ww.W[0]) if w != 0.0}
+    sets = _parse_sets(args.set)
+    clash = [k for k in sets if k in weights]
+    if clash:
+        raise InputError(f"{', '.join(clash[:3])}: weighted by the weather's sky, --set takes "
+                         "the other lights")
+    weights.update(sets)
+    if sky.limited:
+        print(f"warning: Perez {' and '.join(sky.limited)} limited to the model's range",
+              file=sys.stderr)
+    image = relight(space, weights, only=list(weights), exposure=args.exposure)
+    if not np.all(np.isfinite(image)):
+        raise InputError("the relit image holds non-finite values (basis × sky overflows "
+                         "float32): nothing written")
+    rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
+    unit = "cd/m²" if args.units == "luminance" else "W/m²/sr"
+    rep.update({"weather": weather.summary(), "hour_of_year": args.hour_of_year,
+                "time": weather.times[row], "sun": {"zenith": float(weather.zenith[row]),
+                                                    "azimuth": float(weather.azimuth[row]),
+                                                    "direction": list(sky.sun)},
+                "direct_normal": float(weather.direct_normal[row]),
+                "diffuse_horizontal": float(weather.diffuse_horizontal[row]),
+                "sky": sky.to_json(), "method": ww.method, "steering": ww.steering,
+                "capture_zenith": args.capture_zenith, "weights": weights,
+                "warnings": [f"{k} limited" for k in sky.limited]})
+    how = ("daylight coefficients (exact for this sky)" if patches
+           else f"sky steering (SH degree {ww.steering['degree']}), frames per "
+                f"{args.capture_zenith:g} {unit} of the captured zenith")
+    text = (f"wrote {args.output}: {weather.location or 'site'} hour {args.hour_of_year} "
+            f"({weather.times[row]}), sun zenith {weather.zenith[row]:.1f}°, Perez ε "
+            f"{sky.epsilon:.3f}, Δ {sky.delta:.3f}, diffuse horizontal "
+            f"{sky.diffuse_horizontal:.4g} {'lx' if args.units == 'luminance' else 'W/m²'}, "
+            f"{how}")
     _emit(args, rep, text)
     return 0
 

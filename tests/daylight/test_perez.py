@@ -1,4 +1,4 @@
-"""The Perez all-weather sky (daylight/perez.py) against Radiance's gendaylit and independent checks.
+"""The Perez all-weather sky (daylight/perez.py) against Radiance's gendaylit; independent checks.
 
 Reference values (``GENDAYLIT``) are the output of Radiance's ``gendaylit`` (src/gen/gendaylit.c,
 version 2.6, github.com/NREL/Radiance at its newest stored snapshot), compiled from that file with
