@@ -176,7 +176,7 @@ def read_weather(path, *, format: str | None = None) -> Weather:
     zen = sp["apparent_zenith"].to_numpy(dtype=np.float64)
     az = sp["azimuth"].to_numpy(dtype=np.float64)
     up = (zen < 90.0) & ((dn + dh) > 0)
-    doy = np.asarray(middle.dayofyear, dtype=np.int64)
+    doy = np.asarray(middle.day_of_year, dtype=np.int64)
     with np.errstate(divide="ignore", invalid="ignore"):
         eps = np.where(up, sky_clearness(dn, dh, np.minimum(zen, 90.0)), np.nan)
         dlt = np.where(up, sky_brightness(dh, np.minimum(zen, 90.0), doy), np.nan)
