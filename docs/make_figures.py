@@ -21,6 +21,9 @@ It writes
   25 captures, with the oracle (``docs/daylight.md``);
 * ``docs/images/daylight_day.png`` — a summer day in Paris steered from 25 dome captures,
   against the dome truth, and noon from clear to overcast (``docs/daylight.md``);
+* ``docs/images/daylight_year.png`` — a typical year (NREL TMY3, Greensboro NC, pvlib's sample)
+  of hourly mean luminance of the dome under each hour's Perez sky, by daylight coefficients,
+  as a day × hour heat map (``docs/daylight.md``);
 * ``docs/images/ingest_align_merge.png`` — alignment and bracket merge of synthetic RAW captures
   through ``rendspace_photo.ingest`` (``docs/capture.md``);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
@@ -58,6 +61,7 @@ DOME_PICTURE = "daylight_dome.png"
 INGEST_PICTURE = "ingest_align_merge.png"
 DAY_PICTURE = "daylight_day.png"
 SKY_PICTURE = "daylight_sky_vs_paper.png"
+YEAR_PICTURE = "daylight_year.png"
 
 
 # --- (a) demo pictures ----------------------------------------------------------------------
@@ -364,6 +368,62 @@ def day_figure(path: Path = IMAGES / DAY_PICTURE, *, order: int = 3) -> dict:
     return {"hours": hours, "error": errs}
 
 
+def year_figure(path: Path = IMAGES / YEAR_PICTURE) -> dict:
+    """A typical year of hourly luminance: the dome under each hour's Perez sky (day × hour).
+
+    NREL's TMY3 for Greensboro, NC (``723170TYA.CSV``, shipped with pvlib) through
+    ``daylight.weather.read_weather``; the dome's sky-patch space (``_fixtures.dome``, cached)
+    relit exactly by daylight coefficients (``daylight.annual.weather_weights``, luminance
+    units) and reduced to the mean luminance of the whole image per hour
+    (``daylight.annual.hourly_statistics``). Left: the heat map (days down, local standard time
+    across); right: the daily sum against the file's global horizontal irradiance.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    import pvlib
+    from rendspace_photo._fixtures.dome import patch_space, render_dome
+
+    from rendspace_photo.bench.dome import DOME_SIZE
+    from rendspace_photo.daylight.annual import hourly_statistics, weather_weights
+    from rendspace_photo.daylight.weather import read_weather
+
+    weather = read_weather(Path(pvlib.__file__).parent / "data" / "723170TYA.CSV")
+    w, h = DOME_SIZE
+    space = patch_space(render_dome(width=w, height=h))
+    ww = weather_weights(space, weather)
+    st = hourly_statistics(space, ww.W, valid=ww.valid)
+    days = weather.hours // 24
+    grid = np.nan_to_num(st.mean[: days * 24]).reshape(days, 24)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9.0, 4.6),
+                                  gridspec_kw={"width_ratios": [1.6, 1.0]})
+    im = ax.imshow(grid, aspect="auto", origin="upper", cmap="inferno",
+                   extent=(0, 24, days, 0), interpolation="nearest")
+    ax.set_xlabel("hour (local standard time)")
+    ax.set_ylabel("day of the year")
+    ax.set_xticks(range(0, 25, 3))
+    fig.colorbar(im, ax=ax, label="mean image luminance (dome units × cd/m²)")
+    ax.set_title(f"{weather.location.strip(chr(34)).title()}: {int(ww.valid.sum())} daylight "
+                 "hours, Perez skies", fontsize=9)
+    ghi = weather.global_horizontal[: days * 24].reshape(days, 24).sum(axis=1)
+    daily = grid.sum(axis=1)
+    ax2.scatter(ghi / 1000, daily, s=4, alpha=0.6)
+    ax2.set_xlabel("daily global horizontal irradiation (kWh/m²)")
+    ax2.set_ylabel("daily sum of the hourly mean luminance")
+    corr = float(np.corrcoef(ghi, daily)[0, 1])
+    ax2.set_title(f"per day, against the weather file (r = {corr:.3f})", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    print(f"wrote {path.relative_to(DOCS.parent)}; {int(ww.valid.sum())} daylight hours, "
+          f"daily correlation with GHI {corr:.3f}", file=sys.stderr)
+    return {"daylight_hours": int(ww.valid.sum()), "correlation": corr,
+            "peak": float(np.nanmax(st.mean))}
+
+
 # --- (a3) ingest: alignment and bracket merge -----------------------------------------------
 def ingest_figure(path: Path = IMAGES / INGEST_PICTURE) -> dict:
     """Alignment and bracket merge of synthetic DNGs, through the real ingest pipeline.
@@ -652,6 +712,7 @@ def main(argv=None) -> int:
     dome_figure()
     sky_figure()
     day_figure()
+    year_figure()
     ingest_figure()
     if args.figures_only:
         return 0

@@ -106,6 +106,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import exr as _exr  # noqa: F401
     from . import batch as _batch  # noqa: F401
     from . import align as _align  # noqa: F401
+    from . import weather as _weather  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

@@ -36,9 +36,9 @@ __all__ = ["WeatherWeights", "weather_weights", "hourly_statistics", "HourlyStat
            "BLOCK_HOURS", "CHUNK_PIXELS"]
 
 #: Hours per block of the statistics (one (block, chunk) float32 product at a time).
-BLOCK_HOURS = 512
+BLOCK_HOURS = 256
 #: Pixels per chunk of the statistics.
-CHUNK_PIXELS = 1 << 16
+CHUNK_PIXELS = 1 << 14
 
 
 @dataclass(frozen=True)

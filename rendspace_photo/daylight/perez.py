@@ -30,7 +30,8 @@ irradiance, ``∫ L cos ζ dω = E_dh`` (radiance, W m⁻² sr⁻¹), or illumin
 ``W = exp(0.07 T_d − 0.075)``, Perez 1990 eq. 8). The sun's disc carries ``E_dn`` (or
 ``E_dn · K_dn``, the direct efficacy) as normal irradiance (illuminance). The integral is a
 Gauss–Legendre rule in ``cos ζ`` × a uniform azimuth rule (:data:`NORM_NODES`; gendaylit sums
-145 Tregenza directions instead, which is within 1–3 % of it).
+145 Tregenza directions instead, which puts its normalisation 0.3–1.8 % lower in the tests'
+cases).
 
 Validity. As gendaylit does, ``ε`` is limited to [1, 12.01) and ``Δ`` to [0.01, 0.6], and
 ``Δ ≥ 0.2`` is used in the bins 1.065 < ε < 2.8 ("correction du modèle de Perez"); a limited

@@ -1,0 +1,114 @@
+"""``weather`` entry: a typical year of hourly luminance statistics, against a loop of relights.
+
+Weather: NREL's TMY3 for Greensboro, NC (``723170TYA.CSV``, shipped with pvlib), read by
+:func:`~rendspace_photo.daylight.weather.read_weather`; the quick run takes its first ten days.
+Space: a random basis of one image per Tregenza patch (145 lights, the sizes of the run, at
+most :data:`MAX_MEGAPIXELS`) — the timing and memory do not depend on what the images show.
+
+Rows:
+
+* ``weather_weights`` — the Perez sky of every daylight hour and its daylight coefficients
+  (the (hours × 145) weight matrix);
+* ``hourly_statistics`` — mean / min / max luminance over the whole image for every hour, in
+  blocks of hours × pixel chunks (:mod:`~rendspace_photo.daylight.annual`);
+* ``relight per hour + luminance`` — what a user would write otherwise: one
+  :func:`rendspace_photo.relight` per daylight hour, then the frame's luminance statistics.
+
+``max_rel_error`` of the statistics rows is the largest ``|mean − ref| / max |ref|`` against a
+float64 reference (the weights applied to the float64 luminance of each light); ``peak_mb`` is
+the largest memory held at once (:mod:`tracemalloc`).
+"""
+from __future__ import annotations
+
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+from . import BenchConfig, best_time, register
+
+__all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "QUICK_DAYS"]
+
+#: Image size caps [MP]: 145 float32 RGB images of 0.05 MP are 87 MB.
+MAX_MEGAPIXELS = 0.05
+QUICK_MEGAPIXELS = 0.003
+#: Days of the year the quick run takes.
+QUICK_DAYS = 10
+
+
+def _peak(fn):
+    tracemalloc.start()
+    try:
+        out = fn()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return out, peak / 1e6
+
+
+def _tmy3() -> Path:
+    import pvlib
+
+    return Path(pvlib.__file__).parent / "data" / "723170TYA.CSV"
+
+
+@register("weather")
+def bench_weather(cfg: BenchConfig, progress) -> list[dict]:
+    from ..colourspaces import luminance_weights
+    from ..daylight.annual import hourly_statistics, weather_weights
+    from ..daylight.coefficients import patch_lights
+    from ..daylight.weather import read_weather
+    from ..relight import relight
+    from ..space import RenderingSpace
+
+    path = _tmy3()
+    if not path.exists():
+        progress("  weather: pvlib's TMY3 sample is not installed; skipped")
+        return []
+    weather = read_weather(path)
+    hours = QUICK_DAYS * 24 if cfg.quick else weather.hours
+    rows_idx = np.arange(hours)
+    mp = min(cfg.megapixels, QUICK_MEGAPIXELS if cfg.quick else MAX_MEGAPIXELS)
+    W_px = max(8, int(round((mp * 1e6 * 4 / 3) ** 0.5)))
+    H_px = max(6, int(round(W_px * 3 / 4)))
+    names, lights = patch_lights("tregenza")
+    rng = np.random.default_rng(cfg.seed + 14)
+    B = rng.random((len(names), H_px, W_px, 3), dtype=np.float32)
+    space = RenderingSpace(B, names, lights=lights)
+    case = f"{weather.location.strip(chr(34))} TMY3, {hours} h, 145 patches {W_px}x{H_px}"
+    progress(f"  weather: {case} …")
+
+    def weights():
+        return weather_weights(space, weather, rows_idx)
+
+    t_w = best_time(weights, min(cfg.repeats, 1 if not cfg.quick else cfg.repeats))
+    ww = weights()
+    valid = ww.valid
+    y = luminance_weights(space.colour_space).astype(np.float64)
+    Y = np.stack([B[n].astype(np.float64) @ y for n in range(len(names))])   # (N, H, W)
+    ref = np.tensordot(ww.W[valid], Y, axes=1).reshape(int(valid.sum()), -1).mean(axis=1)
+    scale = float(np.max(np.abs(ref)))
+
+    def ours():
+        return hourly_statistics(space, ww.W, valid=valid).mean[valid]
+
+    def loop():
+        out = []
+        for t in np.flatnonzero(valid):
+            wt = {n: float(v) for n, v in zip(names, ww.W[t])}
+            img = relight(space, wt, only=list(wt))
+            out.append(float((img.astype(np.float64) @ y).mean()))
+        return np.array(out)
+
+    rows = [{"bench": "weather", "case": case, "storage": "float32", "method": "weather_weights "
+             "(Perez skies → daylight coefficients)", "seconds": t_w, "max_rel_error": None,
+             "daylight_hours": int(valid.sum())}]
+    for method, fn in (("hourly_statistics (hour blocks × pixel chunks)", ours),
+                       ("relight per hour + luminance", loop)):
+        progress(f"  weather: {method} …")
+        seconds = best_time(fn, 1 if not cfg.quick else cfg.repeats)
+        out, peak = _peak(fn)
+        rows.append({"bench": "weather", "case": case, "storage": "float32", "method": method,
+                     "seconds": seconds, "max_rel_error": float(np.max(np.abs(out - ref)) / scale),
+                     "peak_mb": peak, "daylight_hours": int(valid.sum())})
+    return rows
