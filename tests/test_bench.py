@@ -95,3 +95,20 @@ def test_align_rows(result):
     moved = rows[("moved", "significance")]
     assert moved["resampled_fraction"] == 1 and moved["max_corner_error_px"] < 0.1
     assert {m for _, m in rows} == {"significance", "0.1 px threshold"}
+
+
+def test_weather_rows(result):
+    """A year's statistics agree with the float64 reference, blocks and loop alike; sky steering
+    reproduces the dome under Perez skies (the sky part: measured 0.36 % median, 0.95 % worst
+    over 40 hours; the quick run takes 6)."""
+    rows = [r for r in result["rows"] if r["bench"] == "weather"]
+    stats = {r["method"]: r for r in rows if r.get("peak_mb") is not None}
+    assert set(stats) == {"hourly_statistics (hour blocks × pixel chunks)",
+                          "relight per hour + luminance"}
+    for r in stats.values():
+        assert r["max_rel_error"] < 1e-5 and r["daylight_hours"] > 0
+    dome = {r["case"]: r for r in rows if r["case"].startswith("sky steering vs the dome")}
+    sky = dome["sky steering vs the dome, Perez sky only"]
+    assert sky["hours"] > 0 and sky["rel_rms_max"] < 0.02
+    sun = dome["sky steering vs the dome, Perez sky + direct sun"]
+    assert 0 < sun["rel_rms_median"] <= sun["rel_rms_max"]

@@ -14,6 +14,13 @@ Rows:
 * ``relight per hour + luminance`` — what a user would write otherwise: one
   :func:`rendspace_photo.relight` per daylight hour, then the frame's luminance statistics.
 
+* ``sky steering vs the dome`` — accuracy of the steered hours of a sun-capture space: 25
+  captures (Fibonacci spiral, clear sky, no sun disc) of the dome (``_fixtures.dome``), steered
+  to random daylight hours of the year (:data:`DOME_HOURS`, sun ≥ 6° up), against the dome under
+  the same Perez sky: once for the sky alone, once with the hour's direct sun (in the truth, the
+  sun's flux arrives from its patch's centre). ``rel_rms_median`` / ``rel_rms_max``: relative
+  RMS image error over the hours.
+
 ``max_rel_error`` of the statistics rows is the largest ``|mean − ref| / max |ref|`` against a
 float64 reference (the weights applied to the float64 luminance of each light); ``peak_mb`` is
 the largest memory held at once (:mod:`tracemalloc`).
@@ -27,13 +34,15 @@ import numpy as np
 
 from . import BenchConfig, best_time, register
 
-__all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "QUICK_DAYS"]
+__all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "QUICK_DAYS", "DOME_HOURS"]
 
 #: Image size caps [MP]: 145 float32 RGB images of 0.05 MP are 87 MB.
 MAX_MEGAPIXELS = 0.05
 QUICK_MEGAPIXELS = 0.003
 #: Days of the year the quick run takes.
 QUICK_DAYS = 10
+#: Hours of the dome accuracy rows (quick, full).
+DOME_HOURS = (6, 40)
 
 
 def _peak(fn):
@@ -111,4 +120,45 @@ def bench_weather(cfg: BenchConfig, progress) -> list[dict]:
         rows.append({"bench": "weather", "case": case, "storage": "float32", "method": method,
                      "seconds": seconds, "max_rel_error": float(np.max(np.abs(out - ref)) / scale),
                      "peak_mb": peak, "daylight_hours": int(valid.sum())})
+    return rows + _dome_rows(cfg, weather, progress)
+
+
+def _dome_rows(cfg: BenchConfig, weather, progress) -> list[dict]:
+    from rendspace_photo._fixtures.dome import render_dome, sun_capture_space
+
+    from ..daylight.patches import fibonacci_hemisphere
+    from ..daylight.skymatch import sample_captures, sky_alpha, sky_coefficients, sky_steering
+    from .dome import DOME_SIZE
+
+    w, h = DOME_SIZE
+    dome = render_dome(width=w, height=h)
+    caps = fibonacci_hemisphere(25)
+    space = sun_capture_space(dome, caps, sky="clear")
+    st = sky_steering(caps, sample_captures(space.images), sky="clear")
+    rng = np.random.default_rng(cfg.seed + 15)
+    pool = np.flatnonzero(weather.sun_up & (weather.zenith < 84.0))
+    picks = rng.choice(pool, DOME_HOURS[0] if cfg.quick else DOME_HOURS[1], replace=False)
+    B = space.images.astype(np.float64)
+    errs = {"sky only": [], "sky + direct sun": []}
+    for r in picks:
+        try:
+            sky = weather.sky(int(r), units="radiance", warn=False)
+        except Exception:       # no valid Perez sky for this hour
+            continue
+        s = np.array(sky.sun)
+        for case, e_sun in (("sky only", 0.0), ("sky + direct sun", sky.sun_irradiance)):
+            target = sky_coefficients(sky, s, degree=st.degree, sun_irradiance=e_sun)
+            alpha = sky_alpha(st.coeffs, target, st.prior, degree=st.degree)[0]
+            est = np.tensordot(alpha, B, axes=1)
+            truth = dome.under(sky, s, sun_irradiance=e_sun)
+            errs[case].append(float(np.sqrt(np.mean((est - truth) ** 2) / np.mean(truth ** 2))))
+    rows = []
+    for case, e in errs.items():
+        progress(f"  weather: sky steering vs the dome, {case} …")
+        rows.append({"bench": "weather", "case": f"sky steering vs the dome, Perez {case}",
+                     "storage": "float64", "method": "sky steering, 25 clear-sky captures",
+                     "seconds": None, "max_rel_error": None, "hours": len(e),
+                     "rel_rms_median": float(np.median(e)), "rel_rms_max": float(np.max(e)),
+                     "note": f"weather: sky steering of Perez {case} vs the dome, {len(e)} hours: "
+                             f"median {100 * np.median(e):.2f}%, worst {100 * np.max(e):.2f}%"})
     return rows
