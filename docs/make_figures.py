@@ -416,7 +416,7 @@ def year_figure(path: Path = IMAGES / YEAR_PICTURE) -> dict:
     ax2.set_title(f"per day, against the weather file (r = {corr:.3f})", fontsize=9)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
     plt.close(fig)
     print(f"wrote {path.relative_to(DOCS.parent)}; {int(ww.valid.sum())} daylight hours, "
           f"daily correlation with GHI {corr:.3f}", file=sys.stderr)

@@ -78,6 +78,21 @@ def _skies(weather, rows, units):
     return skies
 
 
+def _warn_limits(weather, rows, skies) -> None:
+    """One warning for the hours whose ε or Δ was limited, one for daylight hours without a sky."""
+    import warnings
+
+    limited = sum(1 for s in skies if s is not None and s.limited)
+    lost = sum(1 for r, s in zip(rows, skies) if s is None and weather.sun_up[r])
+    if limited:
+        warnings.warn(f"{limited} of {len(skies)} hours: Perez ε or Δ outside the model's range, "
+                      "limited to it (each sky's 'limited' says which)", RendspaceWarning,
+                      stacklevel=3)
+    if lost:
+        warnings.warn(f"{lost} daylight hours have no valid Perez sky (b ≥ 0): weights 0, "
+                      "valid False", RendspaceWarning, stacklevel=3)
+
+
 def weather_weights(space, weather, rows=None, *, units: str = "luminance", sky="clear",
                     degree: int = SKY_DEGREE, capture_sun_irradiance: float = 0.0,
                     capture_zenith: float = 1.0, noise=None,
@@ -112,6 +127,7 @@ def weather_weights(space, weather, rows=None, *, units: str = "luminance", sky=
                          f"{capture_zenith!r}")
     skies = _skies(weather, r, units)
     valid = np.array([s is not None for s in skies])
+    _warn_limits(weather, r, skies)
     W = np.zeros((len(r), space.n_lights))
     if has_patch_lights(space):
         sub, order = _patch_map(space)
@@ -215,11 +231,15 @@ def hourly_statistics(space, W, *, mask=None, valid=None, block_hours: int = BLO
         Y = np.empty((N, p.size), np.float32)
         for n in range(N):                                  # one light at a time: no copy
             Y[n] = flat[n, p].astype(np.float64) @ y
+        buf = np.empty((min(block_hours, T), p.size), np.float32)
         for t0 in range(0, T, block_hours):
-            V = W32[t0:t0 + block_hours] @ Y                # (block, chunk)
-            total[t0:t0 + block_hours] += V.sum(axis=1, dtype=np.float64)
-            lo[t0:t0 + block_hours] = np.minimum(lo[t0:t0 + block_hours], V.min(axis=1))
-            hi[t0:t0 + block_hours] = np.maximum(hi[t0:t0 + block_hours], V.max(axis=1))
+            sl = slice(t0, min(t0 + block_hours, T))
+            V = buf[: sl.stop - t0]
+            np.matmul(W32[sl], Y, out=V)                    # (block, chunk), one buffer
+            total[sl] += V.sum(axis=1, dtype=np.float64)
+            lo[sl] = np.minimum(lo[sl], V.min(axis=1))
+            hi[sl] = np.maximum(hi[sl], V.max(axis=1))
+        del buf, Y, V
     mean = total / pix.size
     if not (np.all(np.isfinite(mean[ok])) and np.all(np.isfinite(hi[ok]))):
         import warnings

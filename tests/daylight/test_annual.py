@@ -146,6 +146,7 @@ def test_hourly_statistics_memory_is_bounded(rng):
     space = RenderingSpace(rng.random((N, H, W, 3), dtype=np.float32),
                            [f"l{i}" for i in range(N)])
     Wt = rng.random((T, N))
+    hourly_statistics(space, Wt[:1])          # imports (colour-science's tables) before tracing
     tracemalloc.start()
     hourly_statistics(space, Wt, block_hours=256, chunk_pixels=4096)
     _, peak = tracemalloc.get_traced_memory()
@@ -171,3 +172,16 @@ def test_hourly_statistics_bad_input(rng):
         args = {"W": W} | kw
         with pytest.raises(InputError, match=match):
             hourly_statistics(space, args.pop("W"), **args)
+
+
+def test_limited_hours_are_warned_once(tmp_path):
+    from rendspace_photo.errors import RendspaceWarning
+
+    rows = june_day()
+    rows[12] = rows[12][:3] + (900.0, 1.0, 8.0)          # ε ≈ 10³, Δ ≈ 10⁻³: both outside
+    w = read_weather(write_epw(tmp_path / "lim.epw", rows))
+    space, _, _ = _sensor_space()
+    with pytest.warns(RendspaceWarning, match="1 of 24 hours"):
+        ww = weather_weights(space, w)
+    assert ww.skies[12].limited == ("epsilon", "delta") and ww.skies[12].delta == 0.01
+    assert sum(1 for s in ww.skies if s is not None and s.limited) == 1
