@@ -12,8 +12,8 @@ efficacies (:mod:`.perez`).
 ``hour_of_year`` numbers the rows from 1 (8760 in a typical year): hour 1 is January 1st,
 00:00–01:00 local standard time. An hour has daylight (``sun_up``) when the sun is above the
 horizon at its middle and some irradiance was measured; its Perez parameters ``ε`` and ``Δ``
-(NaN otherwise) are those of :func:`.perez.sky_clearness` and :func:`.perez.sky_brightness`
-before the model's limits.
+(NaN otherwise; ``ε = inf`` where only direct light was measured) are those of
+:func:`.perez.sky_clearness` and :func:`.perez.sky_brightness` before the model's limits.
 """
 from __future__ import annotations
 
