@@ -727,7 +727,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "against numpy lstsq and scipy NNLS; sun recovery against noise; "
                        "steering and daylight coefficients against the dome truth; the capture "
                        "planner against naive spreads; ingest against LibRaw's own decode; "
-                       "alignment's resampling of static and moved frames.")
+                       "alignment's resampling of static and moved frames; a weather year's "
+                       "hourly statistics against a relight loop.")
     s.add_argument("--quick", action="store_true", help="small sizes (CI)")
     s.add_argument("--lights", type=int, default=None, help="basis size N (default 16)")
     s.add_argument("--megapixels", type=float, default=None, help="image size (default 4)")
