@@ -139,7 +139,7 @@ def _dome_rows(cfg: BenchConfig, weather, progress) -> list[dict]:
     pool = np.flatnonzero(weather.sun_up & (weather.zenith < 84.0))
     picks = rng.choice(pool, DOME_HOURS[0] if cfg.quick else DOME_HOURS[1], replace=False)
     B = space.images.astype(np.float64)
-    errs = {"sky only": [], "sky + direct sun": []}
+    errs: dict[str, list[float]] = {"sky only": [], "sky + direct sun": []}
     for r in picks:
         try:
             sky = weather.sky(int(r), units="radiance", warn=False)

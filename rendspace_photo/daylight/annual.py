@@ -138,8 +138,8 @@ def weather_weights(space, weather, rows=None, *, units: str = "luminance", sky=
                                                nodes=nodes, sun_irradiance=s.sun_irradiance)
         return WeatherWeights(rows=r, W=W, valid=valid, method="daylight coefficients",
                               units=units, skies=tuple(skies), steering={})
-    idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
-    if not idx:
+    idx = np.array([i for i, k in enumerate(space.kinds) if k == "sun"], dtype=np.int64)
+    if not idx.size:
         raise InputError("the space has neither sky-patch lights nor sun captures: a weather "
                          "file has nothing to weight")
     caps = np.array([space.lights[i].direction for i in idx], dtype=np.float64)

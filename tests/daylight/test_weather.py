@@ -176,3 +176,14 @@ def test_the_reader_does_not_modify_the_file(tmp_path):
     before = p.read_bytes(), os.stat(p).st_mtime_ns
     read_weather(p)
     assert (p.read_bytes(), os.stat(p).st_mtime_ns) == before
+
+
+def test_missing_dew_point_takes_gendaylit_default(tmp_path):
+    """EPW's missing dew point (99.9) is NaN here; the sky then takes W = 2 cm (gendaylit's
+    default dew point 10.97 °C), recorded on the sky."""
+    rows = [r[:5] + (99.9,) for r in june_day()]
+    w = read_weather(write_epw(tmp_path / "nodew.epw", rows))
+    assert np.all(np.isnan(w.dew_point))
+    assert w.sky(12).water == pytest.approx(2.0, abs=1e-6)
+    wet = read_weather(write_epw(tmp_path / "dew.epw", june_day()))
+    assert wet.sky(12).water == pytest.approx(float(pz.precipitable_water(8.0)))

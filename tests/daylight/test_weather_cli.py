@@ -112,3 +112,18 @@ def test_weather_output_rules(tmp_path, cli, epw, patch_space):
                "--force").code == 0 and sha(out) != first
     assert_clean_error(cli("daylight", patch_space, "--weather", epw, "--hour-of-year", 13,
                            "-o", epw, "--force"), contains="input")
+
+
+@pytest.mark.slow
+def test_weather_tmy3_through_the_cli(tmp_path, cli, patch_space):
+    """A real TMY3 file (pvlib's Greensboro sample): 21 June, 12:00–13:00 local standard time."""
+    from tests.daylight.test_weather import _tmy3_path
+
+    out = tmp_path / "g.exr"
+    row = 171 * 24 + 13
+    res = cli("daylight", patch_space, "--weather", _tmy3_path(), "--hour-of-year", row, "-o",
+              out, "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["weather"]["format"] == "tmy3" and rep["weather"]["hours"] == 8760
+    assert rep["time"].endswith("12:30:00-05:00") and rep["sun"]["zenith"] < 20
