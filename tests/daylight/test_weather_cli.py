@@ -127,3 +127,17 @@ def test_weather_tmy3_through_the_cli(tmp_path, cli, patch_space):
     rep = json.loads(res.out)
     assert rep["weather"]["format"] == "tmy3" and rep["weather"]["hours"] == 8760
     assert rep["time"].endswith("12:30:00-05:00") and rep["sun"]["zenith"] < 20
+
+
+def test_weather_overflow_writes_nothing(tmp_path, cli, epw):
+    """Patch images near float32's maximum times a sky of thousands of cd/m² overflow: refused."""
+    space, _, _ = _sensor_space()
+    big = np.full(space.images.shape, 1e36, np.float32)
+    from rendspace_photo.space import RenderingSpace
+
+    p = tmp_path / "big.exr"
+    save_space(RenderingSpace(big, space.names, lights=space.lights), p, storage="float")
+    out = tmp_path / "inf.exr"
+    res = cli("daylight", p, "--weather", epw, "--hour-of-year", 13, "-o", out)
+    assert_clean_error(res, contains="non-finite")
+    assert not out.exists()
