@@ -161,3 +161,62 @@ def sun_capture_space(imgs, caps, extra=None):
 
 def sky_images(u, T, dirs, sky):
     return np.stack([T @ sky.radiance(u, s) for s in dirs])
+
+
+# --- weather files (EPW) and sky-patch sensors -----------------------------------------------
+_HEADER = [
+    "LOCATION,Testville,CO,USA,TEST,999999,{lat},{lon},{tz},{elev}",
+    "DESIGN CONDITIONS,0",
+    "TYPICAL/EXTREME PERIODS,0",
+    "GROUND TEMPERATURES,0",
+    "HOLIDAYS/DAYLIGHT SAVING,No,0,0,0",
+    "COMMENTS 1,written by the rendspace tests",
+    "COMMENTS 2,",
+    "DATA PERIODS,1,1,Data,Sunday, 1/ 1,12/31",
+]
+
+
+def write_epw(path, rows, *, lat=40.0, lon=-105.0, tz=-7.0, elev=1600.0):
+    """An EPW file: 8 header lines, then one line of 35 fields per ``(month, day, hour, dni,
+    dhi, dew point)`` row (EnergyPlus Auxiliary Programs, "Weather Converter", data fields
+    1–35; missing fields carry their documented "missing" codes)."""
+    lines = [h.format(lat=lat, lon=lon, tz=tz, elev=elev) for h in _HEADER]
+    for month, day, hour, dni, dhi, dew in rows:
+        ghi = dhi + dni * 0.5
+        fields = [2026, month, day, hour, 0, "?9?9?9?9E0?9?9?9?9?9?9?9?9?9?9?9?9?9?9?9*9*9?9?9?9",
+                  20.0, dew, 50, 84000, 9999, 9999, 300, ghi, dni, dhi, 999999, 999999, 999999,
+                  9999, 180, 2.0, 5, 5, 9999, 99999, 9, 999999999, 999, 0.999, 999, 99, 999,
+                  999, 99]
+        assert len(fields) == 35
+        lines.append(",".join(str(f) for f in fields))
+    Path(path).write_text("\n".join(lines) + "\n")
+    return Path(path)
+
+
+def june_day(dni_noon=800.0, dhi_noon=100.0):
+    """24 rows of June 21: irradiance between 06:00 and 19:00 local, a bell around noon."""
+    rows = []
+    for h in range(1, 25):
+        f = max(0.0, np.cos((h - 12.5) / 7.0 * np.pi / 2))
+        on = 6 < h <= 19
+        rows.append((6, 21, h, round(dni_noon * f, 1) if on else 0.0,
+                     round(dhi_noon * (0.3 + 0.7 * f), 1) if on else 0.0, 8.0))
+    return rows
+
+
+def sensor_space(subdivision="tregenza", lamp=False):
+    """One horizontal sensor pixel: patch i's image is ``∫_{P_i} cos ζ dω`` (exact)."""
+    from rendspace_photo.daylight.coefficients import patch_lights
+    from rendspace_photo.daylight.patches import get_subdivision
+
+    sub = get_subdivision(subdivision)
+    b = sub.bounds
+    E = (b[:, 3] - b[:, 2]) * (np.sin(b[:, 1]) ** 2 - np.sin(b[:, 0]) ** 2) / 2
+    names, lights = patch_lights(subdivision)
+    B = np.repeat(E[:, None, None, None], 3, axis=3).astype(np.float32)
+    names = list(names)
+    if lamp:
+        B = np.concatenate([B, np.ones((1, 1, 1, 3), np.float32)])
+        names.append("lamp")
+        lights.append(LightInfo())
+    return RenderingSpace(B, names, lights=lights), sub, E

@@ -110,6 +110,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import startup as _startup  # noqa: F401
     from . import animation as _animation  # noqa: F401
     from . import scale as _scale  # noqa: F401
+    from . import weather as _weather  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,
