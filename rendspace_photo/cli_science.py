@@ -56,6 +56,15 @@ def _parse_cloudiness(text, *, allow_fit=False):
     return check_cloudiness(value)
 
 
+def _other_lights(set_args, sky_weights, why: str) -> dict:
+    """``--set`` weights for the lights the sky does not weight; a clash is refused."""
+    sets = _parse_sets(set_args)
+    clash = [k for k in sets if k in sky_weights]
+    if clash:
+        raise InputError(f"{', '.join(clash[:3])}: {why}, --set takes the other lights")
+    return sets
+
+
 def _write_json(path, obj, *, force):
     from .io.atomic import atomic_output
 
@@ -436,12 +445,7 @@ def _weather_frame(args, cloudiness) -> int:
                          f"ε {weather.epsilon[row]:.3g}, Δ {weather.delta[row]:.3g}")
     sky = ww.skies[0]
     weights = {n: float(w) for n, w in zip(space.names, ww.W[0]) if w != 0.0}
-    sets = _parse_sets(args.set)
-    clash = [k for k in sets if k in weights]
-    if clash:
-        raise InputError(f"{', '.join(clash[:3])}: weighted by the weather's sky, --set takes "
-                         "the other lights")
-    weights.update(sets)
+    weights.update(_other_lights(args.set, weights, "weighted by the weather's sky"))
     if sky.limited:
         print(f"warning: Perez {' and '.join(sky.limited)} limited to the model's range",
               file=sys.stderr)
@@ -517,12 +521,7 @@ def _daylight_coefficients(args, space, s, sun, cloudiness) -> int:
                            sun_irradiance=args.sun_irradiance)[0]
     patches = [n for n, info in zip(space.names, space.lights) if "patch" in info.extra]
     weights = {n: float(W[space.index(n)]) for n in patches}
-    sets = _parse_sets(args.set)
-    clash = [k for k in sets if k in weights]
-    if clash:
-        raise InputError(f"{', '.join(clash[:3])}: sky patches are weighted by the sky, --set "
-                         "takes the other lights")
-    weights.update(sets)
+    weights.update(_other_lights(args.set, weights, "sky patches are weighted by the sky"))
     image = relight(space, weights, only=list(weights), exposure=args.exposure)
     rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
     sub = space.lights[space.index(patches[0])].extra.get("subdivision", "tregenza")

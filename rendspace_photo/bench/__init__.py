@@ -15,7 +15,8 @@ import platform
 import time
 from dataclasses import dataclass
 
-__all__ = ["BenchConfig", "register", "run_bench", "format_bench", "best_time", "BENCHES"]
+__all__ = ["BenchConfig", "register", "run_bench", "format_bench", "best_time", "traced_peak",
+           "BENCHES"]
 
 #: name → function(config, progress) -> list of row dicts.
 BENCHES: dict = {}
@@ -38,6 +39,20 @@ def register(name: str):
         BENCHES[name] = fn
         return fn
     return deco
+
+
+def traced_peak(fn):
+    """``(fn(), peak)``: the result and the most memory [MB] Python held at once during the
+    call (``tracemalloc``; numpy buffers included, C libraries' own buffers not)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        out = fn()
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return out, peak / 1e6
 
 
 def best_time(fn, repeats: int) -> float:

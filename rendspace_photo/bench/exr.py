@@ -19,32 +19,17 @@ against the light-group images written (0: both are exact).
 from __future__ import annotations
 
 import tempfile
-import tracemalloc
-from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 
-from . import BenchConfig, best_time, register
+from . import BenchConfig, best_time, register, traced_peak
 
 __all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS"]
 
 #: Image size caps of the bench [MP]: the file holds 26 + 3·lights float channels.
 MAX_MEGAPIXELS = 0.5
 QUICK_MEGAPIXELS = 0.02
-
-_T = TypeVar("_T")
-
-
-def _peak(fn: Callable[[], _T]) -> tuple[_T, float]:
-    tracemalloc.start()
-    try:
-        out = fn()
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    return out, peak / 1e6
 
 
 def _by_hand(path, groups):
@@ -89,7 +74,7 @@ def bench_exr(cfg: BenchConfig, progress) -> list[dict]:
                            ("OpenImageIO read_image + numpy", theirs)):
             progress(f"  exr: {method} …")
             seconds = best_time(fn, cfg.repeats)
-            out, peak = _peak(fn)
+            out, peak = traced_peak(fn)
             err = max(float(np.max(np.abs(out[g] - truth[g]))) for g in groups) / scale
             rows.append({"bench": "exr", "case": case, "storage": "float", "method": method,
                          "seconds": seconds, "max_rel_error": err,

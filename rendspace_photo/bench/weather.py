@@ -27,12 +27,11 @@ the largest memory held at once (:mod:`tracemalloc`).
 """
 from __future__ import annotations
 
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
-from . import BenchConfig, best_time, register
+from . import BenchConfig, best_time, register, traced_peak
 
 __all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "QUICK_DAYS", "DOME_HOURS"]
 
@@ -43,16 +42,6 @@ QUICK_MEGAPIXELS = 0.003
 QUICK_DAYS = 10
 #: Hours of the dome accuracy rows (quick, full).
 DOME_HOURS = (6, 40)
-
-
-def _peak(fn):
-    tracemalloc.start()
-    try:
-        out = fn()
-        _, peak = tracemalloc.get_traced_memory()
-    finally:
-        tracemalloc.stop()
-    return out, peak / 1e6
 
 
 def _tmy3() -> Path:
@@ -116,7 +105,7 @@ def bench_weather(cfg: BenchConfig, progress) -> list[dict]:
                        ("relight per hour + luminance", loop)):
         progress(f"  weather: {method} …")
         seconds = best_time(fn, 1 if not cfg.quick else cfg.repeats)
-        out, peak = _peak(fn)
+        out, peak = traced_peak(fn)
         rows.append({"bench": "weather", "case": case, "storage": "float32", "method": method,
                      "seconds": seconds, "max_rel_error": float(np.max(np.abs(out - ref)) / scale),
                      "peak_mb": peak, "daylight_hours": int(valid.sum())})
