@@ -70,6 +70,11 @@ def test_relight_streams_within_the_budget(big, budget, weights):
     lazy = load_space(path)
     assert lazy.is_lazy and lazy.nbytes() > 6 * budget
     with memory_limit(budget):
+        # numba loads a kernel's cached code on its first call in a process, and that Python
+        # allocation is traced: in a fresh process (a fresh clone's CI) it reached 8–10 MB.
+        # Warm the streamed path on another opening of the file; the measured call then holds
+        # only what the relight itself allocates.
+        relight(load_space(path), weights)
         got, peak = _peak(lambda: relight(lazy, weights))
     # aligned blocks (a tile is 2048 px = 8/3 rows here: 8 rows hold whole tiles): bit for bit
     np.testing.assert_array_equal(got, ref)
