@@ -127,6 +127,19 @@ def request(url, method, path, body=None, *, headers=None, raw=None):
     return out
 
 
+def held_out_suns():
+    """Test suns for steering on the dome: a mirrored 40-point Fibonacci spiral (not the
+    capture spiral), above 6° altitude."""
+    d = fibonacci_hemisphere(40) @ np.diag([1.0, -1.0, 1.0])
+    return d[d[:, 2] > np.sin(np.radians(6))]
+
+
+def rel_rms(a, b):
+    """Relative RMS error of each image of ``a`` against ``b`` (first axis: images)."""
+    a, b = a.reshape(len(a), -1), b.reshape(len(b), -1)
+    return np.sqrt(((a - b) ** 2).mean(axis=1)) / np.sqrt((b ** 2).mean(axis=1))
+
+
 # --- the analytic daylight scene (paper §6) ---------------------------------------------------
 def fib(n):
     """n points on the upper hemisphere (Fibonacci spiral), a well-spread capture set."""

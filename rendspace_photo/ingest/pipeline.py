@@ -34,7 +34,7 @@ import numpy as np
 
 from ..directions import unit_vectors
 from ..errors import InputError, ShapeError, param
-from ..errors import warn as _warn
+from ..errors import warn
 from ..space import LightInfo, RenderingSpace
 from ..io.images import read_codes
 from .frames import RawPrefetch, decode_frame, is_display
@@ -157,7 +157,7 @@ def light_name_of(stem: str) -> str:
 
 # --- frames -----------------------------------------------------------------------------------
 # --- stages -----------------------------------------------------------------------------------
-def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
+def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
     """Per-file metadata and exposures; the policy checks happen before any pixel is decoded
     (:func:`.metadata.resolve_exposures`: all frames together)."""
     metas: dict = {}
@@ -183,13 +183,13 @@ def _metadata(plan: IngestPlan, notice) -> tuple[dict, dict]:
     return metas, resolve_exposures(frames, brackets=brackets, linear=linear)
 
 
-def _camera_space(plan: IngestPlan, metas: dict, notice) -> IngestPlan:
+def _camera_space(plan: IngestPlan, metas: dict) -> IngestPlan:
     """Decode in camera space when a RAW frame has no colour matrix and none is given."""
     bare = [path for (_, path), m in metas.items() if m.get("colour_matrix") is False]
     if not bare or plan.colour_space == "camera" or plan.camera_matrix is not None:
         return plan
     names = ", ".join(Path(b).name for b in bare[:3]) + (" …" if len(bare) > 3 else "")
-    notice(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
+    warn(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
            f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
            f"of {plan.colour_space}; give the camera RGB → XYZ matrix (--camera-matrix, "
            "manifest camera_matrix) to decode in a working space")
@@ -329,7 +329,7 @@ def _exr_left_out(refs: dict) -> dict:
 
 
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
-                first: dict, secs: dict, warn, tick, exr_refs=None, canvas=None,
+                first: dict, secs: dict, tick, exr_refs=None, canvas=None,
                 exr_reader=None) -> tuple[np.ndarray, dict]:
     """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
     frames, levels, exps, infos = [], [], [], []
@@ -462,14 +462,13 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
         :func:`rendspace_photo.errors.collect_warnings`.
     """
     plan.validate()
-    notice = warn = _warn
     for note in plan.notes:
         warn(note)
     secs = dict.fromkeys(STAGES, 0.0)
     t = time.perf_counter()
     with libraw_messages() as caught:
-        metas, exposures = _metadata(plan, notice)
-        plan = _camera_space(plan, metas, notice)
+        metas, exposures = _metadata(plan)
+        plan = _camera_space(plan, metas)
         exr_refs, canvas = _exr_frames(plan)
         wb, wb_source = _white_balance(plan, metas)
         response, response_source = _response(plan, exposures)
@@ -499,7 +498,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
             for li in plan.lights:
                 image, entry = _read_light(li, plan=plan, wb=wb, response=response,
                                            prefetch=prefetch, exposures=exposures,
-                                           ref_exp=ref_exp, first=first, secs=secs, warn=warn,
+                                           ref_exp=ref_exp, first=first, secs=secs,
                                            tick=tick, exr_refs=exr_refs, canvas=canvas,
                                            exr_reader=exr_reader)
                 images[li.name] = image

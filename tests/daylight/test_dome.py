@@ -10,6 +10,7 @@ from rendspace_photo.daylight.patches import get_subdivision
 from rendspace_photo.daylight.sky import SKY_NAMES
 from rendspace_photo.errors import InputError
 from rendspace_photo.relight import relight
+from tests.helpers import held_out_suns, rel_rms
 
 KERNEL = 145 * 2.0 ** -24   # float32 kernel over 145 patch images vs the float64 truth (of max)
 EXACT = 1e-6                # float32 rounding of a steering that is exact (of the image max)
@@ -29,16 +30,6 @@ def patches(dome):
     from rendspace_photo._fixtures.dome import patch_space
 
     return patch_space(dome)
-
-
-def _held_out():
-    d = fibonacci_hemisphere(40) @ np.diag([1.0, -1.0, 1.0])   # not the capture spiral
-    return d[d[:, 2] > np.sin(np.radians(6))]
-
-
-def _rel_rms(a, b):
-    a, b = a.reshape(len(a), -1), b.reshape(len(b), -1)
-    return np.sqrt(((a - b) ** 2).mean(axis=1)) / np.sqrt((b ** 2).mean(axis=1))
 
 
 def test_dome_images_and_geometry(dome):
@@ -96,15 +87,15 @@ def steering(dome):
 
     caps = fibonacci_hemisphere(25)
     space = sun_capture_space(dome, caps, sky="clear")
-    suns = _held_out()
+    suns = held_out_suns()
     truth = dome.under("clear", suns)
     C = space.images.reshape(25, -1).astype(np.float64)
     coef, *_ = np.linalg.lstsq(C.T, truth.reshape(len(suns), -1).T, rcond=None)
-    oracle = _rel_rms((coef.T @ C).reshape(truth.shape), truth)
+    oracle = rel_rms((coef.T @ C).reshape(truth.shape), truth)
     err = {}
     for k in ORDERS:
         W, _ = steering_matrix(space, suns, sky="clear", order=k)
-        err[k] = _rel_rms((W @ C).reshape(truth.shape), truth)
+        err[k] = rel_rms((W @ C).reshape(truth.shape), truth)
     return space, caps, err, oracle
 
 

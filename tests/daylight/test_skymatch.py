@@ -9,6 +9,7 @@ from rendspace_photo.daylight.skymatch import (RIDGES, SkyPrior, frequency_weigh
                                                sky_alpha, sky_coefficients, sky_steering)
 from rendspace_photo.daylight.steer import basis_functions
 from rendspace_photo.errors import InputError
+from tests.helpers import held_out_suns, rel_rms
 
 QUAD = 1e-12     # Gauss–Legendre in u_z × uniform azimuth: exact for these low-degree integrands
 EXACT = 1e-10    # identities of the weights (float64, eigen-solve of a ≤ 25 × 25 system)
@@ -20,16 +21,6 @@ def dome():
     from rendspace_photo._fixtures.dome import render_dome
 
     return render_dome(width=96, height=72)      # the bench's size: one cache entry
-
-
-def _held_out():
-    d = fibonacci_hemisphere(40) @ np.diag([1.0, -1.0, 1.0])   # not the capture spiral
-    return d[d[:, 2] > np.sin(np.radians(6))]
-
-
-def _rel_rms(a, b):
-    a, b = a.reshape(len(a), -1), b.reshape(len(b), -1)
-    return np.sqrt(((a - b) ** 2).mean(axis=1)) / np.sqrt((b ** 2).mean(axis=1))
 
 
 def test_coefficients_of_the_overcast_sky_and_the_sun():
@@ -91,12 +82,12 @@ def test_beats_the_paper_on_the_dome(dome, n, order):
 
     caps = fibonacci_hemisphere(n)
     space = sun_capture_space(dome, caps)
-    suns = _held_out()
+    suns = held_out_suns()
     truth = dome.under("clear", suns)
     C = space.images.reshape(n, -1).astype(np.float64)
     W, _ = steering_matrix(space, suns, order=order)
-    paper = _rel_rms(W @ C, truth)
-    sky = _rel_rms(sky_steering(caps, space.images).alpha(suns) @ C, truth)
+    paper = rel_rms(W @ C, truth)
+    sky = rel_rms(sky_steering(caps, space.images).alpha(suns) @ C, truth)
     # the goal of issue 14; measured 0.50 (16) and 0.63 (25) on the bench's 60 suns
     assert np.median(sky) <= 0.7 * np.median(paper)
     assert sky.max() < paper.max()
@@ -133,15 +124,15 @@ def test_noise_is_estimated_and_damped(dome):
     st = sky_steering(caps, noisy)
     # λ on a grid of decades: σ̂ = √(λ σ̂_T²) is within √10 of the truth
     assert sigma / np.sqrt(10) < st.prior.noise_rms < sigma * np.sqrt(10)
-    suns = _held_out()
+    suns = held_out_suns()
     truth = dome.under("clear", suns)
     bare = sky_steering(caps, power=st.prior.power)           # the float32 floor as ridge
-    e_est = np.median(_rel_rms(st.alpha(suns) @ noisy, truth))
-    e_bare = np.median(_rel_rms(bare.alpha(suns) @ noisy, truth))
+    e_est = np.median(rel_rms(st.alpha(suns) @ noisy, truth))
+    e_bare = np.median(rel_rms(bare.alpha(suns) @ noisy, truth))
     assert e_est < 0.7 * e_bare                                # measured 0.44
     known = sky_steering(caps, noisy, noise_rms=sigma)
     assert known.prior.chosen == "likelihood, noise given"
-    assert np.median(_rel_rms(known.alpha(suns) @ noisy, truth)) < 0.7 * e_bare
+    assert np.median(rel_rms(known.alpha(suns) @ noisy, truth)) < 0.7 * e_bare
 
 
 def test_frequency_weights():
