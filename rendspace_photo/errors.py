@@ -144,9 +144,10 @@ def warn(message: str, *, stacklevel: int = 2) -> None:
     """Tell the caller something about a usable result: the one way the package warns.
 
     ``warnings.warn(message, RendspaceWarning)``; the command line prints each as one
-    ``warning: …`` line and lists them in its JSON reports (:func:`collect_warnings`).
+    ``warning: …`` line and lists them in its JSON reports (:func:`collect_warnings`). A
+    :func:`param` in ``message`` reads as the library's parameter name.
     """
-    _warnings.warn(message, RendspaceWarning, stacklevel=stacklevel + 1)
+    _warnings.warn(render(message), RendspaceWarning, stacklevel=stacklevel + 1)
 
 
 @contextlib.contextmanager

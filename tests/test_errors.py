@@ -75,3 +75,12 @@ def test_the_command_line_names_its_options(cli, tmp_path):
     res = cli("sun", "--lat", "45", "--lon", "7", "--time", "2026-06-21T12:00:00+02:00",
               "--delta-t", "1e9")
     assert res.code == 2 and "--delta-t" in res.err and "delta_t" not in res.err
+
+
+def test_warnings_read_as_text_and_are_collected_in_order():
+    from rendspace_photo.errors import collect_warnings, warn
+
+    with collect_warnings() as said:
+        warn(f"give {param('camera_matrix')} to decode in a working space")
+        warn("second")
+    assert said == ["give camera_matrix to decode in a working space", "second"]

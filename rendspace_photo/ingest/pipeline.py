@@ -190,9 +190,9 @@ def _camera_space(plan: IngestPlan, metas: dict) -> IngestPlan:
         return plan
     names = ", ".join(Path(b).name for b in bare[:3]) + (" …" if len(bare) > 3 else "")
     warn(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
-           f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
-           f"of {plan.colour_space}; give the camera RGB → XYZ matrix (--camera-matrix, "
-           "manifest camera_matrix) to decode in a working space")
+         f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
+         f"of {plan.colour_space}; give the camera RGB → XYZ matrix ({param('camera_matrix')}, "
+         "also a manifest key) to decode in a working space")
     return dataclasses.replace(plan, colour_space="camera")
 
 
