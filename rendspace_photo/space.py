@@ -157,7 +157,7 @@ class RenderingSpace:
         if self._lazy is not None and arr.dtype not in (np.float16, np.float32):
             raise ShapeError("a lazy basis must be float16 or float32",
                              expected="float32|float16", actual=str(arr.dtype))
-        if arr.dtype == np.float64 or arr.dtype.itemsize > 4:
+        if isinstance(arr, np.ndarray) and (arr.dtype == np.float64 or arr.dtype.itemsize > 4):
             with np.errstate(over="ignore"):
                 arr32 = arr.astype(np.float32)
             if np.isinf(arr32).sum() > np.isinf(arr).sum():
@@ -237,6 +237,7 @@ class RenderingSpace:
         (relight, fit, info, daylight, the mixer) read :attr:`basis` in blocks instead.
         """
         if self._images is None:
+            assert self._lazy is not None, "the constructor keeps the images or a lazy basis"
             from .budget import current_budget, format_bytes
 
             budget = current_budget()
@@ -306,7 +307,7 @@ class RenderingSpace:
     @property
     def shape(self) -> tuple[int, int]:
         """Image size ``(H, W)`` [px]."""
-        return self._shape[1:3]
+        return self._shape[1], self._shape[2]
 
     @property
     def n_bands(self) -> int:

@@ -498,6 +498,6 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
             del blk, flat
         for t in range(T):
             out = np.empty(L, np.float32)
-            if os.preadv(fd, [memoryview(out).cast("B")], 4 * t * L) != frame:
+            if os.preadv(fd, [out.data.cast("B")], 4 * t * L) != frame:
                 raise OSError("the temporary frame file was cut short")
             yield out.reshape(shape)

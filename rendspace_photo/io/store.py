@@ -199,13 +199,14 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
     N, C = len(names), len(bands)
     from .lazy import LazyBasis
 
-    basis = LazyBasis(path, [pos[c] for c in want], (N, spec.height, spec.width, C),
-                      np.float16 if meta["storage"] == "half" else np.float32,
-                      allow_nonfinite=allow_nonfinite)
+    opened = LazyBasis(path, [pos[c] for c in want], (N, spec.height, spec.width, C),
+                       np.float16 if meta["storage"] == "half" else np.float32,
+                       allow_nonfinite=allow_nonfinite)
+    basis: LazyBasis | np.ndarray = opened
     if not lazy:
-        basis = _read_whole(basis, path)
+        basis = _read_whole(opened, path)
     else:   # the last rows are the last chunk written: a truncated file fails here, cheaply
-        basis.read_rows(spec.height - 1, spec.height, check_finite=False)
+        opened.read_rows(spec.height - 1, spec.height, check_finite=False)
     space = RenderingSpace(basis, names, lights=meta["lights"],
                            colour_space=meta["colour_space"], bands=bands,
                            provenance=meta.get("provenance"), allow_nonfinite=allow_nonfinite)

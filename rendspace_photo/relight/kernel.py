@@ -98,6 +98,7 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     N = images.shape[0]
     flat = np.ascontiguousarray(images).reshape(N, -1)
     tile, n_tiles = tile_layout(images.shape[-1], flat.shape[1])
+    mask: np.unsignedinteger   # the bits below the sign, as wide as the values
     if flat.dtype == np.float16:
         bits, mask = flat.view(np.uint16), np.uint16(0x7FFF)
     else:
@@ -426,7 +427,7 @@ def weighted_sum(
         raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
     M = Wt.shape[1]
     tile, n_tiles = tile_layout(C, B.shape[1])
-    live = Wt.reshape(N, -1).any(axis=1)
+    live = np.asarray(Wt.reshape(N, -1).any(axis=1))   # (N,) bool (the stubs allow a scalar)
     if activity is None:
         active = np.repeat(live[:, None], n_tiles, axis=1)
     else:
