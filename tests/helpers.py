@@ -114,6 +114,18 @@ def write_video(path, codes, *, fourcc="mp4v", fps=10.0):
     return Path(path)
 
 
+def failing_ffmpeg(monkeypatch):
+    """Make io.video's FFmpeg exit at once with its own message (an option it does not know)."""
+    from rendspace_photo.io import video
+
+    real = video.ffmpeg_command
+
+    def cmd(tmp, **kw):
+        c = real(tmp, **kw)
+        return c[:1] + ["-no-such-option"] + c[1:]
+    monkeypatch.setattr(video, "ffmpeg_command", cmd)
+
+
 def request(url, method, path, body=None, *, headers=None, raw=None):
     u = urlsplit(url)
     c = http.client.HTTPConnection(u.hostname, u.port, timeout=30)

@@ -113,7 +113,7 @@ def test_animation_and_kernel_rows(result):
     """The issue-13 rows are there, side by side with their alternatives (times not tested)."""
     anim = {r["method"]: r for r in result["rows"] if r["bench"] == "animation"}
     assert set(anim) == {"render_day", "from memory, parallel", "from memory, sequential",
-                         "0.1.0 path"}
+                         "from memory, OpenCV mp4v", "0.1.0 path"}
     assert anim["from memory, parallel"]["ratio_to_memory"] == 1.0
     assert all(r["frames"] == anim["render_day"]["frames"] > 1 for r in anim.values())
     rel = [r for r in result["rows"] if r["bench"] == "relight"]

@@ -6,9 +6,11 @@ an MP4, by:
 
 * ``render_day`` — the library call behind ``rendspace daylight --frames``;
 * ``from memory, parallel`` — the same 8-bit codes, computed beforehand and held in memory,
-  written by the same encoders (OpenImageIO PNG, OpenCV ``mp4v``) with the same thread pool:
-  the floor the animation is measured against (``ratio_to_memory``);
+  written by the same encoders (OpenImageIO PNG, H.264 through FFmpeg) with the same thread
+  pool: the floor the animation is measured against (``ratio_to_memory``);
 * ``from memory, sequential`` — the same, one file after the other;
+* ``from memory, OpenCV mp4v`` — the parallel floor with the video written by OpenCV's
+  ``cv2.VideoWriter`` (MPEG-4 Part 2, the writer before issue 15): what H.264 costs;
 * ``0.1.0 path`` — what the command did before: per frame ``to_display`` (float64 through
   colour-science) for the PNG and again for the video, written one after the other.
 
@@ -28,7 +30,8 @@ __all__ = ["bench_animation", "sun_capture_basis"]
 
 
 def sun_capture_basis(cfg: BenchConfig):
-    """A :class:`RenderingSpace` of ``max(cfg.lights, 9)`` sun captures of ``cfg`` size."""
+    """A :class:`RenderingSpace` of ``max(cfg.lights, 9)`` sun captures of ``cfg`` size (each
+    side rounded down to even)."""
     from dataclasses import replace
 
     from ..daylight.patches import fibonacci_hemisphere
@@ -37,6 +40,9 @@ def sun_capture_basis(cfg: BenchConfig):
 
     n = max(cfg.lights, 9)
     B = make_basis(replace(cfg, lights=n))
+    # even sides, as 4:2:0 video needs (4 MP is 2309 × 1732): the rows time the encoders, not
+    # write_video's padding of an odd column (and its warning)
+    B = np.ascontiguousarray(B[:, :B.shape[1] - B.shape[1] % 2, :B.shape[2] - B.shape[2] % 2])
     caps = fibonacci_hemisphere(n)
     return RenderingSpace(B, [f"sun{i}" for i in range(n)],
                           lights=[LightInfo(kind="sun", direction=tuple(c)) for c in caps])
@@ -48,7 +54,20 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-def _from_memory(codes, outdir: Path, *, fps: float, threads: int) -> None:
+def _opencv_mp4v(path, codes, *, fps: float) -> None:
+    """The video as OpenCV writes it (MPEG-4 Part 2): the alternative to H.264."""
+    import cv2
+
+    H, W = codes[0].shape[:2]
+    video = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), float(fps), (W, H))
+    try:
+        for c in codes:
+            video.write(cv2.cvtColor(c, cv2.COLOR_RGB2BGR))
+    finally:
+        video.release()
+
+
+def _from_memory(codes, outdir: Path, *, fps: float, threads: int, video=None) -> None:
     """The same frames and video, already encoded as codes: the encoders' time only."""
     from concurrent.futures import ThreadPoolExecutor
 
@@ -57,7 +76,7 @@ def _from_memory(codes, outdir: Path, *, fps: float, threads: int) -> None:
 
     with ThreadPoolExecutor(max_workers=threads) as pool, \
             ThreadPoolExecutor(max_workers=1) as vpool:
-        vid = vpool.submit(write_video, outdir / "day.mp4", codes, fps=fps)
+        vid = vpool.submit(video or write_video, outdir / "day.mp4", codes, fps=fps)
         list(pool.map(lambda i: write_codes(outdir / f"frame_{i:04d}.png", codes[i]),
                       range(len(codes))))
         vid.result()
@@ -120,6 +139,9 @@ def bench_animation(cfg: BenchConfig, say) -> list[dict]:
         run("render_day", lambda d: render_day(space, plan, d / "day", threads=threads))
         run("from memory, parallel", lambda d: _from_memory(codes, d, fps=fps, threads=threads))
         run("from memory, sequential", lambda d: _sequential(codes, d, fps=fps))
+        run("from memory, OpenCV mp4v", lambda d: _from_memory(codes, d, fps=fps,
+                                                               threads=threads,
+                                                               video=_opencv_mp4v))
         run("0.1.0 path", lambda d: _before(space, W, d, fps=fps))
     floor = times["from memory, parallel"]
     rows = []
@@ -131,6 +153,8 @@ def bench_animation(cfg: BenchConfig, say) -> list[dict]:
     r = times["render_day"]
     rows[0]["note"] = (f"day animation ({space.n_lights} captures, {case}, PNG + MP4): "
                        f"render_day {r / plan.frames:.3f} s/frame = {r / floor:.2f}× writing the "
-                       f"same codes from memory ({threads} threads), "
+                       f"same codes from memory ({threads} threads; with OpenCV's mp4v "
+                       f"video instead of H.264 the floor is "
+                       f"{times['from memory, OpenCV mp4v'] / floor:.2f}×), "
                        f"{times['0.1.0 path'] / r:.1f}× faster than the 0.1.0 path")
     return rows

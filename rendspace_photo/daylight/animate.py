@@ -423,7 +423,7 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
     with ThreadPoolExecutor(max_workers=threads) as pool, \
             ThreadPoolExecutor(max_workers=1) as vpool:
         vid = (run(vpool, write_video, out / VIDEO_NAME, from_queue(), fps=fps, size=(Wd, H),
-                   force=force) if video else None)
+                   display=display, force=force) if video else None)
         try:
             for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
                 codes = None

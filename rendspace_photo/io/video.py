@@ -1,26 +1,41 @@
-"""Video files through OpenCV's FFmpeg back end: frames as RGB code values, read and written.
+"""Video files: frames as RGB code values, read through OpenCV, written as H.264 through FFmpeg.
 
-A video frame is display-referred (8-bit, BT.709/sRGB-like encoding); this module only reads and
-writes code values and turns OpenCV's BGR order into RGB and back. Linearising them is the
-caller's business (see :func:`rendspace_photo.ingest.target.video_targets`); so is encoding
-them (:func:`rendspace_photo.io.display_codes.display_codes`).
+A video frame is display-referred (8-bit codes of a display encoding); this module only reads and
+writes code values. Reading goes through OpenCV's FFmpeg back end (its BGR order turned into RGB).
+Writing pipes the codes to the FFmpeg binary that imageio-ffmpeg ships in its wheel, which
+encodes H.264 (libx264, 4:2:0, BT.709 Y'CbCr) into an MP4 whose index is at the front (it plays
+while it downloads): OpenCV's own writer offers only MPEG-4 Part 2 (``mp4v``) everywhere, which
+browsers, phones and editors handle worse. Linearising codes is the caller's business (see
+:func:`rendspace_photo.ingest.target.video_targets`); so is encoding them
+(:func:`rendspace_photo.io.display_codes.display_codes`).
 """
 from __future__ import annotations
 
 import itertools
 import os
+import subprocess
+import tempfile
+from fractions import Fraction
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, InputError
-from ..errors import warn
+from ..errors import FormatError, InputError, param, warn
 
-__all__ = ["VIDEO_EXTENSIONS", "is_video", "read_video_frames", "write_video"]
+__all__ = ["VIDEO_EXTENSIONS", "WRITE_EXTENSIONS", "CRF", "is_video", "read_video_frames",
+           "write_video", "ffmpeg_command"]
 
 #: File extensions read as videos.
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
+#: File extensions :func:`write_video` writes (the MP4/QuickTime family: H.264 with the index
+#: moved to the front, ``+faststart``).
+WRITE_EXTENSIONS = (".mp4", ".m4v", ".mov")
+#: libx264's constant rate factor (0 lossless … 51; 23 is its default). 18 keeps the frames
+#: within the PSNR that ``tests/io/test_video.py`` measures (≥ 40 dB on smooth renders).
+CRF = 18
+#: Display → H.264 colour primaries tag (``display`` of :func:`display_codes`).
+_PRIMARIES = {"srgb": "bt709", "display-p3": "smpte432"}
 
 
 def is_video(path) -> bool:
@@ -119,22 +134,92 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None
              "announces (truncated or damaged?)")
 
 
+def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "srgb"
+                   ) -> list[str]:
+    """The FFmpeg command line that :func:`write_video` runs (rgb24 frames on its stdin).
+
+    Parameters
+    ----------
+    tmp : path-like
+        The file FFmpeg writes (never an existing one: ``-n``).
+    width, height : int
+        The frames' size [px], even (4:2:0 chroma is sampled on 2×2 blocks).
+    fps : float
+        Frame rate [1/s], passed as an exact fraction (``24000/1001`` stays so).
+    display : {'srgb', 'display-p3'}, optional
+        The display encoding of the codes: the primaries tag (BT.709 = sRGB's, or SMPTE
+        EG 432 = Display P3's) and the transfer tag, IEC 61966-2-1 (the sRGB curve the codes
+        carry, :func:`rendspace_photo.io.display_codes.display_codes`).
+
+    Returns
+    -------
+    list of str
+        ``[ffmpeg, …]``: RGB → Y'CbCr with the BT.709 matrix in limited range (the one the
+        stream is tagged with; swscale's default would be BT.601), libx264 at :data:`CRF`,
+        yuv420p, no audio, ``+faststart``.
+    """
+    import imageio_ffmpeg
+
+    if display not in _PRIMARIES:
+        raise InputError(f"unknown display {display!r}; valid: {', '.join(_PRIMARIES)}")
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as exc:   # no binary for this platform and none on PATH
+        raise OSError(f"no FFmpeg binary to write the video ({exc})") from None
+    rate = Fraction(float(fps)).limit_denominator(100000)
+    return [exe, "-hide_banner", "-nostats", "-loglevel", "error",
+            "-n", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{int(width)}x{int(height)}",
+            "-r", f"{rate.numerator}/{rate.denominator}", "-i", "pipe:0", "-an",
+            "-vf", ("scale=out_color_matrix=bt709:out_range=tv,format=yuv420p,"
+                    f"setparams=range=tv:color_primaries={_PRIMARIES[display]}:"
+                    "color_trc=iec61966-2-1:colorspace=bt709"),
+            "-c:v", "libx264", "-crf", str(CRF), "-pix_fmt", "yuv420p",
+            "-color_primaries", _PRIMARIES[display], "-color_trc", "iec61966-2-1",
+            "-colorspace", "bt709", "-color_range", "tv",
+            "-movflags", "+faststart", "-f", "mp4", str(tmp)]
+
+
+def _even(a: np.ndarray) -> np.ndarray:
+    """``a`` (H, W, 3) grown to even sides by repeating its last row/column (4:2:0 needs them)."""
+    H, W = a.shape[:2]
+    if not (H % 2 or W % 2):
+        return a
+    return np.pad(a, ((0, H % 2), (0, W % 2), (0, 0)), mode="edge")
+
+
+def _ffmpeg_failed(proc, log, what: str) -> OSError:
+    """An OSError with FFmpeg's last two message lines (its stderr went to ``log``)."""
+    proc.wait()
+    log.seek(0)
+    lines = [ln.strip() for ln in log.read().decode(errors="replace").splitlines()
+             if ln.strip()]
+    return OSError(f"FFmpeg {what} (exit status {proc.returncode}): "
+                   f"{'; '.join(lines[-2:]) if lines else 'no message'}")
+
+
 def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None,
-                codec: str = "mp4v", force: bool = False) -> int:
-    """Encode RGB code frames into a video file, atomically.
+                display: str = "srgb", force: bool = False) -> int:
+    """Encode RGB code frames into an H.264 MP4, atomically.
+
+    The frames are piped to FFmpeg (the binary of imageio-ffmpeg) as they come, so a generator
+    of frames is encoded while it is produced and never held whole; FFmpeg encodes in its own
+    threads. imageio-ffmpeg's ``write_frames`` is not used: it passes FFmpeg's messages
+    straight to the process's stderr and does not check FFmpeg's exit status (a full disk
+    would leave a cut file unreported); here FFmpeg's last messages become the error.
 
     Parameters
     ----------
     path : path-like
-        The video (``.mp4``; the container follows the extension).
+        The video: ``.mp4``, ``.m4v`` or ``.mov`` (:data:`WRITE_EXTENSIONS`).
     frames : iterable of (H, W, 3) ndarray of uint8
         Display codes, RGB, in order; all of one size.
     fps : float
         Frame rate [1/s], > 0.
     size : (width, height), optional
         The frames' size, if known before the first frame (else taken from it).
-    codec : str, optional
-        FourCC; ``mp4v`` (MPEG-4 Part 2) is the one OpenCV's bundled FFmpeg encodes everywhere.
+    display : {'srgb', 'display-p3'}, optional
+        The display encoding the codes carry (the stream's colour tags; see
+        :func:`ffmpeg_command`). No code is changed.
     force : bool, optional
         Replace an existing file.
 
@@ -143,19 +228,28 @@ def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None
     int
         Frames written.
 
+    Warns
+    -----
+    RendspaceWarning
+        An odd width or height: 4:2:0 video needs even sides, so the last column and/or row is
+        repeated and the video is one pixel wider and/or taller than the frames.
+
     Raises
     ------
     InputError
-        A frame of another size or type; no frame at all.
+        Another extension; a frame of another size or type; no frame at all.
     OSError
-        OpenCV cannot open an encoder for ``path``.
+        FFmpeg fails (its last message lines) or cannot be started.
     """
-    import cv2
-
     from .atomic import atomic_output
 
+    if Path(path).suffix.lower() not in WRITE_EXTENSIONS:
+        raise InputError(f"{str(path)!r}: a video is written as H.264 in "
+                         f"{'/'.join(WRITE_EXTENSIONS)}; got {Path(path).suffix or 'no'} "
+                         "extension")
     if not (np.isfinite(fps) and fps > 0):
-        raise InputError(f"the frame rate must be a positive number, got {fps!r}")
+        raise InputError(f"the frame rate ({param('fps')}) must be a positive number, "
+                         f"got {fps!r}")
     it = iter(frames)
     first = next(it, None) if size is None else None
     if size is None:
@@ -163,23 +257,43 @@ def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None
             raise InputError("a video needs at least one frame")
         size = (first.shape[1], first.shape[0])
     W, H = (int(v) for v in size)
+    cmd = ffmpeg_command("-", width=W + W % 2, height=H + H % 2, fps=fps, display=display)
+    if W % 2 or H % 2:
+        warn(f"{str(path)!r}: H.264 4:2:0 needs even sides; the {W}×{H} frames are written "
+             f"as {W + W % 2}×{H + H % 2}, their last column/row repeated")
     n = 0
-    with atomic_output(path, force=force) as tmp:
-        fourcc = cv2.VideoWriter.fourcc(*codec)   # cv2.VideoWriter_fourcc, typed
-        video = cv2.VideoWriter(str(tmp), fourcc, float(fps), (W, H))
-        if not video.isOpened():
-            raise OSError(f"OpenCV cannot write {Path(path).suffix or 'this'} video ({codec}) "
-                          "here")
+    with atomic_output(path, force=force) as tmp, \
+            tempfile.TemporaryFile(prefix="rendspace-ffmpeg-") as log:
+        cmd[-1] = str(tmp)
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                stderr=log)
+        assert proc.stdin is not None   # stdin=PIPE
         try:
             for frame in itertools.chain([] if first is None else [first], it):
                 a = np.asarray(frame)
                 if a.shape != (H, W, 3) or a.dtype != np.uint8:
                     raise InputError(f"video frame {n} is {a.dtype} {a.shape}; expected "
                                      f"uint8 ({H}, {W}, 3)")
-                video.write(cv2.cvtColor(a, cv2.COLOR_RGB2BGR))
+                try:
+                    proc.stdin.write(np.ascontiguousarray(_even(a)).data)
+                except BrokenPipeError:   # FFmpeg stopped; not the CLI's "reader left"
+                    raise _ffmpeg_failed(proc, log, f"stopped at frame {n}") from None
                 n += 1
+            if n == 0:
+                raise InputError("a video needs at least one frame")
+            try:
+                proc.stdin.close()
+            except BrokenPipeError:
+                pass
+            if proc.wait() != 0:
+                raise _ffmpeg_failed(proc, log, "failed")
         finally:
-            video.release()
-        if n == 0:
-            raise InputError("a video needs at least one frame")
+            if proc.poll() is None:   # an error above: no half-encoded file is kept
+                proc.kill()
+                proc.wait()
+            if not proc.stdin.closed:
+                try:
+                    proc.stdin.close()
+                except BrokenPipeError:
+                    pass
     return n

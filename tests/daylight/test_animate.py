@@ -143,24 +143,6 @@ def test_render_day_non_finite_refused(tmp_path, space):
     assert not (tmp_path / "day").exists()
 
 
-def test_write_video_checks_frames(tmp_path):
-    from rendspace_photo.io.video import write_video
-
-    frames = [np.full((16, 24, 3), 40 * i, np.uint8) for i in range(3)]
-    assert write_video(tmp_path / "v.mp4", iter(frames), fps=10.0) == 3
-    assert _video_frames(tmp_path / "v.mp4") == 3
-    with pytest.raises(InputError, match="exists"):
-        write_video(tmp_path / "v.mp4", frames, fps=10.0)
-    bad = frames[:1] + [np.zeros((16, 20, 3), np.uint8)]
-    with pytest.raises(InputError, match="frame 1"):
-        write_video(tmp_path / "w.mp4", bad, fps=10.0)
-    with pytest.raises(InputError, match="at least one"):
-        write_video(tmp_path / "w.mp4", [], fps=10.0)
-    with pytest.raises(InputError, match="frame rate"):
-        write_video(tmp_path / "w.mp4", frames, fps=0.0)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["v.mp4"]
-
-
 def test_render_day_memory_is_bounded(tmp_path):
     """Peak numpy memory: two groups of float frames and the codes in flight, not the day."""
     import tracemalloc

@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.helpers import assert_clean_error, read_pixels, sha, write_exr
+from tests.helpers import assert_clean_error, failing_ffmpeg, read_pixels, sha, write_exr
 
 
 def test_daylight_direction_time_and_angles(tmp_path, cli, sun_space):
@@ -116,6 +116,20 @@ def test_day_animation(tmp_path, cli, sun_space):
     assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
                            "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
                            "--frame-format", "exr", "-o", tmp_path / "one"), contains="--force")
+
+
+def test_day_animation_reports_an_ffmpeg_failure(tmp_path, cli, sun_space, monkeypatch):
+    """FFmpeg failing under ``--frames``: one ``error: FFmpeg …`` line, exit 1, no output."""
+    space, _ = sun_space
+    failing_ffmpeg(monkeypatch)
+    res = cli("daylight", space, "--frames", "2026-06-21T10:00:00+02:00",
+              "2026-06-21T14:00:00+02:00", "1h", "--lat", "48.85", "--lon", "2.35",
+              "-o", tmp_path / "day")
+    lines = [ln for ln in res.err.splitlines() if ln.strip()]
+    assert res.code == 1 and len(lines) == 1, res.err    # an OSError: exit 1, one line
+    assert lines[0].startswith("error: FFmpeg") and "no-such-option" in lines[0], res.err
+    day = tmp_path / "day"
+    assert not day.exists() or list(day.iterdir()) == []   # neither the video nor the frames
 
 
 @pytest.mark.parametrize("frames,needle", [
