@@ -23,17 +23,21 @@ import numpy as np
 
 from ..errors import FormatError, InputError, param, warn
 
-__all__ = ["VIDEO_EXTENSIONS", "WRITE_EXTENSIONS", "CRF", "is_video", "read_video_frames",
-           "write_video", "ffmpeg_command"]
+__all__ = ["VIDEO_EXTENSIONS", "WRITE_EXTENSIONS", "CRF", "PRESET", "is_video",
+           "read_video_frames", "write_video", "ffmpeg_command"]
 
 #: File extensions read as videos.
 VIDEO_EXTENSIONS = (".mp4", ".m4v", ".mov", ".avi", ".mkv", ".webm", ".mpg", ".mpeg")
 #: File extensions :func:`write_video` writes (the MP4/QuickTime family: H.264 with the index
 #: moved to the front, ``+faststart``).
 WRITE_EXTENSIONS = (".mp4", ".m4v", ".mov")
-#: libx264's constant rate factor (0 lossless … 51; 23 is its default). 18 keeps the frames
-#: within the PSNR that ``tests/io/test_video.py`` measures (≥ 40 dB on smooth renders).
+#: libx264's constant rate factor (0 lossless … 51; 23 is its default). At 18 the day animation's
+#: frames decode 41–43 dB from their codes (OpenCV's ``mp4v`` writer: 39–40 dB).
 CRF = 18
+#: libx264's preset. Measured on 12 frames of 1 MP of the bench's day animation (2 loaded
+#: cores): ``veryfast`` 2.2–2.6 s, ``medium`` (its default) 6.0–6.4 s, at the same PSNR
+#: (41.2–42.9 dB) and a 21 % larger file (355 against 293 KiB; ``mp4v``: 206 KiB, 0.6 s).
+PRESET = "veryfast"
 #: Display → H.264 colour primaries tag (``display`` of :func:`display_codes`).
 _PRIMARIES = {"srgb": "bt709", "display-p3": "smpte432"}
 
@@ -155,8 +159,8 @@ def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "
     -------
     list of str
         ``[ffmpeg, …]``: RGB → Y'CbCr with the BT.709 matrix in limited range (the one the
-        stream is tagged with; swscale's default would be BT.601), libx264 at :data:`CRF`,
-        yuv420p, no audio, ``+faststart``.
+        stream is tagged with; swscale's default would be BT.601), libx264 at :data:`CRF` and
+        :data:`PRESET`, yuv420p, no audio, ``+faststart``.
     """
     import imageio_ffmpeg
 
@@ -173,7 +177,7 @@ def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "
             "-vf", ("scale=out_color_matrix=bt709:out_range=tv,format=yuv420p,"
                     f"setparams=range=tv:color_primaries={_PRIMARIES[display]}:"
                     "color_trc=iec61966-2-1:colorspace=bt709"),
-            "-c:v", "libx264", "-crf", str(CRF), "-pix_fmt", "yuv420p",
+            "-c:v", "libx264", "-preset", PRESET, "-crf", str(CRF), "-pix_fmt", "yuv420p",
             "-color_primaries", _PRIMARIES[display], "-color_trc", "iec61966-2-1",
             "-colorspace", "bt709", "-color_range", "tv",
             "-movflags", "+faststart", "-f", "mp4", str(tmp)]

@@ -9,12 +9,12 @@ from rendspace_photo.errors import InputError, RendspaceWarning
 from rendspace_photo.io.video import write_video
 from tests.helpers import failing_ffmpeg
 
-# PSNR of the decoded frames against the written codes. Measured at CRF 18 on these smooth,
-# 10 %-noisy frames (the bench's kind of render), 6 frames at each of 63×95, 64×95, 63×96, 96×128
-# and 240×320: 39.8–41.5 dB through OpenCV's decoder (which reads 4:2:0 back about one code
-# darker on average). Frames of ~20 px fall to 36 dB (few blocks), so the tests use ≥ 63 px. A
-# bound 2.8 dB below the lowest leaves room for another x264 build; the neighbouring frame (one
-# lost or out of order) scores 12–17 dB.
+# PSNR of the decoded frames against the written codes. Measured (CRF 18, veryfast) on these
+# smooth, 10 %-noisy frames (the bench's kind of render), 6 frames at each of 63×95, 64×95,
+# 63×96, 96×128 and 240×320: 39.3–41.4 dB through OpenCV's decoder (which reads 4:2:0 back about
+# one code darker on average). Frames of ~20 px fall to 35 dB (few blocks), so the tests use
+# ≥ 63 px. A bound 2.3 dB below the lowest leaves room for another x264 build; the neighbouring
+# frame (one lost or out of order) scores 12–17 dB.
 PSNR_DB = 37.0
 # A flat colour survives 4:2:0 untouched; the limited-range Y'CbCr codes (219 and 224 levels for
 # 256) round by up to ~1 code per channel and OpenCV's decoder adds ~1: measured ≤ 2 codes.
