@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rendspace_photo.errors import AlignmentError, InputError, ShapeError
-from rendspace_photo.ingest import align as align_module
+from rendspace_photo.ingest.align import estimate as align_module
 from rendspace_photo.ingest.align import (ALIGNMENT_MODELS, SIGNIFICANCE, SKIP_BELOW_PX,
                                           Alignment, apply_alignment, estimate_alignment,
                                           lighting_robust_image)
