@@ -15,7 +15,7 @@ import functools
 
 import numpy as np
 
-from .colour_data import BRADFORD, PRIMARIES, WHITEPOINTS
+from . import colour_data   # its tables are read on first use, not at import
 from .errors import InputError
 
 __all__ = ["COLOUR_SPACES", "is_rgb_space", "colourspace", "primaries", "whitepoint",
@@ -86,13 +86,13 @@ def primaries(name: str) -> np.ndarray:
     InputError
         For an unknown name, or a space without known primaries (``camera``, ``spectral``).
     """
-    return np.array(PRIMARIES[_primaried(name)], dtype=np.float64)
+    return np.array(colour_data.PRIMARIES[_primaried(name)], dtype=np.float64)
 
 
 def whitepoint(name: str) -> np.ndarray:
     """(2,) CIE 1931 xy of the white point of working space ``name`` (errors as
     :func:`primaries`)."""
-    return np.array(WHITEPOINTS[_primaried(name)], dtype=np.float64)
+    return np.array(colour_data.WHITEPOINTS[_primaried(name)], dtype=np.float64)
 
 
 def chromaticities(name: str) -> tuple[float, ...]:
@@ -129,7 +129,7 @@ def srgb_to_working_matrix(name: str) -> np.ndarray:
 def _bradford(xyz_src: np.ndarray, xyz_dst: np.ndarray) -> np.ndarray:
     """(3, 3) von Kries adaptation in Bradford cone space, white ``xyz_src`` → ``xyz_dst``
     (``colour.adaptation.matrix_chromatic_adaptation_VonKries``)."""
-    M = np.array(BRADFORD, dtype=np.float64)
+    M = np.array(colour_data.BRADFORD, dtype=np.float64)
     d = (M @ xyz_dst) / (M @ xyz_src)
     return np.matmul(np.matmul(np.linalg.inv(M), np.diag(d)), M)
 

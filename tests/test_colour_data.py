@@ -121,3 +121,30 @@ def test_chromaticities_matrix_is_colour_sciences(name):
         ref = colour.matrix_RGB_to_RGB(src, dst, chromatic_adaptation_transform="Bradford")
         # products of a few 3×3 float64 matrices and one inverse: ~1e-15
         np.testing.assert_allclose(chromaticities_matrix(c, name), ref, rtol=0, atol=1e-14)
+
+
+def test_tables_are_read_from_the_package_data_on_first_use():
+    """Importing the module reads no file; the first use of a table reads its file only, and
+    the values are the types the tables had as constants (tuples, dicts of tuples)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import builtins\n"
+        "opened = []\n"
+        "real_open = builtins.open\n"
+        "builtins.open = lambda f, *a, **k: (opened.append(str(f)), real_open(f, *a, **k))[1]\n"
+        "from rendspace_photo import colour_data as c\n"
+        "def ours():\n"
+        "    return [f.rsplit('/', 1)[-1] for f in opened if 'colour_data' in f]\n"
+        "assert ours() == [], opened\n"
+        "assert type(c.PRIMARIES['sRGB'][0]) is tuple and type(c.BRADFORD) is tuple\n"
+        "assert ours() == ['colour_data.json'], opened\n"
+        "assert type(c.PLANCKIAN_XY[0]) is tuple and len(c.PLANCKIAN_XY) == c.PLANCKIAN_MIRED[2]\n"
+        "c.WHITEPOINTS, c.ILLUMINANTS_XY, c.PLANCKIAN_XY\n"
+        "assert ours() == ['colour_data.json', 'colour_data_planckian.npy'], opened\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    with pytest.raises(AttributeError, match="no attribute 'NOPE'"):
+        colour_data.NOPE  # noqa: B018
+    assert set(colour_data.__all__) <= set(dir(colour_data))

@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..colour_data import ILLUMINANTS_XY, PLANCKIAN_MIRED, PLANCKIAN_XY
+from .. import colour_data   # its tables are read on first use, not at import
 from ..colourspaces import xy_to_rgb
 from ..errors import WeightError, param
 
@@ -67,11 +67,11 @@ def kelvin_xy(kelvin: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=1)
 def _planck_table() -> np.ndarray:
-    return np.array(PLANCKIAN_XY, dtype=np.float64)
+    return np.array(colour_data.PLANCKIAN_XY, dtype=np.float64)
 
 
 def _planck_xy(mired: float) -> np.ndarray:
-    first, last, n = PLANCKIAN_MIRED
+    first, last, n = colour_data.PLANCKIAN_MIRED
     h = (last - first) / (n - 1)
     i = min(max(int(math.floor((mired - first) / h)) - 1, 0), n - 4)
     x = first + h * np.arange(i, i + 4)
@@ -80,8 +80,10 @@ def _planck_xy(mired: float) -> np.ndarray:
     return lag @ _planck_table()[i:i + 4]
 
 
-#: Lower-case illuminant name → colour-science's spelling (names are matched case-insensitively).
-_ILLUMINANT_NAMES = {k.lower(): k for k in ILLUMINANTS_XY}
+@functools.lru_cache(maxsize=1)
+def _illuminant_names() -> dict[str, str]:
+    """Lower-case illuminant name → colour-science's spelling (matched case-insensitively)."""
+    return {k.lower(): k for k in colour_data.ILLUMINANTS_XY}
 
 
 def illuminant_xy(name: str) -> np.ndarray:
@@ -90,14 +92,14 @@ def illuminant_xy(name: str) -> np.ndarray:
     The names and values of ``colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]``
     (stored in :data:`rendspace_photo.colour_data.ILLUMINANTS_XY`, tested equal).
     """
-    key = _ILLUMINANT_NAMES.get(str(name).lower())
+    table = colour_data.ILLUMINANTS_XY
+    key = _illuminant_names().get(str(name).lower())
     if key is not None:
-        return np.array(ILLUMINANTS_XY[key], dtype=np.float64)
-    common = [k for k in ("A", "D50", "D55", "D65", "D75", "E", "FL2", "FL11")
-              if k in ILLUMINANTS_XY]
+        return np.array(table[key], dtype=np.float64)
+    common = [k for k in ("A", "D50", "D55", "D65", "D75", "E", "FL2", "FL11") if k in table]
     raise WeightError(
         f"unknown CIE illuminant {name!r}; e.g. {', '.join(common)} "
-        f"({len(ILLUMINANTS_XY)} names, those of colour.CCS_ILLUMINANTS)"
+        f"({len(table)} names, those of colour.CCS_ILLUMINANTS)"
     )
 
 
