@@ -181,3 +181,14 @@ def test_ffmpeg_failure_is_an_oserror_and_leaves_no_file(tmp_path, monkeypatch):
         write_video(tmp_path / "v.mp4", _frames(40, 64, 64), fps=10.0)
     assert not isinstance(exc.value, BrokenPipeError)   # the CLI reads that as "reader left"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_no_ffmpeg_binary_is_an_oserror_before_any_file(tmp_path, monkeypatch):
+    import imageio_ffmpeg
+
+    def missing():
+        raise RuntimeError("No ffmpeg exe could be found.")
+    monkeypatch.setattr(imageio_ffmpeg, "get_ffmpeg_exe", missing)
+    with pytest.raises(OSError, match="no FFmpeg binary"):
+        write_video(tmp_path / "v.mp4", _frames(2, 16, 16), fps=10.0)
+    assert list(tmp_path.iterdir()) == []
