@@ -147,7 +147,8 @@ def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "
     tmp : path-like
         The file FFmpeg writes (never an existing one: ``-n``).
     width, height : int
-        The frames' size [px], even (4:2:0 chroma is sampled on 2×2 blocks).
+        The frames' size [px]; even for the encoder (4:2:0 chroma is sampled on 2×2 blocks,
+        :func:`write_video` pads odd frames).
     fps : float
         Frame rate [1/s], passed as an exact fraction (``24000/1001`` stays so).
     display : {'srgb', 'display-p3'}, optional
@@ -178,6 +179,8 @@ def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "
                     f"setparams=range=tv:color_primaries={_PRIMARIES[display]}:"
                     "color_trc=iec61966-2-1:colorspace=bt709"),
             "-c:v", "libx264", "-preset", PRESET, "-crf", str(CRF), "-pix_fmt", "yuv420p",
+            # the same tags as options too: the bundled FFmpeg 9 writes the frames' (setparams)
+            # and ignores these; older builds read these
             "-color_primaries", _PRIMARIES[display], "-color_trc", "iec61966-2-1",
             "-colorspace", "bt709", "-color_range", "tv",
             "-movflags", "+faststart", "-f", "mp4", str(tmp)]
@@ -261,14 +264,14 @@ def write_video(path, frames, *, fps: float, size: tuple[int, int] | None = None
             raise InputError("a video needs at least one frame")
         size = (first.shape[1], first.shape[0])
     W, H = (int(v) for v in size)
-    cmd = ffmpeg_command("-", width=W + W % 2, height=H + H % 2, fps=fps, display=display)
+    ffmpeg_command("-", width=W, height=H, fps=fps, display=display)   # its checks, before work
     if W % 2 or H % 2:
         warn(f"{str(path)!r}: H.264 4:2:0 needs even sides; the {W}×{H} frames are written "
              f"as {W + W % 2}×{H + H % 2}, their last column/row repeated")
     n = 0
     with atomic_output(path, force=force) as tmp, \
             tempfile.TemporaryFile(prefix="rendspace-ffmpeg-") as log:
-        cmd[-1] = str(tmp)
+        cmd = ffmpeg_command(tmp, width=W + W % 2, height=H + H % 2, fps=fps, display=display)
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                 stderr=log)
         assert proc.stdin is not None   # stdin=PIPE
