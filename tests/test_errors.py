@@ -12,7 +12,7 @@ from rendspace_photo.errors import InputError, OutputExistsError, param, render
 
 PACKAGE = Path(rendspace_photo.__file__).parent
 # the command line, the bench and the demo speak in options; everything else is library
-FRONT_ENDS = ("cli.py", "cli_science.py", "cli_common.py", "demo.py", "bench", "_fixtures")
+FRONT_ENDS = ("cli", "demo.py", "bench", "_fixtures")
 OPTION = re.compile(r"(?<![\w-])--[a-z][a-z-]+")
 
 

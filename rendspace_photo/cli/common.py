@@ -1,17 +1,31 @@
-"""What the command modules share: JSON output, the weight and vector arguments, one-line errors.
+"""What the command modules share: the parser class, JSON output, the weight, vector and
+cloudiness arguments, progress lines and one-line errors.
 
-:mod:`rendspace_photo.cli` (the parser and most commands) and :mod:`rendspace_photo.cli_science`
-(fit, sun, daylight, plan) both import from here, so neither imports the other at module level.
+Every command module (:mod:`rendspace_photo.cli.ingest`, ``.relight``, ``.fit``, …) imports from
+here and from the library, never from another command module.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 
-from .errors import InputError
+from ..errors import InputError
 
-__all__ = ["one_line", "finite_json", "emit", "json_default", "parse_sets", "parse_vector",
-           "progress", "end_bar"]
+__all__ = ["UsageError", "Parser", "one_line", "finite_json", "emit", "json_default",
+           "parse_sets", "parse_vector", "parse_cloudiness", "progress", "end_bar",
+           "option_namer", "error_line"]
+
+
+class UsageError(InputError):
+    """A command line argparse refuses (exit status 2, like any bad input)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one :class:`UsageError` line, not argparse's exit."""
+
+    def error(self, message):  # one line, exit status 2 through main()
+        raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
 def one_line(exc) -> str:
@@ -33,8 +47,6 @@ def option_namer(parser, command: str | None):
 
     A ``store_true`` option given with ``True`` is the flag itself, with ``False`` "omit" it.
     """
-    import argparse
-
     actions = list(parser._actions)
     for a in parser._actions:
         if isinstance(a, argparse._SubParsersAction) and command in a.choices:
@@ -62,7 +74,7 @@ def option_namer(parser, command: str | None):
 
 def error_line(exc, option=None) -> str:
     """The one line of ``exc`` the command line prints, parameters spelled as its options."""
-    from .errors import RendspaceError
+    from ..errors import RendspaceError
 
     text = exc.message(option) if isinstance(exc, RendspaceError) else str(exc)
     return " ".join(text.split())
@@ -103,7 +115,7 @@ def json_default(o):
 
 def parse_sets(pairs):
     """``--set NAME=VALUE`` arguments → ``{name: look-file weight}`` (one value per light)."""
-    from .relight.weights import parse_value
+    from ..relight.weights import parse_value
 
     out = {}
     for item in pairs or ():
@@ -130,6 +142,26 @@ def parse_vector(text, what):
     if len(v) != 3:
         raise InputError(f"{what} expects X,Y,Z, got {text!r}")
     return v
+
+
+def parse_cloudiness(text, *, allow_fit=False):
+    """``--cloudiness`` text: ``fit`` where fitting is offered, else the library's check."""
+    from ..daylight.relight import check_cloudiness
+
+    if text is None:
+        return None
+    t = str(text).strip().lower()
+    if allow_fit and t == "fit":
+        return "fit"
+    try:
+        value = float(t)
+    except ValueError:
+        if allow_fit:
+            raise InputError(f"--cloudiness expects fit or a number in [0, 1], got {text!r}"
+                             ) from None
+        value = text     # refused by the library's check, with its reason
+    return check_cloudiness(value)
+
 
 
 _BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
