@@ -104,3 +104,16 @@ def test_no_import_cycles_at_module_level():
         if not state.get(u):
             visit(u, [])
     assert not cycles, cycles
+
+
+def test_commands_share_only_cli_common():
+    """A command module (``cli/<command>.py``) imports the library and ``cli.common``, never
+    another command; only ``cli.main`` (the parser) gathers them."""
+    shared = {"rendspace_photo.cli", "rendspace_photo.cli.common"}
+    commands = {_module(p)[0] for p in (ROOT / "cli").glob("*.py")} - shared - {
+        "rendspace_photo.cli.main", "rendspace_photo.cli.__main__"}
+    assert {"rendspace_photo.cli.fit", "rendspace_photo.cli.relight"} <= commands
+    crossed = sorted((a, b) for a, b, _ in _edges() if a in commands
+                     and b.startswith("rendspace_photo.cli") and b not in shared - {
+                         "rendspace_photo.cli"})
+    assert not crossed, crossed
