@@ -13,8 +13,9 @@ Two ways to walk it:
   matrices, right-hand sides, statistics) accumulate chunk by chunk, so their result does not
   depend on the budget, nor on whether the basis was in memory: the summation order is the same.
 
-Memory of a pass: one block (twice, for a lazy read: the file's buffer and the copy in basis
-order) plus one chunk, both bounded by the budget (:mod:`rendspace_photo.budget`).
+Memory of a pass: one block plus one chunk, and for a lazy read the decoder's fixed
+:func:`read_overhead` (one EXR chunk with every channel of the file), all bounded by the budget
+(:mod:`rendspace_photo.budget`).
 """
 from __future__ import annotations
 
@@ -26,8 +27,9 @@ import numpy as np
 from .budget import current_budget
 from .errors import InputError
 
-__all__ = ["is_lazy", "read_rows", "row_bytes", "block_rows", "row_blocks", "value_chunks",
-           "light_stats", "PIZ_ROWS", "STATS_CHUNK", "BLOCK_BYTES"]
+__all__ = ["is_lazy", "read_rows", "row_bytes", "read_overhead", "block_share", "block_rows",
+           "row_blocks",
+           "value_chunks", "light_stats", "PIZ_ROWS", "STATS_CHUNK", "BLOCK_BYTES"]
 
 #: Scanlines per compressed PIZ chunk of an EXR file: blocks of a multiple decode each chunk once.
 PIZ_ROWS = 32
@@ -53,13 +55,26 @@ def read_rows(basis, y0: int, y1: int, lights=None) -> np.ndarray:
 
 
 def row_bytes(basis, lights=None) -> int:
-    """Bytes a one-row block of ``lights`` (default all) holds while it is read: the row itself
-    in memory; for a lazy basis the file's buffer too (``LazyBasis.row_bytes``)."""
+    """Bytes one row of a block of ``lights`` (default all) holds: ``n · W · C · itemsize``."""
     if is_lazy(basis):
         return int(basis.row_bytes(lights))
     N, _, W, C = basis.shape
     n = N if lights is None else len(lights)
     return n * W * C * np.dtype(basis.dtype).itemsize
+
+
+def read_overhead(basis, lights=None) -> int:
+    """Bytes a block read holds besides the block, whatever its rows: 0 in memory; for a lazy
+    basis the decoder's (``LazyBasis.read_overhead``: one EXR chunk of every channel)."""
+    return int(basis.read_overhead(lights)) if is_lazy(basis) else 0
+
+
+def block_share(basis, budget: int, fraction: float, *, lights=None) -> int:
+    """Bytes for the block reads of a pass that gives ``fraction`` of ``budget`` to its blocks:
+    the reader's fixed :func:`read_overhead` and ``fraction`` of what is left (the overhead
+    does not shrink with the block, so it is not shared)."""
+    over = read_overhead(basis, lights)
+    return over + max(1, int(fraction * max(0, int(budget) - over)))
 
 
 def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tuple[int, bool]:
@@ -69,7 +84,8 @@ def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tup
     ----------
     basis : ndarray or lazy basis
     budget : int
-        Bytes a block may hold (see :func:`row_bytes`) [bytes].
+        Bytes a block read may hold: the block (:func:`row_bytes` per row) and the reader's
+        :func:`read_overhead` [bytes].
     lights : sequence of int, optional
         Lights read per block (default all).
     align_values : int, optional
@@ -84,7 +100,8 @@ def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tup
         one block holds the whole image).
     """
     _, H, W, C = basis.shape
-    rows = max(1, int(budget) // max(1, row_bytes(basis, lights)))
+    free = int(budget) - read_overhead(basis, lights)
+    rows = max(1, free // max(1, row_bytes(basis, lights)))
     if rows >= H:
         return H, True
     unit = int(align_values) // math.gcd(W * C, int(align_values))   # rows per aligned step
@@ -121,7 +138,8 @@ def value_chunks(basis, n_values: int, *, rows: int | None = None) -> Iterator[n
             yield flat[:, j:j + n_values]
         return
     if rows is None:
-        rows, _ = block_rows(basis, min(BLOCK_BYTES, current_budget() // 4))
+        rows, _ = block_rows(basis, min(BLOCK_BYTES + read_overhead(basis),
+                                        block_share(basis, current_budget(), 0.25)))
     pending: list[np.ndarray] = []
     have = 0
     for _, _, block in row_blocks(basis, rows):

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, row_blocks, row_bytes, value_chunks
+from ..blocks import (block_rows, block_share, is_lazy, read_overhead, row_blocks, row_bytes,
+                      value_chunks)
 from ..budget import require
 from ..errors import InputError, param
 from .relight import check_cloudiness, daylight_weights
@@ -110,7 +111,7 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
     shape = tuple(basis.shape[1:])
     H, Wd, C = shape
     L = H * Wd * C
-    block = row_bytes(basis) if is_lazy(basis) else 0
+    block = row_bytes(basis) + read_overhead(basis) if is_lazy(basis) else 0
     avail = require(f"daylight frames of {N} lights × {Wd}×{H} px", 4 * L,
                     block + N * _MIN_CHUNK * 4, advice="fewer lights", held_name="one frame")
     # values per chunk: every output value is one dot product over the lights whatever the
@@ -482,8 +483,9 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
     T, N = W.shape
     L = int(np.prod(shape))
     frame = 4 * L
-    share = max(1, (avail - frame) // 2)         # half for the block, half for its products
-    rows, _ = block_rows(basis, share)
+    # the reader's fixed overhead, then half of the rest for the block, half for its products
+    share = max(1, (avail - frame - read_overhead(basis)) // 2)
+    rows, _ = block_rows(basis, block_share(basis, avail - frame, 0.5))
     cv = int(max(_MIN_CHUNK, min(_CHUNK_VALUES, share // (4 * (T + N)))))
     with tempfile.TemporaryFile(prefix="rendspace-frames-") as spool:
         fd = spool.fileno()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..blocks import row_bytes
+from ..blocks import read_overhead, row_bytes
 from ..budget import require
 from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
@@ -359,8 +359,9 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
                          actual=target.shape[2])
     if isinstance(mask, (str, Path)):
         mask = read_mask(mask)
+    reader = (row_bytes(space.basis) + read_overhead(space.basis)) if space.is_lazy else 0
     require(f"fit of {N} lights × {Wd}×{H} px", fit_memory(H, Wd, C),
-            N * chunk_pixels(N) * C * 8 * 3 + (row_bytes(space.basis) if space.is_lazy else 0),
+            N * chunk_pixels(N) * C * 8 * 3 + reader,
             advice="fit a crop of the space, or use fewer lights",
             held_name="target, weights and fitted image")
     w, bad = _pixel_weights(space, target, mask, exclude)

@@ -4,8 +4,17 @@
 reads scanline blocks of it when asked (:meth:`LazyBasis.read_rows`), optionally only the
 channels of some lights. The file stays the multi-layer scanline EXR that other tools read; a
 block read decodes the EXR chunks (32 scanlines for PIZ) that cover its rows, so blocks of a
-multiple of 32 rows decode every chunk once. Memory of a read: the block as stored plus one copy
-in basis order, ``2 · n · rows · W · C · itemsize`` bytes for ``n`` lights. Measurements behind
+multiple of 32 rows decode every chunk once.
+
+Memory of a read: the block in basis order, ``n · rows · W · C · itemsize`` bytes for ``n``
+lights, plus a fixed :meth:`LazyBasis.read_overhead` that does not grow with the block: the
+block is decoded one chunk at a time, and OpenEXR decodes a chunk with *every* channel of the
+file, whichever were asked for. Measured (OpenImageIO 3, PIZ, 768 px wide, half): reading 32 rows
+of one light of a 144-light file raised the peak RSS by 59 MB, 2.8× the chunk's 21 MB of decoded
+channels, and each further chunk decoded at once (the OpenImageIO thread pool) by 47 MB more —
+so a read spanning many chunks cost ``threads × 2.5`` chunks, and on a 16-core machine with 150
+lights × 8192 px that is gigabytes outside any budget. Decoding chunk by chunk bounds it to one
+chunk; the budget counts it (:func:`rendspace_photo.blocks.read_overhead`). Measurements behind
 the layout are in ``docs/file-format.md``.
 
 Nothing is cached between reads: every block is read from the file (or the page cache).
@@ -19,7 +28,20 @@ import numpy as np
 from ..errors import FormatError, NonFiniteError, param
 from .oiio_files import _oiio, open_input
 
-__all__ = ["LazyBasis"]
+__all__ = ["LazyBasis", "CHUNK_ROWS", "DECODE_FACTOR"]
+
+#: Scanlines per chunk of each OpenEXR compression (OpenEXR's "Reading and Writing Image Files":
+#: none, RLE and ZIPS one line; ZIP and PXR24 16; PIZ, B44(A) and DWAA 32; DWAB 256). Another
+#: name is taken as the largest.
+CHUNK_ROWS = {"none": 1, "rle": 1, "zips": 1, "zip": 16, "pxr24": 16, "piz": 32, "b44": 32,
+              "b44a": 32, "dwaa": 32, "dwab": 256}
+#: Peak memory of decoding one chunk, in units of its decoded bytes (every channel of the file):
+#: 2.8 measured for PIZ (the compressed buffer, the wavelet buffer, the decoded lines); rounded
+#: up.
+DECODE_FACTOR = 3
+#: Scanlines decoded per call at the least (chunks of fewer lines are read together, so a
+#: one-line compression does not make one call per line).
+MIN_READ_ROWS = 32
 
 
 class LazyBasis:
@@ -39,6 +61,11 @@ class LazyBasis:
         Replace NaN/Inf by 0 in every block read (as :class:`~rendspace_photo.RenderingSpace`
         does for an in-memory basis); otherwise a block holding one is a
         :class:`~rendspace_photo.errors.NonFiniteError`.
+    file_channels : int, optional
+        Channels of the file (default: the highest basis channel + 1); a chunk decodes all.
+    compression : str, optional
+        The file's compression (the ``compression`` attribute), which sets the chunk height
+        (:data:`CHUNK_ROWS`; default ``"piz"``).
 
     Attributes
     ----------
@@ -46,7 +73,8 @@ class LazyBasis:
         As for the ndarray it stands for (``nbytes``: of the whole basis in memory).
     """
 
-    def __init__(self, path, channels, shape, dtype, *, allow_nonfinite: bool = False):
+    def __init__(self, path, channels, shape, dtype, *, allow_nonfinite: bool = False,
+                 file_channels: int | None = None, compression: str = "piz"):
         self.path = Path(path)
         self.channels = np.asarray(channels, dtype=np.int64)
         self.shape = tuple(int(s) for s in shape)
@@ -54,6 +82,12 @@ class LazyBasis:
         self.allow_nonfinite = bool(allow_nonfinite)
         if self.channels.shape != (self.shape[0] * self.shape[3],):
             raise FormatError(f"{str(self.path)!r}: channel map does not match the basis shape")
+        top = int(self.channels.max()) + 1 if self.channels.size else 0
+        self.file_channels = max(top, int(file_channels or 0))
+        name = str(compression or "none").split(":")[0].lower()
+        chunk = CHUNK_ROWS.get(name, max(CHUNK_ROWS.values()))
+        #: scanlines decoded per call: whole chunks, at least MIN_READ_ROWS
+        self.read_step = chunk * max(1, -(-MIN_READ_ROWS // chunk))
 
     ndim = 4
 
@@ -68,19 +102,28 @@ class LazyBasis:
         return N * H * W * C * self.itemsize
 
     def row_bytes(self, lights=None) -> int:
-        """Bytes one scanline takes in :meth:`read_rows` of ``lights`` (default all): the file's
-        channel range covering them plus the copy in basis order."""
+        """Bytes one scanline of the block :meth:`read_rows` returns for ``lights`` (default
+        all) takes; the decoding costs :meth:`read_overhead` on top, whatever the rows."""
         N, _, W, C = self.shape
+        n = N if lights is None else len(lights)
+        return n * W * C * self.itemsize
+
+    def read_overhead(self, lights=None) -> int:
+        """Bytes a read holds besides its block, whatever its rows: one step of
+        :attr:`read_step` scanlines decoded (:data:`DECODE_FACTOR` × every channel of the
+        file), the channel range covering ``lights`` as returned by the decoder, and a
+        finiteness mask of one light's step."""
+        N, H, W, C = self.shape
         idx = np.arange(N) if lights is None else np.asarray(lights, dtype=np.int64)
         if idx.size == 0:
             return 0
         want = self.channels.reshape(N, C)[idx]
         span = int(want.max()) - int(want.min()) + 1
-        # the file's buffer, the block, and one light's copy and finiteness mask
-        return (span + idx.size * C + C) * W * self.itemsize + C * W
+        rows = min(H, self.read_step)
+        return rows * W * ((DECODE_FACTOR * self.file_channels + span) * self.itemsize + C)
 
-    def read_rows(self, y0: int, y1: int, lights=None, *, check_finite: bool = True
-                  ) -> np.ndarray:
+    def read_rows(self, y0: int, y1: int, lights=None, *, check_finite: bool = True,
+                  out: np.ndarray | None = None) -> np.ndarray:
         """Rows ``y0 … y1 − 1`` of the basis, ``(n, y1 − y0, W, C)``, as stored.
 
         Parameters
@@ -92,6 +135,8 @@ class LazyBasis:
             file's channel range covering them is decoded.
         check_finite : bool, optional
             False: return NaN/Inf as stored (for a caller that checks them itself).
+        out : (n, y1 − y0, W, C) ndarray, optional
+            Where to write the block (a view of a larger array is fine), else a new array.
 
         Raises
         ------
@@ -108,29 +153,39 @@ class LazyBasis:
         want = self.channels.reshape(N, C)[idx]                       # (n, C) file channels
         ch0, ch1 = int(want.min()), int(want.max()) + 1
         oiio = _oiio()
+        if out is None:
+            out = np.empty((len(idx), y1 - y0, W, C), self.dtype)
+        elif out.shape != (len(idx), y1 - y0, W, C) or out.dtype != self.dtype:
+            raise FormatError(f"out must be {(len(idx), y1 - y0, W, C)} {self.dtype}, got "
+                              f"{out.shape} {out.dtype}")
+        bad = 0
+        step = self.read_step
         inp = open_input(self.path)
         try:
             spec = inp.spec()
             if (spec.width, spec.height) != (W, H) or spec.nchannels < ch1:
                 raise FormatError(f"{str(self.path)!r} changed since it was opened")
             fmt = oiio.HALF if self.dtype == np.float16 else oiio.FLOAT
-            data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1, fmt)
-            if data is None:
-                raise FormatError(f"cannot read rows {y0}…{y1} of {str(self.path)!r}: "
-                                  f"{inp.geterror()}")
+            # one chunk-aligned step per call: a call spanning k chunks decodes them at once in
+            # the thread pool, each with every channel of the file (read_overhead)
+            cuts = [y0] + list(range((y0 // step + 1) * step, y1, step)) + [y1]
+            for a, b in zip(cuts[:-1], cuts[1:]):
+                data = inp.read_scanlines(0, 0, a, b, 0, ch0, ch1, fmt)
+                if data is None:
+                    raise FormatError(f"cannot read rows {a}…{b} of {str(self.path)!r}: "
+                                      f"{inp.geterror()}")
+                data = np.asarray(data).reshape(b - a, W, ch1 - ch0)
+                for i in range(len(idx)):   # one light at a time: the temporaries stay small
+                    part = out[i, a - y0:b - y0]
+                    part[...] = data[:, :, want[i] - ch0]
+                    if check_finite:
+                        finite = np.isfinite(part)
+                        if not finite.all():
+                            bad += int(finite.size - np.count_nonzero(finite))
+                            part[~finite] = 0
+                del data
         finally:
             inp.close()
-        data = np.asarray(data).reshape(y1 - y0, W, ch1 - ch0)
-        out = np.empty((len(idx), y1 - y0, W, C), self.dtype)
-        bad = 0
-        for i in range(len(idx)):           # one light at a time: the temporaries stay small
-            out[i] = data[:, :, want[i] - ch0]
-            if check_finite:
-                finite = np.isfinite(out[i])
-                if not finite.all():
-                    bad += int(finite.size - np.count_nonzero(finite))
-                    out[i][~finite] = 0
-        del data
         if bad and not self.allow_nonfinite:
             raise NonFiniteError(
                 f"{bad} NaN/Inf value(s) in rows {y0}…{y1} of {str(self.path)!r}; pass "
@@ -138,13 +193,14 @@ class LazyBasis:
         return out
 
     def read_all(self, *, check_finite: bool = True) -> np.ndarray:
-        """The whole basis ``(N, H, W, C)`` in memory (``nbytes`` bytes plus one block)."""
+        """The whole basis ``(N, H, W, C)`` in memory (``nbytes`` bytes plus one read's
+        :meth:`read_overhead`)."""
         N, H, W, C = self.shape
         out = np.empty(self.shape, self.dtype)
         rows = max(32, (64 << 20) // max(1, self.row_bytes()) // 32 * 32)
         for y0 in range(0, H, rows):
             y1 = min(H, y0 + rows)
-            out[:, y0:y1] = self.read_rows(y0, y1, check_finite=check_finite)
+            self.read_rows(y0, y1, check_finite=check_finite, out=out[:, y0:y1])
         return out
 
     def __repr__(self) -> str:

@@ -201,7 +201,8 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
 
     basis = LazyBasis(path, [pos[c] for c in want], (N, spec.height, spec.width, C),
                       np.float16 if meta["storage"] == "half" else np.float32,
-                      allow_nonfinite=allow_nonfinite)
+                      allow_nonfinite=allow_nonfinite, file_channels=spec.nchannels,
+                      compression=spec.get_string_attribute("compression", "piz"))
     if not lazy:
         basis = _read_whole(basis, path)
     else:   # the last rows are the last chunk written: a truncated file fails here, cheaply

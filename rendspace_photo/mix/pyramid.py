@@ -20,7 +20,7 @@ import threading
 import numba as nb
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, row_blocks
+from ..blocks import block_rows, block_share, is_lazy, row_blocks
 from ..budget import current_budget
 from ..errors import InputError
 from ..halfbits import to_f32 as _to_f32
@@ -177,7 +177,7 @@ class Pyramid:
         """
         N, H, W, C = basis.shape
         K = len(self.shapes)
-        rows, _ = block_rows(basis, max(1, current_budget() // 4))
+        rows, _ = block_rows(basis, block_share(basis, current_budget(), 0.25))
         rows = max(2, rows - rows % 2)
         carry = [[None] * N for _ in range(K)]    # carry[k][n]: a held row of level k, float32
         pos = np.zeros((K, N), np.int64)          # rows written per level and light

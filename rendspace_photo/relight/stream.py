@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, row_blocks, row_bytes
+from ..blocks import block_rows, is_lazy, read_overhead, row_blocks, row_bytes
 from ..budget import current_budget, require
 from .kernel import tile_activity, tile_layout, weighted_sum
 
@@ -22,9 +22,10 @@ __all__ = ["streamed_sum", "relight_memory"]
 
 
 def relight_memory(basis, n_outputs: int, lights=None) -> tuple[int, int]:
-    """(bytes held — the output —, bytes of a one-row block) of a streamed relight."""
+    """(bytes held — the output —, bytes of the smallest block read: one row and the
+    reader's fixed overhead) of a streamed relight."""
     _, H, W, _ = basis.shape
-    return H * W * int(n_outputs) * 4, row_bytes(basis, lights)
+    return H * W * int(n_outputs) * 4, row_bytes(basis, lights) + read_overhead(basis, lights)
 
 
 def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int | None = None,

@@ -12,6 +12,7 @@ import json
 import subprocess
 import sys
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +26,9 @@ from rendspace_photo.inverse.fit import fit
 from rendspace_photo.mix.pyramid import Pyramid
 from rendspace_photo.io.store import save_space
 
-N, H, W = 48, 512, 768
+#: Tall and narrow: a read decodes whole EXR chunks (32 rows of every channel: 9 MiB here, see
+#: LazyBasis.read_overhead), and the budgets below hold that plus blocks of a few rows.
+N, H, W = 48, 2048, 256
 MiB = 1 << 20
 #: Allowed beyond the budget: numba's per-call arrays, the tile-activity maps, dict and list
 #: objects of the reports — none grows with the basis.
@@ -63,7 +66,7 @@ WEIGHTS = {"l00": 0.5, "l01": [1.0, 0.5, 0.25], "l03": 2.0, "l05": {"kelvin": 32
 
 
 @pytest.mark.parametrize("weights", [WEIGHTS, None, {"l10": 1.0}], ids=["mixed", "all", "one"])
-@pytest.mark.parametrize("budget", [8 * MiB, 16 * MiB])
+@pytest.mark.parametrize("budget", [16 * MiB, 20 * MiB])
 def test_relight_streams_within_the_budget(big, budget, weights):
     path, mem = big
     ref = relight(mem, weights)
@@ -76,7 +79,7 @@ def test_relight_streams_within_the_budget(big, budget, weights):
         # only what the relight itself allocates.
         relight(load_space(path), weights)
         got, peak = _peak(lambda: relight(lazy, weights))
-    # aligned blocks (a tile is 2048 px = 8/3 rows here: 8 rows hold whole tiles): bit for bit
+    # aligned blocks (a tile is 2048 px = 8 rows here): bit for bit
     np.testing.assert_array_equal(got, ref)
     assert peak <= budget + SLACK
     assert lazy.is_lazy                        # nothing read the basis whole
@@ -94,22 +97,22 @@ def test_fit_info_daylight_pyramid_stream_equal(big):
     ref_frames = list(day_frames(mem, omega))
     ref_pyr = Pyramid(mem.images)
     lazy = load_space(path)
-    budget = 40 * MiB                          # the basis is 113 MB
+    budget = 64 * MiB                          # the basis is 151 MB
     with memory_limit(budget):
         got_fit, peak_fit = _peak(lambda: fit(lazy, target, mode="rgb"))
         got_info, peak_info = _peak(lambda: space_report(lazy))
         frames, peak_day = _peak(lambda: [f.copy() for f in day_frames(lazy, omega)])
-    with memory_limit(8 * MiB):
+    with memory_limit(12 * MiB):
         pyr, peak_pyr = _peak(lambda: Pyramid(lazy.basis))
     omega12 = rng.uniform(0, 1, (12, N))
     ref12 = list(day_frames(mem, omega12))
-    with memory_limit(12 * MiB):             # one frame per pass, 12 passes: spooled to a file
+    with memory_limit(20 * MiB):             # one frame per pass, 12 passes: spooled to a file
         diff, peak_spool = _peak(lambda: [float(np.abs(a - b).max() / np.abs(b).max())
                                           for a, b in zip(day_frames(lazy, omega12), ref12)])
     # float32 BLAS products of other shapes (all 12 frames × a chunk): the same dot products
     # over the lights, rounded in another order, within N · 2⁻²⁴ of the frame's maximum
     assert len(diff) == 12 and max(diff) <= N * 2.0 ** -24
-    assert peak_spool <= 12 * MiB + SLACK
+    assert peak_spool <= 20 * MiB + SLACK
     # the same chunks, summed in the same order: the same weights and report
     assert got_fit.weights == ref_fit.weights
     assert got_fit.residual_rms == ref_fit.residual_rms
@@ -120,7 +123,7 @@ def test_fit_info_daylight_pyramid_stream_equal(big):
     assert peak_fit <= budget + SLACK and peak_info <= budget + SLACK
     frame_bytes = H * W * 3 * 4
     assert peak_day <= budget + 3 * frame_bytes + SLACK      # + the frames the test keeps
-    assert peak_pyr <= 8 * MiB + ref_pyr.nbytes + SLACK       # levels 1… are held
+    assert peak_pyr <= 12 * MiB + ref_pyr.nbytes + SLACK      # levels 1… are held
     assert lazy.is_lazy
 
 
@@ -128,7 +131,7 @@ def test_refused_before_work_when_it_cannot_fit(big):
     path, _ = big
     lazy = load_space(path)
     with memory_limit(2 * MiB):
-        with pytest.raises(InputError, match=r"relight of 48 lights .* memory 5M"):
+        with pytest.raises(InputError, match=r"relight of 48 lights .* memory 16M"):
             relight(lazy)
         with pytest.raises(InputError, match=r"fit of 48 lights"):
             fit(lazy, np.zeros((H, W, 3), np.float32))
@@ -164,18 +167,60 @@ def test_cli_peak_rss_is_bounded(big, tmp_path):
     base = _child_peak(_cli(["relight", str(tiny), "-o", str(tmp_path / "t.exr")]) +
                        "\nfrom rendspace_photo.warmup import _relight, _spaces\n"
                        "_relight(_spaces())\n")
-    budget = 16 * MiB
+    budget = 24 * MiB
     peak = _child_peak(_cli(["relight", str(path), "-o", str(tmp_path / "b.exr"),
-                             "--memory", "16M"]))
+                             "--memory", "24M"]))
     basis = N * H * W * 3 * 2
-    # the written image (float32 plus the writer's copy) and the decoder's buffers come on top
-    extra = 2 * H * W * 3 * 4 + 16 * MiB
-    # Measured after merging the start-up and kernel work: 55 MB over the base against the
-    # 42 MB of budget + extra (the excess, ~13 MB, is not yet explained: issue 10's notes). The
-    # bound kept here is the streaming one: far less than the basis, whatever the light count.
-    assert budget + extra < basis
-    assert peak - base < basis / 2
+    # the budget holds the output, the blocks and the EXR decoder's chunk (read_overhead); the
+    # writer's float32 copy of the output comes on top, and the allocator's arenas and the
+    # kernels' thread buffers: 5.7 MB measured (before the decoder was counted and bounded to
+    # one chunk at a time, its two chunks in flight made 13 MB more than this)
+    extra = H * W * 3 * 4 + 8 * MiB
+    assert budget + extra < basis / 3
+    assert peak - base <= budget + extra
     whole = _child_peak(_cli(["relight", str(tiny), "-o", str(tmp_path / "u.exr")])
                         + f"\nfrom rendspace_photo import load_space\n"
                           f"assert load_space({str(path)!r}, lazy=False).n_lights == {N}")
     assert whole - base >= basis
+
+
+_READ_PEAK = """
+import sys
+import numpy as np
+import OpenImageIO as oiio
+from rendspace_photo.io.store import load_space
+
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1]) * 1024
+
+oiio.attribute("threads", 4)        # a read spanning four chunks could decode them at once
+lazy = load_space(sys.argv[1]).basis
+lazy.read_rows(0, 32, [0])          # the decoder's own first-use allocations
+open("/proc/self/clear_refs", "w").write("5")     # reset VmHWM to the current RSS
+now = status("VmRSS")
+block = lazy.read_rows(0, 128, [0])
+print(status("VmHWM") - now, lazy.read_overhead([0]), block.nbytes)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="Linux /proc only")
+def test_a_read_costs_no_more_than_its_accounted_overhead(tmp_path):
+    """OpenEXR decodes a chunk with every channel of the file, whichever were asked for: one
+    light's rows of a 144-light file cost a chunk of all 432 channels. The reader decodes one
+    chunk at a time and :meth:`LazyBasis.read_overhead` counts it, so the measured peak of a
+    read (in a fresh process) stays within the block plus that overhead however many decoder
+    threads there are."""
+    n, h, w = 144, 128, 768
+    rng = np.random.default_rng(3)
+    B = rng.random((n, h, w, 3), dtype=np.float32).astype(np.float16)
+    path = tmp_path / "wide.exr"
+    save_space(RenderingSpace(B, [f"l{i:03d}" for i in range(n)]), path)
+    out = subprocess.run([sys.executable, "-c", _READ_PEAK, str(path)], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    peak, overhead, block = (int(v) for v in out.stdout.split())
+    chunk = 32 * w * n * 3 * 2                 # one PIZ chunk of every channel, as decoded
+    assert overhead >= 2 * chunk               # the decoder's buffers are counted …
+    assert peak <= overhead + block + 2 * MiB  # … and bound what a read takes
