@@ -47,10 +47,14 @@ def test_block_rows_align_to_kernel_tiles(spaces):
     tile, _ = tile_layout(3, 1)
     rows, aligned = block_rows(lazy.basis, 10 ** 9, align_values=tile)
     assert (rows, aligned) == (37, True)            # one block: the whole image
-    rows, aligned = block_rows(lazy.basis, lazy.basis.row_bytes() * 3, align_values=tile)
+    # a lazy read's budget holds the decoder's chunk first, then the block's rows
+    over = lazy.basis.read_overhead()
+    rows, aligned = block_rows(lazy.basis, over + lazy.basis.row_bytes() * 3, align_values=tile)
     assert rows == 3 and not aligned                 # too small for a tile: unaligned rows
-    rows, aligned = block_rows(lazy.basis, lazy.basis.row_bytes() * 35, align_values=10 ** 6)
+    rows, aligned = block_rows(lazy.basis, over + lazy.basis.row_bytes() * 35,
+                               align_values=10 ** 6)
     assert rows == 32 and not aligned                # unaligned: whole PIZ chunks of 32 rows
+    assert block_rows(lazy.basis, over, align_values=tile)[0] == 1   # the least: one row
     shape = (2, 5000, 64, 3)                         # 2048 px tiles = 32 rows of 64 px
     fake = np.zeros(shape, np.float16)
     rows, aligned = block_rows(fake, 2 * 64 * 3 * 2 * 100, align_values=tile)

@@ -55,7 +55,7 @@ def space_file(tmp_path):
 
 
 @pytest.mark.parametrize("args,env,match", [
-    (["--memory", "1M"], None, r"relight of 2 lights × 600×400 px needs at least .*--memory 3M"),
+    (["--memory", "1M"], None, r"relight of 2 lights × 600×400 px needs at least .*--memory 4M"),
     (["--memory", "lots"], None, "memory size 'lots' not understood"),
     ([], "nonsense", f"{ENV_VAR}: memory size"),
 ])
