@@ -24,8 +24,8 @@ from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
 from ..relight.stream import streamed_sum
 from .cache import stored_gram
-from .normal import MODES, chunk_pixels, gram_pass, qr_pass
-from .solve import RANK_RTOL, Constraints, solve_problem
+from .normal import MODES, Problem, chunk_pixels, gram_pass, qr_pass
+from .solve import RANK_RTOL, Constraints, Solution, solve_problem
 from .target import TargetImage
 
 __all__ = ["FitResult", "fit", "fit_memory", "read_mask", "HUBER_K", "TargetImage",
@@ -96,8 +96,11 @@ class FitResult:
 
     @property
     def residual(self) -> np.ndarray:
-        r = self._target - self.image
-        return np.where(np.isfinite(self._target), r, 0.0).astype(np.float32)
+        t = self._target
+        if t is None:
+            raise InputError("this fit no longer holds its target (fit_many keeps targets only "
+                             "with keep_targets=True): no residual image")
+        return np.where(np.isfinite(t), t - self.image, 0.0).astype(np.float32)
 
     def to_json(self) -> dict:
         """FIT.json: a look file (``weights``) plus the diagnostics."""
@@ -205,8 +208,8 @@ def _look_weights(mode, W, names):
     return out
 
 
-def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
-    """:func:`fit` on the space without the lights ``leave_out``; they get weight 0."""
+def _without(space, leave_out: Sequence[str]):
+    """The space without the lights ``leave_out`` (their images copied out once)."""
     from ..space import RenderingSpace
 
     unknown = [n for n in leave_out if n not in space.names]
@@ -217,10 +220,15 @@ def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
     keep = [i for i, n in enumerate(space.names) if n not in gone]
     if not keep:
         raise InputError("every light is left out: nothing remains to fit with")
-    sub = RenderingSpace(space.images[keep], [space.names[i] for i in keep],
-                         lights=[space.lights[i] for i in keep], colour_space=space.colour_space,
-                         bands=space.bands, provenance=space.provenance)
-    res = fit(sub, target, **options)
+    return RenderingSpace(space.images[keep], [space.names[i] for i in keep],
+                          lights=[space.lights[i] for i in keep], colour_space=space.colour_space,
+                          bands=space.bands, provenance=space.provenance)
+
+
+def _with_left_out(res: FitResult, space, leave_out: Sequence[str]) -> FitResult:
+    """A fit of the sub-space of :func:`_without` in terms of ``space``: weight 0 for the
+    lights left out."""
+    gone = set(leave_out)
     C = space.n_bands
     zero = {"scalar": 0.0, "rgb": [0.0] * C, "matrix": {"matrix": np.zeros((C, C)).tolist()}}
     res.weights = {n: res.weights[n] if n not in gone else zero[res.mode] for n in space.names}
@@ -229,20 +237,9 @@ def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
     return res
 
 
-def _solve_all(space, mode, target, w, cons, gram):
-    names = list(space.names)
-    N, C = space.n_lights, space.n_bands
-    probs = gram_pass(mode, space.basis, target, w, gram=gram)
-    col_names = names if mode != "matrix" else [f"{n}.{b}" for n in names for b in space.bands]
-    # a singular value below the storage's epsilon (relative) is rounding, not a distinct light
-    rtol = max(RANK_RTOL, float(np.finfo(space.basis.dtype).eps))
-    sols = []
-    for i, prob in enumerate(probs):
-        def factory(scale, i=i):
-            return qr_pass(mode, space.basis, target, w, scale=[scale] * len(probs), only=i)[i]
-        sols.append(solve_problem(prob, cons, qr_factory=factory, names=col_names,
-                                  rank_rtol=rtol))
-    return probs, sols, _matrices(mode, sols, N, C)
+def _fit_leaving_out(space, target, leave_out, **options) -> FitResult:
+    """:func:`fit` on the space without the lights ``leave_out``; they get weight 0."""
+    return _with_left_out(fit(_without(space, leave_out), target, **options), space, leave_out)
 
 
 #: Below this ``‖r‖²/‖T‖²`` the residual from the normal equations is recomputed from the pixels.
@@ -288,10 +285,243 @@ def _cached_gram(space, mode):
     return cache[mode]
 
 
+# --- the stages of a fit ------------------------------------------------------------------------
+@dataclass
+class _Job:
+    """A validated fit: the options and the target as every later stage reads them."""
+
+    mode: str
+    cons: Constraints
+    robust: str | None
+    max_iter: int
+    tol: float
+    target: np.ndarray            # (H, W, C) float32 as given (NaN kept: FitResult.residual)
+    clean: np.ndarray             # the same with NaN/Inf set to 0
+    w: np.ndarray                 # (H, W) float64 pixel weights (mask × finite × not clipped)
+    bad: int                      # target pixels with NaN/Inf
+    masked: bool                  # a mask was given
+    clipped: bool                 # the target marks pixels to leave out (RAW clipping)
+    target_info: dict | None
+    warnings: list[str]
+
+    @property
+    def plain(self) -> bool:
+        """Every pixel weighs 1: the space's cached Gram matrices apply."""
+        return not (self.masked or self.bad or self.clipped)
+
+
+def _check_options(space, *, mode: str, nonneg: bool, bounds, ridge: float,
+                   robust: str | None) -> Constraints:
+    """The options that do not depend on the target: refused before any target is read."""
+    if mode not in MODES:
+        raise InputError(f"unknown fit mode {mode!r}; valid: {', '.join(MODES)}")
+    if robust is not None and robust not in _ROBUST:
+        raise InputError(f"unknown robust loss {robust!r}; valid: {', '.join(_ROBUST)}")
+    cons = Constraints(nonneg=nonneg, bounds=None if bounds is None else tuple(bounds),
+                       ridge=ridge)
+    if mode == "matrix" and space.n_bands != 3:
+        raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
+                         f"one has {space.n_bands} bands (use scalar or rgb)")
+    return cons
+
+
+def _validate(space, target, *, mode: str, nonneg: bool, bounds, ridge: float, mask,
+              robust: str | None, max_iter: int, tol: float) -> _Job:
+    """Stage 1: check the options and the target against the space, before any pass."""
+    cons = _check_options(space, mode=mode, nonneg=nonneg, bounds=bounds, ridge=ridge,
+                          robust=robust)
+    N, C = space.n_lights, space.n_bands
+    H, Wd = space.shape
+    target = target_array(target)
+    target_info, exclude, warnings = None, None, []
+    if isinstance(target, TargetImage):
+        target_info, exclude, warnings = target.info, target.clipped, list(target.warnings)
+        target = target.image
+    image = np.asarray(target, dtype=np.float32)
+    if image.ndim == 2:
+        image = image[:, :, None]
+    if image.shape[:2] != (H, Wd):
+        raise ShapeError("target size differs from the space", expected=(H, Wd),
+                         actual=image.shape[:2])
+    if image.shape[2] != C:
+        raise ShapeError("target bands differ from the space's", expected=C,
+                         actual=image.shape[2])
+    if isinstance(mask, (str, Path)):
+        mask = read_mask(mask)
+    require(f"fit of {N} lights × {Wd}×{H} px", fit_memory(H, Wd, C),
+            N * chunk_pixels(N) * C * 8 * 3 + (row_bytes(space.basis) if space.is_lazy else 0),
+            advice="fit a crop of the space, or use fewer lights",
+            held_name="target, weights and fitted image")
+    w, bad = _pixel_weights(space, image, mask, exclude)
+    if bad:
+        warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")
+    clean = image if not bad else np.where(np.isfinite(image), image, 0.0).astype(np.float32)
+    return _Job(mode=mode, cons=cons, robust=robust, max_iter=max_iter, tol=tol, target=image,
+                clean=clean, w=w, bad=bad, masked=mask is not None, clipped=exclude is not None,
+                target_info=target_info, warnings=warnings)
+
+
+@dataclass(frozen=True)
+class _Design:
+    """Stage 2: the unknowns of the mode (paper §7's columns) and the rank tolerance."""
+
+    columns: list[str]            # one name per unknown of a sub-problem
+    rank_rtol: float
+
+
+def _design(space, mode: str) -> _Design:
+    names = list(space.names)
+    columns = names if mode != "matrix" else [f"{n}.{b}" for n in names for b in space.bands]
+    # a singular value below the storage's epsilon (relative) is rounding, not a distinct light
+    return _Design(columns, max(RANK_RTOL, float(np.finfo(space.basis.dtype).eps)))
+
+
+def _normal_equations(space, job: _Job, weights, gram) -> list[Problem]:
+    """Stage 3: the Gram matrices (or the cached ones) and right-hand sides, one pass."""
+    return gram_pass(job.mode, space.basis, job.clean, weights, gram=gram)
+
+
+def _solve(space, job: _Job, design: _Design, probs: list[Problem], weights
+           ) -> tuple[list[Solution], np.ndarray]:
+    """Stage 4: each sub-problem solved under the constraints (a QR pass where the Gram is too
+    ill-conditioned); the weights as (N, M, C) matrices."""
+    sols = []
+    for i, prob in enumerate(probs):
+        def factory(scale, i=i) -> Problem:
+            qprob = qr_pass(job.mode, space.basis, job.clean, weights,
+                            scale=[scale] * len(probs), only=i)[i]
+            assert qprob is not None    # the pass returns the sub-problem it was asked for
+            return qprob
+        sols.append(solve_problem(prob, job.cons, qr_factory=factory, names=design.columns,
+                                  rank_rtol=design.rank_rtol))
+    return sols, _matrices(job.mode, sols, space.n_lights, space.n_bands)
+
+
+@dataclass
+class _Fitted:
+    """A solved fit and its residual: what the report reads."""
+
+    w: np.ndarray                 # the pixel weights it was solved with
+    probs: list[Problem]
+    sols: list[Solution]
+    W: np.ndarray                 # (N, M, C) weight matrices
+    res2: float                   # ‖r‖²_w
+    tnorm: float                  # ‖T‖²_w
+    img: np.ndarray | None = None
+    rr: np.ndarray | None = None  # (H, W) per-pixel ‖r_p‖² (float64), where computed
+
+    def explicit_residual(self, space, job: _Job) -> None:
+        """One pass for the fitted image and the per-pixel residuals."""
+        self.img, self.rr, self.tnorm = _residual(space, self.W, job.clean, self.w)
+        self.res2 = float(np.sum(self.w * self.rr))
+
+
+def _least_squares(space, job: _Job, design: _Design, w: np.ndarray, *, weights, gram
+                   ) -> _Fitted:
+    """Stages 3 and 4 for pixel weights ``w`` (passed to the passes as ``weights``: ``None``
+    when they are all 1)."""
+    probs = _normal_equations(space, job, weights, gram)
+    sols, W = _solve(space, job, design, probs, weights)
+    return _Fitted(w, probs, sols, W, *_normal_residual(probs, sols))
+
+
+def _huber(space, job: _Job, design: _Design, fitted: _Fitted) -> tuple[_Fitted, dict]:
+    """Stage 5: iteratively reweighted least squares with Huber weights (see :func:`fit`)."""
+    from scipy.stats import chi2
+
+    C = space.n_bands
+    base, w, rr = fitted.w, fitted.w, fitted.rr
+    assert rr is not None               # the robust fit starts from the explicit residual
+    it, converged, change = 0, False, float("inf")
+    sigma = thresh = 0.0
+    chi_med = float(chi2.ppf(0.5, C))
+    for it in range(1, job.max_iter + 1):
+        sel = base > 0
+        # per-band noise σ from the median squared residual norm (χ²_C for Gaussian noise)
+        sigma = float(np.sqrt(np.median(rr[sel]) / chi_med))
+        sigma = sigma if sigma > 0 else float(np.sqrt(np.mean(rr[sel]) / C)) or 1.0
+        thresh = float(HUBER_K * np.sqrt(C) * sigma)
+        hub = np.minimum(1.0, thresh / np.maximum(np.sqrt(rr), 1e-300))
+        w_new = base * hub
+        change = float(np.abs(w_new - w).max() / max(w.max(), 1e-300))
+        w = w_new
+        fitted = _least_squares(space, job, design, w, weights=w, gram=None)
+        fitted.explicit_residual(space, job)
+        rr = fitted.rr
+        assert rr is not None
+        if change < job.tol:
+            converged = True
+            break
+    if not converged:
+        job.warnings.append(f"robust fit stopped after {job.max_iter} iterations without "
+                            f"converging (last relative weight change {change:.2e})")
+    info = {"loss": "huber", "k": HUBER_K, "iterations": it, "converged": converged,
+            "sigma": sigma, "threshold": thresh,
+            "downweighted_pixels": int(np.count_nonzero(w < base * (1 - 1e-12)))}
+    return fitted, info
+
+
+def _report(space, job: _Job, fitted: _Fitted, robust_info: dict | None) -> FitResult:
+    """Stage 6: residuals, contributions, dead lights and warnings as a :class:`FitResult`."""
+    N, C = space.n_lights, space.n_bands
+    mode, sols, warnings = job.mode, fitted.sols, job.warnings
+    res2, tnorm = fitted.res2, fitted.tnorm
+    residual_rms = float(np.sqrt(res2 / (float(fitted.w.sum()) * C)))
+    relative = float(np.sqrt(res2 / tnorm)) if tnorm > 0 else float("inf")
+    if not tnorm > 0:
+        warnings.append("the target is zero wherever it is fitted: the relative residual is "
+                        "undefined (reported as inf, null in JSON)")
+    # contributions from the Gram: share_n = x_nᵀ (G x)_n / xᵀ G x, summed over sub-problems
+    shares = np.zeros(N)
+    total = 0.0
+    for prob, sol in zip(fitted.probs, sols):
+        per = np.sum(sol.x * (prob.G @ sol.x), axis=1)
+        if mode == "matrix":
+            per = per.reshape(N, C).sum(axis=1)
+        shares += per
+        total += float(np.sum(per))
+    contribution = {n: float(shares[i] / total) if total > 0 else 0.0
+                    for i, n in enumerate(space.names)}
+    dead = sorted({space.names[i // (C if mode == "matrix" else 1)]
+                   for s in sols for i in np.flatnonzero(s.dead)})
+    for s in sols:
+        warnings.extend(x for x in s.warnings if x not in warnings)
+    worst = max(sols, key=lambda s: s.condition)
+    return FitResult(
+        weights=_look_weights(mode, fitted.W, space.names), matrices=fitted.W, mode=mode,
+        constraints=job.cons, residual_rms=residual_rms, relative_residual=relative,
+        rank=min(s.rank for s in sols), condition=worst.condition, contribution=contribution,
+        dead=dead, path="qr" if any(s.path == "qr" for s in sols) else "gram",
+        ridge_abs=max(s.ridge_abs for s in sols),
+        pixels_used=int(np.count_nonzero(fitted.w > 0)), nonfinite_target_pixels=job.bad,
+        robust=robust_info, warnings=warnings, target_info=job.target_info, _space=space,
+        _target=job.target, _image=fitted.img)
+
+
+def _fit_job(space, job: _Job, *, gram=None) -> FitResult:
+    """Stages 2–6 of a validated fit. ``gram``: the Gram matrices of ``job.w`` when the caller
+    has them (:func:`fit` passes the space's cached ones for a plain fit)."""
+    design = _design(space, job.mode)
+    weights = None if job.plain else job.w
+    fitted = _least_squares(space, job, design, job.w, weights=weights, gram=gram)
+    if job.robust is not None or not fitted.res2 > _NORMAL_RESIDUAL_MIN * fitted.tnorm:
+        # robust weights need per-pixel residuals; a near-perfect fit loses the residual to
+        # cancellation in tᵀt − 2xᵀb + xᵀGx: both take one explicit pass
+        fitted.explicit_residual(space, job)
+    robust_info = None
+    if job.robust == "huber":
+        fitted, robust_info = _huber(space, job, design, fitted)
+    return _report(space, job, fitted, robust_info)
+
+
 def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=None,
         ridge: float = 0.0, mask=None, robust: str | None = None, max_iter: int = 20,
         tol: float = 1e-6, leave_out: Sequence[str] = ()) -> FitResult:
     """Fit module weights of ``space`` to a target image.
+
+    The stages, one function each: validate the options and the target; the design (the
+    unknowns of ``mode``); the Gram matrices and right-hand sides (one pass, or the cached Gram);
+    the constrained solve; the robust reweighting; the report.
 
     Parameters
     ----------
@@ -332,111 +562,6 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         return _fit_leaving_out(space, target, list(leave_out), mode=mode, nonneg=nonneg,
                                 bounds=bounds, ridge=ridge, mask=mask, robust=robust,
                                 max_iter=max_iter, tol=tol)
-    if mode not in MODES:
-        raise InputError(f"unknown fit mode {mode!r}; valid: {', '.join(MODES)}")
-    if robust is not None and robust not in _ROBUST:
-        raise InputError(f"unknown robust loss {robust!r}; valid: {', '.join(_ROBUST)}")
-    cons = Constraints(nonneg=nonneg, bounds=None if bounds is None else tuple(bounds),
-                       ridge=ridge)
-    N, C = space.n_lights, space.n_bands
-    H, Wd = space.shape
-    if mode == "matrix" and C != 3:
-        raise InputError(f"matrix mode fits 3×3 colour matrices and needs a 3-band space; this "
-                         f"one has {C} bands (use scalar or rgb)")
-    target = target_array(target)
-    target_info, exclude, warnings = None, None, []
-    if isinstance(target, TargetImage):
-        target_info, exclude, warnings = target.info, target.clipped, list(target.warnings)
-        target = target.image
-    target = np.asarray(target, dtype=np.float32)
-    if target.ndim == 2:
-        target = target[:, :, None]
-    if target.shape[:2] != (H, Wd):
-        raise ShapeError("target size differs from the space", expected=(H, Wd),
-                         actual=target.shape[:2])
-    if target.shape[2] != C:
-        raise ShapeError("target bands differ from the space's", expected=C,
-                         actual=target.shape[2])
-    if isinstance(mask, (str, Path)):
-        mask = read_mask(mask)
-    require(f"fit of {N} lights × {Wd}×{H} px", fit_memory(H, Wd, C),
-            N * chunk_pixels(N) * C * 8 * 3 + (row_bytes(space.basis) if space.is_lazy else 0),
-            advice="fit a crop of the space, or use fewer lights",
-            held_name="target, weights and fitted image")
-    w, bad = _pixel_weights(space, target, mask, exclude)
-    if bad:
-        warnings.append(f"{bad} target pixel(s) with NaN/Inf left out of the fit")
-    tclean = (target if not bad else
-              np.where(np.isfinite(target), target, 0.0).astype(np.float32))
-    plain = mask is None and bad == 0 and exclude is None
-    wpass = None if plain else w
-    gram = _cached_gram(space, mode) if plain else None
-    probs, sols, W = _solve_all(space, mode, tclean, wpass, cons, gram)
-    img = None
-    res2, tnorm = _normal_residual(probs, sols)
-    if robust is not None or not res2 > _NORMAL_RESIDUAL_MIN * tnorm:
-        # robust weights need per-pixel residuals; a near-perfect fit loses the residual to
-        # cancellation in tᵀt − 2xᵀb + xᵀGx: both take one explicit pass
-        img, rr, tnorm = _residual(space, W, tclean, w)
-        res2 = float(np.sum(w * rr))
-    robust_info = None
-    if robust == "huber":
-        from scipy.stats import chi2
-
-        base = w
-        it, converged = 0, False
-        chi_med = float(chi2.ppf(0.5, C))
-        for it in range(1, max_iter + 1):
-            sel = base > 0
-            # per-band noise σ from the median squared residual norm (χ²_C for Gaussian noise)
-            sigma = float(np.sqrt(np.median(rr[sel]) / chi_med))
-            sigma = sigma if sigma > 0 else float(np.sqrt(np.mean(rr[sel]) / C)) or 1.0
-            thresh = HUBER_K * np.sqrt(C) * sigma
-            hub = np.minimum(1.0, thresh / np.maximum(np.sqrt(rr), 1e-300))
-            w_new = base * hub
-            change = float(np.abs(w_new - w).max() / max(w.max(), 1e-300))
-            w = w_new
-            probs, sols, W = _solve_all(space, mode, tclean, w, cons, None)
-            img, rr, tnorm = _residual(space, W, tclean, w)
-            res2 = float(np.sum(w * rr))
-            if change < tol:
-                converged = True
-                break
-        if not converged:
-            warnings.append(f"robust fit stopped after {max_iter} iterations without converging "
-                            f"(last relative weight change {change:.2e})")
-        robust_info = {"loss": "huber", "k": HUBER_K, "iterations": it, "converged": converged,
-                       "sigma": sigma, "threshold": float(thresh),
-                       "downweighted_pixels": int(np.count_nonzero(w < base * (1 - 1e-12)))}
-    wsum = float(w.sum())
-    residual_rms = float(np.sqrt(res2 / (wsum * C)))
-    relative = float(np.sqrt(res2 / tnorm)) if tnorm > 0 else float("inf")
-    if not tnorm > 0:
-        warnings.append("the target is zero wherever it is fitted: the relative residual is "
-                        "undefined (reported as inf, null in JSON)")
-    # contributions from the Gram: share_n = x_nᵀ (G x)_n / xᵀ G x, summed over sub-problems
-    shares = np.zeros(N)
-    total = 0.0
-    for prob, sol in zip(probs, sols):
-        Gx = prob.G @ sol.x
-        per = np.sum(sol.x * Gx, axis=1)
-        if mode == "matrix":
-            per = per.reshape(N, C).sum(axis=1)
-        shares += per
-        total += float(np.sum(per))
-    contribution = {n: float(shares[i] / total) if total > 0 else 0.0
-                    for i, n in enumerate(space.names)}
-    dead = sorted({space.names[i // (C if mode == "matrix" else 1)]
-                   for s in sols for i in np.flatnonzero(s.dead)})
-    for s in sols:
-        warnings.extend(x for x in s.warnings if x not in warnings)
-    worst = max(sols, key=lambda s: s.condition)
-    return FitResult(
-        weights=_look_weights(mode, W, space.names), matrices=W, mode=mode,
-        constraints=cons, residual_rms=residual_rms, relative_residual=relative,
-        rank=min(s.rank for s in sols), condition=worst.condition, contribution=contribution,
-        dead=dead, path="qr" if any(s.path == "qr" for s in sols) else "gram",
-        ridge_abs=max(s.ridge_abs for s in sols), pixels_used=int(np.count_nonzero(w > 0)),
-        nonfinite_target_pixels=bad, robust=robust_info, warnings=warnings,
-        target_info=target_info, _space=space,
-        _target=target, _image=img)
+    job = _validate(space, target, mode=mode, nonneg=nonneg, bounds=bounds, ridge=ridge,
+                    mask=mask, robust=robust, max_iter=max_iter, tol=tol)
+    return _fit_job(space, job, gram=_cached_gram(space, mode) if job.plain else None)

@@ -250,24 +250,25 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
     w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)
     use_w = w is not None
+    wm = np.ones(T.shape[0]) if w is None else w     # the matrix kernel always weighs
     if mode == "matrix":
         if w is None:
-            w = np.ones(T.shape[0])
             tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy
         else:
             tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
     step = rhs_chunk_pixels(N)
-    total = None
+    total: np.ndarray | None = None
     for i, Xv in enumerate(value_chunks(images, step * C)):
         p0, p1 = i * step, i * step + Xv.shape[1] // C
         X = np.ascontiguousarray(Xv)
         B = X.view(np.uint16) if X.dtype == np.float16 else X
         if mode == "matrix":
-            part = _rhs_kernel(B, T[p0:p1], w[p0:p1], C, True, 16)             # (N, C, M)
+            part = _rhs_kernel(B, T[p0:p1], wm[p0:p1], C, True, 16)            # (N, C, M)
         else:   # (N + 1, C): row N is this chunk's tᵀWt by band, summed in the same pass
-            wv = np.repeat(w[p0:p1], C) if use_w else np.zeros(1)
+            wv = np.repeat(wm[p0:p1], C) if use_w else np.zeros(1)
             part = _rhs_band_kernel(B, T[p0:p1].reshape(-1), wv, C, use_w, 16)
         total = part if total is None else total + part
+    assert total is not None            # a basis has at least one pixel: one chunk at least
     if mode == "matrix":
         return [total.reshape(N * C, -1)], [tt_band]
     D, tt_band = total[:N], total[N]
@@ -276,7 +277,8 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
 
 
-def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -> list[Problem]:
+def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None
+            ) -> list[Problem | None]:
     """Streaming QR of ``[A D⁻¹ | t]`` (rows scaled by √w) in one chunked pass.
 
     Stable where the Gram matrix is not: the condition number is not squared. ``scale`` holds the
@@ -285,7 +287,7 @@ def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -
     (the others come back as None).
     """
     n_sub, k, r = unknowns(mode, images.shape[0], images.shape[-1])
-    Rs = [np.zeros((0, k + r)) for _ in range(n_sub)]
+    Rs: list[np.ndarray] = [np.zeros((0, k + r)) for _ in range(n_sub)]
     for X, T, w in _chunks(images, target, weights):
         for i, (A, t, ww) in enumerate(_designs(mode, X, T, w)):
             if only is not None and i != only:
@@ -293,8 +295,8 @@ def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -
             M = np.hstack([A if scale is None else A / scale[i], t])
             if ww is not None:
                 M = M * np.sqrt(ww)[:, None]
-            Rs[i] = np.linalg.qr(np.vstack([Rs[i], M]), mode="r")
-    out = []
+            Rs[i] = np.asarray(np.linalg.qr(np.vstack([Rs[i], M]), mode="r"))
+    out: list[Problem | None] = []
     for i in range(n_sub):
         if only is not None and i != only:
             out.append(None)
