@@ -1,5 +1,5 @@
-"""Fit targets in a space's units: RAW photographs decoded like its frames, display files and video
-frames through the sRGB EOTF, linear files as they are.
+"""Fit targets in a space's units: RAW photographs decoded like its frames, display files through
+the sRGB EOTF, video frames through the BT.1886 EOTF, linear files as they are.
 
 A RAW target is decoded as the ingest decoded the space's frames (:func:`.raw.decode_raw`): the
 **same white-balance multipliers** and working colour space (from the space's provenance) and the
@@ -16,9 +16,11 @@ unknown, the target keeps its own scale (fraction of the sensor's full scale) an
 absorb the exposure difference. Both cases come with a warning. Clipped photosites (dilated by the
 demosaicing footprint) are marked so the fit leaves them out.
 
-8/16-bit files and video frames are display-referred: their code values ``v / (2^bits − 1)`` go
-through the sRGB EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries;
-their scale is whatever the display encoding made it. An 8/16-bit file fitted to a space that was
+8/16-bit files are display-referred: their code values ``v / (2^bits − 1)`` go through the sRGB
+EOTF (IEC 61966-2-1) into linear sRGB and are converted to the space's primaries; their scale is
+whatever the display encoding made it. Video frames are BT.709 video: the BT.1886 EOTF
+(``L = V^2.4``) into linear BT.709 (sRGB primaries), or the ``response`` the caller names
+(:func:`video_targets`). An 8/16-bit file fitted to a space that was
 ingested through a camera response curve (recovered from a bracket or given) or a given transfer
 function (``--response linear``, ``rec709``, ``gamma:G``) goes through that response instead, as
 the space's own frames did (:mod:`.transfer`).
@@ -32,8 +34,10 @@ import numpy as np
 
 from ..errors import FormatError, InputError
 from ..inverse.target import TargetImage
+from .transfer import Transfer, decode_codes, parse_response
 
-__all__ = ["TargetImage", "load_target", "read_target", "raw_target", "video_targets"]
+__all__ = ["TargetImage", "load_target", "read_target", "raw_target", "video_targets", "BT1886",
+           "TARGET_EXTENSIONS", "directory_targets", "iter_targets"]
 
 
 def _from_srgb(img: np.ndarray, colour_space: str, what: str) -> tuple[np.ndarray, str | None]:
@@ -85,8 +89,6 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
     if (curve or transfer) and p.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff"):
         from ..io.images import read_codes
         from .response import ResponseCurve
-        from .transfer import Transfer, decode_codes
-
         try:
             codes, top, _ = read_codes(p)
         except FormatError:
@@ -219,9 +221,22 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
     return TargetImage(image, info, frame.clipped if n_clip else None, warnings)
 
 
-def video_targets(path, *, colour_space: str, step: int = 1,
-                  max_frames: int | None = None) -> Iterator[TargetImage]:
-    """The frames of a video as linear targets (sRGB EOTF, converted to ``colour_space``).
+#: The decoding of a video frame without a ``response``: the ITU-R BT.1886 reference display's
+#: EOTF with a zero black level, ``L = V^2.4`` (BT.1886 Annex 1 with ``L_W = 1``, ``L_B = 0``):
+#: the light a BT.709 video shows on its reference display, in BT.709 primaries (those of sRGB).
+BT1886 = Transfer("gamma", 2.4)
+#: How the report names it.
+BT1886_LABEL = "BT.1886 EOTF (gamma 2.4, black 0)"
+
+
+def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | None = None,
+                  response=None) -> Iterator[TargetImage]:
+    """The frames of a video as linear targets, decoded as BT.709 video by default.
+
+    OpenCV's FFmpeg back end gives each frame as 8-bit (or 16-bit) R'G'B' codes (FFmpeg's
+    swscale turns the stream's Y'CbCr into R'G'B'); the codes ``V = code / (2^bits − 1)`` are
+    display-referred and go through the BT.1886 EOTF (:data:`BT1886`, gamma 2.4) unless a
+    ``response`` says otherwise, then from BT.709 (= sRGB) primaries to ``colour_space``.
 
     Parameters
     ----------
@@ -232,6 +247,11 @@ def video_targets(path, *, colour_space: str, step: int = 1,
     step, max_frames : optional
         Every ``step``-th frame, at most ``max_frames`` of them (see
         :func:`rendspace_photo.io.video.read_video_frames`).
+    response : Transfer or ResponseCurve or str, optional
+        The codes' decoding instead of BT.1886 (``--response``, :mod:`.transfer`): ``'rec709'``
+        for scene light (the inverse BT.709 OETF), ``'srgb'`` for sRGB-encoded frames (such as
+        this package's own MP4s, :func:`rendspace_photo.io.display_codes.display_codes`), a
+        gamma or a camera response curve.
 
     Yields
     ------
@@ -240,13 +260,64 @@ def video_targets(path, *, colour_space: str, step: int = 1,
         ``None``), ``decoded``, ``bits`` and ``converted_to`` where the primaries changed.
     """
     from ..io.video import read_video_frames
-    from .response import srgb_eotf
 
     what = repr(str(path))
+    decoder = _response(response) or BT1886
     for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames):
-        img, conv = _from_srgb(srgb_eotf(codes.astype(np.float32) / top), colour_space, what)
+        img, label = decode_codes(codes, top, decoder)
+        img, conv = _from_srgb(img, colour_space, what)
         info = {"kind": "video", "path": str(path), "frame": index, "time": t,
-                "decoded": "sRGB EOTF", "bits": 8 if top == 255 else 16}
+                "decoded": BT1886_LABEL if decoder is BT1886 else label,
+                "bits": 8 if top == 255 else 16}
         if conv is not None:
             info["converted_to"] = conv
         yield TargetImage(np.ascontiguousarray(img, dtype=np.float32), info)
+
+
+def _response(response):
+    """A ``response`` argument as a Transfer or a ResponseCurve (None stays None)."""
+    if response is None or isinstance(response, Transfer):
+        return response
+    from .response import ResponseCurve, load_response
+
+    if isinstance(response, ResponseCurve):
+        return response
+    spec = parse_response(response)
+    return spec if isinstance(spec, Transfer) else load_response(spec)
+
+
+#: Image files a directory of targets contributes (camera RAW files too, see :mod:`.raw`).
+TARGET_EXTENSIONS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
+
+
+def directory_targets(folder) -> list[Path]:
+    """The target files of a directory: images and camera RAW files, sorted by name.
+
+    Raises
+    ------
+    InputError
+        No target file; two files of one stem (``a.png`` and ``a.exr``), whose fits would have
+        one name.
+    """
+    from .raw import RAW_EXTENSIONS
+
+    d = Path(folder)
+    exts = TARGET_EXTENSIONS + RAW_EXTENSIONS
+    files = sorted(p for p in d.iterdir() if p.suffix.lower() in exts)
+    if not files:
+        raise InputError(f"no image files ({', '.join(TARGET_EXTENSIONS)} or camera RAW) in "
+                         f"{str(d)!r}")
+    stems = [p.stem for p in files]
+    twins = sorted({s for s in stems if stems.count(s) > 1})
+    if twins:
+        raise InputError(f"targets {', '.join(twins)} appear with several extensions and would "
+                         "get the same name")
+    return files
+
+
+def iter_targets(paths, *, colour_space: str, provenance: dict | None = None
+                 ) -> Iterator[tuple[str, TargetImage]]:
+    """``(path, TargetImage)`` per file, decoded one at a time by :func:`load_target` (for
+    :func:`rendspace_photo.inverse.fit_many`)."""
+    for p in paths:
+        yield str(p), load_target(p, colour_space=colour_space, provenance=provenance)

@@ -215,10 +215,8 @@ def room128():
 
 @pytest.fixture
 def clip(tmp_path, room128):
-    """A space of the room at 128×96 (float) and 8-bit sRGB frames relit with known per-frame
-    weights."""
-    import colour
-
+    """A space of the room at 128×96 (float) and 8-bit BT.709 video frames (encoded for the
+    BT.1886 display, ``V = L^(1/2.4)``) relit with known per-frame weights."""
     room = room128
     space = RenderingSpace(room.images, room.names, kinds=room.kinds)
     save_space(space, tmp_path / "space.exr", storage="float")
@@ -227,7 +225,7 @@ def clip(tmp_path, room128):
                   0.8 + 0.2 * np.sin(6 * t)], axis=1)
     lin = np.einsum("fn,nhwc->fhwc", W, room.images.astype(np.float64))
     s = 0.9 / lin.max()  # one display exposure for the clip: the weights come back × s
-    codes = np.round(np.asarray(colour.cctf_encoding(lin * s, function="sRGB")) * 255)
+    codes = np.round((lin * s) ** (1 / 2.4) * 255)
     return tmp_path, tmp_path / "space.exr", space, W * s, codes.astype(np.uint8)
 
 
@@ -241,7 +239,6 @@ def _frame_weights(odir, frames, names):
 
 
 def test_lossless_video_frames_fit_each_frame(cli, clip):
-    import colour
     import cv2
 
     d, sp_path, space, truth, codes = clip
@@ -259,13 +256,12 @@ def test_lossless_video_frames_fit_each_frame(cli, clip):
                                                              for i in range(8)]
     got = _frame_weights(d / "fits", range(8), space.names)
     assert np.max(np.abs(got - truth)) <= RTOL_8BIT * truth.max()
-    # the same as fitting the frames decoded here (OpenCV gives BGR; sRGB EOTF)
+    # the same as fitting the frames decoded here (OpenCV gives BGR; the BT.1886 EOTF)
     cap = cv2.VideoCapture(str(video))
     for i in range(8):
         ok, bgr = cap.read()
         assert ok
-        lin = np.asarray(colour.cctf_decoding(bgr[:, :, ::-1] / 255.0, function="sRGB"),
-                         np.float32)
+        lin = ((bgr[:, :, ::-1] / 255.0) ** 2.4).astype(np.float32)
         ref = fit(space, lin, mode="rgb")
         np.testing.assert_allclose(got[i], _vector(ref.weights, space.names), rtol=0, atol=1e-5)
     cap.release()
