@@ -97,7 +97,7 @@ def _sun_mask(mask, tgt):
 
 
 def cmd_fit(args) -> int:
-    from .ingest.raw import RAW_EXTENSIONS
+    from .ingest.rawext import RAW_EXTENSIONS
     from .inverse import fit, read_mask
     from .io.atomic import check_not_input, check_output, output_group
     from .io.store import load_space

@@ -75,6 +75,8 @@ def _store(spaces):
 
 def _fit(spaces):
     from .inverse import fit
+    from .inverse.normal import rhs_pass
+    from .relight.kernel import weighted_sum
 
     for sp in spaces:
         target = np.asarray(sp.images, np.float32).sum(axis=0)
@@ -82,8 +84,13 @@ def _fit(spaces):
         mask[0] = 0.0
         modes = ("scalar", "rgb", "matrix") if sp.n_bands == 3 else ("scalar", "rgb")
         for mode in modes:
-            fit(sp, target, mode=mode)
+            res = fit(sp, target, mode=mode)
             fit(sp, target, mode=mode, mask=mask)
+            # the kernels themselves: fit() sums bases this small in numpy (NUMPY_VALUES):
+            # the right-hand sides, and the fitted image of its float64 weight matrices
+            rhs_pass(mode, sp.images, target, engine="kernel")
+            rhs_pass(mode, sp.images, target, mask, engine="kernel")
+            weighted_sum(sp.images, res.matrices)
         fit(sp, target + 0.01, robust="huber", max_iter=2)
 
 

@@ -6,9 +6,10 @@ unneeded:
 
 * ``numpy`` — ``--help`` parses arguments only;
 * ``numba``/``llvmlite`` (≈0.3 s to import, as much again to load a cached kernel) — only
-  commands that run a compiled kernel: fit, ingest, mix, and relight/daylight of bases above
-  ``relight.small.SMALL_VALUES`` (the small test space here is summed in numpy); ``info``
-  reads the space and computes its Gram matrix with numpy;
+  commands that run a compiled kernel: ingest, mix, relight/daylight of bases above
+  ``relight.small.SMALL_VALUES`` and fit of bases above ``inverse.normal.NUMPY_VALUES`` (the
+  small test space here is summed in numpy); ``info`` reads the space and computes its Gram
+  matrix with numpy;
 * ``colour`` (colour-science, 2–3 s: it imports most of itself) — no command: primaries, white
   points, illuminants and the Planckian locus are stored constants (rendspace_photo.colour_data,
   tested against colour-science in tests/test_colour_data.py);
@@ -19,8 +20,9 @@ unneeded:
 * ``scipy.optimize`` — constrained fits (--nonneg, --bounds) and sun recovery;
 * ``skimage`` — alignment (ingest --align).
 
-``fit`` may import ``scipy.linalg``: numba's CPU target imports it (BLAS check of
-``numba.np.arraymath``) when it loads any compiled kernel.
+``scipy.linalg`` comes with numba only: its CPU target imports it (BLAS check of
+``numba.np.arraymath``) when it loads any compiled kernel; a plain fit of a small space uses
+neither.
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ FORBIDDEN = {
     "info": _NEVER + ["numba", "llvmlite", "scipy"],
     "relight_kelvin_png": _NEVER + ["numba", "llvmlite", "scipy"],
     "relight_illuminant_exr": _NEVER + ["numba", "llvmlite", "scipy"],
-    "fit_scalar": _NEVER,
+    "fit_scalar": _NEVER + ["numba", "llvmlite", "scipy"],
 }
 
 
@@ -102,8 +104,8 @@ def test_command_imports_only_what_it_uses(case, space_file, tmp_path):
     if case.startswith("relight") or case.startswith("fit"):
         assert (tmp_path / ("FIT.json" if case.startswith("fit") else
                             "x.png" if "png" in case else "x.exr")).is_file()
-    if case.startswith("fit"):
-        assert "numba" in mods           # the table is not vacuous: a kernel did run
+    if case.startswith("fit"):           # the table is not vacuous: the fit did run
+        assert "rendspace_photo.inverse.normal" in mods
     if case == "info":
         assert "OpenImageIO" in mods and "rendspace_photo.io.store" in mods
 

@@ -36,22 +36,15 @@ import numba as nb
 import numpy as np
 
 from ..errors import FormatError, InputError, param
+from .rawext import RAW_EXTENSIONS, is_raw  # re-exported: their numba-free home is .rawext
 
 __all__ = ["RAW_EXTENSIONS", "RawFrame", "LibRawOutput", "decode_raw", "libraw_decode",
            "to_working", "libraw_messages", "raw_metadata", "raw_white_balance", "is_raw",
            "check_camera_matrix", "matrix_white_balance", "usable_matrix"]
 
-#: File extensions decoded through rawpy.
-RAW_EXTENSIONS = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".srf", ".sr2", ".raf", ".orf",
-                  ".rw2", ".pef", ".srw", ".x3f", ".3fr", ".iiq", ".rwl", ".erf", ".mrw", ".kdc")
 #: Raw counts at or above ``white − CLIP_MARGIN·(white − black)`` count as clipped.
 CLIP_MARGIN = 0.002
 _WB_CHOICES = ("daylight", "camera")
-
-
-def is_raw(path) -> bool:
-    """Whether ``path`` is decoded as a camera RAW (by extension)."""
-    return Path(path).suffix.lower() in RAW_EXTENSIONS
 
 
 @dataclass

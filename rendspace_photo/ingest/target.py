@@ -73,7 +73,7 @@ def load_target(path, *, colour_space: str, provenance: dict | None = None) -> T
     """
     from ..io.images import read_linear
     from ..io.video import is_video
-    from .raw import is_raw
+    from .rawext import is_raw
 
     p = Path(path)
     if is_raw(p):
@@ -299,7 +299,7 @@ def directory_targets(folder) -> list[Path]:
         No target file; two files of one stem (``a.png`` and ``a.exr``), whose fits would have
         one name.
     """
-    from .raw import RAW_EXTENSIONS
+    from .rawext import RAW_EXTENSIONS
 
     d = Path(folder)
     exts = TARGET_EXTENSIONS + RAW_EXTENSIONS

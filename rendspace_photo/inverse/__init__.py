@@ -1,6 +1,6 @@
 """Inverse problems: fit module weights to a target image (paper §7)."""
 from .fit import HUBER_K, FitResult, fit, read_mask
-from .fit_many import FitBatch, TargetFit, fit_many
+from .many import FitBatch, TargetFit, fit_many
 from .normal import MODES
 from .solve import Constraints
 from .target import TargetImage

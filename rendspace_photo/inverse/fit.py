@@ -21,10 +21,8 @@ import numpy as np
 from ..blocks import row_bytes
 from ..budget import require
 from ..errors import InputError, ShapeError
-from ..relight.kernel import weighted_sum
-from ..relight.stream import streamed_sum
 from .cache import stored_gram
-from .normal import MODES, Problem, chunk_pixels, gram_pass, qr_pass
+from .normal import MODES, NUMPY_VALUES, Problem, chunk_pixels, gram_pass, qr_pass
 from .solve import RANK_RTOL, Constraints, Solution, solve_problem
 from .target import TargetImage
 
@@ -271,9 +269,18 @@ def fit_memory(H: int, W: int, C: int) -> int:
 
 
 def _weighted(space, W):
-    """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one."""
+    """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one; numpy for a
+    basis of at most :data:`~rendspace_photo.inverse.normal.NUMPY_VALUES` values (no numba)."""
     if space.is_lazy:
+        from ..relight.stream import streamed_sum
+
         return streamed_sum(space.basis, W, what="fitted image")
+    if space.images.size <= NUMPY_VALUES:
+        from ..relight.small import numpy_weighted_sum
+
+        return numpy_weighted_sum(space.images, W)
+    from ..relight.kernel import weighted_sum
+
     return weighted_sum(space.images, W)
 
 

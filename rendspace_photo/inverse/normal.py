@@ -17,12 +17,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
-from ..blocks import value_chunks
+from ..blocks import is_lazy, value_chunks
 from ..errors import InputError
-from ..halfbits import to_f32 as _to_f32
 
 __all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS",
            "rhs_chunk_pixels", "chunk_pixels"]
@@ -149,87 +147,11 @@ def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Pro
     return [Problem(G=G[i], b=b[i], tt=tt[i]) for i in range(n_sub)]
 
 
-@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
-def _rhs_kernel(B, T, w, C, cross, n_chunks):
-    """Partial sums of Σ_p w_p B_n[p, c] T[p, m] over pixel chunks, float64 accumulators."""
-    N = B.shape[0]
-    P, M = T.shape
-    part = np.zeros((n_chunks, N, C, M))
-    step = (P + n_chunks - 1) // n_chunks
-    for k in nb.prange(n_chunks):
-        p0 = k * step
-        p1 = min(P, p0 + step)
-        acc = part[k]
-        for n in range(N):
-            row = B[n]
-            a = acc[n]
-            for p in range(p0, p1):
-                wp = w[p]
-                for c in range(C):
-                    v = np.float64(_to_f32(row[p * C + c])) * wp
-                    if cross:
-                        for m in range(M):
-                            a[c, m] += v * T[p, m]
-                    else:
-                        a[c, c] += v * T[p, c]
-    return part.sum(axis=0)
-
-
-_RB = 96  # values per block of the per-band right-hand-side kernel
-
-
-@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
-def _rhs_band_kernel(B, T, wv, C, use_w, n_chunks):
-    """Σ_j w_j B_n[j] T[j] split by band j mod C (per-band modes), float64, over 1-D slices;
-    row ``N`` of the result is Σ_j w_j T[j]² by band.
-
-    Blocks are a multiple of C values long, so offset q in every block has band q mod C.
-    """
-    N, L = B.shape
-    rb = C * max(1, _RB // C)
-    part = np.zeros((n_chunks, N + 1, C))   # row N: Σ_j w_j T[j]² by band (tᵀWt)
-    step = ((L + n_chunks - 1) // n_chunks + rb - 1) // rb * rb
-    for k in nb.prange(n_chunks):
-        j0 = k * step
-        j1 = min(L, j0 + step)
-        acc = np.zeros(rb)
-        base = j0
-        while base + rb <= j1:
-            t = T[base:base + rb]
-            if use_w:
-                ww = wv[base:base + rb]
-                for q in range(rb):
-                    acc[q] += np.float64(t[q]) * np.float64(t[q]) * ww[q]
-            else:
-                for q in range(rb):
-                    acc[q] += np.float64(t[q]) * np.float64(t[q])
-            base += rb
-        for q in range(rb):
-            part[k, N, q % C] += acc[q]
-        for j in range(base, j1):
-            v = np.float64(T[j]) * np.float64(T[j])
-            part[k, N, j % C] += v * wv[j] if use_w else v
-        for n in range(N):
-            for q in range(rb):
-                acc[q] = 0.0
-            base = j0
-            while base + rb <= j1:
-                b = B[n, base:base + rb]
-                t = T[base:base + rb]
-                if use_w:
-                    ww = wv[base:base + rb]
-                    for q in range(rb):
-                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q]) * ww[q]
-                else:
-                    for q in range(rb):
-                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q])
-                base += rb
-            for q in range(rb):
-                part[k, n, q % C] += acc[q]
-            for j in range(base, j1):
-                v = np.float64(_to_f32(B[n, j])) * np.float64(T[j])
-                part[k, n, j % C] += v * wv[j] if use_w else v
-    return part.sum(axis=0)
+#: Largest basis (values, ``N·H·W·C``) whose right-hand sides are summed in numpy, not by the
+#: compiled kernels (:mod:`.kernels`): 2²⁰, where numpy takes about 2 ms and a first kernel call
+#: of a process about 0.5 s (numba's import and the cached code's load, the ``startup`` bench
+#: rows), so a one-shot fit of a small space never starts numba.
+NUMPY_VALUES = 1 << 20
 
 
 def rhs_chunk_pixels(n_lights: int) -> int:
@@ -238,13 +160,18 @@ def rhs_chunk_pixels(n_lights: int) -> int:
     return max(4096, 1 << max(1, (1 << 20) // max(1, int(n_lights))).bit_length() - 1)
 
 
-def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
+def rhs_pass(mode: str, images, target, weights=None, *, engine: str = "auto"
+             ) -> tuple[list, list]:
     """``b = AᵀWt`` and ``tᵀWt`` of every sub-problem, reading the basis as stored (one pass).
 
     A threaded kernel with float64 accumulators reads float32 or half values directly: the
     per-target cost of a fit whose Gram matrix is cached. The basis (an ndarray or a lazy basis)
     is taken in chunks of :func:`rhs_chunk_pixels` pixels, summed in order, so a lazy and an
     in-memory basis give the same sums.
+
+    ``engine``: ``'kernel'`` (compiled), ``'numpy'``, or ``'auto'`` — numpy for bases of at most
+    :data:`NUMPY_VALUES` values, else the kernel (the same sums to rounding: both accumulate
+    float64 products of the stored values).
     """
     N, C = images.shape[0], images.shape[-1]
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
@@ -257,24 +184,67 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
         else:
             tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
     step = rhs_chunk_pixels(N)
-    total: np.ndarray | None = None
-    for i, Xv in enumerate(value_chunks(images, step * C)):
-        p0, p1 = i * step, i * step + Xv.shape[1] // C
-        X = np.ascontiguousarray(Xv)
-        B = X.view(np.uint16) if X.dtype == np.float16 else X
-        if mode == "matrix":
-            part = _rhs_kernel(B, T[p0:p1], wm[p0:p1], C, True, 16)            # (N, C, M)
-        else:   # (N + 1, C): row N is this chunk's tᵀWt by band, summed in the same pass
-            wv = np.repeat(wm[p0:p1], C) if use_w else np.zeros(1)
-            part = _rhs_band_kernel(B, T[p0:p1].reshape(-1), wv, C, use_w, 16)
-        total = part if total is None else total + part
-    assert total is not None            # a basis has at least one pixel: one chunk at least
+    values = N * T.shape[0] * C
+    if engine not in ("auto", "numpy", "kernel"):
+        raise InputError(f"unknown engine {engine!r}; valid: auto, numpy, kernel")
+    if engine == "numpy" or (engine == "auto" and values <= NUMPY_VALUES):
+        total = _rhs_sums_numpy(mode, images, T, wm if use_w else None, step, N, C)
+    else:
+        from .kernels import one_thread
+
+        with one_thread(values):
+            total = _rhs_sums(mode, images, T, wm, use_w, step, N, C)
     if mode == "matrix":
         return [total.reshape(N * C, -1)], [tt_band]
     D, tt_band = total[:N], total[N]
     if mode == "scalar":
         return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
+
+
+def _rhs_sums_numpy(mode, images, T, w, step, N, C) -> np.ndarray:
+    """:func:`_rhs_sums` in numpy (float64 copies of each chunk): for bases of at most
+    :data:`NUMPY_VALUES` values, where importing numba and loading the kernels would cost more
+    than the pass. The same chunks, so a lazy and an in-memory basis give the same sums."""
+    M = T.shape[1]
+    total = np.zeros((N, C, M) if mode == "matrix" else (N + 1, C))
+    for i, Xv in enumerate(value_chunks(images, step * C)):
+        p0 = i * step
+        X = np.array(Xv, dtype=np.float64).reshape(N, -1, C)         # (N, p, C), a fresh copy
+        t = T[p0:p0 + X.shape[1]].astype(np.float64)                  # (p, M)
+        tw = t if w is None else t * w[p0:p0 + X.shape[1], None]
+        if mode == "matrix":
+            total += np.einsum("npc,pm->ncm", X, tw)
+        else:
+            total[:N] += np.einsum("npc,pc->nc", X, tw)
+            total[N] += np.einsum("pc,pc->c", t, tw)
+    return total
+
+
+def _rhs_sums(mode, images, T, wm, use_w, step, N, C) -> np.ndarray:
+    """The kernels of :func:`rhs_pass` over the chunks, summed in order. An in-memory basis is
+    read in place (the kernels take the chunk's offset in its rows: no copy); a lazy one's
+    chunks as they are read."""
+    from .kernels import rhs_band_kernel, rhs_cross_kernel
+
+    if is_lazy(images):
+        chunks = ((0, np.ascontiguousarray(Xv)) for Xv in value_chunks(images, step * C))
+    else:
+        flat = np.ascontiguousarray(np.asarray(images).reshape(N, -1))  # a view when contiguous
+        chunks = ((j, flat) for j in range(0, flat.shape[1], step * C))
+    total: np.ndarray | None = None
+    for i, (off, X) in enumerate(chunks):
+        p0 = i * step
+        p1 = min(T.shape[0], p0 + step)
+        B = X.view(np.uint16) if X.dtype == np.float16 else X
+        if mode == "matrix":
+            part = rhs_cross_kernel(B, off, T[p0:p1], wm[p0:p1], C, True, 16)  # (N, C, M)
+        else:   # (N + 1, C): row N is this chunk's tᵀWt by band, summed in the same pass
+            wv = np.repeat(wm[p0:p1], C) if use_w else np.zeros(1)
+            part = rhs_band_kernel(B, off, T[p0:p1].reshape(-1), wv, C, use_w, 16)
+        total = part if total is None else total + part
+    assert total is not None            # a basis has at least one pixel: one chunk at least
+    return total
 
 
 def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None

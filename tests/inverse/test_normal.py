@@ -1,4 +1,5 @@
-"""The right-hand-side kernel equals the float64 chunked pass for every mode, band count, dtype."""
+"""The right-hand-side kernel and its numpy twin equal the float64 chunked pass for every mode,
+band count, dtype."""
 import numpy as np
 import pytest
 
@@ -16,7 +17,46 @@ def test_rhs_kernel_matches_reference(rng, C, dtype, weighted):
     modes = ["scalar", "rgb"] + (["matrix"] if C == 3 else [])
     for mode in modes:
         ref = gram_pass(mode, B, T, w)
-        b, tt = rhs_pass(mode, B, T, w)
-        for p, bb, t in zip(ref, b, tt):
-            np.testing.assert_allclose(bb, p.b, rtol=1e-12, atol=1e-12 * np.abs(p.b).max())
-            np.testing.assert_allclose(t, p.tt, rtol=1e-12)
+        for engine in ("kernel", "numpy", "auto"):   # auto: numpy at this size
+            b, tt = rhs_pass(mode, B, T, w, engine=engine)
+            for p, bb, t in zip(ref, b, tt):
+                np.testing.assert_allclose(bb, p.b, rtol=1e-12, atol=1e-12 * np.abs(p.b).max())
+                np.testing.assert_allclose(t, p.tt, rtol=1e-12)
+
+
+@pytest.mark.parametrize("storage", ["float", "half"])
+def test_rhs_pass_reads_in_place_and_streams_the_same_sums(tmp_path, rng, storage):
+    """Several chunks (the kernels read an in-memory basis in place, at each chunk's offset):
+    the same sums, bit for bit, as the lazy basis's chunks read from the file, and the float64
+    reference to rounding."""
+    from rendspace_photo import RenderingSpace, load_space, save_space
+    from rendspace_photo.inverse.normal import NUMPY_VALUES, rhs_chunk_pixels
+
+    N, H, W, C = 4, 600, 500, 3
+    assert H * W > rhs_chunk_pixels(N)          # more than one chunk
+    assert N * H * W * C > NUMPY_VALUES         # the compiled kernels
+    B = rng.uniform(0, 1, (N, H, W, C)).astype(np.float32)
+    save_space(RenderingSpace(B, [f"l{i}" for i in range(N)]), tmp_path / "s.exr",
+               storage=storage)
+    lazy = load_space(tmp_path / "s.exr")
+    assert lazy.is_lazy
+    mem = np.asarray(lazy.images)               # the stored values, in memory
+    T = rng.uniform(0, 1, (H, W, C)).astype(np.float32)
+    w = rng.random((H, W))
+    for mode in ("scalar", "rgb", "matrix"):
+        for weights in (None, w):
+            b_mem, tt_mem = rhs_pass(mode, mem, T, weights)      # the kernel at this size
+            b_lazy, tt_lazy = rhs_pass(mode, lazy.basis, T, weights)
+            for x, y in zip(b_mem + tt_mem, b_lazy + tt_lazy):
+                np.testing.assert_array_equal(x, y)
+            ref = gram_pass(mode, mem, T, weights)
+            for p, bb in zip(ref, b_mem):
+                np.testing.assert_allclose(bb, p.b, rtol=1e-12)
+
+
+def test_unknown_engine_is_refused(rng):
+    from rendspace_photo.errors import InputError
+
+    B = rng.uniform(0, 1, (2, 4, 5, 3)).astype(np.float32)
+    with pytest.raises(InputError, match="unknown engine 'gpu'"):
+        rhs_pass("scalar", B, B[0], engine="gpu")

@@ -14,7 +14,7 @@ from rendspace_photo import load_space, save_space
 from rendspace_photo.errors import InputError
 from rendspace_photo.ingest.target import TargetImage, video_targets
 from rendspace_photo.inverse import fit
-from rendspace_photo.inverse.fit_many import fit_many
+from rendspace_photo.inverse import fit_many
 from tests.helpers import write_video
 
 #: Float64 sums over a few thousand pixels in another order (cached Gram, threaded right-hand
@@ -45,7 +45,7 @@ def test_many_targets_equal_single_fits(room_space, targets):
 
 
 def test_a_mask_shares_one_gram_and_gives_the_single_fits(room_space, targets, monkeypatch):
-    from rendspace_photo.inverse import fit_many as module
+    from rendspace_photo.inverse import many as module
 
     _, imgs = targets
     mask = np.ones(room_space.shape)

@@ -1,0 +1,125 @@
+"""The compiled right-hand-side kernels of :func:`rendspace_photo.inverse.normal.rhs_pass`.
+
+Kept apart from :mod:`.normal` so that a fit of a small basis (summed in numpy, see
+:data:`~rendspace_photo.inverse.normal.NUMPY_VALUES`) never imports numba. Both kernels read
+float32 or half values (as ``uint16`` bits) in place, at a chunk's offset in the rows of the
+basis, with float64 accumulators, over ``n_chunks`` threads' partial sums.
+"""
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import numba as nb
+import numpy as np
+
+from ..halfbits import to_f32 as _to_f32
+
+__all__ = ["rhs_cross_kernel", "rhs_band_kernel", "one_thread", "SERIAL_VALUES", "RB"]
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def rhs_cross_kernel(B, off, T, w, C, cross, n_chunks):
+    """Partial sums of Σ_p w_p B_n[off + p·C + c] T[p, m] over pixel chunks, float64
+    accumulators (``off``: the first value of this chunk in the rows of ``B``)."""
+    N = B.shape[0]
+    P, M = T.shape
+    part = np.zeros((n_chunks, N, C, M))
+    step = (P + n_chunks - 1) // n_chunks
+    for k in nb.prange(n_chunks):
+        p0 = k * step
+        p1 = min(P, p0 + step)
+        acc = part[k]
+        for n in range(N):
+            row = B[n]
+            a = acc[n]
+            for p in range(p0, p1):
+                wp = w[p]
+                for c in range(C):
+                    v = np.float64(_to_f32(row[off + p * C + c])) * wp
+                    if cross:
+                        for m in range(M):
+                            a[c, m] += v * T[p, m]
+                    else:
+                        a[c, c] += v * T[p, c]
+    return part.sum(axis=0)
+
+
+RB = 96  # values per block of the per-band right-hand-side kernel
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def rhs_band_kernel(B, off, T, wv, C, use_w, n_chunks):
+    """Σ_j w_j B_n[off + j] T[j] split by band j mod C (per-band modes), float64, over the
+    ``len(T)`` values of this chunk (from ``off`` in the rows of ``B``); row ``N`` of the result
+    is Σ_j w_j T[j]² by band.
+
+    Blocks are a multiple of C values long, so offset q in every block has band q mod C.
+    """
+    N = B.shape[0]
+    L = T.shape[0]
+    rb = C * max(1, RB // C)
+    part = np.zeros((n_chunks, N + 1, C))   # row N: Σ_j w_j T[j]² by band (tᵀWt)
+    step = ((L + n_chunks - 1) // n_chunks + rb - 1) // rb * rb
+    for k in nb.prange(n_chunks):
+        j0 = k * step
+        j1 = min(L, j0 + step)
+        acc = np.zeros(rb)
+        base = j0
+        while base + rb <= j1:
+            t = T[base:base + rb]
+            if use_w:
+                ww = wv[base:base + rb]
+                for q in range(rb):
+                    acc[q] += np.float64(t[q]) * np.float64(t[q]) * ww[q]
+            else:
+                for q in range(rb):
+                    acc[q] += np.float64(t[q]) * np.float64(t[q])
+            base += rb
+        for q in range(rb):
+            part[k, N, q % C] += acc[q]
+        for j in range(base, j1):
+            v = np.float64(T[j]) * np.float64(T[j])
+            part[k, N, j % C] += v * wv[j] if use_w else v
+        for n in range(N):
+            for q in range(rb):
+                acc[q] = 0.0
+            base = j0
+            while base + rb <= j1:
+                b = B[n, off + base:off + base + rb]
+                t = T[base:base + rb]
+                if use_w:
+                    ww = wv[base:base + rb]
+                    for q in range(rb):
+                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q]) * ww[q]
+                else:
+                    for q in range(rb):
+                        acc[q] += np.float64(_to_f32(b[q])) * np.float64(t[q])
+                base += rb
+            for q in range(rb):
+                part[k, n, q % C] += acc[q]
+            for j in range(base, j1):
+                v = np.float64(_to_f32(B[n, off + j])) * np.float64(T[j])
+                part[k, n, j % C] += v * wv[j] if use_w else v
+    return part.sum(axis=0)
+
+
+#: Below this many basis values a right-hand-side pass runs its kernel on the calling thread
+#: only: the work is then ≤ about 1 ms on one core, less than what waking the other threads
+#: costs on a busy machine (the p90 of a cached 8-light × 0.05 MP fit fell from 25 ms to 0.5 ms
+#: with 7 other jobs on 2 cores, docs/benchmarks.md); the sums are the same, chunk for chunk.
+SERIAL_VALUES = 1 << 22
+
+
+@contextmanager
+def one_thread(values: int):
+    """numba's threads for a pass over ``values`` basis values: 1 below :data:`SERIAL_VALUES`
+    (``numba.set_num_threads`` is per calling thread), else all."""
+    if values >= SERIAL_VALUES:
+        yield
+        return
+    before = nb.get_num_threads()
+    nb.set_num_threads(1)
+    try:
+        yield
+    finally:
+        nb.set_num_threads(before)
