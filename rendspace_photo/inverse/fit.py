@@ -22,7 +22,8 @@ from ..blocks import row_bytes
 from ..budget import require
 from ..errors import InputError, ShapeError
 from .cache import stored_gram
-from .normal import MODES, NUMPY_VALUES, Problem, chunk_pixels, gram_pass, qr_pass
+from .normal import (MODES, NUMPY_VALUES, Problem, chunk_pixels, gram_pass, qr_pass,
+                     residual_pass)
 from .solve import RANK_RTOL, Constraints, Solution, solve_problem
 from .target import TargetImage
 
@@ -255,11 +256,10 @@ def _normal_residual(probs, sols) -> tuple[float, float]:
 
 
 def _residual(space, W, target, w):
-    """Fitted image, per-pixel squared residual norm (float64) and ‖T‖²_w."""
-    img = _weighted(space, W.astype(np.float64))
-    t64 = target.astype(np.float64)
-    rr = np.sum((t64 - img) ** 2, axis=2)
-    return img, rr, float(np.sum(w * np.sum(t64 ** 2, axis=2)))
+    """Fitted image, per-pixel squared residual norm (float64) and ‖T‖²_w: one float64 pass
+    (:func:`~rendspace_photo.inverse.normal.residual_pass`), the same for a lazy and an
+    in-memory basis."""
+    return residual_pass(space.basis, W, target, w)
 
 
 def fit_memory(H: int, W: int, C: int) -> int:

@@ -22,7 +22,8 @@ import numpy as np
 from ..blocks import is_lazy, value_chunks
 from ..errors import InputError
 
-__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "CHUNK_PIXELS",
+__all__ = ["MODES", "Problem", "unknowns", "gram_pass", "rhs_pass", "qr_pass", "residual_pass",
+           "CHUNK_PIXELS", "NUMPY_VALUES",
            "rhs_chunk_pixels", "chunk_pixels"]
 
 MODES = ("scalar", "rgb", "matrix")
@@ -245,6 +246,52 @@ def _rhs_sums(mode, images, T, wm, use_w, step, N, C) -> np.ndarray:
         total = part if total is None else total + part
     assert total is not None            # a basis has at least one pixel: one chunk at least
     return total
+
+
+def residual_pass(images, W, target, weights=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """The fitted image, the per-pixel squared residual norm and ``‖T‖²_w`` in one chunked
+    float64 pass.
+
+    Parameters
+    ----------
+    images : (N, H, W, C) ndarray or lazy basis
+    W : (N, M, C) array_like
+        Weight matrices.
+    target : (H, W, M) ndarray, finite
+    weights : (H, W) ndarray, optional
+        Pixel weights for ``‖T‖²_w`` (None: 1).
+
+    Returns
+    -------
+    image : (H, W, M) ndarray of float32
+        ``Σ_n W_n B_n``, summed in float64 and rounded once.
+    rr : (H, W) ndarray of float64
+        ``‖T_p − image_p‖²`` from the float64 sum (before rounding).
+    tnorm : float
+        ``Σ_p w_p ‖T_p‖²``.
+
+    The chunks are those of :func:`gram_pass` (:func:`chunk_pixels`, whatever the memory budget
+    or the storage's block layout), each summed by the same float64 products, so a lazy and an
+    in-memory basis give the same values bit for bit — where the relight kernel's float32 image
+    depends on how its blocks fall (the difference that moved a robust fit's weights by 2.5e-8
+    between the two).
+    """
+    N, H, Wd, C = images.shape
+    Wt = np.asarray(W, dtype=np.float64)
+    M = Wt.shape[1]
+    image = np.empty((H * Wd, M), np.float32)
+    rr = np.empty(H * Wd)
+    tnorm = 0.0
+    p0 = 0
+    for X, T, w in _chunks(images, target, weights):
+        p1 = p0 + X.shape[1]
+        fitted = np.tensordot(X, Wt, axes=([0, 2], [0, 2]))             # (p, M) float64
+        image[p0:p1] = fitted
+        rr[p0:p1] = np.sum((T - fitted) ** 2, axis=1)
+        t2 = np.sum(T ** 2, axis=1)
+        tnorm += float(np.sum(t2 if w is None else w * t2))
+        p0 = p1
+    return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
 
 
 def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None

@@ -194,11 +194,12 @@ def test_options_reach_the_fit(work, cli, target):
     assert obj["pixels_used"] <= H * (W - 10)
     ref = fit(space, timg, mode="rgb", nonneg=True, bounds=(-1, 1.2), ridge=0.01,
               robust="huber", mask=mask / 255.0)
-    # The robust fit stops when an iteration changes the weights by less than 1e-6 (relative);
-    # the CLI reads the space lazily, in blocks, so rounding-level differences in its sums can
-    # end the iterations one step apart (seen once in a fresh clone: 2.5e-8): 10 × that tolerance.
+    # The same sums in the same order: the residual that drives the Huber weights is a float64
+    # pass in fixed chunks (normal.residual_pass), not the relight kernel's float32 image, whose
+    # last bit depended on where the blocks of a lazy read fell (a robust fit once ended 2.5e-8
+    # apart); what remains is the JSON round trip of the weights (repr: exact) and BLAS.
     np.testing.assert_allclose(matrices_of(obj["weights"], space.names), ref.matrices,
-                               rtol=1e-5, atol=1e-12)
+                               rtol=1e-9, atol=1e-12)
 
 
 def test_nonfinite_target_pixels_warn_and_are_counted(work, cli, target):
