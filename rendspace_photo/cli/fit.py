@@ -3,17 +3,12 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
-from ..errors import InputError, collect_warnings
+from ..errors import InputError
 from .common import emit, one_line, finite_json, json_default, parse_cloudiness
 
 __all__ = ["add_parser", "run"]
-
-
-#: Image files a directory of targets contributes (camera RAW files too, see ingest.raw).
-_TARGET_EXTS = (".exr", ".tif", ".tiff", ".png", ".jpg", ".jpeg")
 
 
 def _parse_bounds(text):
@@ -39,21 +34,6 @@ def _write_json(path, obj, *, force):
         tmp.write_text(json.dumps(clean, indent=2, allow_nan=False) + "\n", encoding="utf-8")
 
 
-def _fit_targets(args, space, target, targets, outs):
-    """``(label, TargetImage, output)`` per target, decoded one at a time."""
-    from ..ingest.target import load_target, video_targets
-
-    if targets is None:  # a video: its frames, named by their index in the file
-        outdir = Path(args.output)
-        for tgt in video_targets(target, colour_space=space.colour_space,
-                                 step=args.frame_step or 1, max_frames=args.max_frames):
-            yield target, tgt, outdir / f"frame_{tgt.info['frame']:06d}.fit.json"
-        return
-    for t, o in zip(targets, outs):
-        yield t, load_target(t, colour_space=space.colour_space,
-                             provenance=space.provenance), o
-
-
 def _sun_mask(mask, tgt):
     """The fit's pixel mask with a RAW target's clipped pixels left out (for --sun)."""
     if tgt.clipped is None:
@@ -62,9 +42,26 @@ def _sun_mask(mask, tgt):
     return keep if mask is None else mask * keep
 
 
+def _sun(args, space, mask, cloudiness, site):
+    """``--sun``: the sun of each target, after its fit (``fit_many``'s ``also``)."""
+    from ..inverse.sun import recover_sun, sun_times
+
+    def also(tgt, res) -> dict:
+        sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
+                         mask=_sun_mask(mask, tgt), cloudiness=cloudiness, method=args.steering)
+        if site is not None:
+            sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
+                                 uncertainty_deg=sf.uncertainty_deg)
+        return {"sun": sf.to_json() | {"weights": sf.weights, "sky": args.sky,
+                                       "steering": args.steering, "order": args.order,
+                                       "basis": args.basis},
+                "warnings": sf.warnings}
+    return also
+
+
 def run(args) -> int:
-    from ..ingest.raw import RAW_EXTENSIONS
-    from ..inverse import fit, read_mask
+    from ..ingest.target import directory_targets, iter_targets, video_response, video_targets
+    from ..inverse import fit_many, read_mask
     from ..io.atomic import check_not_input, check_output, output_group
     from ..io.store import load_space
     from ..io.video import is_video
@@ -91,10 +88,14 @@ def run(args) -> int:
     video = is_video(target) and not target.is_dir()
     if not video and (args.frame_step is not None or args.max_frames is not None):
         raise InputError("--frame-step and --max-frames take a video target")
+    if not video and args.response is not None:
+        raise InputError("--response takes a video target (an image target is decoded as the "
+                         "space's own frames were)")
     if args.frame_step is not None and args.frame_step < 1:
         raise InputError(f"--frame-step must be ≥ 1, got {args.frame_step}")
     if args.max_frames is not None and args.max_frames < 1:
         raise InputError(f"--max-frames must be ≥ 1, got {args.max_frames}")
+    response = video_response(args.response)
     many = target.is_dir() or video
     if video and not target.is_file():
         raise InputError(f"target {str(target)!r} does not exist")
@@ -108,24 +109,16 @@ def run(args) -> int:
                              "-o must be an existing directory")
         if args.image or args.residual:
             raise InputError("--image/--residual take a single target")
+    targets: list[Path] = []
     if video:
-        targets, outs = None, []
+        outs: list[Path] = []
     elif many:
-        exts = _TARGET_EXTS + RAW_EXTENSIONS
-        targets = sorted(p for p in target.iterdir() if p.suffix.lower() in exts)
-        if not targets:
-            raise InputError(f"no image files ({', '.join(_TARGET_EXTS)} or camera RAW) in "
-                             f"{str(target)!r}")
+        targets = directory_targets(target)
         outs = [outdir / f"{t.stem}.fit.json" for t in targets]
-        stems = [t.stem for t in targets]
-        twins = sorted({s for s in stems if stems.count(s) > 1})
-        if twins:
-            raise InputError(f"targets {', '.join(twins)} appear with several extensions and "
-                             "would write the same <stem>.fit.json")
     else:
         targets, outs = [target], [Path(args.output)]
     extra = [Path(p) for p in (args.image, args.residual) if p]
-    inputs = [args.space, target, *(targets or [])] + ([args.mask] if args.mask else [])
+    inputs = [args.space, target, *targets] + ([args.mask] if args.mask else [])
     for o in outs + extra:
         check_output(o, force=args.force)
         check_not_input(o, inputs)
@@ -148,38 +141,35 @@ def run(args) -> int:
             raise InputError(f"a {space.colour_space!r} image cannot be written as "
                              f"{p.suffix}: write EXR")
     mask = None if args.mask is None else read_mask(args.mask)
+    source = (video_targets(target, colour_space=space.colour_space, step=args.frame_step or 1,
+                            max_frames=args.max_frames, response=response) if video else
+              iter_targets(targets, colour_space=space.colour_space,
+                           provenance=space.provenance))
+    batch = fit_many(space, source, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
+                     ridge=args.ridge, mask=mask, robust=args.robust,
+                     leave_out=args.exclude or (),
+                     also=_sun(args, space, mask, cloudiness, site) if args.sun else None,
+                     keep_targets=not many)
     results: list[tuple] = []
-    with collect_warnings() as file_warnings:   # the reader's (a truncated video)
-        for t, tgt, o in _fit_targets(args, space, target, targets, outs):
-            t0 = time.perf_counter()
-            res = fit(space, tgt, mode=args.mode, nonneg=args.nonneg, bounds=bounds,
-                      ridge=args.ridge, mask=mask, robust=args.robust,
-                      leave_out=args.exclude or ())
-            obj = res.to_json()
-            if args.sun:
-                from ..inverse.sun import recover_sun, sun_times
-
-                sf = recover_sun(space, tgt.image, sky=args.sky, order=args.order, basis=args.basis,
-                                 mask=_sun_mask(mask, tgt), cloudiness=cloudiness,
-                                 method=args.steering)
-                if site is not None:
-                    sf.times = sun_times(sf.direction, args.date, site, utc_offset=args.utc_offset,
-                                         uncertainty_deg=sf.uncertainty_deg)
-                obj["sun"] = sf.to_json() | {"weights": sf.weights, "sky": args.sky,
-                                             "steering": args.steering, "order": args.order,
-                                             "basis": args.basis}
-                obj["warnings"] = obj["warnings"] + sf.warnings
-            secs = time.perf_counter() - t0
-            obj.update({"space": str(args.space), "target": str(t), "seconds": secs})
-            if video:
-                obj.update({"frame": tgt.info["frame"], "time": tgt.info["time"]})
-            del tgt
-            results.append((t, o, obj, res if not many else None))
+    for i, f in enumerate(batch.fits):
+        obj = f.result.to_json()
+        if f.extra is not None:
+            obj["sun"] = f.extra["sun"]
+            obj["warnings"] = obj["warnings"] + f.extra["warnings"]
+        t = target if video else targets[i]
+        obj.update({"space": str(args.space), "target": str(t), "seconds": f.seconds})
+        if video:
+            assert f.info is not None           # a video frame's decode
+            obj.update({"frame": f.info["frame"], "time": f.info["time"]})
+            o = outdir / f"frame_{f.info['frame']:06d}.fit.json"
+        else:
+            o = outs[i]
+        results.append((t, o, obj, f.result if not many else None))
     if video:  # the frames are known only now: refuse any clash before writing one of them
         for _, o, _, _ in results:
             check_output(o, force=args.force)
     # every target fitted: only now write (a bad target leaves no outputs behind)
-    for w in file_warnings:
+    for w in batch.warnings:
         print(f"warning: {one_line(w)}", file=sys.stderr)
     with output_group():  # FIT.json files, --image and --residual: all or none
         for t, o, obj, _ in results:
@@ -246,13 +236,13 @@ def _print_fit_warnings(results, video):
     if not video:
         for t, _, obj, _ in results:
             for w in obj["warnings"]:
-                print(f"warning: {t.name}: {w}", file=sys.stderr)
+                print(f"warning: {Path(t).name}: {w}", file=sys.stderr)
         return
     counts: dict = {}
     for _, _, obj, _ in results:
         for w in obj["warnings"]:
             counts[w] = counts.get(w, 0) + 1
-    name = results[0][0].name
+    name = Path(results[0][0]).name
     for w, k in counts.items():
         print(f"warning: {name}: {w} ({k} of {len(results)} frames)", file=sys.stderr)
 
@@ -300,5 +290,8 @@ def add_parser(sub, parents) -> None:
     s.add_argument("--frame-step", type=int, metavar="N", help="video target: fit every N-th "
                    "frame (default 1)")
     s.add_argument("--max-frames", type=int, metavar="M", help="video target: at most M frames")
+    s.add_argument("--response", metavar="R", help="video target: decode the frames with srgb, "
+                   "rec709 (scene light), linear, gamma:G or a response-curve FILE.json instead "
+                   "of the BT.1886 EOTF (gamma 2.4)")
     s.add_argument("--force", action="store_true", help="replace existing outputs")
     s.set_defaults(func=run)

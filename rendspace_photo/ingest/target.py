@@ -37,7 +37,7 @@ from ..inverse.target import TargetImage
 from .transfer import Transfer, decode_codes, parse_response
 
 __all__ = ["TargetImage", "load_target", "read_target", "raw_target", "video_targets", "BT1886",
-           "TARGET_EXTENSIONS", "directory_targets", "iter_targets"]
+           "TARGET_EXTENSIONS", "directory_targets", "iter_targets", "video_response"]
 
 
 def _from_srgb(img: np.ndarray, colour_space: str, what: str) -> tuple[np.ndarray, str | None]:
@@ -262,7 +262,7 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
     from ..io.video import read_video_frames
 
     what = repr(str(path))
-    decoder = _response(response) or BT1886
+    decoder = video_response(response) or BT1886
     for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames):
         img, label = decode_codes(codes, top, decoder)
         img, conv = _from_srgb(img, colour_space, what)
@@ -274,8 +274,15 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
         yield TargetImage(np.ascontiguousarray(img, dtype=np.float32), info)
 
 
-def _response(response):
-    """A ``response`` argument as a Transfer or a ResponseCurve (None stays None)."""
+def video_response(response):
+    """A ``response`` for :func:`video_targets` as a Transfer or a loaded ResponseCurve (None
+    stays None: BT.1886), so a bad one is refused before any frame is read.
+
+    Raises
+    ------
+    InputError, FormatError
+        An unknown name, a malformed ``gamma:G``, a missing or unreadable curve file.
+    """
     if response is None or isinstance(response, Transfer):
         return response
     from .response import ResponseCurve, load_response

@@ -337,12 +337,18 @@ def _case(kind, d, sp_path, tpath, rng):
             return argv + ["--frame-step", "0"], "--frame-step must be ≥ 1", first
         if kind == "video_max_frames_zero":
             return argv + ["--max-frames", "0"], "--max-frames must be ≥ 1", first
+        if kind == "video_response_unknown":
+            return argv + ["--response", "bt2100"], "is not one of srgb", first
+        if kind == "video_response_missing_curve":
+            return argv + ["--response", str(d / "nocurve.json")], "does not exist", first
         if kind == "video_output_exists":
             (odir / "frame_000002.fit.json").write_text("keep me\n")
             return argv, "exists", first
         raise AssertionError(kind)
     if kind == "frame_step_on_an_image":
         return base + ["--frame-step", "2"], "take a video target", out
+    if kind == "response_on_an_image":
+        return base + ["--response", "srgb"], "--response takes a video target", out
     if kind == "target_all_nan":
         nan = write_exr(d / "nan.exr", np.full((H, W, 3), np.nan))
         return [sp_path, nan, "-o", out], "selects no pixel", out
@@ -459,7 +465,8 @@ CASES = ["target_size", "target_bands", "target_missing", "target_not_an_image",
          "dir_output_exists", "target_raw_truncated", "target_raw_size", "video_corrupt",
          "video_empty", "video_size", "video_output_not_a_directory", "video_missing",
          "video_with_image_option", "video_step_zero", "video_max_frames_zero",
-         "video_output_exists", "frame_step_on_an_image"]
+         "video_output_exists", "frame_step_on_an_image", "video_response_unknown",
+         "video_response_missing_curve", "response_on_an_image"]
 
 
 @pytest.mark.parametrize("kind", CASES)

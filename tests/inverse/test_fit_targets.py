@@ -312,3 +312,23 @@ def test_truncated_video_warns_and_fits_what_it_holds(cli, clip):
     assert 0 < n < 8
     assert res.err == (f"warning: {str(video)!r}: the video ends at frame {n} of the 8 its "
                        "header announces (truncated or damaged?)\n")
+
+
+def test_response_decodes_an_srgb_clip(cli, clip, room128):
+    """``--response srgb``: frames encoded with the sRGB curve (this package's own MP4s) come
+    back to the 8-bit quantisation, and FIT.json says how they were decoded."""
+    from rendspace_photo.colourspaces import srgb_eotf_inverse
+
+    d, sp_path, space, truth, _ = clip
+    lin = np.einsum("fn,nhwc->fhwc", truth, room128.images.astype(np.float64))
+    codes = np.round(np.asarray(srgb_eotf_inverse(lin)) * 255).astype(np.uint8)
+    video = write_video(d / "srgb.avi", codes, fourcc="FFV1")
+    if video is None:
+        pytest.skip("this OpenCV build cannot write FFV1")
+    (d / "fits").mkdir()
+    res = cli("fit", sp_path, video, "-o", d / "fits", "--mode", "rgb", "--response", "srgb")
+    assert res.code == 0, res.err
+    got = _frame_weights(d / "fits", range(8), space.names)
+    assert np.max(np.abs(got - truth)) <= RTOL_8BIT * truth.max()
+    obj = json.loads((d / "fits" / "frame_000000.fit.json").read_text())
+    assert obj["target_read"]["decoded"] == "sRGB EOTF"
