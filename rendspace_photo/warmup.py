@@ -75,7 +75,7 @@ def _store(spaces):
 
 def _fit(spaces):
     from .inverse import fit
-    from .inverse.normal import rhs_pass
+    from .inverse.normal import residual_pass, rhs_pass
     from .relight.kernel import weighted_sum
 
     for sp in spaces:
@@ -91,6 +91,7 @@ def _fit(spaces):
             rhs_pass(mode, sp.images, target, engine="kernel")
             rhs_pass(mode, sp.images, target, mask, engine="kernel")
             weighted_sum(sp.images, res.matrices)
+            residual_pass(sp.images, res.matrices, target, engine="kernel")
         fit(sp, target + 0.01, robust="huber", max_iter=2)
 
 

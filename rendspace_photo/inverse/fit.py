@@ -285,11 +285,16 @@ def _weighted(space, W):
 
 
 def _cached_gram(space, mode):
+    """The space's Gram matrices of ``mode`` (unit pixel weights), or None when not known yet:
+    the fit then computes them in its own pass, with the right-hand sides, and keeps them
+    (:func:`_keep_gram`)."""
     stored_gram(space)   # a Gram matrix read lazily from the file: checked on this first use
-    cache = space.derived.setdefault("gram", {})
-    if mode not in cache:
-        cache[mode] = [p.G for p in gram_pass(mode, space.basis, None)]
-    return cache[mode]
+    return space.derived.setdefault("gram", {}).get(mode)
+
+
+def _keep_gram(space, mode, probs) -> None:
+    """Cache the Gram matrices of a plain fit's pass for the next target."""
+    space.derived.setdefault("gram", {})[mode] = [p.G.copy() for p in probs]
 
 
 # --- the stages of a fit ------------------------------------------------------------------------
@@ -507,10 +512,13 @@ def _report(space, job: _Job, fitted: _Fitted, robust_info: dict | None) -> FitR
 
 def _fit_job(space, job: _Job, *, gram=None) -> FitResult:
     """Stages 2–6 of a validated fit. ``gram``: the Gram matrices of ``job.w`` when the caller
-    has them (:func:`fit` passes the space's cached ones for a plain fit)."""
+    has them (:func:`fit` passes the space's cached ones for a plain fit; a plain fit without
+    them computes them with its right-hand sides, in one pass, and caches them)."""
     design = _design(space, job.mode)
     weights = None if job.plain else job.w
     fitted = _least_squares(space, job, design, job.w, weights=weights, gram=gram)
+    if job.plain and gram is None:      # one pass gave the Gram and the right-hand sides
+        _keep_gram(space, job.mode, fitted.probs)
     if job.robust is not None or not fitted.res2 > _NORMAL_RESIDUAL_MIN * fitted.tnorm:
         # robust weights need per-pixel residuals; a near-perfect fit loses the residual to
         # cancellation in tᵀt − 2xᵀb + xᵀGx: both take one explicit pass

@@ -1,4 +1,5 @@
-"""The compiled right-hand-side kernels of :func:`rendspace_photo.inverse.normal.rhs_pass`.
+"""The compiled kernels of :func:`rendspace_photo.inverse.normal.rhs_pass` and
+:func:`~rendspace_photo.inverse.normal.residual_pass`.
 
 Kept apart from :mod:`.normal` so that a fit of a small basis (summed in numpy, see
 :data:`~rendspace_photo.inverse.normal.NUMPY_VALUES`) never imports numba. Both kernels read
@@ -14,7 +15,9 @@ import numpy as np
 
 from ..halfbits import to_f32 as _to_f32
 
-__all__ = ["rhs_cross_kernel", "rhs_band_kernel", "one_thread", "SERIAL_VALUES", "RB"]
+__all__ = ["rhs_cross_kernel", "rhs_band_kernel", "residual_kernel", "residual_diag_kernel",
+           "one_thread",
+           "SERIAL_VALUES", "RB"]
 
 
 @nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
@@ -101,6 +104,78 @@ def rhs_band_kernel(B, off, T, wv, C, use_w, n_chunks):
                 v = np.float64(_to_f32(B[n, off + j])) * np.float64(T[j])
                 part[k, n, j % C] += v * wv[j] if use_w else v
     return part.sum(axis=0)
+
+
+_PB = 512  # pixels per block of the residual kernel (its float64 accumulators: 12 KiB at M = 3)
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def residual_kernel(B, off, Wt, T, img, rr, C, n_chunks):
+    """Per pixel ``p`` of this chunk: ``f_m = Σ_n Σ_c W[n, m, c] B_n[off + p·C + c]`` in float64,
+    ``img[p] = f`` rounded to float32 and ``rr[p] = Σ_m (T[p, m] − f_m)²``. Each light's values
+    are read in runs of ``_PB`` pixels. The caller cuts the basis into the same chunks whether
+    it is in memory or lazy (:func:`~rendspace_photo.inverse.normal.residual_pass`), so the
+    compiled code meets the same blocks and gives the same values bit for bit."""
+    N = B.shape[0]
+    P, M = T.shape
+    step = (P + n_chunks - 1) // n_chunks
+    for k in nb.prange(n_chunks):
+        p0 = k * step
+        p1 = min(P, p0 + step)
+        acc = np.zeros((_PB, M))
+        for b0 in range(p0, p1, _PB):
+            b1 = min(p1, b0 + _PB)
+            acc[:] = 0.0
+            for n in range(N):
+                for p in range(b0, b1):
+                    q = p - b0
+                    j = off + p * C
+                    for c in range(C):
+                        v = np.float64(_to_f32(B[n, j + c]))
+                        for m in range(M):
+                            acc[q, m] += Wt[n, m, c] * v
+            for p in range(b0, b1):
+                s = 0.0
+                for m in range(M):
+                    f = acc[p - b0, m]
+                    img[p, m] = f
+                    d = np.float64(T[p, m]) - f
+                    s += d * d
+                rr[p] = s
+
+
+@nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
+def residual_diag_kernel(B, off, D, T, img, rr, C, n_chunks):
+    """:func:`residual_kernel` for diagonal weights (scalar and per-band fits):
+    ``f_j = Σ_n D[n, j mod C] B_n[off + j]`` over the ``len(T)`` values of this chunk, light by
+    light in runs of ``RB`` values (``T``, ``img``: the chunk's flat values; ``rr`` per pixel)."""
+    N = B.shape[0]
+    L = T.shape[0]
+    rb = C * max(1, RB // C)
+    Dx = np.empty((N, rb))
+    for n in range(N):
+        for q in range(rb):
+            Dx[n, q] = D[n, q % C]
+    step = ((L + n_chunks - 1) // n_chunks + rb - 1) // rb * rb
+    for k in nb.prange(n_chunks):
+        j0 = k * step
+        j1 = min(L, j0 + step)
+        acc = np.zeros(rb)
+        for base in range(j0, j1, rb):
+            e = min(j1, base + rb) - base
+            for q in range(e):
+                acc[q] = 0.0
+            for n in range(N):
+                for q in range(e):
+                    acc[q] += Dx[n, q] * np.float64(_to_f32(B[n, off + base + q]))
+            for q in range(e):
+                img[base + q] = acc[q]
+            for q in range(0, e, C):
+                s = 0.0
+                for c in range(C):
+                    d = np.float64(T[base + q + c]) - acc[q + c]
+                    s += d * d
+                rr[(base + q) // C] = s
 
 
 #: Below this many basis values a right-hand-side pass runs its kernel on the calling thread

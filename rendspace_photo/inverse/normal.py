@@ -248,9 +248,9 @@ def _rhs_sums(mode, images, T, wm, use_w, step, N, C) -> np.ndarray:
     return total
 
 
-def residual_pass(images, W, target, weights=None) -> tuple[np.ndarray, np.ndarray, float]:
-    """The fitted image, the per-pixel squared residual norm and ``‖T‖²_w`` in one chunked
-    float64 pass.
+def residual_pass(images, W, target, weights=None, *, engine: str = "auto"
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The fitted image, the per-pixel squared residual norm and ``‖T‖²_w`` in one pass.
 
     Parameters
     ----------
@@ -260,6 +260,8 @@ def residual_pass(images, W, target, weights=None) -> tuple[np.ndarray, np.ndarr
     target : (H, W, M) ndarray, finite
     weights : (H, W) ndarray, optional
         Pixel weights for ``‖T‖²_w`` (None: 1).
+    engine : {'auto', 'kernel', 'numpy'}, optional
+        As for :func:`rhs_pass` (numpy up to :data:`NUMPY_VALUES` basis values).
 
     Returns
     -------
@@ -270,27 +272,54 @@ def residual_pass(images, W, target, weights=None) -> tuple[np.ndarray, np.ndarr
     tnorm : float
         ``Σ_p w_p ‖T_p‖²``.
 
-    The chunks are those of :func:`gram_pass` (:func:`chunk_pixels`, whatever the memory budget
-    or the storage's block layout), each summed by the same float64 products, so a lazy and an
-    in-memory basis give the same values bit for bit — where the relight kernel's float32 image
-    depends on how its blocks fall (the difference that moved a robust fit's weights by 2.5e-8
-    between the two).
+    A lazy and an in-memory basis are cut into the same chunks (:func:`rhs_chunk_pixels`) and
+    summed by the same code, so they give the same values bit for bit; before, the fitted image
+    came from the relight kernel (float32) on an in-memory basis and from its numpy twin or row
+    blocks elsewhere, which moved a robust fit's weights by 4e-9 between the two (the residual
+    drives the Huber weights).
     """
     N, H, Wd, C = images.shape
-    Wt = np.asarray(W, dtype=np.float64)
+    Wt = np.ascontiguousarray(W, dtype=np.float64)
     M = Wt.shape[1]
+    T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, M)
+    w = None if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
+    tnorm = float(np.einsum("pm,pm->", T, T, dtype=np.float64) if w is None else
+                  np.einsum("pm,pm,p->", T, T, w, dtype=np.float64))
     image = np.empty((H * Wd, M), np.float32)
     rr = np.empty(H * Wd)
-    tnorm = 0.0
-    p0 = 0
-    for X, T, w in _chunks(images, target, weights):
-        p1 = p0 + X.shape[1]
-        fitted = np.tensordot(X, Wt, axes=([0, 2], [0, 2]))             # (p, M) float64
-        image[p0:p1] = fitted
-        rr[p0:p1] = np.sum((T - fitted) ** 2, axis=1)
-        t2 = np.sum(T ** 2, axis=1)
-        tnorm += float(np.sum(t2 if w is None else w * t2))
-        p0 = p1
+    if engine not in ("auto", "numpy", "kernel"):
+        raise InputError(f"unknown engine {engine!r}; valid: auto, numpy, kernel")
+    if engine == "numpy" or (engine == "auto" and N * H * Wd * C <= NUMPY_VALUES):
+        step = chunk_pixels(N)
+        for i, Xv in enumerate(value_chunks(images, step * C)):
+            p0 = i * step
+            X = np.array(Xv, dtype=np.float64).reshape(N, -1, C)         # a fresh copy
+            p1 = p0 + X.shape[1]
+            fitted = np.zeros((X.shape[1], M))
+            for n in range(N):                                          # lights in order
+                fitted += X[n] @ Wt[n].T
+            image[p0:p1] = fitted
+            rr[p0:p1] = np.sum((T[p0:p1] - fitted) ** 2, axis=1)
+        return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
+    from .kernels import residual_diag_kernel, residual_kernel
+
+    diag = M == C and not np.any(Wt * (1 - np.eye(C))[None])      # scalar and per-band fits
+    D = np.ascontiguousarray(np.diagonal(Wt, axis1=1, axis2=2)) if diag else None
+    step = rhs_chunk_pixels(N)     # the same chunks in memory and lazy (see the docstring)
+    if is_lazy(images):
+        chunks = ((0, np.ascontiguousarray(Xv)) for Xv in value_chunks(images, step * C))
+    else:
+        flat = np.ascontiguousarray(np.asarray(images).reshape(N, -1))  # a view when contiguous
+        chunks = ((j, flat) for j in range(0, flat.shape[1], step * C))
+    for i, (off, X) in enumerate(chunks):
+        p0 = i * step
+        p1 = min(T.shape[0], p0 + step)
+        B = X.view(np.uint16) if X.dtype == np.float16 else X
+        if D is not None:
+            residual_diag_kernel(B, off, D, T[p0:p1].reshape(-1), image[p0:p1].reshape(-1),
+                                 rr[p0:p1], C, 16)
+        else:
+            residual_kernel(B, off, Wt, T[p0:p1], image[p0:p1], rr[p0:p1], C, 16)
     return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
 
 

@@ -155,10 +155,16 @@ def test_gram_cache_does_not_leak_between_modes_or_masks(room):
     mask = np.zeros(fresh[0].shape)
     mask[::2] = 1.0
     a = fit(fresh[0], target, mode="scalar")
+    assert "scalar" in fresh[0].derived["gram"]      # the first fit's pass left its Gram
     fit(fresh[0], target, mode="rgb", mask=mask)
     fit(fresh[0], target, mode="matrix")
     b = fit(fresh[0], target, mode="scalar")
-    np.testing.assert_array_equal(a.matrices, b.matrices)
+    assert set(fresh[0].derived["gram"]) == {"scalar", "matrix"}   # never the masked one
+    # the same Gram; the first fit summed b = Aᵀt in its Gram pass (BLAS, one pass), the second
+    # in the right-hand-side pass: float64 rounding apart (a few ulps, amplified by κ ≈ 5)
+    np.testing.assert_allclose(a.matrices, b.matrices, rtol=1e-12, atol=0)
+    b2 = fit(fresh[0], target, mode="scalar")
+    np.testing.assert_array_equal(b.matrices, b2.matrices)
     c = fit(fresh[1], target, mode="rgb", mask=mask)
     d = fit(fresh[0], target, mode="rgb", mask=mask)
     np.testing.assert_array_equal(c.matrices, d.matrices)

@@ -27,8 +27,8 @@ def test_rhs_kernel_matches_reference(rng, C, dtype, weighted):
 @pytest.mark.parametrize("storage", ["float", "half"])
 def test_rhs_pass_reads_in_place_and_streams_the_same_sums(tmp_path, rng, storage):
     """Several chunks (the kernels read an in-memory basis in place, at each chunk's offset):
-    the same sums, bit for bit, as the lazy basis's chunks read from the file, and the float64
-    reference to rounding."""
+    the same sums and residuals, bit for bit, as the lazy basis's chunks read from the file, and
+    the float64 reference to rounding."""
     from rendspace_photo import RenderingSpace, load_space, save_space
     from rendspace_photo.inverse.normal import NUMPY_VALUES, rhs_chunk_pixels
 
@@ -52,6 +52,11 @@ def test_rhs_pass_reads_in_place_and_streams_the_same_sums(tmp_path, rng, storag
             ref = gram_pass(mode, mem, T, weights)
             for p, bb in zip(ref, b_mem):
                 np.testing.assert_allclose(bb, p.b, rtol=1e-12)
+    from rendspace_photo.inverse.normal import residual_pass
+
+    for W in (rng.uniform(0, 1, (N, C, C)), np.eye(C) * rng.uniform(0, 1, (N, 1, 1))):
+        for a, b in zip(residual_pass(mem, W, T, w), residual_pass(lazy.basis, W, T, w)):
+            np.testing.assert_array_equal(a, b)
 
 
 def test_unknown_engine_is_refused(rng):
@@ -60,3 +65,24 @@ def test_unknown_engine_is_refused(rng):
     B = rng.uniform(0, 1, (2, 4, 5, 3)).astype(np.float32)
     with pytest.raises(InputError, match="unknown engine 'gpu'"):
         rhs_pass("scalar", B, B[0], engine="gpu")
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_residual_pass_engines_agree_and_match_float64(rng, dtype):
+    """The fitted image and per-pixel residual of both engines against a float64 reference."""
+    from rendspace_photo.inverse.normal import residual_pass
+
+    B = rng.uniform(0, 1, (5, 37, 29, 3)).astype(dtype)
+    T = rng.uniform(0, 2, (37, 29, 3)).astype(np.float32)
+    w = rng.random((37, 29))
+    full = rng.uniform(-0.5, 1.5, (5, 3, 3))
+    diag = full * np.eye(3)                       # scalar and per-band fits: their own kernel
+    for W, engine in [(W, e) for W in (full, diag) for e in ("kernel", "numpy")]:
+        ref = np.einsum("nhwc,nmc->hwm", B.astype(np.float64), W)
+        rr_ref = np.sum((T - ref) ** 2, axis=2)
+        img, rr, tnorm = residual_pass(B, W, T, w, engine=engine)
+        assert img.dtype == np.float32
+        np.testing.assert_allclose(img, ref, rtol=2 ** -24, atol=1e-30)  # rounded once
+        np.testing.assert_allclose(rr, rr_ref, rtol=1e-12, atol=1e-14)
+        assert tnorm == pytest.approx(float(np.sum(w * np.sum(T.astype(float) ** 2, axis=2))),
+                                      rel=1e-13)
