@@ -227,6 +227,8 @@ def raw_target(path, *, colour_space: str, provenance: dict | None = None) -> Ta
 BT1886 = Transfer("gamma", 2.4)
 #: How the report names it.
 BT1886_LABEL = "BT.1886 EOTF (gamma 2.4, black 0)"
+#: Video transfer tags (FFmpeg's names) decoded as tagged rather than as BT.1886.
+_TAGGED = {"iec61966-2-1": Transfer("srgb"), "linear": Transfer("linear")}
 
 
 def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | None = None,
@@ -236,7 +238,10 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
     OpenCV's FFmpeg back end gives each frame as 8-bit (or 16-bit) R'G'B' codes (FFmpeg's
     swscale turns the stream's Y'CbCr into R'G'B'); the codes ``V = code / (2^bits − 1)`` are
     display-referred and go through the BT.1886 EOTF (:data:`BT1886`, gamma 2.4) unless a
-    ``response`` says otherwise, then from BT.709 (= sRGB) primaries to ``colour_space``.
+    ``response`` says otherwise, then from BT.709 (= sRGB) primaries to ``colour_space``. A
+    stream tagged with the sRGB transfer (IEC 61966-2-1, as this package's own MP4s are:
+    :func:`rendspace_photo.io.video.write_video`) or a linear one is decoded as its tag says
+    (:func:`rendspace_photo.io.video.transfer_tag`); every other tag, or none, is BT.1886.
 
     Parameters
     ----------
@@ -259,15 +264,20 @@ def video_targets(path, *, colour_space: str, step: int = 1, max_frames: int | N
         ``info``: ``kind = 'video'``, ``path``, ``frame`` (index in the file), ``time`` [s] (or
         ``None``), ``decoded``, ``bits`` and ``converted_to`` where the primaries changed.
     """
-    from ..io.video import read_video_frames
+    from ..io.video import read_video_frames, transfer_tag
 
     what = repr(str(path))
-    decoder = video_response(response) or BT1886
+    decoder = video_response(response)
+    tagged = None
+    if decoder is None:
+        tagged = _TAGGED.get(transfer_tag(path) or "")
+        decoder = tagged or BT1886
     for index, t, codes, top in read_video_frames(path, step=step, max_frames=max_frames):
         img, label = decode_codes(codes, top, decoder)
         img, conv = _from_srgb(img, colour_space, what)
         info = {"kind": "video", "path": str(path), "frame": index, "time": t,
-                "decoded": BT1886_LABEL if decoder is BT1886 else label,
+                "decoded": (BT1886_LABEL if decoder is BT1886 else
+                            f"{label} (the stream's transfer tag)" if tagged else label),
                 "bits": 8 if top == 255 else 16}
         if conv is not None:
             info["converted_to"] = conv

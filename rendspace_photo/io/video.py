@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import FormatError, InputError, param, warn
 
-__all__ = ["VIDEO_EXTENSIONS", "WRITE_EXTENSIONS", "CRF", "PRESET", "is_video",
+__all__ = ["transfer_tag", "VIDEO_EXTENSIONS", "WRITE_EXTENSIONS", "CRF", "PRESET", "is_video",
            "read_video_frames", "write_video", "ffmpeg_command"]
 
 #: File extensions read as videos.
@@ -136,6 +136,45 @@ def read_video_frames(path, *, step: int = 1, max_frames: int | None = None
     if ended and 0 < index < announced:
         warn(f"{str(path)!r}: the video ends at frame {index} of the {announced} its header "
              "announces (truncated or damaged?)")
+
+
+def transfer_tag(path) -> str | None:
+    """The transfer characteristic a video's first stream is tagged with (FFmpeg's name:
+    ``'bt709'``, ``'iec61966-2-1'`` for sRGB, ``'linear'``, …), or None when untagged or when
+    there is no FFmpeg binary to ask.
+
+    FFmpeg prints the stream's colour description as ``yuv420p(tv, bt709/bt709/iec61966-2-1,
+    progressive)`` — matrix/primaries/transfer, or one name when all three are equal.
+    """
+    import re
+
+    import imageio_ffmpeg
+
+    try:
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError:
+        return None
+    try:
+        out = subprocess.run([exe, "-hide_banner", "-i", str(path)], capture_output=True,
+                             text=True, timeout=60, errors="replace")
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    for line in out.stderr.splitlines():
+        if "Video:" not in line:
+            continue
+        for group in re.findall(r"\(([^()]*)\)", line.split("Video:", 1)[1]):
+            for part in group.split(","):      # (High), (avc1 / 0x…), (tv, m/p/t, progressive)
+                names = part.strip().split("/")
+                if len(names) == 3:
+                    return None if names[2] in ("unknown", "reserved") else names[2]
+                if len(names) == 1 and names[0] in _TRC_NAMES:
+                    return names[0]
+        return None
+    return None
+
+
+#: Transfer names FFmpeg prints alone when matrix, primaries and transfer share one name.
+_TRC_NAMES = ("bt709", "smpte170m", "bt470bg", "smpte240m", "bt2020")
 
 
 def ffmpeg_command(tmp, *, width: int, height: int, fps: float, display: str = "srgb"

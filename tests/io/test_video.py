@@ -192,3 +192,47 @@ def test_no_ffmpeg_binary_is_an_oserror_before_any_file(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="no FFmpeg binary"):
         write_video(tmp_path / "v.mp4", _frames(2, 16, 16), fps=10.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_transfer_tag_reads_what_the_writer_tagged(tmp_path):
+    """This package's MP4s say they carry the sRGB curve; a stream written without colour tags
+    (OpenCV's MJPG AVI) says nothing, and a file that is no video has no tag either."""
+    import cv2
+
+    from rendspace_photo.io.video import transfer_tag
+
+    mp4 = tmp_path / "ours.mp4"
+    write_video(mp4, _frames(2, 32, 48), fps=12)
+    assert transfer_tag(mp4) == "iec61966-2-1"
+    avi = tmp_path / "plain.avi"
+    wr = cv2.VideoWriter(str(avi), cv2.VideoWriter_fourcc(*"MJPG"), 12, (48, 32))
+    for f in _frames(2, 32, 48):
+        wr.write(f[:, :, ::-1])
+    wr.release()
+    assert transfer_tag(avi) is None
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"not a video")
+    assert transfer_tag(junk) is None
+
+
+def test_a_video_tagged_srgb_is_decoded_with_the_srgb_curve(tmp_path):
+    """A fit target read from this package's own day.mp4 decodes as the codes were made (the
+    sRGB curve its tag names), not as BT.1886: flat patches come back within the codec's loss
+    of the sRGB decode, and far from what BT.1886 would give."""
+    from rendspace_photo.colourspaces import srgb_eotf
+    from rendspace_photo.ingest.target import video_targets
+
+    codes = np.zeros((32, 48, 3), np.uint8)
+    codes[:, :24] = 64
+    codes[:, 24:] = 160
+    mp4 = tmp_path / "day.mp4"
+    write_video(mp4, [codes, codes], fps=12)
+    (tgt, *_) = video_targets(mp4, colour_space="linear-srgb")
+    assert "sRGB" in tgt.info["decoded"] and "tag" in tgt.info["decoded"]
+    for code, (x0, x1) in ((64, (4, 20)), (160, (28, 44))):
+        got = float(np.median(tgt.image[8:24, x0:x1]))
+        srgb = float(srgb_eotf(code / 255))
+        step = float(srgb_eotf((code + 3) / 255)) - srgb       # the codec's ±3 codes
+        assert abs(got - srgb) <= step
+        if code == 64:        # in the shadows the two curves part by 3 codecs' losses
+            assert abs(got - (code / 255) ** 2.4) > 2 * step
