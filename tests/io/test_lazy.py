@@ -178,7 +178,10 @@ def test_cli_peak_rss_is_bounded(big, tmp_path):
     extra = H * W * 3 * 4 + 8 * MiB
     assert budget + extra < basis / 3
     assert peak - base <= budget + extra
+    # the same base (the relight kernels loaded), then the basis read whole
     whole = _child_peak(_cli(["relight", str(tiny), "-o", str(tmp_path / "u.exr")])
+                        + "\nfrom rendspace_photo.warmup import _relight, _spaces\n"
+                          "_relight(_spaces())\n"
                         + f"\nfrom rendspace_photo import load_space\n"
                           f"assert load_space({str(path)!r}, lazy=False).n_lights == {N}")
     assert whole - base >= basis
