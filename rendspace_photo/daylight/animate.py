@@ -31,7 +31,7 @@ from .relight import check_cloudiness, daylight_weights
 
 __all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES", "DayPlan", "DayResult",
            "plan_day", "day_weights", "render_day", "check_day_output", "FRAME_FORMATS",
-           "MAX_FPS", "MAX_FRAMES", "VIDEO_NAME"]
+           "MAX_FPS", "MAX_FRAMES", "VIDEO_NAME", "write_frames", "fixed_weights"]
 
 #: Frame file formats of an animation (display-referred but ``exr``, which stays linear).
 FRAME_FORMATS = ("png", "exr", "jpg", "tif")
@@ -230,7 +230,6 @@ def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis:
     warnings : list of str
         The distinct steering warnings of all frames.
     """
-    from ..relight.weights import weight_matrix
     from .coefficients import coefficient_matrix, has_patch_lights
 
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
@@ -241,6 +240,20 @@ def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis:
     else:
         W, notes = steering_matrix(space, d, sky=sky, order=order, basis=basis,
                                    cloudiness=cloudiness)
+    W = fixed_weights(space, W, weights, exposure=exposure)
+    return W, sorted({w for ws in notes for w in ws})
+
+
+def fixed_weights(space, W, weights=None, *, exposure: float = 0.0) -> np.ndarray:
+    """``W`` (T, N) with the other (artificial) lights set the same in every frame, times
+    ``2^exposure``; refused when a weight leaves the float32 range.
+
+    ``weights`` maps light names to scalar weights (look-file values); sky patches and sun
+    captures are weighted by the sky and refused here.
+    """
+    from ..relight.weights import weight_matrix
+
+    W = np.array(W, dtype=np.float64)
     for name, value in (weights or {}).items():
         idx = space.index(name)
         info = space.lights[idx]
@@ -258,7 +271,7 @@ def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis:
 
         raise NonFiniteError("the frames' weights exceed the float32 range (exposure too "
                              "high?); nothing written")
-    return W, sorted({w for ws in notes for w in ws})
+    return W
 
 
 def check_day_output(output_dir, names, *, force: bool = False) -> Path:
@@ -351,10 +364,6 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
     -------
     DayResult
     """
-    import time
-
-    from ..io.atomic import output_group
-
     if frame_format not in FRAME_FORMATS:
         raise InputError(f"unknown frame format {frame_format!r}; valid: "
                          f"{', '.join(FRAME_FORMATS)}")
@@ -371,26 +380,74 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
     W, notes = day_weights(space, plan.directions, sky=sky, order=order, basis=basis,
                            cloudiness=cloudiness, sun_irradiance=sun_irradiance,
                            weights=weights, exposure=exposure)
+    clipped, secs = write_frames(space, W, out, names if video else names[:-1],
+                                 frame_format=frame_format, fps=fps, video=video,
+                                 display=display, force=force, threads=threads,
+                                 budget_bytes=budget_bytes)
+    return DayResult(directory=out, frames=plan.frames, video=out / VIDEO_NAME if video else None,
+                     seconds=secs, skipped=plan.skipped, warnings=notes, clipped_frames=clipped)
+
+
+def write_frames(space, W, output_dir, names, *, frame_format: str = "png", fps: float = 12.0,
+                 video: bool = True, display: str = "srgb", force: bool = False,
+                 threads: int | None = None, budget_bytes: int = FRAME_BUDGET_BYTES // 2,
+                 on_frame=None, finish=None) -> tuple[int, float]:
+    """Write the frames ``W · B`` (and their video) into ``output_dir``, all or none.
+
+    The writer of :func:`render_day`, for any ``(T, N)`` weight matrix (a weather file's hours,
+    :mod:`.year`). The directory is created if missing (and removed again if nothing was
+    written); every file is written atomically in one output group.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+    W : (T, N) array_like
+        Scalar weight of every light per frame.
+    output_dir : path-like
+        Checked by :func:`check_day_output` first.
+    names : sequence of str
+        ``T`` frame file names, then the video's name when ``video``.
+    frame_format, fps, video, display, force, threads, budget_bytes :
+        As :func:`render_day`.
+    on_frame : callable, optional
+        ``on_frame(t, frame)`` with every linear frame (H, W, C) float32 before it is written;
+        an exception there abandons every output.
+    finish : callable, optional
+        Called once the frames are complete, inside the output group: the files it writes
+        atomically (a statistics table) are committed with the frames, or not at all.
+
+    Returns
+    -------
+    clipped : int
+        Frames with display values over 1.
+    seconds : float
+        Time spent computing and writing.
+    """
+    import time
+
+    from ..io.atomic import output_group
+
+    out = Path(output_dir)
     created = not out.exists()
     out.mkdir(exist_ok=True)
     t0 = time.perf_counter()
     try:
         with output_group():
-            clipped = _write_frames(space, W, out, names, frame_format=frame_format, fps=fps,
-                                    video=video, display=display, force=force,
+            clipped = _write_frames(space, W, out, list(names), frame_format=frame_format,
+                                    fps=fps, video=video, display=display, force=force,
                                     threads=threads or os.cpu_count() or 1,
-                                    budget_bytes=budget_bytes)
+                                    budget_bytes=budget_bytes, on_frame=on_frame)
+            if finish is not None:
+                finish()
     except BaseException:
         if created and not any(out.iterdir()):
             out.rmdir()   # nothing written: leave no empty directory behind
         raise
-    secs = time.perf_counter() - t0
-    return DayResult(directory=out, frames=plan.frames, video=out / VIDEO_NAME if video else None,
-                     seconds=secs, skipped=plan.skipped, warnings=notes, clipped_frames=clipped)
+    return clipped, time.perf_counter() - t0
 
 
 def _write_frames(space, W, out, names, *, frame_format, fps, video, display, force, threads,
-                  budget_bytes) -> int:
+                  budget_bytes, on_frame=None) -> int:
     """Frames computed here, written by a thread pool, the video by its own thread, in order."""
     import collections
     import contextlib
@@ -422,10 +479,12 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
     pending: collections.deque = collections.deque()
     with ThreadPoolExecutor(max_workers=threads) as pool, \
             ThreadPoolExecutor(max_workers=1) as vpool:
-        vid = (run(vpool, write_video, out / VIDEO_NAME, from_queue(), fps=fps, size=(Wd, H),
+        vid = (run(vpool, write_video, out / names[-1], from_queue(), fps=fps, size=(Wd, H),
                    force=force) if video else None)
         try:
             for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
+                if on_frame is not None:
+                    on_frame(i, frame)
                 codes = None
                 if video or frame_format != "exr":
                     codes, clip = display_codes(frame, colour_space=space.colour_space,
