@@ -217,6 +217,21 @@ def june_day(dni_noon=800.0, dhi_noon=100.0):
     return rows
 
 
+def year_rows(every=30, dni_noon=800.0, dhi_noon=100.0):
+    """8,760 rows of a non-leap year: June 21's bell of irradiance on every ``every``-th day
+    (from January 1st), no irradiance on the others (night by the weather file)."""
+    import datetime
+
+    day = june_day(dni_noon, dhi_noon)
+    rows = []
+    for k in range(365):
+        d = datetime.date(2026, 1, 1) + datetime.timedelta(days=k)
+        for (_, _, h, dni, dhi, dew) in day:
+            on = k % every == 0
+            rows.append((d.month, d.day, h, dni if on else 0.0, dhi if on else 0.0, dew))
+    return rows
+
+
 def sensor_space(subdivision="tregenza", lamp=False):
     """One horizontal sensor pixel: patch i's image is ``∫_{P_i} cos ζ dω`` (exact)."""
     from rendspace_photo.daylight.coefficients import patch_lights

@@ -31,7 +31,8 @@ from .relight import check_cloudiness, daylight_weights
 
 __all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES", "DayPlan", "DayResult",
            "plan_day", "day_weights", "render_day", "check_day_output", "FRAME_FORMATS",
-           "MAX_FPS", "MAX_FRAMES", "VIDEO_NAME", "write_frames", "fixed_weights"]
+           "MAX_FPS", "MAX_FRAMES", "VIDEO_NAME", "write_frames", "fixed_weights",
+           "check_fps"]
 
 #: Frame file formats of an animation (display-referred but ``exr``, which stays linear).
 FRAME_FORMATS = ("png", "exr", "jpg", "tif")
@@ -125,8 +126,9 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
         out = np.empty((Wg.shape[0], L), np.float32)
         for i, X in enumerate(value_chunks(basis, cv)):   # the product into its place (BLAS)
             j = i * cv
-            np.matmul(Wg, X if X.dtype == np.float32 else X.astype(np.float32),
-                      out=out[:, j:j + X.shape[1]])
+            with np.errstate(over="ignore", invalid="ignore"):   # the writer refuses inf/NaN
+                np.matmul(Wg, X if X.dtype == np.float32 else X.astype(np.float32),
+                          out=out[:, j:j + X.shape[1]])
         for t in range(Wg.shape[0]):
             yield out[t].reshape(shape)
 
@@ -295,7 +297,8 @@ def check_day_output(output_dir, names, *, force: bool = False) -> Path:
     return out
 
 
-def _check_fps(fps) -> float:
+def check_fps(fps) -> float:
+    """``fps`` as a float in (0, :data:`MAX_FPS`], or an error."""
     fps = float(fps)
     if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
         raise InputError(f"the frame rate must be a number in (0, {MAX_FPS:g}], got {fps:g}")
@@ -367,7 +370,7 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
     if frame_format not in FRAME_FORMATS:
         raise InputError(f"unknown frame format {frame_format!r}; valid: "
                          f"{', '.join(FRAME_FORMATS)}")
-    fps = _check_fps(fps)
+    fps = check_fps(fps)
     names = plan.names(frame_format)
     out = check_day_output(output_dir, names if video else names[:-1], force=force)
     if (video or frame_format != "exr") and space.n_bands != 3:
@@ -483,6 +486,11 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
                    force=force) if video else None)
         try:
             for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
+                if not np.isfinite(frame).all():
+                    from ..errors import NonFiniteError
+
+                    raise NonFiniteError(f"{names[i]}: the frame holds non-finite values "
+                                         "(basis × weights overflow float32); nothing written")
                 if on_frame is not None:
                     on_frame(i, frame)
                 codes = None
@@ -550,7 +558,8 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
         for _, _, blk in row_blocks(basis, rows):
             flat = blk.reshape(N, -1)
             for c0 in range(0, flat.shape[1], cv):
-                Y = W @ flat[:, c0:c0 + cv].astype(np.float32)          # (T, n)
+                with np.errstate(over="ignore", invalid="ignore"):   # refused when written
+                    Y = W @ flat[:, c0:c0 + cv].astype(np.float32)      # (T, n)
                 for t in range(T):
                     os.pwrite(fd, Y[t].tobytes(), 4 * (t * L + j0 + c0))
             j0 += flat.shape[1]
