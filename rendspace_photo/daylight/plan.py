@@ -83,6 +83,7 @@ from ..errors import InputError, param
 from .exchange import (_MAX_PASSES, _PRUNE_TARGETS, _spread, _target_frame, select_captures,
                        uniform_in_time)
 from .patches import fibonacci_hemisphere
+from .plan_sky import PLAN_NOISE, plan_comparison, select_sky_captures, weighted_skies
 from .plan_grid import (MAX_DAYS, NODE_MINUTES, _check_range, _daylight, _Grid, _polar_night,
                         candidate_times, parse_date, parse_zone)
 from .sky import get_sky
@@ -152,6 +153,9 @@ class CapturePlan:
     dates: tuple
     warnings: list = field(default_factory=list)
     estimated_seconds: float | None = None   # estimate_cost before the work [s]
+    method: str = "paper"                    # the steering the plan is optimised for
+    comparison: dict = field(default_factory=dict)   # plan_sky.plan_comparison (method sky)
+    paper_times: list = field(default_factory=list)  # the paper's plan (method sky)
 
     def to_json(self) -> dict:
         return {"site": self.site, "dates": list(self.dates), "order": self.order,
@@ -163,7 +167,8 @@ class CapturePlan:
                              for t, z, a, d in zip(self.times, self.zenith, self.azimuth,
                                                    self.direction)],
                 **self.quality, "baseline_uniform_time": self.baseline,
-                "warnings": self.warnings}
+                "method": self.method, "expected": self.comparison,
+                "paper_plan_times": self.paper_times, "warnings": self.warnings}
 
 
 def estimate_cost(*, days: int, step_minutes: float, order: int, count: int) -> dict:
@@ -228,7 +233,8 @@ def _check_cost(days, step_minutes, order, count) -> dict:
 def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                   count: int | None = None, min_altitude: float = 5.0,
                   step_minutes: float = 10.0, sky="clear", exhaustive: bool = False,
-                  thin_limit: int = THIN_LIMIT, progress=None) -> CapturePlan:
+                  thin_limit: int = THIN_LIMIT, method: str = "paper", noise: float = PLAN_NOISE,
+                  progress=None) -> CapturePlan:
     """Choose ``count`` capture times on ``date`` … ``until`` that steer best to every sun of
     the range.
 
@@ -256,6 +262,13 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
     thin_limit : int
         Farthest-point sampling runs on at most about this many daylight times (every m-th
         time of each day); :data:`THIN_LIMIT` by default, lower only to measure thinning.
+    method : {'sky', 'paper'}
+        The steering the plan is for: ``'paper'`` minimises the Lebesgue constant of eq. 11
+        (above); ``'sky'`` starts from that plan and minimises the expected error of sky-aware
+        steering at the targets (:mod:`.plan_sky`), and reports it against the paper's plan
+        and method (``comparison``).
+    noise : float
+        ``method='sky'``: the captures' noise relative to their RMS assumed by the criterion.
     progress : callable, optional
         ``progress(done, total, what)`` after each stage and exchange pass.
 
@@ -269,6 +282,11 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         Bad options, polar night, or a request whose :func:`estimate_cost` exceeds
         :data:`MAX_SECONDS` (before any work; the message names the option to change).
     """
+    from .relight import check_method
+
+    check_method(method)
+    if not (np.isfinite(noise) and noise >= 0):
+        raise InputError(f"{param('noise')} must be a finite number ≥ 0, got {noise!r}")
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= 8:
         raise InputError(f"{param('order')} must be an integer in 0 … 8, got {order!r}")
     needed = (order + 1) ** 2
@@ -337,6 +355,19 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                           report=passes)
     chosen = at(np.sort(pool[sel]))
     D_tgt = D[at(tgt)]
+    comparison: dict = {}
+    paper_times: list = []
+    if method == "sky":
+        say(total - 1, total, f"sky-aware exchange over {len(pool)} candidates")
+        A_pool = weighted_skies(D[at(pool)], sky=sky)
+        sel_sky = select_sky_captures(A_pool, weighted_skies(D_tgt, sky=sky), count=count,
+                                      starts=(sel,) + (() if start is None else (start,)),
+                                      noise=noise)
+        paper_times = [t_need[i].isoformat() for i in chosen]
+        paper = chosen
+        chosen = at(np.sort(pool[sel_sky]))
+        comparison = plan_comparison(D[chosen], D[paper], D_tgt, order=order, sky=sky,
+                                     noise=noise)
     quality = steering_quality(D[chosen], D_tgt, order=order, sky=sky)
     try:
         baseline = steering_quality(D[at(uni)], D_tgt, order=order, sky=sky)
@@ -359,4 +390,5 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                                                "longitude": site.longitude,
                                                "elevation": site.elevation},
                        dates=(d0.isoformat(), d1.isoformat()), warnings=warnings,
-                       estimated_seconds=float(cost["seconds"]))
+                       estimated_seconds=float(cost["seconds"]), method=method,
+                       comparison=comparison, paper_times=paper_times)
