@@ -28,6 +28,10 @@ least-squares best combination of the same capture images against the true image
 fixture). Rows give the worst and median error and their ratios to the oracle's worst and
 median; ``seconds`` is the planning time (``plan_captures``), 0 for the fixed spreads.
 
+Sky-plan rows (:func:`sky_plan_rows`, dome only): the plan for sky-aware steering
+(``plan_captures(method='sky')``) by the sky method, against the paper's plan by the sky method
+and by eq. 11 — the measured error beside the plan's expected one.
+
 Speed rows (:func:`speed_rows`, :data:`SPEED_CASES`): the fast planner against the exhaustive
 one it replaced (SPA at every grid time, farthest-point sampling over all of them, every
 exchange by a batched pseudo-inverse) — time, max Λ over every daylight sun of the grid and the
@@ -44,7 +48,7 @@ import numpy as np
 from . import BenchConfig, register
 
 __all__ = ["bench_plan", "steering_errors", "dome_steering_errors", "error_summary",
-           "fibonacci_reachable", "speed_rows", "CASES", "SPEED_CASES"]
+           "fibonacci_reachable", "speed_rows", "sky_plan_rows", "CASES", "SPEED_CASES"]
 
 N_CAPTURES = 10
 ORDER = 2
@@ -175,10 +179,59 @@ def bench_plan(cfg: BenchConfig, say) -> list[dict]:
                     rows.append(_row(label, scene_name, method, order, count, s, e,
                                      len(targets)))
                     say("  " + rows[-1]["note"])
+                if scene_name == "dome":
+                    rows += sky_plan_rows(dome, plan, site, d0, d1, zone=zone, order=order,
+                                          count=count, step_minutes=step, targets=targets,
+                                          label=label)
+                    for r in rows[-3:]:
+                        say("  " + r["note"])
     for case, d0, d1, step_s, order in SPEED_CASES[:1] if cfg.quick else SPEED_CASES[1:]:
         rows += speed_rows(site, zone, case, d0, d1, step_minutes=step_s, order=order)
         for r in rows[-2:]:
             say("  " + r["note"])
+    return rows
+
+
+def sky_plan_rows(dome, paper_plan, site, d0, d1, *, zone, order, count, step_minutes, targets,
+                  label) -> list[dict]:
+    """The plan for sky-aware steering against the paper's plan on the dome, by both methods.
+
+    Rows: the sky plan (``plan_captures(method='sky')``) steered by the sky method, the paper's
+    plan (``paper_plan``, the same arguments with ``method='paper'``) by the sky method and by
+    eq. 11 of ``order``: relative RMS image error at the held-out ``targets`` (the metric of
+    ``bench dome``, sky prior chosen by likelihood from the images as in ``sky vs paper``), the
+    oracle of each capture set, and the planner's expected figures (``comparison``: the
+    transport prior at its fixed ``p``, before any image) beside them.
+    """
+    from ..daylight.plan import plan_captures
+    from .dome import sky_vs_paper
+
+    t0 = time.perf_counter()
+    plan = plan_captures(site, d0, until=d1, zone=zone, order=order, count=count,
+                         step_minutes=step_minutes, method="sky")
+    secs = time.perf_counter() - t0
+    mine = sky_vs_paper(dome, captures=plan.direction, suns=targets)
+    theirs = sky_vs_paper(dome, captures=paper_plan.direction, suns=targets)
+    exp = plan.comparison
+    paper_err = theirs["paper"][order]
+    rows = []
+    for method, e, eo, key, s in (
+            ("sky plan, sky method", mine["sky"], mine["oracle"], "sky_plan_sky_method", secs),
+            ("paper plan, sky method", theirs["sky"], theirs["oracle"], "paper_plan_sky_method",
+             0.0),
+            (f"paper plan, paper method K={order}", paper_err, theirs["oracle"],
+             "paper_plan_paper_method", 0.0)):
+        row = _row(label, "dome", method, order, count, s, error_summary(e, eo), len(targets))
+        row.update({"expected_median": exp[key]["median"], "expected_worst": exp[key]["worst"],
+                    "over_paper_median": float(np.median(e) / np.median(paper_err)),
+                    "over_paper_worst": float(e.max() / paper_err.max()),
+                    "worst_target_ratio": float(np.max(e / paper_err))})
+        row["note"] += (f"; over the paper's plan and method: median ×"
+                        f"{row['over_paper_median']:.2f}, worst ×{row['over_paper_worst']:.2f}, "
+                        f"worst target ×{row['worst_target_ratio']:.2f} (expected by the plan: "
+                        f"median {100 * row['expected_median']:.2f}%, worst "
+                        f"{100 * row['expected_worst']:.2f}%)")
+        rows.append(row)
     return rows
 
 

@@ -154,7 +154,7 @@ class CapturePlan:
     warnings: list = field(default_factory=list)
     estimated_seconds: float | None = None   # estimate_cost before the work [s]
     method: str = "paper"                    # the steering the plan is optimised for
-    comparison: dict = field(default_factory=dict)   # plan_sky.plan_comparison (method sky)
+    comparison: dict = field(default_factory=dict)   # plan_sky.plan_comparison
     paper_times: list = field(default_factory=list)  # the paper's plan (method sky)
 
     def to_json(self) -> dict:
@@ -355,7 +355,6 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
                           report=passes)
     chosen = at(np.sort(pool[sel]))
     D_tgt = D[at(tgt)]
-    comparison: dict = {}
     paper_times: list = []
     if method == "sky":
         say(total - 1, total, f"sky-aware exchange over {len(pool)} candidates")
@@ -366,8 +365,9 @@ def plan_captures(site: Site, date, *, until=None, zone: tzinfo, order: int = 2,
         paper_times = [t_need[i].isoformat() for i in chosen]
         paper = chosen
         chosen = at(np.sort(pool[sel_sky]))
-        comparison = plan_comparison(D[chosen], D[paper], D_tgt, order=order, sky=sky,
-                                     noise=noise)
+    else:
+        paper = chosen
+    comparison = plan_comparison(D[chosen], D[paper], D_tgt, order=order, sky=sky, noise=noise)
     quality = steering_quality(D[chosen], D_tgt, order=order, sky=sky)
     try:
         baseline = steering_quality(D[at(uni)], D_tgt, order=order, sky=sky)

@@ -82,12 +82,14 @@ def plans():
 
 def test_sky_plan_is_at_least_the_papers_plan_under_the_sky_method(plans):
     sky, paper = plans
-    assert sky.method == "sky" and paper.comparison == {} and len(sky.times) == 10
+    assert sky.method == "sky" and paper.method == "paper" and len(sky.times) == 10
     assert sky.paper_times == paper.times               # its start is the paper's plan
     c = sky.comparison
     assert c["sky_plan_sky_method"]["worst"] <= c["paper_plan_sky_method"]["worst"]
     assert c["ratio_worst"] < 1 and c["ratio_median"] < 1
-    # the figures are those of expected_errors on the plans' directions
+    # the paper's plan: the sky method on the same captures, expected to do better than eq. 11
+    cp = paper.comparison
+    assert cp["sky_plan_sky_method"] == cp["paper_plan_sky_method"] and cp["ratio_median"] < 1
     rep = sky.to_json()
     assert rep["method"] == "sky" and rep["expected"]["noise"] == 0.005
     with pytest.raises(InputError, match="unknown steering method"):
