@@ -142,3 +142,19 @@ def test_weather_rows(result):
     assert sky["hours"] > 0 and sky["rel_rms_max"] < 0.02
     sun = dome["sky steering vs the dome, Perez sky + direct sun"]
     assert 0 < sun["rel_rms_median"] <= sun["rel_rms_max"]
+    frames = {r["method"]: r for r in rows if r.get("frames") is not None}
+    assert set(frames) == {"render_year (frames + statistics, no video)",
+                           "relight + write_image + luminance per hour"}
+    for r in frames.values():       # float32 sums of 145 positive terms against float64
+        assert r["max_rel_error"] < 145 * 2.0 ** -24 and r["frames"] > 0 and r["seconds"] > 0
+
+
+def test_sky_plan_rows(result):
+    """The plan for sky steering, steered by it, beside the paper's plan by both methods: the
+    paper's plan and method is the reference of the ratios (1 against itself)."""
+    rows = [r for r in result["rows"] if r["bench"] == "plan" and "expected_median" in r]
+    assert rows and len(rows) % 3 == 0
+    for r in rows:
+        assert 0 < r["median_error"] <= r["worst_error"] and 0 < r["expected_median"]
+        if r["method"].startswith("paper plan, paper method"):
+            assert r["over_paper_median"] == r["over_paper_worst"] == 1.0

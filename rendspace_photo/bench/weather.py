@@ -13,6 +13,10 @@ Rows:
   blocks of hours × pixel chunks (:mod:`~rendspace_photo.daylight.annual`);
 * ``relight per hour + luminance`` — what a user would write otherwise: one
   :func:`rendspace_photo.relight` per daylight hour, then the frame's luminance statistics.
+* ``render_year`` — every daylight hour as a PNG frame and its statistics
+  (:mod:`~rendspace_photo.daylight.year`, ``night='skip'``, no video), against the loop a user
+  would write: ``relight`` + ``write_image`` (PNG) + the luminance mean per hour; both from the
+  weather file's rows (the hours' weights, :func:`~.annual.weather_weights`, are in both times).
 
 * ``sky steering vs the dome`` — accuracy of the steered hours of a sun-capture space: 25
   captures (Fibonacci spiral, clear sky, no sun disc) of the dome (``_fixtures.dome``), steered
@@ -109,7 +113,57 @@ def bench_weather(cfg: BenchConfig, progress) -> list[dict]:
         rows.append({"bench": "weather", "case": case, "storage": "float32", "method": method,
                      "seconds": seconds, "max_rel_error": float(np.max(np.abs(out - ref)) / scale),
                      "peak_mb": peak, "daylight_hours": int(valid.sum())})
-    return rows + _dome_rows(cfg, weather, progress)
+    return rows + _frame_rows(cfg, weather, space, ww, ref, scale, progress) + _dome_rows(
+        cfg, weather, progress)
+
+
+def _frame_rows(cfg: BenchConfig, weather, space, ww, ref, scale, progress) -> list[dict]:
+    """Every daylight hour as a PNG frame with its statistics: ``render_year`` against a loop."""
+    import tempfile
+
+    from ..colourspaces import luminance_weights
+    from ..daylight.annual import weather_weights
+    from ..daylight.year import plan_year, render_year
+    from ..io.images import write_image
+    from ..relight import relight
+
+    rows_idx = ww.rows
+    valid = ww.valid
+    plan = plan_year(weather, rows_idx, night="skip")
+    names = space.names
+    y = luminance_weights(space.colour_space).astype(np.float64)
+    case = (f"{weather.location.strip(chr(34))} TMY3, {int(valid.sum())} daylight hours as PNG "
+            f"frames, 145 patches {space.shape[1]}x{space.shape[0]}")
+    out: dict = {}
+
+    with tempfile.TemporaryDirectory(prefix="rendspace-bench-year-") as tmp:
+        def ours():
+            res = render_year(space, weather, plan, Path(tmp) / "year", video=False,
+                              force=True)
+            out["ours"] = np.array([r["mean"] for r in res.table if r["sky"]])
+
+        def loop():
+            means = []
+            W = weather_weights(space, weather, rows_idx).W       # as render_year does
+            for t in np.flatnonzero(valid):
+                wt = {n: float(v) for n, v in zip(names, W[t])}
+                img = relight(space, wt, only=list(wt))
+                write_image(Path(tmp) / "loop.png", img, colour_space=space.colour_space,
+                            force=True)
+                means.append(float((img.astype(np.float64) @ y).mean()))
+            out["loop"] = np.array(means)
+
+        rows = []
+        for method, fn, key in (("render_year (frames + statistics, no video)", ours, "ours"),
+                                ("relight + write_image + luminance per hour", loop, "loop")):
+            progress(f"  weather: {method} …")
+            seconds = best_time(fn, 1)
+            err = float(np.max(np.abs(out[key] - ref)) / scale)
+            rows.append({"bench": "weather", "case": case, "storage": "float32",
+                         "method": method, "seconds": seconds, "max_rel_error": err,
+                         "frames": int(valid.sum()),
+                         "frames_per_second": int(valid.sum()) / seconds})
+    return rows
 
 
 def _dome_rows(cfg: BenchConfig, weather, progress) -> list[dict]:
