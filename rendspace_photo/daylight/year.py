@@ -348,6 +348,7 @@ def render_year(space, weather, plan: YearPlan, output_dir, *, statistics=None, 
         from ..display import display_matrix
 
         display_matrix(space.colour_space, display)    # refuses spaces without primaries
+    fixed_weights(space, np.zeros((1, space.n_lights)), weights, exposure=exposure)   # early
     opts = {} if degree is None else {"degree": degree}
     day_rows = plan.rows[plan.daylight]
     ww = weather_weights(space, weather, day_rows, units=units, sky=sky,
