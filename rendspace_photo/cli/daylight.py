@@ -31,6 +31,7 @@ def run(args) -> int:
     _check_sun_irradiance(args.sun_irradiance)
     if args.weather is not None or args.hour_of_year is not None:
         return _weather_frame(args, cloudiness)
+    _no_statistics_options(args)
     if args.frames is not None:
         if args.method == "sky":
             raise InputError("--frames steers by --method paper (the day animation has no sky "
@@ -109,26 +110,15 @@ def _weather_frame(args, cloudiness) -> int:
     from ..io.store import load_space
     from ..relight import relight
 
+    if args.weather is not None and args.frames is not None:
+        if args.hour_of_year is not None:
+            raise InputError("--hour-of-year or --frames: one hour or a range of them, not both")
+        _check_weather_options(args, cloudiness)
+        return _weather_year(args)
     if args.weather is None or args.hour_of_year is None:
-        raise InputError("--weather FILE and --hour-of-year N go together")
-    if args.frames is not None:
-        raise InputError("--weather with --frames is not built yet: relight the hours one by "
-                         "one (--hour-of-year), or use daylight.annual for a year's statistics")
-    given = [o for o, v in (("--direction", args.direction), ("--time", args.time),
-                            ("--zenith", args.zenith), ("--azimuth", args.azimuth))
-             if v is not None]
-    if given:
-        raise InputError(f"{', '.join(given)}: with --weather the sun comes from the weather "
-                         "file")
-    if cloudiness:
-        raise InputError("--cloudiness: with --weather the sky comes from the weather file "
-                         "(its Perez sky)")
-    if args.method == "paper":
-        raise InputError("--weather steers by --method sky (the paper's steering has no "
-                         "weather-driven sky)")
-    if not (math.isfinite(args.capture_zenith) and args.capture_zenith > 0):
-        raise InputError(f"--capture-zenith must be a finite number > 0, got "
-                         f"{args.capture_zenith:g}")
+        raise InputError("--weather FILE and --hour-of-year N (or --frames) go together")
+    _check_weather_options(args, cloudiness)
+    _no_statistics_options(args)
     check_output(args.output, force=args.force)
     check_not_input(args.output, [args.space, args.weather])
     weather = read_weather(args.weather)
@@ -185,6 +175,102 @@ def _weather_frame(args, cloudiness) -> int:
             f"{sky.diffuse_horizontal:.4g} {'lx' if args.units == 'luminance' else 'W/m²'}, "
             f"{how}")
     emit(args, rep, text)
+    return 0
+
+
+def _check_weather_options(args, cloudiness) -> None:
+    """What the weather file decides is refused beside ``--weather``."""
+    given = [o for o, v in (("--direction", args.direction), ("--time", args.time),
+                            ("--zenith", args.zenith), ("--azimuth", args.azimuth))
+             if v is not None]
+    if given:
+        raise InputError(f"{', '.join(given)}: with --weather the sun comes from the weather "
+                         "file")
+    if cloudiness:
+        raise InputError("--cloudiness: with --weather the sky comes from the weather file "
+                         "(its Perez sky)")
+    if args.method == "paper":
+        raise InputError("--weather steers by --method sky (the paper's steering has no "
+                         "weather-driven sky)")
+    if not (math.isfinite(args.capture_zenith) and args.capture_zenith > 0):
+        raise InputError(f"--capture-zenith must be a finite number > 0, got "
+                         f"{args.capture_zenith:g}")
+
+
+def _no_statistics_options(args) -> None:
+    """The options of ``--weather --frames`` are refused elsewhere rather than ignored."""
+    given = [o for o, v in (("--statistics", args.statistics), ("--mask", args.mask),
+                            ("--rectangle", args.rectangle), ("--night", args.night))
+             if v is not None]
+    if given:
+        raise InputError(f"{', '.join(given)}: with --weather FILE --frames FIRST LAST STEP "
+                         "only (a weather file's hours)")
+
+
+def _parse_rectangle(text) -> tuple[int, int, int, int]:
+    """``--rectangle X,Y,W,H``: whole pixels."""
+    parts = str(text).split(",")
+    try:
+        vals = tuple(int(p) for p in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 4:
+        raise InputError(f"--rectangle takes whole pixels X,Y,W,H, got {text!r}")
+    return vals   # type: ignore[return-value]
+
+
+def _weather_year(args) -> int:
+    """``daylight --weather FILE --frames FIRST LAST STEP``: the hours as frames + statistics."""
+    from ..daylight.coefficients import has_patch_lights
+    from ..daylight.weather import read_weather
+    from ..daylight.year import plan_year, rectangle_mask, render_year, select_hours
+    from ..inverse import read_mask
+    from ..io.atomic import check_not_input
+    from ..io.store import load_space
+
+    if args.mask is not None and args.rectangle is not None:
+        raise InputError("--mask or --rectangle: one of them sets the statistics' pixels")
+    if (args.mask is not None or args.rectangle is not None) and args.statistics is None:
+        raise InputError(f"{'--mask' if args.mask is not None else '--rectangle'} sets the "
+                         "pixels of the statistics: give --statistics FILE.csv|FILE.json")
+    rect = None if args.rectangle is None else _parse_rectangle(args.rectangle)
+    inputs = [args.space, args.weather] + ([args.mask] if args.mask is not None else [])
+    check_not_input(args.output, inputs)
+    if args.statistics is not None:
+        check_not_input(args.statistics, inputs)
+    weather = read_weather(args.weather)
+    try:
+        rows = select_hours(weather, args.frames[0], args.frames[1], args.frames[2])
+    except InputError as exc:
+        raise InputError(f"--frames FIRST LAST STEP: {exc}") from None
+    plan = plan_year(weather, rows, night=args.night or "dark")
+    space = load_space(args.space)
+    patches = has_patch_lights(space)
+    if patches and args.sun_irradiance:
+        raise InputError("--sun-irradiance: with --weather the sun's irradiance comes from "
+                         "the weather file")
+    if args.noise is not None:
+        args.noise = _parse_noise(args.noise)
+        if patches:
+            raise InputError("--noise goes with a space of sun captures (daylight "
+                             "coefficients are exact)")
+    mask = (read_mask(args.mask) if args.mask is not None
+            else None if rect is None else rectangle_mask(space.shape, *rect))
+    res = render_year(space, weather, plan, args.output, statistics=args.statistics, mask=mask,
+                      frame_format=args.frame_format, fps=args.fps, units=args.units,
+                      sky=args.sky, degree=args.degree,
+                      capture_sun_irradiance=args.sun_irradiance,
+                      capture_zenith=args.capture_zenith,
+                      noise=None if args.noise == "estimate" else args.noise,
+                      weights=parse_sets(args.set), exposure=args.exposure, force=args.force)
+    rep = res.to_json() | {"weather": weather.summary(), "night": plan.night,
+                           "units": args.units, "capture_zenith": args.capture_zenith}
+    skipped = len(res.table) - res.frames
+    emit(args, rep, f"wrote {res.frames} frames{f' and {res.video}' if res.video else ''} into "
+                    f"{res.directory} ({len(res.table)} hours of {weather.location or 'site'}, "
+                    f"{rep['daylight_hours']} with daylight, {res.method}"
+                    f"{f', {skipped} without a frame' if skipped else ''})"
+                    + (f"; statistics in {res.statistics}" if res.statistics else ""))
     return 0
 
 
@@ -329,7 +415,9 @@ def add_parser(sub, parents) -> None:
     s.add_argument("--basis", default="sh", choices=["sh", "monomial"])
     s.add_argument("--frames", nargs=3, metavar=("START", "END", "STEP"),
                    help="a day animation: ISO times with offsets and a step in minutes (15, "
-                   "15m, 1h); -o is then a directory of frames plus day.mp4")
+                   "15m, 1h); -o is then a directory of frames plus day.mp4. With --weather: "
+                   "hours of the year or MM-DD dates and a step in hours (1 8760 1, 06-01 "
+                   "06-30 3h): frames hour_NNNN plus year.mp4")
     s.add_argument("--cloudiness", metavar="B", default="0", help="partly cloudy sky (paper "
                    "§6.7): 0 clear (default) … 1 overcast, a linear blend of the steering")
     s.add_argument("--sun-irradiance", type=float, default=0.0, metavar="E",
@@ -345,6 +433,15 @@ def add_parser(sub, parents) -> None:
     s.add_argument("--capture-zenith", type=float, default=1.0, metavar="L",
                    help="--weather, sun captures: the captured skies' zenith radiance in "
                    "--units (scales the frame to the captures' units)")
+    s.add_argument("--night", default=None, choices=["dark", "skip"],
+                   help="--weather --frames: night hours are frames of the --set lights only "
+                   "('dark', default) or left out ('skip')")
+    s.add_argument("--statistics", metavar="FILE.csv|FILE.json", help="--weather --frames: "
+                   "per-hour luminance mean, minimum and maximum over the mask")
+    s.add_argument("--mask", metavar="M.png|M.exr", help="--statistics pixels: white counts, "
+                   "black not, grey weighs (the space's size)")
+    s.add_argument("--rectangle", metavar="X,Y,W,H", help="--statistics pixels: a rectangle "
+                   "(x right, y down) instead of --mask")
     s.add_argument("--frame-format", default="png", choices=["png", "exr", "jpg", "tif"])
     s.add_argument("--fps", type=float, default=12.0, help="MP4 frame rate")
     s.add_argument("--set", action="append", metavar="NAME=VALUE",

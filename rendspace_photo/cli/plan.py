@@ -19,7 +19,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     plan = plan_captures(site, args.date, until=args.until, zone=zone, order=args.order,
                          count=args.count, min_altitude=args.min_altitude,
-                         step_minutes=args.step, sky=args.sky, progress=progress(args.json))
+                         step_minutes=args.step, sky=args.sky, method=args.method,
+                         noise=args.noise, progress=progress(args.json))
     rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
     for w in plan.warnings:
         print(f"warning: {w}", file=sys.stderr)
@@ -44,6 +45,16 @@ def run(args) -> int:
                      f"{b['noise_gain_max']:.3g}, sky error worst "
                      f"{100 * b['sky_error_worst']:.1f}% "
                      f"(median {100 * b['sky_error_median']:.1f}%)")
+    e = plan.comparison
+    if e:
+        me, pp = e["sky_plan_sky_method"], e["paper_plan_paper_method"]
+        what = "these captures" if plan.method == "paper" else "this plan"
+        lines.append(f"expected image error (transport prior, p = {e['power']:g}, noise "
+                     f"{100 * e['noise']:g}%): {what} steered by the sky method median "
+                     f"{100 * me['median']:.2f}%, worst {100 * me['worst']:.2f}%; the paper's "
+                     f"plan by eq. 11 median {100 * pp['median']:.2f}%, worst "
+                     f"{100 * pp['worst']:.2f}% (×{e['ratio_median']:.2f} / "
+                     f"×{e['ratio_worst']:.2f})")
     emit(args, rep, "\n".join(lines))
     return 0
 
@@ -68,4 +79,11 @@ def add_parser(sub, parents) -> None:
     s.add_argument("--step", type=float, default=10.0, metavar="MIN",
                    help="time grid of candidates and targets [min]")
     s.add_argument("--sky", default="clear", help="sky model of the sky-error estimate")
+    s.add_argument("--method", default="paper", choices=["paper", "sky"],
+                   help="place the captures for eq. 11 (minimax Lebesgue, default) or for sky "
+                   "steering (minimax expected error, from the paper's plan); both report the "
+                   "expected error of either method")
+    s.add_argument("--noise", type=float, default=0.005, metavar="SIGMA",
+                   help="the captures' noise relative to their RMS, for the expected errors "
+                   "(default 0.005)")
     s.set_defaults(func=run)

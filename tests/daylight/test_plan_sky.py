@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 from datetime import timedelta
 
 import numpy as np
@@ -13,6 +14,7 @@ from rendspace_photo.daylight.plan import candidate_times, parse_zone, plan_capt
 from rendspace_photo.daylight.plan_sky import (expected_errors, select_sky_captures,
                                                sky_weights, weighted_skies)
 from rendspace_photo.errors import InputError
+from tests.helpers import assert_clean_error
 
 PARIS = Site(latitude=48.85, longitude=2.35)
 ZONE = parse_zone(tz="Europe/Paris")
@@ -114,3 +116,18 @@ def test_sky_plan_on_the_dome(plans):
     theirs = sky_vs_paper(dome, captures=paper.direction, suns=suns)
     assert np.median(mine["sky"]) < np.median(theirs["paper"][2])
     assert mine["sky"].max() < theirs["paper"][2].max()
+
+
+def test_cli_plan_method_sky_reports_the_expected_errors(cli):
+    base = ["plan", "--lat", "48.85", "--lon", "2.35", "--date", "2026-06-21", "--tz",
+            "Europe/Paris", "--step", "60"]
+    res = cli(*base, "--method", "sky", "--json")
+    assert res.code == 0, res.err
+    rep = json.loads(res.out)
+    assert rep["method"] == "sky" and len(rep["paper_plan_times"]) == 10
+    e = rep["expected"]
+    assert e["sky_plan_sky_method"]["worst"] <= e["paper_plan_sky_method"]["worst"]
+    text = cli(*base)
+    assert text.code == 0 and "expected image error" in text.out
+    assert_clean_error(cli(*base, "--noise", "-1"), contains="--noise")
+    assert_clean_error(cli(*base, "--method", "best"), contains="--method")
