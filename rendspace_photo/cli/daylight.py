@@ -216,7 +216,7 @@ def _parse_rectangle(text) -> tuple[int, int, int, int]:
         vals = ()
     if len(vals) != 4:
         raise InputError(f"--rectangle takes whole pixels X,Y,W,H, got {text!r}")
-    return vals   # type: ignore[return-value]
+    return vals
 
 
 def _weather_year(args) -> int:
