@@ -69,7 +69,9 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
     dict
         ``lights`` (per light: name, kind, mean per band, max, energy share), ``dead`` (names),
         ``near_duplicates`` (pairs with their cosine), ``rank``, ``condition`` (of the
-        column-scaled basis without dead lights; inf when rank-deficient), and size facts.
+        column-scaled basis without dead lights; inf when rank-deficient), and size facts; for a
+        compressed space ``compressed``: its rank and error per tile and overall, and the
+        storage against the full basis (:func:`rendspace_photo.io.compressed.compressed_report`).
     """
     N = space.n_lights
     st = basis_stats(space)            # one streamed pass: maxima, means, energies
@@ -98,7 +100,7 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
             "energy_share": float(abs(sums[n]) / total), "dead": bool(dead[n]),
         })
     H, W = space.shape
-    return {
+    out = {
         "n_lights": N, "width": W, "height": H, "bands": list(space.bands),
         "colour_space": space.colour_space, "linear": True, "storage": space.storage,
         "lights": lights,
@@ -107,3 +109,6 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
         "rank": rank, "condition": cond,
         "provenance": space.provenance,
     }
+    if space.compressed is not None:   # rank and error per tile, storage (io/compressed.py)
+        out["compressed"] = space.compressed.report()
+    return out

@@ -257,6 +257,12 @@ class RenderingSpace:
         return self._images if self._images is not None else self._lazy
 
     @property
+    def compressed(self):
+        """The compressed basis (:class:`rendspace_photo.io.compressed.CompressedBasis`) of a
+        space opened from a compressed file, else None; relight and fit use its factors."""
+        return self._lazy if getattr(self._lazy, "is_compressed", False) else None
+
+    @property
     def is_lazy(self) -> bool:
         """True while the basis is read on demand (see :attr:`images`)."""
         return self._images is None

@@ -21,6 +21,7 @@ import numpy as np
 from ..blocks import row_bytes
 from ..budget import require
 from ..errors import InputError, ShapeError
+from ..gram import grams_from_cross
 from ..relight.kernel import weighted_sum
 from ..relight.stream import streamed_sum
 from .cache import stored_gram
@@ -275,6 +276,10 @@ def fit_memory(H: int, W: int, C: int) -> int:
 
 def _weighted(space, W):
     """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one."""
+    if space.compressed is not None:   # fitted to the compressed basis itself: nothing to refuse
+        from ..io.compressed import compressed_sum
+
+        return compressed_sum(space.compressed, W, check=False)
     if space.is_lazy:
         return streamed_sum(space.basis, W, what="fitted image")
     return weighted_sum(space.images, W)
@@ -283,6 +288,8 @@ def _weighted(space, W):
 def _cached_gram(space, mode):
     stored_gram(space)   # a Gram matrix read lazily from the file: checked on this first use
     cache = space.derived.setdefault("gram", {})
+    if mode not in cache and space.compressed is not None:   # V·(UᵀU)·Vᵀ: no pixel pass
+        cache.update(grams_from_cross(space.compressed.cross_gram(), space.n_bands))
     if mode not in cache:
         cache[mode] = [p.G for p in gram_pass(mode, space.basis, None)]
     return cache[mode]

@@ -148,6 +148,8 @@ def _parse_header(spec, path) -> dict:
         meta = json.loads(raw)
     except (TypeError, json.JSONDecodeError) as exc:
         raise FormatError(f"{str(path)!r}: corrupt {HEADER_KEY} header ({exc})") from None
+    if isinstance(meta, dict) and meta.get("format") == "rendspace-compressed":
+        return meta                      # versioned and checked by io/compressed.py
     if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
         raise FormatError(f"{str(path)!r}: {HEADER_KEY} header is not a rendspace space")
     if meta.get("version") != FORMAT_VERSION:
@@ -179,7 +181,10 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
     Returns
     -------
     RenderingSpace
-        With the basis float16 for half files and float32 for float files, as stored.
+        With the basis float16 for half files and float32 for float files, as stored. A
+        compressed space (``rendspace compress``, :mod:`rendspace_photo.io.compressed`) opens
+        lazily whatever ``lazy`` says: its basis is a
+        :class:`~rendspace_photo.io.compressed.CompressedBasis` (float32 reconstruction).
     """
     inp = open_input(path)
     try:
@@ -187,6 +192,12 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
         meta = _parse_header(spec, path)
     finally:
         inp.close()
+    if meta["format"] != FORMAT_NAME:   # a compressed space: the factors, components on demand
+        from .compressed import load_compressed
+
+        return RenderingSpace(load_compressed(path, meta, spec), meta["names"],
+                              lights=meta["lights"], colour_space=meta["colour_space"],
+                              bands=meta["bands"], provenance=meta.get("provenance"))
     names, bands = list(meta["names"]), list(meta["bands"])
     pos = {c: i for i, c in enumerate(spec.channelnames)}
     want = [f"{n}.{b}" for n in names for b in bands]

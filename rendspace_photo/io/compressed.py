@@ -1,0 +1,459 @@
+"""The compressed space file: a truncated factorisation per tile (:mod:`rendspace_photo.lowrank`).
+
+One multi-part OpenEXR file (docs/file-format.md, "Compressed spaces"):
+
+* part 0 ``components``: the ``k_max`` component images as layers ``c000.R``, ``c000.G`` … (float,
+  PIZ), over the image's display window — what an EXR tool shows; the ``rendspace/space`` header
+  holds the space's metadata with ``format: rendspace-compressed``, the tile rows, the rank of
+  every tile and the target (``rank`` or ``error``);
+* part 1 ``factors``: float, ``max(N, 4)`` wide, ``k_max + 1 + C + 1`` rows per tile: ``V_tᵀ``
+  (``k_max`` rows, zero beyond the tile's rank), every singular value, the residual norm of every
+  light per band, and ``[spectral bound, ‖B_t − U_tV_tᵀ‖_F, ‖B_t‖_F, route]``;
+* part 2 ``gram``: the components' cross-band Gram per tile (``k_max·C`` square, stacked), as
+  two float channels ``hi`` + ``lo`` (``G = hi + lo`` to ~2⁻⁴⁸ relative).
+
+:func:`compress_space` writes it in two passes over the source within the memory budget (one
+tile of every light at a time); :func:`load_compressed` opens it as a
+:class:`CompressedBasis`, a lazy basis whose row blocks are the reconstruction ``U_t V_tᵀ``, so
+every streaming pass reads it unchanged, and :func:`compressed_sum` relights it at a cost that
+grows with the rank, after checking that the weights are representable (:func:`check_weights`).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .. import lowrank
+from ..blocks import read_rows
+from ..budget import format_bytes, require
+from ..colourspaces import chromaticities, is_rgb_space
+from ..errors import FormatError, InputError, WeightError, param
+from .atomic import atomic_output, check_not_input
+from .oiio_files import oiio as _oiio
+from .oiio_files import open_input
+
+__all__ = ["compress_space", "load_compressed", "CompressedBasis", "compressed_sum",
+           "check_weights", "compressed_report", "describe", "is_compressed_header",
+           "COMPRESSED_FORMAT", "COMPRESSED_VERSION"]
+
+COMPRESSED_FORMAT = "rendspace-compressed"
+COMPRESSED_VERSION = 1
+_HEADER_KEY = "rendspace/space"
+_ROUTE_CODE = {"gram": 0.0, "svd": 1.0}
+
+
+def _component_names(kmax: int, bands) -> list[str]:
+    digits = max(3, len(str(max(kmax - 1, 0))))
+    return [f"c{j:0{digits}d}.{b}" for j in range(kmax) for b in bands]
+
+
+def _tiles(H: int, rows: int) -> list[tuple[int, int]]:
+    return [(y0, min(H, y0 + rows)) for y0 in range(0, H, rows)]
+
+
+def compress_space(space, path, *, rank=None, error=None, force: bool = False,
+                   route: str = "auto", tile_min_pixels: int = lowrank.TILE_PIXELS_MIN,
+                   source=None) -> dict:
+    """Write the truncated factorisation of ``space`` to ``path``, atomically.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+        In memory or opened lazily; read twice, one tile (all lights) at a time.
+    path : path-like
+        Destination ``.exr``.
+    rank : int, optional
+        Keep ``k = rank`` components per tile (1 … N).
+    error : float, optional
+        Keep the fewest components with relative Frobenius error ``‖B_t − U_tV_tᵀ‖_F / ‖B_t‖_F
+        ≤ error`` per tile (0 < error < 1). Exactly one of ``rank`` and ``error``.
+    force : bool, optional
+        Replace an existing file.
+    route : {'auto', 'gram', 'svd'}, optional
+        Factorisation route (:func:`rendspace_photo.lowrank.factor_tile`).
+    tile_min_pixels : int, optional
+        Pixels per tile at least (whole 32-row chunks).
+    source : path-like, optional
+        The file ``space`` came from: refused as the output.
+
+    Returns
+    -------
+    dict
+        :func:`compressed_report` of the file written, with ``path`` and ``bytes``.
+    """
+    if space.compressed is not None:
+        raise InputError("the space is already compressed; compress the full space it came "
+                         "from instead")
+    N, (H, W), C = space.n_lights, space.shape, space.n_bands
+    rank, error = lowrank.check_target(N, rank=rank, error=error)
+    if route not in lowrank.ROUTES:
+        raise InputError(f"unknown {param('route')} {route!r}; valid: {', '.join(lowrank.ROUTES)}")
+    p = Path(path)
+    if p.suffix.lower() != ".exr":
+        raise InputError(f"a compressed space is stored as .exr, got {str(p)!r}")
+    if source is not None:
+        check_not_input(p, [source])
+    rows = lowrank.tile_rows(H, W, min_pixels=tile_min_pixels)
+    # a tile of every light in float64, its residual and the SVD's workspace
+    require(f"compress of {N} lights × {W}×{H} px", 0, 4 * N * rows * W * C * 8,
+            advice="a space with fewer lights")
+    tiles = _tiles(H, rows)
+    basis = space.basis
+    factors = []                                          # pass 1: V_t, σ_t, k_t per tile
+    for y0, y1 in tiles:
+        factors.append(lowrank.factor_tile(read_rows(basis, y0, y1), rank=rank, error=error,
+                                           route=route))
+    kmax = max(1, max(f["rank"] for f in factors))
+    names = _component_names(kmax, space.bands)
+    meta = space.metadata()
+    meta.update({"format": COMPRESSED_FORMAT, "version": COMPRESSED_VERSION,
+                 "storage": "float", "channels": names, "tile_rows": rows,
+                 "ranks": [int(f["rank"]) for f in factors], "max_rank": kmax,
+                 "target": {"rank": rank} if rank is not None else {"error": error},
+                 "source_storage": space.storage})
+    oiio = _oiio()
+    spec0 = oiio.ImageSpec(W, H, len(names), oiio.FLOAT)
+    spec0.channelnames = tuple(names)
+    spec0.attribute("compression", "piz")
+    spec0.attribute("oiio:subimagename", "components")
+    spec0.attribute(_HEADER_KEY, json.dumps(meta, sort_keys=True))
+    if is_rgb_space(space.colour_space):
+        spec0.attribute("chromaticities", "float[8]", chromaticities(space.colour_space))
+    per = kmax + 1 + C + 1
+    w1 = max(N, 4)
+    spec1 = _side_spec(oiio, w1, len(tiles) * per, ("value",), "factors", W, H)
+    spec2 = _side_spec(oiio, kmax * C, len(tiles) * kmax * C, ("hi", "lo"), "gram", W, H)
+    part1 = np.zeros((len(tiles) * per, w1, 1), np.float32)
+    part2 = np.zeros((len(tiles) * kmax * C, kmax * C, 2), np.float32)
+    with atomic_output(p, force=force) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), (spec0, spec1, spec2)):
+            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror()}")
+        try:
+            for t, ((y0, y1), f) in enumerate(zip(tiles, factors)):   # pass 2: the components
+                block = read_rows(basis, y0, y1)
+                V, k = f["V"], f["rank"]
+                U = np.zeros((kmax, y1 - y0, W, C), np.float32)
+                if k:
+                    U[:k] = (V.T @ np.asarray(block, np.float64).reshape(N, -1)).reshape(
+                        k, y1 - y0, W, C)
+                resid, rfro, bfro = lowrank.residual_norms(block, U[:k], V)
+                del block
+                _check(out, out.write_scanlines(y0, y1, 0, np.ascontiguousarray(
+                    np.moveaxis(U, 0, 2).reshape(y1 - y0, W, kmax * C))), p)
+                G = lowrank.tile_gram(U[:k])
+                del U
+                o = t * per
+                part1[o:o + k, :N, 0] = V.T
+                part1[o + kmax, :f["sigma"].size, 0] = f["sigma"]
+                part1[o + kmax + 1:o + kmax + 1 + C, :N, 0] = _round_up(resid.T)
+                bound = lowrank.spectral_bound(f["sigma"], k, f["route"], rfro)
+                part1[o + per - 1, :4, 0] = [_round_up(bound), _round_up(rfro), bfro,
+                                             _ROUTE_CODE[f["route"]]]
+                hi = G.astype(np.float32)
+                g = t * kmax * C
+                part2[g:g + k * C, :k * C, 0] = hi
+                part2[g:g + k * C, :k * C, 1] = (G - hi).astype(np.float32)
+            for spec, data in ((spec1, part1), (spec2, part2)):
+                _check(out, out.open(str(tmp), spec, "AppendSubimage"), p)
+                _check(out, out.write_image(data), p)
+        finally:
+            out.close()
+    report = compressed_report(load_compressed(p))
+    report.update({"path": str(p), "bytes": p.stat().st_size})
+    return report
+
+
+def _side_spec(oiio, width, height, channels, name, W, H):
+    spec = oiio.ImageSpec(width, height, len(channels), oiio.FLOAT)
+    spec.channelnames = tuple(channels)
+    spec.full_x, spec.full_y, spec.full_width, spec.full_height = 0, 0, W, H   # one frame
+    spec.attribute("compression", "zip")
+    spec.attribute("oiio:subimagename", name)
+    return spec
+
+
+def _check(out, ok, p) -> None:
+    if not ok:
+        raise OSError(f"cannot write {str(p)!r}: {out.geterror()}")
+
+
+def _round_up(x):
+    """float32 not below ``x`` (a stored bound stays a bound)."""
+    a = np.asarray(x, dtype=np.float64)
+    f = a.astype(np.float32)
+    f = np.where(f.astype(np.float64) < a, np.nextafter(f, np.float32(np.inf)), f)
+    return f if f.ndim else float(f)
+
+
+def is_compressed_header(meta) -> bool:
+    """True for the ``rendspace/space`` JSON of a compressed space file."""
+    return isinstance(meta, dict) and meta.get("format") == COMPRESSED_FORMAT
+
+
+class CompressedBasis:
+    """The basis of a compressed space file: row blocks are ``U_t V_tᵀ``, read on demand.
+
+    A lazy basis (:mod:`rendspace_photo.blocks`: ``read_rows``, ``row_bytes``, ``read_all``) of
+    float32 values, plus the per-tile factors. ``is_compressed`` tells the relight and the fit
+    to use the factors directly (:func:`compressed_sum`).
+
+    Attributes
+    ----------
+    shape : (N, H, W, C)
+    tile_rows : int
+    ranks : (T,) int
+    V : list of (N, k_t) float64
+    sigma : (T, N) float64 (zero-padded singular values)
+    residual : (T, N, C) float64 residual norm per light and band
+    bound : (T,) float64 upper bound of ``‖B_t − U_tV_tᵀ‖₂``
+    residual_fro, norm_fro : (T,) float64
+    gram : list of (k_t·C, k_t·C) float64 component Grams
+    target : dict, ``{"rank": k}`` or ``{"error": E}``
+    """
+
+    is_compressed = True
+    ndim = 4
+
+    def __init__(self, path, meta, spec):
+        self.path = Path(path)
+        names, bands = list(meta["names"]), list(meta["bands"])
+        N, C, H, W = len(names), len(bands), spec.height, spec.width
+        self.shape = (N, H, W, C)
+        self.dtype = np.dtype(np.float32)
+        self.allow_nonfinite = False
+        self.tile_rows = int(meta["tile_rows"])
+        self.kmax = int(meta["max_rank"])
+        self.ranks = np.asarray(meta["ranks"], dtype=np.int64)
+        self.target = dict(meta["target"])
+        self.source_storage = meta.get("source_storage", "half")
+        self.tiles = _tiles(H, self.tile_rows)
+        if len(self.tiles) != self.ranks.size or self.ranks.max(initial=0) > self.kmax:
+            raise FormatError(f"{str(self.path)!r}: tile ranks do not match the image")
+        pos = {c: i for i, c in enumerate(spec.channelnames)}
+        want = _component_names(self.kmax, bands)
+        if any(c not in pos for c in want):
+            raise FormatError(f"{str(self.path)!r}: component channels are missing")
+        self.channels = np.asarray([pos[c] for c in want], np.int64).reshape(self.kmax, C)
+        self._read_side(N, C)
+
+    def _read_side(self, N: int, C: int) -> None:
+        from .exr_parts import read_part_channels
+
+        T, kmax, per = len(self.tiles), self.kmax, self.kmax + 1 + C + 1
+        f = read_part_channels(self.path, 1, ["value"])[:, :, 0].astype(np.float64)
+        g = read_part_channels(self.path, 2, ["hi", "lo"]).astype(np.float64)
+        if f.shape != (T * per, max(N, 4)) or g.shape[:2] != (T * kmax * C, kmax * C):
+            raise FormatError(f"{str(self.path)!r}: factor parts do not match the header")
+        f = f.reshape(T, per, -1)
+        self.V = [np.ascontiguousarray(f[t, :k, :N].T) for t, k in enumerate(self.ranks)]
+        self.sigma = f[:, kmax, :N]
+        self.residual = f[:, kmax + 1:kmax + 1 + C, :N].transpose(0, 2, 1)
+        self.bound, self.residual_fro, self.norm_fro = (f[:, per - 1, i] for i in range(3))
+        self.routes = ["gram" if r == 0 else "svd" for r in f[:, per - 1, 3]]
+        G = (g[:, :, 0] + g[:, :, 1]).reshape(T, kmax * C, kmax * C)
+        self.gram = [G[t, :k * C, :k * C] for t, k in enumerate(self.ranks)]
+        if not all(np.isfinite(x).all() for x in (f, g)):
+            raise FormatError(f"{str(self.path)!r}: non-finite factors")
+
+    @property
+    def itemsize(self) -> int:
+        return 4
+
+    @property
+    def nbytes(self) -> int:
+        N, H, W, C = self.shape
+        return N * H * W * C * 4
+
+    @property
+    def tolerance(self) -> float:
+        """The stated error: the ``error`` target, or with a ``rank`` target the largest
+        relative Frobenius error of a tile."""
+        if "error" in self.target:
+            return float(self.target["error"])
+        return float(max(self.tile_errors().max(initial=0.0), 0.0))
+
+    def tile_errors(self) -> np.ndarray:
+        """(T,) relative Frobenius error per tile (0 for a black tile)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            e = self.residual_fro / self.norm_fro
+        return np.where(self.norm_fro > 0, e, 0.0)
+
+    def row_bytes(self, lights=None) -> int:
+        """Bytes per scanline of a :meth:`read_rows`: the components read and the output."""
+        N, _, W, C = self.shape
+        n = N if lights is None else len(lights)
+        return (2 * self.kmax + n) * W * C * 4
+
+    def read_components(self, y0: int, y1: int, k: int) -> np.ndarray:
+        """Components ``0 … k − 1`` of rows ``y0 … y1 − 1``: (k, rows, W, C) float32."""
+        _, H, W, C = self.shape
+        if k == 0:
+            return np.zeros((0, y1 - y0, W, C), np.float32)
+        want = self.channels[:k]
+        ch0, ch1 = int(want.min()), int(want.max()) + 1
+        oiio = _oiio()
+        inp = open_input(self.path)
+        try:
+            data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1, oiio.FLOAT)
+            if data is None:
+                raise FormatError(f"cannot read rows {y0}…{y1} of {str(self.path)!r}: "
+                                  f"{inp.geterror()}")
+        finally:
+            inp.close()
+        data = np.asarray(data, np.float32).reshape(y1 - y0, W, ch1 - ch0)
+        return np.ascontiguousarray(np.moveaxis(data[:, :, want - ch0], 2, 0))
+
+    def tiles_in(self, y0: int, y1: int):
+        """``(t, a, b)`` for the tiles meeting rows ``y0 … y1 − 1`` (``a … b − 1`` of them)."""
+        for t, (t0, t1) in enumerate(self.tiles):
+            a, b = max(y0, t0), min(y1, t1)
+            if a < b:
+                yield t, a, b
+
+    def read_rows(self, y0: int, y1: int, lights=None, *, check_finite: bool = True
+                  ) -> np.ndarray:
+        """Rows ``y0 … y1 − 1`` of the reconstruction ``U_t V_tᵀ``: (n, rows, W, C) float32."""
+        N, H, W, C = self.shape
+        y0, y1 = int(y0), int(y1)
+        if not 0 <= y0 < y1 <= H:
+            raise FormatError(f"row range {y0}…{y1} outside the basis (0…{H})")
+        idx = np.arange(N) if lights is None else np.asarray(lights, dtype=np.int64)
+        out = np.empty((idx.size, y1 - y0, W, C), np.float32)
+        for t, a, b in self.tiles_in(y0, y1):
+            U = self.read_components(a, b, int(self.ranks[t]))
+            out[:, a - y0:b - y0] = lowrank.reconstruct(U, self.V[t][idx])
+        return out
+
+    def read_all(self, *, check_finite: bool = True) -> np.ndarray:
+        """The whole reconstruction (N, H, W, C) float32."""
+        return self.read_rows(0, self.shape[1])
+
+    def report(self) -> dict:
+        """:func:`compressed_report` of this basis (what ``info`` prints)."""
+        return compressed_report(self)
+
+    def cross_gram(self) -> np.ndarray:
+        """(N·C, N·C) cross-band Gram of the reconstruction, from the factors (no pixel read)."""
+        return lowrank.compressed_cross_gram(self.V, self.gram, self.shape[3])
+
+    def __repr__(self) -> str:
+        N, H, W, C = self.shape
+        return (f"CompressedBasis({str(self.path)!r}, {N}×{H}×{W}×{C}, rank ≤ {self.kmax} in "
+                f"{len(self.tiles)} tiles)")
+
+
+def load_compressed(path, meta=None, spec=None) -> CompressedBasis:
+    """Open the factors of a compressed space file (the header and the side parts)."""
+    if meta is None or spec is None:
+        inp = open_input(path)
+        try:
+            spec = inp.spec()
+            raw = spec.getattribute(_HEADER_KEY)
+        finally:
+            inp.close()
+        meta = json.loads(raw) if raw else None
+        if not is_compressed_header(meta):
+            raise FormatError(f"{str(path)!r} is not a compressed space")
+    if meta.get("version") != COMPRESSED_VERSION:
+        raise FormatError(f"{str(path)!r}: unsupported compressed format version "
+                          f"{meta.get('version')!r}")
+    for key in ("tile_rows", "ranks", "max_rank", "target"):
+        if key not in meta:
+            raise FormatError(f"{str(path)!r}: compressed header lacks {key!r}")
+    return CompressedBasis(path, meta, spec)
+
+
+def check_weights(cb: CompressedBasis, W, *, tolerance: float | None = None) -> dict:
+    """Bound the relative error of relighting ``cb`` with the (N, M, C) weights ``W``.
+
+    ``‖I − Ĩ‖ ≤ e = √(Σ_{t,m} e_{t,m}²)`` with :func:`rendspace_photo.lowrank.weight_error` per
+    tile, and ``‖I‖ ≥ ‖Ĩ‖ − e`` with ``‖Ĩ‖² = Σ_t Σ_m W'_tᵀ G_t W'_t`` from the stored Grams, so
+    the relative error is at most ``e / (‖Ĩ‖ − e)`` — computed from the factors alone.
+
+    Raises
+    ------
+    WeightError
+        When that bound exceeds ``tolerance`` (default the file's stated error,
+        :attr:`CompressedBasis.tolerance`).
+    """
+    W = np.asarray(W, dtype=np.float64)
+    tol = cb.tolerance if tolerance is None else float(tolerance)
+    e2 = a2 = 0.0
+    for t in range(len(cb.tiles)):
+        e2 += float((lowrank.weight_error(W, cb.bound[t], cb.residual[t]) ** 2).sum())
+        if cb.ranks[t]:
+            a2 += float(lowrank.output_norm2(lowrank.project_weights(cb.V[t], W),
+                                             cb.gram[t]).sum())
+    e, a = np.sqrt(e2), np.sqrt(a2)
+    rel = 0.0 if e == 0 else (e / (a - e) if a > e else float("inf"))
+    if rel > tol * (1 + 1e-9):
+        raise WeightError(
+            f"the compressed space cannot represent these weights within its stated error "
+            f"{tol:.3g}: their relative error may reach {rel:.3g} (bound from the discarded "
+            f"singular values); relight the full space, or compress it with a smaller "
+            f"{param('error')} or a larger {param('rank')}")
+    return {"error_bound": float(e), "relative_error_bound": float(rel), "tolerance": tol}
+
+
+def compressed_sum(cb: CompressedBasis, W, *, check: bool = True) -> np.ndarray:
+    """``Σ_n W_n B_n`` of a compressed basis: per tile the components with ``V_tᵀ W``.
+
+    Cost and memory grow with the rank: each tile reads its ``k_t`` components (float32) and
+    sums ``k_t·C`` products per output value. ``check``: refuse weights the kept rank cannot
+    represent within the stated error first (:func:`check_weights`).
+
+    Returns
+    -------
+    (H, W, M) float32
+    """
+    W = np.asarray(W, dtype=np.float64)
+    N, H, Wd, C = cb.shape
+    M = W.shape[1]
+    require(f"relight of the compressed {N} lights × {Wd}×{H} px", H * Wd * M * 4,
+            cb.row_bytes([]) * cb.tile_rows, held_name="the output")
+    if check:
+        check_weights(cb, W)
+    out = np.empty((H, Wd, M), np.float32)
+    for t, (y0, y1) in enumerate(cb.tiles):
+        k = int(cb.ranks[t])
+        U = cb.read_components(y0, y1, k)
+        out[y0:y1] = lowrank.tile_sum(U, lowrank.project_weights(cb.V[t], W))
+    return out
+
+
+def compressed_report(cb: CompressedBasis, *, source_bytes: int | None = None) -> dict:
+    """What ``info`` says of a compressed basis: rank per tile, error per tile and overall,
+    storage against the full basis."""
+    N, H, W, C = cb.shape
+    errs = cb.tile_errors()
+    total = float(np.sqrt((cb.norm_fro ** 2).sum()))
+    overall = float(np.sqrt((cb.residual_fro ** 2).sum()) / total) if total > 0 else 0.0
+    full_values = N * H * W * C
+    stored = cb.kmax * H * W * C + len(cb.tiles) * (cb.kmax + 2 + C) * max(N, 4)
+    out = {"compressed": True, "target": cb.target, "tile_rows": cb.tile_rows,
+           "tiles": len(cb.tiles), "max_rank": cb.kmax,
+           "ranks": [int(k) for k in cb.ranks],
+           "tile_errors": [float(e) for e in errs],
+           "max_tile_error": float(errs.max(initial=0.0)), "overall_error": overall,
+           "stated_error": cb.tolerance,
+           "routes": {r: cb.routes.count(r) for r in ("gram", "svd")},
+           "values_full": full_values, "values_stored": stored,
+           "value_ratio": stored / full_values,
+           "full_bytes_in_memory": full_values * (2 if cb.source_storage == "half" else 4),
+           "components_bytes_in_memory": cb.kmax * H * W * C * 4}
+    out["file_bytes"] = cb.path.stat().st_size
+    if source_bytes is not None:
+        out["source_file_bytes"] = int(source_bytes)
+    return out
+
+
+def describe(report: dict) -> str:
+    """One line for ``info``'s text output."""
+    return (f"compressed: rank ≤ {report['max_rank']} in {report['tiles']} tiles of "
+            f"{report['tile_rows']} rows (ranks {min(report['ranks'])}…{max(report['ranks'])}),"
+            f" error {report['overall_error']:.3g} overall, ≤ {report['max_tile_error']:.3g} "
+            f"per tile; {report['value_ratio']:.1%} of the values "
+            f"({format_bytes(report['file_bytes'])} on disk)")

@@ -1,0 +1,153 @@
+"""The compressed space file (io/compressed.py): format, reading, relight within the bound,
+refusals."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rendspace_photo import RenderingSpace, load_space, relight, save_space
+from rendspace_photo.budget import memory_limit
+from rendspace_photo.errors import InputError, OutputExistsError, WeightError
+from rendspace_photo.io.compressed import check_weights, compress_space, compressed_report
+from rendspace_photo.relight.stream import streamed_sum
+
+N, H, W = 10, 80, 40
+
+
+def _space(C=3, k=3, noise=2e-3, seed=0):
+    rng = np.random.default_rng(seed)
+    comp = rng.random((k, H, W, C))
+    mix = rng.random((N, k))
+    B = np.tensordot(mix, comp, 1) + noise * rng.standard_normal((N, H, W, C))
+    return RenderingSpace(B.astype(np.float32), [f"l{i}" for i in range(N)],
+                          colour_space=None if C == 3 else "spectral")
+
+
+@pytest.fixture
+def files(tmp_path):
+    full = tmp_path / "full.exr"
+    save_space(_space(), full, storage="float")
+    small = tmp_path / "small.exr"
+    report = compress_space(load_space(full), small, error=0.02, tile_min_pixels=1000)
+    return full, small, report
+
+
+def _rel(a, b):
+    return float(np.linalg.norm(a.astype(np.float64) - b) / np.linalg.norm(b))
+
+
+def test_file_layout_and_report(files):
+    full, small, report = files
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(small))       # part 0: ordinary layers any EXR tool opens
+    names = list(inp.spec().channelnames)
+    assert {c.split(".")[0] for c in names} == {"c000", "c001", "c002"}
+    assert inp.seek_subimage(1, 0) and inp.spec().getattribute("oiio:subimagename") == "factors"
+    inp.close()
+    assert report["tiles"] == 3 and report["tile_rows"] == 32 and report["ranks"] == [3, 3, 3]
+    space = load_space(full)
+    rec = load_space(small).compressed.read_all()
+    B = space.images.astype(np.float64)
+    for (y0, y1), e in zip([(0, 32), (32, 64), (64, 80)], report["tile_errors"]):
+        assert np.isclose(e, _rel(rec[:, y0:y1], B[:, y0:y1]), rtol=1e-4)
+        assert e <= 0.02
+    assert np.isclose(report["overall_error"], _rel(rec, B), rtol=1e-4)
+    assert report["value_ratio"] < 0.35            # 3 components of 10 lights, plus V
+    assert compressed_report(load_space(small).compressed)["ranks"] == report["ranks"]
+
+
+@pytest.mark.parametrize("weights", [{}, {"l1": 2.0, "l4": -0.5}, {"l2": [1.0, 0.5, 0.2]},
+                                     {"l3": {"matrix": [[1, 0.2, 0], [0, 1, 0], [0.1, 0, 0.8]]},
+                                      "l7": {"kelvin": 3200}}])
+def test_relight_equals_full_within_the_bound(files, weights):
+    full, small, _ = files
+    ref = relight(load_space(full), weights).astype(np.float64)
+    c = load_space(small)
+    Wm = np.asarray(__import__("rendspace_photo").relight.resolve_for(c, weights))
+    bound = check_weights(c.compressed, Wm)
+    out = relight(c, weights)
+    assert out.dtype == np.float32 and out.shape == ref.shape
+    assert np.linalg.norm(out - ref) <= bound["error_bound"] * (1 + 1e-5) + 1e-5
+    assert _rel(out, ref) <= bound["relative_error_bound"] + 1e-6 <= 0.02 + 1e-6
+    # the reconstruction relit by the kernel: the same image to float32 rounding
+    rec = RenderingSpace(c.compressed.read_all(), c.names)
+    assert np.allclose(out, relight(rec, weights), rtol=1e-5, atol=1e-6)
+    assert np.array_equal(streamed_sum(c.basis, Wm), out)    # the streamed path is this one
+
+
+def test_spectral_mxn_weights(tmp_path):
+    full, small = tmp_path / "f.exr", tmp_path / "c.exr"
+    save_space(_space(C=5), full, storage="float")
+    compress_space(load_space(full), small, rank=3, tile_min_pixels=1000)
+    M = np.random.default_rng(3).random((3, 5))
+    ref = relight(load_space(full), {"l2": 2.0}, output_matrix=M)
+    out = relight(load_space(small), {"l2": 2.0}, output_matrix=M)
+    assert out.shape == (H, W, 3)
+    assert _rel(out, ref) <= load_space(small).compressed.tolerance * 1.5
+
+
+def test_refuses_a_weight_outside_the_kept_rank(files, tmp_path):
+    full, small, _ = files
+    c = load_space(small)
+    # the direction of the smallest discarded singular vector of the first tile
+    B = load_space(full).images[:, :32].astype(np.float64).reshape(N, -1).T
+    w = np.linalg.svd(B, full_matrices=False)[2][-1]
+    weights = {f"l{i}": float(x) for i, x in enumerate(w)}
+    with pytest.raises(WeightError, match="cannot represent"):
+        relight(c, weights)
+
+
+def test_bad_inputs(files, tmp_path):
+    full, small, _ = files
+    space = load_space(full)
+    for kw in ({"rank": 0}, {"rank": N + 1}, {"error": 0.0}, {"error": -1}, {}):
+        with pytest.raises(InputError):
+            compress_space(space, tmp_path / "x.exr", **kw)
+    with pytest.raises(InputError, match="already compressed"):
+        compress_space(load_space(small), tmp_path / "x.exr", rank=2)
+    with pytest.raises(OutputExistsError):
+        compress_space(space, small, rank=2)
+    with pytest.raises(InputError, match=".exr"):
+        compress_space(space, tmp_path / "x.png", rank=2)
+    with pytest.raises(InputError):
+        compress_space(space, full, rank=2, force=True, source=full)
+    with memory_limit("1M"), pytest.raises(InputError, match="memory budget"):
+        compress_space(_big_lazy(tmp_path), tmp_path / "x.exr", rank=2)
+    assert not (tmp_path / "x.exr").exists()
+
+
+def _big_lazy(tmp_path):
+    rng = np.random.default_rng(0)
+    p = tmp_path / "big.exr"
+    save_space(RenderingSpace(rng.random((40, 64, 512, 3), np.float32),
+                              [f"l{i}" for i in range(40)]), p)
+    return load_space(p)
+
+
+def test_fit_uses_the_factors_gram(files):
+    from rendspace_photo.inverse.fit import fit
+
+    full, small, _ = files
+    c = load_space(small)
+    truth = np.linspace(0.5, 1.5, N)
+    target = relight(c, {f"l{i}": float(x) for i, x in enumerate(truth)}, )
+    res = fit(c, target, mode="scalar")
+    G = c.derived["gram"]["scalar"][0]
+    rec = c.compressed.read_all().astype(np.float64).reshape(N, -1)
+    assert np.allclose(G, rec @ rec.T, rtol=1e-5, atol=1e-7 * np.abs(G).max())
+    fitted = relight(c, res.weights if isinstance(res.weights, dict) else
+                     {n: float(x) for n, x in zip(c.names, np.ravel(res.weights))})
+    assert _rel(fitted, target.astype(np.float64)) < 1e-4
+
+
+def test_info_of_a_compressed_space(files):
+    from rendspace_photo.analysis import space_report
+
+    _, small, report = files
+    rep = space_report(load_space(small))
+    # the reconstruction's rank: at most the tiles' ranks together (each tile has its own V)
+    assert rep["n_lights"] == N and 3 <= rep["rank"] <= sum(report["ranks"])
+    assert rep["compressed"]["ranks"] == report["ranks"]
+    assert rep["compressed"]["overall_error"] == report["overall_error"]
+    assert rep["compressed"]["stated_error"] == 0.02
