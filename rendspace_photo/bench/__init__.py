@@ -126,6 +126,7 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import animation as _animation  # noqa: F401
     from . import scale as _scale  # noqa: F401
     from . import weather as _weather  # noqa: F401
+    from . import compress as _compress  # noqa: F401
 
     cfg = BenchConfig(
         quick=quick,

@@ -100,12 +100,18 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
         Output computed per group, at most (the memory budget, :mod:`rendspace_photo.budget`,
         bounds it too). A lazy space (``load_space``) is read once per group, in row blocks;
         when that would be more than four passes, the frames are spooled to a temporary file
-        after a single pass instead.
+        after a single pass instead. A compressed space is computed from its factors
+        (:func:`rendspace_photo.io.compressed.compressed_frames`).
     """
     W = np.asarray(W, dtype=np.float32)
     N = space.n_lights
     if W.ndim != 2 or W.shape[1] != N:
         raise InputError(f"steering matrix must be (T, {N}), got {W.shape}")
+    if space.compressed is not None:   # from the factors: cost with the rank, weights checked
+        from ..io.compressed import compressed_frames
+
+        yield from compressed_frames(space.compressed, W, budget_bytes=budget_bytes)
+        return
     basis = space.basis
     shape = tuple(basis.shape[1:])
     H, Wd, C = shape

@@ -21,6 +21,7 @@ grows with the rank, after checking that the weights are representable (:func:`c
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from .oiio_files import oiio as _oiio
 from .oiio_files import open_input
 
 __all__ = ["compress_space", "load_compressed", "CompressedBasis", "compressed_sum",
+           "compressed_frames",
            "check_weights", "compressed_report", "describe", "is_compressed_header",
            "COMPRESSED_FORMAT", "COMPRESSED_VERSION"]
 
@@ -422,6 +424,34 @@ def compressed_sum(cb: CompressedBasis, W, *, check: bool = True) -> np.ndarray:
         U = cb.read_components(y0, y1, k)
         out[y0:y1] = lowrank.tile_sum(U, lowrank.project_weights(cb.V[t], W))
     return out
+
+
+def compressed_frames(cb: CompressedBasis, W, *, budget_bytes: int) -> Iterator[np.ndarray]:
+    """The frames ``Ω · B`` of scalar weights ``W`` (T, N) from the factors, one at a time.
+
+    Per tile and group of frames one product ``(Ω V_t) · U_t`` — ``T × k_t`` times
+    ``k_t × (rows·W·C)`` — so the cost grows with the rank. Every frame's weights are checked
+    first (:func:`check_weights`), before any pixel is read. Frames are computed in groups of
+    at most ``budget_bytes`` (and half the memory budget), each group reading the components
+    once.
+    """
+    W = np.asarray(W, dtype=np.float64)
+    N, H, Wd, C = cb.shape
+    eye = np.eye(C)
+    for w in W:                                   # scalar weights: W_n = w_n · I
+        check_weights(cb, w[:, None, None] * eye[None])
+    L = H * Wd * C
+    avail = require(f"daylight frames of the compressed {N} lights × {Wd}×{H} px", 4 * L,
+                    cb.row_bytes([]) * cb.tile_rows, held_name="one frame")
+    group = max(1, int(min(budget_bytes, avail // 2) // (4 * L)))
+    for g0 in range(0, W.shape[0], group):
+        Wg = W[g0:g0 + group]
+        out = np.empty((Wg.shape[0], H, Wd, C), np.float32)
+        for t, (y0, y1) in enumerate(cb.tiles):
+            k = int(cb.ranks[t])
+            U = cb.read_components(y0, y1, k).reshape(k, -1)
+            out[:, y0:y1] = ((Wg @ cb.V[t]).astype(np.float32) @ U).reshape(-1, y1 - y0, Wd, C)
+        yield from out
 
 
 def compressed_report(cb: CompressedBasis, *, source_bytes: int | None = None) -> dict:

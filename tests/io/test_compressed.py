@@ -151,3 +151,24 @@ def test_info_of_a_compressed_space(files):
     assert rep["compressed"]["ranks"] == report["ranks"]
     assert rep["compressed"]["overall_error"] == report["overall_error"]
     assert rep["compressed"]["stated_error"] == 0.02
+
+
+def test_day_frames_from_the_factors(files):
+    from rendspace_photo.daylight.animate import day_frames
+
+    full, small, _ = files
+    rng = np.random.default_rng(4)
+    omega = rng.random((5, N)) + 0.5                 # positive, sky-like weights
+    c = load_space(small)
+    frames = list(day_frames(c, omega, budget_bytes=2 * H * W * 3 * 4))   # groups of 2
+    ref = list(day_frames(load_space(full), omega))
+    for f, r, w in zip(frames, ref, omega):
+        b = check_weights(c.compressed, w[:, None, None] * np.eye(3)[None])
+        assert np.linalg.norm(f - r.astype(np.float64)) <= b["error_bound"] * (1 + 1e-5) + 1e-5
+        assert np.allclose(f, relight(c, {n: float(x) for n, x in zip(c.names, w)}),
+                           rtol=1e-5, atol=1e-6)
+    bad = np.zeros((1, N))
+    B = load_space(full).images[:, :32].astype(np.float64).reshape(N, -1).T
+    bad[0] = np.linalg.svd(B, full_matrices=False)[2][-1]
+    with pytest.raises(WeightError):
+        next(day_frames(c, np.vstack([omega[:1], bad])))
