@@ -149,18 +149,21 @@ def residual_norms(block, U, V) -> tuple[np.ndarray, float, float]:
     return r, float(np.sqrt((r ** 2).sum())), float(np.sqrt(np.einsum("npc,npc->", B, B)))
 
 
-def spectral_bound(sigma, k: int, route: str, residual_fro: float) -> float:
+def spectral_bound(sigma, k: int, route: str, residual_fro: float, *,
+                   unit: float = _EPS32, floor: float = 0.0, values: int = 0) -> float:
     """An upper bound of ``‖B_t − U_t V_tᵀ‖₂`` (the stored factors): ``σ_{k+1}`` plus its
-    rounding (``N·ε₆₄·σ₁`` for the SVD, ``√(N·ε₆₄)·σ₁`` for the Gram route's square root of an
-    eigenvalue) plus the float32 rounding of the components (``ε₃₂·σ₁·√k``), never more than
-    the exact Frobenius norm of the residual (which bounds the 2-norm)."""
+    rounding (``N·ε₆₄·σ₁`` for the SVD, ``√(GRAM_SAFETY·N·ε₆₄)·σ₁`` for the Gram route's square
+    root of an eigenvalue) plus the rounding of the stored components (``unit·σ₁·√k``, and
+    ``floor·√values`` for values stored with an absolute error ``floor``: half's subnormals),
+    never more than the exact Frobenius norm of the residual (which bounds the 2-norm)."""
     s = np.asarray(sigma, dtype=np.float64)
     if s.size == 0 or s[0] == 0:
         return float(residual_fro)
     n = s.size
     nxt = float(s[k]) if k < n else 0.0
     rnd = (np.sqrt(GRAM_SAFETY * n * _EPS64) if route == "gram" else n * _EPS64) * float(s[0])
-    return float(min(residual_fro, nxt + rnd + _EPS32 * float(s[0]) * np.sqrt(max(k, 1))))
+    stored = float(unit) * float(s[0]) * np.sqrt(max(k, 1)) + float(floor) * np.sqrt(values)
+    return float(min(residual_fro, nxt + rnd + stored))
 
 
 def tile_gram(U) -> np.ndarray:

@@ -142,3 +142,14 @@ def test_weather_rows(result):
     assert sky["hours"] > 0 and sky["rel_rms_max"] < 0.02
     sun = dome["sky steering vs the dome, Perez sky + direct sun"]
     assert 0 < sun["rel_rms_median"] <= sun["rel_rms_max"]
+
+
+def test_compress_rows(result):
+    """The compressed rows: the relit error within the stated bound, a refused rank refused."""
+    rows = [r for r in result["rows"] if r["bench"] == "compress"]
+    assert [r["method"] for r in rows] == ["full basis", "compressed, rank 2", "compressed, rank 4"]
+    for r in rows[1:]:
+        assert 0 < r["rel_error"] <= r["bound"]        # the bound holds on the real image
+        assert r["refused"] == (r["bound"] > r["stated_error"])
+        assert r["bytes"] < r["full_bytes"]
+    assert rows[2]["rel_error"] < rows[1]["rel_error"]  # more rank, less error

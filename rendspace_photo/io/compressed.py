@@ -20,6 +20,7 @@ grows with the rank, after checking that the weights are representable (:func:`c
 """
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -31,6 +32,7 @@ from ..blocks import read_rows
 from ..budget import format_bytes, require
 from ..colourspaces import chromaticities, is_rgb_space
 from ..errors import FormatError, InputError, WeightError, param
+from ..space import HALF_MAX, HALF_RELATIVE_ERROR
 from .atomic import atomic_output, check_not_input
 from .oiio_files import oiio as _oiio
 from .oiio_files import open_input
@@ -44,6 +46,9 @@ COMPRESSED_FORMAT = "rendspace-compressed"
 COMPRESSED_VERSION = 1
 _HEADER_KEY = "rendspace/space"
 _ROUTE_CODE = {"gram": 0.0, "svd": 1.0}
+_EPS32 = float(np.finfo(np.float32).eps)
+_HALF_UNIT = HALF_RELATIVE_ERROR            # half rounding, normal values (relative)
+_HALF_FLOOR = 2.0 ** -25                    # half rounding, subnormal values (absolute)
 
 
 def _component_names(kmax: int, bands) -> list[str]:
@@ -55,8 +60,9 @@ def _tiles(H: int, rows: int) -> list[tuple[int, int]]:
     return [(y0, min(H, y0 + rows)) for y0 in range(0, H, rows)]
 
 
-def compress_space(space, path, *, rank=None, error=None, force: bool = False,
-                   route: str = "auto", tile_min_pixels: int = lowrank.TILE_PIXELS_MIN,
+def compress_space(space, path, *, rank=None, error=None, storage: str = "half",
+                   force: bool = False, route: str = "auto",
+                   tile_min_pixels: int = lowrank.TILE_PIXELS_MIN,
                    source=None) -> dict:
     """Write the truncated factorisation of ``space`` to ``path``, atomically.
 
@@ -71,6 +77,10 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
     error : float, optional
         Keep the fewest components with relative Frobenius error ``‖B_t − U_tV_tᵀ‖_F / ‖B_t‖_F
         ≤ error`` per tile (0 < error < 1). Exactly one of ``rank`` and ``error``.
+    storage : {'half', 'float'}, optional
+        Pixel type of the components. Half (default) halves the file and the bytes a relight
+        reads; its rounding (relative 2⁻¹¹) is part of the stored residuals and of the error
+        bound. A component value above 65504 is an error (use float).
     force : bool, optional
         Replace an existing file.
     route : {'auto', 'gram', 'svd'}, optional
@@ -90,6 +100,8 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
                          "from instead")
     N, (H, W), C = space.n_lights, space.shape, space.n_bands
     rank, error = lowrank.check_target(N, rank=rank, error=error)
+    if storage not in ("half", "float"):
+        raise InputError(f"unknown {param('storage')} {storage!r}; valid: half, float")
     if route not in lowrank.ROUTES:
         raise InputError(f"unknown {param('route')} {route!r}; valid: {', '.join(lowrank.ROUTES)}")
     p = Path(path)
@@ -111,12 +123,13 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
     names = _component_names(kmax, space.bands)
     meta = space.metadata()
     meta.update({"format": COMPRESSED_FORMAT, "version": COMPRESSED_VERSION,
-                 "storage": "float", "channels": names, "tile_rows": rows,
+                 "storage": storage, "channels": names, "tile_rows": rows,
                  "ranks": [int(f["rank"]) for f in factors], "max_rank": kmax,
                  "target": {"rank": rank} if rank is not None else {"error": error},
                  "source_storage": space.storage})
     oiio = _oiio()
-    spec0 = oiio.ImageSpec(W, H, len(names), oiio.FLOAT)
+    half = storage == "half"
+    spec0 = oiio.ImageSpec(W, H, len(names), oiio.HALF if half else oiio.FLOAT)
     spec0.channelnames = tuple(names)
     spec0.attribute("compression", "piz")
     spec0.attribute("oiio:subimagename", "components")
@@ -137,11 +150,11 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
             for t, ((y0, y1), f) in enumerate(zip(tiles, factors)):   # pass 2: the components
                 block = read_rows(basis, y0, y1)
                 V, k = f["V"], f["rank"]
-                U = np.zeros((kmax, y1 - y0, W, C), np.float32)
+                U = np.zeros((kmax, y1 - y0, W, C), np.float16 if half else np.float32)
                 if k:
-                    U[:k] = (V.T @ np.asarray(block, np.float64).reshape(N, -1)).reshape(
-                        k, y1 - y0, W, C)
-                resid, rfro, bfro = lowrank.residual_norms(block, U[:k], V)
+                    U[:k] = _stored((V.T @ np.asarray(block, np.float64).reshape(N, -1)).reshape(
+                        k, y1 - y0, W, C), half)
+                resid, rfro, bfro = lowrank.residual_norms(block, U[:k], V)   # of the stored U
                 del block
                 _check(out, out.write_scanlines(y0, y1, 0, np.ascontiguousarray(
                     np.moveaxis(U, 0, 2).reshape(y1 - y0, W, kmax * C))), p)
@@ -151,7 +164,9 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
                 part1[o:o + k, :N, 0] = V.T
                 part1[o + kmax, :f["sigma"].size, 0] = f["sigma"]
                 part1[o + kmax + 1:o + kmax + 1 + C, :N, 0] = _round_up(resid.T)
-                bound = lowrank.spectral_bound(f["sigma"], k, f["route"], rfro)
+                bound = lowrank.spectral_bound(
+                    f["sigma"], k, f["route"], rfro, unit=_HALF_UNIT if half else _EPS32,
+                    floor=_HALF_FLOOR if half else 0.0, values=k * (y1 - y0) * W * C)
                 part1[o + per - 1, :4, 0] = [_round_up(bound), _round_up(rfro), bfro,
                                              _ROUTE_CODE[f["route"]]]
                 hi = G.astype(np.float32)
@@ -166,6 +181,17 @@ def compress_space(space, path, *, rank=None, error=None, force: bool = False,
     report = compressed_report(load_compressed(p))
     report.update({"path": str(p), "bytes": p.stat().st_size})
     return report
+
+
+def _stored(U, half: bool) -> np.ndarray:
+    """The components as stored: float32, or half (refused above the half maximum)."""
+    if not half:
+        return U.astype(np.float32)
+    top = float(np.abs(U).max(initial=0.0))
+    if top > HALF_MAX:
+        raise InputError(f"component value {top:.6g} exceeds the half-float maximum "
+                         f"{HALF_MAX:g}: compress with {param('storage', 'float')}")
+    return U.astype(np.float16)
 
 
 def _side_spec(oiio, width, height, channels, name, W, H):
@@ -231,6 +257,7 @@ class CompressedBasis:
         self.ranks = np.asarray(meta["ranks"], dtype=np.int64)
         self.target = dict(meta["target"])
         self.source_storage = meta.get("source_storage", "half")
+        self.storage = meta.get("storage", "float")
         self.tiles = _tiles(H, self.tile_rows)
         if len(self.tiles) != self.ranks.size or self.ranks.max(initial=0) > self.kmax:
             raise FormatError(f"{str(self.path)!r}: tile ranks do not match the image")
@@ -289,22 +316,30 @@ class CompressedBasis:
         n = N if lights is None else len(lights)
         return (2 * self.kmax + n) * W * C * 4
 
-    def read_components(self, y0: int, y1: int, k: int) -> np.ndarray:
-        """Components ``0 … k − 1`` of rows ``y0 … y1 − 1``: (k, rows, W, C) float32."""
+    @contextlib.contextmanager
+    def opened(self) -> Iterator:
+        """The file open for several :meth:`read_components` (one open per pass)."""
+        inp = open_input(self.path)
+        try:
+            yield inp
+        finally:
+            inp.close()
+
+    def read_components(self, y0: int, y1: int, k: int, *, inp=None) -> np.ndarray:
+        """Components ``0 … k − 1`` of rows ``y0 … y1 − 1``: (k, rows, W, C) float32.
+        ``inp``: the file from :meth:`opened` (default: opened for this read)."""
         _, H, W, C = self.shape
         if k == 0:
             return np.zeros((0, y1 - y0, W, C), np.float32)
+        if inp is None:
+            with self.opened() as inp:
+                return self.read_components(y0, y1, k, inp=inp)
         want = self.channels[:k]
         ch0, ch1 = int(want.min()), int(want.max()) + 1
-        oiio = _oiio()
-        inp = open_input(self.path)
-        try:
-            data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1, oiio.FLOAT)
-            if data is None:
-                raise FormatError(f"cannot read rows {y0}…{y1} of {str(self.path)!r}: "
-                                  f"{inp.geterror()}")
-        finally:
-            inp.close()
+        data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1, _oiio().FLOAT)
+        if data is None:
+            raise FormatError(f"cannot read rows {y0}…{y1} of {str(self.path)!r}: "
+                              f"{inp.geterror()}")
         data = np.asarray(data, np.float32).reshape(y1 - y0, W, ch1 - ch0)
         return np.ascontiguousarray(np.moveaxis(data[:, :, want - ch0], 2, 0))
 
@@ -324,9 +359,10 @@ class CompressedBasis:
             raise FormatError(f"row range {y0}…{y1} outside the basis (0…{H})")
         idx = np.arange(N) if lights is None else np.asarray(lights, dtype=np.int64)
         out = np.empty((idx.size, y1 - y0, W, C), np.float32)
-        for t, a, b in self.tiles_in(y0, y1):
-            U = self.read_components(a, b, int(self.ranks[t]))
-            out[:, a - y0:b - y0] = lowrank.reconstruct(U, self.V[t][idx])
+        with self.opened() as inp:
+            for t, a, b in self.tiles_in(y0, y1):
+                U = self.read_components(a, b, int(self.ranks[t]), inp=inp)
+                out[:, a - y0:b - y0] = lowrank.reconstruct(U, self.V[t][idx])
         return out
 
     def read_all(self, *, check_finite: bool = True) -> np.ndarray:
@@ -373,7 +409,8 @@ def check_weights(cb: CompressedBasis, W, *, tolerance: float | None = None) -> 
 
     ``‖I − Ĩ‖ ≤ e = √(Σ_{t,m} e_{t,m}²)`` with :func:`rendspace_photo.lowrank.weight_error` per
     tile, and ``‖I‖ ≥ ‖Ĩ‖ − e`` with ``‖Ĩ‖² = Σ_t Σ_m W'_tᵀ G_t W'_t`` from the stored Grams, so
-    the relative error is at most ``e / (‖Ĩ‖ − e)`` — computed from the factors alone.
+    the relative error is at most ``e / (‖Ĩ‖ − e)`` — computed from the factors alone — plus
+    ``k_max·C·ε₃₂`` for the float32 sum itself (as for the kernel).
 
     Raises
     ------
@@ -391,6 +428,7 @@ def check_weights(cb: CompressedBasis, W, *, tolerance: float | None = None) -> 
                                              cb.gram[t]).sum())
     e, a = np.sqrt(e2), np.sqrt(a2)
     rel = 0.0 if e == 0 else (e / (a - e) if a > e else float("inf"))
+    rel += cb.kmax * cb.shape[3] * _EPS32     # the float32 sum over k·C terms, as the kernel's
     if rel > tol * (1 + 1e-9):
         raise WeightError(
             f"the compressed space cannot represent these weights within its stated error "
@@ -419,10 +457,10 @@ def compressed_sum(cb: CompressedBasis, W, *, check: bool = True) -> np.ndarray:
     if check:
         check_weights(cb, W)
     out = np.empty((H, Wd, M), np.float32)
-    for t, (y0, y1) in enumerate(cb.tiles):
-        k = int(cb.ranks[t])
-        U = cb.read_components(y0, y1, k)
-        out[y0:y1] = lowrank.tile_sum(U, lowrank.project_weights(cb.V[t], W))
+    with cb.opened() as inp:
+        for t, (y0, y1) in enumerate(cb.tiles):
+            U = cb.read_components(y0, y1, int(cb.ranks[t]), inp=inp)
+            out[y0:y1] = lowrank.tile_sum(U, lowrank.project_weights(cb.V[t], W))
     return out
 
 
@@ -447,10 +485,12 @@ def compressed_frames(cb: CompressedBasis, W, *, budget_bytes: int) -> Iterator[
     for g0 in range(0, W.shape[0], group):
         Wg = W[g0:g0 + group]
         out = np.empty((Wg.shape[0], H, Wd, C), np.float32)
-        for t, (y0, y1) in enumerate(cb.tiles):
-            k = int(cb.ranks[t])
-            U = cb.read_components(y0, y1, k).reshape(k, -1)
-            out[:, y0:y1] = ((Wg @ cb.V[t]).astype(np.float32) @ U).reshape(-1, y1 - y0, Wd, C)
+        with cb.opened() as inp:
+            for t, (y0, y1) in enumerate(cb.tiles):
+                k = int(cb.ranks[t])
+                U = cb.read_components(y0, y1, k, inp=inp).reshape(k, -1)
+                out[:, y0:y1] = ((Wg @ cb.V[t]).astype(np.float32) @ U).reshape(
+                    -1, y1 - y0, Wd, C)
         yield from out
 
 
@@ -473,7 +513,8 @@ def compressed_report(cb: CompressedBasis, *, source_bytes: int | None = None) -
            "values_full": full_values, "values_stored": stored,
            "value_ratio": stored / full_values,
            "full_bytes_in_memory": full_values * (2 if cb.source_storage == "half" else 4),
-           "components_bytes_in_memory": cb.kmax * H * W * C * 4}
+           "components_bytes_in_memory": cb.kmax * H * W * C * 4,
+           "storage": cb.storage}
     out["file_bytes"] = cb.path.stat().st_size
     if source_bytes is not None:
         out["source_file_bytes"] = int(source_bytes)

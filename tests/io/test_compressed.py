@@ -76,13 +76,30 @@ def test_relight_equals_full_within_the_bound(files, weights):
     assert np.array_equal(streamed_sum(c.basis, Wm), out)    # the streamed path is this one
 
 
+def test_half_and_float_components(files, tmp_path):
+    """Half components: half the file, the rounding inside the stored residuals and bound."""
+    full, small, _ = files
+    fl = tmp_path / "float.exr"
+    rep = compress_space(load_space(full), fl, error=0.02, storage="float", tile_min_pixels=1000)
+    assert rep["storage"] == "float" and load_space(small).compressed.storage == "half"
+    assert small.stat().st_size < 0.75 * fl.stat().st_size
+    B = load_space(full).images.astype(np.float64)
+    for f in (small, fl):
+        cb = load_space(f).compressed
+        E = cb.read_all().astype(np.float64) - B
+        for t, (y0, y1) in enumerate(cb.tiles):
+            r = np.sqrt((E[:, y0:y1] ** 2).sum(axis=(1, 2)))             # (N, C)
+            assert np.allclose(cb.residual[t], r, rtol=1e-5)
+            assert np.linalg.norm(E[:, y0:y1].reshape(N, -1).T, 2) <= cb.bound[t] * (1 + 1e-6)
+
+
 def test_spectral_mxn_weights(tmp_path):
     full, small = tmp_path / "f.exr", tmp_path / "c.exr"
     save_space(_space(C=5), full, storage="float")
-    compress_space(load_space(full), small, rank=3, tile_min_pixels=1000)
+    compress_space(load_space(full), small, rank=3, storage="float", tile_min_pixels=1000)
     M = np.random.default_rng(3).random((3, 5))
     ref = relight(load_space(full), {"l2": 2.0}, output_matrix=M)
-    out = relight(load_space(small), {"l2": 2.0}, output_matrix=M)
+    out = relight(load_space(small), {"l2": 2.0}, output_matrix=M)   # every light, l2 twice
     assert out.shape == (H, W, 3)
     assert _rel(out, ref) <= load_space(small).compressed.tolerance * 1.5
 
@@ -112,6 +129,11 @@ def test_bad_inputs(files, tmp_path):
         compress_space(space, tmp_path / "x.png", rank=2)
     with pytest.raises(InputError):
         compress_space(space, full, rank=2, force=True, source=full)
+    with pytest.raises(InputError, match="storage"):
+        compress_space(space, tmp_path / "x.exr", rank=2, storage="int8")
+    bright = RenderingSpace(np.full((N, 40, 40, 3), 30000, np.float32), space.names)
+    with pytest.raises(InputError, match="half-float maximum"):   # the first component: √N·3e4
+        compress_space(bright, tmp_path / "x.exr", rank=1)
     with memory_limit("1M"), pytest.raises(InputError, match="memory budget"):
         compress_space(_big_lazy(tmp_path), tmp_path / "x.exr", rank=2)
     assert not (tmp_path / "x.exr").exists()
