@@ -609,6 +609,51 @@ def bench_figure(result: dict, path: Path) -> None:
 
 
 # --- (c) bench table ------------------------------------------------------------------------
+def compress_figure(result: dict, path: Path) -> bool:
+    """Compressed basis: relit error against time per case, the full basis beside it.
+
+    Left: open + relight (what ``rendspace relight`` does); right: the product alone in memory.
+    Returns False (nothing written) when the result has no ``compress`` rows.
+    """
+    rows = [r for r in result["rows"] if r["bench"] == "compress" and "rel_error" in r]
+    if not rows:
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    cmap = plt.get_cmap("tab10")
+    for ax, key, title in ((axes[0], "seconds", "open the file + relight"),
+                           (axes[1], "compute_s", "the product alone (in memory)")):
+        for i, case in enumerate(cases):
+            g = [r for r in rows if r["case"] == case]
+            full = next(r for r in g if r["method"] == "full basis")
+            comp = [r for r in g if r["method"] != "full basis" and "rank" in r["method"]]
+            xs = [1e3 * r[key] for r in comp]
+            ys = [max(r["rel_error"], 1e-8) for r in comp]
+            ax.plot(xs, ys, "o-", color=cmap(i), label=f"{case}, compressed")
+            for r, x, y in zip(comp, xs, ys):
+                ax.annotate(f"k={r['rank']}" + (" (refused)" if r.get("refused") else ""),
+                            (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+            ax.axvline(1e3 * full[key], color=cmap(i), ls="--",
+                       label=f"{case}, full basis ({full['rank']} lights)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("time [ms]")
+        ax.set_ylabel("relative error of the relit image (worst look)")
+        ax.set_title(title)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    _shrink_png(path)
+    return True
+
+
 def _f(v, spec: str) -> str:
     return "—" if v is None else format(v, spec)
 
@@ -737,6 +782,7 @@ def main(argv=None) -> int:
     (IMAGES / "bench_relight.json").write_text(json.dumps(result, indent=1) + "\n",
                                                encoding="utf-8")
     bench_figure(result, IMAGES / "bench_relight.png")
+    compress_figure(result, IMAGES / "bench_compress.png")
     table = bench_table(result, source=source)
     TABLE_MD.write_text("<!-- written by docs/make_figures.py; do not edit -->\n\n" + table,
                         encoding="utf-8")

@@ -51,7 +51,8 @@ def _weights_sets(kind, space):
 
 def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list[dict]:
     """Rows of one case: ``targets`` a list of ``{"rank": k}`` / ``{"error": e}``."""
-    from ..io.compressed import check_weights, compress_space, compressed_sum
+    from ..io.compressed import check_weights, compress_space
+    from ..relight.compressed import compressed_sum
     from ..io.store import load_space, save_space
     from ..lowrank import project_weights, tile_sum
     from ..relight import relight, resolve_for

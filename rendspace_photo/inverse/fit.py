@@ -277,7 +277,7 @@ def fit_memory(H: int, W: int, C: int) -> int:
 def _weighted(space, W):
     """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one."""
     if space.compressed is not None:   # fitted to the compressed basis itself: nothing to refuse
-        from ..io.compressed import compressed_sum
+        from ..relight.compressed import compressed_sum
 
         return compressed_sum(space.compressed, W, check=False)
     if space.is_lazy:

@@ -15,8 +15,9 @@ One multi-part OpenEXR file (docs/file-format.md, "Compressed spaces"):
 :func:`compress_space` writes it in two passes over the source within the memory budget (one
 tile of every light at a time); :func:`load_compressed` opens it as a
 :class:`CompressedBasis`, a lazy basis whose row blocks are the reconstruction ``U_t V_tᵀ``, so
-every streaming pass reads it unchanged, and :func:`compressed_sum` relights it at a cost that
-grows with the rank, after checking that the weights are representable (:func:`check_weights`).
+every streaming pass reads it unchanged, and ``relight/compressed.py`` relights it at a cost
+that grows with the rank, after checking that the weights are representable
+(:func:`check_weights`).
 """
 from __future__ import annotations
 
@@ -37,8 +38,7 @@ from .atomic import atomic_output, check_not_input
 from .oiio_files import oiio as _oiio
 from .oiio_files import open_input
 
-__all__ = ["compress_space", "load_compressed", "CompressedBasis", "compressed_sum",
-           "compressed_frames",
+__all__ = ["compress_space", "load_compressed", "CompressedBasis", "compressed_frames",
            "check_weights", "compressed_report", "describe", "is_compressed_header",
            "COMPRESSED_FORMAT", "COMPRESSED_VERSION"]
 
@@ -226,7 +226,7 @@ class CompressedBasis:
 
     A lazy basis (:mod:`rendspace_photo.blocks`: ``read_rows``, ``row_bytes``, ``read_all``) of
     float32 values, plus the per-tile factors. ``is_compressed`` tells the relight and the fit
-    to use the factors directly (:func:`compressed_sum`).
+    to use the factors directly (:func:`rendspace_photo.relight.compressed.compressed_sum`).
 
     Attributes
     ----------
@@ -298,11 +298,30 @@ class CompressedBasis:
 
     @property
     def tolerance(self) -> float:
-        """The stated error: the ``error`` target, or with a ``rank`` target the largest
-        relative Frobenius error of a tile."""
+        """The stated error weights are checked against: the ``error`` target; with a ``rank``
+        target the largest bound of relighting one light alone (:meth:`light_errors`), so
+        every light alone is representable and a mix is refused only when its bound is worse
+        than the worst light's."""
         if "error" in self.target:
             return float(self.target["error"])
-        return float(max(self.tile_errors().max(initial=0.0), 0.0))
+        e = self.light_errors()
+        return float(e[np.isfinite(e)].max(initial=0.0))
+
+    def light_errors(self) -> np.ndarray:
+        """(N,) the :func:`check_weights` bound of every light alone (weight ``I_C``), inf for a
+        light whose reconstruction is black; vectorised over lights."""
+        N, _, _, C = self.shape
+        e2, a2 = np.zeros(N), np.zeros(N)
+        for t, k in enumerate(self.ranks):
+            e2 += (np.minimum(self.bound[t], self.residual[t]) ** 2).sum(axis=1)
+            if k:
+                G = self.gram[t].reshape(k, C, k, C)
+                Gcc = np.einsum("jclc->cjl", G)
+                a2 += np.einsum("nj,cjl,nl->n", self.V[t], Gcc, self.V[t])
+        e, a = np.sqrt(e2), np.sqrt(np.maximum(a2, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(e == 0, 0.0, np.where(a > e, e / (a - e), np.inf))
+        return rel + self.kmax * C * _EPS32
 
     def tile_errors(self) -> np.ndarray:
         """(T,) relative Frobenius error per tile (0 for a black tile)."""
@@ -325,22 +344,27 @@ class CompressedBasis:
         finally:
             inp.close()
 
-    def read_components(self, y0: int, y1: int, k: int, *, inp=None) -> np.ndarray:
-        """Components ``0 … k − 1`` of rows ``y0 … y1 − 1``: (k, rows, W, C) float32.
-        ``inp``: the file from :meth:`opened` (default: opened for this read)."""
+    def read_components(self, y0: int, y1: int, k: int, *, inp=None, as_stored: bool = False
+                        ) -> np.ndarray:
+        """Components ``0 … k − 1`` of rows ``y0 … y1 − 1``: (k, rows, W, C) float32 (or as
+        stored, float16 for half files, with ``as_stored``). ``inp``: the file from
+        :meth:`opened` (default: opened for this read)."""
         _, H, W, C = self.shape
+        dtype = np.float16 if as_stored and self.storage == "half" else np.float32
         if k == 0:
-            return np.zeros((0, y1 - y0, W, C), np.float32)
+            return np.zeros((0, y1 - y0, W, C), dtype)
         if inp is None:
             with self.opened() as inp:
-                return self.read_components(y0, y1, k, inp=inp)
+                return self.read_components(y0, y1, k, inp=inp, as_stored=as_stored)
         want = self.channels[:k]
         ch0, ch1 = int(want.min()), int(want.max()) + 1
-        data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1, _oiio().FLOAT)
+        oiio = _oiio()
+        data = inp.read_scanlines(0, 0, y0, y1, 0, ch0, ch1,
+                                  oiio.HALF if dtype == np.float16 else oiio.FLOAT)
         if data is None:
             raise FormatError(f"cannot read rows {y0}…{y1} of {str(self.path)!r}: "
                               f"{inp.geterror()}")
-        data = np.asarray(data, np.float32).reshape(y1 - y0, W, ch1 - ch0)
+        data = np.asarray(data, dtype).reshape(y1 - y0, W, ch1 - ch0)
         return np.ascontiguousarray(np.moveaxis(data[:, :, want - ch0], 2, 0))
 
     def tiles_in(self, y0: int, y1: int):
@@ -436,32 +460,6 @@ def check_weights(cb: CompressedBasis, W, *, tolerance: float | None = None) -> 
             f"singular values); relight the full space, or compress it with a smaller "
             f"{param('error')} or a larger {param('rank')}")
     return {"error_bound": float(e), "relative_error_bound": float(rel), "tolerance": tol}
-
-
-def compressed_sum(cb: CompressedBasis, W, *, check: bool = True) -> np.ndarray:
-    """``Σ_n W_n B_n`` of a compressed basis: per tile the components with ``V_tᵀ W``.
-
-    Cost and memory grow with the rank: each tile reads its ``k_t`` components (float32) and
-    sums ``k_t·C`` products per output value. ``check``: refuse weights the kept rank cannot
-    represent within the stated error first (:func:`check_weights`).
-
-    Returns
-    -------
-    (H, W, M) float32
-    """
-    W = np.asarray(W, dtype=np.float64)
-    N, H, Wd, C = cb.shape
-    M = W.shape[1]
-    require(f"relight of the compressed {N} lights × {Wd}×{H} px", H * Wd * M * 4,
-            cb.row_bytes([]) * cb.tile_rows, held_name="the output")
-    if check:
-        check_weights(cb, W)
-    out = np.empty((H, Wd, M), np.float32)
-    with cb.opened() as inp:
-        for t, (y0, y1) in enumerate(cb.tiles):
-            U = cb.read_components(y0, y1, int(cb.ranks[t]), inp=inp)
-            out[y0:y1] = lowrank.tile_sum(U, lowrank.project_weights(cb.V[t], W))
-    return out
 
 
 def compressed_frames(cb: CompressedBasis, W, *, budget_bytes: int) -> Iterator[np.ndarray]:

@@ -99,14 +99,14 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
     not zero, within the memory budget (:mod:`rendspace_photo.budget`), bit for bit the
     in-memory result when the budget holds an aligned block (:mod:`.stream`). A compressed
     space (``rendspace compress``) is relit from its factors, per tile ``U_t (V_tᵀ W)``, after
-    its error bound has been checked (:func:`rendspace_photo.io.compressed.compressed_sum`:
+    its error bound has been checked (:func:`rendspace_photo.relight.compressed.compressed_sum`:
     a :class:`~rendspace_photo.errors.WeightError` for weights it cannot represent).
     """
     from ..budget import current_budget
 
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
     if space.compressed is not None:   # the factors: cost with the rank, weights checked first
-        from ..io.compressed import compressed_sum
+        from .compressed import compressed_sum
 
         return compressed_sum(space.compressed, W)
     if int(np.prod(space.basis.shape)) <= SMALL_VALUES and (

@@ -9,7 +9,7 @@ the in-memory map's rows. A budget too small for an aligned block still streams,
 equal to rounding (≤ N·2⁻²⁴ relative: the tile tails are summed in another order).
 
 Memory: the ``(H, W, M)`` float32 output plus one block (see :mod:`rendspace_photo.blocks`).
-A compressed basis is summed from its factors instead (:mod:`rendspace_photo.io.compressed`).
+A compressed basis is summed from its factors instead (:mod:`.compressed`).
 """
 from __future__ import annotations
 
@@ -56,7 +56,7 @@ def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int |
     """
     Wt = np.asarray(weights, dtype=np.float64)
     if getattr(basis, "is_compressed", False):   # its factors: cost with the rank
-        from ..io.compressed import compressed_sum
+        from .compressed import compressed_sum
 
         return compressed_sum(basis, Wt)
     N, H, Wd, C = basis.shape

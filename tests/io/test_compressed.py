@@ -194,3 +194,30 @@ def test_day_frames_from_the_factors(files):
     bad[0] = np.linalg.svd(B, full_matrices=False)[2][-1]
     with pytest.raises(WeightError):
         next(day_frames(c, np.vstack([omega[:1], bad])))
+
+
+def test_mixer_opens_a_compressed_space(files, tmp_path):
+    """The mixer's pyramid is built from the reconstruction: its mix is the reconstruction's."""
+    from rendspace_photo.mix.session import MixSession
+    from rendspace_photo.relight.look import Look
+
+    _, small, _ = files
+    c = load_space(small)
+    s = MixSession(c, path=small, folder=tmp_path)
+    img = s.mix(Look(weights={"l1": 2.0}), level=0)
+    assert np.allclose(img, relight(c, {"l1": 2.0}), rtol=2e-3, atol=1e-4)   # half pyramid
+
+
+def test_rank_target_states_the_worst_single_light(files, tmp_path):
+    full, _, _ = files
+    p = tmp_path / "r.exr"
+    compress_space(load_space(full), p, rank=3, tile_min_pixels=1000)
+    cb = load_space(p).compressed
+    errs = cb.light_errors()
+    for n in range(N):                      # the vectorised bound is check_weights' one
+        Wn = np.zeros((N, 3, 3))
+        Wn[n] = np.eye(3)
+        assert np.isclose(check_weights(cb, Wn, tolerance=np.inf)["relative_error_bound"],
+                          errs[n], rtol=1e-9)
+        relight(load_space(p), {f"l{n}": 1.0}, only=[f"l{n}"])   # every light alone passes
+    assert cb.tolerance == errs.max()
