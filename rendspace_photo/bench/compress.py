@@ -8,9 +8,9 @@ with
 * ``compress_s`` — :func:`~rendspace_photo.io.compressed.compress_space` from the saved full
   space (two passes), ``bytes`` of the file against ``full_bytes`` of the full (half) space;
 * ``seconds`` — open the file and relight (``load_space`` + ``relight``, what ``rendspace
-  relight`` does), against ``full_seconds`` for the full space file; ``compute_s`` — the
-  product alone, in memory (``lowrank.tile_sum`` on the components against the relight kernel
-  on the full basis, ``full_compute_s``);
+  relight`` does, the weight check included), against ``full_seconds`` for the full space
+  file; ``compute_s`` — the product alone, in memory: the relight kernel on the half components
+  with ``V_tᵀW`` per tile, against the same kernel on the full half basis (``full_compute_s``);
 * ``rel_error`` — ``‖I_k − I‖ / ‖I‖`` of the relit image against the full basis in float64
   (the worst over the weights), ``bound`` — :func:`~rendspace_photo.io.compressed.check_weights`'s
   bound of it, and ``refused`` — how many of the weights the file refuses (bound above its
@@ -54,7 +54,7 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
     from ..io.compressed import check_weights, compress_space
     from ..relight.compressed import compressed_sum
     from ..io.store import load_space, save_space
-    from ..lowrank import project_weights, tile_sum
+    from ..lowrank import project_weights
     from ..relight import relight, resolve_for
     from ..relight.kernel import weighted_sum
 
@@ -88,11 +88,17 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
                 out = compressed_sum(cb, W, check=False)
                 errs.append(float(np.linalg.norm(out - ref) / np.linalg.norm(ref)))
                 bounds.append(b["relative_error_bound"])
-            comps = [cb.read_components(y0, y1, int(k)) for (y0, y1), k in zip(cb.tiles, cb.ranks)]
+            comps = [cb.read_components(y0, y1, int(k), as_stored=True)
+                     for (y0, y1), k in zip(cb.tiles, cb.ranks)]
             projected = [project_weights(V, Ws[0]) for V in cb.V]
+            H, Wd = fspace.shape
+            prod = np.empty((H, Wd, 3), np.float32)
 
-            def compute():
-                return [tile_sum(U, P) for U, P in zip(comps, projected)]
+            def compute():   # the same kernel as the full basis, on the components as stored
+                for (y0, y1), U, P in zip(cb.tiles, comps, projected):
+                    if U.shape[0]:
+                        weighted_sum(U, P, out=prod[y0:y1])
+                return prod
 
             def from_file():   # what relight does, the check's cost included, never refused
                 s = load_space(small)

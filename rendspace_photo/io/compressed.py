@@ -299,13 +299,19 @@ class CompressedBasis:
     @property
     def tolerance(self) -> float:
         """The stated error weights are checked against: the ``error`` target; with a ``rank``
-        target the largest bound of relighting one light alone (:meth:`light_errors`), so
-        every light alone is representable and a mix is refused only when its bound is worse
-        than the worst light's."""
+        target the largest bound of relighting one light alone (:meth:`light_errors`) or the
+        scene as shot (every weight ``I_C``), so those are representable and a mix is refused
+        only when its bound is worse than the worst of them."""
         if "error" in self.target:
             return float(self.target["error"])
-        e = self.light_errors()
-        return float(e[np.isfinite(e)].max(initial=0.0))
+        if "_tolerance" not in self.__dict__:
+            e = self.light_errors()
+            N, C = self.shape[0], self.shape[3]
+            shot = check_weights(self, np.broadcast_to(np.eye(C), (N, C, C)),
+                                 tolerance=float("inf"))["relative_error_bound"]
+            self._tolerance = float(max(e[np.isfinite(e)].max(initial=0.0),
+                                        shot if np.isfinite(shot) else 0.0))
+        return self._tolerance
 
     def light_errors(self) -> np.ndarray:
         """(N,) the :func:`check_weights` bound of every light alone (weight ``I_C``), inf for a

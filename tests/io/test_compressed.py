@@ -220,4 +220,32 @@ def test_rank_target_states_the_worst_single_light(files, tmp_path):
         assert np.isclose(check_weights(cb, Wn, tolerance=np.inf)["relative_error_bound"],
                           errs[n], rtol=1e-9)
         relight(load_space(p), {f"l{n}": 1.0}, only=[f"l{n}"])   # every light alone passes
-    assert cb.tolerance == errs.max()
+    relight(load_space(p), {})                                   # and the scene as shot
+    assert cb.tolerance >= errs.max()
+
+
+def test_memory_is_bounded_by_a_tile(tmp_path):
+    """compress holds one tile of every light (float64, twice) and relight one tile of
+    components beside its output; neither holds the basis (tracemalloc: numpy buffers)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(0)
+    n, h, w = 12, 512, 256
+    B = np.tensordot(rng.random((n, 3)), rng.random((3, h, w, 3)), 1).astype(np.float32)
+    save_space(RenderingSpace(B, [f"l{i}" for i in range(n)]), tmp_path / "f.exr",
+               storage="float")
+    del B
+    space = load_space(tmp_path / "f.exr")
+    tile = n * 32 * w * 3 * 8                      # one 32-row tile of every light, float64
+    tracemalloc.start()
+    try:
+        compress_space(space, tmp_path / "c.exr", rank=3, tile_min_pixels=32 * w)
+        peak_c = tracemalloc.get_traced_memory()[1]
+        tracemalloc.reset_peak()
+        c = load_space(tmp_path / "c.exr")
+        out = relight(c, {})
+        peak_r = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak_c <= 4 * tile < space.nbytes()
+    assert peak_r <= out.nbytes + 8 * 3 * 32 * w * 3 * 4      # output + a few component tiles
