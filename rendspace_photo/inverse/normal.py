@@ -256,6 +256,8 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
             tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy
         else:
             tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
+    if getattr(images, "is_compressed", False):   # V·(Uᵀ·Wt) per tile: cost with the rank
+        return _compressed_rhs(mode, images, T, w, tt_band if mode == "matrix" else None)
     step = rhs_chunk_pixels(N)
     total = None
     for i, Xv in enumerate(value_chunks(images, step * C)):
@@ -274,6 +276,20 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     if mode == "scalar":
         return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
+
+
+def _compressed_rhs(mode, cb, T, w, tt_band) -> tuple[list, list]:
+    """:func:`rhs_pass` of a compressed basis (:meth:`CompressedBasis.project_target`)."""
+    N, C = cb.shape[0], cb.shape[-1]
+    D = cb.project_target(T, w)                                       # (N, C, M)
+    if mode == "matrix":
+        return [D.reshape(N * C, -1)], [tt_band]
+    Tw = T.astype(np.float64) ** 2 if w is None else T.astype(np.float64) ** 2 * w[:, None]
+    tt = Tw.sum(axis=0)                                               # (C,)
+    Db = np.einsum("ncc->nc", D)
+    if mode == "scalar":
+        return [Db.sum(axis=1)[:, None]], [np.array([tt.sum()])]
+    return [Db[:, c][:, None] for c in range(C)], [np.array([tt[c]]) for c in range(C)]
 
 
 def qr_pass(mode: str, images, target, weights=None, *, scale=None, only=None) -> list[Problem]:

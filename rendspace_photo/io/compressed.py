@@ -399,6 +399,26 @@ class CompressedBasis:
         """The whole reconstruction (N, H, W, C) float32."""
         return self.read_rows(0, self.shape[1])
 
+    def project_target(self, target, weights=None) -> np.ndarray:
+        """``D[n, c, m] = Σ_p B̃_n[p, c] w_p T[p, m]`` of the reconstruction, from the factors:
+        per tile ``V_t · (U_tᵀ (w T))`` — the fit's right-hand sides at a cost that grows with
+        the rank. ``target`` (H·W, M) float, ``weights`` (H·W,) or None; (N, C, M) float64."""
+        N, H, W, C = self.shape
+        T = np.asarray(target).reshape(H * W, -1)
+        w = None if weights is None else np.asarray(weights, dtype=np.float64).reshape(-1)
+        D = np.zeros((N, C, T.shape[1]))
+        with self.opened() as inp:
+            for t, (y0, y1) in enumerate(self.tiles):
+                k = int(self.ranks[t])
+                if k == 0:
+                    continue
+                U = self.read_components(y0, y1, k, inp=inp).astype(np.float64).reshape(k, -1, C)
+                Tt = T[y0 * W:y1 * W].astype(np.float64)
+                if w is not None:
+                    Tt = Tt * w[y0 * W:y1 * W, None]
+                D += np.tensordot(self.V[t], np.einsum("jpc,pm->jcm", U, Tt), axes=1)
+        return D
+
     def report(self) -> dict:
         """:func:`compressed_report` of this basis (what ``info`` prints)."""
         return compressed_report(self)

@@ -249,3 +249,21 @@ def test_memory_is_bounded_by_a_tile(tmp_path):
         tracemalloc.stop()
     assert peak_c <= 4 * tile < space.nbytes()
     assert peak_r <= out.nbytes + 8 * 3 * 32 * w * 3 * 4      # output + a few component tiles
+
+
+@pytest.mark.parametrize("mode", ["scalar", "rgb", "matrix"])
+def test_fit_right_hand_sides_from_the_factors(files, mode):
+    """rhs_pass of a compressed basis (V·(Uᵀ·Wt)) equals the pass over its reconstruction."""
+    from rendspace_photo.inverse.normal import rhs_pass
+
+    _, small, _ = files
+    cb = load_space(small).compressed
+    rng = np.random.default_rng(6)
+    target = rng.random((H, W, 3)).astype(np.float32)
+    w = rng.random(H * W)
+    rec = cb.read_all()
+    for weights in (None, w):
+        b1, t1 = rhs_pass(mode, cb, target, weights)
+        b2, t2 = rhs_pass(mode, rec, target, weights)
+        for x, y in zip(b1 + t1, b2 + t2):
+            assert np.allclose(x, y, rtol=1e-5, atol=1e-9 * np.abs(y).max())
