@@ -67,7 +67,7 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
         Ws = [resolve_for(fspace, w) for w in looks]
         refs = [np.einsum("nmc,nhwc->hwm", W, fspace.images.astype(np.float64)) for W in Ws]
         t_full = best_time(lambda: relight(load_space(full), looks[0]), repeats)
-        t_fc = best_time(lambda: weighted_sum(fspace.images, Ws[0]), repeats)
+        t_fc = best_time(lambda: weighted_sum(fspace.images, Ws[0]), 4 * repeats)
         rows.append({"bench": "compress", "case": case, "method": "full basis",
                      "storage": "half", "rank": fspace.n_lights, "seconds": t_full,
                      "compute_s": t_fc, "max_rel_error": None, "rel_error": 0.0,
@@ -107,7 +107,7 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
                 return compressed_sum(s.compressed, W, check=False)
 
             t_file = best_time(from_file, repeats)
-            t_comp = best_time(compute, repeats)
+            t_comp = best_time(compute, 4 * repeats)     # milliseconds: more runs, less noise
             label = (f"rank {tgt['rank']}" if "rank" in tgt else f"error ≤ {tgt['error']:g}")
             rows.append({"bench": "compress", "case": case, "method": f"compressed, {label}",
                          "storage": "float", "rank": rep["max_rank"], "seconds": t_file,
