@@ -8,7 +8,8 @@ unneeded:
 * ``numba``/``llvmlite`` (≈0.3 s to import, as much again to load a cached kernel) — only
   commands that run a compiled kernel: fit, ingest, mix, and relight/daylight of bases above
   ``relight.small.SMALL_VALUES`` (the small test space here is summed in numpy); ``info``
-  reads the space and computes its Gram matrix with numpy;
+  reads the space and computes its Gram matrix with numpy; ``compress`` and the relight of a
+  compressed space are numpy (BLAS) on a space this small;
 * ``colour`` (colour-science, 2–3 s: it imports most of itself) — no command: primaries, white
   points, illuminants and the Planckian locus are stored constants (rendspace_photo.colour_data,
   tested against colour-science in tests/test_colour_data.py);
@@ -45,6 +46,9 @@ FORBIDDEN = {
     "relight_kelvin_png": _NEVER + ["numba", "llvmlite", "scipy"],
     "relight_illuminant_exr": _NEVER + ["numba", "llvmlite", "scipy"],
     "fit_scalar": _NEVER,
+    # the factorisation and the compressed relight are numpy (BLAS), a small one too
+    "compress": _NEVER + ["numba", "llvmlite", "scipy"],
+    "relight_compressed_png": _NEVER + ["numba", "llvmlite", "scipy"],
 }
 
 
@@ -60,6 +64,10 @@ def space_file(tmp_path_factory):
 
     write_image(d / "target.exr", np.tensordot([0.5, 1.0, 2.0], imgs, 1),
                 colour_space="linear-srgb")
+    from rendspace_photo import load_space
+    from rendspace_photo.io.compressed import compress_space
+
+    compress_space(load_space(d / "space.exr"), d / "small.exr", rank=3)
     return d
 
 
@@ -91,6 +99,9 @@ def _argv(case, d, tmp_path):
         "relight_illuminant_exr": ["relight", sp, "--set", "key=D50*2", "--set", "fill=0.5",
                                    "-o", str(tmp_path / "x.exr")],
         "fit_scalar": ["fit", sp, str(d / "target.exr"), "-o", str(tmp_path / "FIT.json")],
+        "compress": ["compress", sp, "-o", str(tmp_path / "c.exr"), "--rank", "2"],
+        "relight_compressed_png": ["relight", str(d / "small.exr"), "--set", "key=3200K", "-o",
+                                   str(tmp_path / "x.png")],
     }[case]
 
 
@@ -104,6 +115,8 @@ def test_command_imports_only_what_it_uses(case, space_file, tmp_path):
                             "x.png" if "png" in case else "x.exr")).is_file()
     if case.startswith("fit"):
         assert "numba" in mods           # the table is not vacuous: a kernel did run
+    if case == "compress":
+        assert (tmp_path / "c.exr").is_file()
     if case == "info":
         assert "OpenImageIO" in mods and "rendspace_photo.io.store" in mods
 

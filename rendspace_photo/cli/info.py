@@ -27,6 +27,10 @@ def run(args) -> int:
         lines.append(f"dead (all ~0): {', '.join(rep['dead'])}")
     for d in rep["near_duplicates"]:
         lines.append(f"near-duplicate: {d['a']} ~ {d['b']} (cosine {d['cosine']:.6f})")
+    if "compressed" in rep:
+        from ..io.compressed import describe
+
+        lines.append(describe(rep["compressed"]))
     emit(args, rep, "\n".join(lines))
     return 0
 

@@ -11,13 +11,15 @@ import errno
 import sys
 
 from ..errors import InputError, RendspaceError
-from . import bench, daylight, demo, fit, info, ingest, mix, plan, relight, sheet, sun, warmup
+from . import (bench, compress, daylight, demo, fit, info, ingest, mix, plan, relight, sheet,
+               sun, warmup)
 from .common import Parser, UsageError, end_bar, error_line, one_line, option_namer
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 #: The commands in the order ``rendspace --help`` lists them.
-COMMANDS = (ingest, info, relight, sheet, mix, fit, sun, daylight, plan, demo, bench, warmup)
+COMMANDS = (ingest, info, relight, sheet, mix, fit, sun, daylight, plan, demo, bench, warmup,
+            compress)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,8 +75,8 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             raise UsageError("a command is required: ingest, info, relight, sheet, mix, fit, "
-                              "sun, plan, daylight, demo, bench or warmup (see 'rendspace "
-                              "--help')")
+                              "sun, plan, daylight, demo, bench, warmup or compress (see "
+                              "'rendspace --help')")
         from ..budget import memory_limit
 
         with memory_limit(getattr(args, "memory", None)):

@@ -34,7 +34,7 @@ from ..budget import format_bytes, require
 from ..colourspaces import chromaticities, is_rgb_space
 from ..errors import FormatError, InputError, WeightError, param
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR
-from .atomic import atomic_output, check_not_input
+from .atomic import atomic_output, check_not_input, check_output
 from .oiio_files import oiio as _oiio
 from .oiio_files import open_input
 
@@ -109,6 +109,7 @@ def compress_space(space, path, *, rank=None, error=None, storage: str = "half",
         raise InputError(f"a compressed space is stored as .exr, got {str(p)!r}")
     if source is not None:
         check_not_input(p, [source])
+    check_output(p, force=force)                  # before the work (again before the rename)
     rows = lowrank.tile_rows(H, W, min_pixels=tile_min_pixels)
     # a tile of every light in float64, its residual and the SVD's workspace
     require(f"compress of {N} lights × {W}×{H} px", 0, 4 * N * rows * W * C * 8,
