@@ -32,7 +32,7 @@ from .. import lowrank
 from ..blocks import read_rows
 from ..budget import format_bytes, require
 from ..colourspaces import chromaticities, is_rgb_space
-from ..errors import FormatError, InputError, WeightError, param
+from ..errors import FormatError, InputError, NonFiniteError, WeightError, param
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR
 from .atomic import atomic_output, check_not_input, check_output
 from .oiio_files import oiio as _oiio
@@ -185,9 +185,15 @@ def compress_space(space, path, *, rank=None, error=None, storage: str = "half",
 
 
 def _stored(U, half: bool) -> np.ndarray:
-    """The components as stored: float32, or half (refused above the half maximum)."""
+    """The components as stored: float32, or half (refused above the half maximum); never a
+    non-finite value."""
     if not half:
-        return U.astype(np.float32)
+        with np.errstate(over="ignore"):
+            out = U.astype(np.float32)
+        if not np.isfinite(out).all():
+            raise NonFiniteError("a component overflows float32 (basis values near the float32 "
+                                 "limit): scale the space down before compressing it")
+        return out
     top = float(np.abs(U).max(initial=0.0))
     if top > HALF_MAX:
         raise InputError(f"component value {top:.6g} exceeds the half-float maximum "
