@@ -110,7 +110,7 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
             t_comp = best_time(compute, 4 * repeats)     # milliseconds: more runs, less noise
             label = (f"rank {tgt['rank']}" if "rank" in tgt else f"error ≤ {tgt['error']:g}")
             rows.append({"bench": "compress", "case": case, "method": f"compressed, {label}",
-                         "storage": "float", "rank": rep["max_rank"], "seconds": t_file,
+                         "storage": rep["storage"], "rank": rep["max_rank"], "seconds": t_file,
                          "compute_s": t_comp, "compress_s": t_c, "max_rel_error": None,
                          "rel_error": max(errs), "bound": max(bounds),
                          "refused": int(refused),
