@@ -429,7 +429,7 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
     with ThreadPoolExecutor(max_workers=threads) as pool, \
             ThreadPoolExecutor(max_workers=1) as vpool:
         vid = (run(vpool, write_video, out / VIDEO_NAME, from_queue(), fps=fps, size=(Wd, H),
-                   force=force) if video else None)
+                   display=display, force=force) if video else None)
         try:
             for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
                 codes = None
@@ -504,6 +504,6 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
             del blk, flat
         for t in range(T):
             out = np.empty(L, np.float32)
-            if os.preadv(fd, [memoryview(out).cast("B")], 4 * t * L) != frame:
+            if os.preadv(fd, [out.data.cast("B")], 4 * t * L) != frame:
                 raise OSError("the temporary frame file was cut short")
             yield out.reshape(shape)
