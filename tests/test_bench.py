@@ -158,3 +158,14 @@ def test_sky_plan_rows(result):
         assert 0 < r["median_error"] <= r["worst_error"] and 0 < r["expected_median"]
         if r["method"].startswith("paper plan, paper method"):
             assert r["over_paper_median"] == r["over_paper_worst"] == 1.0
+
+
+def test_compress_rows(result):
+    """The compressed rows: the relit error within the stated bound, a refused rank refused."""
+    rows = [r for r in result["rows"] if r["bench"] == "compress"]
+    assert [r["method"] for r in rows] == ["full basis", "compressed, rank 2", "compressed, rank 4"]
+    for r in rows[1:]:
+        assert 0 < r["rel_error"] <= r["bound"]        # the bound holds on the real image
+        assert r["refused"] == (r["bound"] > r["stated_error"])
+        assert r["bytes"] < r["full_bytes"]
+    assert rows[2]["rel_error"] < rows[1]["rel_error"]  # more rank, less error

@@ -270,7 +270,12 @@ def fit_memory(H: int, W: int, C: int) -> int:
 
 def _weighted(space, W):
     """``Σ W_n B_n``: the kernel on an in-memory basis, row blocks of a lazy one; numpy for a
-    basis of at most :data:`~rendspace_photo.inverse.normal.NUMPY_VALUES` values (no numba)."""
+    basis of at most :data:`~rendspace_photo.inverse.normal.NUMPY_VALUES` values (no numba); the
+    factors of a compressed one (its cost grows with the rank)."""
+    if space.compressed is not None:   # fitted to the compressed basis itself: nothing to refuse
+        from ..relight.compressed import compressed_sum
+
+        return compressed_sum(space.compressed, W, check=False)
     if space.is_lazy:
         from ..relight.stream import streamed_sum
 
@@ -289,7 +294,12 @@ def _cached_gram(space, mode):
     the fit then computes them in its own pass, with the right-hand sides, and keeps them
     (:func:`_keep_gram`)."""
     stored_gram(space)   # a Gram matrix read lazily from the file: checked on this first use
-    return space.derived.setdefault("gram", {}).get(mode)
+    cache = space.derived.setdefault("gram", {})
+    if mode not in cache and space.compressed is not None:   # V·(UᵀU)·Vᵀ: no pixel pass
+        from ..gram import grams_from_cross
+
+        cache.update(grams_from_cross(space.compressed.cross_gram(), space.n_bands))
+    return cache.get(mode)
 
 
 def _keep_gram(space, mode, probs) -> None:

@@ -184,6 +184,8 @@ def rhs_pass(mode: str, images, target, weights=None, *, engine: str = "auto"
             tt_band = np.einsum("pm,pm->m", T, T, dtype=np.float64)  # (M,), no float64 copy
         else:
             tt_band = np.einsum("pm,pm,p->m", T, T, w, dtype=np.float64)
+    if getattr(images, "is_compressed", False):   # V·(Uᵀ·Wt) per tile: cost with the rank
+        return _compressed_rhs(mode, images, T, w, tt_band if mode == "matrix" else None)
     step = rhs_chunk_pixels(N)
     values = N * T.shape[0] * C
     if engine not in ("auto", "numpy", "kernel"):
@@ -201,6 +203,20 @@ def rhs_pass(mode: str, images, target, weights=None, *, engine: str = "auto"
     if mode == "scalar":
         return [D.sum(axis=1)[:, None]], [np.array([tt_band.sum()])]
     return [D[:, c][:, None] for c in range(C)], [np.array([tt_band[c]]) for c in range(C)]
+
+
+def _compressed_rhs(mode, cb, T, w, tt_band) -> tuple[list, list]:
+    """:func:`rhs_pass` of a compressed basis (:meth:`CompressedBasis.project_target`)."""
+    N, C = cb.shape[0], cb.shape[-1]
+    D = cb.project_target(T, w)                                       # (N, C, M)
+    if mode == "matrix":
+        return [D.reshape(N * C, -1)], [tt_band]
+    Tw = T.astype(np.float64) ** 2 if w is None else T.astype(np.float64) ** 2 * w[:, None]
+    tt = Tw.sum(axis=0)                                               # (C,)
+    Db = np.einsum("ncc->nc", D)
+    if mode == "scalar":
+        return [Db.sum(axis=1)[:, None]], [np.array([tt.sum()])]
+    return [Db[:, c][:, None] for c in range(C)], [np.array([tt[c]]) for c in range(C)]
 
 
 def _rhs_sums_numpy(mode, images, T, w, step, N, C) -> np.ndarray:
