@@ -348,6 +348,18 @@ class CompressedBasis:
         n = N if lights is None else len(lights)
         return (2 * self.kmax + n) * W * C * 4
 
+    def read_overhead(self, lights=None) -> int:
+        """Bytes a read holds besides its rows (:func:`rendspace_photo.blocks.read_overhead`):
+        the EXR chunks of every component channel that OpenEXR decodes at once — up to one per
+        OpenImageIO thread for a read of many chunks — at the decoder's measured factor
+        (:data:`rendspace_photo.io.lazy.DECODE_FACTOR`), as float32 at most."""
+        from .lazy import DECODE_FACTOR
+        from .oiio_files import _oiio
+
+        _, H, W, C = self.shape
+        threads = max(1, int(_oiio().get_int_attribute("threads", 1) or 1))
+        return DECODE_FACTOR * min(H, 32 * threads) * W * self.kmax * C * 4
+
     @contextlib.contextmanager
     def opened(self) -> Iterator:
         """The file open for several :meth:`read_components` (one open per pass)."""
