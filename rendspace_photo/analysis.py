@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .blocks import light_stats
+from .cluster import scheduled
 from .gram import RANK_RTOL, gram_matches, gram_matrix
 
 __all__ = ["gram_matrix", "gram_matches", "basis_stats", "space_report", "DEAD_TOLERANCE",
@@ -60,6 +61,7 @@ def _spectrum(G: np.ndarray, live: np.ndarray, rtol: float):
     return rank, cond, Cos
 
 
+@scheduled
 def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
                  duplicate_cosine: float = DUPLICATE_COSINE) -> dict:
     """Summary of a rendering space for ``rendspace info``.
@@ -70,6 +72,11 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
         ``lights`` (per light: name, kind, mean per band, max, energy share), ``dead`` (names),
         ``near_duplicates`` (pairs with their cosine), ``rank``, ``condition`` (of the
         column-scaled basis without dead lights; inf when rank-deficient), and size facts.
+
+    Notes
+    -----
+    ``scheduler=`` (``'threads'``, ``'processes'``, an address; :mod:`rendspace_photo.cluster`)
+    runs the statistics and Gram passes on Dask: sums equal to float64 rounding, maxima exactly.
     """
     N = space.n_lights
     st = basis_stats(space)            # one streamed pass: maxima, means, energies

@@ -148,8 +148,15 @@ def light_stats(basis, *, rows: int | None = None) -> dict:
         ``max`` (N,) float64, ``sum`` (N, C) float64, ``energy`` (N, C) float64
         (``Σ_p B_n[p, c]²``, the diagonal of the cross-band Gram), ``pixels`` (int).
         Accumulated over chunks of about :data:`STATS_CHUNK` values (all lights), so the same
-        in memory and lazy.
+        in memory and lazy; on a Dask scheduler (:mod:`rendspace_photo.cluster`) per row block,
+        the blocks' sums added in a tree (equal to float64 rounding; the maxima exactly).
     """
+    from .cluster import current_scheduler
+
+    if current_scheduler() is not None:   # Dask: per row block, combined in a tree
+        from .cluster import task_rows, tree_reduce
+
+        return tree_reduce(basis, task_rows(basis), light_stats, combine=_add_stats)
     N, H, W, C = basis.shape
     chunk = C * max(256, STATS_CHUNK // (N * C))   # whole pixels; depends on the shape only
     mx = np.zeros(N)
@@ -161,3 +168,9 @@ def light_stats(basis, *, rows: int | None = None) -> dict:
         s += x.sum(axis=1)
         e += np.einsum("npc,npc->nc", x, x)
     return {"max": mx, "sum": s, "energy": e, "pixels": H * W}
+
+
+def _add_stats(a: dict, b: dict) -> dict:
+    """The :func:`light_stats` of two row ranges together."""
+    return {"max": np.maximum(a["max"], b["max"]), "sum": a["sum"] + b["sum"],
+            "energy": a["energy"] + b["energy"], "pixels": a["pixels"] + b["pixels"]}

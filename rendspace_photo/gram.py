@@ -61,9 +61,20 @@ def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
     Returns
     -------
     (N, N) ndarray of float64
-        ``G[i, j] = Σ_{pixels, bands} B_i · B_j``.
+        ``G[i, j] = Σ_{pixels, bands} B_i · B_j``. On a Dask scheduler
+        (:mod:`rendspace_photo.cluster`): per row block, added in a tree (equal to float64
+        rounding, not bit for bit).
     """
     from .blocks import is_lazy, value_chunks
+    from .cluster import current_scheduler
+
+    if current_scheduler() is not None:
+        from functools import partial
+
+        from .cluster import add, task_rows, tree_reduce
+
+        return tree_reduce(images, task_rows(images),
+                           partial(gram_matrix, chunk_values=chunk_values), combine=add)
 
     basis = images if is_lazy(images) else np.asarray(images)
     N = basis.shape[0]

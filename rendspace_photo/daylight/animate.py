@@ -26,6 +26,7 @@ import numpy as np
 
 from ..blocks import block_rows, is_lazy, row_blocks, row_bytes, value_chunks
 from ..budget import require
+from ..cluster import current_scheduler, scheduled
 from ..errors import InputError, param
 from .relight import check_cloudiness, daylight_weights
 
@@ -117,6 +118,9 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
     # chunk, so the chunk may follow the budget (a quarter of what is left for it)
     cv = int(min(_CHUNK_VALUES, max(_MIN_CHUNK, (avail - block) // 4 // (4 * N))))
     group = max(1, int(min(budget_bytes, avail - block - N * cv * 4 + 4 * L) // (4 * L)))
+    if current_scheduler() is not None:   # Dask: per group, one task per row block
+        yield from _cluster_frames(basis, W, group, avail - group * 4 * L, shape)
+        return
     if is_lazy(basis) and -(-W.shape[0] // group) > _MAX_PASSES:   # decode the file once
         yield from _spooled(basis, W, avail, shape)
         return
@@ -127,6 +131,31 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
             j = i * cv
             np.matmul(Wg, X if X.dtype == np.float32 else X.astype(np.float32),
                       out=out[:, j:j + X.shape[1]])
+        for t in range(Wg.shape[0]):
+            yield out[t].reshape(shape)
+
+
+def _block_frames(block, Wg) -> np.ndarray:
+    """``Ω_g · B`` of one row block: (T_g, values of the block) float32 (a Dask task)."""
+    X = block.reshape(block.shape[0], -1)
+    return Wg @ (X if X.dtype == np.float32 else X.astype(np.float32))
+
+
+def _cluster_frames(basis, W, group: int, avail: int, shape) -> Iterator[np.ndarray]:
+    """:func:`day_frames` on the Dask scheduler in force: for each group of frames, every row
+    block is a task computing its rows of the group's frames, written into place in order.
+    Every value is the same dot product over the lights as on the local path."""
+    from ..cluster import map_blocks, task_rows
+
+    H, Wd, C = shape
+    L = H * Wd * C
+    for g0 in range(0, W.shape[0], group):
+        Wg = W[g0:g0 + group]
+        rows = task_rows(basis, max(1, avail), extra_row_bytes=4 * Wg.shape[0] * Wd * C)
+        out = np.empty((Wg.shape[0], L), np.float32)
+        for y0, y1, part in map_blocks(basis, rows, _block_frames, Wg):
+            out[:, y0 * Wd * C:y1 * Wd * C] = part
+            del part
         for t in range(Wg.shape[0]):
             yield out[t].reshape(shape)
 
@@ -309,6 +338,7 @@ class DayResult:
                 "clipped_frames": self.clipped_frames, "warnings": list(self.warnings)}
 
 
+@scheduled
 def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", fps: float = 12.0,
                video: bool = True, sky: str = "clear", order: int = 2, basis: str = "sh",
                cloudiness=0.0, sun_irradiance: float = 0.0, weights=None, exposure: float = 0.0,
@@ -346,6 +376,10 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
         Frame writers (default: the CPU count).
     budget_bytes : int, optional
         Float output computed per group of frames.
+    scheduler : str or distributed.Client, optional
+        Compute the frames on Dask (``'threads'``, ``'processes'``, an address:
+        :func:`rendspace_photo.cluster.use_scheduler`; default the one in force, else local),
+        each group's row blocks as tasks; the frames are written here, in order.
 
     Returns
     -------

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..blocks import row_bytes
 from ..budget import require
+from ..cluster import scheduled
 from ..errors import InputError, ShapeError
 from ..relight.kernel import weighted_sum
 from ..relight.stream import streamed_sum
@@ -288,6 +289,7 @@ def _cached_gram(space, mode):
     return cache[mode]
 
 
+@scheduled
 def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=None,
         ridge: float = 0.0, mask=None, robust: str | None = None, max_iter: int = 20,
         tol: float = 1e-6, leave_out: Sequence[str] = ()) -> FitResult:
@@ -323,6 +325,11 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         Lights to leave out of the basis (leave-one-out evaluation: how well do the others
         explain a target?). They get weight 0 in the result's look; memory: a copy of the
         other lights' images for the duration of the fit.
+    scheduler : str or distributed.Client, optional
+        Run the Gram pass, the right-hand sides and the fitted image on Dask (``'threads'``,
+        ``'processes'``, a scheduler address: :func:`rendspace_photo.cluster.use_scheduler`;
+        default the one in force, else local). The compressed problems equal the local ones to
+        float64 rounding (the blocks' sums are added in a tree).
 
     Returns
     -------

@@ -12,6 +12,12 @@ Each problem is reduced, in one pass over the basis, to ``k × k`` quantities (`
 either the Gram matrix ``G = AᵀWA`` with ``b = AᵀWt`` and ``tᵀWt`` (paper §7: ``B_ij = I_i · I_j``,
 ``c_i = I · I_i``), or — when the problem is ill-conditioned — the ``R`` factor of a streaming QR
 factorisation of ``[A | t]``, which does not square the condition number.
+
+On a Dask scheduler (:func:`rendspace_photo.cluster.use_scheduler`) :func:`gram_pass` and
+:func:`rhs_pass` run on every row block as a task (the target and pixel weights cut into the
+same rows) and the per-block sums are added in a binary tree: equal to the local pass to float64
+rounding (another order of the same sums), not bit for bit. :func:`qr_pass` (the
+ill-conditioned path) stays local.
 """
 from __future__ import annotations
 
@@ -21,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from ..blocks import value_chunks
+from ..cluster import current_scheduler
 from ..errors import InputError
 from ..halfbits import to_f32 as _to_f32
 
@@ -133,6 +140,8 @@ def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Pro
     if gram is not None and target is not None:  # cached Gram: the right-hand sides only
         b, tt = rhs_pass(mode, images, target, weights)
         return [Problem(G=g.copy(), b=b[i], tt=tt[i]) for i, g in enumerate(gram)]
+    if current_scheduler() is not None and gram is None:
+        return _cluster_pass(_block_gram, mode, images, target, weights, None)
     if target is None:
         target = np.zeros(images.shape[1:3] + (images.shape[-1],), np.float32)
     G = [np.zeros((k, k)) for _ in range(n_sub)] if gram is None else [g.copy() for g in gram]
@@ -147,6 +156,42 @@ def gram_pass(mode: str, images, target, weights=None, *, gram=None) -> list[Pro
             tw = t if ww is None else t * ww[:, None]
             tt[i] += np.einsum("ij,ij->j", t, tw)
     return [Problem(G=G[i], b=b[i], tt=tt[i]) for i in range(n_sub)]
+
+
+def _block_gram(block, *rest):
+    """:func:`gram_pass` of one row block, as (G, b, tt) lists (the tasks of the Dask path)."""
+    mode, target, weights, gram = _block_args(rest)
+    probs = gram_pass(mode, block, target, weights, gram=gram)
+    return [p.G for p in probs], [p.b for p in probs], [p.tt for p in probs]
+
+
+def _block_rhs(block, *rest):
+    """:func:`rhs_pass` of one row block (a task of the Dask path)."""
+    mode, target, weights, _ = _block_args(rest)
+    return rhs_pass(mode, block, target, weights)
+
+
+def _block_args(rest):
+    """(mode, target, weights, gram) of a task: the row arrays given, then the flags."""
+    *arrays, mode, has_target, has_weights, gram = rest
+    target = arrays.pop(0) if has_target else None
+    weights = arrays.pop(0) if has_weights else None
+    return mode, target, weights, gram
+
+
+def _cluster_pass(fn, mode, images, target, weights, gram):
+    """``fn`` (:func:`_block_gram` or :func:`_block_rhs`) over row blocks on the scheduler in
+    force, the target and weights cut into the same rows, summed in a tree."""
+    from ..cluster import add, task_rows, tree_reduce
+
+    rows = task_rows(images)
+    row_args = tuple(a for a in (target, weights) if a is not None)
+    out = tree_reduce(images, rows, fn, mode, target is not None, weights is not None, gram,
+                      combine=add, row_args=row_args)
+    if fn is _block_rhs:
+        return out
+    G, b, tt = out
+    return [Problem(G=G[i], b=b[i], tt=tt[i]) for i in range(len(G))]
 
 
 @nb.njit(parallel=True, fastmath={"reassoc", "contract"}, cache=True)
@@ -246,6 +291,8 @@ def rhs_pass(mode: str, images, target, weights=None) -> tuple[list, list]:
     is taken in chunks of :func:`rhs_chunk_pixels` pixels, summed in order, so a lazy and an
     in-memory basis give the same sums.
     """
+    if current_scheduler() is not None:
+        return _cluster_pass(_block_rhs, mode, images, target, weights, None)
     N, C = images.shape[0], images.shape[-1]
     T = np.ascontiguousarray(target, dtype=np.float32).reshape(-1, target.shape[-1])
     w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1)

@@ -63,7 +63,7 @@ def resolve_for(space, weights=None, *, only=None, exposure: float = 0.0,
 
 
 def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_matrix=None,
-            skip_empty_tiles: bool = True) -> np.ndarray:
+            skip_empty_tiles: bool = True, scheduler=None) -> np.ndarray:
     """Relit image of a rendering space.
 
     .. math::  I = 2^{E} \\sum_n W_n B_n  \\qquad \\text{(paper eq. 4, §5.3)}
@@ -87,6 +87,10 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
         Bases of at most :data:`~rendspace_photo.relight.small.SMALL_VALUES` values are summed
         in numpy instead of the compiled kernel (:mod:`rendspace_photo.relight.small`: no
         kernel start-up for a one-shot relight), with the same rounding bound.
+    scheduler : str or distributed.Client, optional
+        Run on Dask: ``'threads'``, ``'processes'`` or a scheduler address
+        (:func:`rendspace_photo.cluster.use_scheduler`; default: the one in force, else local).
+        Each row block is a task; the result is bit for bit the local one.
 
     Returns
     -------
@@ -100,10 +104,17 @@ def relight(space, weights=None, *, only=None, exposure: float = 0.0, output_mat
     in-memory result when the budget holds an aligned block (:mod:`.stream`).
     """
     from ..budget import current_budget
+    from ..cluster import current_scheduler, use_scheduler
 
     W = resolve_for(space, weights, only=only, exposure=exposure, output_matrix=output_matrix)
-    if int(np.prod(space.basis.shape)) <= SMALL_VALUES and (
-            not space.is_lazy or 2 * space.nbytes() <= current_budget()):
+    small = int(np.prod(space.basis.shape)) <= SMALL_VALUES and (
+        not space.is_lazy or 2 * space.nbytes() <= current_budget())
+    with use_scheduler(scheduler):
+        if current_scheduler() is not None:   # Dask: row blocks as tasks, the same sums
+            from .stream import streamed_sum
+
+            return streamed_sum(space.basis, W, skip_empty_tiles=skip_empty_tiles, small=small)
+    if small:
         return numpy_weighted_sum(space.images, W)   # small: read whole, summed in numpy
     if space.is_lazy:   # opened, not read: row blocks of the lights used, within the budget
         from .stream import streamed_sum

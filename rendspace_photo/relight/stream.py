@@ -9,6 +9,10 @@ the in-memory map's rows. A budget too small for an aligned block still streams,
 equal to rounding (≤ N·2⁻²⁴ relative: the tile tails are summed in another order).
 
 Memory: the ``(H, W, M)`` float32 output plus one block (see :mod:`rendspace_photo.blocks`).
+
+On a Dask scheduler (:func:`rendspace_photo.cluster.use_scheduler`) each aligned row block is one
+task running the same per-block sum (:func:`block_sum`) and the output rows are written in
+order: bit for bit the local result (the blocks hold whole tiles, so every value is the same sum).
 """
 from __future__ import annotations
 
@@ -17,8 +21,9 @@ import numpy as np
 from ..blocks import block_rows, is_lazy, row_blocks, row_bytes
 from ..budget import current_budget, require
 from .kernel import tile_activity, tile_layout, weighted_sum
+from .small import numpy_weighted_sum
 
-__all__ = ["streamed_sum", "relight_memory"]
+__all__ = ["streamed_sum", "relight_memory", "block_sum"]
 
 
 def relight_memory(basis, n_outputs: int, lights=None) -> tuple[int, int]:
@@ -27,8 +32,18 @@ def relight_memory(basis, n_outputs: int, lights=None) -> tuple[int, int]:
     return H * W * int(n_outputs) * 4, row_bytes(basis, lights)
 
 
+def block_sum(block, weights, skip_empty_tiles: bool = True, small: bool = False) -> np.ndarray:
+    """``Σ_n W_n · B_n`` of one in-memory block ``(n, rows, W, C)``, ``weights`` ``(n, M, C)``:
+    the compiled kernel (with the block's tile activity), or numpy for ``small`` bases
+    (:mod:`.small`, what the local path does for them)."""
+    if small:
+        return numpy_weighted_sum(block, weights)
+    act = tile_activity(block) if skip_empty_tiles else None
+    return weighted_sum(block, weights, activity=act)
+
+
 def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int | None = None,
-                 what: str = "relight") -> np.ndarray:
+                 what: str = "relight", small: bool = False) -> np.ndarray:
     """``Σ_n W_n · B_n`` of a basis read in row blocks.
 
     Parameters
@@ -43,6 +58,8 @@ def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int |
         Bytes for the output and one block (default :func:`~rendspace_photo.budget.current_budget`).
     what : str, optional
         The job's name in a refusal.
+    small : bool, optional
+        On a Dask scheduler only: sum each block in numpy (the local path of small bases).
 
     Returns
     -------
@@ -65,6 +82,18 @@ def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int |
                     advice=advice, held_name="the output")
     out = np.zeros((H, Wd, M), np.float32)
     if live.size == 0:
+        return out
+    from ..cluster import current_scheduler
+
+    if current_scheduler() is not None:   # Dask: one task per aligned block, rows in order
+        from ..cluster import map_blocks, task_rows
+
+        tile, _ = tile_layout(C, 1)
+        rows = task_rows(basis, avail, lights=live, align_values=tile)
+        for y0, y1, part in map_blocks(basis, rows, block_sum, Wt[live], skip_empty_tiles,
+                                       small, lights=live):
+            out[y0:y1] = part
+            del part
         return out
     if not is_lazy(basis):   # already in memory: one call, threads over the whole image
         act = tile_activity(basis) if skip_empty_tiles else None
