@@ -16,7 +16,8 @@ import rendspace_photo
 ROOT = Path(rendspace_photo.__file__).parent
 LAYER = {"errors": 0, "extras": 0, "halfbits": 0, "directions": 0, "space": 0,
          "colourspaces": 0, "display": 0, "analysis": 0, "gram": 0, "colour_data": 0,
-         "_numba_cache": 0, "_lazy": 0, "budget": 0, "blocks": 0, "io": 1, "relight": 2,
+         "_numba_cache": 0, "_lazy": 0, "budget": 0, "blocks": 0, "cluster": 0,
+         "io": 1, "relight": 2,
          "daylight": 3, "inverse": 3, "ingest": 4, "mix": 5, "cli": 6, "cli_common": 6,
          "cli_science": 6, "demo": 6, "bench": 6, "warmup": 6, "_fixtures": 6, "__init__": 6}
 #: Upward imports that remain, each with why; the list may only shrink (the test says when).

@@ -17,7 +17,8 @@ unneeded:
 * ``rawpy`` — RAW decoding: ingest of RAW files, a RAW fit target;
 * ``pvlib``/``pandas`` — sun positions: sun, plan, daylight --time, fit --sun --date;
 * ``scipy.optimize`` — constrained fits (--nonneg, --bounds) and sun recovery;
-* ``skimage`` — alignment (ingest --align).
+* ``skimage`` — alignment (ingest --align);
+* ``dask``/``distributed`` (the ``cluster`` extra) — only with ``--scheduler``.
 
 ``fit`` may import ``scipy.linalg``: numba's CPU target imports it (BLAS check of
 ``numba.np.arraymath``) when it loads any compiled kernel.
@@ -36,7 +37,8 @@ import pytest
 from rendspace_photo import LightInfo, RenderingSpace, save_space
 
 ROOT = Path(__file__).resolve().parents[1]
-_NEVER = ["colour", "cv2", "rawpy", "pvlib", "pandas", "skimage", "scipy.optimize"]
+_NEVER = ["colour", "cv2", "rawpy", "pvlib", "pandas", "skimage", "scipy.optimize", "dask",
+          "distributed"]
 #: command → modules it must not import.
 FORBIDDEN = {
     "help": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
