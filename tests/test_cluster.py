@@ -189,3 +189,82 @@ def test_without_dask_the_extra_is_named(monkeypatch, space_file):
     monkeypatch.setitem(sys.modules, "dask", None)
     with pytest.raises(MissingExtraError, match=r"pip install 'rendspace_photo\[cluster\]'"):
         relight(load_space(space_file), WEIGHTS, scheduler="threads")
+
+
+# --- the command line ------------------------------------------------------------------------
+def test_cli_relight_one_and_many_looks(tmp_path, cli, space_file, local_cluster):
+    from helpers import read_pixels
+
+    look = tmp_path / "warm.json"
+    look.write_text('{"weights": {"key": 0.5, "rim": "3200K"}}')
+    cool = tmp_path / "cool.json"
+    cool.write_text('{"weights": {"fill": [0.2, 0.4, 1.0]}}')
+    for sched, tag in ((None, "local"), (local_cluster, "dask")):
+        extra = [] if sched is None else ["--scheduler", sched]
+        res = cli("relight", space_file, "-o", tmp_path / f"{tag}.exr", "--look", look,
+                  "--memory", "8M", *extra)
+        assert res.code == 0, res.err
+        res = cli("relight", space_file, "-o", tmp_path / f"{tag}/", "--look", look, "--look",
+                  cool, "--memory", "8M", *extra)
+        assert res.code == 0, res.err
+    assert np.array_equal(read_pixels(tmp_path / "dask.exr")[0],
+                          read_pixels(tmp_path / "local.exr")[0])
+    for name in ("warm.exr", "cool.exr"):
+        assert np.array_equal(read_pixels(tmp_path / "dask" / name)[0],
+                              read_pixels(tmp_path / "local" / name)[0])
+
+
+def test_cli_info_and_fit(tmp_path, cli, space_file, target, local_cluster):
+    import json
+
+    from helpers import write_exr
+
+    t = write_exr(tmp_path / "target.exr", target)
+    reps = {}
+    for sched in (None, local_cluster):
+        extra = [] if sched is None else ["--scheduler", sched]
+        res = cli("info", space_file, "--json", "--memory", "8M", *extra)
+        assert res.code == 0, res.err
+        out = tmp_path / f"fit_{len(reps)}.json"
+        fres = cli("fit", space_file, t, "-o", out, "--memory", "32M", *extra)
+        assert fres.code == 0, fres.err
+        reps[sched] = (json.loads(res.out), json.loads(out.read_text()))
+    (info_l, fit_l), (info_d, fit_d) = reps[None], reps[local_cluster]
+    assert info_d["rank"] == info_l["rank"]
+    assert info_d["condition"] == pytest.approx(info_l["condition"], rel=1e-9)
+    for name, w in fit_l["weights"].items():
+        assert fit_d["weights"][name] == pytest.approx(w, rel=1e-9)
+
+
+def test_cli_daylight_frames(tmp_path, cli, sun_space, local_cluster):
+    from helpers import read_pixels
+
+    space, _ = sun_space
+    args = ["2026-06-21T09:00:00+02:00", "2026-06-21T15:00:00+02:00", "2h", "--lat", "48.85",
+            "--lon", "2.35", "--frame-format", "exr", "--no-video"]
+    assert cli("daylight", space, "--frames", *args, "-o", tmp_path / "local").code == 0
+    res = cli("daylight", space, "--frames", *args, "-o", tmp_path / "dask", "--scheduler",
+              local_cluster)
+    assert res.code == 0, res.err
+    frames = sorted(p.name for p in (tmp_path / "local").glob("frame_*.exr"))
+    assert len(frames) == 4
+    for name in frames:
+        assert np.array_equal(read_pixels(tmp_path / "dask" / name)[0],
+                              read_pixels(tmp_path / "local" / name)[0])
+
+
+def test_cli_bad_schedulers(tmp_path, cli, space_file, monkeypatch):
+    from helpers import assert_clean_error
+
+    out = tmp_path / "out.exr"
+    assert_clean_error(cli("relight", space_file, "-o", out, "--scheduler", "thread"),
+                       contains="--scheduler")
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 1.0)
+    assert_clean_error(cli("info", space_file, "--scheduler", "tcp://127.0.0.1:9"),
+                       contains="cannot reach the Dask scheduler")
+    monkeypatch.setitem(sys.modules, "dask", None)
+    res = cli("fit", space_file, space_file, "-o", tmp_path / "f.json", "--scheduler", "threads")
+    assert res.code == 1 and res.err.count("\n") == 1
+    assert "error: " in res.err and "pip install 'rendspace_photo[cluster]'" in res.err
+    assert "--scheduler" in res.err
+    assert not out.exists() and not (tmp_path / "f.json").exists()

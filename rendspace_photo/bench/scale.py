@@ -13,13 +13,31 @@ quarter of the half basis (at least 8 MiB), so every streamed job runs on a spac
 its budget; a fit adds what it holds whatever the budget (:func:`~rendspace_photo.inverse.fit.\
 fit_memory`: target, fitted image, pixel weights — 60 bytes a pixel) and 32 MiB for its chunks.
 
+The space file is written row block by row block (:func:`write_space_rows`: the basis is never
+held, so the issue's 24 MP and 64-light sizes can be built directly in the store), without a
+stored Gram matrix (a fit runs its Gram pass). The in-memory rows are run only while the half
+basis fits :data:`IN_MEMORY_FRACTION` of RAM (reading it whole holds it twice).
+
+``scheduler``: the streamed ``info``, ``relight`` and ``fit`` also run on Dask
+(:mod:`rendspace_photo.cluster`): ``threads`` (Dask's thread pool) and ``cluster`` (a
+``distributed.LocalCluster`` of two single-thread workers in the child process,
+``processes=False``, started before the clock; its workers' memory is in the child's RSS).
+
+Cold page cache: :func:`evict` drops the file's own pages from the page cache
+(``posix_fadvise(POSIX_FADV_DONTNEED)`` on the file, no root, nothing else evicted; the row
+records how much ``Cached`` fell). The ``read`` job (OpenImageIO alone reading every scanline,
+in 64 MiB blocks: the disk's and the decoder's time) and a streamed relight then run cold, each
+after an eviction.
+
 Row keys beyond the harness's: ``peak_rss_mib``, ``base_rss_mib``, ``budget_mib``,
-``basis_mib`` (the half basis in memory), ``file_mib``, ``page_cache``; ``max_rel_error`` is
-the streamed result against the in-memory one (``max |a − b| / max |b|``; 0 = identical).
+``basis_mib`` (the half basis in memory), ``file_mib``, ``page_cache``, ``scheduler``;
+``max_rel_error`` is the result against the in-memory one, or against the local streamed one
+when the in-memory job was not run (``max |a − b| / max |b|``; 0 = identical).
 """
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -29,28 +47,48 @@ import numpy as np
 
 from ..inverse.fit import fit_memory
 from . import BenchConfig, register
-from .relight import make_basis
 
-__all__ = ["JOBS", "QUICK_JOBS", "run_job", "peak_rss"]
+__all__ = ["JOBS", "QUICK_JOBS", "SCHEDULED_JOBS", "SCHEDULERS", "run_job", "peak_rss",
+           "write_space_rows", "evict", "read_file"]
 
 #: The jobs, as the child process runs them.
 JOBS = ("info", "relight", "fit", "daylight")
-#: With ``--quick`` (CI): four child processes, a few seconds.
+#: With ``--quick`` (CI): five child processes, a few seconds.
 QUICK_JOBS = ("info", "relight")
+#: Streamed jobs also run on each Dask scheduler of :data:`SCHEDULERS`.
+SCHEDULED_JOBS = ("info", "relight", "fit")
+#: ``local`` (no Dask), ``threads`` (Dask's thread pool), ``cluster`` (a two-worker LocalCluster).
+SCHEDULERS = ("local", "threads", "cluster")
+#: The in-memory rows run while the half basis is at most this fraction of RAM.
+IN_MEMORY_FRACTION = 0.125
+#: Daylight frames run while the half basis is at most this [bytes] (48 frames of 24 MP are 13 GB
+#: of output).
+DAYLIGHT_MAX_BASIS = 1 << 30
+#: Above this half basis [bytes] every job is a decode of gigabytes (minutes on the 2-core
+#: machine): only ``relight`` runs on every scheduler, ``info`` and ``fit`` locally.
+LARGE_BASIS = 2 << 30
 _FRAMES = 48        # a day of daylight frames (one steering matrix row each)
 
 _CHILD = r"""
 import json, sys, time
 import numpy as np
 from rendspace_photo.bench.scale import peak_rss, run_job
-path, job, lazy, budget, out = sys.argv[1], sys.argv[2], sys.argv[3] == "1", sys.argv[4], \
-    sys.argv[5]
+path, job, lazy, budget, sched, out = sys.argv[1], sys.argv[2], sys.argv[3] == "1", \
+    sys.argv[4], sys.argv[5], sys.argv[6]
+lc = None
+if sched == "cluster":
+    from distributed import LocalCluster
+    lc = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    sched = lc.scheduler_address
 base = peak_rss()
 t0 = time.perf_counter()
-result = run_job(path, job, lazy=lazy, budget=None if budget == "-" else budget)
+result = run_job(path, job, lazy=lazy, budget=None if budget == "-" else budget,
+                 scheduler=None if sched == "local" else sched)
 secs = time.perf_counter() - t0
 np.save(out, result)
 print(json.dumps({"seconds": secs, "base_rss": base, "peak_rss": peak_rss()}))
+if lc is not None:
+    lc.close()
 """
 
 
@@ -70,16 +108,20 @@ def peak_rss() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def run_job(path, job: str, *, lazy: bool, budget=None) -> np.ndarray:
-    """Run one job on the space at ``path``; its numeric result (for the comparison)."""
+def run_job(path, job: str, *, lazy: bool, budget=None, scheduler=None) -> np.ndarray:
+    """Run one job on the space at ``path`` (on ``scheduler``: :mod:`rendspace_photo.cluster`);
+    its numeric result (for the comparison)."""
     from ..analysis import space_report
     from ..budget import memory_limit
+    from ..cluster import use_scheduler
     from ..daylight.animate import day_frames
     from ..inverse.fit import fit
     from ..io.store import load_space
     from ..relight import relight
 
-    with memory_limit(budget):
+    if job == "read":
+        return read_file(path)
+    with memory_limit(budget), use_scheduler(scheduler):
         space = load_space(path, lazy=lazy)
         N = space.n_lights
         rng = np.random.default_rng(5)
@@ -100,9 +142,107 @@ def run_job(path, job: str, *, lazy: bool, budget=None) -> np.ndarray:
     raise ValueError(f"unknown scale job {job!r}")
 
 
-def _child(path, job, lazy, budget, out) -> dict:
+def read_file(path, *, block_bytes: int = 64 << 20) -> np.ndarray:
+    """Every scanline of an EXR file read with OpenImageIO alone, as stored, in blocks of about
+    ``block_bytes`` (32-row multiples): the read bound of a streamed pass. Returns the sum of
+    the last block (so the read cannot be skipped)."""
+    from ..io.oiio_files import _oiio, open_input
+
+    oiio = _oiio()
+    inp = open_input(path)
+    try:
+        spec = inp.spec()
+        row = spec.width * spec.nchannels * 2
+        rows = max(32, block_bytes // row // 32 * 32)
+        last = None
+        for y0 in range(0, spec.height, rows):
+            last = inp.read_scanlines(0, 0, y0, min(spec.height, y0 + rows), 0, 0,
+                                      spec.nchannels, oiio.HALF)
+    finally:
+        inp.close()
+    return np.array([float(np.asarray(last, np.float32).sum())])
+
+
+def evict(path) -> int:
+    """Drop ``path``'s pages from the page cache (``POSIX_FADV_DONTNEED``; clean pages only, so
+    after its fsync); returns by how much ``Cached`` of ``/proc/meminfo`` fell [bytes]."""
+    before = _cached()
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+        os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_DONTNEED)
+    finally:
+        os.close(fd)
+    return before - _cached()
+
+
+def _cached() -> int:
+    with open("/proc/meminfo", encoding="ascii") as f:
+        for line in f:
+            if line.startswith("Cached:"):
+                return int(line.split()[1]) * 1024
+    return 0   # pragma: no cover
+
+
+def _basis_rows(cfg: BenchConfig, H: int, W: int, y0: int, y1: int) -> np.ndarray:
+    """Rows ``y0 … y1 − 1`` of a smooth positive noisy basis ``(N, rows, W, 3)`` float32 (the
+    model of :func:`~rendspace_photo.bench.relight.make_basis`: a soft spot per light, 10 %
+    noise), drawn from generators seeded by (seed, light) and (seed, light, y0)."""
+    N = cfg.lights
+    out = np.empty((N, y1 - y0, W, 3), np.float32)
+    y = np.linspace(-1, 1, H, dtype=np.float32)[y0:y1, None]
+    x = np.linspace(-1, 1, W, dtype=np.float32)[None, :]
+    for n in range(N):
+        g = np.random.default_rng((cfg.seed, n))
+        cx, cy = g.uniform(-0.7, 0.7, 2)
+        amp, colour = np.float32(g.uniform(0.2, 2.0)), g.uniform(0.5, 1.0, 3).astype(np.float32)
+        base = amp / (1 + 4 * ((x - cx) ** 2 + (y - cy) ** 2))
+        noise = np.random.default_rng((cfg.seed, n, y0)).random((y1 - y0, W, 3), np.float32)
+        out[n] = base[:, :, None] * (np.float32(0.9) + np.float32(0.1) * noise) * colour
+    return out
+
+
+def write_space_rows(path, cfg: BenchConfig, *, block_bytes: int = 256 << 20) -> tuple:
+    """Write a ``cfg.lights`` × ``cfg.megapixels`` half space file of :func:`_basis_rows` row
+    block by row block (blocks of about ``block_bytes`` as float32; the basis is never held),
+    with the header of :func:`rendspace_photo.io.store.header` and no stored Gram matrix.
+    Returns the basis shape ``(N, H, W, 3)``."""
+    from ..io.atomic import atomic_output
+    from ..io.halfconv import to_half_interleaved
+    from ..io.oiio_files import _oiio
+    from ..io.store import HEADER_KEY, header
+    from ..space import RenderingSpace
+
+    oiio = _oiio()
+    N = cfg.lights
+    W = int(round(np.sqrt(cfg.megapixels * 1e6 * 4 / 3)))
+    H = int(round(cfg.megapixels * 1e6 / W))
+    names = [f"l{n:03d}" for n in range(N)]
+    meta = header(RenderingSpace(np.zeros((N, 1, 1, 3), np.float32), names), "half")
+    spec = oiio.ImageSpec(W, H, N * 3, oiio.HALF)
+    spec.channelnames = tuple(meta["channels"])
+    spec.attribute("compression", "piz")
+    spec.attribute(HEADER_KEY, json.dumps(meta, sort_keys=True))
+    rows = max(32, block_bytes // (N * W * 3 * 4) // 32 * 32)
+    with atomic_output(Path(path), force=True) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"cannot write {str(path)!r}: {oiio.geterror()}")
+        try:
+            for y0 in range(0, H, rows):
+                y1 = min(H, y0 + rows)
+                inter, _ = to_half_interleaved(_basis_rows(cfg, H, W, y0, y1))
+                if not out.write_scanlines(y0, y1, 0, inter):
+                    raise OSError(f"cannot write {str(path)!r}: {out.geterror()}")
+        finally:
+            out.close()
+    return N, H, W, 3
+
+
+def _child(path, job, lazy, budget, out, scheduler="local") -> dict:
     res = subprocess.run([sys.executable, "-c", _CHILD, str(path), job, "1" if lazy else "0",
-                          budget or "-", str(out)], capture_output=True, text=True, timeout=3600)
+                          budget or "-", scheduler, str(out)], capture_output=True, text=True,
+                         timeout=3600)
     if res.returncode:
         raise RuntimeError(f"scale bench job {job} failed: {res.stderr.strip()[-400:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
@@ -110,37 +250,56 @@ def _child(path, job, lazy, budget, out) -> dict:
 
 @register("scale")
 def bench_scale(cfg: BenchConfig, say) -> list[dict]:
-    from ..io.store import save_space
-    from ..space import RenderingSpace
-
     MiB = 1 << 20
-    rows = []
-    with tempfile.TemporaryDirectory(prefix="rendspace-scale-") as d:
+    rows: list[dict] = []
+    ram = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    with tempfile.TemporaryDirectory(prefix="rendspace-scale-", dir=os.environ.get(
+            "RENDSPACE_BENCH_DIR")) as d:
         path = Path(d) / "space.exr"
-        B = make_basis(cfg)
-        N, H, W, C = B.shape
-        save_space(RenderingSpace(B, [f"l{n:03d}" for n in range(N)]), path)
-        del B
+        say(f"  scale: writing {cfg.lights} × {cfg.megapixels:g} MP half")
+        N, H, W, C = write_space_rows(path, cfg)
         basis = N * H * W * C * 2
         case = f"{N} × {H * W / 1e6:.2f} MP half"
-        for job in (QUICK_JOBS if cfg.quick else JOBS):
+        in_memory = basis <= IN_MEMORY_FRACTION * ram
+        common = {"bench": "scale", "case": case, "storage": "half", "basis_mib": basis / MiB,
+                  "file_mib": path.stat().st_size / MiB}
+
+        def run(job, lazy, budget, scheduler="local", cache="warm (just written or read)"):
+            say(f"  scale {job} {case} {'streamed' if lazy else 'in memory'} {scheduler}")
+            out = Path(d) / f"{job}_{int(lazy)}_{scheduler}.npy"
+            r = _child(path, job, lazy, f"{budget // MiB}M" if lazy else None, out, scheduler)
+            method = (f"{job} {'streamed' if lazy else 'in memory'}"
+                      + ("" if scheduler == "local" else f" on {scheduler}")
+                      + (" (cold)" if cache.startswith("cold") else ""))
+            rows.append(dict(common, method=method if job != "read" else
+                             "read, OpenImageIO alone (cold)",
+                             scheduler=scheduler if job != "read" else "-",
+                             seconds=r["seconds"], max_rel_error=None,
+                             peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
+                             budget_mib=budget / MiB if lazy else None, page_cache=cache))
+            return np.load(out)
+
+        jobs = QUICK_JOBS if cfg.quick else tuple(
+            j for j in JOBS if j != "daylight" or basis <= DAYLIGHT_MAX_BASIS)
+        for job in jobs:
             budget = max(8 * MiB, basis // 4)
             if job == "fit":   # the target and its companions are held whatever the budget
                 budget += fit_memory(H, W, C) + 32 * MiB
-            say(f"  scale {job} {case}")
-            got = {}
-            for lazy in (False, True):
-                out = Path(d) / f"{job}_{int(lazy)}.npy"
-                r = _child(path, job, lazy, f"{budget // MiB}M" if lazy else None, out)
-                got[lazy] = np.load(out)
-                rows.append({
-                    "bench": "scale", "case": case, "storage": "half",
-                    "method": f"{job} {'streamed' if lazy else 'in memory'}",
-                    "seconds": r["seconds"], "max_rel_error": None,
-                    "peak_rss_mib": r["peak_rss"] / MiB, "base_rss_mib": r["base_rss"] / MiB,
-                    "budget_mib": budget / MiB if lazy else None, "basis_mib": basis / MiB,
-                    "file_mib": path.stat().st_size / MiB, "page_cache": "warm (just written)"})
-            ref = got[False]
-            scale = float(np.max(np.abs(ref))) or 1.0
-            rows[-1]["max_rel_error"] = float(np.max(np.abs(got[True] - ref))) / scale
+            ref = run(job, False, budget) if in_memory else None
+            first = len(rows)
+            scheds = ("local", "threads") if cfg.quick and job == "relight" else (
+                ("local",) if cfg.quick or job not in SCHEDULED_JOBS
+                or (basis > LARGE_BASIS and job != "relight") else SCHEDULERS)
+            for sch in scheds:
+                got = run(job, True, budget, sch)
+                ref = got if ref is None else ref
+                scale = float(np.max(np.abs(ref))) or 1.0
+                rows[-1]["max_rel_error"] = float(np.max(np.abs(got - ref))) / scale
+            if not in_memory:
+                rows[first]["max_rel_error"] = None   # the reference itself
+        if not cfg.quick:   # cold: the file's pages evicted before each job
+            for job in ("read", "relight"):
+                fell = evict(path)
+                run(job, job != "read", max(8 * MiB, basis // 4),
+                    cache=f"cold (evicted: Cached fell {fell / MiB:.0f} MiB)")
     return rows
