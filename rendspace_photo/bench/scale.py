@@ -248,6 +248,32 @@ def _child(path, job, lazy, budget, out, scheduler="local") -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+def plan(cfg: BenchConfig, basis: int, in_memory: bool) -> list[tuple]:
+    """The child jobs of one run, in order: ``(job, streamed, scheduler, cold)``.
+
+    Every job runs in memory (when ``in_memory``) and streamed on each scheduler, then a cold
+    ``read`` and a cold streamed ``relight``. Above :data:`LARGE_BASIS` (every job a decode of
+    gigabytes) the relight and its cold pair come first and run on every scheduler, ``info``
+    and ``fit`` run streamed and local only, and no daylight day.
+    """
+    if cfg.quick:
+        return [(j, lazy, s, False) for j in QUICK_JOBS for lazy, s in
+                ((False, "local"), (True, "local")) + (((True, "threads"),)
+                                                       if j == "relight" else ())]
+    large = basis > LARGE_BASIS
+    out = []
+    cold = [("read", False, "local", True), ("relight", True, "local", True)]
+    for job in (("relight", "info", "fit") if large else JOBS):
+        if in_memory and not (large and job != "relight"):
+            out.append((job, False, "local", False))
+        scheds = SCHEDULERS if job in SCHEDULED_JOBS and not (large and job != "relight") \
+            else ("local",)
+        out += [(job, True, s, False) for s in scheds]
+        if large and job == "relight":
+            out += cold
+    return out if large else out + cold
+
+
 @register("scale")
 def bench_scale(cfg: BenchConfig, say) -> list[dict]:
     MiB = 1 << 20
@@ -260,46 +286,28 @@ def bench_scale(cfg: BenchConfig, say) -> list[dict]:
         N, H, W, C = write_space_rows(path, cfg)
         basis = N * H * W * C * 2
         case = f"{N} × {H * W / 1e6:.2f} MP half"
-        in_memory = basis <= IN_MEMORY_FRACTION * ram
         common = {"bench": "scale", "case": case, "storage": "half", "basis_mib": basis / MiB,
                   "file_mib": path.stat().st_size / MiB}
-
-        def run(job, lazy, budget, scheduler="local", cache="warm (just written or read)"):
-            say(f"  scale {job} {case} {'streamed' if lazy else 'in memory'} {scheduler}")
-            out = Path(d) / f"{job}_{int(lazy)}_{scheduler}.npy"
-            r = _child(path, job, lazy, f"{budget // MiB}M" if lazy else None, out, scheduler)
-            method = (f"{job} {'streamed' if lazy else 'in memory'}"
-                      + ("" if scheduler == "local" else f" on {scheduler}")
-                      + (" (cold)" if cache.startswith("cold") else ""))
-            rows.append(dict(common, method=method if job != "read" else
-                             "read, OpenImageIO alone (cold)",
-                             scheduler=scheduler if job != "read" else "-",
-                             seconds=r["seconds"], max_rel_error=None,
-                             peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
-                             budget_mib=budget / MiB if lazy else None, page_cache=cache))
-            return np.load(out)
-
-        jobs = QUICK_JOBS if cfg.quick else tuple(
-            j for j in JOBS if j != "daylight" or basis <= DAYLIGHT_MAX_BASIS)
-        for job in jobs:
+        refs: dict = {}
+        for job, lazy, sch, cold in plan(cfg, basis, basis <= IN_MEMORY_FRACTION * ram):
             budget = max(8 * MiB, basis // 4)
             if job == "fit":   # the target and its companions are held whatever the budget
                 budget += fit_memory(H, W, C) + 32 * MiB
-            ref = run(job, False, budget) if in_memory else None
-            first = len(rows)
-            scheds = ("local", "threads") if cfg.quick and job == "relight" else (
-                ("local",) if cfg.quick or job not in SCHEDULED_JOBS
-                or (basis > LARGE_BASIS and job != "relight") else SCHEDULERS)
-            for sch in scheds:
-                got = run(job, True, budget, sch)
-                ref = got if ref is None else ref
-                scale = float(np.max(np.abs(ref))) or 1.0
-                rows[-1]["max_rel_error"] = float(np.max(np.abs(got - ref))) / scale
-            if not in_memory:
-                rows[first]["max_rel_error"] = None   # the reference itself
-        if not cfg.quick:   # cold: the file's pages evicted before each job
-            for job in ("read", "relight"):
-                fell = evict(path)
-                run(job, job != "read", max(8 * MiB, basis // 4),
-                    cache=f"cold (evicted: Cached fell {fell / MiB:.0f} MiB)")
+            cache = "warm (just written or read)"
+            if cold:
+                cache = f"cold (evicted: Cached fell {evict(path) / MiB:.0f} MiB)"
+            method = ("read, OpenImageIO alone" if job == "read" else
+                      f"{job} {'streamed' if lazy else 'in memory'}"
+                      + ("" if sch == "local" else f" on {sch}")) + (" (cold)" if cold else "")
+            say(f"  scale {method} {case}")
+            out = Path(d) / f"{job}_{int(lazy)}_{sch}_{int(cold)}.npy"
+            r = _child(path, job, lazy, f"{budget // MiB}M" if lazy else None, out, sch)
+            got = np.load(out)
+            ref = refs.setdefault(job, got)   # the first run of a job: in memory, or local
+            err = None if got is ref else (float(np.max(np.abs(got - ref)))
+                                           / (float(np.max(np.abs(ref))) or 1.0))
+            rows.append(dict(common, method=method, scheduler=sch if job != "read" else "-",
+                             seconds=r["seconds"], max_rel_error=err,
+                             peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
+                             budget_mib=budget / MiB if lazy else None, page_cache=cache))
     return rows
