@@ -153,8 +153,8 @@ def use_scheduler(scheduler, *, timeout: float | None = None) -> Iterator[Schedu
     with contextlib.ExitStack() as stack:
         if hasattr(scheduler, "nthreads") and hasattr(scheduler, "submit"):   # a Client
             _dask()
-            sch = _from_client(scheduler, str(getattr(scheduler, "scheduler_info", lambda: {})()
-                                              .get("address", "client")))
+            comm = getattr(scheduler, "scheduler", None)
+            sch = _from_client(scheduler, str(getattr(comm, "address", None) or "client"))
         else:
             name = parse_scheduler(scheduler)
             _dask()
