@@ -196,7 +196,7 @@ def test_cli_relight_one_and_many_looks(tmp_path, cli, space_file, local_cluster
     from helpers import read_pixels
 
     look = tmp_path / "warm.json"
-    look.write_text('{"weights": {"key": 0.5, "rim": "3200K"}}')
+    look.write_text('{"weights": {"key": 0.5, "rim": {"kelvin": 3200}}}')
     cool = tmp_path / "cool.json"
     cool.write_text('{"weights": {"fill": [0.2, 0.4, 1.0]}}')
     for sched, tag in ((None, "local"), (local_cluster, "dask")):
@@ -241,7 +241,7 @@ def test_cli_daylight_frames(tmp_path, cli, sun_space, local_cluster):
 
     space, _ = sun_space
     args = ["2026-06-21T09:00:00+02:00", "2026-06-21T15:00:00+02:00", "2h", "--lat", "48.85",
-            "--lon", "2.35", "--frame-format", "exr", "--no-video"]
+            "--lon", "2.35", "--frame-format", "exr"]
     assert cli("daylight", space, "--frames", *args, "-o", tmp_path / "local").code == 0
     res = cli("daylight", space, "--frames", *args, "-o", tmp_path / "dask", "--scheduler",
               local_cluster)

@@ -14,7 +14,7 @@ from ..errors import InputError
 
 __all__ = ["UsageError", "Parser", "one_line", "finite_json", "emit", "json_default",
            "parse_sets", "parse_vector", "parse_cloudiness", "progress", "end_bar",
-           "option_namer", "error_line"]
+           "option_namer", "error_line", "add_scheduler"]
 
 
 class UsageError(InputError):
@@ -193,3 +193,14 @@ def progress(quiet: bool):
         print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=sys.stderr,
               flush=True)
     return report
+
+
+def add_scheduler(parser) -> None:
+    """The ``--scheduler`` option of the commands that stream a space (docs/cluster.md);
+    :func:`rendspace_photo.cli.main.main` runs the command inside
+    :func:`rendspace_photo.cluster.use_scheduler` of it."""
+    parser.add_argument("--scheduler", metavar="threads|processes|ADDRESS", default=None,
+                        help="run the streaming passes on Dask: its thread pool, local "
+                             "processes, or the dask.distributed scheduler at ADDRESS "
+                             "(tcp://host:8786; the space file at the same path on every "
+                             "worker); needs pip install 'rendspace_photo[cluster]'")

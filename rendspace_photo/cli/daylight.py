@@ -5,7 +5,7 @@ import math
 import sys
 
 from ..errors import InputError
-from .common import emit, parse_sets, parse_vector, parse_cloudiness
+from .common import add_scheduler, emit, parse_sets, parse_vector, parse_cloudiness
 
 __all__ = ["add_parser", "run"]
 
@@ -351,4 +351,5 @@ def add_parser(sub, parents) -> None:
                    help="mix in an artificial light")
     s.add_argument("--exposure", type=float, default=0.0, metavar="EV")
     s.add_argument("--force", action="store_true", help="replace an existing output")
+    add_scheduler(s)
     s.set_defaults(func=run)

@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 from ..errors import InputError, collect_warnings
-from .common import emit, one_line, finite_json, json_default, parse_cloudiness
+from .common import (add_scheduler, emit, finite_json, json_default, one_line,
+                     parse_cloudiness)
 
 __all__ = ["add_parser", "run"]
 
@@ -301,4 +302,5 @@ def add_parser(sub, parents) -> None:
                    "frame (default 1)")
     s.add_argument("--max-frames", type=int, metavar="M", help="video target: at most M frames")
     s.add_argument("--force", action="store_true", help="replace existing outputs")
+    add_scheduler(s)
     s.set_defaults(func=run)

@@ -1,7 +1,7 @@
 """The ``info`` command: lights, size, energy, rank and condition of a space."""
 from __future__ import annotations
 
-from .common import emit
+from .common import add_scheduler, emit
 
 __all__ = ["add_parser", "run"]
 
@@ -36,4 +36,5 @@ def add_parser(sub, parents) -> None:
     s = sub.add_parser("info", parents=parents, help="describe a rendering space",
                        description="Lights, size, bands, energy, dead and duplicate lights, rank.")
     s.add_argument("space", metavar="SPACE.exr")
+    add_scheduler(s)
     s.set_defaults(func=run)

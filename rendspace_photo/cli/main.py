@@ -56,6 +56,17 @@ def _check_option_values(argv) -> None:
             raise UsageError(f"option {opt} has no value ('--' is not one)")
 
 
+def _scheduler(args):
+    """The command's ``--scheduler`` in force (docs/cluster.md); no Dask import without it."""
+    if getattr(args, "scheduler", None) is None:
+        import contextlib
+
+        return contextlib.nullcontext()
+    from ..cluster import use_scheduler
+
+    return use_scheduler(args.scheduler)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``rendspace`` console script; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -77,7 +88,7 @@ def main(argv=None) -> int:
                               "--help')")
         from ..budget import memory_limit
 
-        with memory_limit(getattr(args, "memory", None)):
+        with memory_limit(getattr(args, "memory", None)), _scheduler(args):
             return int(args.func(args) or 0)
     except InputError as exc:
         if debug:

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from .common import emit, parse_sets
+from .common import add_scheduler, emit, parse_sets
 
 __all__ = ["add_parser", "run"]
 
@@ -125,4 +125,5 @@ def add_parser(sub, parents) -> None:
     s.add_argument("--display", default=None, choices=["srgb", "display-p3"],
                    help="display encoding of PNG/JPEG/TIFF output (default srgb)")
     s.add_argument("--force", action="store_true", help="replace an existing output")
+    add_scheduler(s)
     s.set_defaults(func=run)
