@@ -254,7 +254,8 @@ def plan(cfg: BenchConfig, basis: int, in_memory: bool) -> list[tuple]:
     Every job runs in memory (when ``in_memory``) and streamed on each scheduler, then a cold
     ``read`` and a cold streamed ``relight``. Above :data:`LARGE_BASIS` (every job a decode of
     gigabytes) the relight and its cold pair come first and run on every scheduler, ``info``
-    and ``fit`` run streamed and local only, and no daylight day.
+    and ``fit`` run streamed and local only, and no daylight day; above four times that, every
+    job runs locally only.
     """
     if cfg.quick:
         return [(j, lazy, s, False) for j in QUICK_JOBS for lazy, s in
@@ -267,7 +268,7 @@ def plan(cfg: BenchConfig, basis: int, in_memory: bool) -> list[tuple]:
         if in_memory and not (large and job != "relight"):
             out.append((job, False, "local", False))
         scheds = SCHEDULERS if job in SCHEDULED_JOBS and not (large and job != "relight") \
-            else ("local",)
+            and basis <= 4 * LARGE_BASIS else ("local",)
         out += [(job, True, s, False) for s in scheds]
         if large and job == "relight":
             out += cold
