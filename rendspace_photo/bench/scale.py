@@ -78,7 +78,7 @@ path, job, lazy, budget, sched, out = sys.argv[1], sys.argv[2], sys.argv[3] == "
 lc = None
 if sched == "cluster":
     from distributed import LocalCluster
-    lc = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None)
+    lc = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0")
     sched = lc.scheduler_address
 base = peak_rss()
 t0 = time.perf_counter()

@@ -12,15 +12,20 @@ Memory: the ``(H, W, M)`` float32 output plus one block (see :mod:`rendspace_pho
 
 On a Dask scheduler (:func:`rendspace_photo.cluster.use_scheduler`) each aligned row block is one
 task running the same per-block sum (:func:`block_sum`) and the output rows are written in
-order: bit for bit the local result (the blocks hold whole tiles, so every value is the same sum).
+order: bit for bit the local result when the blocks hold whole tiles or whole 96-value kernel
+blocks (every value is the same sum), which is every block of 32 rows or more of RGB, and
+smaller ones rounded to such a multiple where one fits; otherwise equal to rounding
+(≤ N·2⁻²⁴ relative).
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from ..blocks import block_rows, is_lazy, row_blocks, row_bytes
 from ..budget import current_budget, require
-from .kernel import tile_activity, tile_layout, weighted_sum
+from .kernel import _BLOCK, tile_activity, tile_layout, weighted_sum
 from .small import numpy_weighted_sum
 
 __all__ = ["streamed_sum", "relight_memory", "block_sum"]
@@ -40,6 +45,15 @@ def block_sum(block, weights, skip_empty_tiles: bool = True, small: bool = False
         return numpy_weighted_sum(block, weights)
     act = tile_activity(block) if skip_empty_tiles else None
     return weighted_sum(block, weights, activity=act)
+
+
+def _whole_simd_rows(rows: int, row_values: int) -> int:
+    """``rows`` rounded down to whole 96-value kernel blocks per row block, when at least one
+    such step fits: the kernel sums a block's tail apart from its whole 96-value blocks (another
+    rounding), so blocks of whole 96-value blocks give the in-memory values bit for bit even when
+    they cannot hold whole tiles (measured: 2828 px, 24 or 32 rows equal, 28 rows 1.3e-7)."""
+    step = _BLOCK // math.gcd(int(row_values), _BLOCK)
+    return rows // step * step if rows >= step else rows
 
 
 def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int | None = None,
@@ -89,7 +103,7 @@ def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int |
         from ..cluster import map_blocks, task_rows
 
         tile, _ = tile_layout(C, 1)
-        rows = task_rows(basis, avail, lights=live, align_values=tile)
+        rows = _whole_simd_rows(task_rows(basis, avail, lights=live, align_values=tile), Wd * C)
         for y0, y1, part in map_blocks(basis, rows, block_sum, Wt[live], skip_empty_tiles,
                                        small, lights=live):
             out[y0:y1] = part
