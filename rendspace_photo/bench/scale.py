@@ -15,7 +15,8 @@ fit_memory`: target, fitted image, pixel weights — 60 bytes a pixel) and 32 Mi
 
 The space file is written row block by row block (:func:`write_space_rows`: the basis is never
 held, so the issue's 24 MP and 64-light sizes can be built directly in the store), without a
-stored Gram matrix (a fit runs its Gram pass). The in-memory rows are run only while the half
+stored Gram matrix (a fit runs its Gram pass), in a temporary folder of ``RENDSPACE_BENCH_DIR``
+(default the system's temporary folder). The in-memory rows are run only while the half
 basis fits :data:`IN_MEMORY_FRACTION` of RAM (reading it whole holds it twice).
 
 ``scheduler``: the streamed ``info``, ``relight`` and ``fit`` also run on Dask
