@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, row_blocks, row_bytes, value_chunks
+from ..blocks import (block_rows, block_share, is_lazy, read_overhead, row_blocks, row_bytes,
+                      value_chunks)
 from ..budget import require
 from ..cluster import current_scheduler, scheduled
 from ..errors import InputError, param
@@ -111,7 +112,7 @@ def day_frames(space, W, *, budget_bytes: int = FRAME_BUDGET_BYTES) -> Iterator[
     shape = tuple(basis.shape[1:])
     H, Wd, C = shape
     L = H * Wd * C
-    block = row_bytes(basis) if is_lazy(basis) else 0
+    block = row_bytes(basis) + read_overhead(basis) if is_lazy(basis) else 0
     avail = require(f"daylight frames of {N} lights × {Wd}×{H} px", 4 * L,
                     block + N * _MIN_CHUNK * 4, advice="fewer lights", held_name="one frame")
     # values per chunk: every output value is one dot product over the lights whatever the
@@ -457,7 +458,7 @@ def _write_frames(space, W, out, names, *, frame_format, fps, video, display, fo
     with ThreadPoolExecutor(max_workers=threads) as pool, \
             ThreadPoolExecutor(max_workers=1) as vpool:
         vid = (run(vpool, write_video, out / VIDEO_NAME, from_queue(), fps=fps, size=(Wd, H),
-                   force=force) if video else None)
+                   display=display, force=force) if video else None)
         try:
             for i, frame in enumerate(day_frames(space, W, budget_bytes=budget_bytes)):
                 codes = None
@@ -516,8 +517,9 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
     T, N = W.shape
     L = int(np.prod(shape))
     frame = 4 * L
-    share = max(1, (avail - frame) // 2)         # half for the block, half for its products
-    rows, _ = block_rows(basis, share)
+    # the reader's fixed overhead, then half of the rest for the block, half for its products
+    share = max(1, (avail - frame - read_overhead(basis)) // 2)
+    rows, _ = block_rows(basis, block_share(basis, avail - frame, 0.5))
     cv = int(max(_MIN_CHUNK, min(_CHUNK_VALUES, share // (4 * (T + N)))))
     with tempfile.TemporaryFile(prefix="rendspace-frames-") as spool:
         fd = spool.fileno()
@@ -532,6 +534,6 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
             del blk, flat
         for t in range(T):
             out = np.empty(L, np.float32)
-            if os.preadv(fd, [memoryview(out).cast("B")], 4 * t * L) != frame:
+            if os.preadv(fd, [out.data.cast("B")], 4 * t * L) != frame:
                 raise OSError("the temporary frame file was cut short")
             yield out.reshape(shape)

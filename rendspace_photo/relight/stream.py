@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, row_blocks, row_bytes
+from ..blocks import block_rows, is_lazy, read_overhead, row_blocks, row_bytes
 from ..budget import current_budget, require
 from .kernel import _BLOCK, tile_activity, tile_layout, weighted_sum
 from .small import numpy_weighted_sum
@@ -32,9 +32,10 @@ __all__ = ["streamed_sum", "relight_memory", "block_sum"]
 
 
 def relight_memory(basis, n_outputs: int, lights=None) -> tuple[int, int]:
-    """(bytes held — the output —, bytes of a one-row block) of a streamed relight."""
+    """(bytes held — the output —, bytes of the smallest block read: one row and the
+    reader's fixed overhead) of a streamed relight."""
     _, H, W, _ = basis.shape
-    return H * W * int(n_outputs) * 4, row_bytes(basis, lights)
+    return H * W * int(n_outputs) * 4, row_bytes(basis, lights) + read_overhead(basis, lights)
 
 
 def block_sum(block, weights, skip_empty_tiles: bool = True, small: bool = False) -> np.ndarray:

@@ -194,11 +194,12 @@ def test_options_reach_the_fit(work, cli, target):
     assert obj["pixels_used"] <= H * (W - 10)
     ref = fit(space, timg, mode="rgb", nonneg=True, bounds=(-1, 1.2), ridge=0.01,
               robust="huber", mask=mask / 255.0)
-    # The robust fit stops when an iteration changes the weights by less than 1e-6 (relative);
-    # the CLI reads the space lazily, in blocks, so rounding-level differences in its sums can
-    # end the iterations one step apart (seen once in a fresh clone: 2.5e-8): 10 × that tolerance.
+    # The same sums in the same order: the residual that drives the Huber weights is a float64
+    # pass in fixed chunks (normal.residual_pass), not the relight kernel's float32 image, whose
+    # last bit depended on where the blocks of a lazy read fell (a robust fit once ended 2.5e-8
+    # apart); what remains is the JSON round trip of the weights (repr: exact) and BLAS.
     np.testing.assert_allclose(matrices_of(obj["weights"], space.names), ref.matrices,
-                               rtol=1e-5, atol=1e-12)
+                               rtol=1e-9, atol=1e-12)
 
 
 def test_nonfinite_target_pixels_warn_and_are_counted(work, cli, target):
@@ -336,12 +337,18 @@ def _case(kind, d, sp_path, tpath, rng):
             return argv + ["--frame-step", "0"], "--frame-step must be ≥ 1", first
         if kind == "video_max_frames_zero":
             return argv + ["--max-frames", "0"], "--max-frames must be ≥ 1", first
+        if kind == "video_response_unknown":
+            return argv + ["--response", "bt2100"], "is not one of srgb", first
+        if kind == "video_response_missing_curve":
+            return argv + ["--response", str(d / "nocurve.json")], "does not exist", first
         if kind == "video_output_exists":
             (odir / "frame_000002.fit.json").write_text("keep me\n")
             return argv, "exists", first
         raise AssertionError(kind)
     if kind == "frame_step_on_an_image":
         return base + ["--frame-step", "2"], "take a video target", out
+    if kind == "response_on_an_image":
+        return base + ["--response", "srgb"], "--response takes a video target", out
     if kind == "target_all_nan":
         nan = write_exr(d / "nan.exr", np.full((H, W, 3), np.nan))
         return [sp_path, nan, "-o", out], "selects no pixel", out
@@ -458,7 +465,8 @@ CASES = ["target_size", "target_bands", "target_missing", "target_not_an_image",
          "dir_output_exists", "target_raw_truncated", "target_raw_size", "video_corrupt",
          "video_empty", "video_size", "video_output_not_a_directory", "video_missing",
          "video_with_image_option", "video_step_zero", "video_max_frames_zero",
-         "video_output_exists", "frame_step_on_an_image"]
+         "video_output_exists", "frame_step_on_an_image", "video_response_unknown",
+         "video_response_missing_curve", "response_on_an_image"]
 
 
 @pytest.mark.parametrize("kind", CASES)
