@@ -81,20 +81,20 @@ def test_relight_is_bit_for_bit(space_file, local_cluster):
 
 def test_relight_in_small_blocks_of_an_odd_width_is_bit_for_bit(tmp_path, local_cluster):
     """236 px (708 values a row, not a multiple of the kernel's 96-value block) and a budget
-    that leaves a task 12 rows: rounded to 8, whole 96-value blocks, the in-memory kernel's
-    values (12-row blocks differ by rounding)."""
+    that leaves a task 30 rows: rounded to 24, whole 96-value blocks, the in-memory kernel's
+    values (30-row blocks differ by rounding)."""
     from rendspace_photo.relight import resolve_for
     from rendspace_photo.relight.kernel import weighted_sum
 
     rng = np.random.default_rng(4)
     path = tmp_path / "odd.exr"
-    save_space(RenderingSpace(rng.uniform(0.1, 1.0, (8, 300, 236, 3)).astype(np.float32),
+    save_space(RenderingSpace(rng.uniform(0.1, 1.0, (8, 400, 236, 3)).astype(np.float32),
                               [f"l{i}" for i in range(8)]), path)
     w = {f"l{i}": float(x) for i, x in enumerate(rng.uniform(0.2, 1.5, 8))}
     whole = load_space(path, lazy=False)
     local = weighted_sum(whole.images, resolve_for(whole, w))   # one call, the whole image
     lz = load_space(path)
-    with memory_limit("2M"):    # below twice the half basis: the kernel, not the numpy path
+    with memory_limit("8M"):    # below twice the half basis: the kernel, not the numpy path
         remote = relight(lz, w, scheduler=local_cluster)
     assert np.array_equal(remote, local)
 
