@@ -6,7 +6,8 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .common import emit, one_line, finite_json, json_default, parse_cloudiness
+from .common import (add_scheduler, emit, finite_json, json_default, one_line,
+                     parse_cloudiness)
 
 __all__ = ["add_parser", "run"]
 
@@ -294,4 +295,5 @@ def add_parser(sub, parents) -> None:
                    "rec709 (scene light), linear, gamma:G or a response-curve FILE.json instead "
                    "of the BT.1886 EOTF (gamma 2.4)")
     s.add_argument("--force", action="store_true", help="replace existing outputs")
+    add_scheduler(s)
     s.set_defaults(func=run)

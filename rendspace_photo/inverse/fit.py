@@ -20,6 +20,7 @@ import numpy as np
 
 from ..blocks import read_overhead, row_bytes
 from ..budget import require
+from ..cluster import scheduled
 from ..errors import InputError, ShapeError
 from .cache import stored_gram
 from .normal import (MODES, NUMPY_VALUES, Problem, chunk_pixels, gram_pass, qr_pass,
@@ -540,6 +541,7 @@ def _fit_job(space, job: _Job, *, gram=None) -> FitResult:
     return _report(space, job, fitted, robust_info)
 
 
+@scheduled
 def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=None,
         ridge: float = 0.0, mask=None, robust: str | None = None, max_iter: int = 20,
         tol: float = 1e-6, leave_out: Sequence[str] = ()) -> FitResult:
@@ -579,6 +581,11 @@ def fit(space, target, *, mode: str = "scalar", nonneg: bool = False, bounds=Non
         Lights to leave out of the basis (leave-one-out evaluation: how well do the others
         explain a target?). They get weight 0 in the result's look; memory: a copy of the
         other lights' images for the duration of the fit.
+    scheduler : str or distributed.Client, optional
+        Run the Gram pass, the right-hand sides and the fitted image on Dask (``'threads'``,
+        ``'processes'``, a scheduler address: :func:`rendspace_photo.cluster.use_scheduler`;
+        default the one in force, else local). The compressed problems equal the local ones to
+        float64 rounding (the blocks' sums are added in a tree).
 
     Returns
     -------
