@@ -771,3 +771,29 @@ def test_version(cli, capsys):
     with pytest.raises(SystemExit) as exc:
         cli("--version")
     assert exc.value.code == 0
+
+
+def test_progress_line_is_per_run_and_ends_before_other_messages():
+    """The progress line belongs to one run (no module state): drawn only on a terminal, ended
+    by :meth:`ProgressLine.end` so an error line starts on its own line, and closed by the last
+    step itself."""
+    import io
+
+    from rendspace_photo.cli.common import ProgressLine
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    assert ProgressLine(io.StringIO()).reporter(False) is None      # a pipe or a log: none
+    a, b = ProgressLine(Tty()), ProgressLine(Tty())
+    assert a.reporter(True) is None                                 # --json: none
+    step = a.reporter(False)
+    step(1, 3, "key")
+    assert a.open and not b.open                                    # one run's state only
+    a.end()
+    assert not a.open and a.stream.getvalue().endswith("\n")
+    step(3, 3, "fill")                                              # the last step ends it
+    assert not a.open and a.stream.getvalue().endswith("\n")
+    a.end()
+    assert a.stream.getvalue().count("\n") == 2                     # no empty line added

@@ -13,7 +13,7 @@ import sys
 from ..errors import InputError
 
 __all__ = ["UsageError", "Parser", "one_line", "finite_json", "emit", "json_default",
-           "parse_sets", "parse_vector", "parse_cloudiness", "progress", "end_bar",
+           "parse_sets", "parse_vector", "parse_cloudiness", "ProgressLine",
            "option_namer", "error_line"]
 
 
@@ -164,32 +164,42 @@ def parse_cloudiness(text, *, allow_fit=False):
 
 
 
-_BAR = {"open": False}   # a progress bar line is on the terminal, not yet ended
+class ProgressLine:
+    """One progress line on stderr, redrawn in place, owned by one run of :func:`main`.
 
+    Only on a terminal: on a pipe or a log, a failure must leave stderr one 'error: …' line, so
+    :meth:`reporter` gives None there. :func:`main` makes one per command line (``args.progress``)
+    and ends it before an error line, so the message starts on a line of its own.
 
-def end_bar() -> None:
-    """End an open progress line, so the next message starts on a line of its own."""
-    if _BAR["open"]:
-        print(file=sys.stderr)
-        _BAR["open"] = False
-
-
-def progress(quiet: bool):
-    """A ``report(i, n, name)`` callback drawing one progress line on stderr, or None.
-
-    Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
+    Parameters
+    ----------
+    stream : file, optional
+        Where the line is drawn (default ``sys.stderr`` at construction).
     """
-    # Only on a terminal: on a pipe or log, a failure must leave stderr one 'error: …' line.
-    if quiet or not sys.stderr.isatty():
-        return None
 
-    def report(i, n, name):
-        # One line redrawn in place; the last call ends it, so later messages start clean.
-        _BAR["open"] = i < n
-        width = 24
-        done = width * i // max(n, 1)
-        bar = "#" * done + "." * (width - done)
-        end = "\n" if i >= n else ""
-        print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=sys.stderr,
-              flush=True)
-    return report
+    def __init__(self, stream=None):
+        self.stream = sys.stderr if stream is None else stream
+        self.open = False       # a line is drawn and not yet ended
+
+    def reporter(self, quiet: bool):
+        """A ``report(i, n, name)`` callback for the library's ``progress=``, or None when
+        ``quiet`` or not on a terminal."""
+        if quiet or not self.stream.isatty():
+            return None
+
+        def report(i, n, name):
+            # One line redrawn in place; the last call ends it, so later messages start clean.
+            self.open = i < n
+            width = 24
+            done = width * i // max(n, 1)
+            bar = "#" * done + "." * (width - done)
+            end = "\n" if i >= n else ""
+            print(f"\r[{bar}] {i}/{n} {name}"[:120].ljust(60), end=end, file=self.stream,
+                  flush=True)
+        return report
+
+    def end(self) -> None:
+        """End an open line, so the next message starts on a line of its own."""
+        if self.open:
+            print(file=self.stream)
+            self.open = False

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError, collect_warnings
-from .common import emit, one_line, parse_vector, progress, UsageError
+from .common import emit, one_line, parse_vector, UsageError
 
 __all__ = ["add_parser", "run"]
 
@@ -122,7 +122,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     with collect_warnings() as warned:
         space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite,
-                               progress=progress(args.json or len(inputs) < 2))
+                               progress=args.progress.reporter(args.json or len(inputs) < 2))
         t = time.perf_counter()
         rep = save_space(space, args.output, storage="float" if args.float else "half",
                          force=args.force)

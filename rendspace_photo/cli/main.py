@@ -13,7 +13,7 @@ import sys
 from ..errors import InputError, RendspaceError
 from . import (bench, compress, daylight, demo, fit, info, ingest, mix, plan, relight, sheet,
                sun, warmup)
-from .common import Parser, UsageError, end_bar, error_line, one_line, option_namer
+from .common import Parser, ProgressLine, UsageError, error_line, one_line, option_namer
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
@@ -64,7 +64,10 @@ def main(argv=None) -> int:
     debug = "--debug" in argv
     import warnings
 
-    def _show(message, category, filename, lineno, file=None, line=None):
+    line = ProgressLine()       # this run's progress line: ended before any error line
+
+    def _show(message, category, filename, lineno, file=None, line_=None):
+        line.end()
         print(f"warning: {one_line(message)}", file=sys.stderr)
 
     warnings.showwarning = _show
@@ -73,6 +76,7 @@ def main(argv=None) -> int:
     try:
         _check_option_values(argv)
         args = parser.parse_args(argv)
+        args.progress = line
         if not getattr(args, "command", None):
             raise UsageError("a command is required: ingest, info, relight, sheet, mix, fit, "
                               "sun, plan, daylight, demo, bench, warmup or compress (see "
@@ -84,7 +88,7 @@ def main(argv=None) -> int:
     except InputError as exc:
         if debug:
             raise
-        end_bar()
+        line.end()
         option = option_namer(parser, getattr(args, "command", None))
         print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 2
@@ -99,21 +103,21 @@ def main(argv=None) -> int:
     except OSError as exc:
         if debug:
             raise
-        end_bar()
+        line.end()
         print(f"error: {one_line(exc)}", file=sys.stderr)
         # a path longer than the file system takes is the user's input, found while validating
         return 2 if exc.errno == errno.ENAMETOOLONG else 1
     except (RendspaceError, MemoryError) as exc:
         if debug:
             raise
-        end_bar()
+        line.end()
         option = option_namer(parser, getattr(args, "command", None))
         print(f"error: {error_line(exc, option)}", file=sys.stderr)
         return 1
     except Exception as exc:  # a bug: say so in one line, the traceback is behind --debug
         if debug:
             raise
-        end_bar()
+        line.end()
         print(f"error: internal error ({type(exc).__name__}: {one_line(exc)}); rerun with "
               "--debug", file=sys.stderr)
         return 1

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .common import emit, progress
+from .common import emit
 
 __all__ = ["add_parser", "run"]
 
@@ -20,7 +20,7 @@ def run(args) -> int:
     plan = plan_captures(site, args.date, until=args.until, zone=zone, order=args.order,
                          count=args.count, min_altitude=args.min_altitude,
                          step_minutes=args.step, sky=args.sky, method=args.method,
-                         noise=args.noise, progress=progress(args.json))
+                         noise=args.noise, progress=args.progress.reporter(args.json))
     rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
     for w in plan.warnings:
         print(f"warning: {w}", file=sys.stderr)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InputError
-from .common import emit, end_bar, progress
+from .common import emit
 
 __all__ = ["add_parser", "run"]
 
@@ -25,8 +25,8 @@ def run(args) -> int:
     looks = [(Path(p).stem, load_look(p)) for p in args.look or ()]
     space = load_space(args.space)
     sheet, info = space_sheet(space, looks, tile_width=args.tile_width, exposure=args.exposure,
-                              columns=args.columns, progress=progress(args.json))
-    end_bar()
+                              columns=args.columns, progress=args.progress.reporter(args.json))
+    args.progress.end()
     rep = write_image(out, sheet, colour_space=space.colour_space, display=args.display,
                       force=args.force, metadata={"rendspace/source": str(args.space)})
     rep.update(info, space=str(args.space),
