@@ -71,11 +71,7 @@ def run(args) -> int:
     dw = daylight_weights(space, s, sky=args.sky, order=args.order, basis=args.basis,
                           cloudiness=cloudiness, method=method, degree=args.degree,
                           sun_irradiance=args.sun_irradiance, noise=args.noise)
-    sets = parse_sets(args.set)
-    steered = [k for k in sets if k in dw.weights]
-    if steered:
-        raise InputError(f"{', '.join(steered)}: sun captures are steered, --set takes the "
-                         "artificial lights")
+    sets = _other_lights(args.set, dw.weights, "sun captures are steered")
     weights = {**dw.weights, **sets}
     only = list(weights)
     for w in dw.warnings:
