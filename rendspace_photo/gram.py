@@ -23,11 +23,12 @@ import base64
 
 import numpy as np
 
-__all__ = ["gram_matrix", "gram_matches", "cross_gram", "band_energy", "grams_from_cross",
-           "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
+__all__ = ["gram_matrix", "gram_matches", "cross_gram", "CrossGramSum", "band_energy",
+           "grams_from_cross", "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
            "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
 
-#: Largest ``N·C`` whose cross Gram is stored in the header (192² float64 ≈ 300 kB).
+#: Largest ``N·C`` whose cross Gram was stored in the JSON header by format-1 files written
+#: before the Gram part (``rendspace/gram``, any size) existed; kept for old imports.
 MAX_STORED_UNKNOWNS = 192
 #: Singular values of a scaled design below this fraction of the largest are treated as zero
 #: (``fit`` and ``info`` use at least the basis storage's machine epsilon: 2⁻²³ float32,
@@ -91,6 +92,51 @@ def cross_gram(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
         A = X.transpose(1, 0, 2).reshape(-1, N * C)              # column n·C + c
         F += A.T @ A
     return F
+
+
+class CrossGramSum:
+    """``F`` accumulated from consecutive rows of pixels, as a file writer produces them.
+
+    :meth:`add` takes pixel-major rows ``(p, k)`` (column ``n·C + c``: the EXR's interleaved
+    order, so no transpose is needed) in any block size; the sum runs over fixed chunks of
+    :data:`CHUNK_PIXELS` pixels whatever the blocks, so the result does not depend on how the
+    rows were cut (nor on the memory budget). float64 throughout; memory: ``k²`` float64 plus
+    one chunk.
+    """
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.F = np.zeros((self.k, self.k))
+        self._pending: list[np.ndarray] = []
+        self._have = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        """Add ``rows`` ``(p, k)`` (any float dtype) to the sum."""
+        rows = rows.reshape(-1, self.k)
+        while rows.shape[0]:
+            take = min(CHUNK_PIXELS - self._have, rows.shape[0])
+            if self._have == 0 and take == CHUNK_PIXELS:
+                self._chunk(rows[:take])
+            else:
+                self._pending.append(np.array(rows[:take], np.float64))
+                self._have += take
+                if self._have == CHUNK_PIXELS:
+                    self._flush()
+            rows = rows[take:]
+
+    def _chunk(self, A) -> None:
+        A = np.asarray(A, np.float64)
+        self.F += A.T @ A
+
+    def _flush(self) -> None:
+        if self._pending:
+            self._chunk(np.concatenate(self._pending))
+        self._pending, self._have = [], 0
+
+    def result(self) -> np.ndarray:
+        """``F`` ``(k, k)`` float64 of every row added."""
+        self._flush()
+        return self.F
 
 
 def grams_from_cross(F: np.ndarray, C: int) -> dict:

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import InputError, NonFiniteError, ShapeError
 
-__all__ = ["MergeReport", "merge_bracket", "ALL_CLIPPED_FRACTION"]
+__all__ = ["MergeReport", "merge_bracket", "flicker_gains", "ALL_CLIPPED_FRACTION"]
 
 #: A bracket is refused when more than this fraction of its pixels is clipped in every frame.
 ALL_CLIPPED_FRACTION = 0.999
@@ -204,3 +204,25 @@ def merge_bracket(frames: Sequence, levels: Sequence, exposures, *, clip_level: 
                          clip_level=float(clip_level), black_level=float(black_level),
                          shoulder=float(shoulder))
     return merged, report
+
+
+def flicker_gains(frames, levels, *, lo=0.05, hi=0.9) -> list[float]:
+    """Flicker gains of the frames of a bracket.
+
+    The gain of each frame against the best-exposed one is the median ratio on pixels well
+    exposed in both; which frame got its nominal exposure is unknowable, so the gains are
+    divided by their median (one frame off is corrected, the bracket's scale kept).
+    """
+    counts = [np.count_nonzero((lv > lo) & (lv < hi)) for lv in levels]
+    ref = int(np.argmax(counts))
+    gains = []
+    for i, (f, lv) in enumerate(zip(frames, levels)):
+        if i == ref:
+            gains.append(1.0)
+            continue
+        ok = (lv > lo) & (lv < hi) & (levels[ref] > lo) & (levels[ref] < hi)
+        a, b = f[ok].mean(axis=-1), frames[ref][ok].mean(axis=-1)
+        good = a > 0
+        gains.append(float(np.median(b[good] / a[good])) if np.count_nonzero(good) > 100 else 1.0)
+    mid = float(np.median(gains))
+    return [g / mid for g in gains]

@@ -1,331 +1,70 @@
-"""Captures → a rendering space: decode → normalise → merge → align → subtract → stack.
+"""Captures → a rendering space, in passes: plan → decode → align → normalise → write.
 
 Every frame is brought to the same linear, scene-referred units and registered to the same
-pixels, because the paper's linear algebra holds only then:
+pixels, because the paper's linear algebra holds only then. One function per stage:
 
-1. **decode** — RAW through rawpy with one set of white-balance multipliers for the whole space
-   (:mod:`.raw`); 8/16-bit files through the camera response (:mod:`.response`: a recovered or
-   given curve, else the sRGB EOTF); linear EXR/TIFF as they are; the light groups of
-   renderer EXRs (every part; :mod:`.layers`, :mod:`.passes`) as one light each, EXR frames
-   placed on their display window, their ``chromaticities`` converted to the working space;
-2. **normalise** exposure — ``signal · E_ref / E`` with ``E = t·ISO/100/N²`` from EXIF or the
-   manifest (:mod:`.metadata`); ``E_ref`` is the reference light's exposure, so 1.0 is the
-   sensor's full scale at that exposure;
-3. **merge** brackets (several files of one light) in the linear domain, excluding clipped and
-   near-black pixels (:mod:`.merge`), optionally correcting aperture flicker first;
-4. **align** every light to the reference light on lighting-robust images (:mod:`.align`); only
-   a frame whose motion is significant (beyond its uncertainty, and the threshold) is
-   resampled, and ECC's failures fall back to phase correlation with a warning;
-5. **subtract** the ambient frame from every light frame (``role = "ambient"``), keeping small
-   negative noise and reporting it;
-6. stack into a :class:`~rendspace_photo.space.RenderingSpace` whose provenance records all of it.
+1. **plan** (:func:`.prepare.prepare`) — metadata and exposures of every file, colour space,
+   one white balance, the camera response, EXR layers and canvas, sun directions: every
+   policy check before a pixel is decoded;
+2. **decode** (:func:`decode`, pass 1) — each light's files decoded (:mod:`.frames`: RAW through
+   LibRaw, 8/16-bit through the response, linear EXR/TIFF and renderer layers as read),
+   exposure-normalised (``signal · E_ref / E``, ``E = t·ISO/100/N²``, :mod:`.metadata`: 1.0 is
+   the sensor's full scale at the reference exposure) and, for a bracket, merged in the linear
+   domain (:mod:`.merge`); each finished light goes to a :class:`~.spool.FrameSpool` (memory,
+   or a scratch file when the set exceeds the memory budget);
+3. **align** (:func:`align`, pass 2) — every light to the reference light on lighting-robust
+   images (:mod:`.align`), the reference and one moving frame at a time; only a frame whose
+   motion is significant is resampled, in the spool;
+4. **normalise** (:func:`subtract_ambient`, in pass 3) — the ambient frame subtracted from every
+   light frame, row block by row block, keeping small negative noise and reporting it;
+5. **write** (pass 3) — the row blocks of all lights stacked in memory (:func:`ingest`) or
+   written straight to the space file with its Gram matrix (:func:`ingest_to_file`,
+   :class:`~rendspace_photo.io.writer.SpaceWriter`): peak memory is a few frames plus one block,
+   whatever the number of lights (docs/memory.md).
+
+Both functions run the same passes on the same values, so the file :func:`ingest_to_file`
+writes under any budget holds exactly what :func:`ingest` followed by ``save_space`` writes.
 """
 from __future__ import annotations
 
-import dataclasses
-import re
 import time
 from collections.abc import Sequence
-from datetime import datetime
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..directions import unit_vectors
-from ..errors import InputError, ShapeError, param
-from ..errors import warn
+from ..errors import InputError, ShapeError, warn
 from ..space import LightInfo, RenderingSpace
-from ..io.images import read_codes
-from .frames import RawPrefetch, decode_frame, is_display
+from .args import light_name_of, parse_light_args, plan_from_args
+from .frames import RawPrefetch, decode_frame
 from .manifest import IngestPlan, LightPlan
-from .metadata import capture_time, read_metadata, resolve_exposures
-from .raw import is_raw, libraw_messages, raw_metadata, raw_white_balance
-from .transfer import Transfer, parse_response
+from .prepare import Prepared, exr_left_out, prepare
+from .raw import libraw_messages
+from .spool import FrameSpool
+from .transfer import Transfer
 
-if TYPE_CHECKING:                        # layers is imported where EXRs are read
-    from .layers import LayerRef
+__all__ = ["ingest", "ingest_to_file", "ingest_files", "decode", "align", "subtract_ambient",
+           "parse_light_args", "plan_from_args", "light_name_of", "STAGES", "FRAMES_HELD"]
 
-__all__ = ["ingest", "ingest_files", "parse_light_args", "plan_from_args", "light_name_of",
-           "STAGES"]
-
-_NAME_ARG = re.compile(r"^([^=/\\]+)=(.+)$")
-#: The timed stages of an ingest, in order (``report["seconds"]``).
-STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stack")
-
-
-def parse_light_args(args: Sequence[str]) -> list[tuple[str, str]]:
-    """``[NAME=]FILE`` arguments → ``(name, path)`` pairs; a plain path is named by its stem
-    (made valid by :func:`light_name_of`).
-
-    An argument that names an existing file is a plain path even if it contains ``=``.
-    """
-    out = []
-    for a in args:
-        m = _NAME_ARG.match(a)
-        if m and not Path(a).exists():
-            out.append((m.group(1), m.group(2)))
-        else:
-            out.append((light_name_of(Path(a).stem), a))
-    return out
+#: The timed stages of an ingest, in order (``report["seconds"]``): ``stack`` is the in-memory
+#: result's pass 3, ``write`` the file's.
+STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stack", "write")
+#: Frames (``H·W·C`` float32 each) an ingest holds besides its row blocks, by pass: decoding
+#: (the frame, its clip level and LibRaw's 16-bit output) and alignment (the reference, the
+#: moving frame, its lighting-robust images and pyramids, the warped copy and its mask) —
+#: measured with tracemalloc in tests/ingest/test_stream.py.
+FRAMES_HELD = {"decode": 3, "align": 6}
 
 
-def plan_from_args(args: Sequence[str], *, ambient: Sequence[str] = (), suns=None,
-                   layers: Sequence[str] = (), exclude_layers: Sequence[str] = (),
-                   **options) -> IngestPlan:
-    """An :class:`IngestPlan` from CLI-style ``[NAME=]FILE`` arguments.
+@dataclass
+class Decoded:
+    """The result of pass 1: the frames (in plan order) and their reports."""
 
-    Files given the same explicit ``NAME=`` form one bracket; plain paths with the same stem are
-    an error (a bracket must be named); a stem with dots gives a name with ``_`` for them. A
-    multi-layer EXR given as a plain path becomes one light per light layer (``NAME=`` prefixes
-    the layer names as ``NAME-layer``); ``layers``/``exclude_layers`` are globs that choose them
-    (:func:`rendspace_photo.ingest.layers.light_layers`).
-    """
-    from .layers import is_exr, light_layers
-
-    lights: dict[str, LightPlan] = {}
-    order: list[str] = []
-    stems: set[str] = set()
-    notes: list[str] = []
-    derived: dict[str, str] = {}
-    layers, exclude_layers = tuple(layers), tuple(exclude_layers)
-    for a in args:
-        m = _NAME_ARG.match(a)
-        prefix, path = (m.group(1), m.group(2)) if m and not Path(a).exists() else (None, a)
-        named = prefix is not None                  # NAME=FILE (not a file with '=' in its name)
-        found = {}
-        if Path(path).is_file() and is_exr(path):
-            found = light_layers(path, layers=layers, exclude_layers=exclude_layers)
-        if found:
-            for lname, ref in found.items():
-                full = f"{prefix}-{lname}" if named else lname
-                if full in lights:
-                    raise InputError(f"duplicate light name(s) {full}: layers of two files clash; "
-                                     "name the files (A=FILE B=FILE) to prefix their layers "
-                                     "(A-Key, B-Key)")
-                lights[full] = LightPlan(name=full, files=[Path(path)], layer=ref)
-                order.append(full)
-            continue
-        name = prefix if prefix is not None else light_name_of(Path(a).stem)
-        if not named and name != Path(a).stem:
-            derived[name] = Path(a).stem
-            notes.append(f"light {name!r} named from the file stem {Path(a).stem!r} (light "
-                         "names hold no '.', ',' or '='; name it with NAME=FILE)")
-        if name in lights:
-            if not named or name in stems:
-                raise InputError(f"duplicate light name(s) {name}: name files with NAME=FILE "
-                                 "(the same NAME= on several files makes them one bracket)")
-            if lights[name].layer is not None:
-                raise InputError(f"duplicate light name(s) {name}: a layer cannot be bracketed")
-            lights[name].files.append(Path(path))
-            lights[name].exposures.append(None)
-        else:
-            if not named:
-                stems.add(name)
-            lights[name] = LightPlan(name=name, files=[Path(path)])
-            order.append(name)
-    suns = dict(suns or {})
-    for flag, given in ((param("ambient"), list(ambient)), (param("suns"), list(suns))):
-        unknown = [a for a in given if a not in lights]
-        if unknown:
-            raise InputError(f"{flag} names unknown light(s) {', '.join(unknown)}; lights: "
-                             f"{', '.join(order)}")
-    both = sorted(set(ambient) & set(suns))
-    if both:
-        raise InputError(f"{', '.join(both)}: a frame is ambient or a sun capture, not both")
-    for n in ambient:
-        lights[n].role = "ambient"
-    for n, d in suns.items():
-        lights[n].role = "sun"
-        lights[n].sun = {"direction": tuple(d)}
-    plan = IngestPlan(lights=[lights[n] for n in order], layers=layers,
-                      exclude_layers=exclude_layers, notes=notes, **options)
-    plan.derived_names = derived
-    return plan
-
-
-def light_name_of(stem: str) -> str:
-    """A valid light name from a file stem: ``.`` (the EXR layer separator), ``,`` and ``=``
-    (the command line's separators) and control characters become ``_``; ``cat.0`` → ``cat_0``,
-    ``render.0001`` → ``render_0001``."""
-    import unicodedata
-
-    out = "".join("_" if ch in ".,=" or unicodedata.category(ch).startswith("C") else ch
-                  for ch in stem).strip()
-    return out or "_"
-
-
-# --- frames -----------------------------------------------------------------------------------
-# --- stages -----------------------------------------------------------------------------------
-def _metadata(plan: IngestPlan) -> tuple[dict, dict]:
-    """Per-file metadata and exposures; the policy checks happen before any pixel is decoded
-    (:func:`.metadata.resolve_exposures`: all frames together)."""
-    metas: dict = {}
-    frames = []
-    brackets, linear = set(), set()
-    for li in plan.lights:
-        for f, override in zip(li.files, li.exposures):
-            key = (li.name, str(f))
-            if li.layer is not None:
-                meta = {}
-            elif is_raw(f):
-                rm = raw_metadata(f)
-                meta = {**read_metadata(f, raw_meta=rm), "colour_matrix": rm["colour_matrix"],
-                        "camera_white_balance": rm["camera_white_balance"]}
-            else:
-                meta = read_metadata(f)
-            if li.layer is not None or not (is_raw(f) or is_display(f)):
-                linear.add(key)
-            metas[key] = meta
-            frames.append((key, f, meta, override))
-            if len(li.files) > 1:
-                brackets.add(key)
-    return metas, resolve_exposures(frames, brackets=brackets, linear=linear)
-
-
-def _camera_space(plan: IngestPlan, metas: dict) -> IngestPlan:
-    """Decode in camera space when a RAW frame has no colour matrix and none is given."""
-    bare = [path for (_, path), m in metas.items() if m.get("colour_matrix") is False]
-    if not bare or plan.colour_space == "camera" or plan.camera_matrix is not None:
-        return plan
-    names = ", ".join(Path(b).name for b in bare[:3]) + (" …" if len(bare) > 3 else "")
-    warn(f"{names}: no usable camera colour matrix (LibRaw knows none for this camera): "
-         f"decoded in camera space (colour space 'camera', white-balanced camera RGB) instead "
-         f"of {plan.colour_space}; give the camera RGB → XYZ matrix ({param('camera_matrix')}, "
-         "also a manifest key) to decode in a working space")
-    return dataclasses.replace(plan, colour_space="camera")
-
-
-def _white_balance(plan: IngestPlan, metas: dict):
-    wb = plan.white_balance
-    if not isinstance(wb, str):
-        w = np.asarray(wb, float).reshape(3)
-        if not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise InputError(f"white-balance multipliers must be positive, got {list(wb)}")
-        return w / w[1], "given"
-    order = sorted(plan.lights, key=lambda li: li.name != plan.reference_name)
-    raws = [(li.name, f) for li in order for f in li.files if is_raw(f)]
-    if not raws:
-        return None, None
-    name, first = raws[0]
-    meta = metas.get((name, str(first)), {})
-    if wb == "daylight" and meta.get("colour_matrix") is False:
-        # LibRaw's daylight multipliers come from the matrix; without one they are 1, 1, 1.
-        if plan.camera_matrix is not None:
-            from .raw import matrix_white_balance
-
-            return matrix_white_balance(plan.camera_matrix), "daylight of the given camera matrix"
-        # Otherwise the decode is in camera space (_camera_space): any one set of multipliers
-        # for all frames keeps it linear; the report says which.
-        shot = meta.get("camera_white_balance")
-        if shot is not None:
-            return np.asarray(shot, float), f"camera of {first.name} (no daylight without a matrix)"
-        return np.ones(3), "unit (no matrix, no as-shot multipliers)"
-    return raw_white_balance(first, source=wb), f"{wb} of {first.name}"
-
-
-def _response(plan: IngestPlan, exposures: dict):
-    from . import response as resp
-
-    if plan.response is not None:
-        given = parse_response(plan.response)
-        if isinstance(given, Transfer):
-            return given, f"given: {given.label}"
-        return resp.load_response(given), f"file {given}"
-    for li in plan.lights:
-        disp = [f for f in li.files if is_display(f)]
-        if len(disp) >= 2 and len(disp) == len(li.files):
-            read = [read_codes(f) for f in disp]
-            if any(top != 255 for _, top, _ in read):
-                continue           # 16-bit files: no 256-code table; they use the sRGB EOTF
-            codes = [c for c, _, _ in read]
-            exps = [exposures[(li.name, str(f))] for f in disp]
-            if any(e is None or e.time is None for e in exps):
-                raise InputError(f"light {li.name!r}: response recovery needs exposure times")
-            times = [e.value for e in exps]
-            curve = resp.recover_response(codes, times)
-            return curve, f"recovered from the bracket of {li.name!r} ({curve.method})"
-    return None, None
-
-
-def _flicker(frames, levels, *, lo=0.05, hi=0.9) -> list[float]:
-    """Flicker gains of the frames of a bracket.
-
-    The gain of each frame against the best-exposed one is the median ratio on pixels well
-    exposed in both; which frame got its nominal exposure is unknowable, so the gains are
-    divided by their median (one frame off is corrected, the bracket's scale kept).
-    """
-    counts = [np.count_nonzero((lv > lo) & (lv < hi)) for lv in levels]
-    ref = int(np.argmax(counts))
-    gains = []
-    for i, (f, lv) in enumerate(zip(frames, levels)):
-        if i == ref:
-            gains.append(1.0)
-            continue
-        ok = (lv > lo) & (lv < hi) & (levels[ref] > lo) & (levels[ref] < hi)
-        a, b = f[ok].mean(axis=-1), frames[ref][ok].mean(axis=-1)
-        good = a > 0
-        gains.append(float(np.median(b[good] / a[good])) if np.count_nonzero(good) > 100 else 1.0)
-    mid = float(np.median(gains))
-    return [g / mid for g in gains]
-
-
-def _sun(light: LightPlan, plan: IngestPlan, meta: dict):
-    from ..daylight import Site, parse_time, sun_position
-
-    sun = light.sun or {}
-    if "direction" in sun:
-        d = unit_vectors(sun["direction"], what=f"light {light.name!r}: sun direction",
-                         single=True)
-        if d[2] <= 0:
-            raise InputError(f"light {light.name!r}: sun direction {d.tolist()} is below the "
-                             "horizon")
-        return tuple(d), None, "given"
-    when: datetime | None
-    if "time" in sun:
-        when, source = parse_time(sun["time"]), "manifest"
-    else:
-        when, source = capture_time(meta, path=light.files[0]), "exif"
-        if when is None:
-            raise InputError(f"light {light.name!r}: a sun capture needs sun = {{ direction = "
-                             "[x, y, z] } or { time = … }, or a capture time in its EXIF")
-    site = plan.site or meta.get("gps")
-    if site is None:
-        raise InputError(f"light {light.name!r}: its sun time needs a site: [site] latitude/"
-                         "longitude in the manifest (or GPS in the EXIF)")
-    pos = sun_position([when], Site(**site))
-    if pos.zenith[0] >= 90:
-        raise InputError(f"light {light.name!r}: the sun is below the horizon at "
-                         f"{when.isoformat()} (zenith {pos.zenith[0]:.2f}°)")
-    return tuple(float(v) for v in pos.direction[0]), when.isoformat(), source
-
-
-def _exr_frames(plan: IngestPlan) -> tuple[dict, tuple | None]:
-    """The EXR layer of every EXR file of the plan, and the canvas they are placed on (their
-    common display window; None without EXR files). Headers only."""
-    from .layers import frame_canvas, frame_layer, is_exr
-
-    refs: dict[tuple[str, str], LayerRef] = {}
-    for li in plan.lights:
-        for f in li.files:
-            if li.layer is not None:
-                refs[(li.name, str(f))] = li.layer
-            elif is_exr(f):
-                refs[(li.name, str(f))] = frame_layer(f)
-    canvas = frame_canvas([(k[1], r.part) for k, r in refs.items()])
-    return refs, canvas
-
-
-def _exr_left_out(refs: dict) -> dict:
-    """Per EXR file, the layers no light uses, with their kind and the reason."""
-    from .layers import scan_exr
-
-    used: dict = {}
-    for (_, path), ref in refs.items():
-        used.setdefault(path, set()).add(ref.name)
-    return {path: [{"layer": ly.name, "kind": ly.kind, "reason": ly.reason}
-                   for ly in scan_exr(path)[1] if ly.name not in names]
-            for path, names in used.items()}
+    spool: FrameSpool
+    entries: list[dict]             # per light: files, exposure, clipping, merge report
+    lit: list[int]                  # per light: pixels lit (the default alignment reference)
+    units: list[str]                # what 1.0 means, per kind of frame
 
 
 def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
@@ -365,7 +104,9 @@ def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, expo
             raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
                              "(linear float files carry no clipping level)")
         if plan.flicker:
-            gains = _flicker(frames, levels)
+            from .merge import flicker_gains
+
+            gains = flicker_gains(frames, levels)
             frames = [f * np.float32(g) for f, g in zip(frames, gains)]
             entry["flicker_gains"] = gains
         from .merge import merge_bracket
@@ -411,20 +152,231 @@ def _unit(info: dict, ref_exp) -> str:
         return f"1.0 = display white through the {decoded}" + at
     return "as read (linear file)" + at
 
+def _lit(img: np.ndarray) -> int:
+    """Pixels lit by a light: the default alignment reference is the light that lights the
+    largest part of the frame (a spot that lights a fifth of it constrains rotation poorly)."""
+    lum = img.mean(axis=2)
+    top = np.percentile(lum, 99.5)
+    return int(np.count_nonzero(lum > 0.05 * top)) if top > 0 else 0
 
-def _broadest(images: dict) -> str:
-    """The light that lights the largest part of the frame: the default alignment reference
-    (a spot that lights a fifth of the frame constrains rotation poorly)."""
-    def lit(img):
-        lum = img.mean(axis=2)
-        top = np.percentile(lum, 99.5)
-        return np.count_nonzero(lum > 0.05 * top) if top > 0 else 0
-    return max(images, key=lambda n: lit(images[n]))
+
+def decode(prep: Prepared, *, secs: dict, progress=None, spool_dir=None) -> Decoded:
+    """Pass 1: decode, normalise and merge every light, in plan order, into a spool.
+
+    Parameters
+    ----------
+    prep : Prepared
+        From :func:`.prepare.prepare`.
+    secs : dict
+        Seconds per stage, added to.
+    progress : callable, optional
+        ``progress(i, n, what)`` after each of the ``n`` files.
+    spool_dir : path-like, optional
+        Directory of the scratch file the frames wait in; None keeps them in memory.
+    """
+    plan = prep.plan
+    n_files = sum(len(li.files) for li in plan.lights)
+    done = [0]
+
+    def tick(what):
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], n_files, what)
+
+    from .layers import LayerReader
+
+    spool: FrameSpool | None = None
+    entries, lit = [], []
+    first: dict = {}
+    try:
+        with libraw_messages() as caught:
+            exr_reader = LayerReader((k[1], r) for k, r in prep.exr_refs.items())
+            with RawPrefetch(plan, prep.wb) as prefetch:
+                for i, li in enumerate(plan.lights):
+                    image, entry = _read_light(li, plan=plan, wb=prep.wb, response=prep.response,
+                                               prefetch=prefetch, exposures=prep.exposures,
+                                               ref_exp=prep.ref_exp, first=first, secs=secs,
+                                               tick=tick, exr_refs=prep.exr_refs,
+                                               canvas=prep.canvas, exr_reader=exr_reader)
+                    if spool is None:
+                        spool = FrameSpool(len(plan.lights), image.shape, directory=spool_dir)
+                    lit.append(_lit(image))
+                    spool.put(i, image)
+                    del image
+                    entries.append(entry)
+    except BaseException:
+        if spool is not None:
+            spool.close()
+        raise
+    for line in dict.fromkeys(caught.lines):
+        warn(f"C library message while reading: {line}")
+    units = sorted({_unit(f, prep.ref_exp) for e in entries for f in e["files"]})
+    if len(units) > 1:
+        warn("the frames do not share one unit (" + "; ".join(units) + "): weights between "
+             "lights of different kinds are relative to different references")
+    assert spool is not None                 # a plan has at least one light
+    return Decoded(spool, entries, lit, units)
+
+
+def align(prep: Prepared, dec: Decoded, *, secs: dict, progress=None) -> str:
+    """Pass 2: align every light to the reference light, resampling the significant motions
+    in the spool; the alignment reports go into ``dec.entries``. Returns the reference."""
+    plan = prep.plan
+    t = time.perf_counter()
+    names = [li.name for li in plan.lights]
+    align_ref = plan.reference_name
+    if plan.align != "off" and len(names) > 1:
+        from ..errors import AlignmentError
+        from .align import apply_alignment, estimate_alignment
+
+        align_ref = plan.reference or names[int(np.argmax(dec.lit))]
+        r = names.index(align_ref)
+        ref_img = dec.spool.get(r)
+        dec.entries[r]["alignment"] = {"reference": True}
+        moving = [j for j in range(len(names)) if j != r]
+        for k, j in enumerate(moving):
+            name = names[j]
+            if progress is not None:
+                progress(k, len(moving), f"aligning {name} to {align_ref}")
+            img = dec.spool.get(j)
+            try:
+                al = estimate_alignment(ref_img, img, model=plan.align,
+                                        skip_below_px=plan.align_threshold_px)
+            except AlignmentError as exc:
+                raise AlignmentError(f"light {name!r}: alignment to {align_ref!r} failed: "
+                                     f"{exc}") from None
+            if progress is not None:
+                progress(k + 1, len(moving), f"aligned {name}")
+            if al.fallback is not None:
+                warn(f"light {name!r}: {al.fallback}")
+            rep = al.to_json()
+            if not al.skipped:
+                warped, valid = apply_alignment(img, al)
+                dec.spool.put(j, warped)
+                rep["invalid_fraction"] = float(1.0 - valid.mean())
+                del warped, valid
+            del img
+            dec.entries[j]["alignment"] = rep
+    secs["align"] += time.perf_counter() - t
+    return align_ref
+
+
+def subtract_ambient(block: np.ndarray, plan: IngestPlan, tally: dict) -> None:
+    """Stage normalise of pass 3: subtract the ambient light's rows from every light's, in
+    place, in a row block ``(N, rows, W, C)`` float32; ``tally`` accumulates per light the
+    negative count and the positive and negative energy (float64) for the report."""
+    if not plan.subtract_ambient:
+        return
+    amb = [i for i, li in enumerate(plan.lights) if li.role == "ambient"][0]
+    for i, li in enumerate(plan.lights):
+        if li.role != "light":
+            continue
+        img = block[i]
+        np.subtract(img, block[amb], out=img)
+        neg = img < 0
+        t = tally.setdefault(li.name, [0, 0.0, 0.0])
+        t[0] += int(np.count_nonzero(neg))
+        t[1] += float(np.sum(img, where=~neg, dtype=np.float64))
+        t[2] += float(-np.sum(img, where=neg, dtype=np.float64))
+
+
+def _ambient_reports(plan: IngestPlan, dec: Decoded, tally: dict, values: int) -> None:
+    """The ambient subtraction's report per light; ``values`` per frame (``H·W·C``)."""
+    amb = [li.name for li in plan.lights if li.role == "ambient"]
+    for e in dec.entries:
+        if e["name"] in tally:
+            count, pos, neg = tally[e["name"]]
+            e["ambient_subtracted"] = {"ambient": amb[0], "negative_fraction": count / values,
+                                       "negative_energy_ratio": neg / pos if pos > 0 else None}
+
+
+def _check_ambient(plan: IngestPlan) -> None:
+    ambients = [li.name for li in plan.lights if li.role == "ambient"]
+    if plan.subtract_ambient and len(ambients) != 1:
+        raise InputError(f"subtracting the ambient needs exactly one ambient frame, got "
+                         f"{len(ambients)} ({', '.join(ambients)})")
+
+
+def _lights(prep: Prepared, dec: Decoded) -> list[LightInfo]:
+    """Per light: its kind, sun direction and time, source files, sky patch."""
+    plan = prep.plan
+    patch_extra = None
+    if plan.sky_patches is not None:
+        from ..daylight.coefficients import patch_lights
+
+        patch_extra = [pl.extra for pl in patch_lights(plan.sky_patches)[1]]
+    lights = []
+    for i, (li, entry) in enumerate(zip(plan.lights, dec.entries)):
+        extra = {"files": [f["path"] for f in entry["files"]]}
+        if patch_extra is not None:
+            extra.update(patch_extra[i])
+        if li.role == "sun":
+            direction, when, source = prep.suns[li.name]
+            entry["sun"] = {"direction": list(direction), "time": when, "source": source}
+            lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
+        else:
+            lights.append(LightInfo(kind=li.role, extra=extra))
+    return lights
+
+
+def _provenance(prep: Prepared, dec: Decoded) -> dict:
+    plan, wb, response, ref_exp = prep.plan, prep.wb, prep.response, prep.ref_exp
+    units = dec.units
+    return {
+        "ingest": plan.source,
+        "reference": plan.reference_name,
+        "reference_exposure": None if ref_exp is None else ref_exp.to_json(),
+        "scale": units[0] if len(units) == 1 else units,
+        "white_balance": None if wb is None else {"multipliers": wb.tolist(),
+                                                  "source": prep.wb_source},
+        "response": prep.response_source,
+        "response_curve": (None if response is None or isinstance(response, Transfer)
+                           else response.to_json()),
+        **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
+        "camera_matrix": (None if plan.camera_matrix is None
+                          else np.asarray(plan.camera_matrix, float).tolist()),
+        "align": plan.align, "subtract_ambient": plan.subtract_ambient,
+        "half_size": plan.half_size,
+        **({"site": dict(plan.site)} if plan.site else {}),
+        "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
+                                         ("path", "format", "pixel_type", "scale", "layer",
+                                         "part")}}
+                  for e in dec.entries for f in e["files"]],
+    }
+
+
+def _report(prep: Prepared, dec: Decoded, align_ref: str, secs: dict) -> dict:
+    plan = prep.plan
+    return {"lights": dec.entries, "reference": plan.reference_name,
+            "derived_names": dict(plan.derived_names),
+            "alignment_reference": None if plan.align == "off" else align_ref,
+            "reference_exposure": (None if prep.ref_exp is None else prep.ref_exp.to_json()),
+            "white_balance": (None if prep.wb is None else {"multipliers": prep.wb.tolist(),
+                                                            "source": prep.wb_source}),
+            "response": prep.response_source,
+            "canvas": _canvas_report(prep.canvas, dec.entries), "notes": list(plan.notes),
+            "exr_left_out": exr_left_out(prep.exr_refs),
+            "seconds": secs}
+
+
+def _start(plan: IngestPlan, secs: dict) -> Prepared:
+    """Validation and the plan stage (timed as ``metadata``)."""
+    plan.validate()
+    _check_ambient(plan)
+    for note in plan.notes:
+        warn(note)
+    t = time.perf_counter()
+    with libraw_messages() as caught:
+        prep = prepare(plan)
+    for line in dict.fromkeys(caught.lines):
+        warn(f"C library message while reading: {line}")
+    secs["metadata"] = time.perf_counter() - t
+    return prep
 
 
 def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
            progress=None) -> tuple[RenderingSpace, dict]:
-    """Run the ingest pipeline of an :class:`IngestPlan`.
+    """Run the ingest pipeline of an :class:`IngestPlan` into a space in memory.
 
     Parameters
     ----------
@@ -439,6 +391,8 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
     Returns
     -------
     space : RenderingSpace
+        Its basis ``(N, H, W, 3)`` float32 is held in memory (``N·H·W·12`` bytes):
+        :func:`ingest_to_file` writes a space of any size within the memory budget.
     report : dict
         Per light: files, exposure used, scale, clipped fraction, merge report, alignment
         (:meth:`.align.Alignment.to_json`: transform, motion and its uncertainty, why it was or
@@ -461,162 +415,175 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
         alignment fallbacks, messages of the C libraries. Collect them for a report with
         :func:`rendspace_photo.errors.collect_warnings`.
     """
-    plan.validate()
-    for note in plan.notes:
-        warn(note)
     secs = dict.fromkeys(STAGES, 0.0)
-    t = time.perf_counter()
-    with libraw_messages() as caught:
-        metas, exposures = _metadata(plan)
-        plan = _camera_space(plan, metas)
-        exr_refs, canvas = _exr_frames(plan)
-        wb, wb_source = _white_balance(plan, metas)
-        response, response_source = _response(plan, exposures)
-        ref_name = plan.reference_name
-        ref_light = next(li for li in plan.lights if li.name == ref_name)
-        ref_exp = exposures[(ref_name, str(ref_light.files[0]))]
-        # Sun directions now: a naive time, a missing site or a sun below the horizon is an
-        # error before any pixel is decoded.
-        suns = {li.name: _sun(li, plan, metas[(li.name, str(li.files[0]))])
-                for li in plan.lights if li.role == "sun"}
-        secs["metadata"] = time.perf_counter() - t
-        n_files = sum(len(li.files) for li in plan.lights)
-        done = [0]
+    prep = _start(plan, secs)
+    dec = decode(prep, secs=secs, progress=progress)
+    with dec.spool:
+        align_ref = align(prep, dec, secs=secs, progress=progress)
+        t = time.perf_counter()
+        stack = dec.spool.stack               # (N, H, W, C) float32, the frames in place
+        tally: dict = {}
+        subtract_ambient(stack, prep.plan, tally)
+        _ambient_reports(prep.plan, dec, tally, stack[0].size)
+        secs["subtract"] += time.perf_counter() - t
+        t = time.perf_counter()
+        space = RenderingSpace(stack, [li.name for li in prep.plan.lights],
+                               lights=_lights(prep, dec), colour_space=prep.plan.colour_space,
+                               provenance=_provenance(prep, dec),
+                               allow_nonfinite=allow_nonfinite)
+        secs["stack"] += time.perf_counter() - t
+    return space, _report(prep, dec, align_ref, secs)
 
-        def tick(what):
-            done[0] += 1
-            if progress is not None:
-                progress(done[0], n_files, what)
 
-        images: dict[str, np.ndarray] = {}
-        report_lights: list[dict] = []
-        first: dict = {}
-        from .layers import LayerReader
+class _ShapeOnly:
+    """A stand-in basis of the space being written: its shape, for the metadata's checks."""
 
-        exr_reader = LayerReader((k[1], r) for k, r in exr_refs.items())
-        with RawPrefetch(plan, wb) as prefetch:
-            for li in plan.lights:
-                image, entry = _read_light(li, plan=plan, wb=wb, response=response,
-                                           prefetch=prefetch, exposures=exposures,
-                                           ref_exp=ref_exp, first=first, secs=secs,
-                                           tick=tick, exr_refs=exr_refs, canvas=canvas,
-                                           exr_reader=exr_reader)
-                images[li.name] = image
-                report_lights.append(entry)
-    for line in dict.fromkeys(caught.lines):
-        warn(f"C library message while reading: {line}")
-    units = sorted({_unit(f, ref_exp) for e in report_lights for f in e["files"]})
-    if len(units) > 1:
-        warn("the frames do not share one unit (" + "; ".join(units) + "): weights between "
-             "lights of different kinds are relative to different references")
-    by_name = {e["name"]: e for e in report_lights}
-    # Alignment to the reference light.
-    t = time.perf_counter()
-    align_ref = ref_name
-    if plan.align != "off" and len(plan.lights) > 1:
-        from ..errors import AlignmentError
-        from .align import apply_alignment, estimate_alignment
+    dtype = np.dtype(np.float32)
 
-        align_ref = plan.reference or _broadest(images)
-        ref_img = images[align_ref]
-        moving = [li.name for li in plan.lights if li.name != align_ref]
-        by_name[align_ref]["alignment"] = {"reference": True}
-        for j, name in enumerate(moving):
-            if progress is not None:
-                progress(j, len(moving), f"aligning {name} to {align_ref}")
-            try:
-                al = estimate_alignment(ref_img, images[name], model=plan.align,
-                                        skip_below_px=plan.align_threshold_px)
-            except AlignmentError as exc:
-                raise AlignmentError(f"light {name!r}: alignment to {align_ref!r} failed: "
-                                     f"{exc}") from None
-            if progress is not None:
-                progress(j + 1, len(moving), f"aligned {name}")
-            if al.fallback is not None:
-                warn(f"light {name!r}: {al.fallback}")
-            rep = al.to_json()
-            if not al.skipped:
-                warped, valid = apply_alignment(images[name], al)
-                images[name] = warped
-                rep["invalid_fraction"] = float(1.0 - valid.mean())
-            by_name[name]["alignment"] = rep
-    secs["align"] = time.perf_counter() - t
-    # Ambient subtraction.
-    t = time.perf_counter()
-    ambients = [li.name for li in plan.lights if li.role == "ambient"]
-    if plan.subtract_ambient:
-        if len(ambients) != 1:
-            raise InputError(f"subtracting the ambient needs exactly one ambient frame, got "
-                             f"{len(ambients)} ({', '.join(ambients)})")
-        amb = images[ambients[0]]
-        for li in plan.lights:
-            if li.role != "light":
-                continue
-            img = images[li.name] - amb
-            neg = img < 0
-            pos_energy = float(np.sum(img, where=~neg, dtype=np.float64))
-            neg_energy = float(-np.sum(img, where=neg, dtype=np.float64))
-            by_name[li.name]["ambient_subtracted"] = {
-                "ambient": ambients[0], "negative_fraction": float(neg.mean()),
-                "negative_energy_ratio": neg_energy / pos_energy if pos_energy > 0 else None}
-            images[li.name] = img
-    secs["subtract"] = time.perf_counter() - t
-    # Stack.
-    t = time.perf_counter()
-    lights = []
-    patch_extra = None
-    if plan.sky_patches is not None:
-        from ..daylight.coefficients import patch_lights
+    def __init__(self, shape):
+        self.shape = tuple(shape)
 
-        patch_extra = [pl.extra for pl in patch_lights(plan.sky_patches)[1]]
-    for i, li in enumerate(plan.lights):
-        entry = by_name[li.name]
-        extra = {"files": [f["path"] for f in entry["files"]]}
-        if patch_extra is not None:
-            extra.update(patch_extra[i])
-        if li.role == "sun":
-            direction, when, source = suns[li.name]
-            entry["sun"] = {"direction": list(direction), "time": when, "source": source}
-            lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
-        else:
-            lights.append(LightInfo(kind=li.role, extra=extra))
-    stack = np.empty((len(plan.lights),) + first["shape"], np.float32)
-    for i, li in enumerate(plan.lights):
-        stack[i] = images.pop(li.name)
-    provenance = {
-        "ingest": plan.source,
-        "reference": ref_name,
-        "reference_exposure": None if ref_exp is None else ref_exp.to_json(),
-        "scale": units[0] if len(units) == 1 else units,
-        "white_balance": None if wb is None else {"multipliers": wb.tolist(),
-                                                  "source": wb_source},
-        "response": response_source,
-        "response_curve": (None if response is None or isinstance(response, Transfer)
-                           else response.to_json()),
-        **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
-        "camera_matrix": (None if plan.camera_matrix is None
-                          else np.asarray(plan.camera_matrix, float).tolist()),
-        "align": plan.align, "subtract_ambient": plan.subtract_ambient,
-        "half_size": plan.half_size,
-        **({"site": dict(plan.site)} if plan.site else {}),
-        "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
-                                         ("path", "format", "pixel_type", "scale", "layer",
-                                         "part")}}
-                  for e in report_lights for f in e["files"]],
-    }
-    space = RenderingSpace(stack, [li.name for li in plan.lights], lights=lights,
-                           colour_space=plan.colour_space, provenance=provenance,
-                           allow_nonfinite=allow_nonfinite)
-    secs["stack"] = time.perf_counter() - t
-    report = {"lights": report_lights, "reference": ref_name,
-              "derived_names": dict(plan.derived_names),
-              "alignment_reference": None if plan.align == "off" else align_ref,
-              "reference_exposure": provenance["reference_exposure"],
-              "white_balance": provenance["white_balance"], "response": response_source,
-              "canvas": _canvas_report(canvas, report_lights), "notes": list(plan.notes),
-              "exr_left_out": _exr_left_out(exr_refs),
-              "seconds": secs}
-    return space, report
+    def read_rows(self, *a, **k):   # pragma: no cover (never read: the space is being written)
+        raise RuntimeError("the space is being written")
+
+
+def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
+    """How an ingest of ``n`` frames of ``shape`` ``(H, W, C)`` uses ``budget`` bytes.
+
+    Returns
+    -------
+    dict
+        ``frame_bytes``; ``held`` (bytes held besides the row blocks: :data:`FRAMES_HELD`
+        frames of the largest pass); ``spool`` (``'memory'`` when every frame fits beside them
+        in half the budget, else ``'file'``); ``rows`` (rows per block of pass 3: whole
+        32-row PIZ chunks when they fit); ``row_bytes`` (a one-row block: the stacked float32
+        rows and their interleaved half copy).
+    """
+    from ..blocks import PIZ_ROWS
+    from ..budget import require
+
+    H, W, C = shape
+    frame = H * W * C * 4
+    held = frame * max(FRAMES_HELD["decode"], FRAMES_HELD["align"] if align else 0)
+    in_memory = held + n * frame <= budget // 2
+    if in_memory:
+        held += n * frame
+    row = n * W * C * (4 + 4 + 2)     # the stacked rows, one spool read, the half copy
+    left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
+                   held_name="the frames held", advice="ingest at half size, or without "
+                   "alignment (it holds 6 frames)")
+    rows = max(1, left // row)
+    rows = H if rows >= H else (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows)
+    return {"frame_bytes": frame, "held": held, "spool": "memory" if in_memory else "file",
+            "rows": rows, "row_bytes": row}
+
+
+def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool = False,
+                   allow_nonfinite: bool = False, progress=None,
+                   scratch=None) -> tuple[RenderingSpace, dict]:
+    """Run the ingest pipeline of ``plan`` straight into the space file ``path``, within the
+    memory budget (:mod:`rendspace_photo.budget`).
+
+    The passes of :func:`ingest`, with the frames waiting in a scratch file when they do not
+    fit the budget and pass 3 writing row blocks through
+    :class:`~rendspace_photo.io.writer.SpaceWriter` (the Gram matrix accumulated on the way):
+    peak memory is :data:`FRAMES_HELD` frames plus one block, whatever the number of frames.
+    The file is the one ``save_space(ingest(plan)[0], path)`` writes, bit for bit.
+
+    Parameters
+    ----------
+    plan : IngestPlan
+    path : path-like
+        The space file (``.exr``); checked before any work, written atomically (nothing is
+        left on a failure).
+    storage : {'half', 'float'}, optional
+    force : bool, optional
+        Replace an existing file.
+    allow_nonfinite, progress
+        As for :func:`ingest`.
+    scratch : path-like, optional
+        Directory of the scratch file (default: the output's directory, which must hold the
+        space anyway; the scratch holds ``N·H·W·12`` bytes, and is deleted at the end).
+
+    Returns
+    -------
+    space : RenderingSpace
+        The written file, opened lazily (:func:`~rendspace_photo.io.store.load_space`).
+    report : dict
+        As :func:`ingest`'s, plus ``write`` (:meth:`SpaceWriter.report`: bytes, half error,
+        NaN/Inf replaced) and ``memory`` (:func:`write_plan`).
+
+    Raises
+    ------
+    InputError
+        Besides :func:`ingest`'s: the frames cannot fit the budget (said before the write,
+        with what would fit), or the output exists without ``force``.
+    """
+    from ..budget import current_budget
+    from ..io.atomic import check_output
+    from ..io.store import gram_fits, header, load_space
+    from ..io.writer import STORAGES, SpaceWriter
+
+    if storage not in STORAGES:
+        raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
+    out = check_output(path, force=force)
+    if out.suffix.lower() != ".exr":
+        raise InputError(f"a rendering space is stored as .exr, got {str(out)!r}")
+    budget = current_budget()
+    secs = dict.fromkeys(STAGES, 0.0)
+    prep = _start(plan, secs)
+    plan = prep.plan
+    n = len(plan.lights)
+    hint = _shape_hint(prep)
+    mem = None
+    if hint is not None:     # refuse before decoding when even the frames cannot fit
+        mem = write_plan(n, hint, budget=budget, align=plan.align != "off")
+    directory = scratch if scratch is not None else (out.parent if str(out.parent) else ".")
+    dec = decode(prep, secs=secs, progress=progress,
+                 spool_dir=None if mem is not None and mem["spool"] == "memory" else directory)
+    with dec.spool:
+        H, W, C = dec.spool.shape
+        mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off")
+        align_ref = align(prep, dec, secs=secs, progress=progress)
+        names = [li.name for li in plan.lights]
+        shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=_lights(prep, dec),
+                               colour_space=plan.colour_space,
+                               provenance=_provenance(prep, dec))
+        tally: dict = {}
+        rows = mem["rows"]
+        with SpaceWriter(out, meta=header(shell, storage), shape=(n, H, W, C), storage=storage,
+                         force=force, gram=gram_fits(n * C, budget=budget),
+                         allow_nonfinite=allow_nonfinite) as writer:
+            for y0 in range(0, H, rows):
+                y1 = min(H, y0 + rows)
+                t = time.perf_counter()
+                block = dec.spool.block(y0, y1)
+                subtract_ambient(block, plan, tally)
+                secs["subtract"] += time.perf_counter() - t
+                t = time.perf_counter()
+                writer.write(block)
+                del block
+                secs["write"] += time.perf_counter() - t
+        _ambient_reports(plan, dec, tally, H * W * C)
+    report = _report(prep, dec, align_ref, secs)
+    report["write"] = writer.report()
+    report["memory"] = {**mem, "budget": budget}
+    return load_space(out, allow_nonfinite=allow_nonfinite), report
+
+
+def _shape_hint(prep: Prepared):
+    """``(H, W, 3)`` of the frames from the headers (the EXR canvas, LibRaw's output size of
+    a RAW frame), or None when only a decode tells (8/16-bit files)."""
+    from .raw import is_raw
+
+    if prep.canvas is not None:
+        x0, y0, x1, y1 = prep.canvas
+        return (y1 - y0, x1 - x0, 3)
+    for (_, path), meta in prep.metas.items():
+        if is_raw(path) and meta.get("size"):
+            w, h = meta["size"]
+            return (h // 2, w // 2, 3) if prep.plan.half_size else (h, w, 3)
+    return None
 
 
 def ingest_files(items: Sequence[tuple[str, str]], *, ambient: Sequence[str] = (),

@@ -8,8 +8,12 @@ Layout
   by name, so the order must be recorded), per-light metadata, colour space, band names,
   storage and provenance — see :func:`header`;
 * the standard ``chromaticities`` attribute for RGB spaces with known primaries;
-* in the same JSON, under ``gram``, the cross-band Gram matrix of the stored values (for
-  ``N·C ≤ 192``), so fits need one pass instead of two (see :mod:`rendspace_photo.gram`);
+* a second EXR part, ``rendspace/gram``, written after the basis: the cross-band Gram matrix of
+  the stored values for any light count (while its ``(N·C)²`` float64 fits an eighth of the
+  memory budget, :func:`gram_fits`), so fits need one pass instead of two (see
+  :mod:`rendspace_photo.gram`); files written before it carry the Gram in the JSON, under
+  ``gram``, for ``N·C ≤ 192``, and still load;
+* the basis is written in row blocks (:mod:`rendspace_photo.io.writer`), never held whole;
 * pixel type half (default) or float. Half keeps 11 significant bits: relative rounding error
   ≤ 2⁻¹¹ ≈ 4.9e-4 for |x| ≥ 2⁻¹⁴ ≈ 6.1e-5, absolute error ≤ 2⁻²⁵ below that, and values above
   65504 cannot be stored (an error: use float). Float round-trips exactly.
@@ -17,50 +21,21 @@ Layout
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
-from ..colourspaces import chromaticities, is_rgb_space
-from ..errors import FormatError, InputError, param
-from ..gram import (MAX_STORED_UNKNOWNS, attach_gram, cross_gram, decode_gram, encode_gram,
-                    warn_gram_mismatch)
-from ..space import HALF_MAX, HALF_RELATIVE_ERROR, RenderingSpace
-from .atomic import atomic_output
+from ..errors import FormatError, InputError
+from ..gram import attach_gram, decode_gram, warn_gram_mismatch
+from ..space import RenderingSpace
 from .oiio_files import oiio as _oiio
-from .oiio_files import open_input, write_pixels
+from .oiio_files import open_input
+from .writer import GRAM_PART, HEADER_KEY, STORAGES
 
-__all__ = ["save_space", "load_space", "read_header", "HEADER_KEY", "FORMAT_VERSION"]
+__all__ = ["save_space", "load_space", "read_header", "header", "gram_fits", "HEADER_KEY",
+           "FORMAT_VERSION"]
 
-HEADER_KEY = "rendspace/space"
 FORMAT_NAME = "rendspace-space"
 FORMAT_VERSION = 1
-_STORAGES = ("half", "float")
-
-
-def _half_report(images: np.ndarray) -> tuple[np.ndarray, dict]:
-    """Half-float interleaved ``(H, W, N·C)`` pixels and the measured rounding error."""
-    if images.dtype == np.float16:   # already half: nothing is rounded
-        N, H, W, C = images.shape
-        inter = np.ascontiguousarray(np.moveaxis(images, 0, 2).reshape(H, W, N * C))
-        st = {"max_abs": float(np.max(np.abs(images))) if images.size else 0.0,
-              "max_relative_error": 0.0, "max_abs_error_below_2^-14": 0.0,
-              "values_flushed_to_zero": 0}
-    else:
-        from .halfconv import to_half_interleaved
-
-        inter, st = to_half_interleaved(images)
-    if st["max_abs"] > HALF_MAX:
-        raise InputError(
-            f"basis value {st['max_abs']:.6g} exceeds the half-float maximum {HALF_MAX:g}: save "
-            f"with {param('storage', 'float')}, or normalise the exposure to a smaller scale"
-        )
-    return inter, {
-        "relative_error_bound": HALF_RELATIVE_ERROR,
-        "max_relative_error": st["max_relative_error"],
-        "max_abs_error_below_2^-14": st["max_abs_error_below_2^-14"],
-        "values_flushed_to_zero": st["values_flushed_to_zero"],
-    }
 
 
 def header(space: RenderingSpace, storage: str) -> dict:
@@ -71,8 +46,21 @@ def header(space: RenderingSpace, storage: str) -> dict:
     return meta
 
 
+def gram_fits(n_values: int, *, budget: int | None = None) -> bool:
+    """Whether the cross-band Gram of ``n_values = N·C`` unknowns is accumulated and stored:
+    its ``(N·C)²`` float64 must take at most an eighth of the memory budget (150 RGB lights:
+    1.6 MB; 2,305 sky patches: 382 MB, stored from a 3 GiB budget up)."""
+    from ..budget import current_budget
+
+    b = current_budget() if budget is None else budget
+    return 8 * n_values * n_values <= b // 8
+
+
 def save_space(space: RenderingSpace, path, *, storage: str = "half", force: bool = False) -> dict:
     """Write ``space`` to ``path`` as one multi-layer OpenEXR file, atomically.
+
+    The basis is written in row blocks through :class:`~rendspace_photo.io.writer.SpaceWriter`
+    (a lazy space is read block by block within the memory budget), with its Gram matrix.
 
     Parameters
     ----------
@@ -90,42 +78,26 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
     dict
         ``path``, ``storage``, ``bytes`` and, for half, the measured conversion error.
     """
-    oiio = _oiio()
-    if storage not in _STORAGES:
-        raise InputError(f"unknown storage {storage!r}; valid: {', '.join(_STORAGES)}")
-    p = Path(path)
-    if p.suffix.lower() != ".exr":
-        raise InputError(f"a rendering space is stored as .exr, got {str(p)!r}")
-    N = space.n_lights
-    H, W = space.shape
-    C = space.n_bands
-    report: dict = {"path": str(p), "storage": storage}
-    # (N, H, W, C) → (H, W, N·C) interleaved, channel k = n·C + c
-    if storage == "half":
-        inter, err = _half_report(space.images)
-        report["half"] = err
-        fmt = oiio.HALF
-    else:
-        inter = np.ascontiguousarray(np.moveaxis(space.images.astype(np.float32, copy=False),
-                                                 0, 2).reshape(H, W, N * C))
-        fmt = oiio.FLOAT
-    data = inter.reshape(H, W, N, C).transpose(2, 0, 1, 3)   # the stored values, (N, H, W, C)
-    spec = oiio.ImageSpec(W, H, N * C, fmt)
-    spec.channelnames = tuple(f"{n}.{b}" for n in space.names for b in space.bands)
-    # PIZ (lossless wavelet): on noisy photographic bases it wrote 1.9× faster than ZIP and 12%
-    # smaller here (4 lights × 1 MP half: 0.16 s / 12.1 MB against 0.30 s / 13.7 MB), reading
-    # 0.09 s against 0.07 s.
-    spec.attribute("compression", "piz")
-    meta = header(space, storage)
-    if N * C <= MAX_STORED_UNKNOWNS:  # the fit's Gram matrix, of the values as stored
-        meta["gram"] = encode_gram(cross_gram(data))
-    spec.attribute(HEADER_KEY, json.dumps(meta, sort_keys=True))
-    if is_rgb_space(space.colour_space):
-        spec.attribute("chromaticities", "float[8]", chromaticities(space.colour_space))
-    with atomic_output(p, force=force) as tmp:
-        write_pixels(tmp, spec, inter, final=p)
-    report["bytes"] = p.stat().st_size
-    return report
+    from ..blocks import PIZ_ROWS, row_blocks
+    from ..budget import current_budget
+    from .writer import SpaceWriter
+
+    if storage not in STORAGES:
+        raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
+    N, (H, W), C = space.n_lights, space.shape, space.n_bands
+    basis = space.basis
+    # blocks of whole PIZ chunks, a sixteenth of the budget each (the block, its float32 and
+    # interleaved copies stay within a quarter)
+    per_row = N * W * C * 4
+    rows = max(PIZ_ROWS, current_budget() // 16 // max(1, per_row) // PIZ_ROWS * PIZ_ROWS)
+    with SpaceWriter(path, meta=header(space, storage), shape=(N, H, W, C), storage=storage,
+                     force=force, gram=gram_fits(N * C)) as w:
+        for _, _, block in row_blocks(basis, rows):
+            w.write(block if block.dtype == np.float16 and storage == "half"
+                    else block.astype(np.float32, copy=False))
+    rep = w.report()
+    rep.pop("nonfinite_replaced", None)
+    return rep
 
 
 def read_header(path) -> dict:
@@ -185,8 +157,11 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
     try:
         spec = inp.spec()
         meta = _parse_header(spec, path)
+        stored = _read_gram_part(inp, len(meta["names"]) * len(meta["bands"]))
     finally:
         inp.close()
+    if stored is False and "gram" in meta:     # a file written before the Gram part
+        stored = decode_gram(meta["gram"], len(meta["names"]) * len(meta["bands"]))
     names, bands = list(meta["names"]), list(meta["bands"])
     pos = {c: i for i, c in enumerate(spec.channelnames)}
     want = [f"{n}.{b}" for n in names for b in bands]
@@ -194,7 +169,7 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
     if missing:
         raise FormatError(f"{str(path)!r}: channel(s) {', '.join(missing[:6])} listed in the "
                           "header are missing")
-    if meta["storage"] not in _STORAGES:
+    if meta["storage"] not in STORAGES:
         raise FormatError(f"{str(path)!r}: unknown storage {meta['storage']!r}")
     N, C = len(names), len(bands)
     from .lazy import LazyBasis
@@ -209,13 +184,36 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
     space = RenderingSpace(basis, names, lights=meta["lights"],
                            colour_space=meta["colour_space"], bands=bands,
                            provenance=meta.get("provenance"), allow_nonfinite=allow_nonfinite)
-    F = decode_gram(meta["gram"], N * C) if "gram" in meta else None
-    if "gram" in meta and lazy:
-        space.derived["gram_stored"] = F      # checked against the pixels on first use
-    elif "gram" in meta and not space.nonfinite_count:
-        if F is None or not attach_gram(space, F):
+    if stored is not False and lazy:
+        space.derived["gram_stored"] = stored  # checked against the pixels on first use
+    elif stored is not False and not space.nonfinite_count:
+        if stored is None or not attach_gram(space, stored):
             warn_gram_mismatch(path)
     return space
+
+
+def _read_gram_part(inp, k: int):
+    """The cross-band Gram ``(k, k)`` float64 of the file's :data:`GRAM_PART` part; None when
+    the part is there but unreadable or of the wrong size (a truncated or edited file: fits
+    recompute it, with a warning), False when the file has no such part."""
+    oiio = _oiio()
+    if not inp.seek_subimage(1, 0):
+        inp.geterror()                          # no second part: clear OIIO's message
+        return False
+    try:
+        spec = inp.spec()
+        if spec.getattribute("name") != GRAM_PART:
+            return False
+        if (spec.width, spec.height, spec.nchannels) != (2 * k, k, 1):
+            return None
+        data = inp.read_image(1, 0, 0, 1, oiio.UINT)
+        if data is None:
+            inp.geterror()
+            return None
+        F = np.ascontiguousarray(np.asarray(data, "<u4").reshape(k, 2 * k)).view("<f8")
+        return F.astype(np.float64) if np.all(np.isfinite(F)) else None
+    finally:
+        inp.seek_subimage(0, 0)
 
 
 def _read_whole(basis, path) -> np.ndarray:
