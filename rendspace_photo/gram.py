@@ -25,7 +25,7 @@ import numpy as np
 
 __all__ = ["gram_matrix", "gram_matches", "cross_gram", "CrossGramSum", "band_energy",
            "grams_from_cross", "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
-           "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
+           "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS", "CHUNK_VALUES"]
 
 #: Largest ``N·C`` whose cross Gram was stored in the JSON header by format-1 files written
 #: before the Gram part (``rendspace/gram``, any size) existed; kept for old imports.
@@ -36,6 +36,8 @@ MAX_STORED_UNKNOWNS = 192
 RANK_RTOL = 1e-10
 #: Pixels per chunk of the float64 passes.
 CHUNK_PIXELS = 16384
+#: Values (pixels × unknowns) per chunk of :class:`CrossGramSum` (2 MiB of float64).
+CHUNK_VALUES = 1 << 18
 
 
 def _pixel_chunks(images, chunk_pixels: int):
@@ -99,13 +101,14 @@ class CrossGramSum:
 
     :meth:`add` takes pixel-major rows ``(p, k)`` (column ``n·C + c``: the EXR's interleaved
     order, so no transpose is needed) in any block size; the sum runs over fixed chunks of
-    :data:`CHUNK_PIXELS` pixels whatever the blocks, so the result does not depend on how the
-    rows were cut (nor on the memory budget). float64 throughout; memory: ``k²`` float64 plus
-    one chunk.
+    ``max(64, CHUNK_VALUES // k)`` pixels whatever the blocks, so the result does not depend
+    on how the rows were cut (nor on the memory budget). float64 throughout; memory: ``k²``
+    float64 plus one chunk of :data:`CHUNK_VALUES` float64 (2 MiB).
     """
 
     def __init__(self, k: int):
         self.k = int(k)
+        self.chunk = max(64, CHUNK_VALUES // self.k)
         self.F = np.zeros((self.k, self.k))
         self._pending: list[np.ndarray] = []
         self._have = 0
@@ -114,13 +117,13 @@ class CrossGramSum:
         """Add ``rows`` ``(p, k)`` (any float dtype) to the sum."""
         rows = rows.reshape(-1, self.k)
         while rows.shape[0]:
-            take = min(CHUNK_PIXELS - self._have, rows.shape[0])
-            if self._have == 0 and take == CHUNK_PIXELS:
+            take = min(self.chunk - self._have, rows.shape[0])
+            if self._have == 0 and take == self.chunk:
                 self._chunk(rows[:take])
             else:
                 self._pending.append(np.array(rows[:take], np.float64))
                 self._have += take
-                if self._have == CHUNK_PIXELS:
+                if self._have == self.chunk:
                     self._flush()
             rows = rows[take:]
 

@@ -52,9 +52,9 @@ __all__ = ["ingest", "ingest_to_file", "ingest_files", "decode", "align", "subtr
 STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stack", "write")
 #: Frames (``H·W·C`` float32 each) an ingest holds besides its row blocks, by pass: decoding
 #: (the frame, its clip level and LibRaw's 16-bit output) and alignment (the reference, the
-#: moving frame, its lighting-robust images and pyramids, the warped copy and its mask) —
-#: measured with tracemalloc in tests/ingest/test_stream.py.
-FRAMES_HELD = {"decode": 3, "align": 6}
+#: moving frame, their lighting-robust images, ECC's float copies, the warped frame and its
+#: mask: 10.8 frames traced by tracemalloc, tests/ingest/test_stream.py).
+FRAMES_HELD = {"decode": 3, "align": 11}
 
 
 @dataclass
@@ -471,7 +471,7 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
     row = n * W * C * (4 + 4 + 2)     # the stacked rows, one spool read, the half copy
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
                    held_name="the frames held", advice="ingest at half size, or without "
-                   "alignment (it holds 6 frames)")
+                   f"alignment (it holds {FRAMES_HELD['align']} frames)")
     rows = max(1, left // row)
     rows = H if rows >= H else (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows)
     return {"frame_bytes": frame, "held": held, "spool": "memory" if in_memory else "file",

@@ -1,0 +1,163 @@
+"""Streaming ingest: a set several times larger than the memory budget goes to the space file
+through a scratch spool and row blocks; the file equals the in-memory ingest's, bit for bit,
+the traced peak memory stays within the budget, and a failure leaves nothing behind."""
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from helpers import write_exr
+from rendspace_photo.budget import memory_limit
+from rendspace_photo.errors import InputError, NonFiniteError
+from rendspace_photo.ingest import ingest, ingest_to_file, plan_from_args
+from rendspace_photo.ingest.pipeline import FRAMES_HELD, write_plan
+from rendspace_photo.io.store import load_space, save_space
+
+N, H, W = 32, 256, 384
+MiB = 1 << 20
+FRAME = H * W * 3 * 4
+#: Allowed beyond the budget: the reports, dicts and lists of the passes, which do not grow
+#: with the frames (measured: 5.6 MiB traced in a 6 MiB budget without alignment).
+SLACK = 1 * MiB
+
+
+def _frames(rng):
+    """N linear frames: one texture lit by N smooth falloffs, one frame moved by a sub-pixel
+    shift (alignment resamples it)."""
+    from scipy.ndimage import shift
+
+    tex = 0.2 + 0.8 * rng.random((H, W, 3)).astype(np.float32)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    out = []
+    for n in range(N):
+        cy, cx = rng.uniform(0, H), rng.uniform(0, W)
+        fall = 0.4 / (1 + 3 * ((yy - cy) ** 2 + (xx - cx) ** 2) / (0.5 * W) ** 2)
+        out.append((tex * fall[..., None]).astype(np.float32))
+    out[5] = shift(out[5], (1.4, -0.6, 0), order=3, mode="nearest").astype(np.float32)
+    return out
+
+
+@pytest.fixture(scope="module")
+def captures(tmp_path_factory):
+    d = tmp_path_factory.mktemp("stream")
+    rng = np.random.default_rng(3)
+    args = []
+    for n, img in enumerate(_frames(rng)):
+        write_exr(d / f"l{n:02d}.exr", img)
+        args.append(f"l{n:02d}={d / f'l{n:02d}.exr'}")
+    return d, args
+
+
+def _traced(fn):
+    tracemalloc.start()
+    try:
+        out = fn()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def _same_file(a, b):
+    sa, sb = load_space(a, lazy=False), load_space(b, lazy=False)
+    assert sa.names == sb.names and sa.metadata() == sb.metadata()
+    assert np.array_equal(sa.images, sb.images)
+    ga, gb = sa.derived["gram"]["matrix"][0], sb.derived["gram"]["matrix"][0]
+    assert np.array_equal(ga, gb)   # the same values in the same fixed chunks: the same sums
+    return sa
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("align, budget", [("off", 6 * MiB),
+                                           ("translation", FRAMES_HELD["align"] * FRAME + 2 * MiB)])
+def test_streamed_ingest_equals_the_in_memory_one_within_the_budget(captures, tmp_path, align,
+                                                                    budget):
+    d, args = captures
+    kw = dict(align=align, ambient=["l00"], subtract_ambient=True)
+    space, rep = ingest(plan_from_args(args, **kw))
+    save_space(space, tmp_path / "mem.exr")
+    assert N * FRAME > 2.4 * budget           # the set is several times the budget
+    with memory_limit(budget):
+        (streamed, srep), peak = _traced(lambda: ingest_to_file(plan_from_args(args, **kw),
+                                                                tmp_path / "stream.exr"))
+    assert srep["memory"]["spool"] == "file" and srep["memory"]["rows"] < H
+    assert peak < budget + SLACK, (peak, budget)
+    _same_file(tmp_path / "mem.exr", tmp_path / "stream.exr")
+    assert streamed.n_lights == N and streamed.basis.__class__.__name__ == "LazyBasis"
+    for a, b in zip(rep["lights"], srep["lights"]):
+        assert a.get("alignment") == b.get("alignment")
+        if "ambient_subtracted" in a:     # float64 sums over blocks in another order
+            sa, sb = a["ambient_subtracted"], b["ambient_subtracted"]
+            assert sa["negative_fraction"] == sb["negative_fraction"]
+            assert sb["negative_energy_ratio"] == pytest.approx(sa["negative_energy_ratio"],
+                                                                rel=1e-9)
+    if align != "off":
+        assert not srep["lights"][5]["alignment"]["skipped"]
+    assert not list(tmp_path.glob(".rs-*"))   # no scratch or temporary file left
+
+
+@pytest.mark.slow
+def test_the_peak_grows_with_the_budget_not_the_set(captures, tmp_path):
+    """Twice the frames in the same budget: the same bound (the peak is the budget's)."""
+    d, args = captures
+    peaks = []
+    for k in (N // 2, N):
+        with memory_limit(6 * MiB):
+            _, peak = _traced(lambda: ingest_to_file(plan_from_args(args[:k], align="off"),
+                                                     tmp_path / f"s{k}.exr"))
+        peaks.append(peak)
+    assert max(peaks) < 6 * MiB + SLACK
+    # without a budget the whole set is held: the in-memory ingest's peak is the basis
+    _, whole = _traced(lambda: ingest(plan_from_args(args, align="off")))
+    assert whole > N * FRAME
+
+
+def test_a_set_that_fits_is_spooled_in_memory(captures, tmp_path):
+    d, args = captures
+    _, rep = ingest_to_file(plan_from_args(args[:4], align="off"), tmp_path / "s.exr")
+    assert rep["memory"]["spool"] == "memory" and rep["memory"]["rows"] == H
+    assert rep["seconds"]["write"] > 0
+
+
+def test_failure_midway_leaves_no_output(captures, tmp_path):
+    """A NaN in the last frame is found in the write pass: no space, no temporary file."""
+    d, args = captures
+    bad = np.full((H, W, 3), 0.25, np.float32)
+    bad[H - 3, 7, 1] = np.nan
+    write_exr(tmp_path / "bad.exr", bad)
+    out = tmp_path / "space.exr"
+    with memory_limit(6 * MiB), pytest.raises(NonFiniteError, match="1 NaN/Inf"):
+        ingest_to_file(plan_from_args(args[:12] + [f"bad={tmp_path / 'bad.exr'}"], align="off"),
+                       out)
+    assert not out.exists() and not list(tmp_path.glob(".rs-*"))
+    # allowed, the value is replaced and counted
+    with memory_limit(6 * MiB):
+        sp, rep = ingest_to_file(plan_from_args(args[:2] + [f"bad={tmp_path / 'bad.exr'}"],
+                                                align="off"), out, allow_nonfinite=True)
+    assert rep["write"]["nonfinite_replaced"] == 1 and sp.n_lights == 3
+
+
+def test_a_budget_too_small_for_the_frames_is_refused_before_decoding(captures, tmp_path):
+    d, args = captures
+    held = FRAME * FRAMES_HELD["align"]
+    with memory_limit(held - MiB), pytest.raises(InputError, match="memory budget"):
+        ingest_to_file(plan_from_args(args, align="translation"), tmp_path / "s.exr")
+    assert not list(tmp_path.iterdir())
+
+
+def test_existing_output_is_refused_before_work(captures, tmp_path):
+    d, args = captures
+    out = tmp_path / "s.exr"
+    out.write_bytes(b"keep")
+    with pytest.raises(InputError, match="exists"):
+        ingest_to_file(plan_from_args(args[:2], align="off"), out)
+    assert out.read_bytes() == b"keep"
+
+
+def test_write_plan_rows_are_whole_piz_chunks():
+    p = write_plan(16, (4000, 6000, 3), budget=8 << 30, align=True)
+    assert p["spool"] == "file" and p["rows"] % 32 == 0 and 32 <= p["rows"] < 4000
+    assert p["held"] == FRAMES_HELD["align"] * 4000 * 6000 * 12
+    small = write_plan(4, (64, 96, 3), budget=64 * MiB, align=False)
+    assert small["spool"] == "memory" and small["rows"] == 64
