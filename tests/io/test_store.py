@@ -6,11 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from rendspace_photo.io import oiio_files
+from rendspace_photo.io import writer
 
 from rendspace_photo import InputError, LightInfo, RenderingSpace, load_space, save_space
 from rendspace_photo.errors import FormatError, OutputExistsError, RendspaceWarning
-from rendspace_photo.io import store
 from rendspace_photo.io.store import FORMAT_VERSION, HEADER_KEY, read_header
 from tests.helpers import HALF_REL, sha, write_exr
 
@@ -289,8 +288,8 @@ class _FailingOutput:
     def open(self, *a):
         return self.real.open(*a)
 
-    def write_image(self, data):
-        self.real.write_scanline(0, 0, np.ascontiguousarray(data[0]))  # some bytes on disk
+    def write_scanlines(self, y0, y1, z, data):
+        self.real.write_scanlines(y0, y0 + 1, z, np.ascontiguousarray(data[:1]))  # some bytes
         if self.mode == "raise":
             raise RuntimeError("disk on fire")
         return False
@@ -314,11 +313,11 @@ def test_failed_save_leaves_no_partial_file(tmp_path, rich_space, monkeypatch, m
         seen.append(path)
         return _FailingOutput(oiio.ImageOutput.create(path), mode)
 
-    fake = types.SimpleNamespace(HALF=oiio.HALF, FLOAT=oiio.FLOAT, ImageSpec=oiio.ImageSpec,
-                                 geterror=oiio.geterror,
+    fake = types.SimpleNamespace(HALF=oiio.HALF, FLOAT=oiio.FLOAT, UINT=oiio.UINT,
+                                 ImageSpec=oiio.ImageSpec, geterror=oiio.geterror,
+                                 attribute=oiio.attribute,
                                  ImageOutput=types.SimpleNamespace(create=create))
-    monkeypatch.setattr(store, "_oiio", lambda: fake)
-    monkeypatch.setattr(oiio_files, "_oiio", lambda: fake)  # the writer
+    monkeypatch.setattr(writer, "_oiio", lambda: fake)
     p = tmp_path / "s.exr"
     with pytest.raises(RuntimeError if mode == "raise" else OSError):
         save_space(rich_space, p, storage="float")
@@ -335,11 +334,11 @@ def test_failed_save_keeps_existing_file(tmp_path, rich_space, monkeypatch):
     save_space(rich_space, p, storage="float")
     before = sha(p)
     fake = types.SimpleNamespace(
-        HALF=oiio.HALF, FLOAT=oiio.FLOAT, ImageSpec=oiio.ImageSpec, geterror=oiio.geterror,
+        HALF=oiio.HALF, FLOAT=oiio.FLOAT, UINT=oiio.UINT, ImageSpec=oiio.ImageSpec,
+        geterror=oiio.geterror, attribute=oiio.attribute,
         ImageOutput=types.SimpleNamespace(
             create=lambda path: _FailingOutput(oiio.ImageOutput.create(path), "false")))
-    monkeypatch.setattr(store, "_oiio", lambda: fake)
-    monkeypatch.setattr(oiio_files, "_oiio", lambda: fake)  # the writer
+    monkeypatch.setattr(writer, "_oiio", lambda: fake)
     with pytest.raises(OSError):
         save_space(rich_space, p, storage="float", force=True)
     assert sha(p) == before
@@ -347,15 +346,31 @@ def test_failed_save_keeps_existing_file(tmp_path, rich_space, monkeypatch):
 
 
 # --- the fit's Gram matrix, stored with the space --------------------------------------------
+def _gram_part(path):
+    """The file's Gram part as (k, k) float64, or None (tests read it with OIIO directly)."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(path))
+    try:
+        if not inp.seek_subimage(1, 0):
+            return None
+        assert inp.spec().getattribute("name") == writer.GRAM_PART
+        k = inp.spec().height
+        return np.asarray(inp.read_image(1, 0, 0, 1, oiio.UINT)).reshape(k, 2 * k).view("<f8")
+    finally:
+        inp.close()
+
+
 @pytest.mark.parametrize("storage", ["half", "float"])
-def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage):
+@pytest.mark.parametrize("n", [3, 70])          # 70 lights: N·C = 210, beyond the old limit
+def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage, n):
     from rendspace_photo.inverse.cache import cross_gram, grams_from_cross
 
-    B = rng.random((3, 10, 12, 3)).astype(np.float32)
+    B = rng.random((n, 10, 12, 3)).astype(np.float32)
     p = tmp_path / "g.exr"
-    save_space(RenderingSpace(B, ["a", "b", "c"]), p, storage=storage)
-    meta = read_header(p)
-    assert meta["gram"]["shape"] == [9, 9]
+    save_space(RenderingSpace(B, [f"l{i}" for i in range(n)]), p, storage=storage)
+    assert "gram" not in read_header(p)              # a part of its own, written after the basis
+    assert _gram_part(p).shape == (3 * n, 3 * n)
     from rendspace_photo.inverse.cache import stored_gram
 
     for lazy in (False, True):       # checked on loading, or on first use of a lazy space
@@ -364,32 +379,76 @@ def test_gram_is_stored_and_matches_the_stored_values(tmp_path, rng, storage):
         fresh = grams_from_cross(cross_gram(sp.basis), 3)
         for mode in ("scalar", "rgb", "matrix"):
             for g, f in zip(stored_gram(sp)[mode], fresh[mode]):
-                np.testing.assert_allclose(g, f, rtol=1e-12)
+                np.testing.assert_allclose(g, f, rtol=1e-12)   # float64 sums, other chunks
         assert sp.is_lazy is lazy
 
 
-def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
+def _rewrite(src, dst, edit=None, *, parts=2, json_gram=False):
+    """Copy a space file part by part (as another tool would), editing the basis pixels and
+    optionally moving the Gram into the JSON header (the layout before the Gram part)."""
     import OpenImageIO as oiio
+
+    from rendspace_photo.gram import cross_gram, encode_gram
+
+    inp = oiio.ImageInput.open(str(src))
+    specs, pixels = [], []
+    for i in range(parts):
+        assert inp.seek_subimage(i, 0)
+        spec = oiio.ImageSpec(inp.spec())
+        pixels.append(inp.read_image(i, 0, 0, spec.nchannels, spec.format))
+        specs.append(spec)
+    inp.close()
+    if edit is not None:
+        edit(pixels[0])
+    if json_gram:
+        meta = json.loads(specs[0].getattribute(HEADER_KEY))
+        N, C = len(meta["names"]), len(meta["bands"])
+        H, W = pixels[0].shape[:2]
+        basis = np.asarray(pixels[0], np.float32).reshape(H, W, N, C).transpose(2, 0, 1, 3)
+        meta["gram"] = encode_gram(cross_gram(basis))
+        specs[0].attribute(HEADER_KEY, json.dumps(meta))
+    out = oiio.ImageOutput.create(str(dst))
+    assert out.open(str(dst), tuple(specs))
+    for i, (spec, px) in enumerate(zip(specs, pixels)):
+        if i:
+            assert out.open(str(dst), spec, "AppendSubimage")
+        assert out.write_image(px)
+    out.close()
+
+
+def test_a_file_with_the_gram_in_its_header_still_loads(tmp_path, rng):
+    """Files written before the Gram part kept it in the JSON header: it is used, and checked."""
+    B = rng.random((2, 8, 8, 3)).astype(np.float32)
+    p, old = tmp_path / "g.exr", tmp_path / "old.exr"
+    save_space(RenderingSpace(B, ["a", "b"]), p, storage="float")
+    _rewrite(p, old, parts=1, json_gram=True)
+    assert _gram_part(old) is None and "gram" in read_header(old)
+    sp = load_space(old, lazy=False)
+    np.testing.assert_allclose(sp.derived["gram"]["matrix"][0], _gram_part(p), rtol=1e-12)
+    np.testing.assert_array_equal(sp.images, B)
+
+
+def test_edited_pixels_invalidate_the_stored_gram(tmp_path, rng):
+    from rendspace_photo.inverse.cache import stored_gram
 
     B = rng.random((2, 8, 8, 3)).astype(np.float32)
     p = tmp_path / "g.exr"
     save_space(RenderingSpace(B, ["a", "b"]), p, storage="float")
-    inp = oiio.ImageInput.open(str(p))
-    spec = inp.spec()
-    px = inp.read_image(0, 0, 0, spec.nchannels, "float")
-    inp.close()
-    px[0, 0, 0] += 5.0                      # another tool edits a pixel, keeps the header
-    q = tmp_path / "edited.exr"
-    out = oiio.ImageOutput.create(str(q))
-    assert out.open(str(q), spec)
-    assert out.write_image(px)
-    out.close()
-    with pytest.warns(RendspaceWarning, match="Gram"):
-        sp = load_space(q, lazy=False)
-    assert "gram" not in sp.derived
-    from rendspace_photo.inverse.cache import stored_gram
 
-    sp = load_space(q)                       # lazy: the same check on the Gram's first use
-    with pytest.warns(RendspaceWarning, match="Gram"):
-        assert stored_gram(sp) is None
-    assert "gram" not in sp.derived
+    def edit(px):
+        px[0, 0, 0] += 5.0                   # another tool edits a pixel, keeps the Gram
+
+    _rewrite(p, tmp_path / "old.exr", parts=1, json_gram=True)
+    for q, src, parts in ((tmp_path / "e2.exr", p, 2),              # the Gram part kept
+                          (tmp_path / "e1.exr", tmp_path / "old.exr", 1)):  # old: JSON Gram
+        _rewrite(src, q, edit, parts=parts)
+        with pytest.warns(RendspaceWarning, match="Gram"):
+            sp = load_space(q, lazy=False)
+        assert "gram" not in sp.derived
+        sp = load_space(q)                   # lazy: the same check on the Gram's first use
+        with pytest.warns(RendspaceWarning, match="Gram"):
+            assert stored_gram(sp) is None
+        assert "gram" not in sp.derived
+    # a tool that keeps only the first part drops the Gram: nothing stale, fits recompute it
+    _rewrite(p, tmp_path / "one.exr", edit, parts=1)
+    assert "gram_stored" not in load_space(tmp_path / "one.exr").derived
