@@ -263,7 +263,10 @@ class LayerReader:
             span = sorted(self._want[key], key=names.index)
             self._data[key] = (span, read_part_channels(path, ref.part, span))
         span, data = self._data[key]
-        out = np.ascontiguousarray(data[:, :, [span.index(c) for c in ref.channels]])
+        if span == list(ref.channels):       # the file part holds this layer alone: no copy
+            out = data
+        else:
+            out = np.ascontiguousarray(data[:, :, [span.index(c) for c in ref.channels]])
         self._left[key] -= 1
         if self._left[key] <= 0:
             del self._data[key], self._want[key]

@@ -155,7 +155,7 @@ def _unit(info: dict, ref_exp) -> str:
 def _lit(img: np.ndarray) -> int:
     """Pixels lit by a light: the default alignment reference is the light that lights the
     largest part of the frame (a spot that lights a fifth of it constrains rotation poorly)."""
-    lum = img.mean(axis=2)
+    lum = img[..., 0] + img[..., 1] + img[..., 2]     # 3× the mean: the count is the same
     top = np.percentile(lum, 99.5)
     return int(np.count_nonzero(lum > 0.05 * top)) if top > 0 else 0
 
@@ -187,6 +187,7 @@ def decode(prep: Prepared, *, secs: dict, progress=None, spool_dir=None) -> Deco
 
     spool: FrameSpool | None = None
     entries, lit = [], []
+    need_lit = plan.align != "off" and plan.reference is None and len(plan.lights) > 1
     first: dict = {}
     try:
         with libraw_messages() as caught:
@@ -200,7 +201,7 @@ def decode(prep: Prepared, *, secs: dict, progress=None, spool_dir=None) -> Deco
                                                canvas=prep.canvas, exr_reader=exr_reader)
                     if spool is None:
                         spool = FrameSpool(len(plan.lights), image.shape, directory=spool_dir)
-                    lit.append(_lit(image))
+                    lit.append(_lit(image) if need_lit else 0)
                     spool.put(i, image)
                     del image
                     entries.append(entry)
@@ -457,7 +458,8 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
         frames of the largest pass); ``spool`` (``'memory'`` when every frame fits beside them
         in half the budget, else ``'file'``); ``rows`` (rows per block of pass 3: whole
         32-row PIZ chunks when they fit); ``row_bytes`` (a one-row block: the stacked float32
-        rows and their interleaved half copy).
+        rows, their finiteness mask, their interleaved half copy and the previous block's, in
+        flight).
     """
     from ..blocks import PIZ_ROWS
     from ..budget import require
@@ -468,7 +470,9 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
     in_memory = held + n * frame <= budget // 2
     if in_memory:
         held += n * frame
-    row = n * W * C * (4 + 4 + 2)     # the stacked rows, one spool read, the half copy
+    # per value of a block: the stacked float32 rows, the finiteness mask, the interleaved
+    # half copy and the previous block's, still being compressed
+    row = n * W * C * (4 + 1 + 2 + 2)
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
                    held_name="the frames held", advice="ingest at half size, or without "
                    f"alignment (it holds {FRAMES_HELD['align']} frames)")

@@ -97,6 +97,8 @@ class SpaceWriter:
         self._ctx = None
         self._tmp: Path | None = None
         self._out = None
+        self._pool = None
+        self._pending = None
 
     # --- context ----------------------------------------------------------------------------
     def __enter__(self) -> SpaceWriter:
@@ -123,24 +125,37 @@ class SpaceWriter:
                 msg = oiio.geterror() or (out.geterror() if out is not None else "")
                 raise OSError(f"cannot write {str(self.path)!r}: {msg}")
             self._out = out
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="exr-write")
         except BaseException as exc:
             self._ctx.__exit__(type(exc), exc, exc.__traceback__)
             raise
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        out, self._out = self._out, None
+        out = self._out
         try:
+            try:
+                self._wait()                  # the last block in flight
+            except BaseException:
+                if exc_type is None:
+                    raise                     # otherwise the first error is the one to report
+            finally:
+                if self._pool is not None:
+                    self._pool.shutdown(wait=True)
             if exc_type is None:
                 if self.rows_written != self.shape[1]:
                     raise RuntimeError(f"{self.rows_written} of {self.shape[1]} rows written")
                 if self.gram is not None:
                     self._write_gram(out)
-            if out is not None:
-                ok = out.close()
-                if exc_type is None and not ok:
-                    raise OSError(f"cannot write {str(self.path)!r}: {out.geterror()}")
+            self._out = None
+            if out is not None and not out.close() and exc_type is None:
+                raise OSError(f"cannot write {str(self.path)!r}: {out.geterror()}")
         except BaseException as exc2:
+            if self._out is not None:
+                self._out.close()
+                self._out = None
             self._ctx.__exit__(type(exc2), exc2, exc2.__traceback__)
             raise
         return self._ctx.__exit__(exc_type, exc, tb)
@@ -182,9 +197,16 @@ class SpaceWriter:
         if self.gram is not None:
             self.gram.add(inter.reshape(-1, N * C))
         y0 = self.rows_written
-        if not self._out.write_scanlines(y0, y0 + rows, 0, inter):
-            raise OSError(f"cannot write {str(self.path)!r}: {self._out.geterror()}")
+        self._wait()                        # one block in flight: its buffer, then this one
+        self._pending = self._pool.submit(self._out.write_scanlines, y0, y0 + rows, 0, inter)
         self.rows_written += rows
+
+    def _wait(self) -> None:
+        """Wait for the block being compressed and written (OpenEXR releases the GIL: the next
+        block's conversion and Gram run meanwhile)."""
+        fut, self._pending = self._pending, None
+        if fut is not None and not fut.result():
+            raise OSError(f"cannot write {str(self.path)!r}: {self._out.geterror()}")
 
     def _finite(self, block: np.ndarray) -> np.ndarray:
         finite = np.isfinite(block)
