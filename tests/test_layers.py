@@ -17,8 +17,8 @@ ROOT = Path(rendspace_photo.__file__).parent
 LAYER = {"errors": 0, "extras": 0, "halfbits": 0, "directions": 0, "space": 0,
          "colourspaces": 0, "display": 0, "analysis": 0, "gram": 0, "colour_data": 0,
          "_numba_cache": 0, "_lazy": 0, "budget": 0, "blocks": 0, "io": 1, "relight": 2,
-         "daylight": 3, "inverse": 3, "ingest": 4, "mix": 5, "cli": 6, "cli_common": 6,
-         "cli_science": 6, "demo": 6, "bench": 6, "warmup": 6, "_fixtures": 6, "__init__": 6}
+         "daylight": 3, "inverse": 3, "ingest": 4, "mix": 5, "cli": 6,
+         "demo": 6, "bench": 6, "warmup": 6, "_fixtures": 6, "__init__": 6}
 #: Upward imports that remain, each with why; the list may only shrink (the test says when).
 KNOWN_UPWARD: set = set()
 
@@ -104,3 +104,16 @@ def test_no_import_cycles_at_module_level():
         if not state.get(u):
             visit(u, [])
     assert not cycles, cycles
+
+
+def test_commands_share_only_cli_common():
+    """A command module (``cli/<command>.py``) imports the library and ``cli.common``, never
+    another command; only ``cli.main`` (the parser) gathers them."""
+    shared = {"rendspace_photo.cli", "rendspace_photo.cli.common"}
+    commands = {_module(p)[0] for p in (ROOT / "cli").glob("*.py")} - shared - {
+        "rendspace_photo.cli.main", "rendspace_photo.cli.__main__"}
+    assert {"rendspace_photo.cli.fit", "rendspace_photo.cli.relight"} <= commands
+    crossed = sorted((a, b) for a, b, _ in _edges() if a in commands
+                     and b.startswith("rendspace_photo.cli") and b not in shared - {
+                         "rendspace_photo.cli"})
+    assert not crossed, crossed
