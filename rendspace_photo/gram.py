@@ -23,7 +23,8 @@ import base64
 
 import numpy as np
 
-__all__ = ["gram_matrix", "gram_matches", "cross_gram", "CrossGramSum", "band_energy",
+__all__ = ["gram_matrix", "gram_matches", "cross_gram", "CrossGramSum", "one_blas_thread",
+           "band_energy",
            "grams_from_cross", "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
            "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS", "CHUNK_VALUES"]
 
@@ -71,9 +72,10 @@ def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
     basis = images if is_lazy(images) else np.asarray(images)
     N = basis.shape[0]
     G = np.zeros((N, N))
-    for X in value_chunks(basis, chunk_values):
-        X = X.astype(np.float64)
-        G += X @ X.T
+    with one_blas_thread():
+        for X in value_chunks(basis, chunk_values):
+            X = X.astype(np.float64)
+            G += X @ X.T
     return G
 
 
@@ -90,9 +92,10 @@ def cross_gram(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
     """``F`` of a basis: ``(N·C, N·C)`` float64, index ``n·C + c``, one chunked pass."""
     N, C = images.shape[0], images.shape[-1]
     F = np.zeros((N * C, N * C))
-    for X in _pixel_chunks(images, chunk_pixels):
-        A = X.transpose(1, 0, 2).reshape(-1, N * C)              # column n·C + c
-        F += A.T @ A
+    with one_blas_thread():
+        for X in _pixel_chunks(images, chunk_pixels):
+            A = X.transpose(1, 0, 2).reshape(-1, N * C)          # column n·C + c
+            F += A.T @ A
     return F
 
 
@@ -115,7 +118,10 @@ class CrossGramSum:
 
     def add(self, rows: np.ndarray) -> None:
         """Add ``rows`` ``(p, k)`` (any float dtype) to the sum."""
-        rows = rows.reshape(-1, self.k)
+        with one_blas_thread():
+            self._add(rows.reshape(-1, self.k))
+
+    def _add(self, rows: np.ndarray) -> None:
         while rows.shape[0]:
             take = min(self.chunk - self._have, rows.shape[0])
             if self._have == 0 and take == self.chunk:
@@ -138,8 +144,25 @@ class CrossGramSum:
 
     def result(self) -> np.ndarray:
         """``F`` ``(k, k)`` float64 of every row added."""
-        self._flush()
+        with one_blas_thread():
+            self._flush()
         return self.F
+
+
+_BLAS = None
+
+
+def one_blas_thread():
+    """A context in which BLAS runs on one thread (threadpoolctl). The Gram's products are
+    tall and skinny (chunks of a few thousand pixels × k): threaded OpenBLAS spends its time
+    waking threads — 0.62 s against 0.0057 s single-threaded for a 7281 × 36 chunk measured on
+    a loaded 2-core machine — and one thread makes the sums independent of the core count."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 def grams_from_cross(F: np.ndarray, C: int) -> dict:

@@ -50,7 +50,7 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
 
     from rendspace_photo._fixtures.dng import write_dng
 
-    from ..ingest import ingest, plan_from_args
+    from ..ingest import ingest, ingest_to_file, plan_from_args
     from ..ingest.raw import raw_white_balance
 
     rng = np.random.default_rng(cfg.seed + 11)
@@ -95,17 +95,13 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
         stages = {}
         best = float("inf")
         space: RenderingSpace | None = None
-        for _ in range(reps + 1):
+        for _ in range(reps + 1):         # what `rendspace ingest` runs: straight to the file
             t0 = time.perf_counter()
-            space, rep = ingest(plan_from_args(args, align="off"))
-            sp_path = d / "space.exr"
-            t1 = time.perf_counter()
-            from ..io.store import save_space
-
-            save_space(space, sp_path, force=True)
+            space, rep = ingest_to_file(plan_from_args(args, align="off"), d / "space.exr",
+                                        force=True)
             total = time.perf_counter() - t0
             if total < best:
-                best, stages = total, {**rep["seconds"], "write": time.perf_counter() - t1}
+                best, stages = total, {k: v for k, v in rep["seconds"].items()}
         truth_ok = rad.max(axis=3) > 0.02
         assert space is not None           # reps + 1 ≥ 1 runs
         err = max(_median_rel(space.images[i], rad[i], truth_ok[i]) for i in range(n))
@@ -117,7 +113,7 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
                      "storage": "uint8", "method": "rawpy default postprocess",
                      "seconds": t_def, "max_rel_error": None})
         rows.append({"bench": "ingest", "case": f"{n} RAW × {width * height / 1e6:.2f} MP",
-                     "storage": "half", "method": "rendspace ingest + write",
+                     "storage": "half", "method": "rendspace ingest (to the file)",
                      "seconds": per, "max_rel_error": None, "error_vs_truth": err,
                      "ratio_to_decode": per / t_dec,
                      "stages_per_frame": {k: v / n for k, v in stages.items()},
@@ -157,6 +153,67 @@ def bench_ingest(cfg: BenchConfig, say) -> list[dict]:
                      "note": f"bracket merge: median error {100 * err_b:.2f}% over the "
                              f"{100 * okb.mean():.0f}% of pixels the longest exposure clipped "
                              f"(target 2%); merge {brep['seconds']['merge']:.3f} s"})
+        rows.extend(_exr_rows(d, rad, reps))
     say(rows[2]["note"])
+    say(rows[-1]["note"])
     return rows
+
+
+def _exr_rows(d: Path, rad: np.ndarray, reps: int) -> list[dict]:
+    """Linear float EXR frames: OpenImageIO's read alone against the streamed ingest, whose
+    traced peak memory is measured under a budget of the frames decoding holds plus a quarter
+    of the set."""
+    from rendspace_photo.io.oiio_files import oiio
+
+    from ..budget import memory_limit
+    from ..ingest import ingest_to_file, plan_from_args
+    from ..ingest.pipeline import FRAMES_HELD
+    from . import traced_peak
+
+    io_ = oiio()
+    k, H, W, _ = rad.shape
+    n = 4 * k                            # enough frames for a budget well below the set
+    files = []
+    for i in range(n):
+        p = d / f"e{i}.exr"
+        spec = io_.ImageSpec(W, H, 3, io_.FLOAT)
+        out = io_.ImageOutput.create(str(p))
+        out.open(str(p), spec)
+        out.write_image(np.ascontiguousarray(rad[i % k] * (1 + 0.1 * i), np.float32))
+        out.close()
+        files.append(p)
+
+    def oiio_read():
+        for p in files:
+            inp = io_.ImageInput.open(str(p))
+            inp.read_image(io_.FLOAT)
+            inp.close()
+
+    t_read = best_time(oiio_read, reps) / n
+    args = [f"e{i}={p}" for i, p in enumerate(files)]
+    frame = H * W * 12
+    budget = max(2 << 20, FRAMES_HELD["decode"] * frame + n * frame // 4)
+    best, stages, peak = float("inf"), {}, 0.0
+    for _ in range(reps + 1):
+        with memory_limit(budget):
+            t0 = time.perf_counter()
+            (_, rep), pk = traced_peak(lambda: ingest_to_file(
+                plan_from_args(args, align="off"), d / "e-space.exr", force=True))
+            total = time.perf_counter() - t0
+        if total < best:
+            best, stages, peak = total, rep["seconds"], pk
+    per = best / n
+    case = f"{n} float EXR × {H * W / 1e6:.2f} MP"
+    return [{"bench": "ingest", "case": case, "storage": "float",
+             "method": "OpenImageIO read_image alone", "seconds": t_read, "max_rel_error": None},
+            {"bench": "ingest", "case": case, "storage": "half",
+             "method": "rendspace ingest (to the file, a budget below the set)",
+             "seconds": per, "max_rel_error": None, "ratio_to_decode": per / t_read,
+             "peak_mb": peak, "budget_mb": budget / 1e6,
+             "stages_per_frame": {k: v / n for k, v in stages.items()},
+             "note": f"EXR ingest: {per:.3f} s per frame = {per / t_read:.2f}× OpenImageIO's "
+                     f"read alone ({t_read:.3f} s; target ≤ 1.3×); traced peak {peak:.1f} MB "
+                     f"in a {budget / 1e6:.1f} MB budget (the frames: {n * H * W * 12 / 1e6:.1f} "
+                     "MB); by stage " + ", ".join(f"{k} {v / n:.3f}" for k, v in stages.items()
+                                                  if v > 1e-4) + " s"}]
 

@@ -57,9 +57,8 @@ def _list_files(args) -> int:
 
 
 def run(args) -> int:
-    from ..ingest import ingest, load_manifest, plan_from_args
+    from ..ingest import ingest_to_file, load_manifest, plan_from_args
     from ..io.atomic import check_not_input, check_output
-    from ..io.store import save_space
 
     if args.list:
         return _list_files(args)
@@ -121,30 +120,30 @@ def run(args) -> int:
     check_not_input(args.output, inputs)
     t0 = time.perf_counter()
     with collect_warnings() as warned:
-        space, report = ingest(plan, allow_nonfinite=args.allow_nonfinite,
-                               progress=progress(args.json or len(inputs) < 2))
-        t = time.perf_counter()
-        rep = save_space(space, args.output, storage="float" if args.float else "half",
-                         force=args.force)
-        report["seconds"]["write"] = time.perf_counter() - t
+        space, report = ingest_to_file(plan, args.output,
+                                       storage="float" if args.float else "half",
+                                       force=args.force, allow_nonfinite=args.allow_nonfinite,
+                                       progress=progress(args.json or len(inputs) < 2))
+    rep = report["write"]
+    nonfinite = rep.pop("nonfinite_replaced")
     for w in warned:
         print(f"warning: {one_line(w)}", file=sys.stderr)
     result = {"output": str(args.output), "lights": list(space.names), "kinds": list(space.kinds),
               "width": space.shape[1], "height": space.shape[0], "bands": list(space.bands),
-              "colour_space": space.colour_space, "nonfinite_replaced": space.nonfinite_count,
+              "colour_space": space.colour_space, "nonfinite_replaced": nonfinite,
               "seconds": time.perf_counter() - t0, "stages": report["seconds"],
               "reference": report["reference"], "reference_exposure": report["reference_exposure"],
               "alignment_reference": report["alignment_reference"],
               "white_balance": report["white_balance"], "response": report["response"],
               "light_reports": report["lights"], "warnings": warned,
               "canvas": report["canvas"], "exr_left_out": report["exr_left_out"],
-              **{k: v for k, v in rep.items() if k != "path"}}
+              "memory": report["memory"], **{k: v for k, v in rep.items() if k != "path"}}
     text = (f"wrote {args.output}: {space.n_lights} lights ({', '.join(space.names)}), "
             f"{space.shape[1]}×{space.shape[0]}, {rep['storage']}")
     if "half" in rep:
         text += f", half max relative error {rep['half']['max_relative_error']:.2e}"
-    if space.nonfinite_count:
-        text += f", {space.nonfinite_count} NaN/Inf values replaced by 0"
+    if nonfinite:
+        text += f", {nonfinite} NaN/Inf values replaced by 0"
     aligned = [e["name"] for e in report["lights"]
                if e.get("alignment") and not e["alignment"].get("reference")
                and not e["alignment"].get("skipped")]

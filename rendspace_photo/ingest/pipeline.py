@@ -473,9 +473,10 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
     # per value of a block: the stacked float32 rows, the finiteness mask, the interleaved
     # half copy and the previous block's, still being compressed
     row = n * W * C * (4 + 1 + 2 + 2)
+    advice = "ingest at half size (a quarter of the pixels)" + (
+        f", or without alignment (it holds {FRAMES_HELD['align']} frames)" if align else "")
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
-                   held_name="the frames held", advice="ingest at half size, or without "
-                   f"alignment (it holds {FRAMES_HELD['align']} frames)")
+                   held_name="the frames held", advice=advice)
     rows = max(1, left // row)
     rows = H if rows >= H else (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows)
     return {"frame_bytes": frame, "held": held, "spool": "memory" if in_memory else "file",
