@@ -161,3 +161,34 @@ def test_write_plan_rows_are_whole_piz_chunks():
     assert p["held"] == FRAMES_HELD["align"] * 4000 * 6000 * 12
     small = write_plan(4, (64, 96, 3), budget=64 * MiB, align=False)
     assert small["spool"] == "memory" and small["rows"] == 64
+
+
+def _child_peak(args) -> int:
+    """Peak RSS [bytes] of a fresh `rendspace` run (VmHWM, the process's own high-water mark)."""
+    import subprocess
+    import sys
+
+    code = ("from rendspace_photo.bench.scale import peak_rss\n"
+            "from rendspace_photo.cli import main\n"
+            f"assert main({[str(a) for a in args]!r}) == 0\nprint('RSS', peak_rss())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return int([x for x in out.stdout.splitlines() if x.startswith("RSS")][-1].split()[1])
+
+
+@pytest.mark.slow
+def test_cli_ingest_peak_rss_is_bounded_by_the_budget(captures, tmp_path):
+    """`rendspace ingest --memory 6M` of 32 frames (38 MB): the peak RSS beyond that of
+    ingesting two frames stays within the budget and OpenImageIO's buffer of a frame; without a
+    budget the same command holds the whole set."""
+    d, args = captures
+    base = _child_peak(["ingest", *args[:2], "-o", tmp_path / "two.exr", "--align", "off"])
+    budget = 6 * MiB
+    peak = _child_peak(["ingest", *args, "-o", tmp_path / "s.exr", "--align", "off",
+                        "--memory", "6M"])
+    # beyond the budget: OpenImageIO's decoded frame before numpy's copy, and its file buffers
+    assert peak - base < budget + 2 * FRAME + 2 * MiB, (peak - base) / MiB
+    whole = _child_peak(["ingest", *args, "-o", tmp_path / "w.exr", "--align", "off"])
+    assert whole - base > N * FRAME * 0.9      # in memory (the set fits the default budget)
+    _same_file(tmp_path / "s.exr", tmp_path / "w.exr")       # the same space either way
