@@ -448,21 +448,24 @@ class _ShapeOnly:
         raise RuntimeError("the space is being written")
 
 
-def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
+def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half") -> dict:
     """How an ingest of ``n`` frames of ``shape`` ``(H, W, C)`` uses ``budget`` bytes.
 
     Returns
     -------
     dict
         ``frame_bytes``; ``held`` (bytes held besides the row blocks: :data:`FRAMES_HELD`
-        frames of the largest pass); ``spool`` (``'memory'`` when every frame fits beside them
-        in half the budget, else ``'file'``); ``rows`` (rows per block of pass 3: whole
+        frames of the largest pass, OpenEXR's line buffers); ``exr_threads`` (OpenEXR's
+        compression threads: as many as the budget affords, up to one per core); ``spool``
+        (``'memory'`` when every frame fits beside them in half the budget, else ``'file'``);
+        ``rows`` (rows per block of pass 3: whole
         32-row PIZ chunks when they fit); ``row_bytes`` (a one-row block: the stacked float32
         rows, their finiteness mask, their interleaved half copy and the previous block's, in
         flight).
     """
     from ..blocks import PIZ_ROWS
     from ..budget import require
+    from ..io.writer import EXR_THREADS, exr_buffer_bytes
 
     H, W, C = shape
     frame = H * W * C * 4
@@ -473,6 +476,12 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
     # per value of a block: the stacked float32 rows, the finiteness mask, the interleaved
     # half copy and the previous block's, still being compressed
     row = n * W * C * (4 + 1 + 2 + 2)
+    # OpenEXR's line buffers: as many compression threads as the budget affords
+    chunk = PIZ_ROWS * W * n * C * (2 if storage == "half" else 4)
+    threads = EXR_THREADS
+    while threads > 0 and held + exr_buffer_bytes(threads, chunk) + row > budget:
+        threads -= 1
+    held += exr_buffer_bytes(threads, chunk)
     advice = "ingest at half size (a quarter of the pixels)" + (
         f", or without alignment (it holds {FRAMES_HELD['align']} frames)" if align else "")
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
@@ -480,7 +489,7 @@ def write_plan(n: int, shape, *, budget: int, align: bool) -> dict:
     rows = max(1, left // row)
     rows = H if rows >= H else (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows)
     return {"frame_bytes": frame, "held": held, "spool": "memory" if in_memory else "file",
-            "rows": rows, "row_bytes": row}
+            "rows": rows, "row_bytes": row, "exr_threads": threads}
 
 
 def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool = False,
@@ -542,13 +551,14 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     hint = _shape_hint(prep)
     mem = None
     if hint is not None:     # refuse before decoding when even the frames cannot fit
-        mem = write_plan(n, hint, budget=budget, align=plan.align != "off")
+        mem = write_plan(n, hint, budget=budget, align=plan.align != "off", storage=storage)
     directory = scratch if scratch is not None else (out.parent if str(out.parent) else ".")
     dec = decode(prep, secs=secs, progress=progress,
                  spool_dir=None if mem is not None and mem["spool"] == "memory" else directory)
     with dec.spool:
         H, W, C = dec.spool.shape
-        mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off")
+        mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off",
+                         storage=storage)
         align_ref = align(prep, dec, secs=secs, progress=progress)
         names = [li.name for li in plan.lights]
         shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=_lights(prep, dec),
@@ -558,7 +568,8 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
         rows = mem["rows"]
         with SpaceWriter(out, meta=header(shell, storage), shape=(n, H, W, C), storage=storage,
                          force=force, gram=gram_fits(n * C, budget=budget),
-                         allow_nonfinite=allow_nonfinite) as writer:
+                         allow_nonfinite=allow_nonfinite,
+                         threads=mem["exr_threads"]) as writer:
             for y0 in range(0, H, rows):
                 y1 = min(H, y0 + rows)
                 t = time.perf_counter()

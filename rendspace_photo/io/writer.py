@@ -18,6 +18,7 @@ removes the temporary file: nothing partial is left.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,8 @@ from ..space import HALF_MAX, HALF_RELATIVE_ERROR
 from .atomic import atomic_output
 from .oiio_files import oiio as _oiio
 
-__all__ = ["SpaceWriter", "HEADER_KEY", "GRAM_PART", "BASIS_PART", "STORAGES", "EXR_THREADS"]
+__all__ = ["SpaceWriter", "HEADER_KEY", "GRAM_PART", "BASIS_PART", "STORAGES", "EXR_THREADS",
+           "exr_buffer_bytes"]
 
 #: The string header attribute holding the space's JSON (:func:`rendspace_photo.io.store.header`).
 HEADER_KEY = "rendspace/space"
@@ -37,8 +39,16 @@ HEADER_KEY = "rendspace/space"
 BASIS_PART = "rendspace/basis"
 GRAM_PART = "rendspace/gram"
 STORAGES = ("half", "float")
-#: OpenEXR's compression threads (OIIO ``exr_threads``; 0 = one per core).
-EXR_THREADS = 0
+#: OpenEXR's compression threads by default (one per core).
+EXR_THREADS = os.cpu_count() or 1
+
+
+def exr_buffer_bytes(threads: int, chunk_bytes: int) -> int:
+    """Bytes OpenEXR holds while writing with ``threads`` compression threads: two line
+    buffers per thread (one without threads), each a 32-row chunk and its compressed copy.
+    Measured: 32 lights × 384 px rows in half, 16 MiB more peak RSS with 2 threads than with
+    none (tests/ingest/test_stream.py)."""
+    return (4 * threads if threads > 0 else 2) * chunk_bytes
 
 
 def _gram_spec(oiio, k: int, width: int, height: int):
@@ -71,13 +81,17 @@ class SpaceWriter:
         Accumulate and store the cross-band Gram matrix (default True).
     allow_nonfinite : bool, optional
         Replace NaN/Inf by 0 (counted in :attr:`nonfinite_count`) instead of failing.
+    threads : int, optional
+        OpenEXR's compression threads (default :data:`EXR_THREADS`; 0: none, the least
+        memory, :func:`exr_buffer_bytes`).
 
     Use as a context manager; :meth:`write` the blocks top to bottom; the file appears when the
     ``with`` block ends without an error, with all ``H`` rows written.
     """
 
     def __init__(self, path, *, meta: dict, shape, storage: str = "half", force: bool = False,
-                 gram: bool = True, allow_nonfinite: bool = False):
+                 gram: bool = True, allow_nonfinite: bool = False,
+                 threads: int | None = None):
         if storage not in STORAGES:
             raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
         self.path = Path(path)
@@ -88,6 +102,7 @@ class SpaceWriter:
         self.meta = meta
         self.force = force
         self.allow_nonfinite = allow_nonfinite
+        self.threads = EXR_THREADS if threads is None else max(0, int(threads))
         N, _, _, C = self.shape
         self.gram = CrossGramSum(N * C) if gram else None
         self.rows_written = 0
@@ -119,7 +134,7 @@ class SpaceWriter:
         self._ctx = atomic_output(self.path, force=self.force)
         tmp = self._tmp = self._ctx.__enter__()
         try:
-            oiio.attribute("exr_threads", EXR_THREADS)
+            oiio.attribute("exr_threads", self.threads if self.threads > 0 else -1)
             out = oiio.ImageOutput.create(str(tmp))
             if out is None or not out.open(str(tmp), tuple(specs)):
                 msg = oiio.geterror() or (out.geterror() if out is not None else "")

@@ -14,10 +14,15 @@ from rendspace_photo.errors import InputError, NonFiniteError
 from rendspace_photo.ingest import ingest, ingest_to_file, plan_from_args
 from rendspace_photo.ingest.pipeline import FRAMES_HELD, write_plan
 from rendspace_photo.io.store import load_space, save_space
+from rendspace_photo.io.writer import exr_buffer_bytes
 
 N, H, W = 32, 256, 384
 MiB = 1 << 20
 FRAME = H * W * 3 * 4
+#: OpenEXR's line buffer without compression threads: a 32-row half chunk and its copy.
+LINES = exr_buffer_bytes(0, 32 * W * N * 3 * 2)
+#: The budget without alignment: the 3 frames decoding holds, the line buffers, a few blocks.
+BUDGET = 10 * MiB
 #: Allowed beyond the budget: the reports, dicts and lists of the passes, which do not grow
 #: with the frames (measured: 5.6 MiB traced in a 6 MiB budget without alignment).
 SLACK = 1 * MiB
@@ -69,15 +74,15 @@ def _same_file(a, b):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("align, budget", [("off", 6 * MiB),
-                                           ("translation", FRAMES_HELD["align"] * FRAME + 2 * MiB)])
+@pytest.mark.parametrize("align, budget", [
+    ("off", BUDGET), ("translation", FRAMES_HELD["align"] * FRAME + LINES + 2 * MiB)])
 def test_streamed_ingest_equals_the_in_memory_one_within_the_budget(captures, tmp_path, align,
                                                                     budget):
     d, args = captures
     kw = dict(align=align, ambient=["l00"], subtract_ambient=True)
     space, rep = ingest(plan_from_args(args, **kw))
     save_space(space, tmp_path / "mem.exr")
-    assert N * FRAME > 2.4 * budget           # the set is several times the budget
+    assert N * FRAME > 1.8 * budget   # the set is several times the budget (3.8× without align)
     with memory_limit(budget):
         (streamed, srep), peak = _traced(lambda: ingest_to_file(plan_from_args(args, **kw),
                                                                 tmp_path / "stream.exr"))
@@ -103,11 +108,11 @@ def test_the_peak_grows_with_the_budget_not_the_set(captures, tmp_path):
     d, args = captures
     peaks = []
     for k in (N // 2, N):
-        with memory_limit(6 * MiB):
+        with memory_limit(BUDGET):
             _, peak = _traced(lambda: ingest_to_file(plan_from_args(args[:k], align="off"),
                                                      tmp_path / f"s{k}.exr"))
         peaks.append(peak)
-    assert max(peaks) < 6 * MiB + SLACK
+    assert max(peaks) < BUDGET + SLACK
     # without a budget the whole set is held: the in-memory ingest's peak is the basis
     _, whole = _traced(lambda: ingest(plan_from_args(args, align="off")))
     assert whole > N * FRAME
@@ -127,12 +132,12 @@ def test_failure_midway_leaves_no_output(captures, tmp_path):
     bad[H - 3, 7, 1] = np.nan
     write_exr(tmp_path / "bad.exr", bad)
     out = tmp_path / "space.exr"
-    with memory_limit(6 * MiB), pytest.raises(NonFiniteError, match="1 NaN/Inf"):
+    with memory_limit(BUDGET), pytest.raises(NonFiniteError, match="1 NaN/Inf"):
         ingest_to_file(plan_from_args(args[:12] + [f"bad={tmp_path / 'bad.exr'}"], align="off"),
                        out)
     assert not out.exists() and not list(tmp_path.glob(".rs-*"))
     # allowed, the value is replaced and counted
-    with memory_limit(6 * MiB):
+    with memory_limit(BUDGET):
         sp, rep = ingest_to_file(plan_from_args(args[:2] + [f"bad={tmp_path / 'bad.exr'}"],
                                                 align="off"), out, allow_nonfinite=True)
     assert rep["write"]["nonfinite_replaced"] == 1 and sp.n_lights == 3
@@ -158,7 +163,13 @@ def test_existing_output_is_refused_before_work(captures, tmp_path):
 def test_write_plan_rows_are_whole_piz_chunks():
     p = write_plan(16, (4000, 6000, 3), budget=8 << 30, align=True)
     assert p["spool"] == "file" and p["rows"] % 32 == 0 and 32 <= p["rows"] < 4000
-    assert p["held"] == FRAMES_HELD["align"] * 4000 * 6000 * 12
+    chunk = 32 * 6000 * 16 * 3 * 2
+    frames = FRAMES_HELD["align"] * 4000 * 6000 * 12
+    assert p["held"] == frames + exr_buffer_bytes(p["exr_threads"], chunk)
+    assert p["exr_threads"] >= 1                  # 8 GiB affords OpenEXR's threads
+    tight = write_plan(16, (4000, 6000, 3), align=True,
+                       budget=frames + exr_buffer_bytes(0, chunk) + (8 << 20))
+    assert tight["exr_threads"] == 0              # a tight budget writes without them
     small = write_plan(4, (64, 96, 3), budget=64 * MiB, align=False)
     assert small["spool"] == "memory" and small["rows"] == 64
 
@@ -179,14 +190,14 @@ def _child_peak(args) -> int:
 
 @pytest.mark.slow
 def test_cli_ingest_peak_rss_is_bounded_by_the_budget(captures, tmp_path):
-    """`rendspace ingest --memory 6M` of 32 frames (38 MB): the peak RSS beyond that of
-    ingesting two frames stays within the budget and OpenImageIO's buffer of a frame; without a
-    budget the same command holds the whole set."""
+    """`rendspace ingest --memory 10M` of 32 frames (38 MB): the peak RSS beyond that of
+    ingesting two frames stays within the budget (OpenEXR's line buffers included) and
+    OpenImageIO's buffer of a frame; without a budget the same command holds the whole set."""
     d, args = captures
     base = _child_peak(["ingest", *args[:2], "-o", tmp_path / "two.exr", "--align", "off"])
-    budget = 6 * MiB
+    budget = BUDGET
     peak = _child_peak(["ingest", *args, "-o", tmp_path / "s.exr", "--align", "off",
-                        "--memory", "6M"])
+                        "--memory", "10M"])
     # beyond the budget: OpenImageIO's decoded frame before numpy's copy, and its file buffers
     assert peak - base < budget + 2 * FRAME + 2 * MiB, (peak - base) / MiB
     whole = _child_peak(["ingest", *args, "-o", tmp_path / "w.exr", "--align", "off"])
