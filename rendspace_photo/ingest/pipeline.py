@@ -6,7 +6,7 @@ pixels, because the paper's linear algebra holds only then. One function per sta
 1. **plan** (:func:`.prepare.prepare`) — metadata and exposures of every file, colour space,
    one white balance, the camera response, EXR layers and canvas, sun directions: every
    policy check before a pixel is decoded;
-2. **decode** (:func:`decode`, pass 1) — each light's files decoded (:mod:`.frames`: RAW through
+2. **decode** (:func:`.decode.decode`, pass 1) — each light's files decoded (:mod:`.frames`: RAW through
    LibRaw, 8/16-bit through the response, linear EXR/TIFF and renderer layers as read),
    exposure-normalised (``signal · E_ref / E``, ``E = t·ISO/100/N²``, :mod:`.metadata`: 1.0 is
    the sensor's full scale at the reference exposure) and, for a bracket, merged in the linear
@@ -29,23 +29,21 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, ShapeError, warn
-from ..space import LightInfo, RenderingSpace
+from ..errors import InputError, warn
+from ..space import RenderingSpace
 from .args import light_name_of, parse_light_args, plan_from_args
-from .frames import RawPrefetch, decode_frame
-from .manifest import IngestPlan, LightPlan
-from .prepare import Prepared, exr_left_out, prepare
+from .decode import Decoded, decode
+from .manifest import IngestPlan
+from .prepare import Prepared, prepare
 from .raw import libraw_messages
-from .spool import FrameSpool
-from .transfer import Transfer
+from .report import ambient_reports, lights_of, provenance, report
 
 __all__ = ["ingest", "ingest_to_file", "ingest_files", "decode", "align", "subtract_ambient",
-           "parse_light_args", "plan_from_args", "light_name_of", "STAGES", "FRAMES_HELD"]
+           "write_plan", "parse_light_args", "plan_from_args", "light_name_of", "STAGES",
+           "FRAMES_HELD"]
 
 #: The timed stages of an ingest, in order (``report["seconds"]``): ``stack`` is the in-memory
 #: result's pass 3, ``write`` the file's.
@@ -55,169 +53,6 @@ STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stac
 #: moving frame, their lighting-robust images, ECC's float copies, the warped frame and its
 #: mask: 10.8 frames traced by tracemalloc, tests/ingest/test_stream.py).
 FRAMES_HELD = {"decode": 3, "align": 11}
-
-
-@dataclass
-class Decoded:
-    """The result of pass 1: the frames (in plan order) and their reports."""
-
-    spool: FrameSpool
-    entries: list[dict]             # per light: files, exposure, clipping, merge report
-    lit: list[int]                  # per light: pixels lit (the default alignment reference)
-    units: list[str]                # what 1.0 means, per kind of frame
-
-
-def _read_light(li: LightPlan, *, plan: IngestPlan, wb, response, prefetch, exposures, ref_exp,
-                first: dict, secs: dict, tick, exr_refs=None, canvas=None,
-                exr_reader=None) -> tuple[np.ndarray, dict]:
-    """Decode, normalise and (for a bracket) merge the files of one light → image, report."""
-    frames, levels, exps, infos = [], [], [], []
-    for f in li.files:
-        t = time.perf_counter()
-        fr = decode_frame(li, f, plan=plan, wb=wb, response=response, prefetch=prefetch,
-                          exr=(exr_refs or {}).get((li.name, str(f))), canvas=canvas,
-                          exr_reader=exr_reader)
-        secs["decode"] += time.perf_counter() - t
-        t = time.perf_counter()
-        if not first:
-            first.update(shape=fr.image.shape, path=f)
-        elif fr.image.shape != first["shape"]:
-            raise ShapeError(f"{str(f)!r} decodes to a different size than "
-                             f"{str(first['path'])!r}", expected=first["shape"],
-                             actual=fr.image.shape)
-        e = exposures[(li.name, str(f))]
-        scale = 1.0 if e is None else ref_exp.value / e.value
-        img = fr.image if scale == 1.0 else fr.image * np.float32(scale)
-        secs["normalise"] += time.perf_counter() - t
-        frames.append(img)
-        levels.append(fr.level)
-        exps.append(e)
-        infos.append({"path": str(f), "kind": fr.kind, "scale": scale,
-                      "exposure": None if e is None else e.to_json(),
-                      "clipped_fraction": (None if fr.clipped is None
-                                           else float(fr.clipped.mean())), **fr.info})
-        tick(f"{li.name}: {Path(f).name}")
-    t = time.perf_counter()
-    entry: dict = {"name": li.name, "role": li.role, "files": infos}
-    if len(frames) > 1:
-        if any(lv is None for lv in levels):
-            raise InputError(f"light {li.name!r}: a bracket needs RAW or 8/16-bit frames "
-                             "(linear float files carry no clipping level)")
-        if plan.flicker:
-            from .merge import flicker_gains
-
-            gains = flicker_gains(frames, levels)
-            frames = [f * np.float32(g) for f, g in zip(frames, gains)]
-            entry["flicker_gains"] = gains
-        from .merge import merge_bracket
-
-        merged, mrep = merge_bracket(frames, levels, [e.value for e in exps])
-        entry["merge"] = mrep.to_json()
-        clipped = entry["merge"].get("unrecovered_fraction")
-        image = merged
-    else:
-        image = frames[0]
-        clipped = infos[0]["clipped_fraction"]
-    entry["clipped_fraction"] = clipped
-    if clipped is not None and clipped > 0.01:
-        warn(f"light {li.name!r}: {100 * clipped:.1f}% of pixels are clipped"
-             + ("" if len(frames) > 1 else "; bracket it with a shorter exposure"))
-    secs["merge"] += time.perf_counter() - t
-    return image, entry
-
-
-def _canvas_report(canvas, entries) -> dict | None:
-    """Where EXR frames were placed: the canvas and the frames padded with zeros or cropped."""
-    if canvas is None:
-        return None
-    moved = [{"light": e["name"], "path": f["path"], **f["window"]}
-             for e in entries for f in e["files"] if "window" in f]
-    return {"window": list(canvas), "width": canvas[2] - canvas[0],
-            "height": canvas[3] - canvas[1],
-            "rule": "the frames' display window; data windows placed on it, zero-padded",
-            "placed": moved}
-
-
-def _unit(info: dict, ref_exp) -> str:
-    """What 1.0 means for a frame of this kind, after exposure normalisation."""
-    at = " at the reference exposure" if ref_exp is not None and info.get("exposure") else ""
-    if info["kind"] == "raw":
-        return "1.0 = sensor full scale" + at
-    if info["kind"] == "display":
-        decoded = str(info.get("decoded", ""))
-        if decoded.startswith("response"):
-            return "1.0 = code 128 through the camera response" + at
-        if decoded == "linear":
-            return "1.0 = the top code (linear codes)" + at
-        return f"1.0 = display white through the {decoded}" + at
-    return "as read (linear file)" + at
-
-def _lit(img: np.ndarray) -> int:
-    """Pixels lit by a light: the default alignment reference is the light that lights the
-    largest part of the frame (a spot that lights a fifth of it constrains rotation poorly)."""
-    lum = img[..., 0] + img[..., 1] + img[..., 2]     # 3× the mean: the count is the same
-    top = np.percentile(lum, 99.5)
-    return int(np.count_nonzero(lum > 0.05 * top)) if top > 0 else 0
-
-
-def decode(prep: Prepared, *, secs: dict, progress=None, spool_dir=None) -> Decoded:
-    """Pass 1: decode, normalise and merge every light, in plan order, into a spool.
-
-    Parameters
-    ----------
-    prep : Prepared
-        From :func:`.prepare.prepare`.
-    secs : dict
-        Seconds per stage, added to.
-    progress : callable, optional
-        ``progress(i, n, what)`` after each of the ``n`` files.
-    spool_dir : path-like, optional
-        Directory of the scratch file the frames wait in; None keeps them in memory.
-    """
-    plan = prep.plan
-    n_files = sum(len(li.files) for li in plan.lights)
-    done = [0]
-
-    def tick(what):
-        done[0] += 1
-        if progress is not None:
-            progress(done[0], n_files, what)
-
-    from .layers import LayerReader
-
-    spool: FrameSpool | None = None
-    entries, lit = [], []
-    need_lit = plan.align != "off" and plan.reference is None and len(plan.lights) > 1
-    first: dict = {}
-    try:
-        with libraw_messages() as caught:
-            exr_reader = LayerReader((k[1], r) for k, r in prep.exr_refs.items())
-            with RawPrefetch(plan, prep.wb) as prefetch:
-                for i, li in enumerate(plan.lights):
-                    image, entry = _read_light(li, plan=plan, wb=prep.wb, response=prep.response,
-                                               prefetch=prefetch, exposures=prep.exposures,
-                                               ref_exp=prep.ref_exp, first=first, secs=secs,
-                                               tick=tick, exr_refs=prep.exr_refs,
-                                               canvas=prep.canvas, exr_reader=exr_reader)
-                    if spool is None:
-                        spool = FrameSpool(len(plan.lights), image.shape, directory=spool_dir)
-                    lit.append(_lit(image) if need_lit else 0)
-                    spool.put(i, image)
-                    del image
-                    entries.append(entry)
-    except BaseException:
-        if spool is not None:
-            spool.close()
-        raise
-    for line in dict.fromkeys(caught.lines):
-        warn(f"C library message while reading: {line}")
-    units = sorted({_unit(f, prep.ref_exp) for e in entries for f in e["files"]})
-    if len(units) > 1:
-        warn("the frames do not share one unit (" + "; ".join(units) + "): weights between "
-             "lights of different kinds are relative to different references")
-    assert spool is not None                 # a plan has at least one light
-    return Decoded(spool, entries, lit, units)
-
 
 def align(prep: Prepared, dec: Decoded, *, secs: dict, progress=None) -> str:
     """Pass 2: align every light to the reference light, resampling the significant motions
@@ -281,83 +116,11 @@ def subtract_ambient(block: np.ndarray, plan: IngestPlan, tally: dict) -> None:
         t[2] += float(-np.sum(img, where=neg, dtype=np.float64))
 
 
-def _ambient_reports(plan: IngestPlan, dec: Decoded, tally: dict, values: int) -> None:
-    """The ambient subtraction's report per light; ``values`` per frame (``H·W·C``)."""
-    amb = [li.name for li in plan.lights if li.role == "ambient"]
-    for e in dec.entries:
-        if e["name"] in tally:
-            count, pos, neg = tally[e["name"]]
-            e["ambient_subtracted"] = {"ambient": amb[0], "negative_fraction": count / values,
-                                       "negative_energy_ratio": neg / pos if pos > 0 else None}
-
-
 def _check_ambient(plan: IngestPlan) -> None:
     ambients = [li.name for li in plan.lights if li.role == "ambient"]
     if plan.subtract_ambient and len(ambients) != 1:
         raise InputError(f"subtracting the ambient needs exactly one ambient frame, got "
                          f"{len(ambients)} ({', '.join(ambients)})")
-
-
-def _lights(prep: Prepared, dec: Decoded) -> list[LightInfo]:
-    """Per light: its kind, sun direction and time, source files, sky patch."""
-    plan = prep.plan
-    patch_extra = None
-    if plan.sky_patches is not None:
-        from ..daylight.coefficients import patch_lights
-
-        patch_extra = [pl.extra for pl in patch_lights(plan.sky_patches)[1]]
-    lights = []
-    for i, (li, entry) in enumerate(zip(plan.lights, dec.entries)):
-        extra = {"files": [f["path"] for f in entry["files"]]}
-        if patch_extra is not None:
-            extra.update(patch_extra[i])
-        if li.role == "sun":
-            direction, when, source = prep.suns[li.name]
-            entry["sun"] = {"direction": list(direction), "time": when, "source": source}
-            lights.append(LightInfo(kind="sun", direction=direction, time=when, extra=extra))
-        else:
-            lights.append(LightInfo(kind=li.role, extra=extra))
-    return lights
-
-
-def _provenance(prep: Prepared, dec: Decoded) -> dict:
-    plan, wb, response, ref_exp = prep.plan, prep.wb, prep.response, prep.ref_exp
-    units = dec.units
-    return {
-        "ingest": plan.source,
-        "reference": plan.reference_name,
-        "reference_exposure": None if ref_exp is None else ref_exp.to_json(),
-        "scale": units[0] if len(units) == 1 else units,
-        "white_balance": None if wb is None else {"multipliers": wb.tolist(),
-                                                  "source": prep.wb_source},
-        "response": prep.response_source,
-        "response_curve": (None if response is None or isinstance(response, Transfer)
-                           else response.to_json()),
-        **({"response_transfer": response.to_json()} if isinstance(response, Transfer) else {}),
-        "camera_matrix": (None if plan.camera_matrix is None
-                          else np.asarray(plan.camera_matrix, float).tolist()),
-        "align": plan.align, "subtract_ambient": plan.subtract_ambient,
-        "half_size": plan.half_size,
-        **({"site": dict(plan.site)} if plan.site else {}),
-        "files": [{"name": e["name"], **{k: v for k, v in f.items() if k in
-                                         ("path", "format", "pixel_type", "scale", "layer",
-                                         "part")}}
-                  for e in dec.entries for f in e["files"]],
-    }
-
-
-def _report(prep: Prepared, dec: Decoded, align_ref: str, secs: dict) -> dict:
-    plan = prep.plan
-    return {"lights": dec.entries, "reference": plan.reference_name,
-            "derived_names": dict(plan.derived_names),
-            "alignment_reference": None if plan.align == "off" else align_ref,
-            "reference_exposure": (None if prep.ref_exp is None else prep.ref_exp.to_json()),
-            "white_balance": (None if prep.wb is None else {"multipliers": prep.wb.tolist(),
-                                                            "source": prep.wb_source}),
-            "response": prep.response_source,
-            "canvas": _canvas_report(prep.canvas, dec.entries), "notes": list(plan.notes),
-            "exr_left_out": exr_left_out(prep.exr_refs),
-            "seconds": secs}
 
 
 def _start(plan: IngestPlan, secs: dict) -> Prepared:
@@ -425,15 +188,15 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
         stack = dec.spool.stack               # (N, H, W, C) float32, the frames in place
         tally: dict = {}
         subtract_ambient(stack, prep.plan, tally)
-        _ambient_reports(prep.plan, dec, tally, stack[0].size)
+        ambient_reports(prep.plan, dec, tally, stack[0].size)
         secs["subtract"] += time.perf_counter() - t
         t = time.perf_counter()
         space = RenderingSpace(stack, [li.name for li in prep.plan.lights],
-                               lights=_lights(prep, dec), colour_space=prep.plan.colour_space,
-                               provenance=_provenance(prep, dec),
+                               lights=lights_of(prep, dec), colour_space=prep.plan.colour_space,
+                               provenance=provenance(prep, dec),
                                allow_nonfinite=allow_nonfinite)
         secs["stack"] += time.perf_counter() - t
-    return space, _report(prep, dec, align_ref, secs)
+    return space, report(prep, dec, align_ref, secs)
 
 
 class _ShapeOnly:
@@ -561,9 +324,9 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
                          storage=storage)
         align_ref = align(prep, dec, secs=secs, progress=progress)
         names = [li.name for li in plan.lights]
-        shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=_lights(prep, dec),
+        shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=lights_of(prep, dec),
                                colour_space=plan.colour_space,
-                               provenance=_provenance(prep, dec))
+                               provenance=provenance(prep, dec))
         tally: dict = {}
         rows = mem["rows"]
         with SpaceWriter(out, meta=header(shell, storage), shape=(n, H, W, C), storage=storage,
@@ -580,11 +343,11 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
                 writer.write(block)
                 del block
                 secs["write"] += time.perf_counter() - t
-        _ambient_reports(plan, dec, tally, H * W * C)
-    report = _report(prep, dec, align_ref, secs)
-    report["write"] = writer.report()
-    report["memory"] = {**mem, "budget": budget}
-    return load_space(out, allow_nonfinite=allow_nonfinite), report
+        ambient_reports(plan, dec, tally, H * W * C)
+    rep = report(prep, dec, align_ref, secs)
+    rep["write"] = writer.report()
+    rep["memory"] = {**mem, "budget": budget}
+    return load_space(out, allow_nonfinite=allow_nonfinite), rep
 
 
 def _shape_hint(prep: Prepared):
