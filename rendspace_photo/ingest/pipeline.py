@@ -6,8 +6,8 @@ pixels, because the paper's linear algebra holds only then. One function per sta
 1. **plan** (:func:`.prepare.prepare`) — metadata and exposures of every file, colour space,
    one white balance, the camera response, EXR layers and canvas, sun directions: every
    policy check before a pixel is decoded;
-2. **decode** (:func:`.decode.decode`, pass 1) — each light's files decoded (:mod:`.frames`: RAW through
-   LibRaw, 8/16-bit through the response, linear EXR/TIFF and renderer layers as read),
+2. **decode** (:func:`.decode.decode`, pass 1) — each light's files decoded (:mod:`.frames`:
+   RAW through LibRaw, 8/16-bit through the response, linear EXR/TIFF and renderer layers as read),
    exposure-normalised (``signal · E_ref / E``, ``E = t·ISO/100/N²``, :mod:`.metadata`: 1.0 is
    the sensor's full scale at the reference exposure) and, for a bracket, merged in the linear
    domain (:mod:`.merge`); each finished light goes to a :class:`~.spool.FrameSpool` (memory,
