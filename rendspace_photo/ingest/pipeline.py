@@ -346,7 +346,7 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
         ambient_reports(plan, dec, tally, H * W * C)
     rep = report(prep, dec, align_ref, secs)
     rep["write"] = writer.report()
-    rep["memory"] = {**mem, "budget": budget}
+    rep["memory"] = {**(mem or {}), "budget": budget}
     return load_space(out, allow_nonfinite=allow_nonfinite), rep
 
 

@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,9 +42,9 @@ class Prepared:
     canvas: tuple | None        # the display window EXR frames are placed on
     wb: np.ndarray | None       # white-balance multipliers (green = 1), RAW only
     wb_source: str | None
-    response: object            # Transfer, ResponseCurve or None
+    response: Any               # Transfer, ResponseCurve or None
     response_source: str | None
-    ref_exp: object             # the reference light's Exposure (or None)
+    ref_exp: Any                # the reference light's Exposure (or None)
     suns: dict                  # light → (direction, time, source)
 
 

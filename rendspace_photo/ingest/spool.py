@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class FrameSpool:
         self.shape = tuple(int(s) for s in shape)
         self.frame_bytes = int(np.prod(self.shape)) * 4
         self._stack: np.ndarray | None = None
-        self._file = None
+        self._file: Any = None
         if directory is None:
             self._stack = np.empty((self.n,) + self.shape, np.float32)
         else:
@@ -64,14 +65,14 @@ class FrameSpool:
             self._stack[i] = image
             return
         img = np.ascontiguousarray(image, np.float32)
-        view = memoryview(img.reshape(-1)).cast("B")
+        view = img.reshape(-1).view(np.uint8).data
         off, done = i * self.frame_bytes, 0
         while done < len(view):
             done += os.pwrite(self._file.fileno(), view[done:], off + done)
 
     def _read(self, i: int, y0: int, out: np.ndarray) -> None:
         W, C = self.shape[1:]
-        view = memoryview(out.reshape(-1)).cast("B")
+        view = out.reshape(-1).view(np.uint8).data
         off, done = i * self.frame_bytes + y0 * W * C * 4, 0
         while done < len(view):
             got = os.preadv(self._file.fileno(), [view[done:]], off + done)
@@ -112,6 +113,5 @@ class FrameSpool:
     def __enter__(self) -> FrameSpool:
         return self
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc) -> None:
         self.close()
-        return False

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -104,16 +105,16 @@ class SpaceWriter:
         self.allow_nonfinite = allow_nonfinite
         self.threads = EXR_THREADS if threads is None else max(0, int(threads))
         N, _, _, C = self.shape
-        self.gram = CrossGramSum(N * C) if gram else None
+        self.gram: CrossGramSum | None = CrossGramSum(N * C) if gram else None
         self.rows_written = 0
         self.nonfinite_count = 0
         self._stats = {"max_abs": 0.0, "max_relative_error": 0.0,
                        "max_abs_error_below_2^-14": 0.0, "values_flushed_to_zero": 0}
-        self._ctx = None
+        self._ctx: Any = None                 # the atomic_output context
         self._tmp: Path | None = None
-        self._out = None
-        self._pool = None
-        self._pending = None
+        self._out: Any = None                 # the OpenImageIO ImageOutput
+        self._pool: Any = None
+        self._pending: Any = None
 
     # --- context ----------------------------------------------------------------------------
     def __enter__(self) -> SpaceWriter:
@@ -250,6 +251,7 @@ class SpaceWriter:
         k = N * C
         if not out.open(str(self._tmp), _gram_spec(oiio, k, W, H), "AppendSubimage"):
             raise OSError(f"cannot write {str(self.path)!r}: {out.geterror()}")
+        assert self.gram is not None
         F = np.ascontiguousarray(self.gram.result(), "<f8")
         if not out.write_image(F.view("<u4").reshape(k, 2 * k, 1)):
             raise OSError(f"cannot write {str(self.path)!r}: {out.geterror()}")
