@@ -23,11 +23,13 @@ import base64
 
 import numpy as np
 
-__all__ = ["gram_matrix", "gram_matches", "cross_gram", "band_energy", "grams_from_cross",
-           "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
-           "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS"]
+__all__ = ["gram_matrix", "gram_matches", "cross_gram", "CrossGramSum", "one_blas_thread",
+           "band_energy",
+           "grams_from_cross", "encode_gram", "decode_gram", "attach_gram", "warn_gram_mismatch",
+           "MAX_STORED_UNKNOWNS", "RANK_RTOL", "CHUNK_PIXELS", "CHUNK_VALUES"]
 
-#: Largest ``N·C`` whose cross Gram is stored in the header (192² float64 ≈ 300 kB).
+#: Largest ``N·C`` whose cross Gram was stored in the JSON header by format-1 files written
+#: before the Gram part (``rendspace/gram``, any size) existed; kept for old imports.
 MAX_STORED_UNKNOWNS = 192
 #: Singular values of a scaled design below this fraction of the largest are treated as zero
 #: (``fit`` and ``info`` use at least the basis storage's machine epsilon: 2⁻²³ float32,
@@ -35,6 +37,8 @@ MAX_STORED_UNKNOWNS = 192
 RANK_RTOL = 1e-10
 #: Pixels per chunk of the float64 passes.
 CHUNK_PIXELS = 16384
+#: Values (pixels × unknowns) per chunk of :class:`CrossGramSum` (2 MiB of float64).
+CHUNK_VALUES = 1 << 18
 
 
 def _pixel_chunks(images, chunk_pixels: int):
@@ -79,9 +83,10 @@ def gram_matrix(images, *, chunk_values: int = 1 << 18) -> np.ndarray:
     basis = images if is_lazy(images) else np.asarray(images)
     N = basis.shape[0]
     G = np.zeros((N, N))
-    for X in value_chunks(basis, chunk_values):
-        X = X.astype(np.float64)
-        G += X @ X.T
+    with one_blas_thread():
+        for X in value_chunks(basis, chunk_values):
+            X = X.astype(np.float64)
+            G += X @ X.T
     return G
 
 
@@ -98,10 +103,77 @@ def cross_gram(images, *, chunk_pixels: int = CHUNK_PIXELS) -> np.ndarray:
     """``F`` of a basis: ``(N·C, N·C)`` float64, index ``n·C + c``, one chunked pass."""
     N, C = images.shape[0], images.shape[-1]
     F = np.zeros((N * C, N * C))
-    for X in _pixel_chunks(images, chunk_pixels):
-        A = X.transpose(1, 0, 2).reshape(-1, N * C)              # column n·C + c
-        F += A.T @ A
+    with one_blas_thread():
+        for X in _pixel_chunks(images, chunk_pixels):
+            A = X.transpose(1, 0, 2).reshape(-1, N * C)          # column n·C + c
+            F += A.T @ A
     return F
+
+
+class CrossGramSum:
+    """``F`` accumulated from consecutive rows of pixels, as a file writer produces them.
+
+    :meth:`add` takes pixel-major rows ``(p, k)`` (column ``n·C + c``: the EXR's interleaved
+    order, so no transpose is needed) in any block size; the sum runs over fixed chunks of
+    ``max(64, CHUNK_VALUES // k)`` pixels whatever the blocks, so the result does not depend
+    on how the rows were cut (nor on the memory budget). float64 throughout; memory: ``k²``
+    float64 plus one chunk of :data:`CHUNK_VALUES` float64 (2 MiB).
+    """
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.chunk = max(64, CHUNK_VALUES // self.k)
+        self.F = np.zeros((self.k, self.k))
+        self._pending: list[np.ndarray] = []
+        self._have = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        """Add ``rows`` ``(p, k)`` (any float dtype) to the sum."""
+        with one_blas_thread():
+            self._add(rows.reshape(-1, self.k))
+
+    def _add(self, rows: np.ndarray) -> None:
+        while rows.shape[0]:
+            take = min(self.chunk - self._have, rows.shape[0])
+            if self._have == 0 and take == self.chunk:
+                self._chunk(rows[:take])
+            else:
+                self._pending.append(np.array(rows[:take], np.float64))
+                self._have += take
+                if self._have == self.chunk:
+                    self._flush()
+            rows = rows[take:]
+
+    def _chunk(self, A) -> None:
+        A = np.asarray(A, np.float64)
+        self.F += A.T @ A
+
+    def _flush(self) -> None:
+        if self._pending:
+            self._chunk(np.concatenate(self._pending))
+        self._pending, self._have = [], 0
+
+    def result(self) -> np.ndarray:
+        """``F`` ``(k, k)`` float64 of every row added."""
+        with one_blas_thread():
+            self._flush()
+        return self.F
+
+
+_BLAS = None
+
+
+def one_blas_thread():
+    """A context in which BLAS runs on one thread (threadpoolctl). The Gram's products are
+    tall and skinny (chunks of a few thousand pixels × k): threaded OpenBLAS spends its time
+    waking threads — 0.62 s against 0.0057 s single-threaded for a 7281 × 36 chunk measured on
+    a loaded 2-core machine — and one thread makes the sums independent of the core count."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 def grams_from_cross(F: np.ndarray, C: int) -> dict:
