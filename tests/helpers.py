@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import http.client
 import json
+import tracemalloc
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -19,6 +20,17 @@ RTOL_FLOAT32_SUM = 1e-5      # float32 weighted sums of ≤ 16 lights vs float64
 RTOL_RENDER = 1e-5           # sum of single-light renders vs the single-pass all-on render
 HALF_REL = 2.0 ** -11        # half-float storage rounding (relative, normal range)
 
+
+
+def traced_peak(fn):
+    """``(fn(), peak)``: the result and the peak of the allocations traced while it ran
+    (tracemalloc: numpy's buffers and Python objects; C++ libraries' own are not seen)."""
+    tracemalloc.start()
+    try:
+        out = fn()
+        return out, tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
 
 
 def sha(path) -> str:

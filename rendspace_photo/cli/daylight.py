@@ -99,7 +99,6 @@ def _weather_frame(args, cloudiness) -> int:
     import numpy as np
 
     from ..daylight.annual import weather_weights
-    from ..daylight.coefficients import has_patch_lights
     from ..daylight.weather import read_weather
     from ..io.atomic import check_not_input, check_output
     from ..io.images import write_image
@@ -125,15 +124,7 @@ def _weather_frame(args, cloudiness) -> int:
                          f"{weather.direct_normal[row]:g} W/m², diffuse horizontal "
                          f"{weather.diffuse_horizontal[row]:g} W/m²")
     space = load_space(args.space)
-    patches = has_patch_lights(space)
-    if patches and args.sun_irradiance:
-        raise InputError("--sun-irradiance: with --weather the sun's irradiance comes from "
-                         "the weather file")
-    if args.noise is not None:
-        args.noise = _parse_noise(args.noise)
-        if patches:
-            raise InputError("--noise goes with a space of sun captures (daylight "
-                             "coefficients are exact)")
+    patches = _weather_space_options(args, space)
     ww = weather_weights(space, weather, [row], units=args.units, sky=args.sky,
                          degree=args.degree, capture_sun_irradiance=args.sun_irradiance,
                          capture_zenith=args.capture_zenith,
@@ -217,7 +208,6 @@ def _parse_rectangle(text) -> tuple[int, int, int, int]:
 
 def _weather_year(args) -> int:
     """``daylight --weather FILE --frames FIRST LAST STEP``: the hours as frames + statistics."""
-    from ..daylight.coefficients import has_patch_lights
     from ..daylight.weather import read_weather
     from ..daylight.year import plan_year, rectangle_mask, render_year, select_hours
     from ..inverse import read_mask
@@ -241,15 +231,7 @@ def _weather_year(args) -> int:
         raise InputError(f"--frames FIRST LAST STEP: {exc}") from None
     plan = plan_year(weather, rows, night=args.night or "dark")
     space = load_space(args.space)
-    patches = has_patch_lights(space)
-    if patches and args.sun_irradiance:
-        raise InputError("--sun-irradiance: with --weather the sun's irradiance comes from "
-                         "the weather file")
-    if args.noise is not None:
-        args.noise = _parse_noise(args.noise)
-        if patches:
-            raise InputError("--noise goes with a space of sun captures (daylight "
-                             "coefficients are exact)")
+    _weather_space_options(args, space)
     mask = (read_mask(args.mask) if args.mask is not None
             else None if rect is None else rectangle_mask(space.shape, *rect))
     res = render_year(space, weather, plan, args.output, statistics=args.statistics, mask=mask,
@@ -268,6 +250,22 @@ def _weather_year(args) -> int:
                     f"{f', {skipped} without a frame' if skipped else ''})"
                     + (f"; statistics in {res.statistics}" if res.statistics else ""))
     return 0
+
+
+def _weather_space_options(args, space) -> bool:
+    """``--weather``'s checks of the options against the space; True for a sky-patch space."""
+    from ..daylight.coefficients import has_patch_lights
+
+    patches = has_patch_lights(space)
+    if patches and args.sun_irradiance:
+        raise InputError("--sun-irradiance: with --weather the sun's irradiance comes from "
+                         "the weather file")
+    if args.noise is not None:
+        args.noise = _parse_noise(args.noise)
+        if patches:
+            raise InputError("--noise goes with a space of sun captures (daylight "
+                             "coefficients are exact)")
+    return patches
 
 
 def _check_sun_irradiance(value) -> None:

@@ -3,10 +3,11 @@ through a scratch spool and row blocks; the file equals the in-memory ingest's, 
 the traced peak memory stays within the budget, and a failure leaves nothing behind."""
 from __future__ import annotations
 
-import tracemalloc
 
 import numpy as np
 import pytest
+
+from tests.helpers import traced_peak
 
 from helpers import write_exr
 from rendspace_photo.budget import memory_limit
@@ -55,14 +56,6 @@ def captures(tmp_path_factory):
     return d, args
 
 
-def _traced(fn):
-    tracemalloc.start()
-    try:
-        out = fn()
-        return out, tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-
 
 def _same_file(a, b):
     sa, sb = load_space(a, lazy=False), load_space(b, lazy=False)
@@ -84,7 +77,7 @@ def test_streamed_ingest_equals_the_in_memory_one_within_the_budget(captures, tm
     save_space(space, tmp_path / "mem.exr")
     assert N * FRAME > 1.8 * budget   # the set is several times the budget (3.8× without align)
     with memory_limit(budget):
-        (streamed, srep), peak = _traced(lambda: ingest_to_file(plan_from_args(args, **kw),
+        (streamed, srep), peak = traced_peak(lambda: ingest_to_file(plan_from_args(args, **kw),
                                                                 tmp_path / "stream.exr"))
     assert srep["memory"]["spool"] == "file" and srep["memory"]["rows"] < H
     assert peak < budget + SLACK, (peak, budget)
@@ -109,12 +102,12 @@ def test_the_peak_grows_with_the_budget_not_the_set(captures, tmp_path):
     peaks = []
     for k in (N // 2, N):
         with memory_limit(BUDGET):
-            _, peak = _traced(lambda: ingest_to_file(plan_from_args(args[:k], align="off"),
+            _, peak = traced_peak(lambda: ingest_to_file(plan_from_args(args[:k], align="off"),
                                                      tmp_path / f"s{k}.exr"))
         peaks.append(peak)
     assert max(peaks) < BUDGET + SLACK
     # without a budget the whole set is held: the in-memory ingest's peak is the basis
-    _, whole = _traced(lambda: ingest(plan_from_args(args, align="off")))
+    _, whole = traced_peak(lambda: ingest(plan_from_args(args, align="off")))
     assert whole > N * FRAME
 
 

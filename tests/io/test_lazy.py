@@ -11,11 +11,12 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests.helpers import traced_peak
 
 from rendspace_photo import RenderingSpace, load_space, relight
 from rendspace_photo.analysis import space_report
@@ -52,14 +53,6 @@ def big(tmp_path_factory):
     return p, load_space(p, lazy=False)
 
 
-def _peak(fn):
-    tracemalloc.start()
-    try:
-        out = fn()
-        return out, tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-
 
 WEIGHTS = {"l00": 0.5, "l01": [1.0, 0.5, 0.25], "l03": 2.0, "l05": {"kelvin": 3200},
            "l07": {"matrix": [[1, 0.1, 0], [0, 1, 0], [0.2, 0, 1]]}}
@@ -78,7 +71,7 @@ def test_relight_streams_within_the_budget(big, budget, weights):
         # Warm the streamed path on another opening of the file; the measured call then holds
         # only what the relight itself allocates.
         relight(load_space(path), weights)
-        got, peak = _peak(lambda: relight(lazy, weights))
+        got, peak = traced_peak(lambda: relight(lazy, weights))
     # aligned blocks (a tile is 2048 px = 8 rows here): bit for bit
     np.testing.assert_array_equal(got, ref)
     assert peak <= budget + SLACK
@@ -99,15 +92,15 @@ def test_fit_info_daylight_pyramid_stream_equal(big):
     lazy = load_space(path)
     budget = 64 * MiB                          # the basis is 151 MB
     with memory_limit(budget):
-        got_fit, peak_fit = _peak(lambda: fit(lazy, target, mode="rgb"))
-        got_info, peak_info = _peak(lambda: space_report(lazy))
-        frames, peak_day = _peak(lambda: [f.copy() for f in day_frames(lazy, omega)])
+        got_fit, peak_fit = traced_peak(lambda: fit(lazy, target, mode="rgb"))
+        got_info, peak_info = traced_peak(lambda: space_report(lazy))
+        frames, peak_day = traced_peak(lambda: [f.copy() for f in day_frames(lazy, omega)])
     with memory_limit(12 * MiB):
-        pyr, peak_pyr = _peak(lambda: Pyramid(lazy.basis))
+        pyr, peak_pyr = traced_peak(lambda: Pyramid(lazy.basis))
     omega12 = rng.uniform(0, 1, (12, N))
     ref12 = list(day_frames(mem, omega12))
     with memory_limit(20 * MiB):             # one frame per pass, 12 passes: spooled to a file
-        diff, peak_spool = _peak(lambda: [float(np.abs(a - b).max() / np.abs(b).max())
+        diff, peak_spool = traced_peak(lambda: [float(np.abs(a - b).max() / np.abs(b).max())
                                           for a, b in zip(day_frames(lazy, omega12), ref12)])
     # float32 BLAS products of other shapes (all 12 frames × a chunk): the same dot products
     # over the lights, rounded in another order, within N · 2⁻²⁴ of the frame's maximum
