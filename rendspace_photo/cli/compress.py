@@ -32,9 +32,10 @@ def add_parser(sub, parents) -> None:
     s = sub.add_parser("compress", parents=parents,
                        help="a space → a compressed space (truncated factorisation per tile)",
                        description="Keep K components per tile (--rank) or the fewest with "
-                       "relative Frobenius error ≤ E per tile (--error); relight, daylight, fit, "
-                       "info and mix read the result, and refuse weights it cannot represent "
-                       "within its stated error.")
+                       "relative Frobenius error ≤ E per tile (--error); relight, daylight and "
+                       "fit read its factors and refuse weights it cannot represent within its "
+                       "stated error; info reports its ranks and errors; mix opens its "
+                       "reconstruction.")
     s.add_argument("space", metavar="SPACE.exr")
     s.add_argument("-o", "--output", required=True, metavar="SMALL.exr")
     how = s.add_mutually_exclusive_group(required=True)

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..blocks import (block_rows, block_share, is_lazy, read_overhead, row_blocks, row_bytes,
+from ..blocks import (block_rows, is_lazy, read_overhead, row_blocks, row_bytes,
                       value_chunks)
 from ..budget import require
 from ..cluster import current_scheduler
@@ -124,8 +124,9 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
     L = int(np.prod(shape))
     frame = 4 * L
     # the reader's fixed overhead, then half of the rest for the block, half for its products
-    share = max(1, (avail - frame - read_overhead(basis)) // 2)
-    rows, _ = block_rows(basis, block_share(basis, avail - frame, 0.5))
+    over = read_overhead(basis)
+    share = max(1, (avail - frame - over) // 2)
+    rows, _ = block_rows(basis, over + share)
     cv = int(max(_MIN_CHUNK, min(_CHUNK_VALUES, share // (4 * (T + N)))))
     with tempfile.TemporaryFile(prefix="rendspace-frames-") as spool:
         fd = spool.fileno()
