@@ -63,7 +63,12 @@ def test_matrices_equal_colour_sciences(name):
 def test_planckian_table_is_ohno_2013():
     first, last, n = colour_data.PLANCKIAN_MIRED
     mired = np.linspace(first, last, n)
-    np.testing.assert_array_equal(np.asarray(colour_data.PLANCKIAN_XY), _ohno(1e6 / mired))
+    # the stored table against colour-science today: equal to the last few float64 ulp (the
+    # CIE 1931 CMFs' integration sums in another order in numpy/colour-science releases since
+    # the table was written moved values by up to 16 ulp, 2.4e-15 relative; kelvin_xy's own
+    # interpolation error is 1e-9)
+    np.testing.assert_allclose(np.asarray(colour_data.PLANCKIAN_XY), _ohno(1e6 / mired),
+                               rtol=1e-14, atol=0)
 
 
 def test_kelvin_xy_interpolates_within_1e9():

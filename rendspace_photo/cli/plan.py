@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
 from .common import emit
 
@@ -21,7 +22,7 @@ def run(args) -> int:
                          count=args.count, min_altitude=args.min_altitude,
                          step_minutes=args.step, sky=args.sky, method=args.method,
                          noise=args.noise, progress=args.progress.reporter(args.json))
-    rep = plan.to_json() | {"seconds": time.perf_counter() - t0}
+    rep: dict[str, Any] = {**plan.to_json(), "seconds": time.perf_counter() - t0}
     for w in plan.warnings:
         print(f"warning: {w}", file=sys.stderr)
     q, b, dsg = plan.quality, plan.baseline, plan.quality["design"]

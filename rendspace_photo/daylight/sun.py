@@ -38,6 +38,10 @@ ELEVATION_RANGE = (-1000.0, 10000.0)
 TEMPERATURE_RANGE = (-100.0, 100.0)
 #: Largest |TT − UT1| [s] taken: about its value 4000 years from now or ago.
 DELTA_T_MAX = 86400.0
+#: Years whose ΔT pvlib's ``spa.calculate_deltat`` models (Espenak & Meeus; it warns beyond).
+DELTA_T_YEARS = (-1999, 3000)
+#: Years the SPA is valid for (Reda & Andreas 2008), with ΔT given.
+SPA_YEARS = (-2000, 6000)
 
 
 @dataclass(frozen=True)
@@ -179,9 +183,24 @@ def spa_frame(index, site: Site, *, delta_t: float | None = None):
     """pvlib's NREL SPA (``spa_python``) at a UTC ``pandas.DatetimeIndex``: its DataFrame
     (``apparent_zenith``, ``zenith``, ``elevation``, ``azimuth`` … [°]). The one SPA call of
     the package (:func:`sun_position`, the planner's sun path). ``delta_t=None``: pvlib's
-    ``spa.calculate_deltat`` for each instant's year and month."""
+    ``spa.calculate_deltat`` for each instant's year and month.
+
+    Raises
+    ------
+    InputError
+        An instant outside :data:`DELTA_T_YEARS` without ``delta_t`` (pvlib would warn and
+        extrapolate), or outside :data:`SPA_YEARS`.
+    """
     from pvlib.solarposition import spa_python
 
+    lo, hi = SPA_YEARS if delta_t is not None else DELTA_T_YEARS
+    years = np.asarray(index.year)
+    if years.size and not (lo <= years.min() and years.max() <= hi):
+        bad = index[(years < lo) | (years > hi)][0]
+        raise InputError(
+            f"time {bad.isoformat()} is outside the years {lo}…{hi} "
+            + ("the SPA is valid for" if delta_t is not None else
+               f"whose ΔT is modelled: give {param('delta_t')} (TT − UT1 in seconds)"))
     return spa_python(index, site.latitude, site.longitude, altitude=site.elevation,
                       pressure=site.pressure_pa, temperature=site.temperature,
                       delta_t=delta_t)

@@ -81,6 +81,18 @@ def test_naive_or_bad_times_rejected(text):
         parse_time(text)
 
 
+def test_years_beyond_the_delta_t_model_are_refused():
+    """pvlib's ΔT model covers −1999…3000 (it warns and extrapolates beyond): refused without
+    ΔT, and with ΔT beyond the SPA's own −2000…6000; its edge year still works."""
+    site = Site(latitude=48.0, longitude=2.0)
+    assert np.isfinite(sun_position("3000-06-21T12:00Z", site).zenith).all()
+    with pytest.raises(InputError, match=r"-1999…3000 whose ΔT is modelled: give delta_t"):
+        sun_position(["2026-06-21T12:00Z", "3001-06-21T12:00Z"], site)
+    assert np.isfinite(sun_position("5000-06-21T12:00Z", site, delta_t=7000.0).zenith).all()
+    with pytest.raises(InputError, match="the SPA is valid for"):
+        sun_position("6001-06-21T12:00Z", site, delta_t=7000.0)
+
+
 @pytest.mark.parametrize("kw", [{"latitude": 91, "longitude": 0}, {"latitude": 0, "longitude": 400},
                                 {"latitude": float("nan"), "longitude": 0},
                                 {"latitude": 0, "longitude": 0, "pressure": -5}])
