@@ -14,7 +14,9 @@ product. Rows:
   145 patch images) against the float64 dome truth, over every sky of ``SKY_NAMES``: the one
   row here with ``max_rel_error`` (rounding only);
 * ``animation`` — frames per second of a day (48 instants, Paris midsummer, the sun above the
-  horizon) by steering (``steering_matrix`` + ``day_frames``) and by daylight coefficients
+  horizon) by steering (``steering_matrix`` + ``day_frames``, order 3 and the sky method: its
+  captured skies' expansion, prior and factorisation once for the day) and by daylight
+  coefficients
   (``sky_patch_weights`` for all frames + ``day_frames`` over the patch basis);
 * ``dome render`` — rendering the 145 patches (or loading them from the fixture cache);
 * ``sky vs paper …`` — sky-aware steering (:mod:`rendspace_photo.daylight.skymatch`) against the
@@ -339,13 +341,20 @@ def bench_dome(cfg: BenchConfig, say) -> list[dict]:
         for _f in day_frames(space, W):
             pass
 
+    def sky_day():
+        W, _ = steering_matrix(space, day, sky=sky, method="sky")
+        for _f in day_frames(space, W):
+            pass
+
     def coeff_day():
         W = sky_patch_weights(sky, day)
         for _f in day_frames(pspace, W):
             pass
 
     for label, short, fn, nb in (("steering order 3", "steer K=3", steer_day, N_CAPTURES),
-                              ("daylight coefficients", "coefficients", coeff_day, P)):
+                                 ("sky steering (one factorisation)", "sky", sky_day,
+                                  N_CAPTURES),
+                                 ("daylight coefficients", "coefficients", coeff_day, P)):
         t = best_time(fn, max(1, cfg.repeats // 2))
         rows.append({"bench": "dome", "case": f"animation {n} frames", "storage": "float32",
                      "method": f"{short} + day_frames", "seconds": t, "max_rel_error": None,

@@ -18,6 +18,9 @@ Rows:
   would write: ``relight`` + ``write_image`` (PNG) + the luminance mean per hour; both from the
   weather file's rows (the hours' weights, :func:`~.annual.weather_weights`, are in both times).
 
+* ``sky steering weights, … hours`` — the (hours × lights) weights of a sun-capture space (the
+  dome's 25 captures below) for every hour of the file by sky steering: the time, per daylight
+  hour and in all;
 * ``sky steering vs the dome`` — accuracy of the steered hours of a sun-capture space: 25
   captures (Fibonacci spiral, clear sky, no sun disc) of the dome (``_fixtures.dome``), steered
   to random daylight hours of the year (:data:`DOME_HOURS`, sun ≥ 6° up), against the dome under
@@ -195,7 +198,7 @@ def _dome_rows(cfg: BenchConfig, weather, progress) -> list[dict]:
             est = np.tensordot(alpha, B, axes=1)
             truth = dome.under(sky, s, sun_irradiance=e_sun)
             errs[case].append(float(np.sqrt(np.mean((est - truth) ** 2) / np.mean(truth ** 2))))
-    rows = []
+    rows = [_steered_year_row(cfg, weather, space, progress)]
     for case, e in errs.items():
         progress(f"  weather: sky steering vs the dome, {case} …")
         rows.append({"bench": "weather", "case": f"sky steering vs the dome, Perez {case}",
@@ -205,3 +208,25 @@ def _dome_rows(cfg: BenchConfig, weather, progress) -> list[dict]:
                      "note": f"weather: sky steering of Perez {case} vs the dome, {len(e)} hours: "
                              f"median {100 * np.median(e):.2f}%, worst {100 * np.max(e):.2f}%"})
     return rows
+
+
+def _steered_year_row(cfg: BenchConfig, weather, space, progress) -> dict:
+    """``weather_weights`` of a sun-capture space for every hour of the file: one sky steering
+    (the captured skies' expansion, the prior, the factorisation) and, per daylight hour, the
+    Perez sky and its SH expansion, then one product for all hours."""
+    import time
+
+    from ..daylight.annual import weather_weights
+
+    hours = QUICK_DAYS * 24 if cfg.quick else weather.hours
+    progress(f"  weather: sky steering of {hours} hours on 25 dome sun captures …")
+    t0 = time.perf_counter()
+    ww = weather_weights(space, weather, np.arange(hours), units="radiance")
+    t = time.perf_counter() - t0
+    n = int(ww.valid.sum())
+    return {"bench": "weather", "case": f"sky steering weights, {hours} hours, 25 dome captures",
+            "storage": "float64", "method": "weather_weights (Perez skies → sky steering)",
+            "seconds": t, "max_rel_error": None, "hours": hours, "daylight_hours": n,
+            "note": f"weather: {hours} hours ({n} with a valid sky) steered from 25 sun captures "
+                    f"in {t:.2f} s ({1e3 * t / max(n, 1):.2f} ms per daylight hour: its Perez "
+                    "sky and SH expansion; one factorisation for all)"}

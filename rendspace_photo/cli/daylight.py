@@ -32,12 +32,9 @@ def run(args) -> int:
     if args.weather is not None or args.hour_of_year is not None:
         return _weather_frame(args, cloudiness)
     _no_statistics_options(args)
-    if args.frames is not None:
-        if args.method == "sky":
-            raise InputError("--frames steers by --method paper (the day animation has no sky "
-                             "method yet)")
-        return _day_animation(args, cloudiness)
     method = args.method or "sky"
+    if args.frames is not None:
+        return _day_animation(args, cloudiness, method)
     given = [args.direction is not None, args.time is not None,
              args.zenith is not None or args.azimuth is not None]
     if sum(given) != 1:
@@ -74,9 +71,9 @@ def run(args) -> int:
     sets = _other_lights(args.set, dw.weights, "sun captures are steered")
     weights = {**dw.weights, **sets}
     only = list(weights)
-    for w in dw.warnings:
-        print(f"warning: {w}", file=sys.stderr)
     image = relight(space, weights, only=only, exposure=args.exposure)
+    for w in dw.warnings:       # after the checks of relight: a refused run prints one error
+        print(f"warning: {w}", file=sys.stderr)
     rep = write_image(args.output, image, colour_space=space.colour_space, force=args.force)
     rep.update({"sun": sun, "method": dw.method, "steering": dw.design, "sky": dw.sky,
                 "cloudiness": dw.cloudiness, "outside_span": dw.outside_span, "weights": weights,
@@ -342,7 +339,7 @@ def _parse_step(text) -> float:
     return v
 
 
-def _day_animation(args, cloudiness) -> int:
+def _day_animation(args, cloudiness, method: str) -> int:
     """``daylight --frames START END STEP``: PNG/EXR frames and an MP4 of a day."""
     from ..daylight import Site
     from ..daylight.animate import MAX_FPS, check_day_output, plan_day, render_day
@@ -364,15 +361,19 @@ def _day_animation(args, cloudiness) -> int:
         raise type(exc)(msg.replace("the animation would make", "--frames would make")) from None
     check_day_output(args.output, plan.names(args.frame_format), force=args.force)
     space = load_space(args.space)
+    from ..daylight.coefficients import has_patch_lights
+
+    _check_patch_options(args, has_patch_lights(space), method)
     res = render_day(space, plan, args.output, frame_format=args.frame_format, fps=args.fps,
                      sky=args.sky, order=args.order, basis=args.basis, cloudiness=cloudiness,
                      sun_irradiance=args.sun_irradiance, weights=parse_sets(args.set),
-                     exposure=args.exposure, force=args.force)
+                     exposure=args.exposure, force=args.force, method=method,
+                     degree=args.degree, noise=args.noise)
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
     rep = res.to_json() | {"sky": args.sky, "cloudiness": cloudiness}
     emit(args, rep, f"wrote {res.frames} frames and {res.video} into {res.directory} "
-                     f"({len(res.skipped)} times below the horizon skipped)")
+                     f"({len(res.skipped)} times below the horizon skipped; {rep['method']})")
     return 0
 
 
@@ -398,8 +399,8 @@ def add_parser(sub, parents) -> None:
                    "normalises the captures)")
     s.add_argument("--method", default=None, choices=["sky", "paper"],
                    help="steering: 'sky' (default) matches the captured skies to the target sky "
-                   "in spherical harmonics; 'paper' is eq. 11-12 of order --order (the default "
-                   "with --frames)")
+                   "in spherical harmonics (also for --frames); 'paper' is eq. 11-12 of order "
+                   "--order")
     s.add_argument("--degree", type=int, default=8, help="SH degree of --method sky")
     s.add_argument("--noise", default=None, metavar="SIGMA|estimate",
                    help="the captures' noise per value (image units): --method sky sets its "

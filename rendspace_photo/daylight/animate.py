@@ -26,7 +26,8 @@ import numpy as np
 from ..cluster import scheduled
 from ..errors import InputError, param
 from .frames import FRAME_BUDGET_BYTES, day_frames
-from .relight import check_cloudiness, daylight_weights
+from .relight import check_cloudiness, check_method, daylight_weights, sky_weights
+from .skymatch import SKY_DEGREE
 
 __all__ = ["steering_matrix", "day_frames", "FRAME_BUDGET_BYTES", "DayPlan", "DayResult",
            "plan_day", "day_weights", "render_day", "check_day_output", "FRAME_FORMATS",
@@ -43,13 +44,25 @@ MAX_FRAMES = 10000
 VIDEO_NAME = "day.mp4"
 
 
-def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh", cloudiness=0.0):
+def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh", cloudiness=0.0,
+                    method: str = "paper", degree: int = SKY_DEGREE,
+                    sun_irradiance: float = 0.0, noise=None, report: dict | None = None):
     """``Ω`` (T, N) — every light's weight per frame — and the per-frame warnings.
 
     ``cloudiness`` is one value in [0, 1] or one per frame (T,): the weights are linear in it
     (paper §6.7, :func:`~.relight.daylight_weights`), so the overcast end, which does not depend
     on the sun, is computed once and blended in.
+
+    ``method='sky'`` (``degree``, ``sun_irradiance``, ``noise``): sky-aware steering
+    (:func:`~.relight.sky_weights`): the captured skies' expansion, the prior and the
+    factorisation are computed once for all frames, each row the weights of that instant's sky
+    (its own cloudiness), equal to :func:`~.relight.daylight_weights` ``(method='sky')`` per
+    frame to rounding. ``'paper'``: eq. 11–12 of ``order`` per frame (``noise``: the rank by
+    noise; ``sun_irradiance`` refused). ``noise`` is a number or ``'estimate'``, as for
+    :func:`~.relight.daylight_weights`. ``report``, when given, receives the steering's design
+    (``method`` and, for the sky method, its prior).
     """
+    check_method(method)
     d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
     if d.shape[0] == 0:
         raise InputError("no frames")
@@ -62,13 +75,26 @@ def steering_matrix(space, directions, *, sky="clear", order=2, basis="sh", clou
     else:
         c = np.array([check_cloudiness(v) for v in c])
     W = np.zeros((d.shape[0], space.n_lights))
+    if method == "sky":
+        sw = sky_weights(space, d, sky=sky, degree=degree, cloudiness=c,
+                         sun_irradiance=sun_irradiance,
+                         noise=None if noise == "estimate" else noise)
+        W[:, list(sw.idx)] = sw.alpha
+        if report is not None:
+            report.update(sw.steering.to_json())
+        return W, list(sw.warnings)
+    if sun_irradiance:
+        raise InputError("the sun's irradiance goes with method 'sky' (the paper's steering "
+                         "normalises by the sky's L1 and has no sun disc)")
     notes = []
     index = {n: i for i, n in enumerate(space.names)}
     for t, s in enumerate(d):
-        dw = daylight_weights(space, s, sky=sky, order=order, basis=basis)
+        dw = daylight_weights(space, s, sky=sky, order=order, basis=basis, noise=noise)
         for name, w in dw.weights.items():
             W[t, index[name]] = w
         notes.append(dw.warnings)
+        if report is not None and not report:
+            report.update({"method": "paper"} | dw.design)
     if np.any(c > 0):
         ov = daylight_weights(space, d[0], sky=sky, order=order, basis=basis, cloudiness=1.0)
         W1 = np.zeros(space.n_lights)
@@ -151,8 +177,10 @@ def plan_day(start, end, step_minutes: float, *, site, max_frames: int = MAX_FRA
 
 def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis: str = "sh",
                 cloudiness=0.0, sun_irradiance: float = 0.0, weights=None,
-                exposure: float = 0.0) -> tuple[np.ndarray, list[str]]:
-    """The ``(T, N)`` weight matrix of a day: steering (eq. 11) or daylight coefficients.
+                exposure: float = 0.0, method: str = "paper", degree: int = SKY_DEGREE,
+                noise=None, report: dict | None = None) -> tuple[np.ndarray, list[str]]:
+    """The ``(T, N)`` weight matrix of a day: steering (sky-aware or eq. 11) or daylight
+    coefficients.
 
     Parameters
     ----------
@@ -164,7 +192,11 @@ def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis:
         As :func:`steering_matrix` (``order``/``basis`` unused for sky patches).
     sun_irradiance : float, optional
         Sky-patch spaces: the direct sun's irradiance (see
-        :func:`~.coefficients.coefficient_matrix`).
+        :func:`~.coefficients.coefficient_matrix`); sun captures with ``method='sky'``: the
+        sun's disc in the captures and the targets (sky units × sr).
+    method, degree, noise, report :
+        Sun captures: as :func:`steering_matrix` (``'sky'``: sky-aware steering, one
+        factorisation for all frames; ``'paper'``: eq. 11–12).
     weights : mapping of str to weight, optional
         The other (artificial) lights: scalar weights only (look-file values), the same in
         every frame.
@@ -186,7 +218,8 @@ def day_weights(space, directions, *, sky: str = "clear", order: int = 2, basis:
         notes: list = []
     else:
         W, notes = steering_matrix(space, d, sky=sky, order=order, basis=basis,
-                                   cloudiness=cloudiness)
+                                   cloudiness=cloudiness, method=method, degree=degree,
+                                   sun_irradiance=sun_irradiance, noise=noise, report=report)
     W = fixed_weights(space, W, weights, exposure=exposure)
     return W, sorted({w for ws in notes for w in ws})
 
@@ -261,13 +294,16 @@ class DayResult:
     skipped: list = field(default_factory=list)
     warnings: list = field(default_factory=list)
     clipped_frames: int = 0
+    steering: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
         return {"directory": str(self.directory), "frames": self.frames,
                 "video": None if self.video is None else str(self.video),
                 "skipped_below_horizon": list(self.skipped), "seconds": self.seconds,
                 "frames_per_second": self.frames / self.seconds if self.seconds > 0 else None,
-                "clipped_frames": self.clipped_frames, "warnings": list(self.warnings)}
+                "clipped_frames": self.clipped_frames, "warnings": list(self.warnings),
+                "method": self.steering.get("method", "daylight coefficients"),
+                "steering": dict(self.steering)}
 
 
 @scheduled
@@ -275,7 +311,8 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
                video: bool = True, sky: str = "clear", order: int = 2, basis: str = "sh",
                cloudiness=0.0, sun_irradiance: float = 0.0, weights=None, exposure: float = 0.0,
                display: str = "srgb", force: bool = False, threads: int | None = None,
-               budget_bytes: int = FRAME_BUDGET_BYTES // 2) -> DayResult:
+               budget_bytes: int = FRAME_BUDGET_BYTES // 2, method: str = "paper",
+               degree: int = SKY_DEGREE, noise=None) -> DayResult:
     """Write a day animation: one frame file per instant of ``plan`` and an MP4 of them.
 
     The lighting of all frames is the product ``Ω · B`` (:func:`day_frames`, in groups bounded
@@ -298,8 +335,9 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
         Video frame rate, in (0, :data:`MAX_FPS`].
     video : bool, optional
         Write :data:`VIDEO_NAME` (H.264, :func:`rendspace_photo.io.video.write_video`).
-    sky, order, basis, cloudiness, sun_irradiance, weights, exposure :
-        See :func:`day_weights`.
+    sky, order, basis, cloudiness, sun_irradiance, weights, exposure, method, degree, noise :
+        See :func:`day_weights` (``method='sky'``: sky-aware steering of sun captures, the
+        default of ``rendspace daylight``; ``'paper'``: eq. 11–12).
     display : {'srgb', 'display-p3'}, optional
         Display encoding of the display-referred frames and of the video.
     force : bool, optional
@@ -330,15 +368,18 @@ def render_day(space, plan: DayPlan, output_dir, *, frame_format: str = "png", f
         from ..display import display_matrix
 
         display_matrix(space.colour_space, display)    # refuses spaces without primaries
+    steering: dict = {}
     W, notes = day_weights(space, plan.directions, sky=sky, order=order, basis=basis,
                            cloudiness=cloudiness, sun_irradiance=sun_irradiance,
-                           weights=weights, exposure=exposure)
+                           weights=weights, exposure=exposure, method=method, degree=degree,
+                           noise=noise, report=steering)
     clipped, secs = write_frames(space, W, out, names if video else names[:-1],
                                  frame_format=frame_format, fps=fps, video=video,
                                  display=display, force=force, threads=threads,
                                  budget_bytes=budget_bytes)
     return DayResult(directory=out, frames=plan.frames, video=out / VIDEO_NAME if video else None,
-                     seconds=secs, skipped=plan.skipped, warnings=notes, clipped_frames=clipped)
+                     seconds=secs, skipped=plan.skipped, warnings=notes, clipped_frames=clipped,
+                     steering=steering)
 
 
 def write_frames(space, W, output_dir, names, *, frame_format: str = "png", fps: float = 12.0,

@@ -30,7 +30,8 @@ import numpy as np
 
 from ..errors import InputError, RendspaceWarning
 from .coefficients import DEFAULT_NODES, _patch_map, has_patch_lights, sky_patch_weights
-from .skymatch import SKY_DEGREE, sample_captures, sky_alpha, sky_coefficients, sky_steering
+from .skymatch import SKY_DEGREE, sample_captures, sky_coefficients, sky_steering
+from .steer import basis_functions
 
 __all__ = ["WeatherWeights", "weather_weights", "hourly_statistics", "HourlyStatistics",
            "BLOCK_HOURS", "CHUNK_PIXELS"]
@@ -147,12 +148,14 @@ def weather_weights(space, weather, rows=None, *, units: str = "luminance", sky=
                       sun_irradiance=capture_sun_irradiance, noise_rms=noise)
     good = np.flatnonzero(valid)
     if good.size:
-        target = np.concatenate([sky_coefficients(skies[t], np.array(skies[t].sun),
-                                                  degree=st.degree,
-                                                  sun_irradiance=skies[t].sun_irradiance)
-                                 for t in good])
-        W[np.ix_(good, idx)] = sky_alpha(st.coeffs, target, st.prior,
-                                         degree=st.degree) / capture_zenith
+        # per hour only its Perez sky's expansion; the suns' discs E Y(s) for all hours in one
+        # call, and the captures' factorisation once (st.factor)
+        suns = np.array([skies[t].sun for t in good])
+        e_sun = np.array([skies[t].sun_irradiance for t in good])
+        target = np.concatenate([sky_coefficients(skies[t], suns[k], degree=st.degree)
+                                 for k, t in enumerate(good)])
+        target += e_sun[:, None] * basis_functions(suns, order=st.degree, basis="sh")
+        W[np.ix_(good, idx)] = st.factor.alpha(target) / capture_zenith
     return WeatherWeights(rows=r, W=W, valid=valid, method="sky", units=units,
                           skies=tuple(skies), steering=st.to_json())
 

@@ -50,7 +50,7 @@ def estimate_noise(images, idx=None) -> float:
     ``idx`` selects captures; they are read one at a time (float32, as stored).
     """
     idx = range(len(images)) if idx is None else idx
-    per = []
+    per: list[float] = []
     for i in idx:
         a = np.asarray(images[i], dtype=np.float32)
         if a.ndim == 2:

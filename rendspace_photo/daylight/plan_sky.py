@@ -38,19 +38,28 @@ from ..errors import InputError
 from .skymatch import DEFAULT_POWER, SKY_DEGREE, frequency_weights, sky_coefficients
 
 __all__ = ["weighted_skies", "expected_errors", "sky_weights", "select_sky_captures",
-           "plan_comparison", "PLAN_NOISE"]
+           "plan_comparison", "PLAN_NOISE", "PLAN_POWER", "PLAN_ODD"]
 
 #: The captures' noise assumed by the planner, relative to their RMS (0.5 %, the bench's level).
 PLAN_NOISE = 0.005
+#: The planner's prior before any photograph: ``p`` and the odd-degree share ``γ``.
+PLAN_POWER = DEFAULT_POWER
+PLAN_ODD = 1.0
 _MAX_PASSES = 8
 _CONFIRM = 4              # candidates per position confirmed by the exact criterion
 
 
-def weighted_skies(suns, *, sky="clear", degree: int = SKY_DEGREE, power: float = DEFAULT_POWER,
-                   sun_irradiance: float = 0.0) -> np.ndarray:
-    """``a = W ℓ`` (T, (D+1)²): the skies of ``suns`` as the transport prior sees them."""
+def weighted_skies(suns, *, sky="clear", degree: int = SKY_DEGREE, power=None,
+                   sun_irradiance: float = 0.0, odd=None) -> np.ndarray:
+    """``a = W ℓ`` (T, (D+1)²): the skies of ``suns`` as the transport prior sees them.
+
+    ``power`` and ``odd`` (the prior's ``p`` and odd-degree share ``γ``,
+    :func:`.skymatch.frequency_weights`) default to :data:`PLAN_POWER` and :data:`PLAN_ODD`.
+    """
+    p = PLAN_POWER if power is None else float(power)
+    g = PLAN_ODD if odd is None else float(odd)
     return (sky_coefficients(sky, suns, degree=degree, sun_irradiance=sun_irradiance)
-            * frequency_weights(degree, power))
+            * frequency_weights(degree, p, g))
 
 
 def _ridge(A, noise: float, ridge=None) -> float:
@@ -207,8 +216,8 @@ def select_sky_captures(candidates, targets, *, count: int, starts=(), noise: fl
 
 
 def plan_comparison(plan_captures, paper_captures, targets, *, order: int, sky="clear",
-                    degree: int = SKY_DEGREE, power: float = DEFAULT_POWER,
-                    noise: float = PLAN_NOISE) -> dict:
+                    degree: int = SKY_DEGREE, power=None, noise: float = PLAN_NOISE,
+                    odd=None) -> dict:
     """Expected errors at ``targets`` of the sky plan (sky method) against the paper's plan
     under the paper's method and under the sky method (module docstring).
 
@@ -220,8 +229,9 @@ def plan_comparison(plan_captures, paper_captures, targets, *, order: int, sky="
         Target suns.
     order : int
         The paper's steering order.
-    sky, degree, power, noise :
-        The prior (sky model of captures and targets, SH degree, ``p``, relative noise).
+    sky, degree, power, noise, odd :
+        The prior (sky model of captures and targets, SH degree, ``p``, relative noise, the
+        odd-degree share ``γ``; ``p`` and ``γ`` default to :data:`PLAN_POWER`, :data:`PLAN_ODD`).
 
     Returns
     -------
@@ -238,9 +248,11 @@ def plan_comparison(plan_captures, paper_captures, targets, *, order: int, sky="
     caps = np.asarray(plan_captures, dtype=np.float64)
     pap = np.asarray(paper_captures, dtype=np.float64)
     Tg = np.asarray(targets, dtype=np.float64)
-    B = weighted_skies(Tg, sky=model, degree=degree, power=power)
-    A_sky = weighted_skies(caps, sky=model, degree=degree, power=power)
-    A_pap = weighted_skies(pap, sky=model, degree=degree, power=power)
+    power = PLAN_POWER if power is None else float(power)
+    odd = PLAN_ODD if odd is None else float(odd)
+    B = weighted_skies(Tg, sky=model, degree=degree, power=power, odd=odd)
+    A_sky = weighted_skies(caps, sky=model, degree=degree, power=power, odd=odd)
+    A_pap = weighted_skies(pap, sky=model, degree=degree, power=power, odd=odd)
     d = design(pap, order=order)
     w_pap = (d.alpha(Tg) * np.asarray(model.l1(Tg))[:, None]
              / np.asarray(model.l1(pap))[None, :])                 # eq. 11 on the captures
@@ -257,4 +269,4 @@ def plan_comparison(plan_captures, paper_captures, targets, *, order: int, sky="
             "ratio_worst": float(e_sky.max() / e_pap.max()),
             "ratio_per_target_worst": float(np.max(e_sky / e_pap)),
             "sky": getattr(model, "name", "custom"), "degree": int(degree),
-            "power": float(power), "noise": float(noise)}
+            "power": power, "odd": odd, "noise": float(noise)}

@@ -45,11 +45,12 @@ from ..directions import unit_vectors
 from ..errors import InputError, param
 from .patches import fibonacci_hemisphere
 from .sky import get_sky
-from .skymatch import SKY_DEGREE, sample_captures, sky_alpha, sky_coefficients, sky_steering
+from .skymatch import SKY_DEGREE, SkySteering, sample_captures, sky_steering
 from .steer import design
 
 __all__ = ["DaylightWeights", "daylight_weights", "overcast_alpha", "check_cloudiness",
-           "check_method", "sky_mismatch", "SPAN_WARNING", "OVERCAST_SKY", "METHODS"]
+           "check_method", "sky_mismatch", "SPAN_WARNING", "OVERCAST_SKY", "METHODS",
+           "SkyWeights", "sky_weights"]
 
 #: Steering methods: sky-aware (:mod:`.skymatch`) and the paper's eq. 11–12.
 METHODS = ("sky", "paper")
@@ -98,13 +99,10 @@ def sky_mismatch(steering, alpha, target) -> np.ndarray:
     """Relative weighted SH residual ``‖W(ℓ − Aᵀα)‖ / ‖Wℓ‖`` of steered skies (T,).
 
     0: the captures' combination is the target sky to the expansion's degree; the sky method's
-    counterpart of :meth:`.steer.SteeringDesign.outside_span`.
+    counterpart of :meth:`.steer.SteeringDesign.outside_span`
+    (:meth:`.skymatch.SkySteering.mismatch`).
     """
-    from .skymatch import frequency_weights
-
-    w = frequency_weights(steering.degree, steering.prior.power)
-    r = (np.atleast_2d(target) - np.atleast_2d(alpha) @ steering.coeffs) * w
-    return np.linalg.norm(r, axis=1) / np.linalg.norm(np.atleast_2d(target) * w, axis=1)
+    return steering.mismatch(alpha, target)
 
 
 def overcast_alpha(captures, dsg, *, sky="clear") -> np.ndarray:
@@ -186,7 +184,7 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
     elif noise not in (None, "estimate"):
         raise InputError(f"noise must be a finite number ≥ 0 or 'estimate', got {noise!r}")
     if method == "sky":
-        return _sky_weights(space, idx, caps, s, sky=sky, degree=degree, cloudiness=c,
+        return _sky_weights(space, s, sky=sky, degree=degree, cloudiness=c,
                             sun_irradiance=sun_irradiance,
                             noise=None if noise == "estimate" else noise)
     if sun_irradiance:
@@ -227,21 +225,74 @@ def daylight_weights(space, direction, *, sky: str = "clear", order: int = 2,
                            sky=model.name, warnings=tuple(warnings), cloudiness=c)
 
 
-def _sky_weights(space, idx, caps, s, *, sky, degree, cloudiness, sun_irradiance, noise):
-    """``daylight_weights(method='sky')``: :mod:`.skymatch` on the space's sun captures."""
+@dataclass(frozen=True)
+class SkyWeights:
+    """Sky-aware steering of a space's sun captures to ``T`` suns (:func:`sky_weights`)."""
+
+    idx: tuple                 # the sun captures' light indices (n,)
+    alpha: np.ndarray          # (T, n) weights of the captures
+    mismatch: np.ndarray       # (T,) weighted SH residual of the steered skies
+    steering: SkySteering      # the captured skies' expansion, prior and factor
+    warnings: tuple            # per sun: a tuple of warnings
+
+
+def sky_weights(space, suns, *, sky="clear", degree: int = SKY_DEGREE, cloudiness=0.0,
+                sun_irradiance: float = 0.0, noise=None) -> SkyWeights:
+    """Sky-aware weights of the sun captures of ``space`` for every sun of ``suns``.
+
+    The captured skies are expanded, the prior chosen and the posterior factorised once
+    (:func:`.skymatch.sky_steering`, :attr:`~.skymatch.SkySteering.factor`); only the target
+    skies' expansion is per sun, and all weights are one matrix product — the same numbers as
+    :func:`daylight_weights` ``(method='sky')`` sun by sun, to rounding.
+
+    Parameters
+    ----------
+    space : RenderingSpace
+        Its ``kind='sun'`` lights carry their capture directions.
+    suns : (T, 3) array_like
+        Unit vectors towards the target suns (normalised here).
+    sky, degree, sun_irradiance :
+        As :func:`daylight_weights`.
+    cloudiness : float or (T,) array_like
+        Blend of the target sky with the overcast sky, one value or one per sun, in [0, 1].
+    noise : float, optional
+        The captures' noise per value (image units); default estimated with the prior.
+
+    Returns
+    -------
+    SkyWeights
+    """
+    idx = [i for i, k in enumerate(space.kinds) if k == "sun"]
+    if not idx:
+        raise InputError("the space has no sun captures (lights of kind 'sun' with a direction)")
+    caps = np.array([space.lights[i].direction for i in idx], dtype=np.float64)
+    s = np.atleast_2d(unit_vectors(suns))
+    c = np.broadcast_to(np.asarray(cloudiness, dtype=np.float64), (len(s),))
     st = sky_steering(caps, sample_captures(space.images, idx), sky=sky, degree=degree,
                       sun_irradiance=sun_irradiance, noise_rms=noise)
-    target = sky_coefficients(st.model, s, degree=st.degree, sun_irradiance=st.sun_irradiance,
-                              cloudiness=cloudiness)
-    alpha = sky_alpha(st.coeffs, target, st.prior, degree=st.degree)[0]
-    out = float(sky_mismatch(st, alpha, target)[0])
-    warnings = []
-    if out > SPAN_WARNING and cloudiness < 1:
-        warnings.append(f"the captured skies match the requested one only to {100 * out:.1f}% "
-                        "(weighted SH residual): the steered image is unreliable there")
-    if s[2] <= 0:
-        warnings.append("the requested sun is below the horizon")
-    return DaylightWeights(weights={space.names[i]: float(alpha[k]) for k, i in enumerate(idx)},
-                           direction=tuple(float(v) for v in s), outside_span=out,
-                           design=st.to_json(), sky=st.sky, warnings=tuple(warnings),
-                           cloudiness=cloudiness, method="sky")
+    target = st.targets(s, cloudiness=c)
+    alpha = st.factor.alpha(target)
+    out = st.mismatch(alpha, target)
+    notes = []
+    for t in range(len(s)):
+        w = []
+        if out[t] > SPAN_WARNING and c[t] < 1:
+            w.append(f"the captured skies match the requested one only to {100 * out[t]:.1f}% "
+                     "(weighted SH residual): the steered image is unreliable there")
+        if s[t, 2] <= 0:
+            w.append("the requested sun is below the horizon")
+        notes.append(tuple(w))
+    return SkyWeights(idx=tuple(idx), alpha=alpha, mismatch=out, steering=st,
+                      warnings=tuple(notes))
+
+
+def _sky_weights(space, s, *, sky, degree, cloudiness, sun_irradiance, noise):
+    """``daylight_weights(method='sky')``: :func:`sky_weights` of one sun."""
+    sw = sky_weights(space, s[None, :], sky=sky, degree=degree, cloudiness=cloudiness,
+                     sun_irradiance=sun_irradiance, noise=noise)
+    st = sw.steering
+    return DaylightWeights(weights={space.names[i]: float(sw.alpha[0, k])
+                                    for k, i in enumerate(sw.idx)},
+                           direction=tuple(float(v) for v in s),
+                           outside_span=float(sw.mismatch[0]), design=st.to_json(), sky=st.sky,
+                           warnings=sw.warnings[0], cloudiness=cloudiness, method="sky")

@@ -5,7 +5,8 @@ transport, one image per sky direction). Expanding the sky in real spherical har
 degree ``D`` (:func:`sky_coefficients`, ``ℓ = ∫ L Y dω`` over the upper hemisphere, plus the
 sun's disc ``E_sun Y(s)``), ``I ≈ Σ_lm t_lm ℓ_lm`` with image vectors ``t_lm``. Transport is
 smooth (surfaces integrate the sky against a clamped cosine, occluders cut it), so ``t_lm``
-shrinks with ``l``: taking them independent with ``E‖t_lm‖² ∝ w_l²``, ``w_l = (1 + l)^{−p}``,
+shrinks with ``l``: taking them independent with ``E‖t_lm‖² ∝ w_l²``, ``w_l = (1 + l)^{−p}``
+(times ``√γ`` for odd ``l ≥ 3``, which the clamped cosine of open Lambertian surfaces lacks),
 the captures are a Gaussian process over skies with covariance ``σ_T² ℓ_mᵀ W² ℓ_n``. The image
 under a target sky ``ℓ`` is then predicted from the captures ``I_n`` (noise of variance ``σ²``)
 by the posterior mean (docs/maths.md, "Sky-aware steering")
@@ -17,11 +18,12 @@ by the posterior mean (docs/maths.md, "Sky-aware steering")
     \\quad \\lambda = \\sigma^2 / \\sigma_T^2 .
 
 ``α`` minimises the expected squared image error ``E‖I − Σ α_n I_n‖²`` under that prior; with
-``λ = 0`` it reproduces every capture exactly (``b = G e_k``). The exponent ``p`` and ``λ`` are
-chosen by the marginal likelihood of the captures themselves (:func:`select_prior`): the pixel
-vectors of the captures are ``n``-dimensional samples of covariance ``σ_T² G + σ² 1``, so
+``λ = 0`` it reproduces every capture exactly (``b = G e_k``). The exponent ``p``, the odd share
+``γ`` and ``λ`` are chosen by the marginal likelihood of the captures themselves
+(:func:`select_prior`): the pixel vectors of the captures are ``n``-dimensional samples of
+covariance ``σ_T² G + σ² 1``, so
 ``−½ P (log det Ĝ + n log(tr(Ĝ⁻¹ S)/(nP)))`` with ``S`` the captures' Gram matrix and ``σ_T²``
-maximised out is compared over a grid of ``(p, λ)``; the noise estimate is ``σ̂² = λ σ̂_T²``.
+maximised out is compared over a grid of ``(p, γ, λ)``; the noise estimate is ``σ̂² = λ σ̂_T²``.
 
 Unlike eq. 11–12 (:mod:`.relight`), nothing here needs the sky to be a low-order polynomial in
 the sun direction, nor the captures to outnumber ``(K+1)²``: any sky model (or the cloudiness
@@ -30,7 +32,7 @@ blend, linear in the sky), any number of captures ≥ 1.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -38,9 +40,9 @@ from ..errors import InputError
 from .sky import SkyModel, get_sky
 from .steer import basis_functions
 
-__all__ = ["sample_captures", "SKY_DEGREE", "POWERS", "RIDGES", "DEFAULT_POWER", "SkyPrior",
-           "sky_coefficients", "frequency_weights", "select_prior", "sky_alpha", "SkySteering",
-           "sky_steering"]
+__all__ = ["sample_captures", "SKY_DEGREE", "POWERS", "RIDGES", "ODD_SHARES", "DEFAULT_POWER",
+           "SkyPrior", "sky_coefficients", "frequency_weights", "select_prior", "sky_alpha",
+           "SkySteering", "sky_steering", "SkyFactor", "sky_factor"]
 
 #: SH degree of the sky expansion. Measured on the dome (clear sky, 54 held-out suns, p chosen
 #: by likelihood), median error at D = 4 / 6 / 8: 1.36 / 1.35 / 1.35% (10 captures), 0.70 / 0.65 /
@@ -52,6 +54,9 @@ POWERS = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0)
 #: Grid of the relative ridge ``λ`` (``σ²/σ_T²`` with ``G`` scaled to trace n). The smallest is
 #: float32 rounding: relative noise 2⁻²⁴ per value, squared, is 3.6e-15.
 RIDGES = (3.6e-15, 1e-12, 1e-10, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
+#: Grid of the odd-degree share ``γ`` (``w_l² ×= γ`` for odd ``l ≥ 3``; likelihood choice): 1 is
+#: the plain power law, 0 transport without occlusion (the clamped cosine's spectrum).
+ODD_SHARES = (1.0, 0.3, 0.1, 0.03, 0.01, 0.0)
 #: ``p`` when no capture images are given (the likelihood's choice on the dome at 10–25 captures
 #: is 2.5–3).
 DEFAULT_POWER = 3.0
@@ -160,32 +165,43 @@ def _project(model, s, u, w, Y) -> np.ndarray:
     return out
 
 
-def frequency_weights(degree: int, power: float) -> np.ndarray:
-    """``w_l = (1 + l)^{-p}`` repeated over m, ((D+1)²,): the prior's transport spectrum."""
+def frequency_weights(degree: int, power: float, odd: float = 1.0) -> np.ndarray:
+    """The prior's transport spectrum ``w_l`` repeated over m, ((D+1)²,).
+
+    ``w_l = (1 + l)^{-p}``, times ``√γ`` (``odd``) for the odd degrees ``l ≥ 3``: the clamped
+    cosine of an unoccluded Lambertian surface has no such terms, so only occlusion puts
+    variance there (docs/maths.md, "Sky-aware steering").
+    """
     D = _degree(degree)
     if not (np.isfinite(power) and power >= 0):
         raise InputError(f"frequency-weight power must be a finite number ≥ 0, got {power!r}")
+    if not (np.isfinite(odd) and 0 <= odd <= 1):
+        raise InputError(f"odd-degree damping must be a number in [0, 1], got {odd!r}")
     deg = np.concatenate([np.full(2 * lev + 1, lev) for lev in range(D + 1)])
-    return (1.0 + deg) ** (-float(power))
+    damp = np.where((deg % 2 == 1) & (deg >= 3), np.sqrt(float(odd)), 1.0)
+    return (1.0 + deg) ** (-float(power)) * damp
 
 
 @dataclass(frozen=True)
 class SkyPrior:
-    """The chosen prior: ``w_l = (1+l)^-power``, relative ridge ``λ`` and what it implies."""
+    """The chosen prior: ``w_l = (1+l)^-power`` (odd ``l ≥ 3`` times ``√odd``), relative ridge
+    ``λ`` and what it implies."""
 
     power: float
     ridge: float            # λ relative to G scaled to trace n
     noise_rms: float        # σ̂ [image units]: √(λ σ̂_T²), the captures' noise the choice implies
     log_likelihood: float
     chosen: str             # 'likelihood' (from the images), 'given'
+    odd: float = 1.0        # γ: the variance share of the odd degrees l ≥ 3
 
     def to_json(self) -> dict:
-        return {"power": self.power, "ridge": self.ridge, "noise_rms": self.noise_rms,
-                "log_likelihood": self.log_likelihood, "chosen": self.chosen}
+        return {"power": self.power, "odd": self.odd, "ridge": self.ridge,
+                "noise_rms": self.noise_rms, "log_likelihood": self.log_likelihood,
+                "chosen": self.chosen}
 
 
-def _scaled_gram(coeffs, power, degree):
-    w2 = frequency_weights(degree, power) ** 2
+def _scaled_gram(coeffs, power, degree, odd=1.0):
+    w2 = frequency_weights(degree, power, odd) ** 2
     G = (coeffs * w2) @ coeffs.T
     tr = float(np.trace(G))
     if not tr > 0:
@@ -218,8 +234,8 @@ def _sample_gram(images) -> tuple[np.ndarray, int]:
 
 
 def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS,
-                 ridges=RIDGES, noise_rms=None) -> SkyPrior:
-    """Choose ``p`` and ``λ`` by the captures' marginal likelihood (module docstring).
+                 ridges=RIDGES, noise_rms=None, odds=ODD_SHARES) -> SkyPrior:
+    """Choose ``p``, ``γ`` and ``λ`` by the captures' marginal likelihood (module docstring).
 
     Parameters
     ----------
@@ -232,15 +248,19 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
     noise_rms : float, optional
         Known noise standard deviation per value [image units]; fixes ``σ`` and leaves the
         likelihood only ``p`` and ``σ_T`` to choose (0: ``λ`` the smallest of ``ridges``).
+    odds : sequence of float, optional
+        Grid of the odd-degree share ``γ`` in [0, 1] (:func:`frequency_weights`); without images
+        ``γ = 1``.
 
     Returns
     -------
     SkyPrior
     """
     A = np.asarray(coeffs, dtype=np.float64)
-    powers, ridges = tuple(powers), tuple(ridges)
-    if not powers or not ridges:
-        raise InputError("the likelihood needs at least one power and one ridge to choose from")
+    powers, ridges, odds = tuple(powers), tuple(ridges), tuple(odds)
+    if not powers or not ridges or not odds:
+        raise InputError("the likelihood needs at least one power, one odd share and one ridge "
+                         "to choose from")
     if noise_rms is not None and not (np.isfinite(noise_rms) and noise_rms >= 0):
         raise InputError(f"noise must be a finite number ≥ 0, got {noise_rms!r}")
     if images is None:
@@ -251,8 +271,8 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
     S, P = _sample_gram(images)
     n = len(A)
     best = None
-    for p in powers:
-        G, _, _ = _scaled_gram(A, p, degree)
+    for p, g in ((p, g) for p in powers for g in odds):
+        G, _, _ = _scaled_gram(A, p, degree, g)
         ev, V = np.linalg.eigh(G)
         ev = np.maximum(ev, 0.0)
         q = np.maximum(np.einsum("ij,jk,ki->i", V.T, S, V), 0.0)    # diag(Vᵀ S V) ≥ 0
@@ -274,29 +294,54 @@ def select_prior(coeffs, images=None, *, degree: int = SKY_DEGREE, powers=POWERS
                                             + n * np.log((q / (ev + lam)).sum() / (n * P))),
                                 lam, (q / (ev + lam)).sum() / (n * P)) for lam in ridges)
         if best is None or ll > best[0]:
-            best = (ll, p, lam, st2)
-    assert best is not None            # powers is not empty (checked above)
-    ll, p, lam, st2 = best
+            best = (ll, p, g, lam, st2)
+    assert best is not None            # the grids are not empty (checked above)
+    ll, p, g, lam, st2 = best
     return SkyPrior(power=float(p), ridge=float(lam), noise_rms=float(np.sqrt(lam * st2)),
                     log_likelihood=float(ll),
-                    chosen="likelihood" if noise_rms is None else "likelihood, noise given")
+                    chosen="likelihood" if noise_rms is None else "likelihood, noise given",
+                    odd=float(g))
 
 
-def sky_alpha(capture_coeffs, target_coeffs, prior: SkyPrior, *,
-              degree: int = SKY_DEGREE) -> np.ndarray:
-    """Weights ``α`` (T, n) of the captures for target skies: ``(G + λ1) α = b``.
+@dataclass(frozen=True)
+class SkyFactor:
+    """The factorised posterior of a capture set: ``α(ℓ) = ℓᵀ R`` for any target sky ``ℓ``.
+
+    ``R = W² Aᵀ V (Λ + λ)⁻¹ Vᵀ · scale`` ((D+1)², n) folds the frequency weights, the
+    eigen-decomposition ``G = V Λ Vᵀ`` and the ridge into one matrix, so the weights of ``T``
+    target skies are one (T, (D+1)²) × ((D+1)², n) product (:func:`sky_alpha`).
+    """
+
+    R: np.ndarray              # ((D+1)², n)
+    w: np.ndarray              # ((D+1)²,) frequency weights w_l
+
+    def alpha(self, target_coeffs) -> np.ndarray:
+        """Weights (T, n) of the captures for target skies (T, (D+1)²)."""
+        return np.atleast_2d(np.asarray(target_coeffs, dtype=np.float64)) @ self.R
+
+
+def sky_factor(capture_coeffs, prior: SkyPrior, *, degree: int = SKY_DEGREE) -> SkyFactor:
+    """Factorise ``(G + λ1)`` once for a capture set (:class:`SkyFactor`).
 
     ``G`` is singular when captured skies coincide in the expansion (overcast captures: every
     sky the same); the eigen-solve then returns the minimum-norm ``α`` (eigenvalues below
     ``10⁻¹²`` of the largest dropped).
     """
     A = np.asarray(capture_coeffs, dtype=np.float64)
-    B = np.atleast_2d(np.asarray(target_coeffs, dtype=np.float64))
-    G, scale, w2 = _scaled_gram(A, prior.power, degree)
-    b = ((B * w2) @ A.T) * scale
+    G, scale, w2 = _scaled_gram(A, prior.power, degree, prior.odd)
     ev, V = np.linalg.eigh(G)
     inv = np.where(ev > 1e-12 * ev.max(), 1.0 / (np.maximum(ev, 0.0) + prior.ridge), 0.0)
-    return ((b @ V) * inv) @ V.T
+    R = ((w2[:, None] * A.T * scale) @ V * inv) @ V.T
+    return SkyFactor(R=R, w=np.sqrt(w2))
+
+
+def sky_alpha(capture_coeffs, target_coeffs, prior: SkyPrior, *,
+              degree: int = SKY_DEGREE) -> np.ndarray:
+    """Weights ``α`` (T, n) of the captures for target skies: ``(G + λ1) α = b``.
+
+    One factorisation (:func:`sky_factor`) for all ``T`` targets.
+    """
+    return sky_factor(capture_coeffs, prior, degree=degree).alpha(target_coeffs)
 
 
 @dataclass(frozen=True)
@@ -311,11 +356,31 @@ class SkySteering:
     sun_irradiance: float
     model: object = None         # the SkyModel (None: sun only)
 
+    @cached_property
+    def factor(self) -> SkyFactor:
+        """The capture set's factorised posterior, computed once (:func:`sky_factor`)."""
+        return sky_factor(self.coeffs, self.prior, degree=self.degree)
+
+    def targets(self, suns, *, cloudiness=0.0) -> np.ndarray:
+        """SH coefficients (T, (D+1)²) of the target skies: the captures' sky (and sun disc) at
+        ``suns``, blended with ``cloudiness`` of overcast (one value or one per sun)."""
+        return sky_coefficients(self.model, suns, degree=self.degree,
+                                sun_irradiance=self.sun_irradiance, cloudiness=cloudiness)
+
     def alpha(self, suns, *, cloudiness=0.0) -> np.ndarray:
         """Weights (T, n) of the captures for target sun(s) under the same sky (+ cloudiness)."""
-        B = sky_coefficients(self.model, suns, degree=self.degree,
-                             sun_irradiance=self.sun_irradiance, cloudiness=cloudiness)
-        return sky_alpha(self.coeffs, B, self.prior, degree=self.degree)
+        return self.factor.alpha(self.targets(suns, cloudiness=cloudiness))
+
+    def mismatch(self, alpha, target) -> np.ndarray:
+        """Relative weighted SH residual ``‖W(ℓ − Aᵀα)‖ / ‖Wℓ‖`` (T,) of steered skies.
+
+        0: the captures' combination is the target sky to the expansion's degree; the sky
+        method's counterpart of :meth:`.steer.SteeringDesign.outside_span`.
+        """
+        w = self.factor.w
+        t = np.atleast_2d(target)
+        r = (t - np.atleast_2d(alpha) @ self.coeffs) * w
+        return np.linalg.norm(r, axis=1) / np.linalg.norm(t * w, axis=1)
 
     def to_json(self) -> dict:
         return {"method": "sky", "degree": self.degree, "captures": int(len(self.directions)),
@@ -323,7 +388,8 @@ class SkySteering:
 
 
 def sky_steering(directions, images=None, *, sky="clear", degree: int = SKY_DEGREE,
-                 sun_irradiance: float = 0.0, noise_rms=None, power=None) -> SkySteering:
+                 sun_irradiance: float = 0.0, noise_rms=None, power=None,
+                 odd=None) -> SkySteering:
     """Prepare sky-aware steering of captures at ``directions`` under ``sky``.
 
     Parameters
@@ -341,6 +407,8 @@ def sky_steering(directions, images=None, *, sky="clear", degree: int = SKY_DEGR
         Known noise per value; otherwise estimated with the prior.
     power : float, optional
         Fix ``p`` (``λ`` is still chosen when images are given).
+    odd : float, optional
+        Fix the odd-degree share ``γ`` (default: chosen with ``p``; 1 without images).
     """
     d = _suns(directions)
     name = sky if isinstance(sky, str) else getattr(sky, "name", "custom")
@@ -351,10 +419,13 @@ def sky_steering(directions, images=None, *, sky="clear", degree: int = SKY_DEGR
         raise InputError(f"{len(images)} capture images for {len(d)} directions")
     A = sky_coefficients(model, d, degree=degree, sun_irradiance=sun_irradiance)
     powers = POWERS if power is None else (float(power),)
-    prior = select_prior(A, images, degree=degree, powers=powers, noise_rms=noise_rms)
-    if images is None and power is not None:
-        prior = SkyPrior(power=float(power), ridge=prior.ridge, noise_rms=prior.noise_rms,
-                         log_likelihood=prior.log_likelihood, chosen="given")
+    odds = ODD_SHARES if odd is None else (float(odd),)
+    prior = select_prior(A, images, degree=degree, powers=powers, noise_rms=noise_rms,
+                         odds=odds)
+    if images is None and (power is not None or odd is not None):
+        prior = SkyPrior(power=prior.power if power is None else float(power), ridge=prior.ridge,
+                         noise_rms=prior.noise_rms, log_likelihood=prior.log_likelihood,
+                         chosen="given", odd=1.0 if odd is None else float(odd))
     return SkySteering(directions=d, coeffs=A, degree=_degree(degree), prior=prior,
                        sky=getattr(model, "name", "sun") if model is not None else "sun",
                        sun_irradiance=float(sun_irradiance), model=model)

@@ -83,8 +83,7 @@ def _sky_steering_weights(space, sun_idx, caps, sky):
 
     Sky-aware steering (:mod:`rendspace_photo.daylight.skymatch`) of the space's sun captures.
     """
-    from ..daylight.relight import sky_mismatch
-    from ..daylight.skymatch import sample_captures, sky_alpha, sky_coefficients, sky_steering
+    from ..daylight.skymatch import sample_captures, sky_steering
 
     st = sky_steering(caps, sample_captures(space.images, sun_idx), sky=sky)
 
@@ -94,9 +93,8 @@ def _sky_steering_weights(space, sun_idx, caps, sky):
     w_ov = st.alpha([0.0, 0.0, 1.0], cloudiness=1.0)[0]
 
     def mismatch(s):
-        target = sky_coefficients(st.model, s, degree=st.degree)
-        return float(sky_mismatch(st, sky_alpha(st.coeffs, target, st.prior,
-                                                degree=st.degree), target)[0])
+        target = st.targets(s)
+        return float(st.mismatch(st.factor.alpha(target), target)[0])
 
     return clear, w_ov, mismatch
 

@@ -69,6 +69,50 @@ def test_day_weights_sets_and_exposure(space):
         day_weights(space, plan.directions, weights={"sun0": 1.0})
 
 
+def test_sky_steering_matrix_is_the_per_instant_sky_method(space):
+    """One factorisation for the day = ``daylight_weights(method='sky')`` frame by frame."""
+    from rendspace_photo.daylight import daylight_weights
+
+    plan = plan_day(*DAY, 60, site=PARIS)
+    c = np.linspace(0.0, 1.0, plan.frames)                  # a cloudiness per frame
+    report: dict = {}
+    W, notes = steering_matrix(space, plan.directions, method="sky", cloudiness=c,
+                               report=report)
+    assert report["method"] == "sky" and report["captures"] == 12
+    assert len(notes) == plan.frames
+    lamp = space.index("lamp")
+    assert np.all(W[:, lamp] == 0.0)                        # artificial lights: not steered
+    ref = np.zeros_like(W)
+    for t, (s, ct) in enumerate(zip(plan.directions, c)):
+        dw = daylight_weights(space, s, method="sky", cloudiness=ct)
+        assert dw.warnings == notes[t]
+        for name, w in dw.weights.items():
+            ref[t, space.index(name)] = w
+    # float64 sums of ≤ (8+1)² = 81 products, evaluated in another order per row
+    np.testing.assert_allclose(W, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    # the day's weights differ from eq. 11's (it is another method), and the paper refuses
+    # the sun's disc it has no model of
+    Wp, _ = steering_matrix(space, plan.directions, cloudiness=c)
+    assert np.abs(Wp - W).max() > 1e-3 * np.abs(W).max()
+    with pytest.raises(InputError, match="method 'sky'"):
+        steering_matrix(space, plan.directions, sun_irradiance=2.0)
+    with pytest.raises(InputError, match="unknown steering method"):
+        steering_matrix(space, plan.directions, method="best")
+
+
+def test_render_day_by_the_sky_method(tmp_path, space):
+    plan = plan_day(*DAY, 60, site=PARIS)
+    res = render_day(space, plan, tmp_path / "day", frame_format="exr", video=False,
+                     method="sky", cloudiness=0.3, weights={"lamp": 0.5})
+    assert res.to_json()["method"] == "sky" and res.steering["degree"] == 8
+    W, _ = day_weights(space, plan.directions, method="sky", cloudiness=0.3,
+                       weights={"lamp": 0.5})
+    expect = list(day_frames(space, W))
+    for i in (0, plan.frames - 1):
+        got, _ = read_pixels(tmp_path / "day" / f"frame_{i:04d}.exr")
+        np.testing.assert_array_equal(got, expect[i])        # float32 written as is
+
+
 @pytest.mark.parametrize("fmt", ["png", "exr"])
 def test_render_day_frames_are_the_product(tmp_path, space, fmt):
     plan = plan_day(*DAY, 60, site=PARIS)
@@ -80,8 +124,12 @@ def test_render_day_frames_are_the_product(tmp_path, space, fmt):
     expect = list(day_frames(space, W))
     for i in (0, plan.frames // 2, plan.frames - 1):
         got, _ = read_pixels(tmp_path / "day" / f"frame_{i:04d}.{fmt}")
-        if fmt == "exr":
-            np.testing.assert_array_equal(got, expect[i])    # float32 written as is
+        if fmt == "exr":   # float32 written as is; groups of 3 frames against one group of
+            # all: BLAS may sum the N lights in another order for another matrix shape, so
+            # equal within the float32 bound of an N-term sum, N·2⁻²⁴·Σ|w_n b_n| (half
+            # rounding would be 2⁻¹¹ of the value)
+            mag = np.tensordot(np.abs(W[i]), np.abs(np.asarray(space.images, np.float64)), 1)
+            assert np.all(np.abs(got - expect[i]) <= space.n_lights * 2.0 ** -24 * mag)
         else:
             codes, _ = display_codes(expect[i], colour_space=space.colour_space)
             np.testing.assert_array_equal(got, codes)          # one conversion, the same codes

@@ -81,6 +81,24 @@ def test_sky_steering_reproduces_perez_skies(tmp_path):
         np.testing.assert_allclose(half.W[0], ww.W[12] / 2, rtol=1e-8)
 
 
+def test_steered_year_is_the_hours_one_by_one(weather):
+    """One sky steering for all hours (the captures' expansion, prior and factorisation once,
+    the suns' discs in one call) = each hour steered on its own, the sun's disc in the target."""
+    rng = np.random.default_rng(3)
+    u, T = sky_scene(rng)
+    caps = fib(12)
+    space = sun_capture_space(sky_images(u, T, caps, get_sky("clear")), caps)
+    ww = weather_weights(space, weather, units="radiance", capture_zenith=3.0)
+    good = np.flatnonzero(ww.valid)
+    assert good.size > 5 and np.all(ww.W[~ww.valid] == 0.0)
+    assert any(ww.skies[t].sun_irradiance > 0 for t in good)     # discs in the targets
+    for t in good:
+        one = weather_weights(space, weather, [t], units="radiance", capture_zenith=3.0)
+        # float64 sums of (8+1)² = 81 products in another order; weights of order 1
+        np.testing.assert_allclose(one.W[0], ww.W[t], rtol=0,
+                                   atol=1e-12 * np.abs(ww.W[good]).max())
+
+
 def test_weather_weights_bad_input(weather):
     space, _, _ = sensor_space()
     for rows in ([], [24], [-1], [1.5]):

@@ -7,7 +7,8 @@ import pytest
 from rendspace_photo import RenderingSpace, load_space, save_space
 from rendspace_photo.daylight.coefficients import patch_lights, relight_sky, sky_patch_weights
 from rendspace_photo.errors import WeightError
-from rendspace_photo.io.compressed import check_weights, compress_space
+from rendspace_photo.io.compressed import check_weights
+from rendspace_photo.io.compressor import compress_space
 from rendspace_photo.relight import resolve_for
 
 

@@ -104,14 +104,34 @@ def test_day_animation(tmp_path, cli, sun_space):
               "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
               "--frame-format", "exr", "-o", tmp_path / "one")
     assert res.code == 0, res.err
-    single = tmp_path / "single.exr"
-    assert cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
-               "--lon", "2.35", "--method", "paper", "-o", single).code == 0
+    # the default method is the same (sky steering) for one image and for the frames; the
+    # frame and the single relight are float32 sums of the same weights
+    for method in ("sky", "paper"):
+        single = tmp_path / f"single_{method}.exr"
+        extra = () if method == "sky" else ("--method", "paper")
+        assert cli("daylight", space, "--time", "2026-06-21T12:00:00+02:00", "--lat", "48.85",
+                   "--lon", "2.35", *extra, "-o", single).code == 0
+        res = cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
+                  "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
+                  "--frame-format", "exr", *extra, "-o", tmp_path / method, "--json")
+        assert res.code == 0, res.err
+        assert json.loads(res.out)["method"] == method
+        np.testing.assert_allclose(read_pixels(tmp_path / method / "frame_0000.exr")[0],
+                                   read_pixels(single)[0], rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(read_pixels(tmp_path / "one" / "frame_0000.exr")[0],
+                                  read_pixels(tmp_path / "sky" / "frame_0000.exr")[0])
     assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
                            "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
-                           "--method", "sky", "-o", tmp_path / "two"), contains="--method paper")
-    np.testing.assert_allclose(read_pixels(tmp_path / "one" / "frame_0000.exr")[0],
-                               read_pixels(single)[0], rtol=1e-5, atol=1e-6)
+                           "--method", "paper", "--sun-irradiance", "3", "-o",
+                           tmp_path / "two"), contains="--method paper")
+    # --noise reaches the frames' steering: the paper's rank by noise, the sky method's ridge
+    for extra, key, want in ((("--method", "paper", "--noise", "estimate"), "rank_by", "noise"),
+                             (("--noise", "0"), "chosen", "likelihood, noise given")):
+        res = cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
+                  "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",
+                  "--frame-format", "exr", *extra, "-o", tmp_path / f"n_{key}", "--json")
+        assert res.code == 0, res.err
+        assert json.loads(res.out)["steering"][key] == want
     # existing frames are not overwritten without --force
     assert_clean_error(cli("daylight", space, "--frames", "2026-06-21T12:00:00+02:00",
                            "2026-06-21T12:00:00+02:00", "15", "--lat", "48.85", "--lon", "2.35",

@@ -87,10 +87,14 @@ def test_beats_the_paper_on_the_dome(dome, n, order):
     C = space.images.reshape(n, -1).astype(np.float64)
     W, _ = steering_matrix(space, suns, order=order)
     paper = rel_rms(W @ C, truth)
-    sky = rel_rms(sky_steering(caps, space.images).alpha(suns) @ C, truth)
-    # the goal of issue 14; measured 0.50 (16) and 0.63 (25) on the bench's 60 suns
+    st = sky_steering(caps, space.images)
+    sky = rel_rms(st.alpha(suns) @ C, truth)
+    # the goal of issue 14; measured 0.48 (16) and 0.64 (25) on the bench's 60 suns
     assert np.median(sky) <= 0.7 * np.median(paper)
-    assert sky.max() < paper.max()
+    # never worse at any sun (bench: at most 0.93 (16) and 0.87 (25) of the paper's best order)
+    assert np.all(sky < paper)
+    # the likelihood sees the clamped cosine's spectrum: little variance at odd l ≥ 3
+    assert st.prior.odd < 0.1
 
 
 def test_daylight_weights_method_sky(dome):
@@ -126,7 +130,7 @@ def test_noise_is_estimated_and_damped(dome):
     assert sigma / np.sqrt(10) < st.prior.noise_rms < sigma * np.sqrt(10)
     suns = held_out_suns()
     truth = dome.under("clear", suns)
-    bare = sky_steering(caps, power=st.prior.power)           # the float32 floor as ridge
+    bare = sky_steering(caps, power=st.prior.power, odd=st.prior.odd)   # float32 floor ridge
     e_est = np.median(rel_rms(st.alpha(suns) @ noisy, truth))
     e_bare = np.median(rel_rms(bare.alpha(suns) @ noisy, truth))
     assert e_est < 0.7 * e_bare                                # measured 0.44
@@ -140,6 +144,11 @@ def test_frequency_weights():
     assert w.shape == (16,)
     np.testing.assert_array_equal(w[[0, 1, 3, 4, 8, 9, 15]], [1, 1 / 4, 1 / 4, 1 / 9, 1 / 9,
                                                             1 / 16, 1 / 16])
+    # the odd share γ scales w_l² of the odd degrees l ≥ 3 only (l = 1 is the cosine's own)
+    g = frequency_weights(3, 2.0, 0.25)
+    np.testing.assert_array_equal(g[:9], w[:9])
+    np.testing.assert_array_equal(g[9:], 0.5 * w[9:])
+    np.testing.assert_array_equal(frequency_weights(3, 2.0, 0.0)[9:], 0.0)
 
 
 @pytest.mark.parametrize("call,needle", [
@@ -158,6 +167,8 @@ def test_frequency_weights():
     (lambda: select_prior(np.ones((2, 9)), None, ridges=[]), "one ridge"),
     (lambda: sky_steering(fibonacci_hemisphere(2), np.full((2, 5), np.inf)), "non-finite"),
     (lambda: frequency_weights(2, -1.0), "power"),
+    (lambda: frequency_weights(2, 1.0, 1.5), "odd-degree"),
+    (lambda: select_prior(np.ones((2, 9)), np.ones((2, 5)), odds=()), "one odd share"),
 ])
 def test_bad_input(call, needle):
     with pytest.raises(InputError, match=needle):

@@ -169,7 +169,7 @@ def test_sky_steering_recovers_the_sun_better_on_the_dome(dome):
     suns = held_out_suns(24)[[4, 8, 18]]
     res = dome_sun_errors(dome, suns, methods=(("paper", {"order": 4}),
                                                ("sky", {"method": "sky"})))
-    # measured 0.12 / 0.15 / 0.05° (sky) against 0.25 / 0.41 / 0.30° (K = 4) at 0.5% noise
+    # measured 0.06 / 0.15 / 0.01° (sky) against 0.23 / 0.41 / 0.30° (K = 4) at 0.5% noise
     assert np.median(res["sky"][0]) <= 0.7 * np.median(res["paper"][0])
     assert res["sky"][0].max() < 0.5
 
