@@ -36,7 +36,8 @@ from .blocks import PIZ_ROWS
 from .errors import InputError, param
 
 __all__ = ["TILE_PIXELS_MIN", "GRAM_SAFETY", "ROUTES", "tile_rows", "check_target",
-           "choose_rank", "factor_tile", "residual_norms", "spectral_bound", "tile_gram",
+           "choose_rank", "factor_tile", "factor_rows", "row_chunks", "tile_components",
+           "residual_norms", "spectral_bound", "tile_gram",
            "project_weights", "weight_error", "output_norm2", "tile_sum", "reconstruct",
            "compressed_cross_gram"]
 
@@ -96,6 +97,15 @@ def _matrix(block) -> np.ndarray:
     return np.asarray(block, dtype=np.float64).reshape(N, -1).T
 
 
+def row_chunks(read, y0: int, y1: int, rows: int | None):
+    """``(a, b, block)`` over rows ``y0 … y1 − 1`` of a tile in chunks of ``rows`` rows
+    (None: one chunk), ``block = read(a, b)`` (N, b − a, W, C) as stored."""
+    step = (y1 - y0) if rows is None else max(1, int(rows))
+    for a in range(y0, y1, step):
+        b = min(y1, a + step)
+        yield a, b, read(a, b)
+
+
 def factor_tile(block, *, rank=None, error=None, route: str = "auto") -> dict:
     """Truncated factorisation of one tile.
 
@@ -115,12 +125,40 @@ def factor_tile(block, *, rank=None, error=None, route: str = "auto") -> dict:
         singular value (descending), ``rank`` k, ``route`` (``'gram'`` or ``'svd'``: the one
         used).
     """
+    b = np.asarray(block)
+    return factor_rows(lambda a, c: b[:, a:c], 0, b.shape[1], None, rank=rank, error=error,
+                       route=route)
+
+
+def factor_rows(read, y0: int, y1: int, chunk_rows: int | None, *, rank=None, error=None,
+                route: str = "auto") -> dict:
+    """:func:`factor_tile` of rows ``y0 … y1 − 1`` read in chunks of ``chunk_rows`` rows
+    (``read(a, b)`` → (N, b − a, W, C)), holding one chunk in float64 at a time.
+
+    The Gram route accumulates ``B_tᵀB_t`` chunk by chunk (float64 ``syrk``, the same sum in
+    another order: entries differ by ``rows·ε₆₄·|B|ᵀ|B|``); where it falls back to the SVD, the
+    SVD is of the triangular factor ``R`` of a chunked QR (TSQR: ``R ← qr([R; X_chunk])``), whose
+    singular values and right singular vectors are ``B_t``'s to ``N·ε₆₄·σ₁`` (backward stable),
+    without squaring the condition number. With one chunk (``chunk_rows`` None or ≥ the rows)
+    it is the unchunked factorisation: one ``syrk``, or LAPACK's SVD of the tile itself.
+    """
     if route not in ROUTES:
         raise InputError(f"unknown factorisation route {route!r}; valid: {', '.join(ROUTES)}")
-    B = _matrix(block)
-    PC, N = B.shape
+    step = y1 - y0 if chunk_rows is None else int(chunk_rows)
+    one = step >= y1 - y0
+    first = read(y0, min(y1, y0 + step))
+    N = first.shape[0]
+    PC = (y1 - y0) * int(np.prod(first.shape[2:]))
+    if not one:
+        del first                    # a view would keep its reader's buffer alive: re-read
+    chunks = [(y0, y1, first)] if one else row_chunks(read, y0, y1, step)
     if route == "gram" or (route == "auto" and PC >= 4 * N):
-        lam, vec = np.linalg.eigh(B.T @ B)                   # ascending
+        G = np.zeros((N, N))
+        for _, _, blk in chunks:
+            X = _matrix(blk)
+            G += X.T @ X
+            del X, blk
+        lam, vec = np.linalg.eigh(G)                         # ascending
         lam, vec = np.maximum(lam[::-1], 0.0), vec[:, ::-1]
         sigma = np.sqrt(lam[:min(N, PC)])
         k = choose_rank(sigma, rank=rank, error=error)
@@ -129,9 +167,58 @@ def factor_tile(block, *, rank=None, error=None, route: str = "auto") -> dict:
         if lam[0] == 0 or k == N or discarded > noise or (error is not None and k == 0):
             return {"V": np.ascontiguousarray(vec[:, :k]), "sigma": sigma, "rank": k,
                     "route": "gram"}
-    _, sigma, vt = np.linalg.svd(B, full_matrices=False)
+        chunks = [(y0, y1, first)] if one else row_chunks(read, y0, y1, step)
+    if one:
+        _, sigma, vt = np.linalg.svd(_matrix(first), full_matrices=False)
+    else:
+        R = np.zeros((0, N))
+        for _, _, blk in chunks:
+            R = np.asarray(np.linalg.qr(np.vstack([R, _matrix(blk)]), mode="r"))  # R alone
+            del blk
+        _, sigma, vt = np.linalg.svd(R, full_matrices=False)
     k = choose_rank(sigma, rank=rank, error=error)
     return {"V": np.ascontiguousarray(vt[:k].T), "sigma": sigma, "rank": k, "route": "svd"}
+
+
+def tile_components(read, y0: int, y1: int, chunk_rows: int | None, V, store) -> tuple:
+    """Pass 2 of a tile in chunks: the components ``U_t = B_t V_t`` as stored and their residual.
+
+    Parameters
+    ----------
+    read : callable
+        ``read(a, b)`` → (N, b − a, W, C) rows of every light, as stored.
+    y0, y1 : int
+        The tile's rows.
+    chunk_rows : int or None
+        Rows per chunk (None: the whole tile at once).
+    V : (N, k) float64
+    store : callable
+        (k, rows, W, C) float64 → the stored components (float32 or float16).
+
+    Returns
+    -------
+    U : (k, rows, W, C) as ``store`` gives
+    residual : (N, C) float64
+        ``‖(B − U Vᵀ)[:, n, c]‖`` of the *stored* ``U`` (what a reader reconstructs).
+    residual_fro, norm_fro : float
+        ``‖B − U Vᵀ‖_F`` and ``‖B‖_F``. The per-chunk sums of squares add in float64, so the
+        chunked norms are the whole tile's to ``rows·ε₆₄`` relative.
+    """
+    k = V.shape[1]
+    parts = []
+    r2, b2 = 0.0, 0.0
+    for _, _, blk in row_chunks(read, y0, y1, chunk_rows):
+        N, r, W, C = blk.shape
+        X = np.asarray(blk, np.float64)
+        del blk
+        Uc = store((V.T @ X.reshape(N, -1)).reshape(k, r, W, C))
+        rr, _, bf = residual_norms(X, Uc, V)
+        parts.append(Uc)
+        r2, b2 = r2 + rr ** 2, b2 + bf ** 2
+        del X
+    U = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+    r = np.sqrt(r2)
+    return U, r, float(np.sqrt((r ** 2).sum())), float(np.sqrt(b2))
 
 
 def residual_norms(block, U, V) -> tuple[np.ndarray, float, float]:

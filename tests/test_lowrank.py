@@ -124,3 +124,47 @@ def test_tile_rows_are_whole_chunks():
     assert lowrank.tile_rows(1000, 3000) == 32
     assert lowrank.tile_rows(1000, 320) == 128
     assert lowrank.tile_rows(50, 64) == 50       # the whole image when it is smaller
+
+
+@pytest.mark.parametrize("route,noise", [("gram", 1e-3), ("svd", 1e-3), ("auto", 1e-9)])
+def test_chunked_factorisation_equals_the_whole_tile(route, noise):
+    """factor_rows in chunks of 5 rows (a chunked Gram, or the SVD of a chunked QR's R; the
+    ``auto`` case falls back to it) against the whole tile: eigenvalues of the two Grams differ
+    by at most ‖E‖₂ ≤ P·C·ε₆₄·‖B‖²_F (the summation order, Weyl), the QR route's singular values
+    by its backward error, a few (P·C + N)·N·ε₆₄·‖B‖_F; the kept subspaces by ‖E‖ / gap
+    (Davis–Kahan on the Gram, Wedin on the SVD)."""
+    block = _tile(noise=noise)
+    B = _as_matrix(block)
+    PC, N = B.shape
+    whole = lowrank.factor_tile(block, rank=4, route=route)
+    parts = lowrank.factor_rows(lambda a, b: block[:, a:b], 0, block.shape[1], 5, rank=4,
+                                route=route)
+    assert whole["route"] == parts["route"] == ("gram" if route == "gram" else "svd")
+    eps = np.finfo(np.float64).eps
+    fro2 = float((B ** 2).sum())
+    s1, s2 = whole["sigma"], parts["sigma"]
+    P1, P2 = whole["V"] @ whole["V"].T, parts["V"] @ parts["V"].T
+    if whole["route"] == "gram":
+        dlam = PC * eps * fro2
+        assert np.all(np.abs(s1 ** 2 - s2 ** 2) <= dlam)
+        assert np.linalg.norm(P1 - P2, 2) <= 2 * dlam / (s1[3] ** 2 - s1[4] ** 2)
+    else:                              # Wedin: sin θ ≤ ‖ΔB‖ / (σ_k − σ_{k+1})
+        ds = 10 * (PC + N) * N * eps * np.sqrt(fro2)
+        assert np.all(np.abs(s1 - s2) <= ds)
+        assert np.linalg.norm(P1 - P2, 2) <= 2 * ds / (s1[3] - s1[4])
+    assert whole["rank"] == parts["rank"] == 4
+
+
+def test_chunked_components_equal_the_whole_tile():
+    block = _tile()
+    V = lowrank.factor_tile(block, rank=4)["V"]
+    store = np.float32
+    U1, r1, f1, b1 = lowrank.tile_components(lambda a, b: block[:, a:b], 0, 32, None, V,
+                                             lambda x: x.astype(store))
+    U2, r2, f2, b2 = lowrank.tile_components(lambda a, b: block[:, a:b], 0, 32, 3, V,
+                                             lambda x: x.astype(store))
+    assert np.allclose(U1, U2, rtol=2 ** -23, atol=0)      # a float32 rounding at most
+    assert np.allclose(r1, r2, rtol=1e-12) and np.isclose(f1, f2, rtol=1e-12)
+    assert np.isclose(b1, b2, rtol=1e-12)
+    ref = lowrank.residual_norms(block, U1, V)
+    assert np.allclose(r1, ref[0], rtol=1e-12) and np.isclose(b1, ref[2], rtol=1e-12)

@@ -5,7 +5,7 @@ fixture) relit by clear and overcast skies (``sky_patch_weights``), and the demo
 480×360) relit by a look with a 3200 K key. For every rank (and one ``error`` target) a row
 with
 
-* ``compress_s`` — :func:`~rendspace_photo.io.compressed.compress_space` from the saved full
+* ``compress_s`` — :func:`~rendspace_photo.io.compressor.compress_space` from the saved full
   space (two passes), ``bytes`` of the file against ``full_bytes`` of the full (half) space;
 * ``seconds`` — open the file and relight (``load_space`` + ``relight``, what ``rendspace
   relight`` does, the weight check included), against ``full_seconds`` for the full space
@@ -18,6 +18,12 @@ with
 
 ``route`` rows time the two factorisations of one tile (SVD against the Gram route). The quick
 run uses a synthetic 16-light low-rank basis instead of the renders.
+
+``budget`` rows (:func:`budget_rows`): compress of a space file (opened lazily) several times
+the memory budget against the same compress with the whole budget of the machine: ``seconds``,
+``peak_mb`` (tracemalloc's peak plus the decoder's stated overhead, which it cannot see),
+``chunk_rows`` per read, and ``max_rel_diff`` of the reconstruction against the unbounded
+file's (the same factors to float64 rounding, stored as float32).
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ import numpy as np
 
 from . import BenchConfig, best_time, register
 
-__all__ = ["bench_compress", "compress_rows"]
+__all__ = ["bench_compress", "compress_rows", "budget_rows"]
 
 
 def _weights_sets(kind, space):
@@ -51,7 +57,8 @@ def _weights_sets(kind, space):
 
 def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list[dict]:
     """Rows of one case: ``targets`` a list of ``{"rank": k}`` / ``{"error": e}``."""
-    from ..io.compressed import check_weights, compress_space
+    from ..io.compressed import check_weights
+    from ..io.compressor import compress_space
     from ..relight.compressed import compressed_sum
     from ..io.store import load_space, save_space
     from ..lowrank import project_weights
@@ -126,6 +133,50 @@ def compress_rows(case: str, space, targets, *, kind: str, repeats: int) -> list
     return rows
 
 
+def budget_rows(case: str, space, budget: str, *, target: dict) -> list[dict]:
+    """Compress ``space`` (saved as half, opened lazily) unbounded and within ``budget``."""
+    from ..blocks import read_overhead
+    from ..budget import current_budget, memory_limit, parse_memory
+    from ..io.compressed import load_compressed
+    from ..io.compressor import compress_space
+    from ..io.compressor import _chunk_rows
+    from ..io.store import load_space, save_space
+    from ..lowrank import tile_rows
+    from . import traced_peak
+
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        full = Path(d) / "full.exr"
+        save_space(space, full, storage="half")
+        lazy = load_space(full)
+        over = read_overhead(lazy.basis)
+        outs: dict[str, np.ndarray] = {}
+        for label, lim in (("whole budget", None), (f"budget {budget}", budget)):
+            out = Path(d) / f"{len(outs)}.exr"
+            b = current_budget() if lim is None else parse_memory(lim)
+            with memory_limit(b):
+                t0 = time.perf_counter()
+                rep, peak = traced_peak(lambda: compress_space(lazy, out, storage="float",
+                                                               **target))
+                t = time.perf_counter() - t0
+            outs[label] = load_compressed(out).read_all()
+            rows.append({"bench": "compress", "case": f"{case} budget", "method": label,
+                         "storage": "half", "seconds": t, "max_rel_error": None,
+                         "peak_mb": (peak * 1e6 + over) / 2 ** 20, "budget_mb": b / 2 ** 20,
+                         "basis_mb": lazy.nbytes() / 2 ** 20,
+                         "chunk_rows": _chunk_rows(lazy.basis, tile_rows(*lazy.shape), b),
+                         "rank": rep["max_rank"], "routes": rep["routes"]})
+        a, c = outs.values()
+        diff = float(np.abs(a - c).max() / np.abs(a).max())
+        r = rows[-1]
+        r.update({"max_rel_diff": diff, "time_ratio": r["seconds"] / rows[0]["seconds"]})
+        r["note"] = (f"compress {case} ({r['basis_mb']:.0f} MiB half, lazy) in {budget}: "
+                     f"{r['seconds']:.2f} s, peak {r['peak_mb']:.0f} MiB, chunks of "
+                     f"{r['chunk_rows']} rows; whole budget {rows[0]['seconds']:.2f} s, peak "
+                     f"{rows[0]['peak_mb']:.0f} MiB; reconstructions differ by {diff:.1e}")
+    return rows
+
+
 def _route_rows(case, space, repeats) -> list[dict]:
     from ..lowrank import factor_tile, tile_rows
 
@@ -152,8 +203,9 @@ def bench_compress(cfg: BenchConfig, say) -> list[dict]:
         B = np.tensordot(rng.random((16, 4)), rng.random((4, 96, 128, 3)), 1)
         B += 1e-3 * rng.standard_normal(B.shape)
         space = RenderingSpace(B.astype(np.float32), [f"l{i}" for i in range(16)])
-        return compress_rows("synthetic 16 × 128×96", space, [{"rank": 2}, {"rank": 4}],
-                             kind="synthetic", repeats=cfg.repeats)
+        return (compress_rows("synthetic 16 × 128×96", space, [{"rank": 2}, {"rank": 4}],
+                              kind="synthetic", repeats=cfg.repeats)
+                + budget_rows("synthetic 16 × 128×96", space, "6M", target={"rank": 4}))
     from rendspace_photo._fixtures.dome import patch_space, render_dome
     from rendspace_photo._fixtures.room import render_room
 
@@ -173,4 +225,13 @@ def bench_compress(cfg: BenchConfig, say) -> list[dict]:
                           [{"rank": k} for k in (1, 2, 3, 4)] + [{"error": 1e-2}],
                           kind="room", repeats=cfg.repeats)
     rows += _route_rows("demo room", rspace, cfg.repeats)
+    say("  compress: 64 lights × 0.5 MP in a 96 MiB budget")
+    rng = np.random.default_rng(cfg.seed)
+    B = np.tensordot(rng.random((64, 6)).astype(np.float32),
+                     rng.random((6, 1024, 512, 3), dtype=np.float32), 1)
+    B += np.float32(1e-3) * rng.standard_normal(B.shape, dtype=np.float32)
+    big = RenderingSpace(B, [f"l{i:02d}" for i in range(64)])
+    del B
+    for target in ({"error": 1e-2}, {"rank": 6, "route": "svd"}):
+        rows += budget_rows(f"64 lights × 0.5 MP, {target}", big, "96M", target=target)
     return rows

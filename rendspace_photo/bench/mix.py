@@ -16,6 +16,14 @@ page's linear ``pixels()`` with the float64 sum of the same pyramid level. Besid
 process: the server's frame (mix + encode) against what a user would write with numpy
 (``tensordot`` + colour-science's sRGB encoding). Without chromium the browser rows are left out
 with a note.
+
+**Compressed spaces** (``case`` ``… compressed``, :func:`compressed_mix_rows`): the mixer on the
+full space file against the same space compressed at several ranks — ``pyramid_s`` (the
+session's pyramid: N images per level, or ``k_max`` components per tile), ``seconds`` a slider
+move (``MixSession.frame`` of the linear mix at the level the page shows: the weight check and
+projection included), ``mix_s`` the mix alone, ``basis_s`` what the WebGL path fetches (the
+level's N layers: from the components, the reconstruction), and ``rel_error`` of the level-0
+mix against the full basis in float64, beside the file's ``bound``.
 """
 from __future__ import annotations
 
@@ -34,7 +42,7 @@ import numpy as np
 
 from . import BenchConfig, register
 
-__all__ = ["bench_mix", "synthetic_basis", "CHROMIUM_ARGS"]
+__all__ = ["bench_mix", "synthetic_basis", "compressed_mix_rows", "CHROMIUM_ARGS"]
 
 _PANEL = 392     # the page's side panel [CSS px]
 _HEADER = 40
@@ -297,9 +305,144 @@ def _in_process_rows(cfg, say) -> list[dict]:
                      "colour-science encoding"}]
 
 
+def _level_for_screen(shapes, pixels: float = 1 << 20) -> int:
+    """The level the page shows the whole image at on a ~1 MP view: the finest of at most
+    ``pixels`` pixels."""
+    return next((i for i, (h, w) in enumerate(shapes) if h * w <= pixels), len(shapes) - 1)
+
+
+def compressed_mix_rows(case: str, space, targets, looks, *, repeats: int) -> list[dict]:
+    """Rows of one case: the full space file, then ``targets`` (``{"rank": k}`` or
+    ``{"error": e}``) compressed from it; ``looks`` a list of look objects (weights)."""
+    from ..io.compressed import check_weights
+    from ..io.compressor import compress_space
+    from ..io.store import load_space, save_space
+    from ..mix.session import MixSession
+    from ..errors import WeightError
+    from ..relight import resolve_for
+    from ..relight.look import parse_look
+    from . import best_time
+
+    rows = []
+    d = Path(tempfile.mkdtemp(prefix="rendspace-bench-cmix-"))
+    try:
+        full = d / "full.exr"
+        save_space(space, full, storage="half")
+        fsp = load_space(full, lazy=False)
+        refs = []
+        for lk in looks:                       # float64, one light at a time
+            W = resolve_for(fsp, lk["weights"])
+            ref = np.zeros(fsp.images.shape[1:3] + (W.shape[1],))
+            for n in range(fsp.n_lights):
+                ref += fsp.images[n].astype(np.float64) @ W[n].T
+            refs.append(ref)
+        files = [("full basis", full, None)]
+        for i, tgt in enumerate(targets):
+            small = d / f"c{i}.exr"
+            compress_space(fsp, small, **tgt)
+            files.append((f"rank {tgt['rank']}" if "rank" in tgt else
+                          f"error ≤ {tgt['error']:g}", small, tgt))
+        base: tuple[float, float] | None = None      # the full space's move and pyramid [s]
+        for label, path, tgt in files:
+            sp = load_space(path)
+            t0 = time.perf_counter()
+            sess = MixSession(sp, path=path, folder=d)
+            t_pyr = time.perf_counter() - t0
+            lv = _level_for_screen(sess.pyramid.shapes)
+            errs, bounds, refused = [], [], 0
+            for lk, ref in zip(looks, refs):   # the error of refused weights too, unchecked
+                look = parse_look(lk)
+                img = sess.mix(look, level=0, weights=sess.matrices(look))
+                errs.append(float(np.linalg.norm(img - ref) / np.linalg.norm(ref)))
+                if sp.compressed is not None:
+                    b = check_weights(sp.compressed, sess.matrices(look),
+                                      tolerance=float("inf"))["relative_error_bound"]
+                    bounds.append(b)
+                    refused += b > sp.compressed.tolerance
+            req = dict(looks[0], level=lv, format="f32")
+            look0 = parse_look(looks[0])
+            W0 = sess.matrices(look0)
+
+            def move():                      # a refused weight: the check, then no picture
+                try:
+                    sess.frame(req)
+                except WeightError:
+                    pass
+            t_move = best_time(move, 4 * repeats)
+            t_mix = best_time(lambda: sess.mix(look0, level=lv, weights=W0), 4 * repeats)
+            t_basis = best_time(lambda: sess.basis(lv), repeats)
+            cb = sp.compressed
+            row = {"bench": "mix", "case": f"{case} compressed", "method": f"mixer, {label}",
+                   "storage": "half" if cb is None else cb.storage, "seconds": t_move,
+                   "mix_s": t_mix, "pyramid_s": t_pyr, "basis_s": t_basis,
+                   "pyramid_mb": sess.pyramid.nbytes / 2 ** 20, "level": lv,
+                   "level_shape": list(sess.pyramid.shapes[lv]),
+                   "rank": sp.n_lights if cb is None else int(cb.kmax),
+                   "rel_error": max(errs), "bound": max(bounds) if bounds else 0.0,
+                   "refused": int(refused), "weights": len(looks),
+                   "stated_error": None if cb is None else cb.tolerance,
+                   "max_rel_error": None}
+            if base is None:
+                base = (t_move, t_pyr)
+            else:
+                row.update({"speedup_move": base[0] / t_move, "speedup_pyramid": base[1] / t_pyr})
+            h, w = sess.pyramid.shapes[lv]
+            row["note"] = (f"{case}, {label}: slider move {t_move * 1e3:.2f} ms at level {lv} "
+                           f"({w}×{h}; mix {t_mix * 1e3:.2f} ms), pyramid {t_pyr * 1e3:.0f} ms "
+                           f"({row['pyramid_mb']:.1f} MiB), WebGL basis {t_basis * 1e3:.1f} "
+                           f"ms, error {max(errs):.2e} ({refused}/{len(looks)} refused)")
+            rows.append(row)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return rows
+
+
+def _compressed_cases(cfg, say) -> list[dict]:
+    from ..space import RenderingSpace
+
+    rng = np.random.default_rng(cfg.seed)
+    if cfg.quick:
+        B = np.tensordot(rng.random((16, 3)), rng.random((3, 96, 128, 3)), 1)
+        B += 1e-3 * rng.standard_normal(B.shape)
+        sp = RenderingSpace(B.astype(np.float32), [f"l{i}" for i in range(16)])
+        looks = [{"weights": {n: float(x) for n, x in zip(sp.names, rng.random(16) + .5)}}]
+        return compressed_mix_rows("synthetic 16 × 128×96", sp, [{"rank": 3}], looks,
+                                   repeats=cfg.repeats)
+    from rendspace_photo._fixtures.dome import patch_space, render_dome
+    from rendspace_photo._fixtures.room import render_room
+
+    from .compress import _weights_sets
+    from .dome import DOME_SIZE
+
+    rows = []
+    say("  mix compressed: demo room")
+    room = render_room(width=480, height=360)
+    rsp = RenderingSpace(room.images, room.names, kinds=room.kinds)
+    rows += compressed_mix_rows("demo room 5 lights", rsp, [{"rank": k} for k in (2, 3, 4)],
+                                [{"weights": w} for w in _weights_sets("room", rsp)],
+                                repeats=cfg.repeats)
+    say("  mix compressed: dome sky patches")
+    dome = patch_space(render_dome(width=DOME_SIZE[0], height=DOME_SIZE[1]))
+    rows += compressed_mix_rows("dome 145 patches", dome,
+                                [{"rank": k} for k in (4, 8, 16, 32)],
+                                [{"weights": w} for w in _weights_sets("dome", dome)],
+                                repeats=cfg.repeats)
+    say("  mix compressed: 145 lights × 1 MP, rank 6 + noise")
+    B = np.tensordot(rng.random((145, 6)).astype(np.float32),
+                     rng.random((6, 768, 1280, 3), dtype=np.float32), 1)
+    B += np.float32(1e-3) * rng.standard_normal(B.shape, dtype=np.float32)
+    big = RenderingSpace(B.astype(np.float32), [f"l{i:03d}" for i in range(145)])
+    del B
+    looks = [{"weights": {n: float(x) for n, x in zip(big.names, rng.random(145) + .5)}}]
+    rows += compressed_mix_rows("145 lights × 1 MP", big, [{"rank": k} for k in (6, 12)], looks,
+                                repeats=cfg.repeats)
+    return rows
+
+
 @register("mix")
 def bench_mix(cfg: BenchConfig, say) -> list[dict]:
     rows = _in_process_rows(cfg, say)
+    rows += _compressed_cases(cfg, say)
     tools, why = _browser()
     if tools is None:
         rows.append({"bench": "mix", "case": "browser", "storage": "", "method": "page",

@@ -7,7 +7,8 @@ __all__ = ["add_parser", "run"]
 
 
 def run(args) -> int:
-    from ..io.compressed import compress_space, describe
+    from ..io.compressed import describe
+    from ..io.compressor import compress_space
     from ..io.store import load_space
 
     space = load_space(args.space)
@@ -33,9 +34,8 @@ def add_parser(sub, parents) -> None:
                        help="a space → a compressed space (truncated factorisation per tile)",
                        description="Keep K components per tile (--rank) or the fewest with "
                        "relative Frobenius error ≤ E per tile (--error); relight, daylight and "
-                       "fit read its factors and refuse weights it cannot represent within its "
-                       "stated error; info reports its ranks and errors; mix opens its "
-                       "reconstruction.")
+                       "fit and mix read its factors and refuse weights it cannot represent within "
+                       "its stated error; info reports its ranks and errors.")
     s.add_argument("space", metavar="SPACE.exr")
     s.add_argument("-o", "--output", required=True, metavar="SMALL.exr")
     how = s.add_mutually_exclusive_group(required=True)

@@ -12,8 +12,10 @@ One multi-part OpenEXR file (docs/file-format.md, "Compressed spaces"):
 * part 2 ``gram``: the components' cross-band Gram per tile (``k_max·C`` square, stacked), as
   two float channels ``hi`` + ``lo`` (``G = hi + lo`` to ~2⁻⁴⁸ relative).
 
-:func:`compress_space` writes it in two passes over the source within the memory budget (one
-tile of every light at a time); :func:`load_compressed` opens it as a
+:func:`~rendspace_photo.io.compressor.compress_space` writes it in two passes over the
+source within the memory budget (each tile of every light read in chunks of rows that the
+budget allows: the Gram accumulated, or a chunked QR; :func:`rendspace_photo.lowrank.\
+factor_rows`); :func:`load_compressed` opens it as a
 :class:`CompressedBasis`, a lazy basis whose row blocks are the reconstruction ``U_t V_tᵀ``, so
 every streaming pass reads it unchanged, and ``relight/compressed.py`` relights it at a cost
 that grows with the rank, after checking that the weights are representable
@@ -29,16 +31,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import lowrank
-from ..blocks import read_rows
 from ..budget import format_bytes, require
-from ..colourspaces import chromaticities, is_rgb_space
 from ..errors import FormatError, InputError, NonFiniteError, WeightError, param
 from ..space import HALF_MAX, HALF_RELATIVE_ERROR
-from .atomic import atomic_output, check_not_input, check_output
 from .oiio_files import oiio as _oiio
 from .oiio_files import open_input
 
-__all__ = ["compress_space", "load_compressed", "CompressedBasis", "compressed_frames",
+__all__ = ["load_compressed", "CompressedBasis", "compressed_frames",
            "check_weights", "compressed_report", "describe", "is_compressed_header",
            "COMPRESSED_FORMAT", "COMPRESSED_VERSION"]
 
@@ -60,130 +59,6 @@ def _tiles(H: int, rows: int) -> list[tuple[int, int]]:
     return [(y0, min(H, y0 + rows)) for y0 in range(0, H, rows)]
 
 
-def compress_space(space, path, *, rank=None, error=None, storage: str = "half",
-                   force: bool = False, route: str = "auto",
-                   tile_min_pixels: int = lowrank.TILE_PIXELS_MIN,
-                   source=None) -> dict:
-    """Write the truncated factorisation of ``space`` to ``path``, atomically.
-
-    Parameters
-    ----------
-    space : RenderingSpace
-        In memory or opened lazily; read twice, one tile (all lights) at a time.
-    path : path-like
-        Destination ``.exr``.
-    rank : int, optional
-        Keep ``k = rank`` components per tile (1 … N).
-    error : float, optional
-        Keep the fewest components with relative Frobenius error ``‖B_t − U_tV_tᵀ‖_F / ‖B_t‖_F
-        ≤ error`` per tile (0 < error < 1). Exactly one of ``rank`` and ``error``.
-    storage : {'half', 'float'}, optional
-        Pixel type of the components. Half (default) halves the file and the bytes a relight
-        reads; its rounding (relative 2⁻¹¹) is part of the stored residuals and of the error
-        bound. A component value above 65504 is an error (use float).
-    force : bool, optional
-        Replace an existing file.
-    route : {'auto', 'gram', 'svd'}, optional
-        Factorisation route (:func:`rendspace_photo.lowrank.factor_tile`).
-    tile_min_pixels : int, optional
-        Pixels per tile at least (whole 32-row chunks).
-    source : path-like, optional
-        The file ``space`` came from: refused as the output.
-
-    Returns
-    -------
-    dict
-        :func:`compressed_report` of the file written, with ``path`` and ``bytes``.
-    """
-    if space.compressed is not None:
-        raise InputError("the space is already compressed; compress the full space it came "
-                         "from instead")
-    N, (H, W), C = space.n_lights, space.shape, space.n_bands
-    rank, error = lowrank.check_target(N, rank=rank, error=error)
-    if storage not in ("half", "float"):
-        raise InputError(f"unknown {param('storage')} {storage!r}; valid: half, float")
-    if route not in lowrank.ROUTES:
-        raise InputError(f"unknown {param('route')} {route!r}; valid: {', '.join(lowrank.ROUTES)}")
-    p = Path(path)
-    if p.suffix.lower() != ".exr":
-        raise InputError(f"a compressed space is stored as .exr, got {str(p)!r}")
-    if source is not None:
-        check_not_input(p, [source])
-    check_output(p, force=force)                  # before the work (again before the rename)
-    rows = lowrank.tile_rows(H, W, min_pixels=tile_min_pixels)
-    # a tile of every light in float64, its residual and the SVD's workspace
-    require(f"compress of {N} lights × {W}×{H} px", 0, 4 * N * rows * W * C * 8,
-            advice="a space with fewer lights")
-    tiles = _tiles(H, rows)
-    basis = space.basis
-    factors = []                                          # pass 1: V_t, σ_t, k_t per tile
-    for y0, y1 in tiles:
-        factors.append(lowrank.factor_tile(read_rows(basis, y0, y1), rank=rank, error=error,
-                                           route=route))
-    kmax = max(1, max(f["rank"] for f in factors))
-    names = _component_names(kmax, space.bands)
-    meta = space.metadata()
-    meta.update({"format": COMPRESSED_FORMAT, "version": COMPRESSED_VERSION,
-                 "storage": storage, "channels": names, "tile_rows": rows,
-                 "ranks": [int(f["rank"]) for f in factors], "max_rank": kmax,
-                 "target": {"rank": rank} if rank is not None else {"error": error},
-                 "source_storage": space.storage})
-    oiio = _oiio()
-    half = storage == "half"
-    spec0 = oiio.ImageSpec(W, H, len(names), oiio.HALF if half else oiio.FLOAT)
-    spec0.channelnames = tuple(names)
-    spec0.attribute("compression", "piz")
-    spec0.attribute("oiio:subimagename", "components")
-    spec0.attribute(_HEADER_KEY, json.dumps(meta, sort_keys=True))
-    if is_rgb_space(space.colour_space):
-        spec0.attribute("chromaticities", "float[8]", chromaticities(space.colour_space))
-    per = kmax + 1 + C + 1
-    w1 = max(N, 4)
-    spec1 = _side_spec(oiio, w1, len(tiles) * per, ("value",), "factors", W, H)
-    spec2 = _side_spec(oiio, kmax * C, len(tiles) * kmax * C, ("hi", "lo"), "gram", W, H)
-    part1 = np.zeros((len(tiles) * per, w1, 1), np.float32)
-    part2 = np.zeros((len(tiles) * kmax * C, kmax * C, 2), np.float32)
-    with atomic_output(p, force=force) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), (spec0, spec1, spec2)):
-            raise OSError(f"cannot write {str(p)!r}: {oiio.geterror()}")
-        try:
-            for t, ((y0, y1), f) in enumerate(zip(tiles, factors)):   # pass 2: the components
-                block = read_rows(basis, y0, y1)
-                V, k = f["V"], f["rank"]
-                U = np.zeros((kmax, y1 - y0, W, C), np.float16 if half else np.float32)
-                if k:
-                    U[:k] = _stored((V.T @ np.asarray(block, np.float64).reshape(N, -1)).reshape(
-                        k, y1 - y0, W, C), half)
-                resid, rfro, bfro = lowrank.residual_norms(block, U[:k], V)   # of the stored U
-                del block
-                _check(out, out.write_scanlines(y0, y1, 0, np.ascontiguousarray(
-                    np.moveaxis(U, 0, 2).reshape(y1 - y0, W, kmax * C))), p)
-                G = lowrank.tile_gram(U[:k])
-                del U
-                o = t * per
-                part1[o:o + k, :N, 0] = V.T
-                part1[o + kmax, :f["sigma"].size, 0] = f["sigma"]
-                part1[o + kmax + 1:o + kmax + 1 + C, :N, 0] = _round_up(resid.T)
-                bound = lowrank.spectral_bound(
-                    f["sigma"], k, f["route"], rfro, unit=_HALF_UNIT if half else _EPS32,
-                    floor=_HALF_FLOOR if half else 0.0, values=k * (y1 - y0) * W * C)
-                part1[o + per - 1, :4, 0] = [_round_up(bound), _round_up(rfro), bfro,
-                                             _ROUTE_CODE[f["route"]]]
-                hi = G.astype(np.float32)
-                g = t * kmax * C
-                part2[g:g + k * C, :k * C, 0] = hi
-                part2[g:g + k * C, :k * C, 1] = (G - hi).astype(np.float32)
-            for spec, data in ((spec1, part1), (spec2, part2)):
-                _check(out, out.open(str(tmp), spec, "AppendSubimage"), p)
-                _check(out, out.write_image(data), p)
-        finally:
-            out.close()
-    report = compressed_report(load_compressed(p))
-    report.update({"path": str(p), "bytes": p.stat().st_size})
-    return report
-
-
 def _stored(U, half: bool) -> np.ndarray:
     """The components as stored: float32, or half (refused above the half maximum); never a
     non-finite value."""
@@ -199,28 +74,6 @@ def _stored(U, half: bool) -> np.ndarray:
         raise InputError(f"component value {top:.6g} exceeds the half-float maximum "
                          f"{HALF_MAX:g}: compress with {param('storage', 'float')}")
     return U.astype(np.float16)
-
-
-def _side_spec(oiio, width, height, channels, name, W, H):
-    spec = oiio.ImageSpec(width, height, len(channels), oiio.FLOAT)
-    spec.channelnames = tuple(channels)
-    spec.full_x, spec.full_y, spec.full_width, spec.full_height = 0, 0, W, H   # one frame
-    spec.attribute("compression", "zip")
-    spec.attribute("oiio:subimagename", name)
-    return spec
-
-
-def _check(out, ok, p) -> None:
-    if not ok:
-        raise OSError(f"cannot write {str(p)!r}: {out.geterror()}")
-
-
-def _round_up(x):
-    """float32 not below ``x`` (a stored bound stays a bound)."""
-    a = np.asarray(x, dtype=np.float64)
-    f = a.astype(np.float32)
-    f = np.where(f.astype(np.float64) < a, np.nextafter(f, np.float32(np.inf)), f)
-    return f if f.ndim else float(f)
 
 
 def is_compressed_header(meta) -> bool:
@@ -363,7 +216,7 @@ class CompressedBasis:
     @contextlib.contextmanager
     def opened(self) -> Iterator:
         """The file open for several :meth:`read_components` (one open per pass)."""
-        inp = open_input(self.path)
+        inp = open_input(self.path, streamed=True)
         try:
             yield inp
         finally:
@@ -455,7 +308,7 @@ class CompressedBasis:
 def load_compressed(path, meta=None, spec=None) -> CompressedBasis:
     """Open the factors of a compressed space file (the header and the side parts)."""
     if meta is None or spec is None:
-        inp = open_input(path)
+        inp = open_input(path, streamed=True)
         try:
             spec = inp.spec()
             raw = spec.getattribute(_HEADER_KEY)

@@ -39,7 +39,8 @@ def open_session(space_path, *, look_path=None, folder=".", site=None) -> MixSes
     space = load_space(space_path)
     from ..budget import current_budget
 
-    if 2 * space.nbytes() <= current_budget():   # fits easily: level-0 views from memory
+    if space.compressed is None and 2 * space.nbytes() <= current_budget():
+        # fits easily: level-0 views from memory (a compressed space keeps its components)
         space.images
     return MixSession(space, path=space_path, folder=folder, look=look, site=site,
                       look_mixer=meta if isinstance(meta, dict) else None)

@@ -26,8 +26,8 @@ from ..errors import InputError
 from ..halfbits import to_f32 as _to_f32
 from ..relight.kernel import tile_activity
 
-__all__ = ["downsample", "level_shapes", "level_for", "Pyramid", "MIN_LEVEL_SIZE",
-           "REGION_CACHE_BYTES"]
+__all__ = ["downsample", "level_shapes", "level_for", "check_region", "Pyramid",
+           "MIN_LEVEL_SIZE", "REGION_CACHE_BYTES"]
 
 #: The coarsest level is the first whose larger side is at most this many pixels.
 MIN_LEVEL_SIZE = 64
@@ -125,6 +125,24 @@ def _reduce(level: np.ndarray) -> tuple[np.ndarray, float]:
     return out, float(rowmax.max()) if rowmax.size else 0.0
 
 
+def check_region(shapes, level, region) -> tuple[int, int, int, int, int]:
+    """Validate ``level`` (of the levels ``shapes``, :func:`level_shapes`) and ``region =
+    (x, y, w, h)`` in that level's pixels (None: the whole level)."""
+    n_levels = len(shapes)
+    if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level < n_levels:
+        raise InputError(f"level must be an integer in 0…{n_levels - 1}, got {level!r}")
+    lh, lw = shapes[level]
+    if region is None:
+        return level, 0, 0, lw, lh
+    if (not isinstance(region, (list, tuple)) or len(region) != 4
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in region)):
+        raise InputError("region must be [x, y, width, height] in whole pixels of the level")
+    x, y, w, h = region
+    if w < 1 or h < 1 or x < 0 or y < 0 or x + w > lw or y + h > lh:
+        raise InputError(f"region {list(region)} is outside level {level} ({lw}×{lh})")
+    return level, x, y, w, h
+
+
 class Pyramid:
     """Every level of a space's basis, and cached contiguous regions of them.
 
@@ -217,18 +235,7 @@ class Pyramid:
 
     def check_region(self, level: int, region) -> tuple[int, int, int, int, int]:
         """Validate ``level`` and ``region = (x, y, w, h)`` in that level's pixels."""
-        if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level < self.n_levels:
-            raise InputError(f"level must be an integer in 0…{self.n_levels - 1}, got {level!r}")
-        lh, lw = self.shapes[level]
-        if region is None:
-            return level, 0, 0, lw, lh
-        if (not isinstance(region, (list, tuple)) or len(region) != 4
-                or not all(isinstance(v, int) and not isinstance(v, bool) for v in region)):
-            raise InputError("region must be [x, y, width, height] in whole pixels of the level")
-        x, y, w, h = region
-        if w < 1 or h < 1 or x < 0 or y < 0 or x + w > lw or y + h > lh:
-            raise InputError(f"region {list(region)} is outside level {level} ({lw}×{lh})")
-        return level, x, y, w, h
+        return check_region(self.shapes, level, region)
 
     def region(self, level: int, region=None) -> tuple[np.ndarray, np.ndarray]:
         """The contiguous ``(N, h, w, C)`` block of a level region and its tile-activity map."""
@@ -256,6 +263,15 @@ class Pyramid:
                                             or held() > REGION_CACHE_BYTES):
                 self._regions.pop(self._order.pop(0), None)
         return hit
+
+    def light_images(self, level: int, region=None) -> np.ndarray:
+        """Every light over a level region, (N, h, w, C) float32 (the thumbnails)."""
+        return self.region(level, region)[0].astype(np.float32)
+
+    def light_means(self, level: int) -> np.ndarray:
+        """Per-light band means over level ``level``: (N, C) float64."""
+        lv = self.level_array(level).astype(np.float32)
+        return lv.reshape(lv.shape[0], -1, lv.shape[-1]).mean(axis=1).astype(np.float64)
 
     @property
     def nbytes(self) -> int:

@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import InputError, OutputExistsError, WeightError
 from ..relight.look import Look, parse_look
 from .encode import encode_rgba
+from .compressed import CompressedPyramid
 from .pyramid import Pyramid
 
 __all__ = ["MixSession", "PathOutsideError", "DISPLAYS", "VIEWS", "THUMB_SIZE"]
@@ -87,7 +88,11 @@ class MixSession:
         if not self.folder.is_dir():
             raise InputError(f"output folder {str(folder)!r} does not exist")
         t0 = time.perf_counter()
-        self.pyramid = Pyramid(space.basis)
+        #: The factors of a compressed space (``space.compressed``): the pyramid holds its
+        #: components and every mix projects the weights per tile (:mod:`.compressed`).
+        self.compressed = space.compressed
+        self.pyramid: Pyramid | CompressedPyramid = (
+            Pyramid(space.basis) if self.compressed is None else CompressedPyramid(self.compressed))
         self.pyramid_seconds = time.perf_counter() - t0
         # numba's parallel kernels, one caller at a time (its workqueue threading layer, the
         # fallback without OpenMP or TBB, aborts when two threads enter a parallel region)
@@ -98,8 +103,7 @@ class MixSession:
         # overflow bound), from the finest level of at most ~0.25 MP.
         k = next((i for i, (h, w) in enumerate(self.pyramid.shapes) if h * w <= 1 << 18),
                  self.pyramid.n_levels - 1)
-        lv = self.pyramid.level_array(k).astype(np.float32)
-        self.means = lv.reshape(space.n_lights, -1, 3).mean(axis=1).astype(np.float64)
+        self.means = self.pyramid.light_means(k)
         self.light_max = self.pyramid.light_max
         recorded = space.provenance.get("site")      # an ingest manifest's [site]
         self.site = dict(site) if site else (dict(recorded) if isinstance(recorded, dict)
@@ -157,10 +161,21 @@ class MixSession:
                               f"{_FLOAT32_MAX:.3g}: lower them or the exposure")
         return W
 
+    def representable(self, W: np.ndarray) -> dict | None:
+        """For a compressed space, refuse weights its kept rank cannot represent within the
+        stated error (a :class:`~rendspace_photo.errors.WeightError`, the page's 400), as
+        ``relight`` does (:func:`rendspace_photo.io.compressed.check_weights`); the bound."""
+        if self.compressed is None:
+            return None
+        from ..io.compressed import check_weights
+
+        return check_weights(self.compressed, W)
+
     def resolve(self, obj) -> dict:
         """The page's look → the matrices WebGL mixes with, the display matrix and shares."""
         look = self.parse(obj)
         W = self.matrices(look)
+        self.representable(W)
         display = obj.get("display", "srgb") if isinstance(obj, dict) else "srgb"
         return {"matrices": W.astype(np.float32).reshape(len(W), 9).tolist(),
                 "display_matrix": self.display_matrix(self._out_cs(look), display).tolist(),
@@ -218,7 +233,7 @@ class MixSession:
     def thumbnails(self) -> bytes:
         """RGBA8 thumbnails of every light, each exposed so its 99.5th percentile is 0.9."""
         t = self.thumb_shape()
-        lv = self.pyramid.level_array(t["level"]).astype(np.float32)
+        lv = self.pyramid.light_images(t["level"])
         M = self.display_matrix(self.space.colour_space, "srgb")
         out = []
         for n in range(self.space.n_lights):
@@ -244,6 +259,8 @@ class MixSession:
         if view == "as-shot":
             W = np.broadcast_to(np.eye(3), W.shape)
         with self._lock:
+            if isinstance(self.pyramid, CompressedPyramid):
+                return self.pyramid.mix(level, region, W)
             block, act = self.pyramid.region(level, region)
             return weighted_sum(block, W, activity=act)
 
@@ -261,10 +278,14 @@ class MixSession:
         t0 = time.perf_counter()
         level, x, y, w, h = self.pyramid.check_region(obj.get("level", 0), obj.get("region"))
         W = self.matrices(look)
+        view = obj.get("view", "mix")
+        checked = self.representable(W) if view == "mix" else None
         img = self.mix(look, level=level, region=[x, y, w, h], view=obj.get("view", "mix"),
                        weights=W)
         t_mix = time.perf_counter() - t0
         info = {"level": level, "region": [x, y, w, h], "mix_ms": 1e3 * t_mix}
+        if checked is not None:
+            info["error_bound"] = checked["relative_error_bound"]
         if fmt == "f32":
             bad = int(np.count_nonzero(~np.isfinite(img)))
             if bad:
@@ -287,7 +308,10 @@ class MixSession:
         """Half-float bytes ``(N, h, w, 3)`` of a level region, for the WebGL path."""
         level, x, y, w, h = self.pyramid.check_region(level, region)
         with self._lock:
-            block, _ = self.pyramid.region(level, [x, y, w, h])
+            if isinstance(self.pyramid, CompressedPyramid):   # the reconstruction, N layers
+                block = self.pyramid.light_images(level, [x, y, w, h])
+            else:
+                block, _ = self.pyramid.region(level, [x, y, w, h])
         data = block if block.dtype == np.float16 else block.astype(np.float16)
         return np.ascontiguousarray(data).tobytes(), {"level": level, "region": [x, y, w, h]}
 

@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from ..blocks import block_rows, is_lazy, read_overhead, row_blocks, row_bytes
+from ..blocks import block_rows, is_lazy, read_overhead, read_threads, row_blocks, row_bytes
 from ..budget import current_budget, require
 from .kernel import _BLOCK, tile_activity, tile_layout, weighted_sum
 from .small import numpy_weighted_sum
@@ -120,8 +120,9 @@ def streamed_sum(basis, weights, *, skip_empty_tiles: bool = True, budget: int |
         return weighted_sum(basis, Wt, activity=act, out=out)
     tile, _ = tile_layout(C, 1)
     rows, _ = block_rows(basis, avail, lights=live, align_values=tile)
+    threads = read_threads(basis, avail, lights=live)   # the decoders block_rows sized for
     Wl = Wt[live]
-    for y0, y1, block in row_blocks(basis, rows, lights=live):
+    for y0, y1, block in row_blocks(basis, rows, lights=live, threads=threads):
         act = tile_activity(block) if skip_empty_tiles else None
         weighted_sum(block, Wl, activity=act, out=out[y0:y1])
         del block, act                      # before the next block is read

@@ -8,7 +8,8 @@ import pytest
 from rendspace_photo import RenderingSpace, load_space, relight, save_space
 from rendspace_photo.budget import memory_limit
 from rendspace_photo.errors import InputError, OutputExistsError, WeightError
-from rendspace_photo.io.compressed import check_weights, compress_space, compressed_report
+from rendspace_photo.io.compressed import check_weights, compressed_report
+from rendspace_photo.io.compressor import compress_space
 from rendspace_photo.relight.stream import streamed_sum
 
 N, H, W = 10, 80, 40
@@ -197,7 +198,7 @@ def test_day_frames_from_the_factors(files):
 
 
 def test_mixer_opens_a_compressed_space(files, tmp_path):
-    """The mixer's pyramid is built from the reconstruction: its mix is the reconstruction's."""
+    """The mixer works on the factors: its level-0 mix is the relight of the compressed space."""
     from rendspace_photo.mix.session import MixSession
     from rendspace_photo.relight.look import Look
 
@@ -267,3 +268,55 @@ def test_fit_right_hand_sides_from_the_factors(files, mode):
         b2, t2 = rhs_pass(mode, rec, target, weights)
         for x, y in zip(b1 + t1, b2 + t2):
             assert np.allclose(x, y, rtol=1e-5, atol=1e-9 * np.abs(y).max())
+
+
+@pytest.mark.slow
+def test_compress_within_a_budget_several_times_smaller_than_the_space(tmp_path):
+    """A lazy space 3.6× the budget: compress reads each tile in chunks of rows (the Gram
+    accumulated; the SVD route by a chunked QR) and stays within the budget — the traced numpy
+    peak plus the decoder's stated overhead (which tracemalloc cannot see) — and writes the
+    factors of the unbounded path: the same ranks and routes, reconstructions equal to the
+    float32 rounding of the stored components (k·2⁻²⁴ of the largest value; the factors
+    themselves differ by the Gram's summation order, ~rows·ε₆₄, far below it), the same errors
+    to the float32 storage of the side part."""
+    from rendspace_photo.blocks import read_overhead
+    from rendspace_photo.budget import parse_memory
+    from rendspace_photo.io.compressed import load_compressed
+    from tests.helpers import traced_peak
+
+    rng = np.random.default_rng(3)
+    n, h, w = 24, 2048, 256
+    B = np.tensordot(rng.random((n, 3)), rng.random((3, h, w, 3)), 1)
+    B += 1e-3 * rng.standard_normal(B.shape)
+    save_space(RenderingSpace(B.astype(np.float32), [f"l{i}" for i in range(n)]),
+               tmp_path / "f.exr")                                    # half, as ingest stores
+    del B
+    space = load_space(tmp_path / "f.exr")
+    budget = parse_memory("10M")
+    assert space.nbytes() >= 3.6 * budget
+    for kw in ({"error": 0.01}, {"rank": 3, "route": "svd"}):
+        compress_space(space, tmp_path / "a.exr", tile_min_pixels=32 * w, force=True,
+                       storage="float", **kw)
+        with memory_limit(budget):
+            _, peak = traced_peak(lambda: compress_space(
+                space, tmp_path / "b.exr", tile_min_pixels=32 * w, force=True,
+                storage="float", **kw))
+        assert peak + read_overhead(space.basis) <= budget, kw
+        a, b = load_compressed(tmp_path / "a.exr"), load_compressed(tmp_path / "b.exr")
+        assert list(a.ranks) == list(b.ranks) and a.routes == b.routes, kw
+        assert set(b.routes) == ({"svd"} if kw.get("route") == "svd" else {"gram"})
+        ra, rb = a.read_all(), b.read_all()
+        assert np.abs(ra - rb).max() <= 4 * a.kmax * 2.0 ** -24 * np.abs(ra).max(), kw
+        assert np.allclose(a.tile_errors(), b.tile_errors(), rtol=1e-4), kw
+        assert np.allclose(a.sigma, b.sigma, rtol=1e-6, atol=1e-6 * a.sigma.max()), kw
+
+
+def test_compress_refuses_a_budget_below_one_row(tmp_path):
+    """One row of every light (as stored and in float64) beside the decoder's chunk is the
+    least compress can stream: below it, an error before anything is written."""
+    rng = np.random.default_rng(0)
+    save_space(RenderingSpace(rng.random((24, 64, 2048, 3)).astype(np.float32),
+                              [f"l{i}" for i in range(24)]), tmp_path / "f.exr")
+    with memory_limit("4M"), pytest.raises(InputError, match="memory"):
+        compress_space(load_space(tmp_path / "f.exr"), tmp_path / "c.exr", rank=2)
+    assert not (tmp_path / "c.exr").exists()

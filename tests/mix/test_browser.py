@@ -343,3 +343,37 @@ def test_daylight_looks_round_trip(serve, page, sun_space_file, tmp_path):
     look = page.evaluate("window.rendspaceMixer.look()")
     assert look["weights"]["sun00"] == 0.5 and look["weights"]["sun01"] == 0.02
     assert_page_equals(page, sun_space_file, look["weights"])
+
+
+@pytest.fixture(scope="module")
+def compressed_room(plain_space_file, tmp_path_factory):
+    """The room compressed to rank 3 of 5 (float components): the scene as shot is representable
+    (its bound is below the stated error, 0.19), ambient minus lamp is not (0.77)."""
+    from rendspace_photo.io.compressor import compress_space
+
+    path = tmp_path_factory.mktemp("cmix") / "room_r3.exr"
+    compress_space(load_space(plain_space_file), path, rank=3, storage="float",
+                   tile_min_pixels=1)
+    return path
+
+
+@pytest.mark.parametrize("path", ["server", "gpu"])
+def test_a_compressed_space_on_each_path(serve, page, compressed_room, path):
+    """The page on the factors: each path equals the relight of the compressed space (what it
+    represents), reduced to the level; a weight the kept rank cannot represent is refused with
+    the reason shown on the page, which keeps working."""
+    s = serve(compressed_room)
+    open_mixer(page, s.url, f"?path={path}")
+    assert page.evaluate("window.rendspaceMixer.state().path") == path
+    w = {"key": 1.5, "fill": 0.6, "rim": 1.0, "lamp": 1.0, "ambient": 1.0}
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: -1})", w)
+    assert_page_equals(page, compressed_room, w)
+    page.evaluate("window.rendspaceMixer.view({zoom: 0.3})")
+    level, _ = assert_page_equals(page, compressed_room, w)
+    assert level == 1
+    bad = {"key": 0.0, "fill": 0.0, "rim": 0.0, "lamp": -1.0, "ambient": 1.0}   # bound 0.77
+    err = page.evaluate("w => window.rendspaceMixer.set({weights: w}).then(() => 'ok',"
+                        " e => e.message)", bad)
+    assert "cannot represent" in err and "cannot represent" in page.inner_text("#message")
+    page.evaluate("w => window.rendspaceMixer.set({weights: w})", w)
+    assert_page_equals(page, compressed_room, w)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rendspace_photo import RenderingSpace, load_space, relight, save_space
-from rendspace_photo.io.compressed import compress_space
+from rendspace_photo.io.compressor import compress_space
 from rendspace_photo.relight import compressed as rc
 
 
