@@ -13,9 +13,10 @@ Two ways to walk it:
   matrices, right-hand sides, statistics) accumulate chunk by chunk, so their result does not
   depend on the budget, nor on whether the basis was in memory: the summation order is the same.
 
-Memory of a pass: one block plus one chunk, and for a lazy read the decoder's fixed
-:func:`read_overhead` (one EXR chunk with every channel of the file), all bounded by the budget
-(:mod:`rendspace_photo.budget`).
+Memory of a pass: one block plus one chunk, and for a lazy read the decoders' fixed
+:func:`read_overhead` (one EXR chunk with every channel of the file per decoder; a block read
+runs :func:`read_threads` decoders side by side, as many as its budget holds), all bounded by
+the budget (:mod:`rendspace_photo.budget`).
 """
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ import numpy as np
 from .budget import current_budget
 from .errors import InputError
 
-__all__ = ["is_lazy", "read_rows", "row_bytes", "read_overhead", "block_share", "block_rows",
-           "row_blocks",
+__all__ = ["is_lazy", "read_rows", "row_bytes", "read_overhead", "read_threads", "block_share",
+           "block_rows", "row_blocks",
            "value_chunks", "light_stats", "PIZ_ROWS", "STATS_CHUNK", "BLOCK_BYTES"]
 
 #: Scanlines per compressed PIZ chunk of an EXR file: blocks of a multiple decode each chunk once.
@@ -45,9 +46,12 @@ def is_lazy(basis) -> bool:
     return hasattr(basis, "read_rows")
 
 
-def read_rows(basis, y0: int, y1: int, lights=None) -> np.ndarray:
-    """Rows ``y0 … y1 − 1`` of ``lights`` (default all): a view in memory, a read otherwise."""
+def read_rows(basis, y0: int, y1: int, lights=None, *, threads: int = 1) -> np.ndarray:
+    """Rows ``y0 … y1 − 1`` of ``lights`` (default all): a view in memory, a read otherwise (on
+    ``threads`` decoders where the reader has them: :func:`read_threads`)."""
     if is_lazy(basis):
+        if threads > 1 and hasattr(basis, "read_threads"):
+            return basis.read_rows(y0, y1, lights, threads=threads)
         return basis.read_rows(y0, y1, lights)
     if lights is None:
         return basis[:, y0:y1]
@@ -63,10 +67,25 @@ def row_bytes(basis, lights=None) -> int:
     return n * W * C * np.dtype(basis.dtype).itemsize
 
 
-def read_overhead(basis, lights=None) -> int:
+def read_overhead(basis, lights=None, *, threads: int = 1) -> int:
     """Bytes a block read holds besides the block, whatever its rows: 0 in memory; for a lazy
-    basis the decoder's (``LazyBasis.read_overhead``: one EXR chunk of every channel)."""
-    return int(basis.read_overhead(lights)) if is_lazy(basis) else 0
+    basis the decoders' (``LazyBasis.read_overhead``: one EXR chunk of every channel per
+    decoder, ``threads`` of them)."""
+    if not is_lazy(basis):
+        return 0
+    if threads > 1 and hasattr(basis, "read_threads"):
+        return int(basis.read_overhead(lights, threads=threads))
+    return int(basis.read_overhead(lights))
+
+
+def read_threads(basis, budget: int, *, lights=None) -> int:
+    """Decoders a block read of ``budget`` bytes runs side by side (``LazyBasis.read_threads``:
+    as many as leave a block of a step per decoder, up to the cores); 1 in memory or for a
+    reader without them. :func:`block_rows` sizes its blocks for this many; pass it on to
+    :func:`row_blocks`."""
+    if is_lazy(basis) and hasattr(basis, "read_threads"):
+        return int(basis.read_threads(int(budget), lights))
+    return 1
 
 
 def block_share(basis, budget: int, fraction: float, *, lights=None) -> int:
@@ -85,7 +104,7 @@ def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tup
     basis : ndarray or lazy basis
     budget : int
         Bytes a block read may hold: the block (:func:`row_bytes` per row) and the reader's
-        :func:`read_overhead` [bytes].
+        :func:`read_overhead` on its :func:`read_threads` decoders [bytes].
     lights : sequence of int, optional
         Lights read per block (default all).
     align_values : int, optional
@@ -100,7 +119,8 @@ def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tup
         one block holds the whole image).
     """
     _, H, W, C = basis.shape
-    free = int(budget) - read_overhead(basis, lights)
+    free = int(budget) - read_overhead(basis, lights,
+                                       threads=read_threads(basis, budget, lights=lights))
     rows = max(1, free // max(1, row_bytes(basis, lights)))
     if rows >= H:
         return H, True
@@ -112,14 +132,16 @@ def block_rows(basis, budget: int, *, lights=None, align_values: int = 1) -> tup
     return rows // step * step, True
 
 
-def row_blocks(basis, rows: int, *, lights=None) -> Iterator[tuple[int, int, np.ndarray]]:
-    """Yield ``(y0, y1, block)`` over the image, ``block`` ``(n, y1 − y0, W, C)`` as stored."""
+def row_blocks(basis, rows: int, *, lights=None,
+               threads: int = 1) -> Iterator[tuple[int, int, np.ndarray]]:
+    """Yield ``(y0, y1, block)`` over the image, ``block`` ``(n, y1 − y0, W, C)`` as stored,
+    each read on ``threads`` decoders (:func:`read_threads` of the budget that sized ``rows``)."""
     H = basis.shape[1]
     if rows < 1:
         raise InputError(f"rows per block must be ≥ 1, got {rows}")
     for y0 in range(0, H, rows):
         y1 = min(H, y0 + rows)
-        yield y0, y1, read_rows(basis, y0, y1, lights)
+        yield y0, y1, read_rows(basis, y0, y1, lights, threads=threads)
 
 
 def value_chunks(basis, n_values: int, *, rows: int | None = None) -> Iterator[np.ndarray]:
@@ -137,12 +159,15 @@ def value_chunks(basis, n_values: int, *, rows: int | None = None) -> Iterator[n
         for j in range(0, flat.shape[1], n_values):
             yield flat[:, j:j + n_values]
         return
+    threads = 1
     if rows is None:
-        rows, _ = block_rows(basis, min(BLOCK_BYTES + read_overhead(basis),
-                                        block_share(basis, current_budget(), 0.25)))
+        share = block_share(basis, current_budget(), 0.25)
+        most = min(BLOCK_BYTES + read_overhead(basis, threads=read_threads(basis, share)), share)
+        threads = read_threads(basis, most)
+        rows, _ = block_rows(basis, most)
     pending: list[np.ndarray] = []
     have = 0
-    for _, _, block in row_blocks(basis, rows):
+    for _, _, block in row_blocks(basis, rows, threads=threads):
         part = block.reshape(N, -1)
         while part.shape[1]:
             take = min(n_values - have, part.shape[1])

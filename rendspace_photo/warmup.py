@@ -63,6 +63,7 @@ def _relight(spaces):
 
 
 def _store(spaces):
+    from .io import _read_kernel  # noqa: F401  (compiled on import: the lazy reads' de-interleave)
     from .io.store import load_space, save_space
 
     with tempfile.TemporaryDirectory(prefix="rendspace-warmup-") as d:

@@ -29,6 +29,15 @@ def test_rows_and_errors(result):
             assert r["max_rel_error"] < 1e-5, r
 
 
+def test_compressed_mix_rows(result):
+    """The mixer on the factors: the error of the compressed mix within the file's bound."""
+    rows = [r for r in result["rows"] if r["case"].endswith(" compressed")]
+    assert [r["method"] for r in rows] == ["mixer, full basis", "mixer, rank 3"]
+    assert rows[0]["rel_error"] < 1e-5 and rows[1]["rank"] == 3
+    assert 0 < rows[1]["rel_error"] <= rows[1]["bound"] and rows[1]["refused"] == 0
+    assert rows[1]["pyramid_mb"] < rows[0]["pyramid_mb"]
+
+
 def test_mix_rows(result):
     """The mixer's page equals the float64 sum of its level on both paths (times not tested)."""
     mix = {r["method"]: r for r in result["rows"] if r["bench"] == "mix"}
@@ -162,10 +171,59 @@ def test_sky_plan_rows(result):
 
 def test_compress_rows(result):
     """The compressed rows: the relit error within the stated bound, a refused rank refused."""
-    rows = [r for r in result["rows"] if r["bench"] == "compress"]
+    rows = [r for r in result["rows"] if r["bench"] == "compress"
+            and not r["case"].endswith("budget")]
     assert [r["method"] for r in rows] == ["full basis", "compressed, rank 2", "compressed, rank 4"]
+    whole, bounded = [r for r in result["rows"] if r["case"].endswith(" budget")]
+    assert bounded["chunk_rows"] is not None and whole["chunk_rows"] is None   # it was chunked
+    assert bounded["peak_mb"] <= bounded["budget_mb"]                          # and bounded
+    assert bounded["max_rel_diff"] <= 4 * bounded["rank"] * 2.0 ** -24    # float32 components
     for r in rows[1:]:
         assert 0 < r["rel_error"] <= r["bound"]        # the bound holds on the real image
         assert r["refused"] == (r["bound"] > r["stated_error"])
         assert r["bytes"] < r["full_bytes"]
     assert rows[2]["rel_error"] < rows[1]["rel_error"]  # more rank, less error
+
+
+def test_scale_rows(result):
+    """The scale rows: every streamed job equals the in-memory one (float32 sums of 5 terms in
+    other block orders: ≤ 5·2⁻²⁴ relative), and the space ``rendspace ingest`` builds from one
+    half EXR frame per light is the bench space: its lights' maxima equal, its condition number
+    to the rounding of the Gram sums."""
+    rows = {r["method"]: r for r in result["rows"] if r["bench"] == "scale"
+            and "skipped" not in r}     # the ingest is left out, with a row, on a full disk
+    assert {"info in memory", "info streamed", "relight in memory", "relight streamed",
+            "decode, OpenImageIO alone", "ingest streamed (rendspace ingest)"} <= set(rows)
+    for r in rows.values():
+        assert r["seconds"] > 0 and r["peak_rss_mib"] >= r["base_rss_mib"] > 0
+        if r["method"].endswith("in memory") or r["method"].startswith("decode"):
+            assert r["max_rel_error"] is None
+        else:
+            assert r["max_rel_error"] <= 5 * 2.0 ** -24, r
+    assert rows["info streamed"]["max_rel_error"] == 0
+    ingest = rows["ingest streamed (rendspace ingest)"]
+    assert ingest["max_rel_error"] == 0 and ingest["frames_mib"] > 0   # the same half values
+    assert ingest["condition_rel_diff"] <= 1e-9    # float64 Gram sums in another order × κ
+
+
+def test_stream_read_rows(result):
+    """The streamed relights equal the in-memory one, warm and cold (bit for bit where blocks
+    hold whole kernel tiles; the quick width does not, so to rounding: ≤ N·2⁻²⁴ with N = 8
+    lights), and their ratios to the read are reported (times not tested)."""
+    rows = [r for r in result["rows"] if r["bench"] == "stream_read"]
+    assert len(rows) == 6 and sum(r["page_cache"].startswith("cold") for r in rows) == 3
+    for r in rows:
+        assert r["ratio_to_read"] > 0 and r["cpu_seconds"] >= 0
+        if r["method"].startswith("relight"):
+            assert r["max_rel_error"] <= 8 * 2.0 ** -24 and r["decoders"] >= 1
+
+
+def test_neardup_rows(result):
+    """Near-duplicate lights: the old path took the QR pass, the new one the Gram, same weights
+    (the QR path's κ is not squared: 1e-6 covers the Gram's κ_kept² · 2⁻⁵³ and the half basis)."""
+    rows = {r["method"]: r for r in result["rows"] if r["bench"] == "neardup"}
+    assert rows["distinct"]["solver"] == "gram"
+    assert rows["near-duplicate, QR pass (before)"]["solver"] == "qr"
+    now = rows["near-duplicate, Gram cut (now)"]
+    assert now["solver"] == "gram" and now["rank"] == rows["distinct"]["rank"] - 1
+    assert now["max_rel_error"] < 1e-6

@@ -48,6 +48,7 @@ FORBIDDEN = {
     "help": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
     "version": _NEVER + ["numpy", "numba", "llvmlite", "scipy", "OpenImageIO"],
     "info": _NEVER + ["numba", "llvmlite", "scipy"],
+    "info_demo": _NEVER + ["numba", "llvmlite", "scipy"],   # the demo room's size (the goal's)
     "relight_kelvin_png": _NEVER + ["numba", "llvmlite", "scipy"],
     "relight_illuminant_exr": _NEVER + ["numba", "llvmlite", "scipy"],
     "fit_scalar": _NEVER + ["numba", "llvmlite", "scipy"],
@@ -70,9 +71,11 @@ def space_file(tmp_path_factory):
     write_image(d / "target.exr", np.tensordot([0.5, 1.0, 2.0], imgs, 1),
                 colour_space="linear-srgb")
     from rendspace_photo import load_space
-    from rendspace_photo.io.compressed import compress_space
+    from rendspace_photo.io.compressor import compress_space
 
     compress_space(load_space(d / "space.exr"), d / "small.exr", rank=3)
+    demo = rng.uniform(0.01, 0.4, (5, 360, 480, 3)).astype(np.float32)   # 2.6 M values
+    save_space(RenderingSpace(demo, ["key", "fill", "rim", "lamp", "ambient"]), d / "demo.exr")
     return d
 
 
@@ -99,6 +102,7 @@ def _argv(case, d, tmp_path):
         "help": ["--help"],
         "version": ["--version"],
         "info": ["info", sp],
+        "info_demo": ["info", str(d / "demo.exr")],
         "relight_kelvin_png": ["relight", sp, "--set", "key=3200K", "-o",
                                str(tmp_path / "x.png")],
         "relight_illuminant_exr": ["relight", sp, "--set", "key=D50*2", "--set", "fill=0.5",
@@ -122,7 +126,7 @@ def test_command_imports_only_what_it_uses(case, space_file, tmp_path):
         assert "rendspace_photo.inverse.normal" in mods
     if case == "compress":
         assert (tmp_path / "c.exr").is_file()
-    if case == "info":
+    if case.startswith("info"):
         assert "OpenImageIO" in mods and "rendspace_photo.io.store" in mods
 
 

@@ -125,6 +125,8 @@ def run_bench(*, quick: bool = False, lights: int | None = None, megapixels: flo
     from . import startup as _startup  # noqa: F401
     from . import animation as _animation  # noqa: F401
     from . import scale as _scale  # noqa: F401
+    from . import stream_read as _stream_read  # noqa: F401
+    from . import neardup as _neardup  # noqa: F401
     from . import weather as _weather  # noqa: F401
     from . import compress as _compress  # noqa: F401
 

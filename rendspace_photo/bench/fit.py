@@ -38,6 +38,13 @@ Row keys beyond the harness's (``bench``, ``case``, ``method``, ``seconds``,
     ``max_n |x_n − x_true,n| / max_n |x_true,n|`` against the weights the target was made with.
 ``condition``, ``solver``, ``rank``; robust rows also ``iterations``, ``downweighted_pixels``.
 
+``residual`` rows (:func:`residual_rows`): the fit's float64 residual pass
+(:func:`~rendspace_photo.inverse.normal.residual_pass`: the fitted image and ``‖T − f‖²`` per
+pixel) with 3×3 weights, by the RGB kernel and by the general (M, C) kernel it replaced,
+beside the relight kernel's 3×3 path (float32, the same reads) and numpy (``einsum`` of the
+float64 basis), interleaved; ``vs_relight`` is the time over the relight kernel's,
+``max_rel_error`` the image's against float64.
+
 Timings use :func:`~rendspace_photo.bench.best_time` (one warm-up call, then the best of
 ``cfg.repeats``; the slow dense references and the IRLS fits the best of 1).
 """
@@ -53,8 +60,8 @@ from ..space import RenderingSpace
 from . import BenchConfig, best_time, register
 from .relight import make_basis
 
-__all__ = ["MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "NOISE", "MISMATCH", "OUTLIER_FRACTION",
-           "make_target"]
+__all__ = ["residual_rows", "MAX_MEGAPIXELS", "QUICK_MEGAPIXELS", "NOISE", "MISMATCH",
+           "OUTLIER_FRACTION", "make_target"]
 
 #: Image size cap of the fit bench [MP] (the float64 design of 16 lights × 1 MP is 384 MB).
 MAX_MEGAPIXELS = 1.0
@@ -114,6 +121,68 @@ def _row(case, method, seconds, err, **extra):
            "seconds": seconds, "max_rel_error": err}
     row.update(extra)
     return row
+
+
+def residual_rows(B, rng, repeats: int) -> list[dict]:
+    """The residual pass against the relight kernel and numpy on one basis (N, H, W, 3)."""
+    from ..inverse import kernels
+    from ..inverse.normal import residual_pass, rhs_chunk_pixels
+    from ..relight.kernel import weighted_sum
+
+    N, H, W, C = B.shape
+    Wt = rng.uniform(0.2, 1.5, (N, C, C))
+    T = np.einsum("nmc,nhwc->hwm", Wt.astype(np.float32), B).astype(np.float32)
+    T += np.float32(0.01) * rng.standard_normal(T.shape, dtype=np.float32)
+    flat = B.reshape(N, -1)
+    Tf = T.reshape(-1, C)
+    W9 = np.ascontiguousarray(Wt.reshape(N, 9))
+    step = rhs_chunk_pixels(N)
+
+    def per_chunk(kernel):                          # a call per chunk, as for a lazy basis
+        img, rr = np.empty((H * W, C), np.float32), np.empty(H * W)
+        for p0 in range(0, H * W, step):
+            p1 = min(H * W, p0 + step)
+            if kernel == "rgb":
+                kernels.residual_rgb_kernel(flat, p0 * C, W9, Tf[p0:p1], img[p0:p1],
+                                            rr[p0:p1], 16, p1 - p0)
+            else:
+                kernels.residual_general_kernel(flat, p0 * C, Wt, Tf[p0:p1], img[p0:p1],
+                                                rr[p0:p1], C, 16, p1 - p0)
+        return img.reshape(H, W, C)
+
+    runs = {"pass": lambda: residual_pass(B, Wt, T, engine="kernel")[0],
+            "rgb_chunks": lambda: per_chunk("rgb"),
+            "general": lambda: per_chunk("general"),
+            "relight": lambda: weighted_sum(B, Wt),
+            "numpy": lambda: np.einsum("nmc,nhwc->hwm", Wt, B.astype(np.float64),
+                                       optimize=True)}
+    times: dict = {k: [] for k in runs}
+    out: dict = {}
+    for _ in range(max(2, repeats)):                # interleaved: the load moves between runs
+        for name, fn in runs.items():
+            t0 = time.perf_counter()
+            out[name] = fn()
+            times[name].append(time.perf_counter() - t0)
+    best = {k: min(v[1:]) for k, v in times.items()}          # the first round: a warm-up
+    ref = out["numpy"]
+    size = f"{N}×{H * W / 1e6:.2f}MP"
+    rows = []
+    for name, method in (("pass", "residual pass, 3×3 RGB kernel, one call"),
+                         ("rgb_chunks", "3×3 RGB kernel, a call per chunk (a lazy basis)"),
+                         ("general", "general (M, C) kernel, a call per chunk (before)"),
+                         ("relight", "relight kernel 3×3 (float32)"),
+                         ("numpy", "numpy einsum float64")):
+        err = (float(np.max(np.abs(out[name] - ref)) / np.max(np.abs(ref)))
+               if name in ("pass", "rgb_chunks", "general") else None)
+        rows.append(_row(f"residual {size}", method, best[name], err,
+                         vs_relight=best[name] / best["relight"]))
+    rows[0]["note"] = (f"fit residual pass, 3×3 weights, {size} float32: "
+                       f"{best['pass'] * 1e3:.1f} ms = {best['pass'] / best['relight']:.1f}× the "
+                       f"relight kernel ({best['relight'] * 1e3:.1f} ms); a call per chunk "
+                       f"{best['rgb_chunks'] * 1e3:.1f} ms; before {best['general'] * 1e3:.1f} "
+                       f"ms ({best['general'] / best['relight']:.1f}×); numpy float64 "
+                       f"{best['numpy'] * 1e3:.1f} ms")
+    return rows
 
 
 @register("fit")
@@ -275,4 +344,6 @@ def bench_fit(cfg: BenchConfig, say) -> list[dict]:
                           f"iterations, {t_hub:.3g} s), {e_mask:.2e} with the blobs masked out"))
     rows.append(_row(case, "rendspace fit, blobs masked", t_mask, None,
                      weight_error_vs_true=e_mask, outlier_fraction=frac))
+    say(f"  fit residual pass ({size}) …")
+    rows += residual_rows(B, rng, R + 1)
     return rows

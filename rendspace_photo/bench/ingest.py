@@ -12,6 +12,7 @@ Baselines a user would write: LibRaw's linear decode alone (``rawpy.postprocess`
 """
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -189,31 +190,63 @@ def _exr_rows(d: Path, rad: np.ndarray, reps: int) -> list[dict]:
             inp.read_image(io_.FLOAT)
             inp.close()
 
-    t_read = best_time(oiio_read, reps) / n
+    from .stream_read import timed
+
+    t_read, c_read = _best_of(oiio_read, reps)
+    t_read, c_read = t_read / n, c_read / n
     args = [f"e{i}={p}" for i, p in enumerate(files)]
     frame = H * W * 12
     budget = max(2 << 20, FRAMES_HELD["decode"] * frame + n * frame // 4)
-    best, stages, peak = float("inf"), {}, 0.0
+    best, stages, peak, cpu = float("inf"), {}, 0.0, 0.0
     for _ in range(reps + 1):
         with memory_limit(budget):
-            t0 = time.perf_counter()
-            (_, rep), pk = traced_peak(lambda: ingest_to_file(
-                plan_from_args(args, align="off"), d / "e-space.exr", force=True))
-            total = time.perf_counter() - t0
+            ((_, rep), pk), total, c = timed(lambda: traced_peak(lambda: ingest_to_file(
+                plan_from_args(args, align="off"), d / "e-space.exr", force=True)))
         if total < best:
-            best, stages, peak = total, rep["seconds"], pk
-    per = best / n
+            best, stages, peak, cpu = total, rep["seconds"], pk, c
+    # the write's floor: OpenEXR compressing the same space (PIZ, half) with nothing else
+    inp = io_.ImageInput.open(str(d / "e-space.exr"))
+    spec = inp.spec()
+    pixels = inp.read_image(0, 0, 0, spec.nchannels, io_.HALF)
+    inp.close()
+
+    def piz_write():
+        out = io_.ImageOutput.create(str(d / "w.exr"))
+        out.open(str(d / "w.exr"), spec)
+        out.write_image(pixels)
+        out.close()
+
+    t_write, c_write = _best_of(piz_write, reps)
+    t_write, c_write = t_write / n, c_write / n
+    per, cpu = best / n, cpu / n
     case = f"{n} float EXR × {H * W / 1e6:.2f} MP"
+    load = os.getloadavg()[0]
     return [{"bench": "ingest", "case": case, "storage": "float",
-             "method": "OpenImageIO read_image alone", "seconds": t_read, "max_rel_error": None},
+             "method": "OpenImageIO read_image alone", "seconds": t_read,
+             "cpu_seconds": c_read, "max_rel_error": None, "load_average": load},
+            {"bench": "ingest", "case": case, "storage": "half",
+             "method": "OpenImageIO PIZ write of the space alone", "seconds": t_write,
+             "cpu_seconds": c_write, "max_rel_error": None, "load_average": load},
             {"bench": "ingest", "case": case, "storage": "half",
              "method": "rendspace ingest (to the file, a budget below the set)",
-             "seconds": per, "max_rel_error": None, "ratio_to_decode": per / t_read,
+             "seconds": per, "cpu_seconds": cpu, "max_rel_error": None,
+             "ratio_to_decode": per / t_read, "cpu_ratio_to_decode": cpu / c_read,
+             "ratio_to_decode_plus_write": per / (t_read + t_write), "load_average": load,
              "peak_mb": peak, "budget_mb": budget / 1e6,
              "stages_per_frame": {k: v / n for k, v in stages.items()},
              "note": f"EXR ingest: {per:.3f} s per frame = {per / t_read:.2f}× OpenImageIO's "
-                     f"read alone ({t_read:.3f} s; target ≤ 1.3×); traced peak {peak:.1f} MB "
+                     f"read alone ({t_read:.3f} s; target ≤ 1.3×), "
+                     f"{per / (t_read + t_write):.2f}× the read and the PIZ write of the space "
+                     f"alone ({t_write:.3f} s); traced peak {peak:.1f} MB "
                      f"in a {budget / 1e6:.1f} MB budget (the frames: {n * H * W * 12 / 1e6:.1f} "
                      "MB); by stage " + ", ".join(f"{k} {v / n:.3f}" for k, v in stages.items()
                                                   if v > 1e-4) + " s"}]
 
+
+def _best_of(fn, reps: int) -> tuple[float, float]:
+    """(wall, cpu) seconds of the fastest of ``reps`` calls of ``fn`` after one warm-up."""
+    from .stream_read import timed
+
+    fn()
+    runs = [timed(fn)[1:] for _ in range(max(1, reps))]
+    return min(runs)

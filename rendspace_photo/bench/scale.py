@@ -14,9 +14,12 @@ its budget; a fit adds what it holds whatever the budget (:func:`~rendspace_phot
 fit_memory`: target, fitted image, pixel weights — 60 bytes a pixel) and 32 MiB for its chunks.
 
 The space file is written row block by row block (:func:`write_space_rows`: the basis is never
-held, so the issue's 24 MP and 64-light sizes can be built directly in the store), without a
-stored Gram matrix (a fit runs its Gram pass), in a temporary folder of ``RENDSPACE_BENCH_DIR``
-(default the system's temporary folder). The in-memory rows are run only while the half
+held, so the issue's 24 MP and 64-light sizes can be built directly in the store) through
+``SpaceWriter`` (the file ``rendspace ingest`` writes), without a stored Gram matrix (a fit
+runs its Gram pass), in a temporary folder of ``RENDSPACE_BENCH_DIR``
+(default the system's temporary folder), PIZ-compressed (or ``RENDSPACE_BENCH_COMPRESSION``:
+``none`` makes a space larger than RAM a file larger than the page cache, read at the disk's
+speed). The in-memory rows are run only while the half
 basis fits :data:`IN_MEMORY_FRACTION` of RAM (reading it whole holds it twice).
 
 ``scheduler``: the streamed ``info``, ``relight`` and ``fit`` also run on Dask
@@ -29,6 +32,12 @@ Cold page cache: :func:`evict` drops the file's own pages from the page cache
 records how much ``Cached`` fell). The ``read`` job (OpenImageIO alone reading every scanline,
 in 64 MiB blocks: the disk's and the decoder's time) and a streamed relight then run cold, each
 after an eviction.
+
+Ingest: :func:`write_frames` writes one half PIZ EXR frame per light of the same values, the
+``decode`` job reads them whole with OpenImageIO alone (the decode bound) and the ``ingest`` job
+runs ``rendspace ingest`` on them within the budget; the ingested space's ``info`` must equal the
+bench space's (``max_rel_error``). Left out when the disk cannot hold the frames, the ingest's
+scratch spool and its output (a row says so).
 
 Row keys beyond the harness's: ``peak_rss_mib``, ``base_rss_mib``, ``budget_mib``,
 ``basis_mib`` (the half basis in memory), ``file_mib``, ``page_cache``, ``scheduler``;
@@ -50,7 +59,9 @@ from ..inverse.fit import fit_memory
 from . import BenchConfig, register
 
 __all__ = ["JOBS", "QUICK_JOBS", "SCHEDULED_JOBS", "SCHEDULERS", "run_job", "peak_rss",
-           "write_space_rows", "evict", "read_file"]
+           "write_space_rows", "write_frames", "decode_frames", "ingest_frames",
+           "ingest_budget", "evict",
+           "read_file"]
 
 #: The jobs, as the child process runs them.
 JOBS = ("info", "relight", "fit", "daylight")
@@ -122,6 +133,10 @@ def run_job(path, job: str, *, lazy: bool, budget=None, scheduler=None) -> np.nd
 
     if job == "read":
         return read_file(path)
+    if job == "decode":
+        return decode_frames(path)
+    if job == "ingest":
+        return ingest_frames(path, Path(path).parent / "ingested.exr", budget)
     with memory_limit(budget), use_scheduler(scheduler):
         space = load_space(path, lazy=lazy)
         N = space.n_lights
@@ -150,7 +165,7 @@ def read_file(path, *, block_bytes: int = 64 << 20) -> np.ndarray:
     from ..io.oiio_files import _oiio, open_input
 
     oiio = _oiio()
-    inp = open_input(path)
+    inp = open_input(path, streamed=True)
     try:
         spec = inp.spec()
         row = spec.width * spec.nchannels * 2
@@ -185,58 +200,134 @@ def _cached() -> int:
     return 0   # pragma: no cover
 
 
-def _basis_rows(cfg: BenchConfig, H: int, W: int, y0: int, y1: int) -> np.ndarray:
-    """Rows ``y0 … y1 − 1`` of a smooth positive noisy basis ``(N, rows, W, 3)`` float32 (the
+def _basis_rows(cfg: BenchConfig, H: int, W: int, y0: int, y1: int,
+                lights=None) -> np.ndarray:
+    """Rows ``y0 … y1 − 1`` of a smooth positive noisy basis ``(n, rows, W, 3)`` float32 (the
     model of :func:`~rendspace_photo.bench.relight.make_basis`: a soft spot per light, 10 %
-    noise), drawn from generators seeded by (seed, light) and (seed, light, y0)."""
-    N = cfg.lights
-    out = np.empty((N, y1 - y0, W, 3), np.float32)
+    noise), drawn from generators seeded by (seed, light) and (seed, light, y0); ``lights``
+    (default all ``cfg.lights``) are the light indices wanted."""
+    idx = range(cfg.lights) if lights is None else lights
+    out = np.empty((len(idx), y1 - y0, W, 3), np.float32)
     y = np.linspace(-1, 1, H, dtype=np.float32)[y0:y1, None]
     x = np.linspace(-1, 1, W, dtype=np.float32)[None, :]
-    for n in range(N):
+    for i, n in enumerate(idx):
         g = np.random.default_rng((cfg.seed, n))
         cx, cy = g.uniform(-0.7, 0.7, 2)
         amp, colour = np.float32(g.uniform(0.2, 2.0)), g.uniform(0.5, 1.0, 3).astype(np.float32)
         base = amp / (1 + 4 * ((x - cx) ** 2 + (y - cy) ** 2))
         noise = np.random.default_rng((cfg.seed, n, y0)).random((y1 - y0, W, 3), np.float32)
-        out[n] = base[:, :, None] * (np.float32(0.9) + np.float32(0.1) * noise) * colour
+        out[i] = base[:, :, None] * (np.float32(0.9) + np.float32(0.1) * noise) * colour
     return out
 
 
-def write_space_rows(path, cfg: BenchConfig, *, block_bytes: int = 256 << 20) -> tuple:
-    """Write a ``cfg.lights`` × ``cfg.megapixels`` half space file of :func:`_basis_rows` row
-    block by row block (blocks of about ``block_bytes`` as float32; the basis is never held),
-    with the header of :func:`rendspace_photo.io.store.header` and no stored Gram matrix.
-    Returns the basis shape ``(N, H, W, 3)``."""
-    from ..io.atomic import atomic_output
+def _size(cfg: BenchConfig) -> tuple[int, int]:
+    """``(H, W)`` of a ``cfg.megapixels`` image of 4:3 aspect."""
+    W = int(round(np.sqrt(cfg.megapixels * 1e6 * 4 / 3)))
+    return int(round(cfg.megapixels * 1e6 / W)), W
+
+
+def _block_rows(n_values_per_row: int, block_bytes: int) -> int:
+    """Rows of a float32 block of about ``block_bytes`` (a multiple of 32, at least 32)."""
+    return max(32, block_bytes // (n_values_per_row * 4) // 32 * 32)
+
+
+def write_frames(folder, cfg: BenchConfig, *, block_bytes: int = 256 << 20) -> list[Path]:
+    """One half RGB EXR frame per light of :func:`_basis_rows` (PIZ, as a renderer's light
+    group or a converted capture would be), ``folder/l000.exr`` …, written row block by row
+    block: the input of the ``ingest`` job, whose space equals :func:`write_space_rows`'s."""
     from ..io.halfconv import to_half_interleaved
     from ..io.oiio_files import _oiio
-    from ..io.store import HEADER_KEY, header
-    from ..space import RenderingSpace
 
     oiio = _oiio()
-    N = cfg.lights
-    W = int(round(np.sqrt(cfg.megapixels * 1e6 * 4 / 3)))
-    H = int(round(cfg.megapixels * 1e6 / W))
-    names = [f"l{n:03d}" for n in range(N)]
-    meta = header(RenderingSpace(np.zeros((N, 1, 1, 3), np.float32), names), "half")
-    spec = oiio.ImageSpec(W, H, N * 3, oiio.HALF)
-    spec.channelnames = tuple(meta["channels"])
-    spec.attribute("compression", "piz")
-    spec.attribute(HEADER_KEY, json.dumps(meta, sort_keys=True))
-    rows = max(32, block_bytes // (N * W * 3 * 4) // 32 * 32)
-    with atomic_output(Path(path), force=True) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None or not out.open(str(tmp), spec):
+    H, W = _size(cfg)
+    rows = _block_rows(W * 3, block_bytes)
+    paths = []
+    for n in range(cfg.lights):
+        path = Path(folder) / f"l{n:03d}.exr"
+        spec = oiio.ImageSpec(W, H, 3, oiio.HALF)
+        spec.channelnames = ("R", "G", "B")
+        spec.attribute("compression", "piz")
+        out = oiio.ImageOutput.create(str(path))
+        if out is None or not out.open(str(path), spec):
             raise OSError(f"cannot write {str(path)!r}: {oiio.geterror()}")
         try:
             for y0 in range(0, H, rows):
                 y1 = min(H, y0 + rows)
-                inter, _ = to_half_interleaved(_basis_rows(cfg, H, W, y0, y1))
+                inter, _ = to_half_interleaved(_basis_rows(cfg, H, W, y0, y1, [n]))
                 if not out.write_scanlines(y0, y1, 0, inter):
                     raise OSError(f"cannot write {str(path)!r}: {out.geterror()}")
         finally:
             out.close()
+        paths.append(path)
+    return paths
+
+
+def decode_frames(folder) -> np.ndarray:
+    """Every ``*.exr`` frame of ``folder`` read whole as float32 by OpenImageIO alone, one after
+    the other (the decode bound of an ingest). Returns each frame's maximum."""
+    from ..io.oiio_files import _oiio, open_input
+
+    oiio = _oiio()
+    maxima = []
+    for path in sorted(Path(folder).glob("*.exr")):
+        inp = open_input(path)
+        try:
+            img = inp.read_image(0, 0, 0, 3, oiio.FLOAT)
+        finally:
+            inp.close()
+        maxima.append(float(np.max(img)))
+        del img
+    return np.array(maxima)
+
+
+def ingest_frames(folder, output, budget) -> np.ndarray:
+    """``rendspace ingest folder/*.exr -o output --memory budget`` in this process (the command
+    a user runs: streamed, the Gram matrix accumulated on the way). Returns ``[exit status]``."""
+    from ..cli.main import main
+
+    frames = [f"{p.stem}={p}" for p in sorted(Path(folder).glob("*.exr"))]
+    status = main(["ingest", *frames, "-o", str(output), "--force"]
+                  + (["--memory", budget] if budget else []))
+    if status:
+        raise RuntimeError(f"rendspace ingest exited with {status} (its error is above)")
+    return np.array([status])
+
+
+def ingest_budget(n: int, H: int, W: int) -> int:
+    """The ``ingest`` job's budget [bytes]: a quarter of the half basis, or what an ingest
+    holds whatever the budget when that is more (:data:`~rendspace_photo.ingest.pipeline.\
+FRAMES_HELD` float32 frames, OpenEXR's line buffers, 64 rows of blocks:
+    :func:`~rendspace_photo.ingest.pipeline.write_plan`)."""
+    from ..blocks import PIZ_ROWS
+    from ..ingest.pipeline import FRAMES_HELD
+    from ..io.writer import EXR_THREADS, exr_buffer_bytes
+
+    held = FRAMES_HELD["decode"] * H * W * 3 * 4 + exr_buffer_bytes(
+        EXR_THREADS, PIZ_ROWS * W * n * 3 * 2) + 64 * n * W * 3 * 9
+    return max(n * H * W * 3 * 2 // 4, held + (8 << 20))
+
+
+def write_space_rows(path, cfg: BenchConfig, *, block_bytes: int = 256 << 20,
+                     compression: str = "piz") -> tuple:
+    """Write a ``cfg.lights`` × ``cfg.megapixels`` half space file of :func:`_basis_rows` row
+    block by row block (blocks of about ``block_bytes`` as float32; the basis is never held)
+    through :class:`~rendspace_photo.io.writer.SpaceWriter` — the file ``rendspace ingest``
+    writes — without a stored Gram matrix (a fit runs its Gram pass), with ``compression``
+    (:data:`~rendspace_photo.io.writer.COMPRESSIONS`). Returns the basis shape ``(N, H, W, 3)``.
+    """
+    from ..io.store import header
+    from ..io.writer import SpaceWriter
+    from ..space import RenderingSpace
+
+    N = cfg.lights
+    H, W = _size(cfg)
+    names = [f"l{n:03d}" for n in range(N)]
+    meta = header(RenderingSpace(np.zeros((N, 1, 1, 3), np.float32), names), "half")
+    rows = _block_rows(N * W * 3, block_bytes)
+    with SpaceWriter(path, meta=meta, shape=(N, H, W, 3), force=True, gram=False,
+                     compression=compression) as out:
+        for y0 in range(0, H, rows):
+            out.write(_basis_rows(cfg, H, W, y0, min(H, y0 + rows)))
     return N, H, W, 3
 
 
@@ -284,12 +375,13 @@ def bench_scale(cfg: BenchConfig, say) -> list[dict]:
     with tempfile.TemporaryDirectory(prefix="rendspace-scale-", dir=os.environ.get(
             "RENDSPACE_BENCH_DIR")) as d:
         path = Path(d) / "space.exr"
-        say(f"  scale: writing {cfg.lights} × {cfg.megapixels:g} MP half")
-        N, H, W, C = write_space_rows(path, cfg)
+        compression = os.environ.get("RENDSPACE_BENCH_COMPRESSION", "piz")
+        say(f"  scale: writing {cfg.lights} × {cfg.megapixels:g} MP half, {compression}")
+        N, H, W, C = write_space_rows(path, cfg, compression=compression)
         basis = N * H * W * C * 2
         case = f"{N} × {H * W / 1e6:.2f} MP half"
         common = {"bench": "scale", "case": case, "storage": "half", "basis_mib": basis / MiB,
-                  "file_mib": path.stat().st_size / MiB}
+                  "file_mib": path.stat().st_size / MiB, "compression": compression}
         refs: dict = {}
         for job, lazy, sch, cold in plan(cfg, basis, basis <= IN_MEMORY_FRACTION * ram):
             budget = max(8 * MiB, basis // 4)
@@ -312,4 +404,58 @@ def bench_scale(cfg: BenchConfig, say) -> list[dict]:
                              seconds=r["seconds"], max_rel_error=err,
                              peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
                              budget_mib=budget / MiB if lazy else None, page_cache=cache))
+        rows += _ingest_rows(cfg, Path(d), common, refs.get("info"), say)
+    return rows
+
+
+def _ingest_rows(cfg: BenchConfig, d: Path, common: dict, info_ref, say) -> list[dict]:
+    """The ``decode`` and ``ingest`` jobs on one half EXR frame per light (:func:`write_frames`),
+    and ``info`` of the ingested space against ``info_ref`` (the bench space's): the lights'
+    maxima (``max_rel_error``) and the condition number (``condition_rel_diff``: from the
+    stored cross-band Gram against a Gram pass, so equal to its rounding times the condition).
+
+    Left out, with a row saying so, when the disk cannot hold the frames, the ingest's scratch
+    spool (``N·H·W·12`` bytes: the frames wait there, float32, when the budget cannot hold
+    them) and the ingested space: measured against :func:`shutil.disk_usage` first."""
+    import shutil
+
+    MiB = 1 << 20
+    H, W = _size(cfg)
+    N = cfg.lights
+    need = 2 * int(common["file_mib"] * MiB) + N * H * W * 12 + (1 << 30)
+    free = shutil.disk_usage(d).free
+    if free < need:
+        say(f"  scale ingest: left out ({need / 2**30:.1f} GiB of disk needed, "
+            f"{free / 2**30:.1f} free)")
+        return [dict(common, method="ingest streamed", scheduler="local", seconds=None,
+                     max_rel_error=None, skipped=f"needs {need / 2**30:.1f} GiB of disk "
+                     f"(frames, scratch spool, output), {free / 2**30:.1f} GiB free")]
+    frames = d / "frames"
+    frames.mkdir()
+    say(f"  scale: writing {N} half EXR frames of {H * W / 1e6:.2f} MP")
+    write_frames(frames, cfg)
+    frames_mib = sum(f.stat().st_size for f in frames.iterdir()) / MiB
+    budget = ingest_budget(N, H, W)
+    rows = []
+    for job, lazy in (("decode", False), ("ingest", True)):
+        say(f"  scale {job} {common['case']}")
+        out = d / f"{job}.npy"
+        r = _child(frames, job, lazy, f"{budget // MiB}M" if lazy else None, out)
+        err = cond = None
+        if job == "ingest":
+            ingested = d / "ingested.exr"
+            _child(ingested, "info", True, f"{budget // MiB}M", d / "info_ingested.npy")
+            got = np.load(d / "info_ingested.npy")
+            if info_ref is not None:   # the lights' maxima, then the condition number
+                err = float(np.max(np.abs(got[:-1] - info_ref[:-1]))) / (
+                    float(np.max(np.abs(info_ref[:-1]))) or 1.0)
+                cond = abs(float(got[-1] - info_ref[-1])) / abs(float(info_ref[-1]))
+            ingested.unlink()
+        rows.append(dict(common, method=("decode, OpenImageIO alone" if job == "decode" else
+                                         "ingest streamed (rendspace ingest)"),
+                         scheduler="local", seconds=r["seconds"], max_rel_error=err,
+                         peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
+                         budget_mib=budget / MiB if lazy else None, frames_mib=frames_mib,
+                         condition_rel_diff=cond, page_cache="warm (frames just written)"))
+    shutil.rmtree(frames)
     return rows

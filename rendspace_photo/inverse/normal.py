@@ -369,6 +369,11 @@ def residual_pass(images, W, target, weights=None, *, engine: str = "auto"
     diag = M == C and not np.any(Wt * (1 - np.eye(C))[None])      # scalar and per-band fits
     D = np.ascontiguousarray(np.diagonal(Wt, axis1=1, axis2=2)) if diag else None
     step = rhs_chunk_pixels(N)     # the same chunks in memory and lazy (see the docstring)
+    if D is None and not is_lazy(images):      # every chunk in one call, the same parts
+        flat = np.ascontiguousarray(np.asarray(images).reshape(N, -1))
+        residual_kernel(flat.view(np.uint16) if flat.dtype == np.float16 else flat, 0, Wt, T,
+                        image, rr, C, 16, chunk_px=step)
+        return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
     if is_lazy(images):
         chunks = ((0, np.ascontiguousarray(Xv)) for Xv in value_chunks(images, step * C))
     else:

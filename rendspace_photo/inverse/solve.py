@@ -10,7 +10,14 @@ The scaled problem is turned into an equivalent small one ``min ‖R y − q‖`
   ``R = Λ^{1/2} Vᵀ``, ``q = Λ^{-1/2} Vᵀ bₛ`` over the eigenvalues above the rank tolerance;
 * QR path (stable, one more pass): ``R`` and ``q`` of a streaming QR (see
   :func:`rendspace_photo.inverse.normal.qr_pass`), used when ``κ(Aₛ) = √(λmax/λmin)`` exceeds
-  :data:`GRAM_CONDITION_LIMIT`, since the Gram squares the condition number.
+  :data:`GRAM_CONDITION_LIMIT` *and* the rank cut is too fine for the Gram
+  (:func:`gram_cut_is_safe`): the Gram squares the condition number, so its eigenvalues resolve
+  singular values down to ``√GRAM_EIG_RTOL ≈ 10⁻⁶`` of the largest only. When the cut is coarser
+  — every half-stored space, whose cut is the storage's rounding ``2⁻¹⁰`` — the eigenvalues kept
+  (``λ > λmax·rtol²``, ≥ 10⁻⁸·λmax) carry at least :data:`GRAM_SAFE_DIGITS` digits, the
+  directions cut are rounding of the data either way, and the truncated eigen-solve from the
+  (stored) Gram is the truncated least-squares solution the QR path would give, without its pass
+  over the pixels (docs/maths.md, "Near-duplicate lights from the Gram").
 
 Constraints then act on the small problem, which has the same minimiser and the same residual
 up to a constant: unconstrained (minimum-norm ``lstsq`` with a rank tolerance, so near-duplicate
@@ -26,11 +33,20 @@ import numpy as np
 from ..errors import InputError
 from ..gram import RANK_RTOL  # shared with `info` (rendspace_photo.analysis)
 
-__all__ = ["Constraints", "Solution", "solve_problem", "GRAM_CONDITION_LIMIT", "RANK_RTOL",
-           "DEAD_RTOL"]
+__all__ = ["Constraints", "Solution", "solve_problem", "gram_cut_is_safe", "GRAM_CONDITION_LIMIT",
+           "GRAM_EIG_RTOL", "GRAM_SAFE_DIGITS", "RANK_RTOL", "DEAD_RTOL"]
 
-#: Above this condition number of the scaled design the Gram path is replaced by the QR path.
+#: Above this condition number of the scaled design the Gram path is replaced by the QR path,
+#: unless the rank cut is coarse enough for the Gram (:func:`gram_cut_is_safe`).
 GRAM_CONDITION_LIMIT = 1e5
+#: Bound on the error of the scaled Gram's eigenvalues relative to the largest: the float64
+#: accumulation over pixel chunks (≤ 2,000 chunk sums added in order at 24 MP with 16,384-pixel
+#: chunks, each a BLAS dot product of ≤ 16,384 terms: ≲ (2,000 + √16,384)·2⁻⁵³ ≈ 2.4·10⁻¹³) and
+#: ``eigh``'s backward error (≲ k·2⁻⁵³, 5·10⁻¹⁴ at k = 450), rounded up.
+GRAM_EIG_RTOL = 1e-12
+#: The smallest eigenvalue kept by the rank cut, ``λmax·rtol²``, must exceed the eigenvalues'
+#: error by this factor (four correct digits) for the Gram path to replace the QR pass.
+GRAM_SAFE_DIGITS = 1e4
 #: A column whose norm is below this fraction of the largest column norm is a dead light.
 DEAD_RTOL = 1e-7
 
@@ -93,6 +109,14 @@ class Solution:
     dead: np.ndarray              # (k,) bool
     ridge_abs: float = 0.0
     warnings: list = field(default_factory=list)
+
+
+def gram_cut_is_safe(rank_rtol: float) -> bool:
+    """True when the Gram's eigenvalues resolve every singular value a rank cut at
+    ``rank_rtol`` keeps (``rtol² ≥ GRAM_SAFE_DIGITS · GRAM_EIG_RTOL``, i.e. ``rtol ≥ 10⁻⁴``):
+    then an ill-conditioned problem is solved from the Gram, truncated, with no QR pass. Half
+    storage (``rtol = 2⁻¹⁰``) is; float32 storage (``2⁻²³``) is not."""
+    return float(rank_rtol) ** 2 >= GRAM_SAFE_DIGITS * GRAM_EIG_RTOL
 
 
 def _spectrum(Gs):
@@ -176,7 +200,7 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
     lam_max = lam.max()
     cond = float(np.sqrt(lam_max / lam.min())) if lam.min() > 0 else float("inf")
     path = "gram"
-    if cond > GRAM_CONDITION_LIMIT and qr_factory is not None:
+    if cond > GRAM_CONDITION_LIMIT and qr_factory is not None and not gram_cut_is_safe(rank_rtol):
         scale = np.ones(k)
         scale[live] = d
         qprob = qr_factory(scale)
@@ -191,6 +215,8 @@ def solve_problem(prob, constraints: Constraints, *, qr_factory=None, names=None
         path = "qr"
     else:
         rank = int(np.count_nonzero(lam > lam_max * rank_rtol ** 2))
+        if cond > GRAM_CONDITION_LIMIT and rank < int(live.sum()):
+            cond = float("inf")   # below what the Gram resolves: as the QR path says it
         small_R, small_q = _small_from_gram(Gs, bs, lam, V, rank_rtol)
     if rank < int(live.sum()):
         warnings.append(f"rank {rank} < {int(live.sum())} live lights: near-duplicate lights share "

@@ -102,7 +102,7 @@ def save_space(space: RenderingSpace, path, *, storage: str = "half", force: boo
 
 def read_header(path) -> dict:
     """The ``rendspace/space`` header of a space file, validated; raises FormatError otherwise."""
-    inp = open_input(path)
+    inp = open_input(path, streamed=True)
     try:
         return _parse_header(inp.spec(), path)
     finally:
@@ -158,7 +158,7 @@ def load_space(path, *, allow_nonfinite: bool = False, lazy: bool = True) -> Ren
         lazily whatever ``lazy`` says: its basis is a
         :class:`~rendspace_photo.io.compressed.CompressedBasis` (float32 reconstruction).
     """
-    inp = open_input(path)
+    inp = open_input(path, streamed=True)
     try:
         spec = inp.spec()
         meta = _parse_header(spec, path)

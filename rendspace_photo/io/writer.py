@@ -32,7 +32,7 @@ from .atomic import atomic_output
 from .oiio_files import oiio as _oiio
 
 __all__ = ["SpaceWriter", "HEADER_KEY", "GRAM_PART", "BASIS_PART", "STORAGES", "EXR_THREADS",
-           "exr_buffer_bytes"]
+           "COMPRESSIONS", "exr_buffer_bytes"]
 
 #: The string header attribute holding the space's JSON (:func:`rendspace_photo.io.store.header`).
 HEADER_KEY = "rendspace/space"
@@ -40,6 +40,10 @@ HEADER_KEY = "rendspace/space"
 BASIS_PART = "rendspace/basis"
 GRAM_PART = "rendspace/gram"
 STORAGES = ("half", "float")
+#: OpenEXR's lossless compressions a space may be stored with: PIZ (the default), ZIP (16
+#: lines a chunk), ZIPS and RLE (one line) and none — whose reads cost no decoding, for a
+#: space read from a disk faster than PIZ decodes (about 0.3 GB/s of half values on this 2-core VM).
+COMPRESSIONS = ("piz", "zip", "zips", "rle", "none")
 #: OpenEXR's compression threads by default (one per core).
 EXR_THREADS = os.cpu_count() or 1
 
@@ -85,6 +89,9 @@ class SpaceWriter:
     threads : int, optional
         OpenEXR's compression threads (default :data:`EXR_THREADS`; 0: none, the least
         memory, :func:`exr_buffer_bytes`).
+    compression : str, optional
+        The basis part's compression, one of :data:`COMPRESSIONS` (default ``'piz'``; all are
+        lossless).
 
     Use as a context manager; :meth:`write` the blocks top to bottom; the file appears when the
     ``with`` block ends without an error, with all ``H`` rows written.
@@ -92,9 +99,13 @@ class SpaceWriter:
 
     def __init__(self, path, *, meta: dict, shape, storage: str = "half", force: bool = False,
                  gram: bool = True, allow_nonfinite: bool = False,
-                 threads: int | None = None):
+                 threads: int | None = None, compression: str = "piz"):
         if storage not in STORAGES:
             raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
+        if compression not in COMPRESSIONS:
+            raise InputError(f"unknown or lossy compression {compression!r}; valid: "
+                             f"{', '.join(COMPRESSIONS)}")
+        self.compression = compression
         self.path = Path(path)
         if self.path.suffix.lower() != ".exr":
             raise InputError(f"a rendering space is stored as .exr, got {str(self.path)!r}")
@@ -125,7 +136,7 @@ class SpaceWriter:
         spec.channelnames = tuple(f"{n}.{b}" for n in names for b in bands)
         # PIZ (lossless wavelet): on noisy photographic bases it wrote 1.9× faster than ZIP and
         # 12% smaller (4 lights × 1 MP half: 0.16 s / 12.1 MB against 0.30 s / 13.7 MB).
-        spec.attribute("compression", "piz")
+        spec.attribute("compression", self.compression)
         spec.attribute("name", BASIS_PART)
         spec.attribute("openexr:lineOrder", "increasingY")
         spec.attribute(HEADER_KEY, json.dumps(self.meta, sort_keys=True))

@@ -86,3 +86,26 @@ def test_residual_pass_engines_agree_and_match_float64(rng, dtype):
         np.testing.assert_allclose(rr, rr_ref, rtol=1e-12, atol=1e-14)
         assert tnorm == pytest.approx(float(np.sum(w * np.sum(T.astype(float) ** 2, axis=2))),
                                       rel=1e-13)
+
+
+@pytest.mark.parametrize("C,M", [(3, 3), (4, 3), (3, 2)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_residual_kernels_match_float64(rng, C, M, dtype):
+    """The 3×3 RGB residual kernel (two lights a pass, 32-pixel blocks: an odd light count and a
+    partial last block here) and the general (M, C) one, against a float64 reference: the
+    image rounded once to float32, the squared residual to float64 rounding of the sums."""
+    from rendspace_photo.inverse.kernels import residual_kernel
+
+    N, P = 7, 1000 + 13
+    B = rng.uniform(0, 1, (N, P * C)).astype(dtype)
+    W = rng.uniform(-0.5, 1.5, (N, M, C))
+    T = rng.uniform(0, 2, (P, M)).astype(np.float32)
+    img, rr = np.empty((P, M), np.float32), np.empty(P)
+    off = 5 * C                                    # a chunk that starts inside the rows
+    Tc = T[: P - 5]
+    residual_kernel(B.view(np.uint16) if dtype == np.float16 else B, off, W, Tc, img[:P - 5],
+                    rr[:P - 5], C, 4)
+    ref = np.einsum("npc,nmc->pm", B.astype(np.float64)[:, off:].reshape(N, -1, C), W)
+    np.testing.assert_allclose(img[:P - 5], ref, rtol=2 ** -24, atol=1e-30)
+    np.testing.assert_allclose(rr[:P - 5], np.sum((Tc - ref) ** 2, axis=1), rtol=1e-12,
+                               atol=1e-14)

@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 from rendspace_photo import RenderingSpace
 from rendspace_photo.errors import InputError
 from rendspace_photo.inverse import fit
-from rendspace_photo.inverse.solve import RANK_RTOL
+from rendspace_photo.inverse.solve import RANK_RTOL, gram_cut_is_safe
 from rendspace_photo.relight import relight
 from tests.helpers import RTOL_FLOAT32_SUM
 
@@ -334,11 +334,51 @@ def test_condition_sweep_1_to_1e12(e, dtype):
     space, target = near_duplicate_space(e, 10.0 ** -e, dtype)
     res = fit(space, target)
     check_against_well_posed_lstsq(space, target, "scalar", res)
-    assert res.path == ("gram" if res.condition <= 1e5 else "qr")
+    # a half basis cuts at 2⁻¹⁰, which the Gram resolves: no QR pass whatever the condition
+    assert res.path == ("gram" if res.condition <= 1e5 or gram_cut_is_safe(rank_rtol(space))
+                        else "qr")
     if dtype == np.float32 and 1 <= e <= 6:  # a difference well above float32 rounding
         assert res.rank == SN and res.condition == pytest.approx(10.0 ** e, rel=0.8)
     if e >= 11 or (dtype == np.float16 and e >= 4):  # duplicates as stored
         assert res.rank == SN - 1
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_condition_1e12_from_the_gram_equals_lstsq_on_the_design(mode, monkeypatch):
+    """Near-duplicate lights at κ = 10¹² in a half basis: solved from the Gram (eigh, cut at the
+    storage's rounding 2⁻¹⁰) with no QR pass over the pixels, equal to the truncated ``lstsq``
+    of the full float64 design. The error bound: the kept directions have κ ≤ 1/rtol = 1024,
+    so the normal equations lose ≲ κ²·2⁻⁵³ ≈ 10⁻¹⁰ relative; 1e-7 leaves room for the half
+    image's values entering both in float64 the same way."""
+    import importlib
+
+    fit_mod = importlib.import_module("rendspace_photo.inverse.fit")   # the module, not fit()
+
+    def no_qr(*a, **k):
+        raise AssertionError("the QR pass ran")
+
+    monkeypatch.setattr(fit_mod, "qr_pass", no_qr)
+    space, target = near_duplicate_space(12, 1e-12, np.float16)
+    rtol = rank_rtol(space)
+    assert gram_cut_is_safe(rtol)
+    res = fit(space, target, mode=mode)
+    assert res.path == "gram" and res.condition == np.inf
+    k = SN * (SC if mode == "matrix" else 1)
+    assert res.rank == k - (SC if mode == "matrix" else 1)
+    for (A, t), x in zip(problems(space.images, target, mode), fitted(res, mode)):
+        xr, rank, _ = truncated_lstsq(A, t, rtol)
+        assert rank == res.rank or mode == "rgb"
+        np.testing.assert_allclose(x, xr, rtol=1e-7, atol=1e-7 * np.abs(xr).max())
+    check_against_well_posed_lstsq(space, target, mode, res)
+
+
+def test_float_storage_still_takes_the_qr_pass():
+    """A float32 basis cuts at 2⁻²³: its small singular values are below what the Gram resolves
+    (√10⁻¹² = 10⁻⁶), so κ > 10⁵ still takes the QR pass."""
+    space, target = near_duplicate_space(6, 1e-6, np.float32)
+    assert not gram_cut_is_safe(rank_rtol(space))
+    res = fit(space, target)
+    assert res.path == "qr" and res.condition > 1e5
 
 
 @FEW

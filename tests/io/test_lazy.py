@@ -22,7 +22,7 @@ from rendspace_photo import RenderingSpace, load_space, relight
 from rendspace_photo.analysis import space_report
 from rendspace_photo.budget import memory_limit
 from rendspace_photo.daylight.animate import day_frames
-from rendspace_photo.errors import InputError
+from rendspace_photo.errors import InputError, NonFiniteError
 from rendspace_photo.inverse.fit import fit
 from rendspace_photo.mix.pyramid import Pyramid
 from rendspace_photo.io.store import save_space
@@ -120,6 +120,98 @@ def test_fit_info_daylight_pyramid_stream_equal(big):
     assert lazy.is_lazy
 
 
+def _with_values(src, dst, basis, spots):
+    """A copy of the space file ``src`` with ``{(light, y, x, band): value}`` set (NaN/Inf
+    that a space would refuse to write), through OpenImageIO."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(src))
+    spec = inp.spec()
+    px = inp.read_image(0, 0, 0, spec.nchannels, oiio.FLOAT)
+    inp.close()
+    C = basis.shape[3]
+    for (n, y, x, c), v in spots.items():
+        px[y, x, basis.channels[n * C + c]] = v
+    out = oiio.ImageOutput.create(str(dst))
+    assert out.open(str(dst), spec) and out.write_image(px)
+    out.close()
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_parallel_decoders_read_the_same_bits(big, tmp_path, monkeypatch, compiled):
+    """A read on several decoders (each its own ImageInput, taking the next chunk-aligned step)
+    and the compiled or numpy de-interleave give the one-decoder numpy read bit for bit, NaN/Inf
+    replaced by 0 and counted the same; ragged row ranges and a light subset in any order."""
+    from rendspace_photo.io import lazy as lazy_mod
+
+    path, mem = big
+    basis = load_space(path).basis
+    monkeypatch.setattr(lazy_mod, "COMPILED_MIN_VALUES", 1 if compiled else 1 << 62)
+    lights = [7, 2, 30, 31, 3]
+    for y0, y1 in ((0, H), (5, 203), (1000, 1033)):
+        for threads in (1, 2, 3):
+            np.testing.assert_array_equal(basis.read_rows(y0, y1, threads=threads),
+                                          mem.images[:, y0:y1])
+            np.testing.assert_array_equal(basis.read_rows(y0, y1, lights, threads=threads),
+                                          mem.images[lights, y0:y1])
+    B = mem.images[:4, :256].astype(np.float32)
+    src, bad = tmp_path / "ok.exr", tmp_path / "bad.exr"
+    save_space(RenderingSpace(B, list("abcd")), src, storage="float")
+    spots = {(1, 40, 7, 2): np.nan, (3, 200, 0, 0): np.inf, (0, 255, 255, 1): -np.inf}
+    _with_values(src, bad, load_space(src).basis, spots)
+    for (n, y, x, c), v in spots.items():
+        B[n, y, x, c] = v
+    lazy = load_space(bad, allow_nonfinite=True).basis
+    clean = np.where(np.isfinite(B), B, 0)
+    for threads in (1, 3):
+        got = lazy.read_rows(0, 256, threads=threads)
+        assert np.array_equal(got, clean) and not np.signbit(got[~np.isfinite(B)]).any()
+        np.testing.assert_array_equal(lazy.read_rows(0, 256, check_finite=False, threads=threads),
+                                      B)
+    strict = load_space(bad, allow_nonfinite=True).basis
+    strict.allow_nonfinite = False
+    with pytest.raises(NonFiniteError, match="^3 NaN/Inf"):
+        strict.read_rows(0, 256, threads=3)
+
+
+def test_block_rows_count_every_decoder(big):
+    """The blocks a budget buys leave room for the decoders they run on: block plus
+    ``threads`` × the step overhead within the budget, at least a step per decoder, and a
+    budget too small for two decoders reads on one."""
+    from rendspace_photo.blocks import block_rows, read_overhead, read_threads, row_bytes
+
+    path, _ = big
+    basis = load_space(path).basis
+    basis.max_threads = 4
+    per, step = basis.step_overhead(), 32 * row_bytes(basis)
+    assert read_threads(basis, 2 * (per + step) - 1) == 1
+    for budget in (12 * MiB, 2 * (per + step), 40 * MiB, 64 * MiB, 1 << 30):
+        t = read_threads(basis, budget)
+        rows, _ = block_rows(basis, budget)
+        assert 1 <= t <= 4 and read_overhead(basis, threads=t) == t * per
+        assert rows * row_bytes(basis) + t * per <= budget
+        assert t == 1 or rows >= 32 * t
+    assert read_threads(basis, 1 << 30) == 4
+
+
+def test_relight_on_parallel_decoders_within_the_budget(big):
+    """A budget that holds three decoders: the streamed relight runs on them (each holding a
+    chunk of every channel), bit for bit the in-memory relight, within the budget."""
+    from rendspace_photo.blocks import read_threads
+
+    path, mem = big
+    ref = relight(mem, WEIGHTS)
+    lazy = load_space(path)
+    lazy.basis.max_threads = 3
+    budget = 64 * MiB
+    with memory_limit(budget):
+        assert read_threads(lazy.basis, budget - H * W * 3 * 4) == 3
+        relight(load_space(path), WEIGHTS)                      # warm (see above)
+        got, peak = traced_peak(lambda: relight(lazy, WEIGHTS))
+    np.testing.assert_array_equal(got, ref)
+    assert peak <= budget + SLACK
+
+
 def test_refused_before_work_when_it_cannot_fit(big):
     path, _ = big
     lazy = load_space(path)
@@ -193,30 +285,35 @@ def status(key):
 
 oiio.attribute("threads", 4)        # a read spanning four chunks could decode them at once
 lazy = load_space(sys.argv[1]).basis
-lazy.read_rows(0, 32, [0])          # the decoder's own first-use allocations
+threads = int(sys.argv[2])
+lazy.read_rows(0, 128, [0], threads=threads)   # the decoders' own first-use allocations
 open("/proc/self/clear_refs", "w").write("5")     # reset VmHWM to the current RSS
 now = status("VmRSS")
-block = lazy.read_rows(0, 128, [0])
-print(status("VmHWM") - now, lazy.read_overhead([0]), block.nbytes)
+block = lazy.read_rows(0, 128, [0], threads=threads)
+print(status("VmHWM") - now, lazy.read_overhead([0], threads=threads), block.nbytes)
 """
 
 
 @pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="Linux /proc only")
-def test_a_read_costs_no_more_than_its_accounted_overhead(tmp_path):
+@pytest.mark.parametrize("threads", [1, 4])
+def test_a_read_costs_no_more_than_its_accounted_overhead(tmp_path, threads):
     """OpenEXR decodes a chunk with every channel of the file, whichever were asked for: one
     light's rows of a 144-light file cost a chunk of all 432 channels. The reader decodes one
     chunk at a time and :meth:`LazyBasis.read_overhead` counts it, so the measured peak of a
     read (in a fresh process) stays within the block plus that overhead however many decoder
-    threads there are."""
+    threads OpenImageIO has; on ``threads`` decoders of its own (four steps at once here) the
+    overhead counts each."""
     n, h, w = 144, 128, 768
     rng = np.random.default_rng(3)
     B = rng.random((n, h, w, 3), dtype=np.float32).astype(np.float16)
     path = tmp_path / "wide.exr"
     save_space(RenderingSpace(B, [f"l{i:03d}" for i in range(n)]), path)
-    out = subprocess.run([sys.executable, "-c", _READ_PEAK, str(path)], capture_output=True,
-                         text=True, timeout=600)
+    out = subprocess.run([sys.executable, "-c", _READ_PEAK, str(path), str(threads)],
+                         capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     peak, overhead, block = (int(v) for v in out.stdout.split())
     chunk = 32 * w * n * 3 * 2                 # one PIZ chunk of every channel, as decoded
-    assert overhead >= 2 * chunk               # the decoder's buffers are counted …
+    assert overhead >= 2 * chunk * threads     # the decoders' buffers are counted …
     assert peak <= overhead + block + 2 * MiB  # … and bound what a read takes
+    if threads > 1:                            # (and the decoders did run side by side)
+        assert peak > overhead // threads + block
