@@ -28,12 +28,13 @@ It writes
   through ``rendspace_photo.ingest`` (``docs/capture.md``);
 * ``docs/images/bench_relight.png`` — throughput and error of every relight method;
 * ``docs/images/bench_relight.json`` — the bench result the figure and table were made from;
-* ``docs/bench_table.md`` — the tables (relight rows, then fit rows when the result has them),
+* ``docs/bench_table.md`` — the tables (relight rows, fit rows, then one table per other entry),
   also inserted into ``docs/benchmarks.md`` between ``<!-- bench-table:start -->`` and
   ``<!-- bench-table:end -->``.
 
 ``--skip-demo`` keeps the demo pictures and the fit figure as they are; ``--figures-only`` makes
-them and leaves the bench figure and tables alone.
+them and leaves the bench figure and tables alone; ``--bench-only`` makes only the bench figures
+and tables (one table per bench entry: every row of the result is in ``docs/bench_table.md``).
 
 Nothing here types a number in: every value in the figure and the table comes from the bench
 result.
@@ -683,11 +684,51 @@ def fit_table(rows) -> list[str]:
     return out
 
 
+#: Keys of a row that are not table columns (the row's place, its prose, or structures).
+_NOT_COLUMNS = {"bench", "case", "method", "note", "storage"}
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return format(v, ".0f") if 1e3 <= abs(v) < 1e7 else format(v, ".3g")
+    return str(v).replace("|", "/")
+
+
+def entry_table(rows) -> list[str]:
+    """Markdown lines of one bench entry's rows: case, storage (when any row has one), method,
+    then every scalar key the rows carry, in the order the rows first name them."""
+    cols: list[str] = []
+    for r in rows:
+        for k, v in r.items():
+            if k not in _NOT_COLUMNS and k not in cols and (
+                    v is None or isinstance(v, (int, float, str, bool))):
+                cols.append(k)
+    has_storage = any(r.get("storage") for r in rows)
+    head = ["case"] + (["storage"] if has_storage else []) + ["method"] + cols
+    out = ["| " + " | ".join(head) + " |",
+           "|" + "---|" * (len(head) - len(cols)) + "---:|" * len(cols)]
+    for r in rows:
+        cells = [_cell(r.get("case")), *([_cell(r.get("storage"))] if has_storage else []),
+                 _cell(r.get("method")), *(_cell(r.get(k)) for k in cols)]
+        out.append("| " + " | ".join(cells) + " |")
+    return out + _notes(rows)
+
+
 def bench_table(result: dict, *, source: str) -> str:
-    """Markdown tables of the bench rows (relight, then fit), with the configuration and machine."""
+    """Markdown tables of a bench result: the relight rows, the fit rows, then one table per
+    other entry in the order they ran, with the configuration and the machine."""
     cfg, mach = result["config"], result["machine"]
-    fit_rows = [r for r in result["rows"] if r.get("bench") == "fit"]
-    rows = [r for r in result["rows"] if r.get("bench") != "fit"]
+    by_entry: dict = {}
+    for r in result["rows"]:
+        by_entry.setdefault(r.get("bench"), []).append(r)
+    rows = by_entry.pop("relight", [])
+    fit_rows = by_entry.pop("fit", [])
     out = [f"Source: {source}.", "",
            f"Configuration: {cfg['lights']} lights × {cfg['megapixels']:g} MP, best of "
            f"{cfg['repeats']} runs after one warm-up, quick={cfg['quick']}, seed {cfg['seed']}.",
@@ -707,6 +748,13 @@ def bench_table(result: dict, *, source: str) -> str:
         out += ["", f"Fit rows (`bench fit`; the image size is in the case name, {cfg['lights']} "
                 "lights; float32 basis; the references on the full float64 design):", ""]
         out += fit_table(fit_rows)
+    for name, entry_rows in by_entry.items():
+        out += ["", f"`bench {name}` rows:", ""] + entry_table(entry_rows)
+    warnings = result.get("warnings") or {}
+    if any(warnings.values()):
+        out += ["", "Warnings the runs raised (per entry, distinct messages):", ""]
+        for name, msgs in warnings.items():
+            out += [f"- `{name}`: " + "; ".join(str(m) for m in msgs)] if msgs else []
     out += ["", "Machine (from the bench result):", ""]
     for key in ("python", "numpy", "numba", "cpus", "numba_threads", "processor",
                 "OPENBLAS_CORETYPE"):
@@ -750,15 +798,19 @@ def main(argv=None) -> int:
                     help="keep the demo pictures and the fit figure as they are")
     ap.add_argument("--figures-only", action="store_true",
                     help="only the demo pictures and the fit figure (no bench, no tables)")
+    ap.add_argument("--bench-only", action="store_true",
+                    help="only the bench figures and tables (no demo, daylight or ingest "
+                         "pictures)")
     args = ap.parse_args(argv)
 
-    if not args.skip_demo:
-        demo_pictures()
-    dome_figure()
-    sky_figure()
-    day_figure()
-    year_figure()
-    ingest_figure()
+    if not args.bench_only:
+        if not args.skip_demo:
+            demo_pictures()
+        dome_figure()
+        sky_figure()
+        day_figure()
+        year_figure()
+        ingest_figure()
     if args.figures_only:
         return 0
 

@@ -21,7 +21,7 @@ _BLK = 96
 
 
 @nb.njit(parallel=True, cache=True)
-def _sum_f32(B):
+def _sum_f32(B, group):
     N, L = B.shape
     n_tiles = (L + 9216 - 1) // 9216
     part = np.zeros(n_tiles, np.float64)
@@ -29,25 +29,27 @@ def _sum_f32(B):
         j0 = t * 9216
         j1 = min(L, j0 + 9216)
         acc = np.zeros(_BLK, np.float32)
-        for base in range(j0, j1 - _BLK + 1, _BLK):
-            n = 0
-            while n + 4 <= N:
-                a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
-                    B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
-                for k in range(_BLK):
-                    acc[k] += (a[k] + b[k]) + (c[k] + d[k])
-                n += 4
-            while n < N:
-                a = B[n, base:base + _BLK]
-                for k in range(_BLK):
-                    acc[k] += a[k]
-                n += 1
+        for g0 in range(0, N, group):
+            g1 = min(N, g0 + group)
+            for base in range(j0, j1 - _BLK + 1, _BLK):
+                n = g0
+                while n + 4 <= g1:
+                    a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
+                        B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
+                    for k in range(_BLK):
+                        acc[k] += (a[k] + b[k]) + (c[k] + d[k])
+                    n += 4
+                while n < g1:
+                    a = B[n, base:base + _BLK]
+                    for k in range(_BLK):
+                        acc[k] += a[k]
+                    n += 1
         part[t] = acc.sum()
     return part.sum()
 
 
 @nb.njit(parallel=True, cache=True)
-def _sum_u16(B):
+def _sum_u16(B, group):
     N, L = B.shape
     n_tiles = (L + 9216 - 1) // 9216
     part = np.zeros(n_tiles, np.uint64)
@@ -55,20 +57,22 @@ def _sum_u16(B):
         j0 = t * 9216
         j1 = min(L, j0 + 9216)
         acc = np.zeros(_BLK, np.uint32)
-        for base in range(j0, j1 - _BLK + 1, _BLK):
-            n = 0
-            while n + 4 <= N:
-                a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
-                    B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
-                for k in range(_BLK):
-                    acc[k] += ((np.uint32(a[k]) + np.uint32(b[k]))
-                               + (np.uint32(c[k]) + np.uint32(d[k])))
-                n += 4
-            while n < N:
-                a = B[n, base:base + _BLK]
-                for k in range(_BLK):
-                    acc[k] += np.uint32(a[k])
-                n += 1
+        for g0 in range(0, N, group):
+            g1 = min(N, g0 + group)
+            for base in range(j0, j1 - _BLK + 1, _BLK):
+                n = g0
+                while n + 4 <= g1:
+                    a, b, c, d = B[n, base:base + _BLK], B[n + 1, base:base + _BLK], \
+                        B[n + 2, base:base + _BLK], B[n + 3, base:base + _BLK]
+                    for k in range(_BLK):
+                        acc[k] += ((np.uint32(a[k]) + np.uint32(b[k]))
+                                   + (np.uint32(c[k]) + np.uint32(d[k])))
+                    n += 4
+                while n < g1:
+                    a = B[n, base:base + _BLK]
+                    for k in range(_BLK):
+                        acc[k] += np.uint32(a[k])
+                    n += 1
         s = np.uint64(0)
         for k in range(_BLK):
             s += np.uint64(acc[k])
@@ -76,18 +80,52 @@ def _sum_u16(B):
     return part.sum()
 
 
+@nb.njit(parallel=True, fastmath=True, cache=True)
+def _sum_run(x, zero):
+    """Sum of a 1-D run (float32, or half bits as uint16 summed as ``zero``'s uint32), in long
+    contiguous pieces spread over the threads."""
+    n = x.size
+    T = 1 << 16
+    nt = (n + T - 1) // T
+    part = np.zeros(nt, np.float64)
+    for t in nb.prange(nt):
+        s = zero
+        for j in range(t * T, min(n, (t + 1) * T)):
+            s += x[j]
+        part[t] = s
+    return part.sum()
+
+
 def read_bound(B: np.ndarray, repeats: int) -> tuple[float, str]:
-    """Fastest time [s] to read every byte of ``B`` once, and which reader achieved it."""
-    flat = B.reshape(B.shape[0], -1)
+    """Fastest time [s] to read every byte of ``B`` once, and which reader achieved it.
+
+    The candidates: threaded numba sums over blocks of every light side by side, and of a
+    group of lights at a time as the kernels read them (:data:`rendspace_photo.relight.kernel.
+    _GROUP`), numpy's ``sum``, BLAS ``gemv``, and a threaded sum of the whole basis as one
+    contiguous run. The fastest of them is the bound: the kernels cannot read faster than a
+    reader that does nothing else.
+    """
+    from ..relight.kernel import _GROUP as G
+
+    N = B.shape[0]
+    flat = B.reshape(N, -1)
     cands = {}
+    zero: np.generic
     if B.dtype == np.float32:
         ones = np.ones(B.shape[0], np.float32)
-        cands["numba threaded sum"] = best_time(lambda: _sum_f32(flat), repeats)
+        cands["numba threaded sum"] = best_time(lambda: _sum_f32(flat, N), repeats)
+        cands[f"numba threaded sum, {G} lights at a time"] = best_time(
+            lambda: _sum_f32(flat, G), repeats)
         cands["numpy sum"] = best_time(lambda: flat.sum(), repeats)
         cands["BLAS gemv (unit weights)"] = best_time(lambda: ones @ flat, repeats)
+        run, zero = np.ascontiguousarray(flat).reshape(-1), np.float32(0)
     else:
         u = flat.view(np.uint16)
-        cands["numba threaded sum"] = best_time(lambda: _sum_u16(u), repeats)
+        cands["numba threaded sum"] = best_time(lambda: _sum_u16(u, N), repeats)
+        cands[f"numba threaded sum, {G} lights at a time"] = best_time(
+            lambda: _sum_u16(u, G), repeats)
+        run, zero = np.ascontiguousarray(u).reshape(-1), np.uint32(0)
+    cands["numba threaded sum, one run"] = best_time(lambda: _sum_run(run, zero), repeats)
     name = min(cands, key=lambda k: cands[k])
     return cands[name], name
 
@@ -201,7 +239,7 @@ def _scalar_sizes(cfg: BenchConfig, rng) -> list[dict]:
         for method, fn in (
                 ("weighted_sum (dispatch)", lambda: weighted_sum(B, Wt, out=out)),
                 ("numba scalar kernel (before)",
-                 lambda: _scalar_kernel(flat, w32, act, tile, out.reshape(-1))),
+                 lambda: _scalar_kernel(flat, w32, act, tile, N, out.reshape(-1))),
                 ("numpy tensordot", lambda: res.__setitem__("o", np.tensordot(w32, flat, 1)))):
             t = best_time(fn, reps)
             o = res.pop("o").reshape(H, W, C) if "o" in res else out
@@ -235,6 +273,46 @@ def _spectral(cfg: BenchConfig, rng) -> list[dict]:
                   max(1, min(cfg.repeats, 2)))
     rows.append(_row(case, "float32", "numpy tensordot (BLAS)", t, B.nbytes, bound,
                      _err(res["o"].reshape(H, W, 3), ref)))
+    return rows
+
+
+def _many_lights(cfg: BenchConfig, rng, say) -> list[dict]:
+    """Half bases of many lights (a stage, sky patches): the kernel sweeping each tile once per
+    group of lights against one sweep of every light (the kernel before), RGB and scalar
+    weights, against the read bound."""
+    from ..relight.kernel import _as_kernel_input, _rgb_kernel, _scalar_kernel, tile_layout
+
+    rows = []
+    counts, mp = ((24,), cfg.megapixels) if cfg.quick else ((64, 145), 1.0)
+    for N in counts:
+        say(f"  many lights: {N} × {mp:g} MP half …")
+        B = make_basis(BenchConfig(lights=N, megapixels=mp, seed=cfg.seed)).astype(np.float16)
+        _, H, W, C = B.shape
+        bound, bound_by = read_bound(B, cfg.repeats)
+        flat = _as_kernel_input(B)
+        tile, n_tiles = tile_layout(C, flat.shape[1])
+        act = np.ones((N, n_tiles), np.bool_)
+        case = f"many lights {N}×{H * W / 1e6:.2g}MP"
+        rows.append({"bench": "relight", "case": case, "storage": "half", "method": bound_by,
+                     "seconds": bound, "gb_per_s": B.nbytes / bound / 1e9,
+                     "fraction_of_bound": 1.0, "max_rel_error": None})
+        w_rgb = rng.uniform(-0.5, 1.5, (N, 3))
+        for kind, Wt in (("rgb", np.stack([np.diag(x) for x in w_rgb])),
+                         ("scalar", np.stack([np.eye(3) * x for x in w_rgb[:, 0]]))):
+            ref = _reference(B, Wt)
+            out = np.empty((H, W, 3), np.float32)
+            t = best_time(lambda: weighted_sum(B, Wt, out=out), cfg.repeats)
+            rows.append(_row(f"{case} {kind}", "half", "rendspace kernel (light groups)", t,
+                             B.nbytes, bound, _err(out, ref)))
+            if kind == "rgb":
+                w3 = np.ascontiguousarray(w_rgb, np.float32)
+                fn = lambda: _rgb_kernel(flat, w3, act, tile, N, out.reshape(-1))  # noqa: E731
+            else:
+                w1 = np.ascontiguousarray(w_rgb[:, 0], np.float32)
+                fn = lambda: _scalar_kernel(flat, w1, act, tile, N, out.reshape(-1))  # noqa: E731
+            t = best_time(fn, cfg.repeats)
+            rows.append(_row(f"{case} {kind}", "half", "one sweep of every light (before)", t,
+                             B.nbytes, bound, _err(out, ref)))
     return rows
 
 
@@ -358,6 +436,7 @@ def bench_relight(cfg: BenchConfig, say) -> list[dict]:
     rows += _scalar_sizes(cfg, rng)
     rows += _spectral(cfg, rng)
     rows += _first_relight(cfg, B16)
+    rows += _many_lights(cfg, rng, say)
     say("  sparse lights: tile skipping …")
     Bs = make_basis(cfg, sparse=True).astype(np.float16)
     act = tile_activity(Bs)

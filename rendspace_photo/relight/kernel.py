@@ -7,7 +7,12 @@ per pixel group, or a weight row replicated along the block — in which blocks 
 in L1 cache and take the contributions of the lights four at a time (four input streams per pass
 keep the memory system busy), then are written once. 3×3 matrix weights on RGB read blocks of 32
 pixels straight from the interleaved basis, two lights per pass, the nine weights of each in
-registers, into three band accumulators in L1 cache. Other matrix weights (M×N): each light's
+registers, into three band accumulators in L1 cache. These kernels sweep a tile once per group of
+8 lights, the block's sum so far reloaded from the output between groups (in cache: a tile is
+24 KiB of output): however many lights there are, no more than 8 streams are read at once, few
+enough for the hardware prefetchers to follow, and the sums are the same, bit for bit, as in one
+sweep of every light (measured: 1.3–3× the throughput of one sweep from 16 to 145 lights;
+``rendspace bench``, ``many lights`` rows). Other matrix weights (M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
 contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
 is at most a few tile-sized planes per thread.
@@ -39,6 +44,10 @@ __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
 TILE_PIXELS = 2048
 #: Values per inner block (its float32 accumulator stays in L1 cache).
 _BLOCK = 96
+#: Lights streamed at once: a tile is swept once per group of this many lights, so that the
+#: hardware prefetchers follow every stream whatever the light count (`rendspace bench`,
+#: ``relight many lights``); a multiple of 4, so the sums are those of one pass over all lights.
+_GROUP = 8
 # Reassociation and contraction (FMA) only: inputs are finite (validated by RenderingSpace).
 _FASTMATH = {"reassoc", "contract", "nsz"}
 # Compiled kernels are cached on disk next to this file; RENDSPACE_NO_JIT_CACHE=1 turns that off
@@ -125,8 +134,19 @@ def _active_lights(active, t, idx):
     return m
 
 
+@nb.njit(inline="always")
+def _start_block(acc, dst, g0):
+    """A block's accumulator: zero for the first group of lights, else the sum so far."""
+    if g0 == 0:
+        for k in range(acc.shape[0]):
+            acc[k] = 0.0
+    else:
+        for k in range(acc.shape[0]):
+            acc[k] = dst[k]
+
+
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _scalar_kernel(B, ws, active, tile, out):
+def _scalar_kernel(B, ws, active, tile, group, out):
     """out[j] = Σ_n ws[n] · B[n, j] (one scalar per light, held in a register)."""
     N, L = B.shape
     for t in nb.prange(active.shape[1]):
@@ -136,28 +156,29 @@ def _scalar_kernel(B, ws, active, tile, out):
         j1 = min(L, j0 + tile)
         acc = np.zeros(_BLOCK, np.float32)
         n_full = (j1 - j0) // _BLOCK
-        for q in range(n_full if m else 0):
-            base = j0 + q * _BLOCK
-            for k in range(_BLOCK):
-                acc[k] = 0.0
-            i = 0
-            while i + 4 <= m:
-                a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
-                c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
-                wa, wb, wc, wd = ws[idx[i]], ws[idx[i + 1]], ws[idx[i + 2]], ws[idx[i + 3]]
+        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
+            g1 = min(m, g0 + group)
+            for q in range(n_full):
+                base = j0 + q * _BLOCK
+                dst = out[base:base + _BLOCK]
+                _start_block(acc, dst, g0)
+                i = g0
+                while i + 4 <= g1:
+                    a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
+                    c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
+                    wa, wb, wc, wd = ws[idx[i]], ws[idx[i + 1]], ws[idx[i + 2]], ws[idx[i + 3]]
+                    for k in range(_BLOCK):
+                        acc[k] += ((wa * _to_f32(a[k]) + wb * _to_f32(b[k]))
+                                   + (wc * _to_f32(c[k]) + wd * _to_f32(d[k])))
+                    i += 4
+                while i < g1:
+                    a = B[idx[i], base:base + _BLOCK]
+                    wa = ws[idx[i]]
+                    for k in range(_BLOCK):
+                        acc[k] += wa * _to_f32(a[k])
+                    i += 1
                 for k in range(_BLOCK):
-                    acc[k] += ((wa * _to_f32(a[k]) + wb * _to_f32(b[k]))
-                               + (wc * _to_f32(c[k]) + wd * _to_f32(d[k])))
-                i += 4
-            while i < m:
-                a = B[idx[i], base:base + _BLOCK]
-                wa = ws[idx[i]]
-                for k in range(_BLOCK):
-                    acc[k] += wa * _to_f32(a[k])
-                i += 1
-            dst = out[base:base + _BLOCK]
-            for k in range(_BLOCK):
-                dst[k] = acc[k]
+                    dst[k] = acc[k]
         for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
             v = np.float32(0.0)
             for i in range(m):
@@ -166,7 +187,7 @@ def _scalar_kernel(B, ws, active, tile, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _rgb_kernel(B, w3, active, tile, out):
+def _rgb_kernel(B, w3, active, tile, group, out):
     """out[3p + c] = Σ_n w3[n, c] · B[n, 3p + c] (three bands, weights read per pixel group)."""
     N, L = B.shape
     for t in nb.prange(active.shape[1]):
@@ -176,32 +197,33 @@ def _rgb_kernel(B, w3, active, tile, out):
         j1 = min(L, j0 + tile)
         acc = np.zeros(_BLOCK, np.float32)
         n_full = (j1 - j0) // _BLOCK
-        for q in range(n_full if m else 0):
-            base = j0 + q * _BLOCK
-            for k in range(_BLOCK):
-                acc[k] = 0.0
-            i = 0
-            while i + 4 <= m:
-                na, nb_, nc, nd = idx[i], idx[i + 1], idx[i + 2], idx[i + 3]
-                a, b = B[na, base:base + _BLOCK], B[nb_, base:base + _BLOCK]
-                c, d = B[nc, base:base + _BLOCK], B[nd, base:base + _BLOCK]
-                for p in range(_BLOCK // 3):
-                    for ch in range(3):
-                        k = 3 * p + ch
-                        acc[k] += ((w3[na, ch] * _to_f32(a[k]) + w3[nb_, ch] * _to_f32(b[k]))
-                                   + (w3[nc, ch] * _to_f32(c[k]) + w3[nd, ch] * _to_f32(d[k])))
-                i += 4
-            while i < m:
-                na = idx[i]
-                a = B[na, base:base + _BLOCK]
-                for p in range(_BLOCK // 3):
-                    for ch in range(3):
-                        k = 3 * p + ch
-                        acc[k] += w3[na, ch] * _to_f32(a[k])
-                i += 1
-            dst = out[base:base + _BLOCK]
-            for k in range(_BLOCK):
-                dst[k] = acc[k]
+        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
+            g1 = min(m, g0 + group)
+            for q in range(n_full):
+                base = j0 + q * _BLOCK
+                dst = out[base:base + _BLOCK]
+                _start_block(acc, dst, g0)
+                i = g0
+                while i + 4 <= g1:
+                    na, nb_, nc, nd = idx[i], idx[i + 1], idx[i + 2], idx[i + 3]
+                    a, b = B[na, base:base + _BLOCK], B[nb_, base:base + _BLOCK]
+                    c, d = B[nc, base:base + _BLOCK], B[nd, base:base + _BLOCK]
+                    for p in range(_BLOCK // 3):
+                        for ch in range(3):
+                            k = 3 * p + ch
+                            acc[k] += ((w3[na, ch] * _to_f32(a[k]) + w3[nb_, ch] * _to_f32(b[k]))
+                                       + (w3[nc, ch] * _to_f32(c[k]) + w3[nd, ch] * _to_f32(d[k])))
+                    i += 4
+                while i < g1:
+                    na = idx[i]
+                    a = B[na, base:base + _BLOCK]
+                    for p in range(_BLOCK // 3):
+                        for ch in range(3):
+                            k = 3 * p + ch
+                            acc[k] += w3[na, ch] * _to_f32(a[k])
+                    i += 1
+                for k in range(_BLOCK):
+                    dst[k] = acc[k]
         for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):
             v = np.float32(0.0)
             for i in range(m):
@@ -210,7 +232,7 @@ def _rgb_kernel(B, w3, active, tile, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _diag_kernel(B, wrep, active, C, tile, out):
+def _diag_kernel(B, wrep, active, C, tile, group, out):
     """out[j] = Σ_n d[n, j % C] · B[n, j] with ``wrep[n, i] = d[n, i % C]`` (per-band weights).
 
     Inner loops index 1-D contiguous slices only: that is what lets LLVM vectorise them.
@@ -223,32 +245,33 @@ def _diag_kernel(B, wrep, active, C, tile, out):
         j1 = min(L, j0 + tile)
         acc = np.zeros(_BLOCK, np.float32)
         n_full = (j1 - j0) // _BLOCK
-        for q in range(n_full if m else 0):
-            base = j0 + q * _BLOCK
-            ph = base % C
-            for k in range(_BLOCK):
-                acc[k] = 0.0
-            i = 0
-            while i + 4 <= m:
-                a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
-                c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
-                wa = wrep[idx[i], ph:ph + _BLOCK]
-                wb = wrep[idx[i + 1], ph:ph + _BLOCK]
-                wc = wrep[idx[i + 2], ph:ph + _BLOCK]
-                wd = wrep[idx[i + 3], ph:ph + _BLOCK]
+        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
+            g1 = min(m, g0 + group)
+            for q in range(n_full):
+                base = j0 + q * _BLOCK
+                ph = base % C
+                dst = out[base:base + _BLOCK]
+                _start_block(acc, dst, g0)
+                i = g0
+                while i + 4 <= g1:
+                    a, b = B[idx[i], base:base + _BLOCK], B[idx[i + 1], base:base + _BLOCK]
+                    c, d = B[idx[i + 2], base:base + _BLOCK], B[idx[i + 3], base:base + _BLOCK]
+                    wa = wrep[idx[i], ph:ph + _BLOCK]
+                    wb = wrep[idx[i + 1], ph:ph + _BLOCK]
+                    wc = wrep[idx[i + 2], ph:ph + _BLOCK]
+                    wd = wrep[idx[i + 3], ph:ph + _BLOCK]
+                    for k in range(_BLOCK):
+                        acc[k] += ((wa[k] * _to_f32(a[k]) + wb[k] * _to_f32(b[k]))
+                                   + (wc[k] * _to_f32(c[k]) + wd[k] * _to_f32(d[k])))
+                    i += 4
+                while i < g1:
+                    a = B[idx[i], base:base + _BLOCK]
+                    wa = wrep[idx[i], ph:ph + _BLOCK]
+                    for k in range(_BLOCK):
+                        acc[k] += wa[k] * _to_f32(a[k])
+                    i += 1
                 for k in range(_BLOCK):
-                    acc[k] += ((wa[k] * _to_f32(a[k]) + wb[k] * _to_f32(b[k]))
-                               + (wc[k] * _to_f32(c[k]) + wd[k] * _to_f32(d[k])))
-                i += 4
-            while i < m:
-                a = B[idx[i], base:base + _BLOCK]
-                wa = wrep[idx[i], ph:ph + _BLOCK]
-                for k in range(_BLOCK):
-                    acc[k] += wa[k] * _to_f32(a[k])
-                i += 1
-            dst = out[base:base + _BLOCK]
-            for k in range(_BLOCK):
-                dst[k] = acc[k]
+                    dst[k] = acc[k]
         for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
             v = np.float32(0.0)
             for i in range(m):
@@ -304,7 +327,7 @@ def _matrix_kernel(B, W, active, C, tile, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _matrix3_kernel(B, W9, active, tile, out):
+def _matrix3_kernel(B, W9, active, tile, group, out):
     """3×3 weights on RGB: out[3p + m] = Σ_n Σ_c W9[n, 3m + c] · B[n, 3p + c].
 
     Per block of 32 pixels the band values are read straight from the interleaved basis (LLVM
@@ -323,53 +346,61 @@ def _matrix3_kernel(B, W9, active, tile, out):
         a1 = np.zeros(P, np.float32)
         a2 = np.zeros(P, np.float32)
         n_full = (j1 - j0) // _BLOCK
-        for q in range(n_full if m else 0):
-            base = j0 + q * _BLOCK
-            for p in range(P):
-                a0[p] = 0.0
-                a1[p] = 0.0
-                a2[p] = 0.0
-            i = 0
-            while i + 2 <= m:
-                na, nb_ = idx[i], idx[i + 1]
-                x = B[na, base:base + _BLOCK]
-                y = B[nb_, base:base + _BLOCK]
-                wa = W9[na]
-                wb = W9[nb_]
-                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
-                                                               wa[5], wa[6], wa[7], wa[8])
-                yb0, yb1, yb2, yb3, yb4, yb5, yb6, yb7, yb8 = (wb[0], wb[1], wb[2], wb[3], wb[4],
-                                                               wb[5], wb[6], wb[7], wb[8])
+        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
+            g1 = min(m, g0 + group)
+            for q in range(n_full):
+                base = j0 + q * _BLOCK
+                dst = out[base:base + _BLOCK]
+                if g0 == 0:
+                    for p in range(P):
+                        a0[p] = 0.0
+                        a1[p] = 0.0
+                        a2[p] = 0.0
+                else:
+                    for p in range(P):
+                        a0[p] = dst[3 * p]
+                        a1[p] = dst[3 * p + 1]
+                        a2[p] = dst[3 * p + 2]
+                i = g0
+                while i + 2 <= g1:
+                    na, nb_ = idx[i], idx[i + 1]
+                    x = B[na, base:base + _BLOCK]
+                    y = B[nb_, base:base + _BLOCK]
+                    wa = W9[na]
+                    wb = W9[nb_]
+                    xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (
+                        wa[0], wa[1], wa[2], wa[3], wa[4], wa[5], wa[6], wa[7], wa[8])
+                    yb0, yb1, yb2, yb3, yb4, yb5, yb6, yb7, yb8 = (
+                        wb[0], wb[1], wb[2], wb[3], wb[4], wb[5], wb[6], wb[7], wb[8])
+                    for p in range(P):
+                        r = _to_f32(x[3 * p])
+                        g = _to_f32(x[3 * p + 1])
+                        b = _to_f32(x[3 * p + 2])
+                        r2 = _to_f32(y[3 * p])
+                        g2 = _to_f32(y[3 * p + 1])
+                        b2 = _to_f32(y[3 * p + 2])
+                        a0[p] += (xa0 * r + xa1 * g + xa2 * b) + (yb0 * r2 + yb1 * g2 + yb2 * b2)
+                        a1[p] += (xa3 * r + xa4 * g + xa5 * b) + (yb3 * r2 + yb4 * g2 + yb5 * b2)
+                        a2[p] += (xa6 * r + xa7 * g + xa8 * b) + (yb6 * r2 + yb7 * g2 + yb8 * b2)
+                    i += 2
+                while i < g1:
+                    na = idx[i]
+                    x = B[na, base:base + _BLOCK]
+                    wa = W9[na]
+                    xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (
+                        wa[0], wa[1], wa[2], wa[3], wa[4], wa[5], wa[6], wa[7], wa[8])
+                    for p in range(P):
+                        r = _to_f32(x[3 * p])
+                        g = _to_f32(x[3 * p + 1])
+                        b = _to_f32(x[3 * p + 2])
+                        a0[p] += xa0 * r + xa1 * g + xa2 * b
+                        a1[p] += xa3 * r + xa4 * g + xa5 * b
+                        a2[p] += xa6 * r + xa7 * g + xa8 * b
+                    i += 1
                 for p in range(P):
-                    r = _to_f32(x[3 * p])
-                    g = _to_f32(x[3 * p + 1])
-                    b = _to_f32(x[3 * p + 2])
-                    r2 = _to_f32(y[3 * p])
-                    g2 = _to_f32(y[3 * p + 1])
-                    b2 = _to_f32(y[3 * p + 2])
-                    a0[p] += (xa0 * r + xa1 * g + xa2 * b) + (yb0 * r2 + yb1 * g2 + yb2 * b2)
-                    a1[p] += (xa3 * r + xa4 * g + xa5 * b) + (yb3 * r2 + yb4 * g2 + yb5 * b2)
-                    a2[p] += (xa6 * r + xa7 * g + xa8 * b) + (yb6 * r2 + yb7 * g2 + yb8 * b2)
-                i += 2
-            while i < m:
-                na = idx[i]
-                x = B[na, base:base + _BLOCK]
-                wa = W9[na]
-                xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (wa[0], wa[1], wa[2], wa[3], wa[4],
-                                                               wa[5], wa[6], wa[7], wa[8])
-                for p in range(P):
-                    r = _to_f32(x[3 * p])
-                    g = _to_f32(x[3 * p + 1])
-                    b = _to_f32(x[3 * p + 2])
-                    a0[p] += xa0 * r + xa1 * g + xa2 * b
-                    a1[p] += xa3 * r + xa4 * g + xa5 * b
-                    a2[p] += xa6 * r + xa7 * g + xa8 * b
-                i += 1
-            dst = out[base:base + _BLOCK]
-            for p in range(P):
-                dst[3 * p] = a0[p]
-                dst[3 * p + 1] = a1[p]
-                dst[3 * p + 2] = a2[p]
+                    dst[3 * p] = a0[p]
+                    dst[3 * p + 1] = a1[p]
+                    dst[3 * p + 2] = a2[p]
         for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
             p3 = j - j % 3
             mm = j % 3
@@ -457,18 +488,19 @@ def weighted_sum(
                 np.dot(ws, B, out=flat_out)                      # overflow is the caller's check
         else:
             # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
-            _scalar_kernel(B, ws, active, tile, flat_out)
+            _scalar_kernel(B, ws, active, tile, _GROUP, flat_out)
     elif diagonal and C == 3 and B.dtype == np.float32:
         # RGB triples on float32: weights read per pixel group, faster here than the replicated
         # row; on half the conversion dominates and the replicated row measured faster
-        _rgb_kernel(B, d, active, tile, flat_out)
+        _rgb_kernel(B, d, active, tile, _GROUP, flat_out)
     elif diagonal:
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
-        _diag_kernel(B, wrep, active, C, tile, flat_out)
+        _diag_kernel(B, wrep, active, C, tile, _GROUP, flat_out)
     elif M == C == 3:
         # 3×3 on RGB: nine scalar weights per light, stride-3 vector loads (`rendspace bench`)
-        _matrix3_kernel(B, np.ascontiguousarray(W32.reshape(N, 9)), active, tile, flat_out)
+        _matrix3_kernel(B, np.ascontiguousarray(W32.reshape(N, 9)), active, tile, _GROUP,
+                        flat_out)
     else:
         _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out

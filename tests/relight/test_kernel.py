@@ -165,3 +165,45 @@ def test_tile_activity_against_a_full_scan(rng, dtype):
     act = tile_activity(B)
     np.testing.assert_array_equal(act, full)
     assert act[1].sum() == 2 and not act[2].any() and act[3, -1] and act[3].sum() == 1
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+@pytest.mark.parametrize("kind", ["scalar", "rgb", "diag4", "matrix3"])
+def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
+    """More lights than a group (37 = 2 groups of 16 and 5), some dark in some tiles: the
+    grouped sweep gives the sums of one sweep of every light, bit for bit, and the float64
+    reference within N · 2⁻²⁴ of the output's magnitude."""
+    from rendspace_photo.relight import kernel as K
+
+    N, H, W = 37, 50, 70
+    C = 4 if kind == "diag4" else 3
+    B = rng.uniform(0.1, 2.0, (N, H, W, C)).astype(dtype)
+    B[5, :30] = 0.0           # dark over the first tile
+    B[20, 25:] = 0.0          # dark over the last
+    act = tile_activity(B)
+    assert act.shape[1] > 1 and not act.all()
+    flat = K._as_kernel_input(B)
+    tile, _ = tile_layout(C, flat.shape[1])
+    w = rng.uniform(-0.5, 1.5, (N, 9 if kind == "matrix3" else C)).astype(np.float32)
+    if kind == "scalar":
+        Wt = np.stack([np.eye(C) * x for x in w[:, 0]])
+        run = lambda g, o: K._scalar_kernel(flat, np.ascontiguousarray(w[:, 0]), act, tile, g, o)  # noqa: E731,E501
+    elif kind == "rgb":
+        Wt = diag(w)
+        run = lambda g, o: K._rgb_kernel(flat, w, act, tile, g, o)  # noqa: E731
+    elif kind == "diag4":
+        Wt = diag(w)
+        wrep = np.ascontiguousarray(np.tile(w, (1, -(-(K._BLOCK + C) // C))))
+        run = lambda g, o: K._diag_kernel(flat, wrep, act, C, tile, g, o)  # noqa: E731
+    else:
+        Wt = w.reshape(N, 3, 3).astype(np.float64)
+        run = lambda g, o: K._matrix3_kernel(flat, w, act, tile, g, o)  # noqa: E731
+    grouped = np.full(flat.shape[1], np.nan, np.float32)
+    one = np.full(flat.shape[1], np.nan, np.float32)
+    run(K._GROUP, grouped)
+    run(N, one)
+    np.testing.assert_array_equal(grouped, one)
+    ref = reference(B, Wt)
+    assert rel_err(weighted_sum(B, Wt, activity=act), ref) < N * 2.0 ** -24
+    if not (kind == "rgb" and dtype == np.float16):   # RGB on half takes the diag4 kernel
+        np.testing.assert_array_equal(weighted_sum(B, Wt, activity=act).reshape(-1), grouped)
