@@ -13,7 +13,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-__all__ = ["half_bits_to_f32", "f32_to_half_bits", "to_f32"]
+__all__ = ["half_bits_to_f32", "f32_to_half_bits", "to_f32", "kernel_view"]
 
 
 @intrinsic
@@ -48,3 +48,19 @@ def _to_f32_impl(x):
     if x == types.uint16:
         return lambda x: half_bits_to_f32(x)
     return lambda x: np.float32(x)
+
+
+def kernel_view(X: np.ndarray) -> np.ndarray:
+    """``X`` as the compiled kernels take a basis: half as its ``uint16`` bits, and read-only.
+
+    numba compiles one specialisation per array type, and writability is part of the type. A
+    :class:`~rendspace_photo.space.RenderingSpace` holds its basis read-only while the chunks
+    of a lazy basis are fresh, writable arrays; handing every basis over as a read-only view
+    keeps to the one specialisation that ``rendspace warmup`` compiles (a writable chunk cost
+    the first ``fit`` of a file 10 s of compilation after the warm-up: ``rendspace bench``,
+    ``startup`` rows). A view: nothing is copied, and ``X`` itself is left as it is.
+    """
+    v = X.view(np.uint16) if X.dtype == np.float16 else X.view()
+    v.flags.writeable = False
+    return v
+

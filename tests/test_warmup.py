@@ -81,14 +81,20 @@ def _checkout_cache(cache: Path) -> dict:
 @pytest.mark.slow
 def test_after_warmup_the_commands_compile_nothing(tmp_path, cli):
     """After ``rendspace warmup`` the commands load cached code: no cache file is added or
-    rewritten (numba rewrites a function's index when it compiles a new specialisation)."""
-    env = _env()
-    cache = Path(_cache_dir_of(env))
+    rewritten (numba rewrites a function's index when it compiles a new specialisation).
+    The cache starts empty: a shared one already holds what earlier tests compiled."""
+    cache = tmp_path / "numba-cache"
+    env = _env(NUMBA_CACHE_DIR=str(cache))
     run = [sys.executable, "-c", "import sys; from rendspace_photo.cli import main; "
            "sys.exit(main(sys.argv[1:]))"]
     subprocess.run(run + ["warmup"], env=env, check=True, capture_output=True)
     rng = np.random.default_rng(5)
-    imgs = rng.uniform(0.01, 0.5, (3, 20, 24, 3)).astype(np.float32)
+    # as large as the demo room's basis, so that the fit runs its compiled passes (a smaller
+    # one is summed in numpy) on the chunks of a file, which are writable arrays
+    imgs = rng.uniform(0.01, 0.5, (3, 360, 480, 3)).astype(np.float32)
+    from rendspace_photo.inverse.normal import NUMPY_VALUES
+
+    assert imgs.size >= NUMPY_VALUES
     sp = RenderingSpace(imgs, ["key", "fill", "amb"],
                         lights=[LightInfo(), LightInfo(), LightInfo(kind="ambient")])
     save_space(sp, tmp_path / "half.exr")

@@ -289,6 +289,7 @@ def _rhs_sums(mode, images, T, wm, use_w, step, N, C) -> np.ndarray:
     """The kernels of :func:`rhs_pass` over the chunks, summed in order. An in-memory basis is
     read in place (the kernels take the chunk's offset in its rows: no copy); a lazy one's
     chunks as they are read."""
+    from ..halfbits import kernel_view
     from .kernels import rhs_band_kernel, rhs_cross_kernel
 
     if is_lazy(images):
@@ -300,7 +301,7 @@ def _rhs_sums(mode, images, T, wm, use_w, step, N, C) -> np.ndarray:
     for i, (off, X) in enumerate(chunks):
         p0 = i * step
         p1 = min(T.shape[0], p0 + step)
-        B = X.view(np.uint16) if X.dtype == np.float16 else X
+        B = kernel_view(X)
         if mode == "matrix":
             part = rhs_cross_kernel(B, off, T[p0:p1], wm[p0:p1], C, True, 16)  # (N, C, M)
         else:   # (N + 1, C): row N is this chunk's tᵀWt by band, summed in the same pass
@@ -364,6 +365,7 @@ def residual_pass(images, W, target, weights=None, *, engine: str = "auto"
             image[p0:p1] = fitted
             rr[p0:p1] = np.sum((T[p0:p1] - fitted) ** 2, axis=1)
         return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
+    from ..halfbits import kernel_view
     from .kernels import residual_diag_kernel, residual_kernel
 
     diag = M == C and not np.any(Wt * (1 - np.eye(C))[None])      # scalar and per-band fits
@@ -371,8 +373,7 @@ def residual_pass(images, W, target, weights=None, *, engine: str = "auto"
     step = rhs_chunk_pixels(N)     # the same chunks in memory and lazy (see the docstring)
     if D is None and not is_lazy(images):      # every chunk in one call, the same parts
         flat = np.ascontiguousarray(np.asarray(images).reshape(N, -1))
-        residual_kernel(flat.view(np.uint16) if flat.dtype == np.float16 else flat, 0, Wt, T,
-                        image, rr, C, 16, chunk_px=step)
+        residual_kernel(kernel_view(flat), 0, Wt, T, image, rr, C, 16, chunk_px=step)
         return image.reshape(H, Wd, M), rr.reshape(H, Wd), tnorm
     if is_lazy(images):
         chunks = ((0, np.ascontiguousarray(Xv)) for Xv in value_chunks(images, step * C))
@@ -382,7 +383,7 @@ def residual_pass(images, W, target, weights=None, *, engine: str = "auto"
     for i, (off, X) in enumerate(chunks):
         p0 = i * step
         p1 = min(T.shape[0], p0 + step)
-        B = X.view(np.uint16) if X.dtype == np.float16 else X
+        B = kernel_view(X)
         if D is not None:
             residual_diag_kernel(B, off, D, T[p0:p1].reshape(-1), image[p0:p1].reshape(-1),
                                  rr[p0:p1], C, 16)

@@ -23,6 +23,7 @@ import numpy as np
 from ..blocks import block_rows, block_share, is_lazy, row_blocks
 from ..budget import current_budget
 from ..errors import InputError
+from ..halfbits import kernel_view
 from ..halfbits import to_f32 as _to_f32
 from ..relight.kernel import tile_activity
 
@@ -120,8 +121,7 @@ def _reduce(level: np.ndarray) -> tuple[np.ndarray, float]:
     H, W, C = level.shape
     out = np.empty(((H + 1) // 2, (W + 1) // 2, C), np.float32)
     rowmax = np.zeros(out.shape[0], np.float32)
-    src = level.view(np.uint16) if level.dtype == np.float16 else level
-    _reduce_kernel(np.ascontiguousarray(src), out, rowmax)
+    _reduce_kernel(kernel_view(np.ascontiguousarray(level)), out, rowmax)
     return out, float(rowmax.max()) if rowmax.size else 0.0
 
 

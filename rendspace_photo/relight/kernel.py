@@ -36,6 +36,7 @@ import numba as nb
 import numpy as np
 
 from ..errors import ShapeError
+from ..halfbits import kernel_view
 from ..halfbits import to_f32 as _to_f32
 
 __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
@@ -420,7 +421,7 @@ def _as_kernel_input(images: np.ndarray) -> np.ndarray:
         raise ShapeError("basis must be float32 or float16", expected="float32|float16",
                          actual=str(images.dtype))
     flat = np.ascontiguousarray(images).reshape(images.shape[0], -1)
-    return flat.view(np.uint16) if flat.dtype == np.float16 else flat
+    return kernel_view(flat)
 
 
 def weighted_sum(
