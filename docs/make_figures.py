@@ -526,10 +526,14 @@ def ingest_figure(path: Path = IMAGES / INGEST_PICTURE) -> dict:
 
 # --- (b) bench figure -----------------------------------------------------------------------
 def _groups(rows):
-    """Relight rows grouped by (storage, case) in bench order, read-bound rows left out."""
+    """Relight rows with a throughput, grouped by (storage, case) in bench order, read-bound
+    rows left out."""
     groups: dict = {}
     for r in rows:
-        if r.get("bench") != "relight" or r["case"].startswith("read bound"):
+        if (r.get("bench") != "relight" or "read bound" in r["case"]
+                or r["method"] == r["case"] or not r.get("fraction_of_bound")
+                or r.get("gb_per_s") is None or r["fraction_of_bound"] == 1.0
+                and r["method"].startswith(("numba threaded sum", "numpy sum", "BLAS gemv"))):
             continue
         groups.setdefault((r["storage"], r["case"]), []).append(r)
     return groups
@@ -546,12 +550,12 @@ def bench_figure(result: dict, path: Path) -> None:
     rows = result["rows"]
     groups = _groups(rows)
     methods = list(dict.fromkeys(r["method"] for g in groups.values() for r in g))
-    cmap = plt.get_cmap("tab10")
-    colour = {m: cmap(i % 10) for i, m in enumerate(methods)}
+    cmap = plt.get_cmap("tab20")
+    colour = {m: cmap(i % 20) for i, m in enumerate(methods)}
     storage_colour = {"float32": "black", "half": "tab:red"}
 
     width = 0.8
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(13, 9), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(15, 10), sharex=True)
     xticks, xlabels = [], []
     x0 = 0.0
     bound_labelled = set()
@@ -592,7 +596,7 @@ def bench_figure(result: dict, path: Path) -> None:
 
     n = cfg["lights"]
     ax2.axhline(n * 2.0 ** -24, color="grey", linestyle=":", linewidth=1.2,
-                label=f"N·2⁻²⁴ (N = {n})")
+                label=f"N·2⁻²⁴ (N = {n}; the many-light rows' N is in their name)")
     ax2.axhline(2.0 ** -11, color="tab:red", linestyle=":", linewidth=1.2,
                 label="2⁻¹¹ (half rounding)")
     ax2.plot([], [], marker="v", color="tab:red", linestyle="none",
@@ -602,7 +606,7 @@ def bench_figure(result: dict, path: Path) -> None:
     ax2.grid(axis="y", which="both", alpha=0.3)
     ax2.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax2.set_xticks(xticks)
-    ax2.set_xticklabels(xlabels, fontsize=8)
+    ax2.set_xticklabels(xlabels, fontsize=8, rotation=35, ha="right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

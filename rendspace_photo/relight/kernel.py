@@ -11,7 +11,7 @@ registers, into three band accumulators in L1 cache. These kernels sweep a tile 
 8 lights, the block's sum so far reloaded from the output between groups (in cache: a tile is
 24 KiB of output): however many lights there are, no more than 8 streams are read at once, few
 enough for the hardware prefetchers to follow, and the sums are the same, bit for bit, as in one
-sweep of every light (measured: 1.3–3× the throughput of one sweep from 16 to 145 lights;
+sweep of every light (measured: 1.1–3× the throughput of one sweep from 16 to 145 lights;
 ``rendspace bench``, ``many lights`` rows). Other matrix weights (M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
 contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
