@@ -26,13 +26,21 @@ DEAD_TOLERANCE = 1e-7
 DUPLICATE_COSINE = 0.999
 
 
-def basis_stats(space) -> dict:
+def basis_stats(space, *, gram: bool = False) -> dict:
     """:func:`rendspace_photo.blocks.light_stats` of a space, computed once and kept in
-    ``space.derived['stats']`` (the basis is read-only)."""
+    ``space.derived['stats']`` (the basis is read-only); with ``gram``, the lights' Gram
+    matrix from the same pass when the statistics are not yet known."""
     st = space.derived.get("stats")
     if st is None:
-        st = space.derived["stats"] = light_stats(space.basis)
+        st = space.derived["stats"] = light_stats(space.basis, gram=gram)
     return st
+
+
+def _gram_needed(space) -> bool:
+    """Whether :func:`space_report` will have to sum the Gram from the pixels: no verified one
+    is cached and the file stores none (a stored one is checked against the statistics)."""
+    return not space.derived.get("gram", {}).get("scalar") and \
+        space.derived.get("gram_stored") is None
 
 
 def _scalar_gram(space, st) -> np.ndarray:
@@ -45,6 +53,8 @@ def _scalar_gram(space, st) -> np.ndarray:
     if F is not None and gram_matches(F, st["energy"]):
         C = space.n_bands
         return np.sum([F[c::C, c::C] for c in range(C)], axis=0)
+    if "gram" in st:                                      # summed in the statistics' pass
+        return np.array(st["gram"])
     return gram_matrix(space.basis)
 
 
@@ -81,7 +91,8 @@ def space_report(space, *, dead_tolerance: float = DEAD_TOLERANCE,
     runs the statistics and Gram passes on Dask: sums equal to float64 rounding, maxima exactly.
     """
     N = space.n_lights
-    st = basis_stats(space)            # one streamed pass: maxima, means, energies
+    st = basis_stats(space, gram=_gram_needed(space))   # one streamed pass: maxima, means,
+    # energies, and the Gram when the space has none
     G = _scalar_gram(space, st)
     maxabs = st["max"]
     means = st["sum"] / st["pixels"]

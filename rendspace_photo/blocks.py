@@ -182,14 +182,24 @@ def value_chunks(basis, n_values: int, *, rows: int | None = None) -> Iterator[n
         yield pending[0] if len(pending) == 1 else np.concatenate(pending, axis=1)
 
 
-def light_stats(basis, *, rows: int | None = None) -> dict:
+def light_stats(basis, *, rows: int | None = None, gram: bool = False) -> dict:
     """Per light: the largest |value|, the sum and the sum of squares per band, in one pass.
+
+    Parameters
+    ----------
+    basis : (N, H, W, C) array_like, or a lazy basis
+    rows : int, optional
+        Rows per block read of a lazy basis (the sums do not depend on it).
+    gram : bool, optional
+        Also the lights' Gram matrix, in the same pass (``rendspace info`` of a space that
+        stores none: one read of the file instead of two).
 
     Returns
     -------
     dict
         ``max`` (N,) float64, ``sum`` (N, C) float64, ``energy`` (N, C) float64
-        (``Σ_p B_n[p, c]²``, the diagonal of the cross-band Gram), ``pixels`` (int).
+        (``Σ_p B_n[p, c]²``, the diagonal of the cross-band Gram), ``pixels`` (int), and with
+        ``gram`` ``gram`` (N, N) float64 (``G_ij = Σ_{p,c} B_i B_j``, paper §7).
         Accumulated over chunks of about :data:`STATS_CHUNK` values (all lights), so the same
         in memory and lazy; on a Dask scheduler (:mod:`rendspace_photo.cluster`) per row block,
         the blocks' sums added in a tree (equal to float64 rounding; the maxima exactly).
@@ -197,23 +207,39 @@ def light_stats(basis, *, rows: int | None = None) -> dict:
     from .cluster import current_scheduler
 
     if current_scheduler() is not None:   # Dask: per row block, combined in a tree
+        from functools import partial
+
         from .cluster import task_rows, tree_reduce
 
-        return tree_reduce(basis, task_rows(basis), light_stats, combine=_add_stats)
+        return tree_reduce(basis, task_rows(basis), partial(light_stats, gram=gram),
+                           combine=_add_stats)
+    from .gram import one_blas_thread
+
     N, H, W, C = basis.shape
     chunk = C * max(256, STATS_CHUNK // (N * C))   # whole pixels; depends on the shape only
     mx = np.zeros(N)
     s = np.zeros((N, C))
     e = np.zeros((N, C))
-    for X in value_chunks(basis, chunk, rows=rows):
-        x = X.astype(np.float64).reshape(N, -1, C)
-        mx = np.maximum(mx, np.abs(x).max(axis=(1, 2), initial=0.0))
-        s += x.sum(axis=1)
-        e += np.einsum("npc,npc->nc", x, x)
-    return {"max": mx, "sum": s, "energy": e, "pixels": H * W}
+    G = np.zeros((N, N)) if gram else None
+    with one_blas_thread():     # tall, skinny products (gram.one_blas_thread)
+        for X in value_chunks(basis, chunk, rows=rows):
+            x64 = X.astype(np.float64)
+            x = x64.reshape(N, -1, C)
+            mx = np.maximum(mx, np.abs(x).max(axis=(1, 2), initial=0.0))
+            s += x.sum(axis=1)
+            e += np.einsum("npc,npc->nc", x, x)
+            if G is not None:
+                G += x64 @ x64.T
+    out = {"max": mx, "sum": s, "energy": e, "pixels": H * W}
+    if G is not None:
+        out["gram"] = G
+    return out
 
 
 def _add_stats(a: dict, b: dict) -> dict:
     """The :func:`light_stats` of two row ranges together."""
-    return {"max": np.maximum(a["max"], b["max"]), "sum": a["sum"] + b["sum"],
-            "energy": a["energy"] + b["energy"], "pixels": a["pixels"] + b["pixels"]}
+    out = {"max": np.maximum(a["max"], b["max"]), "sum": a["sum"] + b["sum"],
+           "energy": a["energy"] + b["energy"], "pixels": a["pixels"] + b["pixels"]}
+    if "gram" in a:
+        out["gram"] = a["gram"] + b["gram"]
+    return out

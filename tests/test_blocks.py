@@ -42,6 +42,54 @@ def test_value_chunks_do_not_depend_on_the_blocks(spaces, rows):
     np.testing.assert_allclose(sa["energy"], (flat ** 2).sum(axis=1), rtol=1e-12)
 
 
+@pytest.mark.parametrize("rows", [1, 16])
+def test_light_stats_sum_the_gram_in_the_same_pass(spaces, rows):
+    """``gram=True``: the lights' Gram from the statistics' chunks, the same in memory and
+    lazily, equal to :func:`gram_matrix` to float64 rounding; the statistics unchanged."""
+    from rendspace_photo.gram import gram_matrix
+
+    mem, lazy = spaces
+    sa, sb = light_stats(mem.basis, gram=True), light_stats(lazy.basis, rows=rows, gram=True)
+    np.testing.assert_array_equal(sa["gram"], sb["gram"])
+    np.testing.assert_allclose(sa["gram"], gram_matrix(mem.basis), rtol=1e-12)
+    plain = light_stats(mem.basis)
+    assert "gram" not in plain
+    for k in ("max", "sum", "energy"):
+        np.testing.assert_array_equal(sa[k], plain[k])
+
+
+def test_info_of_a_space_without_a_gram_reads_it_once(tmp_path, monkeypatch):
+    """``space_report`` of a file that stores no Gram: the statistics and the Gram in one
+    streamed pass (before: two reads of every row), the same report as in memory."""
+    from rendspace_photo.analysis import space_report
+    from rendspace_photo.io import lazy as lazy_mod
+    from rendspace_photo.io.store import header
+    from rendspace_photo.io.writer import SpaceWriter
+
+    rng = np.random.default_rng(8)
+    B = rng.random((4, 40, 30, 3)).astype(np.float16)
+    p = tmp_path / "nogram.exr"
+    meta = header(RenderingSpace(np.zeros((4, 1, 1, 3), np.float32), list("abcd")), "half")
+    with SpaceWriter(p, meta=meta, shape=B.shape, gram=False) as w:
+        w.write(B)
+    reads = []
+    real = lazy_mod.LazyBasis.read_rows
+
+    def counted(self, y0, y1, *a, **k):
+        reads.append(y1 - y0)
+        return real(self, y0, y1, *a, **k)
+
+
+    sp = load_space(p)
+    assert sp.derived.get("gram_stored") is None
+    monkeypatch.setattr(lazy_mod.LazyBasis, "read_rows", counted)
+    rep = space_report(sp)
+    assert sum(reads) == 40                        # every row once
+    ref = space_report(RenderingSpace(B, list("abcd")))
+    assert rep["rank"] == ref["rank"] == 4
+    np.testing.assert_allclose(rep["condition"], ref["condition"], rtol=1e-9)
+
+
 def test_block_rows_align_to_kernel_tiles(spaces):
     _, lazy = spaces
     tile, _ = tile_layout(3, 1)
