@@ -63,4 +63,3 @@ def kernel_view(X: np.ndarray) -> np.ndarray:
     v = X.view(np.uint16) if X.dtype == np.float16 else X.view()
     v.flags.writeable = False
     return v
-
