@@ -526,14 +526,13 @@ def ingest_figure(path: Path = IMAGES / INGEST_PICTURE) -> dict:
 
 # --- (b) bench figure -----------------------------------------------------------------------
 def _groups(rows):
-    """Relight rows with a throughput, grouped by (storage, case) in bench order, read-bound
-    rows left out."""
+    """Relight rows of a method (a throughput and an error), grouped by (storage, case) in
+    bench order; the read bounds (no error) and the first-relight timings (no throughput)
+    are left out."""
     groups: dict = {}
     for r in rows:
-        if (r.get("bench") != "relight" or "read bound" in r["case"]
-                or r["method"] == r["case"] or not r.get("fraction_of_bound")
-                or r.get("gb_per_s") is None or r["fraction_of_bound"] == 1.0
-                and r["method"].startswith(("numba threaded sum", "numpy sum", "BLAS gemv"))):
+        if r.get("bench") != "relight" or r.get("gb_per_s") is None \
+                or r.get("max_rel_error") is None:
             continue
         groups.setdefault((r["storage"], r["case"]), []).append(r)
     return groups

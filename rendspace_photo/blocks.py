@@ -213,7 +213,7 @@ def light_stats(basis, *, rows: int | None = None, gram: bool = False) -> dict:
 
         return tree_reduce(basis, task_rows(basis), partial(light_stats, gram=gram),
                            combine=_add_stats)
-    from .gram import one_blas_thread
+    from contextlib import nullcontext
 
     N, H, W, C = basis.shape
     chunk = C * max(256, STATS_CHUNK // (N * C))   # whole pixels; depends on the shape only
@@ -221,7 +221,9 @@ def light_stats(basis, *, rows: int | None = None, gram: bool = False) -> dict:
     s = np.zeros((N, C))
     e = np.zeros((N, C))
     G = np.zeros((N, N)) if gram else None
-    with one_blas_thread():     # tall, skinny products (gram.one_blas_thread)
+    if gram:
+        from .gram import one_blas_thread   # tall, skinny products (its docstring)
+    with one_blas_thread() if gram else nullcontext():
         for X in value_chunks(basis, chunk, rows=rows):
             x64 = X.astype(np.float64)
             x = x64.reshape(N, -1, C)
