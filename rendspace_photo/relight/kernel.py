@@ -461,12 +461,14 @@ def weighted_sum(
     tile, n_tiles = tile_layout(C, B.shape[1])
     live = np.asarray(Wt.reshape(N, -1).any(axis=1))   # (N,) bool (the stubs allow a scalar)
     if activity is None:
-        active = np.repeat(live[:, None], n_tiles, axis=1)
+        every = bool(live.all())          # every light everywhere: the map is built only if used
+        active = None
     else:
         if activity.shape != (N, n_tiles):
             raise ShapeError("activity map does not match the basis", expected=(N, n_tiles),
                              actual=activity.shape)
         active = np.asarray(activity, dtype=np.bool_) & live[:, None]   # a new array
+        every = bool(active.all())
     if out is None:
         out = np.empty((H, Wd, M), np.float32)
     elif out.shape != (H, Wd, M) or out.dtype != np.float32 or not out.flags.c_contiguous:
@@ -480,16 +482,18 @@ def weighted_sum(
         # off-diagonal all zero ⇔ the whole matrix has as many non-zeros as its diagonal
         diagonal = np.count_nonzero(W32) == np.count_nonzero(d)
         d = np.ascontiguousarray(d)
-    if diagonal and (d == d[:, :1]).all():
-        ws = np.ascontiguousarray(d[:, 0])
-        if B.dtype == np.float32 and active.all():
-            # every light everywhere on float32: BLAS sgemv is the same read of the basis, and
-            # it starts no thread pool for a small image (`rendspace bench`, scalar rows)
-            with np.errstate(over="ignore", invalid="ignore"):   # as the numba kernels: an
-                np.dot(ws, B, out=flat_out)                      # overflow is the caller's check
-        else:
-            # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
-            _scalar_kernel(B, ws, active, tile, _GROUP, flat_out)
+    scalar = diagonal and bool((d == d[:, :1]).all())
+    if scalar and B.dtype == np.float32 and every:
+        # every light everywhere on float32: BLAS sgemv is the same read of the basis, and it
+        # starts no thread pool for a small image (`rendspace bench`, scalar rows)
+        with np.errstate(over="ignore", invalid="ignore"):   # as the numba kernels: an
+            np.dot(np.ascontiguousarray(d[:, 0]), B, out=flat_out)   # overflow is the caller's
+        return out
+    if active is None:
+        active = np.repeat(live[:, None], n_tiles, axis=1)
+    if scalar:
+        # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
+        _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, _GROUP, flat_out)
     elif diagonal and C == 3 and B.dtype == np.float32:
         # RGB triples on float32: weights read per pixel group, faster here than the replicated
         # row; on half the conversion dominates and the replicated row measured faster
