@@ -15,7 +15,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from ..blocks import (block_rows, is_lazy, read_overhead, row_blocks, row_bytes,
+from ..blocks import (block_rows, is_lazy, read_overhead, read_threads, row_blocks, row_bytes,
                       value_chunks)
 from ..budget import require
 from ..cluster import current_scheduler
@@ -120,6 +120,7 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
     import os
     import tempfile
 
+    W = np.asarray(W, dtype=np.float32)   # float32 products: 4 bytes a value on the spool
     T, N = W.shape
     L = int(np.prod(shape))
     frame = 4 * L
@@ -127,11 +128,12 @@ def _spooled(basis, W, avail: int, shape) -> Iterator[np.ndarray]:
     over = read_overhead(basis)
     share = max(1, (avail - frame - over) // 2)
     rows, _ = block_rows(basis, over + share)
+    threads = read_threads(basis, over + share)   # the decoders block_rows sized the rows for
     cv = int(max(_MIN_CHUNK, min(_CHUNK_VALUES, share // (4 * (T + N)))))
     with tempfile.TemporaryFile(prefix="rendspace-frames-") as spool:
         fd = spool.fileno()
         j0 = 0
-        for _, _, blk in row_blocks(basis, rows):
+        for _, _, blk in row_blocks(basis, rows, threads=threads):
             flat = blk.reshape(N, -1)
             for c0 in range(0, flat.shape[1], cv):
                 with np.errstate(over="ignore", invalid="ignore"):   # refused when written

@@ -20,7 +20,7 @@ import threading
 import numba as nb
 import numpy as np
 
-from ..blocks import block_rows, block_share, is_lazy, row_blocks
+from ..blocks import block_rows, block_share, is_lazy, read_threads, row_blocks
 from ..budget import current_budget
 from ..errors import InputError
 from ..halfbits import kernel_view
@@ -195,11 +195,13 @@ class Pyramid:
         """
         N, H, W, C = basis.shape
         K = len(self.shapes)
-        rows, _ = block_rows(basis, block_share(basis, current_budget(), 0.25))
+        share = block_share(basis, current_budget(), 0.25)
+        rows, _ = block_rows(basis, share)
         rows = max(2, rows - rows % 2)
+        threads = read_threads(basis, share)      # the decoders block_rows sized the rows for
         carry = [[None] * N for _ in range(K)]    # carry[k][n]: a held row of level k, float32
         pos = np.zeros((K, N), np.int64)          # rows written per level and light
-        for y0, y1, block in row_blocks(basis, rows):
+        for y0, y1, block in row_blocks(basis, rows, threads=threads):
             last = y1 == H
             for n in range(N):
                 cur = block[n]

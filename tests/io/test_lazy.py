@@ -317,3 +317,20 @@ def test_a_read_costs_no_more_than_its_accounted_overhead(tmp_path, threads):
     assert peak <= overhead + block + 2 * MiB  # … and bound what a read takes
     if threads > 1:                            # (and the decoders did run side by side)
         assert peak > overhead // threads + block
+
+
+def test_spooled_frames_take_any_float_weights(big):
+    """The spool writes float32 products whatever the weights' dtype (a float64 ``Ω`` once wrote
+    8-byte values at 4-byte offsets: garbage frames)."""
+    from rendspace_photo.daylight.frames import _spooled
+
+    path, mem = big
+    omega = np.random.default_rng(3).uniform(0, 1, (3, N))            # float64
+    ref = list(day_frames(mem, omega))
+    lazy = load_space(path)
+    with memory_limit(20 * MiB):
+        got = [f.copy() for f in _spooled(lazy.basis, omega, 20 * MiB, mem.images.shape[1:])]
+    assert len(got) == 3
+    for a, b in zip(got, ref):
+        assert np.isfinite(a).all()
+        assert float(np.abs(a - b).max() / np.abs(b).max()) <= N * 2.0 ** -24
