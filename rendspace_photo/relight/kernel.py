@@ -485,9 +485,10 @@ def weighted_sum(
     scalar = diagonal and bool((d == d[:, :1]).all())
     if scalar and B.dtype == np.float32 and every:
         # every light everywhere on float32: BLAS sgemv is the same read of the basis, and it
-        # starts no thread pool for a small image (`rendspace bench`, scalar rows)
-        with np.errstate(over="ignore", invalid="ignore"):   # as the numba kernels: an
-            np.dot(np.ascontiguousarray(d[:, 0]), B, out=flat_out)   # overflow is the caller's
+        # starts no thread pool for a small image (`rendspace bench`, scalar rows); as in the
+        # numba kernels, an overflow is the caller's check
+        with np.errstate(over="ignore", invalid="ignore"):
+            np.dot(np.ascontiguousarray(d[:, 0]), B, out=flat_out)
         return out
     if active is None:
         active = np.repeat(live[:, None], n_tiles, axis=1)
