@@ -797,3 +797,25 @@ def test_progress_line_is_per_run_and_ends_before_other_messages():
     assert not a.open and a.stream.getvalue().endswith("\n")
     a.end()
     assert a.stream.getvalue().count("\n") == 2                     # no empty line added
+
+
+@pytest.mark.parametrize("json_out, tty, shown", [(False, False, True), (False, True, True),
+                                                   (True, True, True), (True, False, False)])
+def test_long_commands_say_what_they_do_unless_json_on_a_pipe(json_out, tty, shown):
+    """bench/demo/warmup messages: always in text mode; with --json only on a terminal (a
+    45-minute `bench --json` used to run in silence), never into a pipe's or a log's stderr."""
+    import argparse
+    import io
+
+    from rendspace_photo.cli.common import message_lines
+
+    class Stream(io.StringIO):
+        def isatty(self):
+            return tty
+
+    stream = Stream()
+    say = message_lines(argparse.Namespace(json=json_out), stream)
+    assert (say is not None) == shown
+    if say is not None:
+        say("  relight: read bound …")
+        assert stream.getvalue() == "  relight: read bound …\n"

@@ -1,9 +1,7 @@
 """The ``bench`` command: run time against error."""
 from __future__ import annotations
 
-import sys
-
-from .common import emit
+from .common import emit, message_lines
 
 __all__ = ["add_parser", "run"]
 
@@ -13,7 +11,7 @@ def run(args) -> int:
 
     result = run_bench(quick=args.quick, lights=args.lights, megapixels=args.megapixels,
                        repeats=args.repeats,
-                       progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+                       progress=message_lines(args))
     emit(args, result, format_bench(result))
     return 0
 

@@ -14,7 +14,7 @@ from ..errors import InputError
 
 __all__ = ["UsageError", "Parser", "one_line", "finite_json", "emit", "json_default",
            "parse_sets", "parse_vector", "parse_cloudiness", "ProgressLine",
-           "option_namer", "error_line", "add_scheduler"]
+           "option_namer", "error_line", "add_scheduler", "message_lines"]
 
 
 class UsageError(InputError):
@@ -162,6 +162,20 @@ def parse_cloudiness(text, *, allow_fit=False):
         value = text     # refused by the library's check, with its reason
     return check_cloudiness(value)
 
+
+
+def message_lines(args, stream=None):
+    """A ``progress(message)`` callback printing each message on ``stream`` (default stderr),
+    or None.
+
+    Long commands (bench, demo, warmup) say what they are doing. With ``--json`` they do so only
+    on a terminal: stdout then holds the JSON, and a pipe or a log gets no lines besides an
+    error's; without ``--json`` the lines are part of the text output.
+    """
+    out = sys.stderr if stream is None else stream
+    if getattr(args, "json", False) and not out.isatty():
+        return None
+    return lambda m: print(m, file=out, flush=True)
 
 
 class ProgressLine:

@@ -1,9 +1,7 @@
 """The ``demo`` command: the main job on the synthetic room."""
 from __future__ import annotations
 
-import sys
-
-from .common import emit
+from .common import emit, message_lines
 
 __all__ = ["add_parser", "run"]
 
@@ -12,7 +10,7 @@ def run(args) -> int:
     from ..demo import run_demo
 
     result = run_demo(args.output, force=args.force, width=args.width, height=args.height,
-                      progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+                      progress=message_lines(args))
     text = "\n".join([f"demo written to {result['directory']}:"]
                      + [f"  {k:<14} {v}" for k, v in result["files"].items()]
                      + [f"  relit 'as shot' vs a single-pass render of all lights on: max error "

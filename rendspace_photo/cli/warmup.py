@@ -1,9 +1,7 @@
 """The ``warmup`` command: compile the kernels once (set-up)."""
 from __future__ import annotations
 
-import sys
-
-from .common import emit
+from .common import emit, message_lines
 
 __all__ = ["add_parser", "run"]
 
@@ -13,7 +11,7 @@ def run(args) -> int:
 
     groups = [g.strip() for g in args.only.split(",")] if args.only else GROUPS
     result = warmup(groups,
-                    progress=None if args.json else (lambda m: print(m, file=sys.stderr)))
+                    progress=message_lines(args))
     text = (f"compiled kernels in {result['total_seconds']:.1f} s, cached in "
             f"{result['cache_dir'] or 'numba default (beside the sources)'}: "
             + ", ".join(f"{k} {v:.1f} s" for k, v in result["seconds"].items()))
