@@ -371,10 +371,11 @@ def compressed_mix_rows(case: str, space, targets, looks, *, repeats: int) -> li
             t_move = best_time(move, 4 * repeats)
             t_mix = best_time(lambda: sess.mix(look0, level=lv, weights=W0), 4 * repeats)
             t_basis = best_time(lambda: sess.basis(lv), repeats)
+            basis_mb = len(sess.basis(lv)[0]) / 2 ** 20   # what the WebGL path uploads
             cb = sp.compressed
             row = {"bench": "mix", "case": f"{case} compressed", "method": f"mixer, {label}",
                    "storage": "half" if cb is None else cb.storage, "seconds": t_move,
-                   "mix_s": t_mix, "pyramid_s": t_pyr, "basis_s": t_basis,
+                   "mix_s": t_mix, "pyramid_s": t_pyr, "basis_s": t_basis, "basis_mb": basis_mb,
                    "pyramid_mb": sess.pyramid.nbytes / 2 ** 20, "level": lv,
                    "level_shape": list(sess.pyramid.shapes[lv]),
                    "rank": sp.n_lights if cb is None else int(cb.kmax),
@@ -390,7 +391,8 @@ def compressed_mix_rows(case: str, space, targets, looks, *, repeats: int) -> li
             row["note"] = (f"{case}, {label}: slider move {t_move * 1e3:.2f} ms at level {lv} "
                            f"({w}×{h}; mix {t_mix * 1e3:.2f} ms), pyramid {t_pyr * 1e3:.0f} ms "
                            f"({row['pyramid_mb']:.1f} MiB), WebGL basis {t_basis * 1e3:.1f} "
-                           f"ms, error {max(errs):.2e} ({refused}/{len(looks)} refused)")
+                           f"ms ({basis_mb:.2f} MiB), error {max(errs):.2e} "
+                           f"({refused}/{len(looks)} refused)")
             rows.append(row)
     finally:
         shutil.rmtree(d, ignore_errors=True)

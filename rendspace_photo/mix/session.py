@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budget import require
 from ..errors import InputError, OutputExistsError, WeightError
 from ..relight.look import Look, parse_look
 from .encode import encode_rgba
@@ -222,6 +223,8 @@ class MixSession:
             "look": self.initial, "look_from_file": self.look_given,
             "displays": list(DISPLAYS), "folder": str(self.folder),
             "thumbnail": self.thumb_shape(),
+            "compressed": (None if self.compressed is None
+                           else {"max_rank": int(self.compressed.kmax)}),
         }
 
     def thumb_shape(self) -> dict:
@@ -305,15 +308,73 @@ class MixSession:
         return payload, info
 
     def basis(self, level: int, region=None) -> tuple[bytes, dict]:
-        """Half-float bytes ``(N, h, w, 3)`` of a level region, for the WebGL path."""
+        """The WebGL path's basis of a level region: half-float bytes ``(N, h, w, 3)``, or for a
+        compressed space its factors (:meth:`factors`)."""
         level, x, y, w, h = self.pyramid.check_region(level, region)
+        if isinstance(self.pyramid, CompressedPyramid):
+            return self.factors(level, [x, y, w, h])
         with self._lock:
-            if isinstance(self.pyramid, CompressedPyramid):   # the reconstruction, N layers
-                block = self.pyramid.light_images(level, [x, y, w, h])
-            else:
-                block, _ = self.pyramid.region(level, [x, y, w, h])
+            block, _ = self.pyramid.region(level, [x, y, w, h])
         data = block if block.dtype == np.float16 else block.astype(np.float16)
         return np.ascontiguousarray(data).tobytes(), {"level": level, "region": [x, y, w, h]}
+
+    def factors(self, level: int, region) -> tuple[bytes, dict]:
+        """A compressed space's level region as the WebGL path draws it: the components and the
+        factors ``V_t`` of the tiles it meets, not the ``N`` light images.
+
+        A level row holds pieces of one tile, or of several where the reduction has merged
+        tiles' rows (:mod:`.compressed`). The pieces are packed into ``slots``: each slot holds
+        at most one piece per row (interval colouring, first slot free), so the stack is
+        ``slots × k`` layers (``k`` the region's largest rank), layer ``s·k + j`` holding
+        component ``j`` of the slot's pieces and zeros elsewhere. The page projects the light
+        weights per tile, ``W'_t = V_tᵀ W``, and sums ``W'_{t(s, row), j} · layer(s·k + j)``
+        over the slots and components.
+
+        Returns
+        -------
+        bytes
+            The stack ``(slots·k, h, w, 3)`` as the pieces are held (float16 at levels ≥ 1 and
+            for a half file, else float32: never rounded here), zero-padded to a multiple of 4
+            bytes, then ``V`` ``(tiles, N, k)`` float32 (zero beyond a tile's rank), C-ordered.
+        dict
+            ``level``, ``region``, ``compressed: True``, ``dtype`` (the stack's), ``k``,
+            ``slots``, ``tiles`` (how many) and ``pieces``: ``[tile (0 … tiles − 1), slot,
+            first row, rows]`` each.
+        """
+        pyr = self.pyramid
+        if not isinstance(pyr, CompressedPyramid):
+            raise InputError("this space is not compressed: it has no factors")
+        level, x, y, w, h = pyr.check_region(level, region)
+        with self._lock:
+            parts = pyr.region(level, [x, y, w, h])
+        ts = sorted({t for t, _, _, _ in parts})
+        local = {t: i for i, t in enumerate(ts)}
+        k = max((U.shape[0] for _, _, U, _ in parts), default=0)
+        ends: list[int] = []                      # per slot: the end row of its last piece
+        pieces: list[tuple[int, int, int, int, np.ndarray]] = []
+        for t, r0, U, _ in sorted(parts, key=lambda p: (p[1], p[0])):
+            slot = next((s for s, e in enumerate(ends) if e <= r0), len(ends))
+            if slot == len(ends):
+                ends.append(0)
+            ends[slot] = r0 + U.shape[1]
+            pieces.append((local[t], slot, int(r0), int(U.shape[1]), U))
+        slots = len(ends)
+        N, C = self.space.n_lights, 3
+        require(f"the WebGL factors of level {level} ({slots * k} layers of {w}×{h} px)",
+                4 * (slots * k * h * w * C + len(ts) * N * k), 0, held_name="them")
+        half = all(U.dtype == np.float16 for *_, U in pieces)
+        stack = np.zeros((slots * k, h, w, C), np.float16 if half else np.float32)
+        for _, slot, r0, rows, U in pieces:
+            stack[slot * k:slot * k + U.shape[0], r0:r0 + rows] = U
+        V = np.zeros((len(ts), N, k), np.float32)
+        for t, i in local.items():
+            Vt = self.compressed.V[t]
+            V[i, :, :Vt.shape[1]] = Vt
+        info = {"level": level, "region": [x, y, w, h], "compressed": True,
+                "dtype": "float16" if half else "float32", "k": k, "slots": slots,
+                "tiles": len(ts),
+                "pieces": [[i, slot, r0, rows] for i, slot, r0, rows, _ in pieces]}
+        return stack.tobytes() + bytes(-stack.nbytes % 4) + V.tobytes(), info
 
     # --- daylight ------------------------------------------------------------------------------
     def daylight(self, obj) -> dict:

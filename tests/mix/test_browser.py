@@ -368,6 +368,9 @@ def test_a_compressed_space_on_each_path(serve, page, compressed_room, path):
     w = {"key": 1.5, "fill": 0.6, "rim": 1.0, "lamp": 1.0, "ambient": 1.0}
     page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: -1})", w)
     assert_page_equals(page, compressed_room, w)
+    if path == "gpu":       # the GPU holds the 3 components (one slot at level 0), not 5 lights
+        st = page.evaluate("window.rendspaceMixer.state()")
+        assert st["gpuFactors"] and st["gpuLayers"] == 3
     page.evaluate("window.rendspaceMixer.view({zoom: 0.3})")
     level, _ = assert_page_equals(page, compressed_room, w)
     assert level == 1
@@ -377,3 +380,58 @@ def test_a_compressed_space_on_each_path(serve, page, compressed_room, path):
     assert "cannot represent" in err and "cannot represent" in page.inner_text("#message")
     page.evaluate("w => window.rendspaceMixer.set({weights: w})", w)
     assert_page_equals(page, compressed_room, w)
+
+
+@pytest.fixture(scope="module")
+def compressed_wide(tmp_path_factory):
+    """8 lights of rank 3 (+ noise) over 97 × 4200 px, compressed in 32-row tiles: from level 6
+    on, a level row holds pieces of several tiles (the GPU's factors need several slots)."""
+    from rendspace_photo import RenderingSpace, save_space
+    from rendspace_photo.io.compressor import compress_space
+
+    rng = np.random.default_rng(0)
+    B = np.tensordot(rng.random((8, 3)), rng.random((3, 97, 4200, 3)), 1)
+    B += 1e-3 * rng.standard_normal(B.shape)
+    d = tmp_path_factory.mktemp("cwide")
+    save_space(RenderingSpace(B.astype(np.float32), [f"l{i}" for i in range(8)]), d / "full.exr",
+               storage="float")
+    compress_space(load_space(d / "full.exr"), d / "small.exr", error=0.01, tile_min_pixels=1)
+    return d / "small.exr"
+
+
+def test_compressed_factors_on_the_gpu_where_tiles_merge(serve, page, compressed_wide):
+    """The WebGL path on a compressed space's factors at levels 0, 3 and 6: the pixels equal the
+    reduced relight of the compressed space, and at level 6 the rows of several tiles are summed
+    from several slots of components."""
+    s = serve(compressed_wide)
+    open_mixer(page, s.url, "?path=gpu")
+    assert page.evaluate("window.rendspaceMixer.state().path") == "gpu"
+    w = {f"l{i}": 0.2 + 0.1 * i for i in range(8)}
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: -2})", w)
+    layers = {}
+    for zoom, want in ((1.0, 0), (0.125, 3), (1 / 64, 6)):
+        page.evaluate(f"window.rendspaceMixer.view({{zoom: {zoom}, cx: 2100, cy: 48}})")
+        level, _ = assert_page_equals(page, compressed_wide, w)
+        st = page.evaluate("window.rendspaceMixer.state()")
+        assert level == want and st["gpuFactors"]
+        layers[level] = st["gpuLayers"]
+    k = load_space(compressed_wide).compressed.kmax
+    assert layers[0] <= k < layers[6]                       # more than one slot where tiles merge
+    assert s.logs == []
+
+
+def test_a_view_beyond_the_gpus_layers_falls_back_to_the_server(serve, page, compressed_wide):
+    """Where a level's factors need more texture layers than the GPU has (capped low here), the
+    page says so and the server draws the view, exactly; nothing is refused."""
+    s = serve(compressed_wide)
+    k = load_space(compressed_wide).compressed.kmax
+    open_mixer(page, s.url, f"?path=gpu&gpu-layers={k}")
+    assert page.evaluate("window.rendspaceMixer.state().path") == "gpu"   # one slot at level 0
+    w = {f"l{i}": 0.3 for i in range(8)}
+    page.evaluate("w => window.rendspaceMixer.set({weights: w, exposure: -2})", w)
+    page.evaluate("window.rendspaceMixer.view({zoom: 1 / 64, cx: 2100, cy: 48})")   # level 6
+    level, _ = assert_page_equals(page, compressed_wide, w)
+    st = page.evaluate("window.rendspaceMixer.state()")
+    assert level == 6 and st["path"] == "server"
+    assert "layers exceed" in st["message"] and "server draws" in st["message"]
+    assert s.logs == []

@@ -116,9 +116,12 @@ def test_thumbnails_means_and_webgl_basis_are_the_reconstructions(wide, tmp_path
                        atol=1e-4)
     lv = next(i for i, (h, w) in enumerate(rec.shapes) if h * w <= 1 << 18)
     assert np.allclose(s.means, rec.light_means(lv), rtol=4 * HALF_REL)
-    data, info = s.basis(2, [5, 3, 40, 9])
-    got = np.frombuffer(data, np.float16).reshape(N, 9, 40, 3)
-    assert np.allclose(got, rec.region(2, [5, 3, 40, 9])[0], rtol=4 * HALF_REL, atol=1e-4)
+    data, info = s.basis(2, [5, 3, 40, 9])              # the WebGL path's factors
+    want = rec.region(2, [5, 3, 40, 9])[0]
+    for n in range(N):                                   # light n alone: its reconstruction
+        one = np.zeros((N, 3, 3))
+        one[n] = np.eye(3)
+        assert np.allclose(_shade(data, info, one), want[n], rtol=4 * HALF_REL, atol=1e-4)
     rec_max = np.abs(s.compressed.read_all()).reshape(N, -1).max(axis=1)
     assert np.all(s.light_max >= rec_max * (1 - 1e-6))         # an upper bound (overflow check)
 
@@ -164,3 +167,52 @@ def test_a_weight_outside_the_kept_rank_is_refused(tmp_path, serve):
     assert st == 400 and b"cannot represent" in body
     st, _, _ = request(srv.url, "POST", "/api/frame", {"weights": {"l0": 1.0}, "level": 1})
     assert st == 200 and len(srv.logs) == 1
+
+
+def _shade(data: bytes, info: dict, W: np.ndarray) -> np.ndarray:
+    """What the page's compressed WebGL shader computes from a factor payload, in numpy:
+    ``Σ_slots Σ_j (V_tᵀ W)_j · layer(s·k + j)`` with ``t`` the slot's tile of each row."""
+    x, y, w, h = info["region"]
+    k, slots, T = info["k"], info["slots"], info["tiles"]
+    stack = np.frombuffer(data, info["dtype"], slots * k * h * w * 3).reshape(slots * k, h, w, 3)
+    V = np.frombuffer(data, np.float32, offset=stack.nbytes + (-stack.nbytes % 4)).reshape(
+        T, -1, k)
+    Wp = np.einsum("tnj,nmc->tjmc", V.astype(np.float64), W)          # (T, k, 3, 3)
+    rows = np.full((slots, h), -1)
+    for t, s, r0, n in info["pieces"]:
+        assert (rows[s, r0:r0 + n] == -1).all()                          # one piece a row a slot
+        rows[s, r0:r0 + n] = t
+    out = np.zeros((h, w, 3))
+    for s in range(slots):
+        for r in range(h):
+            if rows[s, r] >= 0:
+                L = stack[s * k:(s + 1) * k, r].astype(np.float64)       # (k, w, 3)
+                out[r] += np.einsum("jmc,jxc->xm", Wp[rows[s, r]], L)
+    return out
+
+
+def test_the_webgl_factors_give_the_servers_mix_at_every_level(wide, tmp_path):
+    """The WebGL path's payload of a compressed space (components + V_t, not N lights): its
+    shader's sum equals the server's mix of the same level region, at every level (several
+    tiles share a row from level 6 on: more slots there) and for a part of a level."""
+    _, small = wide
+    s = _session(small, tmp_path)
+    rng = np.random.default_rng(5)
+    W = rng.uniform(-0.2, 1.0, (N, 3, 3))
+    for level in range(s.pyramid.n_levels):
+        h, w = s.pyramid.shapes[level]
+        for region in ([0, 0, w, h], [w // 3, h // 4, max(1, w // 2), max(1, h // 2)]):
+            data, info = s.basis(level, region)
+            assert info["compressed"] and info["k"] <= s.compressed.kmax
+            # as held: float16 pieces from level 1 on, the file's storage at level 0
+            assert info["dtype"] == ("float16" if level or s.compressed.storage == "half"
+                                     else "float32")
+            size = np.dtype(info["dtype"]).itemsize * (info["slots"] * info["k"] * region[2]
+                                                       * region[3] * 3)
+            assert len(data) == size + (-size % 4) + 4 * info["tiles"] * N * info["k"]
+            ref = s.pyramid.mix(level, region, W).astype(np.float64)
+            got = _shade(data, info, W)
+            np.testing.assert_allclose(got, ref, rtol=0, atol=1e-5 * np.abs(ref).max())
+    h, w = s.pyramid.shapes[-1]
+    assert s.basis(s.pyramid.n_levels - 1, [0, 0, w, h])[1]["slots"] > 1   # merged tiles
+    assert s.describe()["compressed"] == {"max_rank": s.compressed.kmax}

@@ -167,6 +167,13 @@
       S.shown = v; S.exact = !fast; S.last = { look, g }; S.frames = (S.frames || 0) + 1;
       settle(v);
     } catch (e) {
+      if (e.gpuLimit && S.path === "gpu") {     // this view does not fit the GPU: the server draws it
+        S.path = "server"; GPU.key = null;
+        $("path-info").textContent = `server (numba) — WebGL2: ${e.message}`;
+        await renderOne(v);
+        say(`WebGL2: ${e.message}; the server draws instead`, true);
+        return;
+      }
       say(e.message);
       if (v > S.shown) { S.shown = v; S.exact = true; }
       settle(v, e);
@@ -248,6 +255,25 @@
           }
           o = vec4(acc, 1.0);
         }`;
+      // a compressed space: per row, each slot's tile t; its components j weighted by
+      // W'_tj = V_tᵀ W (texel (3j + c, t) = column c), summed over the slots (session.factors)
+      const mixCFs = `#version 300 es
+        precision highp float; precision highp int; precision highp sampler2DArray; precision highp isampler2D;
+        uniform sampler2DArray uB; uniform highp sampler2D uW; uniform isampler2D uR;
+        uniform int uK; uniform int uS; out vec4 o;
+        void main() {
+          ivec2 p = ivec2(gl_FragCoord.xy); vec3 acc = vec3(0.0);
+          for (int s = 0; s < uS; s++) {
+            int t = texelFetch(uR, ivec2(s, p.y), 0).r;
+            if (t < 0) continue;
+            for (int j = 0; j < uK; j++) {
+              mat3 M = mat3(texelFetch(uW, ivec2(3 * j, t), 0).rgb, texelFetch(uW, ivec2(3 * j + 1, t), 0).rgb,
+                            texelFetch(uW, ivec2(3 * j + 2, t), 0).rgb);
+              acc += M * texelFetch(uB, ivec3(p, s * uK + j), 0).rgb;
+            }
+          }
+          o = vec4(acc, 1.0);
+        }`;
       const dispFs = `#version 300 es
         precision highp float; precision highp int;
         uniform highp sampler2D uF; uniform mat3 uD; uniform int uH; out vec4 o;
@@ -268,26 +294,53 @@
         if (!gl.getProgramParameter(P, gl.LINK_STATUS)) throw new Error(gl.getProgramInfoLog(P));
         return P;
       };
-      this.mixP = prog(mixFs); this.dispP = prog(dispFs);
+      this.mixP = prog(mixFs); this.mixCP = prog(mixCFs); this.dispP = prog(dispFs);
       const buf = gl.createBuffer(); gl.bindBuffer(gl.ARRAY_BUFFER, buf);
       gl.bufferData(gl.ARRAY_BUFFER, new Float32Array([-1, -1, 3, -1, -1, 3]), gl.STATIC_DRAW);
       gl.enableVertexAttribArray(0); gl.vertexAttribPointer(0, 2, gl.FLOAT, false, 0, 0);
       this.basisT = gl.createTexture(); this.wT = gl.createTexture(); this.fT = gl.createTexture();
+      this.rT = gl.createTexture();
       this.fb = gl.createFramebuffer();
       this.maxTex = gl.getParameter(gl.MAX_TEXTURE_SIZE); this.maxLayers = gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS);
+      const cap = Number(new URLSearchParams(location.search).get("gpu-layers"));   // a lower cap (tests)
+      if (cap >= 1) this.maxLayers = Math.min(this.maxLayers, cap);
       return true;
     },
     usable(g) {
-      return this.init() && S.space.names.length <= this.maxLayers && g.region[2] <= this.maxTex && g.region[3] <= this.maxTex;
+      // a compressed space's layers are its components (checked when they arrive), not its lights
+      return this.init() && (S.space.compressed || S.space.names.length <= this.maxLayers) &&
+        g.region[2] <= this.maxTex && g.region[3] <= this.maxTex;
     },
     async upload(g) {
       const key = `${g.level}:${g.region.join(",")}`;
       if (this.key === key) return;
       const gl = this.gl, [, , w, h] = g.region, n = S.space.names.length;
-      const { data } = await api(`/api/basis?level=${g.level}&region=${g.region.join(",")}`, undefined, true);
+      const { data, info } = await api(`/api/basis?level=${g.level}&region=${g.region.join(",")}`, undefined, true);
       gl.bindTexture(gl.TEXTURE_2D_ARRAY, this.basisT);
       gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-      gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.RGB16F, w, h, n, 0, gl.RGB, gl.HALF_FLOAT, new Uint16Array(data));
+      if (info.compressed) {          // the components and V_t of the region's tiles, not N images
+        const { k, slots, tiles } = info, L = slots * k;
+        if (L > this.maxLayers) {
+          const e = new Error(`${L} component layers exceed this GPU's ${this.maxLayers}`); e.gpuLimit = true; throw e;
+        }
+        const half = info.dtype === "float16", size = Math.max(L, 1) * w * h * 3;
+        const stack = L ? (half ? new Uint16Array(data, 0, size) : new Float32Array(data, 0, size))
+          : (half ? new Uint16Array(size) : new Float32Array(size));
+        gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, half ? gl.RGB16F : gl.RGB32F, w, h, Math.max(L, 1), 0, gl.RGB,
+                      half ? gl.HALF_FLOAT : gl.FLOAT, stack);
+        const vAt = Math.ceil(L * w * h * 3 * (half ? 2 : 4) / 4) * 4;   // V after the padded stack
+        const rows = new Int32Array(Math.max(slots, 1) * h).fill(-1);    // texel (s, row): the slot's tile
+        for (const [t, sl, r0, nr] of info.pieces) for (let r = r0; r < r0 + nr; r++) rows[r * slots + sl] = t;
+        gl.bindTexture(gl.TEXTURE_2D, this.rT);
+        gl.texImage2D(gl.TEXTURE_2D, 0, gl.R32I, Math.max(slots, 1), h, 0, gl.RED_INTEGER, gl.INT, rows);
+        for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER]) gl.texParameteri(gl.TEXTURE_2D, p, gl.NEAREST);
+        this.comp = { k, slots, tiles, V: new Float32Array(data, vAt, tiles * n * k) };
+        this.layers = L;
+        gl.bindTexture(gl.TEXTURE_2D_ARRAY, this.basisT);
+      } else {
+        gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.RGB16F, w, h, n, 0, gl.RGB, gl.HALF_FLOAT, new Uint16Array(data));
+        this.comp = null; this.layers = n;
+      }
       for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER]) gl.texParameteri(gl.TEXTURE_2D_ARRAY, p, gl.NEAREST);
       gl.bindTexture(gl.TEXTURE_2D, this.fT);
       gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, w, h, 0, gl.RGBA, gl.FLOAT, null);
@@ -302,21 +355,44 @@
       const req = Object.assign({}, look, { display: S.display });
       const [res] = await Promise.all([api("/api/resolve", S.view === "as-shot" ? Object.assign({}, req, { weights: {}, only: null }) : req), this.upload(g)]);
       const gl = this.gl, n = this.n, w = this.w, h = this.h;
-      const W = new Float32Array(n * 9);          // texel (j, n) = column j of W_n
-      res.matrices.forEach((m, i) => { for (let j = 0; j < 3; j++) for (let r = 0; r < 3; r++) W[i * 9 + j * 3 + r] = m[r * 3 + j]; });
+      const C = this.comp;
+      let W, tw, th;
+      if (C) {                                    // W'_tj = Σ_n V[t, n, j] W_n; texel (3j + c, t) = column c
+        const { k, tiles, V } = C;
+        tw = 3 * Math.max(k, 1); th = Math.max(tiles, 1); W = new Float32Array(tw * th * 3);
+        for (let t = 0; t < tiles; t++) {
+          for (let j = 0; j < k; j++) {
+            const acc = new Float64Array(9);
+            res.matrices.forEach((m, i) => { const v = V[(t * n + i) * k + j]; if (v !== 0) for (let e = 0; e < 9; e++) acc[e] += v * m[e]; });
+            for (let c = 0; c < 3; c++) for (let r = 0; r < 3; r++) W[((t * tw) + 3 * j + c) * 3 + r] = acc[r * 3 + c];
+          }
+        }
+      } else {                                    // texel (j, n) = column j of W_n
+        tw = 3; th = n; W = new Float32Array(n * 9);
+        res.matrices.forEach((m, i) => { for (let j = 0; j < 3; j++) for (let r = 0; r < 3; r++) W[i * 9 + j * 3 + r] = m[r * 3 + j]; });
+      }
       gl.bindTexture(gl.TEXTURE_2D, this.wT);
       gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-      gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGB32F, 3, n, 0, gl.RGB, gl.FLOAT, W);
+      gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGB32F, tw, th, 0, gl.RGB, gl.FLOAT, W);
       for (const p of [gl.TEXTURE_MIN_FILTER, gl.TEXTURE_MAG_FILTER]) gl.texParameteri(gl.TEXTURE_2D, p, gl.NEAREST);
       // pass 1: the linear mix into the float framebuffer
       gl.bindFramebuffer(gl.FRAMEBUFFER, this.fb); gl.viewport(0, 0, w, h);
-      gl.useProgram(this.mixP);
+      const P = C ? this.mixCP : this.mixP;
+      gl.useProgram(P);
       gl.activeTexture(gl.TEXTURE0); gl.bindTexture(gl.TEXTURE_2D_ARRAY, this.basisT);
       gl.activeTexture(gl.TEXTURE1); gl.bindTexture(gl.TEXTURE_2D, this.wT);
-      gl.uniform1i(gl.getUniformLocation(this.mixP, "uB"), 0);
-      gl.uniform1i(gl.getUniformLocation(this.mixP, "uW"), 1);
-      gl.uniform1i(gl.getUniformLocation(this.mixP, "uN"), n);
+      gl.uniform1i(gl.getUniformLocation(P, "uB"), 0);
+      gl.uniform1i(gl.getUniformLocation(P, "uW"), 1);
+      if (C) {
+        gl.activeTexture(gl.TEXTURE2); gl.bindTexture(gl.TEXTURE_2D, this.rT);
+        gl.uniform1i(gl.getUniformLocation(P, "uR"), 2);
+        gl.uniform1i(gl.getUniformLocation(P, "uK"), C.k);
+        gl.uniform1i(gl.getUniformLocation(P, "uS"), C.k ? C.slots : 0);
+      } else {
+        gl.uniform1i(gl.getUniformLocation(P, "uN"), n);
+      }
       gl.drawArrays(gl.TRIANGLES, 0, 3);
+      gl.activeTexture(gl.TEXTURE0);
       // pass 2: exposure, display primaries, clip, sRGB transfer onto the canvas
       const c = $("picturegl");
       if (c.width !== w || c.height !== h) { c.width = w; c.height = h; }
@@ -366,7 +442,8 @@
     const time = async (fn) => { const t = []; for (let i = 0; i < 3; i++) { const t0 = performance.now(); await fn(); t.push(performance.now() - t0); } return t.sort((a, b) => a - b)[1]; };
     S.timing.server = await time(() => serverRender(look, g));
     let gpu = null;
-    const bytes = S.space.names.length * g.region[2] * g.region[3] * 6;
+    const cmp = S.space.compressed;   // a compressed space uploads float32 components, not N images
+    const bytes = (cmp ? 12 * cmp.max_rank : 6 * S.space.names.length) * g.region[2] * g.region[3];
     if (S.pathWanted !== "server" && bytes <= (512 << 20)) {
       try { if (GPU.usable(g)) { await GPU.upload(g); gpu = await time(() => GPU.render(look, g)); } } catch (e) { gpu = null; say(`WebGL2: ${e.message}`); }
     }
@@ -613,7 +690,8 @@
     },
     state() {
       const g = S.last ? S.last.g : viewGeometry();
-      return { path: S.path, exact: !!S.exact, frames: S.frames || 0, timing: S.timing, measured: S.measured, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent };
+      return { path: S.path, exact: !!S.exact, frames: S.frames || 0, timing: S.timing, measured: S.measured, level: g.level, region: g.region, clipped: S.clipped, shares: S.shares, version: S.version, shown: S.shown, message: $("message").textContent,
+               gpuLayers: GPU.layers || 0, gpuFactors: !!GPU.comp };
     },
     view(opts) {          // {fit: true} or {zoom: device px per image px, cx, cy}
       if (opts.fit) S.vp.fitted = true;
