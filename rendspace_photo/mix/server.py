@@ -16,7 +16,8 @@ Endpoints
 ---------
 ``GET /`` the page; ``GET /static/…`` its script and style; ``GET /api/space`` what the page
 builds itself from; ``GET /api/thumbs`` RGBA8 thumbnails; ``GET /api/basis?level=K&region=x,y,w,h``
-half-float basis of a level region (WebGL path); ``POST /api/frame`` a picture (RGBA8) or the
+the WebGL path's basis of a level region (half-float light images, or a compressed space's
+factors: ``MixSession.factors``); ``POST /api/frame`` a picture (RGBA8) or the
 linear mix (``"format": "f32"``); ``POST /api/resolve`` the weight matrices of a look;
 ``POST /api/daylight`` sun or sky weights; ``POST /api/open`` a look file's text;
 ``POST /api/save`` and ``POST /api/export`` files in the allowed folder.
@@ -80,7 +81,7 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format, *args):  # access log off; refusals are logged by _fail
         pass
 
-    def _send(self, status, body: bytes, ctype: str, headers=None):
+    def _send(self, status, body: bytes | bytearray, ctype: str, headers=None):
         self.send_response(status)
         self.send_header("Content-Type", ctype)
         self.send_header("Content-Length", str(len(body)))
@@ -96,7 +97,8 @@ class _Handler(BaseHTTPRequestHandler):
         body = json.dumps(obj, allow_nan=False).encode("utf-8")
         self._send(status, body, "application/json")
 
-    def _binary(self, data: bytes, info: dict, ctype: str = "application/octet-stream"):
+    def _binary(self, data: bytes | bytearray, info: dict,
+                ctype: str = "application/octet-stream"):
         self._send(HTTPStatus.OK, data, ctype,
                    {"X-Rendspace-Info": json.dumps(info, allow_nan=False)})
 

@@ -307,7 +307,7 @@ class MixSession:
                      "total_ms": 1e3 * (time.perf_counter() - t0)})
         return payload, info
 
-    def basis(self, level: int, region=None) -> tuple[bytes, dict]:
+    def basis(self, level: int, region=None) -> tuple[bytes | bytearray, dict]:
         """The WebGL path's basis of a level region: half-float bytes ``(N, h, w, 3)``, or for a
         compressed space its factors (:meth:`factors`)."""
         level, x, y, w, h = self.pyramid.check_region(level, region)
@@ -318,7 +318,7 @@ class MixSession:
         data = block if block.dtype == np.float16 else block.astype(np.float16)
         return np.ascontiguousarray(data).tobytes(), {"level": level, "region": [x, y, w, h]}
 
-    def factors(self, level: int, region) -> tuple[bytes, dict]:
+    def factors(self, level: int, region) -> tuple[bytearray, dict]:
         """A compressed space's level region as the WebGL path draws it: the components and the
         factors ``V_t`` of the tiles it meets, not the ``N`` light images.
 
@@ -332,7 +332,7 @@ class MixSession:
 
         Returns
         -------
-        bytes
+        bytearray
             The stack ``(slots·k, h, w, 3)`` as the pieces are held (float16 at levels ≥ 1 and
             for a half file, else float32: never rounded here), zero-padded to a multiple of 4
             bytes, then ``V`` ``(tiles, N, k)`` float32 (zero beyond a tile's rank), C-ordered.
@@ -360,21 +360,26 @@ class MixSession:
             pieces.append((local[t], slot, int(r0), int(U.shape[1]), U))
         slots = len(ends)
         N, C = self.space.n_lights, 3
-        require(f"the WebGL factors of level {level} ({slots * k} layers of {w}×{h} px)",
-                4 * (slots * k * h * w * C + len(ts) * N * k), 0, held_name="them")
         half = all(U.dtype == np.float16 for *_, U in pieces)
-        stack = np.zeros((slots * k, h, w, C), np.float16 if half else np.float32)
+        dtype = np.dtype(np.float16 if half else np.float32)
+        n_stack = slots * k * h * w * C
+        at = -(-n_stack * dtype.itemsize // 4) * 4          # V's offset: 4-byte aligned
+        total = at + 4 * len(ts) * N * k
+        require(f"the WebGL factors of level {level} ({slots * k} layers of {w}×{h} px)",
+                total, 0, held_name="them")
+        buf = bytearray(total)                 # zeros; the stack and V are written in place
+        stack = np.frombuffer(buf, dtype, n_stack).reshape(slots * k, h, w, C)
         for _, slot, r0, rows, U in pieces:
             stack[slot * k:slot * k + U.shape[0], r0:r0 + rows] = U
-        V = np.zeros((len(ts), N, k), np.float32)
+        V = np.frombuffer(buf, np.float32, len(ts) * N * k, at).reshape(len(ts), N, k)
         for t, i in local.items():
             Vt = self.compressed.V[t]
             V[i, :, :Vt.shape[1]] = Vt
+        del stack, V                           # the buffer is handed out
         info = {"level": level, "region": [x, y, w, h], "compressed": True,
-                "dtype": "float16" if half else "float32", "k": k, "slots": slots,
-                "tiles": len(ts),
+                "dtype": dtype.name, "k": k, "slots": slots, "tiles": len(ts),
                 "pieces": [[i, slot, r0, rows] for i, slot, r0, rows, _ in pieces]}
-        return stack.tobytes() + bytes(-stack.nbytes % 4) + V.tobytes(), info
+        return buf, info
 
     # --- daylight ------------------------------------------------------------------------------
     def daylight(self, obj) -> dict:

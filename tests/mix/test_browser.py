@@ -432,6 +432,7 @@ def test_a_view_beyond_the_gpus_layers_falls_back_to_the_server(serve, page, com
     page.evaluate("window.rendspaceMixer.view({zoom: 1 / 64, cx: 2100, cy: 48})")   # level 6
     level, _ = assert_page_equals(page, compressed_wide, w)
     st = page.evaluate("window.rendspaceMixer.state()")
-    assert level == 6 and st["path"] == "server"
+    assert level == 6 and st["path"] == "server" and not st["gpuFactors"]
     assert "layers exceed" in st["message"] and "server draws" in st["message"]
+    assert page.evaluate("document.getElementById('picturegl').hidden")   # the GL canvas is off
     assert s.logs == []

@@ -168,10 +168,10 @@
       settle(v);
     } catch (e) {
       if (e.gpuLimit && S.path === "gpu") {     // this view does not fit the GPU: the server draws it
-        S.path = "server"; GPU.key = null;
+        S.path = "server"; GPU.key = null; GPU.comp = null; GPU.layers = 0;
         $("path-info").textContent = `server (numba) — WebGL2: ${e.message}`;
+        say(`WebGL2: ${e.message}; the server draws instead`, true);   // a server error replaces it
         await renderOne(v);
-        say(`WebGL2: ${e.message}; the server draws instead`, true);
         return;
       }
       say(e.message);
