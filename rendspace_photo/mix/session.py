@@ -310,9 +310,9 @@ class MixSession:
     def basis(self, level: int, region=None) -> tuple[bytes | bytearray, dict]:
         """The WebGL path's basis of a level region: half-float bytes ``(N, h, w, 3)``, or for a
         compressed space its factors (:meth:`factors`)."""
-        level, x, y, w, h = self.pyramid.check_region(level, region)
         if isinstance(self.pyramid, CompressedPyramid):
-            return self.factors(level, [x, y, w, h])
+            return self.factors(level, region)          # it checks the region itself
+        level, x, y, w, h = self.pyramid.check_region(level, region)
         with self._lock:
             block, _ = self.pyramid.region(level, [x, y, w, h])
         data = block if block.dtype == np.float16 else block.astype(np.float16)

@@ -360,12 +360,13 @@
       if (C) {                                    // W'_tj = Σ_n V[t, n, j] W_n; texel (3j + c, t) = column c
         const { k, tiles, V } = C;
         tw = 3 * Math.max(k, 1); th = Math.max(tiles, 1); W = new Float32Array(tw * th * 3);
+        const acc = new Float64Array(9 * k);      // one tile's W'_tj, j-major, row-major 3×3
         for (let t = 0; t < tiles; t++) {
-          for (let j = 0; j < k; j++) {
-            const acc = new Float64Array(9);
-            res.matrices.forEach((m, i) => { const v = V[(t * n + i) * k + j]; if (v !== 0) for (let e = 0; e < 9; e++) acc[e] += v * m[e]; });
-            for (let c = 0; c < 3; c++) for (let r = 0; r < 3; r++) W[((t * tw) + 3 * j + c) * 3 + r] = acc[r * 3 + c];
-          }
+          acc.fill(0);
+          res.matrices.forEach((m, i) => {          // V[t, i, :] is contiguous
+            for (let j = 0; j < k; j++) { const v = V[(t * n + i) * k + j]; if (v !== 0) for (let e = 0; e < 9; e++) acc[9 * j + e] += v * m[e]; }
+          });
+          for (let j = 0; j < k; j++) for (let c = 0; c < 3; c++) for (let r = 0; r < 3; r++) W[((t * tw) + 3 * j + c) * 3 + r] = acc[9 * j + r * 3 + c];
         }
       } else {                                    // texel (j, n) = column j of W_n
         tw = 3; th = n; W = new Float32Array(n * 9);
@@ -442,7 +443,7 @@
     const time = async (fn) => { const t = []; for (let i = 0; i < 3; i++) { const t0 = performance.now(); await fn(); t.push(performance.now() - t0); } return t.sort((a, b) => a - b)[1]; };
     S.timing.server = await time(() => serverRender(look, g));
     let gpu = null;
-    const cmp = S.space.compressed;   // a compressed space uploads float32 components, not N images
+    const cmp = S.space.compressed;   // a compressed space uploads components (≤ float32), not N images
     const bytes = (cmp ? 12 * cmp.max_rank : 6 * S.space.names.length) * g.region[2] * g.region[3];
     if (S.pathWanted !== "server" && bytes <= (512 << 20)) {
       try { if (GPU.usable(g)) { await GPU.upload(g); gpu = await time(() => GPU.render(look, g)); } } catch (e) { gpu = null; say(`WebGL2: ${e.message}`); }
