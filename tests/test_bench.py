@@ -134,6 +134,11 @@ def test_animation_and_kernel_rows(result):
     for r in scalar + [r for r in rel if r["case"].startswith("31-band")]:
         assert r["max_rel_error"] < 1e-5, r     # float32 sums of ≤ 16 terms
     assert any(r["method"] == "general M×N kernel (before)" for r in rel)
+    m3 = {(r["storage"], r["method"]): r for r in rel if r["case"] == "3x3 matrix weights"}
+    for st in ("float32", "half"):        # the rotated kernel and the one before it agree
+        assert {"rendspace kernel", "stride-3 3×3 kernel (before)"} <= {m for s, m in m3 if s == st}
+        assert m3[st, "rendspace kernel"]["max_rel_error"] < 48 * 2.0 ** -24
+        assert m3[st, "stride-3 3×3 kernel (before)"]["max_rel_error"] < 48 * 2.0 ** -24
 
 
 def test_weather_rows(result):

@@ -5,9 +5,10 @@ contiguous pixels, spread over threads. Diagonal weights (scalars, RGB triples, 
 temperatures) take one of three per-band kernels — scalars held in registers, RGB weights read
 per pixel group, or a weight row replicated along the block — in which blocks of 96 values live
 in L1 cache and take the contributions of the lights four at a time (four input streams per pass
-keep the memory system busy), then are written once. 3×3 matrix weights on RGB read blocks of 32
-pixels straight from the interleaved basis, two lights per pass, the nine weights of each in
-registers, into three band accumulators in L1 cache. These kernels sweep a tile once per group of
+keep the memory system busy), then are written once. 3×3 matrix weights on RGB take every
+value where it lies into three rotated accumulators, nine 8-lane vectors per run of 8 pixels
+held in registers over the lights, un-rotated once per run (:mod:`._rot3`): three
+multiply-adds a value and no shuffle. These kernels sweep a tile once per group of
 8 lights, the block's sum so far reloaded from the output between groups (in cache: a tile is
 24 KiB of output): however many lights there are, no more than 8 streams are read at once, few
 enough for the hardware prefetchers to follow, and the sums are the same, bit for bit, as in one
@@ -38,6 +39,10 @@ import numpy as np
 from ..errors import ShapeError
 from ..halfbits import kernel_view
 from ..halfbits import to_f32 as _to_f32
+from ._rot3 import CHUNK as _CHUNK3
+from ._rot3 import diag3_chunks as _diag3_chunks
+from ._rot3 import diagonal_weights, rotated_weights
+from ._rot3 import rot3_chunks as _rot3_chunks
 
 __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
 
@@ -188,51 +193,6 @@ def _scalar_kernel(B, ws, active, tile, group, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _rgb_kernel(B, w3, active, tile, group, out):
-    """out[3p + c] = Σ_n w3[n, c] · B[n, 3p + c] (three bands, weights read per pixel group)."""
-    N, L = B.shape
-    for t in nb.prange(active.shape[1]):
-        idx = np.empty(N, np.int64)
-        m = _active_lights(active, t, idx)
-        j0 = t * tile
-        j1 = min(L, j0 + tile)
-        acc = np.zeros(_BLOCK, np.float32)
-        n_full = (j1 - j0) // _BLOCK
-        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
-            g1 = min(m, g0 + group)
-            for q in range(n_full):
-                base = j0 + q * _BLOCK
-                dst = out[base:base + _BLOCK]
-                _start_block(acc, dst, g0)
-                i = g0
-                while i + 4 <= g1:
-                    na, nb_, nc, nd = idx[i], idx[i + 1], idx[i + 2], idx[i + 3]
-                    a, b = B[na, base:base + _BLOCK], B[nb_, base:base + _BLOCK]
-                    c, d = B[nc, base:base + _BLOCK], B[nd, base:base + _BLOCK]
-                    for p in range(_BLOCK // 3):
-                        for ch in range(3):
-                            k = 3 * p + ch
-                            acc[k] += ((w3[na, ch] * _to_f32(a[k]) + w3[nb_, ch] * _to_f32(b[k]))
-                                       + (w3[nc, ch] * _to_f32(c[k]) + w3[nd, ch] * _to_f32(d[k])))
-                    i += 4
-                while i < g1:
-                    na = idx[i]
-                    a = B[na, base:base + _BLOCK]
-                    for p in range(_BLOCK // 3):
-                        for ch in range(3):
-                            k = 3 * p + ch
-                            acc[k] += w3[na, ch] * _to_f32(a[k])
-                    i += 1
-                for k in range(_BLOCK):
-                    dst[k] = acc[k]
-        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):
-            v = np.float32(0.0)
-            for i in range(m):
-                v += w3[idx[i], j % 3] * _to_f32(B[idx[i], j])
-            out[j] = v
-
-
-@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
 def _diag_kernel(B, wrep, active, C, tile, group, out):
     """out[j] = Σ_n d[n, j % C] · B[n, j] with ``wrep[n, i] = d[n, i % C]`` (per-band weights).
 
@@ -328,88 +288,49 @@ def _matrix_kernel(B, W, active, C, tile, out):
 
 
 @nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _matrix3_kernel(B, W9, active, tile, group, out):
-    """3×3 weights on RGB: out[3p + m] = Σ_n Σ_c W9[n, 3m + c] · B[n, 3p + c].
+def _rgb3_kernel(B, wrot, nrot, active, tile, group, out):
+    """RGB weights, 3×3 (``nrot = 3``) or diagonal (``nrot = 1``), in runs of 8 pixels.
 
-    Per block of 32 pixels the band values are read straight from the interleaved basis (LLVM
-    vectorises the stride-3 loads with shuffles), the nine weights of a light are scalars held
-    in registers, and two lights are taken per pass into three band accumulators of 32 values
-    in L1 cache, interleaved into the output once per block.
+    3×3: out[3p + m] = Σ_n Σ_c W_n[m, c] · B[n, 3p + c], ``wrot`` from
+    :func:`~rendspace_photo.relight._rot3.rotated_weights`; diagonal: out[3p + c] =
+    Σ_n d[n, c] · B[n, 3p + c], ``wrot`` from :func:`~rendspace_photo.relight._rot3.
+    diagonal_weights`. Each tile's runs of 24 values take the lights a group at a time through
+    the compiled run loop of :mod:`._rot3` (``3 · nrot`` vector accumulators in registers,
+    ``nrot`` multiply-adds a value, no shuffle; the runs' sums wait in ``U``, in L2 cache,
+    between groups). The sums are in light order, so they are the same, bit for bit, for any
+    group size. A tile's short tail (the image's last values) is summed per value.
     """
     N, L = B.shape
-    P = _BLOCK // 3
+    B1 = B.reshape(-1)
+    per = nrot * _CHUNK3
     for t in nb.prange(active.shape[1]):
         idx = np.empty(N, np.int64)
         m = _active_lights(active, t, idx)
         j0 = t * tile
         j1 = min(L, j0 + tile)
-        a0 = np.zeros(P, np.float32)
-        a1 = np.zeros(P, np.float32)
-        a2 = np.zeros(P, np.float32)
-        n_full = (j1 - j0) // _BLOCK
-        for g0 in range(0, m if n_full else 0, group):  # a few light streams at once
+        n_ch = (j1 - j0) // _CHUNK3
+        U = np.empty(per * n_ch if m > group else 0, np.float32)
+        if m == 0:
+            for j in range(j0, j0 + n_ch * _CHUNK3):
+                out[j] = 0.0
+        for g0 in range(0, m if n_ch else 0, group):  # a few light streams at once
             g1 = min(m, g0 + group)
-            for q in range(n_full):
-                base = j0 + q * _BLOCK
-                dst = out[base:base + _BLOCK]
-                if g0 == 0:
-                    for p in range(P):
-                        a0[p] = 0.0
-                        a1[p] = 0.0
-                        a2[p] = 0.0
-                else:
-                    for p in range(P):
-                        a0[p] = dst[3 * p]
-                        a1[p] = dst[3 * p + 1]
-                        a2[p] = dst[3 * p + 2]
-                i = g0
-                while i + 2 <= g1:
-                    na, nb_ = idx[i], idx[i + 1]
-                    x = B[na, base:base + _BLOCK]
-                    y = B[nb_, base:base + _BLOCK]
-                    wa = W9[na]
-                    wb = W9[nb_]
-                    xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (
-                        wa[0], wa[1], wa[2], wa[3], wa[4], wa[5], wa[6], wa[7], wa[8])
-                    yb0, yb1, yb2, yb3, yb4, yb5, yb6, yb7, yb8 = (
-                        wb[0], wb[1], wb[2], wb[3], wb[4], wb[5], wb[6], wb[7], wb[8])
-                    for p in range(P):
-                        r = _to_f32(x[3 * p])
-                        g = _to_f32(x[3 * p + 1])
-                        b = _to_f32(x[3 * p + 2])
-                        r2 = _to_f32(y[3 * p])
-                        g2 = _to_f32(y[3 * p + 1])
-                        b2 = _to_f32(y[3 * p + 2])
-                        a0[p] += (xa0 * r + xa1 * g + xa2 * b) + (yb0 * r2 + yb1 * g2 + yb2 * b2)
-                        a1[p] += (xa3 * r + xa4 * g + xa5 * b) + (yb3 * r2 + yb4 * g2 + yb5 * b2)
-                        a2[p] += (xa6 * r + xa7 * g + xa8 * b) + (yb6 * r2 + yb7 * g2 + yb8 * b2)
-                    i += 2
-                while i < g1:
-                    na = idx[i]
-                    x = B[na, base:base + _BLOCK]
-                    wa = W9[na]
-                    xa0, xa1, xa2, xa3, xa4, xa5, xa6, xa7, xa8 = (
-                        wa[0], wa[1], wa[2], wa[3], wa[4], wa[5], wa[6], wa[7], wa[8])
-                    for p in range(P):
-                        r = _to_f32(x[3 * p])
-                        g = _to_f32(x[3 * p + 1])
-                        b = _to_f32(x[3 * p + 2])
-                        a0[p] += xa0 * r + xa1 * g + xa2 * b
-                        a1[p] += xa3 * r + xa4 * g + xa5 * b
-                        a2[p] += xa6 * r + xa7 * g + xa8 * b
-                    i += 1
-                for p in range(P):
-                    dst[3 * p] = a0[p]
-                    dst[3 * p + 1] = a1[p]
-                    dst[3 * p + 2] = a2[p]
-        for j in range(j0 + (n_full if m else 0) * _BLOCK, j1):  # tail, or a tile with no light
+            first, last = np.int64(g0 == 0), np.int64(g1 == m)
+            if nrot == 3:
+                _rot3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+            else:
+                _diag3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+        for j in range(j0 + n_ch * _CHUNK3, j1):  # tail
             p3 = j - j % 3
-            mm = j % 3
             v = np.float32(0.0)
             for i in range(m):
                 n = idx[i]
-                for c in range(3):
-                    v += W9[n, 3 * mm + c] * _to_f32(B[n, p3 + c])
+                if nrot == 3:
+                    for c in range(3):
+                        v += wrot[n * per + ((j - p3 - c) % 3) * _CHUNK3 + c] \
+                            * _to_f32(B[n, p3 + c])
+                else:
+                    v += wrot[n * per + j - p3] * _to_f32(B[n, j])
             out[j] = v
 
 
@@ -495,18 +416,16 @@ def weighted_sum(
     if scalar:
         # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
         _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, _GROUP, flat_out)
-    elif diagonal and C == 3 and B.dtype == np.float32:
-        # RGB triples on float32: weights read per pixel group, faster here than the replicated
-        # row; on half the conversion dominates and the replicated row measured faster
-        _rgb_kernel(B, d, active, tile, _GROUP, flat_out)
+    elif diagonal and C == 3:
+        # RGB triples: period-3 weight rows against runs of 8 pixels (`rendspace bench`)
+        _rgb3_kernel(B, diagonal_weights(d), 1, active, tile, _GROUP, flat_out)
     elif diagonal:
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, _GROUP, flat_out)
     elif M == C == 3:
-        # 3×3 on RGB: nine scalar weights per light, stride-3 vector loads (`rendspace bench`)
-        _matrix3_kernel(B, np.ascontiguousarray(W32.reshape(N, 9)), active, tile, _GROUP,
-                        flat_out)
+        # 3×3 on RGB: rotated accumulators, three multiply-adds a value (`rendspace bench`)
+        _rgb3_kernel(B, rotated_weights(W32.reshape(N, 9)), 3, active, tile, _GROUP, flat_out)
     else:
         _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out

@@ -190,14 +190,16 @@ def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
         run = lambda g, o: K._scalar_kernel(flat, np.ascontiguousarray(w[:, 0]), act, tile, g, o)  # noqa: E731,E501
     elif kind == "rgb":
         Wt = diag(w)
-        run = lambda g, o: K._rgb_kernel(flat, w, act, tile, g, o)  # noqa: E731
+        wd = K.diagonal_weights(w)
+        run = lambda g, o: K._rgb3_kernel(flat, wd, 1, act, tile, g, o)  # noqa: E731
     elif kind == "diag4":
         Wt = diag(w)
         wrep = np.ascontiguousarray(np.tile(w, (1, -(-(K._BLOCK + C) // C))))
         run = lambda g, o: K._diag_kernel(flat, wrep, act, C, tile, g, o)  # noqa: E731
     else:
         Wt = w.reshape(N, 3, 3).astype(np.float64)
-        run = lambda g, o: K._matrix3_kernel(flat, w, act, tile, g, o)  # noqa: E731
+        wrot = K.rotated_weights(w)
+        run = lambda g, o: K._rgb3_kernel(flat, wrot, 3, act, tile, g, o)  # noqa: E731
     grouped = np.full(flat.shape[1], np.nan, np.float32)
     one = np.full(flat.shape[1], np.nan, np.float32)
     run(K._GROUP, grouped)
@@ -205,5 +207,61 @@ def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
     np.testing.assert_array_equal(grouped, one)
     ref = reference(B, Wt)
     assert rel_err(weighted_sum(B, Wt, activity=act), ref) < N * 2.0 ** -24
-    if not (kind == "rgb" and dtype == np.float16):   # RGB on half takes the diag4 kernel
-        np.testing.assert_array_equal(weighted_sum(B, Wt, activity=act).reshape(-1), grouped)
+    np.testing.assert_array_equal(weighted_sum(B, Wt, activity=act).reshape(-1), grouped)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+@pytest.mark.parametrize("N", [1, 5, 8, 19])
+def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
+    """The 3×3 kernel's rotated accumulators (relight/_rot3.py): each of the nine (out, in)
+    band pairs alone lands where it should, at every pixel of a run of 8 and of the per-value
+    tail; a tile where every light is dark is written as zeros; groups smaller and larger than
+    the light count give the same sums bit for bit; a general matrix matches float64 within
+    the float32 bound of its 3N products, and diagonal weights (one rotation) within N's."""
+    from rendspace_photo.relight import kernel as K
+
+    H, W = 37, 61                    # 2257 px: two tiles, the second ending in a 1-pixel tail
+    B = rng.uniform(0.1, 2.0, (N, H, W, 3)).astype(dtype)
+    flat = K._as_kernel_input(B)
+    tile, n_tiles = tile_layout(3, flat.shape[1])
+    assert n_tiles == 2 and (flat.shape[1] - tile) % K._CHUNK3 == 3
+    for r in range(3):
+        for c in range(3):
+            Wt = np.zeros((N, 3, 3))
+            Wt[:, r, c] = rng.uniform(0.5, 1.5, N).astype(np.float32)   # held as float32
+            out = weighted_sum(B, Wt)
+            want = np.zeros((H, W, 3))
+            want[..., r] = np.einsum("n,nhw->hw", Wt[:, r, c], B[..., c].astype(np.float64))
+            assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
+    Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32).astype(np.float64)
+    act = np.ones((N, n_tiles), np.bool_)
+    act[:, 0] = False                                    # every light dark over tile 0
+    wrot = K.rotated_weights(Wt.reshape(N, 9))
+    assert wrot.ctypes.data % 64 == 0
+    runs = []
+    for group in (1, 3, K._GROUP, N):
+        o = np.full(flat.shape[1], np.nan, np.float32)
+        K._rgb3_kernel(flat, wrot, 3, act, tile, group, o)
+        runs.append(o)
+    for o in runs[1:]:
+        np.testing.assert_array_equal(o, runs[0])
+    assert not runs[0][:tile].any()
+    ref = reference(B, Wt).reshape(-1)[tile:]
+    # a float32 sum of 3N products: within 3N · 2⁻²⁴ of the sum of their magnitudes
+    mag = reference(np.abs(B), np.abs(Wt)).reshape(-1)[tile:]
+    assert np.all(np.abs(runs[0][tile:] - ref) <= 3 * N * 2.0 ** -24 * mag)
+    d = rng.uniform(-1, 1, (N, 3)).astype(np.float32)        # the diagonal run loop, alike
+    wd = K.diagonal_weights(d)
+    assert wd.ctypes.data % 64 == 0
+    runs = []
+    for group in (1, 3, K._GROUP, N):
+        o = np.full(flat.shape[1], np.nan, np.float32)
+        K._rgb3_kernel(flat, wd, 1, act, tile, group, o)
+        runs.append(o)
+    for o in runs[1:]:
+        np.testing.assert_array_equal(o, runs[0])
+    assert not runs[0][:tile].any()
+    Wd = diag(d.astype(np.float64))
+    ref = reference(B, Wd).reshape(-1)[tile:]
+    mag = reference(np.abs(B), np.abs(Wd)).reshape(-1)[tile:]
+    assert np.all(np.abs(runs[0][tile:] - ref) <= N * 2.0 ** -24 * mag)

@@ -1,0 +1,239 @@
+"""3×3 colour-matrix weights on interleaved RGB without a shuffle: rotated accumulators.
+
+For 3×3 weights ``W_n`` (paper eq. 4 over the ring of 3×3 matrices, §5.3) the relit value at
+``k = 3p + r`` (pixel ``p``, band ``r``) is ``out[k] = Σ_n Σ_c W_n[r, c] · B_n[3p + c]``. Read
+straight from the interleaved basis, that needs the three bands of each pixel side by side:
+stride-3 loads, which the CPU makes with shuffles that cost more than the multiply-adds
+(``rendspace bench``, ``relight`` rows: the kernel this replaces ran at 0.18–0.43 of the read
+bound on half storage). Here every value is instead multiplied where it lies. Each value
+``B_n[k]`` of band ``c = k mod 3`` feeds three *rotated* accumulators
+
+    U_s[k] = Σ_n W_n[(c + s) mod 3, c] · B_n[k],        s = 0, 1, 2,
+
+whose weights are period-3 rows (:func:`rotated_weights`): three vector multiply-adds per
+vector of values, contiguous loads, no shuffle. After the last light the rotations are undone
+once per pixel, ``out[3p + r] = Σ_c U_{(r − c) mod 3}[3p + c]``, that is
+
+    out[k] = U_0[k] + U_1[k + 2 if r = 0 else k − 1] + U_2[k − 2 if r = 2 else k + 1],
+
+— a fixed permutation within each run of 24 values (8 pixels), paid once whatever the number
+of lights.
+
+:func:`rot3_chunks` emits that loop in LLVM IR: for each run of 24 values, nine 8-lane float
+accumulators held in registers over a group of lights (three loads of the light's values —
+half converted by ``fpext``, the CPU's ``vcvtph2ps`` — and nine fused multiply-adds against
+its rotated weights), then either kept for the next group or un-rotated and written. LLVM
+lowers the 8-lane vectors to whatever the CPU has (AVX2 here; two SSE registers, or NEON, on
+others), so there is nothing to build at install. The multiply-adds are ``llvm.fma``: fused,
+exact to one rounding each, and in light order, so the sums do not depend on the group size.
+"""
+from __future__ import annotations
+
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+__all__ = ["CHUNK", "rotated_weights", "diagonal_weights", "rot3_chunks", "diag3_chunks"]
+
+#: Values per run (8 pixels of 3 bands: three 8-lane vectors).
+CHUNK = 24
+#: Rotated weights per light: 3 rotations × :data:`CHUNK` values.
+_PER_LIGHT = 3 * CHUNK
+
+_F8 = ir.VectorType(ir.FloatType(), 8)
+_I64 = ir.IntType(64)
+# where out[k] takes its U_1 and U_2 terms, k = 0 … 23 (see the module docstring)
+_FROM_U1 = [k + 2 if k % 3 == 0 else k - 1 for k in range(CHUNK)]
+_FROM_U2 = [k - 2 if k % 3 == 2 else k + 1 for k in range(CHUNK)]
+
+
+def rotated_weights(W9: np.ndarray) -> np.ndarray:
+    """The period-3 weight rows of :func:`rot3_chunks`, 64-byte aligned.
+
+    Parameters
+    ----------
+    W9 : (N, 9) array_like
+        Each light's 3×3 matrix, row-major (``W9[n, 3r + c] = W_n[r, c]``).
+
+    Returns
+    -------
+    (N · 72,) ndarray of float32
+        ``w[72 n + 24 s + k] = W_n[(c + s) mod 3, c]`` with ``c = k mod 3``.
+    """
+    W = np.asarray(W9, np.float32).reshape(-1, 3, 3)
+    c = np.arange(CHUNK) % 3
+    return _aligned(np.stack([W[:, (c + s) % 3, c] for s in range(3)], axis=1))  # (N, 3, 24)
+
+
+def diagonal_weights(d: np.ndarray) -> np.ndarray:
+    """The weight rows of :data:`diag3_chunks` for per-band weights on RGB, 64-byte aligned.
+
+    Parameters
+    ----------
+    d : (N, 3) array_like
+        Each light's band weights (the diagonal of its matrix).
+
+    Returns
+    -------
+    (N · 24,) ndarray of float32
+        ``w[24 n + k] = d[n, k mod 3]``.
+    """
+    return _aligned(np.tile(np.asarray(d, np.float32).reshape(-1, 3), (1, CHUNK // 3)))
+
+
+def _aligned(rows: np.ndarray) -> np.ndarray:
+    flat = rows.reshape(-1)
+    buf = np.empty(flat.size + 16, np.float32)
+    off = (-(buf.ctypes.data // 4)) % 16          # 32-byte vector loads never split a line
+    out = buf[off:off + flat.size]
+    out[:] = flat
+    return out
+
+
+def _vec_ptr(builder, ptr, ty):
+    return builder.bitcast(ptr, ty.as_pointer())
+
+
+def _gather24(builder, vecs, src):
+    """The three 8-vectors ``v[src[8j : 8j + 8]]`` of the 24 lanes of ``vecs`` side by side."""
+    i32 = ir.IntType(32)
+    lo = builder.shuffle_vector(vecs[0], vecs[1],
+                                ir.Constant(ir.VectorType(i32, 16), list(range(16))))
+    hi = builder.shuffle_vector(vecs[2], vecs[2],
+                                ir.Constant(ir.VectorType(i32, 16), list(range(8)) * 2))
+    return [builder.shuffle_vector(lo, hi, ir.Constant(ir.VectorType(i32, 8),
+                                                       src[8 * j:8 * j + 8]))
+            for j in range(3)]
+
+
+def _chunks_intrinsic(nrot: int):
+    """The compiled run loop with ``nrot`` rotations: 3 for 3×3 weights, 1 for diagonal ones."""
+
+    def chunks(typingctx, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
+        return _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out)
+
+    chunks.__name__ = chunks.__qualname__ = "rot3_chunks" if nrot == 3 else "diag3_chunks"
+    chunks.__doc__ = _ROT3_DOC if nrot == 3 else _DIAG3_DOC
+    return intrinsic(chunks)
+
+
+_ROT3_DOC = """Rotated-accumulator sums over the lights ``idx[g0:g1]`` of ``n_chunks`` runs.
+
+    Compiled only. For run ``q`` (values ``j0 + 24q …``): start from zero if ``first``, else
+    from ``U[72q : 72q + 72]``; add every light's three rotated products; then if ``last``
+    write the un-rotated sums to ``out[j0 + 24q : j0 + 24q + 24]``, else keep them in ``U``.
+
+    Parameters
+    ----------
+    B : (N · L,) array of float32, or of uint16 (half bits)
+        The basis, flat, light ``n`` at ``n · L``.
+    L : int64
+        Values per light.
+    idx : (N,) array of int64
+        Light indices; ``idx[g0:g1]`` are summed, in that order.
+    g0, g1, j0, n_chunks : int64
+    wrot : (N · 72,) array of float32
+        From :func:`rotated_weights`.
+    U : array of float32
+        The runs' rotated sums between groups of lights (72 per run; unused if ``first`` and
+        ``last``).
+    first, last : int64
+        Non-zero for the first and the last group of lights.
+    out : array of float32
+        The output, flat.
+    """
+
+_DIAG3_DOC = """:func:`rot3_chunks` for diagonal (per-band) weights on RGB: the rotation 0 alone.
+
+    ``wrot`` is :func:`diagonal_weights` (24 values per light), ``U`` holds 24 values per run,
+    and the sums are written as they are (nothing to un-rotate): three vector multiply-adds
+    per run and light.
+    """
+
+
+def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
+    ok = (isinstance(B, types.Array) and B.ndim == 1 and B.dtype in (types.float32, types.uint16)
+          and all(isinstance(a, types.Array) and a.ndim == 1 for a in (idx, wrot, U, out))
+          and idx.dtype == types.int64
+          and all(a.dtype == types.float32 for a in (wrot, U, out))
+          and all(isinstance(a, types.Integer) for a in (L, g0, g1, j0, n_chunks, first, last)))
+    if not ok:
+        return None
+    sig = types.void(B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out)
+    half = B.dtype == types.uint16
+    nacc = 3 * nrot                 # 8-lane accumulators: 3 vectors of a run per rotation
+    per = nrot * CHUNK              # weights per light, and sums kept per run
+
+    def codegen(context, builder, signature, args):
+        Ba, La, idxa, g0a, g1a, j0a, nch, wa, Ua, firsta, lasta, outa = [
+            context.cast(builder, v, t, types.int64) if isinstance(t, types.Integer) else v
+            for v, t in zip(args, signature.args)]
+        ty = signature.args
+        bd, idd, wd, ud, od = [context.make_array(ty[i])(context, builder, a).data
+                               for i, a in ((0, Ba), (2, idxa), (7, wa), (8, Ua), (11, outa))]
+        fma = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(_F8, [_F8, _F8, _F8]), "llvm.fma.v8f32")
+        acc = cgutils.alloca_once(builder, _F8, size=nacc)   # promoted to registers by LLVM
+        zero = ir.Constant(_F8, [0.0] * 8)
+        const = [ir.Constant(_I64, v) for v in range(nacc)]
+        first1 = builder.icmp_signed("!=", firsta, ir.Constant(_I64, 0))
+        last1 = builder.icmp_signed("!=", lasta, ir.Constant(_I64, 0))
+        count = builder.sub(g1a, g0a)
+        with cgutils.for_range(builder, nch) as qloop:
+            q = qloop.index
+            base = builder.add(j0a, builder.mul(q, ir.Constant(_I64, CHUNK)))
+            up = _vec_ptr(builder, builder.gep(ud, [builder.mul(q, ir.Constant(_I64, per))]),
+                          _F8)
+            with builder.if_else(first1) as (then, other):
+                with then:
+                    for v in range(nacc):
+                        builder.store(zero, builder.gep(acc, [const[v]]))
+                with other:
+                    for v in range(nacc):
+                        builder.store(builder.load(builder.gep(up, [const[v]]), align=4),
+                                      builder.gep(acc, [const[v]]))
+            with cgutils.for_range(builder, count) as loop:
+                n = builder.load(builder.gep(idd, [builder.add(g0a, loop.index)]))
+                xp = builder.gep(bd, [builder.add(builder.mul(n, La), base)])
+                wp = _vec_ptr(builder, builder.gep(wd, [builder.mul(n, ir.Constant(_I64, per))]),
+                              _F8)
+                xs = []
+                for j in range(3):
+                    if half:
+                        i16x8 = ir.VectorType(ir.IntType(16), 8)
+                        raw = builder.load(builder.gep(_vec_ptr(builder, xp, i16x8), [const[j]]),
+                                           align=2)
+                        xs.append(builder.fpext(
+                            builder.bitcast(raw, ir.VectorType(ir.HalfType(), 8)), _F8))
+                    else:
+                        xs.append(builder.load(builder.gep(_vec_ptr(builder, xp, _F8),
+                                                           [const[j]]), align=4))
+                for s in range(nrot):
+                    for j in range(3):
+                        ap = builder.gep(acc, [const[3 * s + j]])
+                        w = builder.load(builder.gep(wp, [const[3 * s + j]]), align=4)
+                        builder.store(builder.call(fma, [xs[j], w, builder.load(ap)]), ap)
+            a = [builder.load(builder.gep(acc, [const[v]])) for v in range(nacc)]
+            with builder.if_else(last1) as (then, other):
+                with then:
+                    op = _vec_ptr(builder, builder.gep(od, [base]), _F8)
+                    if nrot == 3:
+                        u1 = _gather24(builder, a[3:6], _FROM_U1)
+                        u2 = _gather24(builder, a[6:9], _FROM_U2)
+                        res = [builder.fadd(builder.fadd(a[j], u1[j]), u2[j]) for j in range(3)]
+                    else:
+                        res = a
+                    for j in range(3):
+                        builder.store(res[j], builder.gep(op, [const[j]]), align=4)
+                with other:
+                    for v in range(nacc):
+                        builder.store(a[v], builder.gep(up, [const[v]]), align=4)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+rot3_chunks = _chunks_intrinsic(3)
+diag3_chunks = _chunks_intrinsic(1)
