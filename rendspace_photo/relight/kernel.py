@@ -1,19 +1,19 @@
 """The weighted-sum kernel: ``out = Σ_n W_n · B_n`` over a basis, chunked, threaded, tile-skipping.
 
 The basis ``B`` is ``(N, H, W, C)`` float32 or float16. The kernels walk the image in tiles of
-contiguous pixels, spread over threads. Diagonal weights (scalars, RGB triples, colour
-temperatures) take one of three per-band kernels — scalars held in registers, RGB weights read
-per pixel group, or a weight row replicated along the block — in which blocks of 96 values live
-in L1 cache and take the contributions of the lights four at a time (four input streams per pass
-keep the memory system busy), then are written once. 3×3 matrix weights on RGB take every
-value where it lies into three rotated accumulators, nine 8-lane vectors per run of 8 pixels
-held in registers over the lights, un-rotated once per run (:mod:`._rot3`): three
-multiply-adds a value and no shuffle. These kernels sweep a tile once per group of
-8 lights, the block's sum so far reloaded from the output between groups (in cache: a tile is
-24 KiB of output): however many lights there are, no more than 8 streams are read at once, few
-enough for the hardware prefetchers to follow, and the sums are the same, bit for bit, as in one
-sweep of every light (measured: 1.1–3× the throughput of one sweep from 16 to 145 lights;
-``rendspace bench``, ``many lights`` rows). Other matrix weights (M×N): each light's
+contiguous pixels, spread over threads. Scalar weights and per-band weights on other band
+counts than 3 take kernels in which blocks of 96 values live in L1 cache and take the
+contributions of the lights four at a time (four input streams per pass keep the memory system
+busy), then are written once — scalars held in registers, or a weight row replicated along the
+block. On RGB, 3×3 matrix weights take every value where it lies into three rotated
+accumulators, nine 8-lane vectors per run of 8 pixels held in registers over the lights,
+un-rotated once per run (:mod:`._rot3`): three multiply-adds a value and no shuffle; RGB triples
+(and colour temperatures) take the same run loop with one rotation. These kernels sweep a tile
+once per group of 8 lights, the sums so far kept between groups (the output's block, or the
+runs' accumulators, in cache): however many lights there are, no more than 8 streams are read
+at once, few enough for the hardware prefetchers to follow, and the sums are the same, bit for
+bit, as in one sweep of every light (measured: 1.1–3× the throughput of one sweep from 16 to
+145 lights; ``rendspace bench``, ``many lights`` rows). Other matrix weights (M×N): each light's
 tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
 contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
 is at most a few tile-sized planes per thread.
