@@ -26,6 +26,11 @@ its rotated weights), then either kept for the next group or un-rotated and writ
 lowers the 8-lane vectors to whatever the CPU has (AVX2 here; two SSE registers, or NEON, on
 others), so there is nothing to build at install. The multiply-adds are ``llvm.fma``: fused,
 exact to one rounding each, and in light order, so the sums do not depend on the group size.
+
+numba's disk cache checks the source file of the cached kernel (``kernel.py``), not this one:
+after editing this file, ``touch`` that one (or run with ``RENDSPACE_NO_JIT_CACHE=1``), or the
+kernels compiled before the edit are loaded. A fresh clone or install writes ``kernel.py`` anew
+(a new modification time), which is what makes numba compile again.
 """
 from __future__ import annotations
 
