@@ -233,35 +233,22 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
             want = np.zeros((H, W, 3))
             want[..., r] = np.einsum("n,nhw->hw", Wt[:, r, c], B[..., c].astype(np.float64))
             assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
-    Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32).astype(np.float64)
     act = np.ones((N, n_tiles), np.bool_)
     act[:, 0] = False                                    # every light dark over tile 0
-    wrot = K.rotated_weights(Wt.reshape(N, 9))
-    assert wrot.ctypes.data % 64 == 0
-    runs = []
-    for group in (1, 3, K._GROUP, N):
-        o = np.full(flat.shape[1], np.nan, np.float32)
-        K._rgb3_kernel(flat, wrot, 3, act, tile, group, o)
-        runs.append(o)
-    for o in runs[1:]:
-        np.testing.assert_array_equal(o, runs[0])
-    assert not runs[0][:tile].any()
-    ref = reference(B, Wt).reshape(-1)[tile:]
-    # a float32 sum of 3N products: within 3N · 2⁻²⁴ of the sum of their magnitudes
-    mag = reference(np.abs(B), np.abs(Wt)).reshape(-1)[tile:]
-    assert np.all(np.abs(runs[0][tile:] - ref) <= 3 * N * 2.0 ** -24 * mag)
-    d = rng.uniform(-1, 1, (N, 3)).astype(np.float32)        # the diagonal run loop, alike
-    wd = K.diagonal_weights(d)
-    assert wd.ctypes.data % 64 == 0
-    runs = []
-    for group in (1, 3, K._GROUP, N):
-        o = np.full(flat.shape[1], np.nan, np.float32)
-        K._rgb3_kernel(flat, wd, 1, act, tile, group, o)
-        runs.append(o)
-    for o in runs[1:]:
-        np.testing.assert_array_equal(o, runs[0])
-    assert not runs[0][:tile].any()
-    Wd = diag(d.astype(np.float64))
-    ref = reference(B, Wd).reshape(-1)[tile:]
-    mag = reference(np.abs(B), np.abs(Wd)).reshape(-1)[tile:]
-    assert np.all(np.abs(runs[0][tile:] - ref) <= N * 2.0 ** -24 * mag)
+    Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32).astype(np.float64)
+    d = rng.uniform(-1, 1, (N, 3)).astype(np.float32)
+    for nrot, w, Wref in ((3, K.rotated_weights(Wt.reshape(N, 9)), Wt),
+                          (1, K.diagonal_weights(d), diag(d.astype(np.float64)))):
+        assert w.ctypes.data % 64 == 0
+        runs = []
+        for group in (1, 3, K._GROUP, N):
+            o = np.full(flat.shape[1], np.nan, np.float32)
+            K._rgb3_kernel(flat, w, nrot, act, tile, group, o)
+            runs.append(o)
+        for o in runs[1:]:
+            np.testing.assert_array_equal(o, runs[0])
+        assert not runs[0][:tile].any()
+        ref = reference(B, Wref).reshape(-1)[tile:]
+        # a float32 sum of nrot · N products: within that many 2⁻²⁴ of their magnitudes' sum
+        mag = reference(np.abs(B), np.abs(Wref)).reshape(-1)[tile:]
+        assert np.all(np.abs(runs[0][tile:] - ref) <= nrot * N * 2.0 ** -24 * mag)
