@@ -1,4 +1,5 @@
 """The bench harness runs and its accuracy figures are right (times are reported, not tested)."""
+import numpy as np
 import pytest
 
 from rendspace_photo.bench import format_bench, run_bench
@@ -209,6 +210,24 @@ def test_scale_rows(result):
     ingest = rows["ingest streamed (rendspace ingest)"]
     assert ingest["max_rel_error"] == 0 and ingest["frames_mib"] > 0   # the same half values
     assert ingest["condition_rel_diff"] <= 1e-9    # float64 Gram sums in another order × κ
+
+
+def test_scale_basis_does_not_depend_on_its_blocks():
+    """The scale entry's basis is the same however its rows are cut: the space file (blocks of
+    every light) and the ingest job's frames (blocks of one light, taller) hold the same values,
+    so the ingested space can equal the bench space at every size (at 64 × 24 MP the blocks
+    had differed and the maxima by one half ulp)."""
+    from rendspace_photo.bench import BenchConfig
+    from rendspace_photo.bench.scale import _basis_rows
+
+    cfg = BenchConfig(lights=3, megapixels=0.01, seed=4)
+    H, W = 87, 115
+    whole = _basis_rows(cfg, H, W, 0, H)
+    for cuts in ([0, 32, 64, H], [0, 13, 50, 51, H], [0, 40, H]):
+        parts = [_basis_rows(cfg, H, W, a, b) for a, b in zip(cuts, cuts[1:])]
+        np.testing.assert_array_equal(np.concatenate(parts, axis=1), whole)
+    np.testing.assert_array_equal(_basis_rows(cfg, H, W, 10, 70, [2]), whole[2:3, 10:70])
+    assert whole.min() > 0 and np.unique(whole[0, :, 0, 0]).size == H      # noisy, not tiled
 
 
 def test_stream_read_rows(result):

@@ -200,22 +200,35 @@ def _cached() -> int:
     return 0   # pragma: no cover
 
 
+#: Rows of one noise band of :func:`_basis_rows` (each drawn from its own generator).
+_NOISE_ROWS = 32
+
+
 def _basis_rows(cfg: BenchConfig, H: int, W: int, y0: int, y1: int,
                 lights=None) -> np.ndarray:
     """Rows ``y0 … y1 − 1`` of a smooth positive noisy basis ``(n, rows, W, 3)`` float32 (the
     model of :func:`~rendspace_photo.bench.relight.make_basis`: a soft spot per light, 10 %
-    noise), drawn from generators seeded by (seed, light) and (seed, light, y0); ``lights``
-    (default all ``cfg.lights``) are the light indices wanted."""
+    noise), drawn from generators seeded by (seed, light) and, for the noise, by (seed, light,
+    band) for bands of :data:`_NOISE_ROWS` rows, so that the values do not depend on how the
+    rows are cut into blocks (the space file and the per-light frames of the ``ingest`` job are
+    written in blocks of different heights); ``lights`` (default all ``cfg.lights``) are the
+    light indices wanted."""
     idx = range(cfg.lights) if lights is None else lights
     out = np.empty((len(idx), y1 - y0, W, 3), np.float32)
     y = np.linspace(-1, 1, H, dtype=np.float32)[y0:y1, None]
     x = np.linspace(-1, 1, W, dtype=np.float32)[None, :]
+    B = _NOISE_ROWS
     for i, n in enumerate(idx):
         g = np.random.default_rng((cfg.seed, n))
         cx, cy = g.uniform(-0.7, 0.7, 2)
         amp, colour = np.float32(g.uniform(0.2, 2.0)), g.uniform(0.5, 1.0, 3).astype(np.float32)
         base = amp / (1 + 4 * ((x - cx) ** 2 + (y - cy) ** 2))
-        noise = np.random.default_rng((cfg.seed, n, y0)).random((y1 - y0, W, 3), np.float32)
+        noise = np.empty((y1 - y0, W, 3), np.float32)
+        for b in range(y0 // B, -(-y1 // B)):
+            band = np.random.default_rng((cfg.seed, n, b)).random((min(B, H - b * B), W, 3),
+                                                                  np.float32)
+            r0, r1 = max(y0, b * B), min(y1, (b + 1) * B)
+            noise[r0 - y0:r1 - y0] = band[r0 - b * B:r1 - b * B]
         out[i] = base[:, :, None] * (np.float32(0.9) + np.float32(0.1) * noise) * colour
     return out
 
