@@ -13,7 +13,8 @@ import numba as nb
 import numpy as np
 
 from ..halfbits import to_f32 as _to_f32
-from ..relight.kernel import _FASTMATH, _active_lights, _start_block, tile_activity, weighted_sum
+from ..relight.kernel import _CACHE, _FASTMATH, _active_lights, _start_block, tile_activity
+from ..relight.kernel import weighted_sum
 from . import BenchConfig, best_time, register
 
 __all__ = ["read_bound", "make_basis"]
@@ -214,7 +215,7 @@ def _general_matrix(B, Wt, out):
     return out
 
 
-@nb.njit(parallel=True, fastmath=_FASTMATH, cache=True)
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
 def _stride3_kernel(B, W9, active, tile, group, out):
     """The 3×3 kernel before the rotated accumulators (for its bench row): out[3p + m] =
     Σ_n Σ_c W9[n, 3m + c] · B[n, 3p + c].
@@ -301,7 +302,7 @@ def _stride3_kernel(B, W9, active, tile, group, out):
             out[j] = v
 
 
-@nb.njit(parallel=True, fastmath=_FASTMATH, cache=True)
+@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
 def _rgb_group_kernel(B, w3, active, tile, group, out):
     """The float32 RGB kernel before the runs of 8 pixels (for its bench row): out[3p + c] =
     Σ_n w3[n, c] · B[n, 3p + c], weights read per pixel group."""

@@ -1,4 +1,4 @@
-"""3×3 colour-matrix weights on interleaved RGB without a shuffle: rotated accumulators.
+"""3×3 colour-matrix and RGB weights on interleaved RGB in runs of 8 pixels: rotated accumulators.
 
 For 3×3 weights ``W_n`` (paper eq. 4 over the ring of 3×3 matrices, §5.3) the relit value at
 ``k = 3p + r`` (pixel ``p``, band ``r``) is ``out[k] = Σ_n Σ_c W_n[r, c] · B_n[3p + c]``. Read
@@ -11,8 +11,8 @@ bound on half storage). Here every value is instead multiplied where it lies. Ea
     U_s[k] = Σ_n W_n[(c + s) mod 3, c] · B_n[k],        s = 0, 1, 2,
 
 whose weights are period-3 rows (:func:`rotated_weights`): three vector multiply-adds per
-vector of values, contiguous loads, no shuffle. After the last light the rotations are undone
-once per pixel, ``out[3p + r] = Σ_c U_{(r − c) mod 3}[3p + c]``, that is
+vector of values, contiguous loads, no shuffle per light. After the last light the rotations
+are undone once per pixel, ``out[3p + r] = Σ_c U_{(r − c) mod 3}[3p + c]``, that is
 
     out[k] = U_0[k] + U_1[k + 2 if r = 0 else k − 1] + U_2[k − 2 if r = 2 else k + 1],
 
@@ -21,26 +21,33 @@ of lights.
 
 :func:`rot3_chunks` emits that loop in LLVM IR: for each run of 24 values, nine 8-lane float
 accumulators held in registers over a group of lights (three loads of the light's values —
-half converted by ``fpext``, the CPU's ``vcvtph2ps`` — and nine fused multiply-adds against
-its rotated weights), then either kept for the next group or un-rotated and written. LLVM
-lowers the 8-lane vectors to whatever the CPU has (AVX2 here; two SSE registers, or NEON, on
-others), so there is nothing to build at install. The multiply-adds are ``llvm.fma``: fused,
-exact to one rounding each, and in light order, so the sums do not depend on the group size.
+half converted by ``fpext``, the CPU's ``vcvtph2ps`` — and nine multiply-adds against its
+rotated weights, with no shuffle in the loop over lights), then either kept for the next group
+or un-rotated (three shuffles per vector, once per run) and written. :func:`rgb3_kernel` runs it
+over the tiles. The multiply-adds are ``llvm.fmuladd``: fused where the CPU has FMA (x86-64
+with FMA3, ARMv8), in light order, so on a given machine the sums do not depend on the group
+size. LLVM lowers the 8-lane vectors to what the CPU has, so nothing is built at install; on a
+CPU with 16 vector registers of 128 bits (SSE, NEON) the nine accumulators take two registers
+each and some spill to the stack — slower, still exact to the same rounding.
 
-numba's disk cache checks the source file of the cached kernel (``kernel.py``), not this one:
-after editing this file, ``touch`` that one (or run with ``RENDSPACE_NO_JIT_CACHE=1``), or the
-kernels compiled before the edit are loaded. A fresh clone or install writes ``kernel.py`` anew
-(a new modification time), which is what makes numba compile again.
+The kernel :func:`rgb3_kernel` lives here, next to the IR it calls, because numba's disk cache
+checks the source file of a cached kernel only: a kernel in another file would keep running
+the loop compiled before an edit of this one.
 """
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["CHUNK", "rotated_weights", "diagonal_weights", "rot3_chunks", "diag3_chunks"]
+from ..halfbits import to_f32 as _to_f32
+from ._jit import CACHE, FASTMATH, active_lights
+
+__all__ = ["CHUNK", "rotated_weights", "diagonal_weights", "rot3_chunks", "diag3_chunks",
+           "rgb3_kernel"]
 
 #: Values per run (8 pixels of 3 bands: three 8-lane vectors).
 CHUNK = 24
@@ -160,8 +167,9 @@ _DIAG3_DOC = """:func:`rot3_chunks` for diagonal (per-band) weights on RGB: the 
 
 def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
     ok = (isinstance(B, types.Array) and B.ndim == 1 and B.dtype in (types.float32, types.uint16)
-          and all(isinstance(a, types.Array) and a.ndim == 1 for a in (idx, wrot, U, out))
-          and idx.dtype == types.int64
+          and all(isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
+                  for a in (B, idx, wrot, U, out))
+          and U.mutable and out.mutable and idx.dtype == types.int64
           and all(a.dtype == types.float32 for a in (wrot, U, out))
           and all(isinstance(a, types.Integer) for a in (L, g0, g1, j0, n_chunks, first, last)))
     if not ok:
@@ -179,7 +187,7 @@ def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
         bd, idd, wd, ud, od = [context.make_array(ty[i])(context, builder, a).data
                                for i, a in ((0, Ba), (2, idxa), (7, wa), (8, Ua), (11, outa))]
         fma = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(_F8, [_F8, _F8, _F8]), "llvm.fma.v8f32")
+            builder.module, ir.FunctionType(_F8, [_F8, _F8, _F8]), "llvm.fmuladd.v8f32")
         acc = cgutils.alloca_once(builder, _F8, size=nacc)   # promoted to registers by LLVM
         zero = ir.Constant(_F8, [0.0] * 8)
         const = [ir.Constant(_I64, v) for v in range(nacc)]
@@ -242,3 +250,56 @@ def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
 
 rot3_chunks = _chunks_intrinsic(3)
 diag3_chunks = _chunks_intrinsic(1)
+
+
+@nb.njit(parallel=True, fastmath=FASTMATH, cache=CACHE)
+def rgb3_kernel(B, wrot, nrot, active, tile, group, out):
+    """RGB weights, 3×3 (``nrot = 3``) or diagonal (``nrot = 1``), in runs of 8 pixels.
+
+    3×3: out[3p + m] = Σ_n Σ_c W_n[m, c] · B[n, 3p + c], ``wrot`` from :func:`rotated_weights`;
+    diagonal: out[3p + c] = Σ_n d[n, c] · B[n, 3p + c], ``wrot`` from :func:`diagonal_weights`.
+    ``B`` is ``(N, L)`` (float32, or half bits as uint16), ``active`` the ``(N, n_tiles)`` tile
+    activity, ``out`` ``(L,)`` float32. Each tile's runs of 24 values take the lights a group at
+    a time through the compiled run loop (:data:`rot3_chunks`, :data:`diag3_chunks`: ``3 ·
+    nrot`` vector accumulators in registers, ``nrot`` multiply-adds a value; between groups the
+    runs' sums wait in ``U``, 4 · ``nrot`` bytes a value of the tile, in L2 cache). The sums
+    are in light order, so they are the same, bit for bit, for any group size. A tile's short
+    tail (the image's last values) is summed per value.
+    """
+    N, L = B.shape
+    B1 = B.reshape(-1)
+    per = nrot * CHUNK
+    # the run loop reads and writes through raw pointers: the sizes it trusts, checked once
+    if (nrot not in (1, 3) or wrot.size < N * per or out.size < L or L % 3 or group < 1
+            or tile < CHUNK or tile % CHUNK or active.shape[0] != N
+            or active.shape[1] != max(1, -(-L // tile))):
+        raise ValueError("rgb3_kernel: inconsistent arguments")
+    for t in nb.prange(active.shape[1]):
+        idx = np.empty(N, np.int64)
+        m = active_lights(active, t, idx)
+        j0 = t * tile
+        j1 = min(L, j0 + tile)
+        n_ch = (j1 - j0) // CHUNK
+        U = np.empty(per * n_ch if m > group else 0, np.float32)
+        if m == 0:
+            for j in range(j0, j0 + n_ch * CHUNK):
+                out[j] = 0.0
+        for g0 in range(0, m if n_ch else 0, group):  # a few light streams at once
+            g1 = min(m, g0 + group)
+            first, last = np.int64(g0 == 0), np.int64(g1 == m)
+            if nrot == 3:
+                rot3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+            else:
+                diag3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+        for j in range(j0 + n_ch * CHUNK, j1):  # tail
+            p3 = j - j % 3
+            v = np.float32(0.0)
+            for i in range(m):
+                n = idx[i]
+                if nrot == 3:
+                    for c in range(3):
+                        v += wrot[n * per + ((j - p3 - c) % 3) * CHUNK + c] \
+                            * _to_f32(B[n, p3 + c])
+                else:
+                    v += wrot[n * per + j - p3] * _to_f32(B[n, j])
+            out[j] = v

@@ -7,16 +7,16 @@ contributions of the lights four at a time (four input streams per pass keep the
 busy), then are written once — scalars held in registers, or a weight row replicated along the
 block. On RGB, 3×3 matrix weights take every value where it lies into three rotated
 accumulators, nine 8-lane vectors per run of 8 pixels held in registers over the lights,
-un-rotated once per run (:mod:`._rot3`): three multiply-adds a value and no shuffle; RGB triples
-(and colour temperatures) take the same run loop with one rotation. These kernels sweep a tile
-once per group of 8 lights, the sums so far kept between groups (the output's block, or the
-runs' accumulators, in cache): however many lights there are, no more than 8 streams are read
-at once, few enough for the hardware prefetchers to follow, and the sums are the same, bit for
-bit, as in one sweep of every light (measured: 1.1–3× the throughput of one sweep from 16 to
-145 lights; ``rendspace bench``, ``many lights`` rows). Other matrix weights (M×N): each light's
-tile is de-interleaved into band planes in L2 cache and the M × C multiply-adds run over
-contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the memory beyond the output
-is at most a few tile-sized planes per thread.
+un-rotated once per run (:mod:`._rot3`): three multiply-adds a value, no shuffle per light;
+RGB triples (and colour temperatures) take the same run loop with one rotation. These kernels
+sweep a tile once per group of 8 lights, the sums so far kept between groups (the output's
+block, or the runs' accumulators, in cache): however many lights there are, no more than 8
+streams are read at once, few enough for the hardware prefetchers to follow, and the sums are
+the same, bit for bit, as in one sweep of every light (measured: 1.1–3× the throughput of one
+sweep from 16 to 145 lights; ``rendspace bench``, ``many lights`` rows). Other matrix weights
+(M×N): each light's tile is de-interleaved into band planes in L2 cache and the M × C
+multiply-adds run over contiguous pixels. Nothing of size ``N × H × W`` is ever allocated: the
+memory beyond the output is at most a few tile-sized planes per thread.
 
 Half-float bases are converted in the kernel with the CPU's ``vcvtph2ps`` (F16C) instruction,
 emitted through an LLVM ``fpext half → float``, so half storage reads half the bytes at nearly the
@@ -31,7 +31,6 @@ below ``N · 2⁻²⁴`` of the output's magnitude (measured by ``rendspace benc
 from __future__ import annotations
 
 import math
-import os
 
 import numba as nb
 import numpy as np
@@ -39,10 +38,11 @@ import numpy as np
 from ..errors import ShapeError
 from ..halfbits import kernel_view
 from ..halfbits import to_f32 as _to_f32
-from ._rot3 import CHUNK as _CHUNK3
-from ._rot3 import diag3_chunks as _diag3_chunks
+from ._jit import CACHE as _CACHE
+from ._jit import FASTMATH as _FASTMATH
+from ._jit import active_lights as _active_lights
 from ._rot3 import diagonal_weights, rotated_weights
-from ._rot3 import rot3_chunks as _rot3_chunks
+from ._rot3 import rgb3_kernel as _rgb3_kernel
 
 __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
 
@@ -54,11 +54,6 @@ _BLOCK = 96
 #: hardware prefetchers follow every stream whatever the light count (`rendspace bench`,
 #: ``relight many lights``); a multiple of 4, so the sums are those of one pass over all lights.
 _GROUP = 8
-# Reassociation and contraction (FMA) only: inputs are finite (validated by RenderingSpace).
-_FASTMATH = {"reassoc", "contract", "nsz"}
-# Compiled kernels are cached on disk next to this file; RENDSPACE_NO_JIT_CACHE=1 turns that off
-# (needed to inspect the generated assembly).
-_CACHE = os.environ.get("RENDSPACE_NO_JIT_CACHE") is None
 
 
 def tile_layout(n_bands: int, n_values: int) -> tuple[int, int]:
@@ -128,16 +123,6 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     if todo.size:
         _activity_pairs(bits, mask, tile, np.ascontiguousarray(todo, np.int64), act)
     return act
-
-
-@nb.njit(inline="always")
-def _active_lights(active, t, idx):
-    m = 0
-    for n in range(active.shape[0]):
-        if active[n, t]:
-            idx[m] = n
-            m += 1
-    return m
 
 
 @nb.njit(inline="always")
@@ -285,53 +270,6 @@ def _matrix_kernel(B, W, active, C, tile, out):
         for p in range(n_px):
             for mm in range(M):
                 dst[p * M + mm] = acc[mm, p]
-
-
-@nb.njit(parallel=True, fastmath=_FASTMATH, cache=_CACHE)
-def _rgb3_kernel(B, wrot, nrot, active, tile, group, out):
-    """RGB weights, 3×3 (``nrot = 3``) or diagonal (``nrot = 1``), in runs of 8 pixels.
-
-    3×3: out[3p + m] = Σ_n Σ_c W_n[m, c] · B[n, 3p + c], ``wrot`` from
-    :func:`~rendspace_photo.relight._rot3.rotated_weights`; diagonal: out[3p + c] =
-    Σ_n d[n, c] · B[n, 3p + c], ``wrot`` from :func:`~rendspace_photo.relight._rot3.
-    diagonal_weights`. Each tile's runs of 24 values take the lights a group at a time through
-    the compiled run loop of :mod:`._rot3` (``3 · nrot`` vector accumulators in registers,
-    ``nrot`` multiply-adds a value, no shuffle; the runs' sums wait in ``U``, in L2 cache,
-    between groups). The sums are in light order, so they are the same, bit for bit, for any
-    group size. A tile's short tail (the image's last values) is summed per value.
-    """
-    N, L = B.shape
-    B1 = B.reshape(-1)
-    per = nrot * _CHUNK3
-    for t in nb.prange(active.shape[1]):
-        idx = np.empty(N, np.int64)
-        m = _active_lights(active, t, idx)
-        j0 = t * tile
-        j1 = min(L, j0 + tile)
-        n_ch = (j1 - j0) // _CHUNK3
-        U = np.empty(per * n_ch if m > group else 0, np.float32)
-        if m == 0:
-            for j in range(j0, j0 + n_ch * _CHUNK3):
-                out[j] = 0.0
-        for g0 in range(0, m if n_ch else 0, group):  # a few light streams at once
-            g1 = min(m, g0 + group)
-            first, last = np.int64(g0 == 0), np.int64(g1 == m)
-            if nrot == 3:
-                _rot3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
-            else:
-                _diag3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
-        for j in range(j0 + n_ch * _CHUNK3, j1):  # tail
-            p3 = j - j % 3
-            v = np.float32(0.0)
-            for i in range(m):
-                n = idx[i]
-                if nrot == 3:
-                    for c in range(3):
-                        v += wrot[n * per + ((j - p3 - c) % 3) * _CHUNK3 + c] \
-                            * _to_f32(B[n, p3 + c])
-                else:
-                    v += wrot[n * per + j - p3] * _to_f32(B[n, j])
-            out[j] = v
 
 
 def _as_kernel_input(images: np.ndarray) -> np.ndarray:

@@ -170,7 +170,7 @@ def test_tile_activity_against_a_full_scan(rng, dtype):
 @pytest.mark.parametrize("dtype", [np.float32, np.float16])
 @pytest.mark.parametrize("kind", ["scalar", "rgb", "diag4", "matrix3"])
 def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
-    """More lights than a group (37 = 2 groups of 16 and 5), some dark in some tiles: the
+    """More lights than a group (37 = 4 groups of 8 and 5), some dark in some tiles: the
     grouped sweep gives the sums of one sweep of every light, bit for bit, and the float64
     reference within N · 2⁻²⁴ of the output's magnitude."""
     from rendspace_photo.relight import kernel as K
@@ -224,15 +224,18 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
     B = rng.uniform(0.1, 2.0, (N, H, W, 3)).astype(dtype)
     flat = K._as_kernel_input(B)
     tile, n_tiles = tile_layout(3, flat.shape[1])
-    assert n_tiles == 2 and (flat.shape[1] - tile) % K._CHUNK3 == 3
+    assert n_tiles == 2 and (flat.shape[1] - tile) % 24 == 3
+    every = np.ones((N, n_tiles), np.bool_)
     for r in range(3):
         for c in range(3):
             Wt = np.zeros((N, 3, 3))
             Wt[:, r, c] = rng.uniform(0.5, 1.5, N).astype(np.float32)   # held as float32
-            out = weighted_sum(B, Wt)
             want = np.zeros((H, W, 3))
             want[..., r] = np.einsum("n,nhw->hw", Wt[:, r, c], B[..., c].astype(np.float64))
-            assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
+            o = np.full(flat.shape[1], np.nan, np.float32)   # the 3×3 loop, diagonal or not
+            K._rgb3_kernel(flat, K.rotated_weights(Wt.reshape(N, 9)), 3, every, tile, K._GROUP, o)
+            for out in (o.reshape(H, W, 3), weighted_sum(B, Wt)):
+                assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
     act = np.ones((N, n_tiles), np.bool_)
     act[:, 0] = False                                    # every light dark over tile 0
     Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32).astype(np.float64)
@@ -252,3 +255,47 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
         # a float32 sum of nrot · N products: within that many 2⁻²⁴ of their magnitudes' sum
         mag = reference(np.abs(B), np.abs(Wref)).reshape(-1)[tile:]
         assert np.all(np.abs(runs[0][tile:] - ref) <= nrot * N * 2.0 ** -24 * mag)
+    some = np.ones((N, n_tiles), np.bool_)
+    some[K._GROUP:, 0] = False           # tile 0: ≤ 8 lights (one group), tile 1: all of them
+    B.reshape(N, -1)[K._GROUP:, :tile] = 0                  # and those lights dark over tile 0
+    Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32)
+    mag = reference(np.abs(B), np.abs(Wt))
+    assert np.all(np.abs(weighted_sum(B, Wt, activity=some) - reference(B, Wt))
+                  <= 3 * N * 2.0 ** -24 * mag)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+@pytest.mark.parametrize("shape", [(3, 1, 1), (2, 1, 7), (9, 2, 5)])
+def test_rgb_run_loop_on_images_shorter_than_a_run(rng, dtype, shape):
+    """Images of fewer than 8 pixels (or not a whole number of runs) go through the tail only:
+    3×3 and RGB weights against float64."""
+    N, H, W = shape
+    B = rng.uniform(0.1, 2.0, (N, H, W, 3)).astype(dtype)
+    for Wt in (rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32),
+               diag(rng.uniform(-1, 1, (N, 3)).astype(np.float32))):
+        mag = reference(np.abs(B), np.abs(Wt))
+        assert np.all(np.abs(weighted_sum(B, Wt) - reference(B, Wt)) <= 3 * N * 2.0 ** -24 * mag)
+
+
+def test_rgb_run_loop_refuses_what_its_pointers_cannot_trust(rng):
+    """The run loop reads and writes through raw pointers: a short weight row, a short output,
+    a tile that is not a whole number of runs or an activity map of another shape is refused
+    before any of it is touched."""
+    from rendspace_photo.relight import kernel as K
+
+    N, L = 4, 3 * 3000
+    flat = K._as_kernel_input(rng.uniform(0, 1, (N, 1, 3000, 3)).astype(np.float32))
+    tile, n_tiles = tile_layout(3, L)
+    act = np.ones((N, n_tiles), np.bool_)
+    wrot = K.rotated_weights(rng.uniform(-1, 1, (N, 9)))
+    out = np.zeros(L, np.float32)
+    K._rgb3_kernel(flat, wrot, 3, act, tile, K._GROUP, out)          # consistent: runs
+    for args in ((flat, wrot[:-1], 3, act, tile, K._GROUP, out),
+                 (flat, wrot, 3, act, tile, K._GROUP, out[:-3]),
+                 (flat, wrot, 3, act, tile + 12, K._GROUP, out),
+                 (flat, wrot, 3, act[:, :-1], tile, K._GROUP, out),
+                 (flat, wrot, 3, act[:-1], tile, K._GROUP, out),
+                 (flat, wrot, 2, act, tile, K._GROUP, out),
+                 (flat, wrot, 3, act, tile, 0, out)):
+        with pytest.raises(ValueError, match="inconsistent"):
+            K._rgb3_kernel(*args)
