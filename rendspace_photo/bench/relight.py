@@ -269,7 +269,7 @@ def _many_lights(cfg: BenchConfig, rng, say) -> list[dict]:
     """Half bases of many lights (a stage, sky patches): the kernel sweeping each tile once per
     group of lights against one sweep of every light (the kernel before), RGB and scalar
     weights, against the read bound."""
-    from ..relight._rot3 import diagonal_weights
+    from ..relight._rot3 import STREAM_VALUES, diagonal_weights
     from ..relight.kernel import _as_kernel_input, _rgb3_kernel, _scalar_kernel, tile_layout
 
     rows = []
@@ -296,7 +296,8 @@ def _many_lights(cfg: BenchConfig, rng, say) -> list[dict]:
                              B.nbytes, bound, _err(out, ref)))
             if kind == "rgb":
                 w3 = diagonal_weights(w_rgb)
-                fn = lambda: _rgb3_kernel(flat, w3, 1, act, tile, N, out.reshape(-1))  # noqa: E731
+                fn = lambda: _rgb3_kernel(flat, w3, 1, act, tile, N, out.reshape(-1),  # noqa: E731
+                                          out.size >= STREAM_VALUES)
             else:
                 w1 = np.ascontiguousarray(w_rgb[:, 0], np.float32)
                 fn = lambda: _scalar_kernel(flat, w1, act, tile, N, out.reshape(-1))  # noqa: E731

@@ -24,7 +24,13 @@ accumulators held in registers over a group of lights (three loads of the light'
 half converted by ``fpext``, the CPU's ``vcvtph2ps`` — and nine multiply-adds against its
 rotated weights, with no shuffle in the loop over lights), then either kept for the next group
 or un-rotated (three shuffles per vector, once per run) and written. :func:`rgb3_kernel` runs it
-over the tiles. The multiply-adds are ``llvm.fmuladd``: fused where the CPU has FMA (x86-64
+over the tiles. An output larger than the caches (:data:`STREAM_VALUES`) is written with
+non-temporal stores (``vmovntps``, 16 bytes each, fenced with ``sfence`` at the end of every call):
+an ordinary store first reads the line it writes, which on half storage adds a quarter to the
+bytes the kernel moves (a float32 output is an eighth of a 16-light half basis, read and written
+back); measured in one process at 16 × 4 MP half: 0.78–0.80 of the read bound with them against
+0.72–0.75 without for 3×3 weights, 0.90–0.92 against 0.81–0.82 for RGB triples, float32 within
+noise. The multiply-adds are ``llvm.fmuladd``: fused where the CPU has FMA (x86-64
 with FMA3, ARMv8), in light order, so on a given machine the sums do not depend on the group
 size. LLVM lowers the 8-lane vectors to what the CPU has, so nothing is built at install; on a
 CPU with 16 vector registers of 128 bits (SSE, NEON) the nine accumulators take two registers
@@ -36,6 +42,8 @@ the loop compiled before an edit of this one.
 """
 from __future__ import annotations
 
+import platform
+
 import numba as nb
 import numpy as np
 from llvmlite import ir
@@ -46,13 +54,18 @@ from numba.extending import intrinsic
 from ..halfbits import to_f32 as _to_f32
 from ._jit import CACHE, FASTMATH, active_lights
 
-__all__ = ["CHUNK", "rotated_weights", "diagonal_weights", "rot3_chunks", "diag3_chunks",
-           "rgb3_kernel"]
+__all__ = ["CHUNK", "STREAM_VALUES", "rotated_weights", "diagonal_weights", "rot3_chunks",
+           "diag3_chunks", "rgb3_kernel"]
 
 #: Values per run (8 pixels of 3 bands: three 8-lane vectors).
 CHUNK = 24
 #: Rotated weights per light: 3 rotations × :data:`CHUNK` values.
 _PER_LIGHT = 3 * CHUNK
+#: Outputs of at least this many values (8 MiB of float32) are written with non-temporal stores:
+#: larger than the L2 caches, and swept out of the last level by the basis read after them.
+STREAM_VALUES = 1 << 21
+#: Non-temporal stores and ``sfence`` are emitted on x86-64 only; elsewhere ``stream`` is ignored.
+_NT_STORES = platform.machine().lower() in ("x86_64", "amd64")
 
 _F8 = ir.VectorType(ir.FloatType(), 8)
 _I64 = ir.IntType(64)
@@ -123,8 +136,8 @@ def _gather24(builder, vecs, src):
 def _chunks_intrinsic(nrot: int):
     """The compiled run loop with ``nrot`` rotations: 3 for 3×3 weights, 1 for diagonal ones."""
 
-    def chunks(typingctx, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
-        return _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out)
+    def chunks(typingctx, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, stream, out):
+        return _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, stream, out)
 
     chunks.__name__ = chunks.__qualname__ = "rot3_chunks" if nrot == 3 else "diag3_chunks"
     chunks.__doc__ = _ROT3_DOC if nrot == 3 else _DIAG3_DOC
@@ -153,6 +166,9 @@ _ROT3_DOC = """Rotated-accumulator sums over the lights ``idx[g0:g1]`` of ``n_ch
         ``last``).
     first, last : int64
         Non-zero for the first and the last group of lights.
+    stream : int64
+        Non-zero to write ``out`` with non-temporal stores (on x86-64, where ``out[j0]`` is
+        16-byte aligned; otherwise ordinary stores), fenced before returning.
     out : array of float32
         The output, flat.
     """
@@ -165,27 +181,28 @@ _DIAG3_DOC = """:func:`rot3_chunks` for diagonal (per-band) weights on RGB: the 
     """
 
 
-def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
+def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, stream, out):
     ok = (isinstance(B, types.Array) and B.ndim == 1 and B.dtype in (types.float32, types.uint16)
           and all(isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"
                   for a in (B, idx, wrot, U, out))
           and U.mutable and out.mutable and idx.dtype == types.int64
           and all(a.dtype == types.float32 for a in (wrot, U, out))
-          and all(isinstance(a, types.Integer) for a in (L, g0, g1, j0, n_chunks, first, last)))
+          and all(isinstance(a, types.Integer)
+                  for a in (L, g0, g1, j0, n_chunks, first, last, stream)))
     if not ok:
         return None
-    sig = types.void(B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out)
+    sig = types.void(B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, stream, out)
     half = B.dtype == types.uint16
     nacc = 3 * nrot                 # 8-lane accumulators: 3 vectors of a run per rotation
     per = nrot * CHUNK              # weights per light, and sums kept per run
 
     def codegen(context, builder, signature, args):
-        Ba, La, idxa, g0a, g1a, j0a, nch, wa, Ua, firsta, lasta, outa = [
+        Ba, La, idxa, g0a, g1a, j0a, nch, wa, Ua, firsta, lasta, streama, outa = [
             context.cast(builder, v, t, types.int64) if isinstance(t, types.Integer) else v
             for v, t in zip(args, signature.args)]
         ty = signature.args
         bd, idd, wd, ud, od = [context.make_array(ty[i])(context, builder, a).data
-                               for i, a in ((0, Ba), (2, idxa), (7, wa), (8, Ua), (11, outa))]
+                               for i, a in ((0, Ba), (2, idxa), (7, wa), (8, Ua), (12, outa))]
         fma = cgutils.get_or_insert_function(
             builder.module, ir.FunctionType(_F8, [_F8, _F8, _F8]), "llvm.fmuladd.v8f32")
         acc = cgutils.alloca_once(builder, _F8, size=nacc)   # promoted to registers by LLVM
@@ -194,6 +211,15 @@ def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
         first1 = builder.icmp_signed("!=", firsta, ir.Constant(_I64, 0))
         last1 = builder.icmp_signed("!=", lasta, ir.Constant(_I64, 0))
         count = builder.sub(g1a, g0a)
+        # non-temporal stores where asked, on x86-64, for the last group, out[j0] 16-byte aligned
+        # (every run then is: 24 values are 96 bytes)
+        nt = ir.Constant(ir.IntType(1), 0)
+        if _NT_STORES:
+            addr = builder.ptrtoint(builder.gep(od, [j0a]), _I64)
+            nt = builder.and_(builder.and_(last1, builder.icmp_signed("!=", streama, const[0])),
+                              builder.icmp_signed("==", builder.and_(addr, ir.Constant(_I64, 15)),
+                                                  const[0]))
+        ntmeta = builder.module.add_metadata([ir.Constant(ir.IntType(32), 1)])
         with cgutils.for_range(builder, nch) as qloop:
             q = qloop.index
             base = builder.add(j0a, builder.mul(q, ir.Constant(_I64, CHUNK)))
@@ -238,14 +264,37 @@ def _typed(nrot, B, L, idx, g0, g1, j0, n_chunks, wrot, U, first, last, out):
                         res = [builder.fadd(builder.fadd(a[j], u1[j]), u2[j]) for j in range(3)]
                     else:
                         res = a
-                    for j in range(3):
-                        builder.store(res[j], builder.gep(op, [const[j]]), align=4)
+                    with builder.if_else(nt) as (streamed, cached):
+                        with streamed:
+                            _store_nt(builder, res, builder.gep(od, [base]), ntmeta)
+                        with cached:
+                            for j in range(3):
+                                builder.store(res[j], builder.gep(op, [const[j]]), align=4)
                 with other:
                     for v in range(nacc):
                         builder.store(a[v], builder.gep(up, [const[v]]), align=4)
+        if _NT_STORES:
+            with builder.if_then(nt):     # the streamed lines reach memory before we return
+                sfence = cgutils.get_or_insert_function(
+                    builder.module, ir.FunctionType(ir.VoidType(), []), "llvm.x86.sse.sfence")
+                builder.call(sfence, [])
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+def _store_nt(builder, vecs, ptr, meta):
+    """Non-temporal stores of 8-vectors ``vecs`` side by side at ``ptr`` (16-byte aligned), in
+    halves of four lanes (``vmovntps xmm``: the alignment numpy's large arrays have)."""
+    i32 = ir.IntType(32)
+    f4 = ir.VectorType(ir.FloatType(), 4)
+    p4 = _vec_ptr(builder, ptr, f4)
+    for j, v in enumerate(vecs):
+        for h in range(2):
+            part = builder.shuffle_vector(v, v, ir.Constant(ir.VectorType(i32, 4),
+                                                            list(range(4 * h, 4 * h + 4))))
+            st = builder.store(part, builder.gep(p4, [ir.Constant(_I64, 2 * j + h)]), align=16)
+            st.set_metadata("nontemporal", meta)
 
 
 rot3_chunks = _chunks_intrinsic(3)
@@ -253,7 +302,7 @@ diag3_chunks = _chunks_intrinsic(1)
 
 
 @nb.njit(parallel=True, fastmath=FASTMATH, cache=CACHE)
-def rgb3_kernel(B, wrot, nrot, active, tile, group, out):
+def rgb3_kernel(B, wrot, nrot, active, tile, group, out, stream):
     """RGB weights, 3×3 (``nrot = 3``) or diagonal (``nrot = 1``), in runs of 8 pixels.
 
     3×3: out[3p + m] = Σ_n Σ_c W_n[m, c] · B[n, 3p + c], ``wrot`` from :func:`rotated_weights`;
@@ -264,7 +313,9 @@ def rgb3_kernel(B, wrot, nrot, active, tile, group, out):
     nrot`` vector accumulators in registers, ``nrot`` multiply-adds a value; between groups the
     runs' sums wait in ``U``, 4 · ``nrot`` bytes a value of the tile, in L2 cache). The sums
     are in light order, so they are the same, bit for bit, for any group size. A tile's short
-    tail (the image's last values) is summed per value.
+    tail (the image's last values) is summed per value. Non-zero ``stream`` writes ``out`` with
+    non-temporal stores where it is 16-byte aligned (the caller passes ``out.size >=``
+    :data:`STREAM_VALUES`); the values are the same.
     """
     N, L = B.shape
     B1 = B.reshape(-1)
@@ -274,6 +325,7 @@ def rgb3_kernel(B, wrot, nrot, active, tile, group, out):
             or tile < CHUNK or tile % CHUNK or active.shape[0] != N
             or active.shape[1] != max(1, -(-L // tile))):
         raise ValueError("rgb3_kernel: inconsistent arguments")
+    st = np.int64(stream != 0)
     for t in nb.prange(active.shape[1]):
         idx = np.empty(N, np.int64)
         m = active_lights(active, t, idx)
@@ -288,9 +340,9 @@ def rgb3_kernel(B, wrot, nrot, active, tile, group, out):
             g1 = min(m, g0 + group)
             first, last = np.int64(g0 == 0), np.int64(g1 == m)
             if nrot == 3:
-                rot3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+                rot3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, st, out)
             else:
-                diag3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, out)
+                diag3_chunks(B1, L, idx, g0, g1, j0, n_ch, wrot, U, first, last, st, out)
         for j in range(j0 + n_ch * CHUNK, j1):  # tail
             p3 = j - j % 3
             v = np.float32(0.0)

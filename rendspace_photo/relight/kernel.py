@@ -41,7 +41,7 @@ from ..halfbits import to_f32 as _to_f32
 from ._jit import CACHE as _CACHE
 from ._jit import FASTMATH as _FASTMATH
 from ._jit import active_lights as _active_lights
-from ._rot3 import diagonal_weights, rotated_weights
+from ._rot3 import STREAM_VALUES, diagonal_weights, rotated_weights
 from ._rot3 import rgb3_kernel as _rgb3_kernel
 
 __all__ = ["weighted_sum", "tile_activity", "tile_layout", "TILE_PIXELS"]
@@ -351,19 +351,21 @@ def weighted_sum(
         return out
     if active is None:
         active = np.repeat(live[:, None], n_tiles, axis=1)
+    stream = flat_out.size >= STREAM_VALUES   # larger than the caches: non-temporal stores
     if scalar:
         # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
         _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, _GROUP, flat_out)
     elif diagonal and C == 3:
         # RGB triples: period-3 weight rows against runs of 8 pixels (`rendspace bench`)
-        _rgb3_kernel(B, diagonal_weights(d), 1, active, tile, _GROUP, flat_out)
+        _rgb3_kernel(B, diagonal_weights(d), 1, active, tile, _GROUP, flat_out, stream)
     elif diagonal:
         reps = -(-(_BLOCK + C) // C)
         wrep = np.ascontiguousarray(np.tile(d, (1, reps)))  # wrep[n, i] = d[n, i % C]
         _diag_kernel(B, wrep, active, C, tile, _GROUP, flat_out)
     elif M == C == 3:
         # 3×3 on RGB: rotated accumulators, three multiply-adds a value (`rendspace bench`)
-        _rgb3_kernel(B, rotated_weights(W32.reshape(N, 9)), 3, active, tile, _GROUP, flat_out)
+        _rgb3_kernel(B, rotated_weights(W32.reshape(N, 9)), 3, active, tile, _GROUP, flat_out,
+                     stream)
     else:
         _matrix_kernel(B, np.ascontiguousarray(W32.reshape(N, M * C)), active, C, tile, flat_out)
     return out

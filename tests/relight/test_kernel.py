@@ -191,7 +191,7 @@ def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
     elif kind == "rgb":
         Wt = diag(w)
         wd = K.diagonal_weights(w)
-        run = lambda g, o: K._rgb3_kernel(flat, wd, 1, act, tile, g, o)  # noqa: E731
+        run = lambda g, o: K._rgb3_kernel(flat, wd, 1, act, tile, g, o, 0)  # noqa: E731
     elif kind == "diag4":
         Wt = diag(w)
         wrep = np.ascontiguousarray(np.tile(w, (1, -(-(K._BLOCK + C) // C))))
@@ -199,7 +199,7 @@ def test_many_lights_in_groups_equal_one_sweep(rng, dtype, kind):
     else:
         Wt = w.reshape(N, 3, 3).astype(np.float64)
         wrot = K.rotated_weights(w)
-        run = lambda g, o: K._rgb3_kernel(flat, wrot, 3, act, tile, g, o)  # noqa: E731
+        run = lambda g, o: K._rgb3_kernel(flat, wrot, 3, act, tile, g, o, 1)  # noqa: E731
     grouped = np.full(flat.shape[1], np.nan, np.float32)
     one = np.full(flat.shape[1], np.nan, np.float32)
     run(K._GROUP, grouped)
@@ -233,7 +233,8 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
             want = np.zeros((H, W, 3))
             want[..., r] = np.einsum("n,nhw->hw", Wt[:, r, c], B[..., c].astype(np.float64))
             o = np.full(flat.shape[1], np.nan, np.float32)   # the 3×3 loop, diagonal or not
-            K._rgb3_kernel(flat, K.rotated_weights(Wt.reshape(N, 9)), 3, every, tile, K._GROUP, o)
+            K._rgb3_kernel(flat, K.rotated_weights(Wt.reshape(N, 9)), 3, every, tile, K._GROUP, o,
+                           r == c)   # streamed stores on the diagonal pairs, cached off it
             for out in (o.reshape(H, W, 3), weighted_sum(B, Wt)):
                 assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
     act = np.ones((N, n_tiles), np.bool_)
@@ -245,9 +246,10 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
         assert w.ctypes.data % 64 == 0
         runs = []
         for group in (1, 3, K._GROUP, N):
-            o = np.full(flat.shape[1], np.nan, np.float32)
-            K._rgb3_kernel(flat, w, nrot, act, tile, group, o)
-            runs.append(o)
+            for stream in (0, 1):
+                o = np.full(flat.shape[1], np.nan, np.float32)
+                K._rgb3_kernel(flat, w, nrot, act, tile, group, o, stream)
+                runs.append(o)
         for o in runs[1:]:
             np.testing.assert_array_equal(o, runs[0])
         assert not runs[0][:tile].any()
@@ -289,7 +291,7 @@ def test_rgb_run_loop_refuses_what_its_pointers_cannot_trust(rng):
     act = np.ones((N, n_tiles), np.bool_)
     wrot = K.rotated_weights(rng.uniform(-1, 1, (N, 9)))
     out = np.zeros(L, np.float32)
-    K._rgb3_kernel(flat, wrot, 3, act, tile, K._GROUP, out)          # consistent: runs
+    K._rgb3_kernel(flat, wrot, 3, act, tile, K._GROUP, out, 1)       # consistent: runs
     for args in ((flat, wrot[:-1], 3, act, tile, K._GROUP, out),
                  (flat, wrot, 3, act, tile, K._GROUP, out[:-3]),
                  (flat, wrot, 3, act, tile + 12, K._GROUP, out),
@@ -298,4 +300,58 @@ def test_rgb_run_loop_refuses_what_its_pointers_cannot_trust(rng):
                  (flat, wrot, 2, act, tile, K._GROUP, out),
                  (flat, wrot, 3, act, tile, 0, out)):
         with pytest.raises(ValueError, match="inconsistent"):
-            K._rgb3_kernel(*args)
+            K._rgb3_kernel(*args, 1)
+
+
+def _at(n: int, offset: int) -> np.ndarray:
+    """``n`` float32 of NaN starting ``offset`` values past a 64-byte boundary."""
+    buf = np.full(n + 32, np.nan, np.float32)
+    start = (-(buf.ctypes.data // 4)) % 16 + offset
+    return buf[start:start + n]
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float16])
+def test_streamed_stores_write_what_cached_ones_do(rng, dtype):
+    """Outputs larger than the caches are written with non-temporal stores (relight/_rot3.py):
+    the same values, bit for bit, as ordinary stores, for 3×3 and RGB weights, on outputs 16-
+    and 32-byte aligned (streamed) and 4-byte aligned (ordinary stores: the streamed ones would
+    fault); ``weighted_sum`` streams an output of :data:`STREAM_VALUES` values; on x86-64 the
+    run loop holds ``vmovntps`` and ``sfence``."""
+    import platform
+
+    import numba as nb
+
+    from rendspace_photo.relight import _rot3
+    from rendspace_photo.relight import kernel as K
+
+    N, H, W = 3, 350, 2000          # 2.1 M values: just above STREAM_VALUES
+    B = rng.uniform(0.1, 2.0, (N, H, W, 3)).astype(dtype)
+    flat = K._as_kernel_input(B)
+    assert flat.shape[1] >= _rot3.STREAM_VALUES
+    tile, n_tiles = tile_layout(3, flat.shape[1])
+    act = np.ones((N, n_tiles), np.bool_)
+    Wt = rng.uniform(-1, 1, (N, 3, 3)).astype(np.float32)
+    d = rng.uniform(-1, 1, (N, 3)).astype(np.float32)
+    for nrot, w, Wref in ((3, K.rotated_weights(Wt.reshape(N, 9)), Wt),
+                          (1, K.diagonal_weights(d), diag(d))):
+        cached = _at(flat.shape[1], 0)
+        K._rgb3_kernel(flat, w, nrot, act, tile, K._GROUP, cached, 0)
+        for offset in (0, 4, 1):
+            o = _at(flat.shape[1], offset)
+            K._rgb3_kernel(flat, w, nrot, act, tile, K._GROUP, o, 1)
+            np.testing.assert_array_equal(o, cached)
+        np.testing.assert_array_equal(weighted_sum(B, Wref).reshape(-1), cached)
+        mag = reference(np.abs(B), np.abs(Wref)).reshape(-1)
+        err = np.abs(cached - reference(B, Wref).reshape(-1))
+        assert np.all(err <= nrot * N * 2.0 ** -24 * mag)
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return
+
+    @nb.njit(cache=False)
+    def loop(B1, L, idx, w, U, out):
+        _rot3.rot3_chunks(B1, L, idx, 0, idx.size, 0, 1, w, U, 1, 1, 1, out)
+
+    loop(flat.reshape(-1), flat.shape[1], np.arange(N), K.rotated_weights(Wt.reshape(N, 9)),
+         np.empty(0, np.float32), _at(24, 0))
+    asm = "".join(loop.inspect_asm().values())
+    assert "movntps" in asm and "sfence" in asm
