@@ -120,6 +120,20 @@ class CompressedPyramid:
     def n_levels(self) -> int:
         return len(self.shapes)
 
+    def max_slots(self, level: int) -> int:
+        """The most pieces of a level that share a row: the slots of the WebGL factors of any
+        region of it (:meth:`.session.MixSession.factors` packs pieces first-fit in row order,
+        which for intervals uses no more slots than the most that overlap)."""
+        if level == 0:
+            return int(bool((np.asarray(self.cb.ranks) > 0).any()))   # tiles are row bands
+        edges = sorted(e for a, P in self.pieces[level] if P.shape[0]
+                       for e in ((a + P.shape[1], -1), (a, 1)))      # an end before a start
+        most = cur = 0
+        for _, step in edges:
+            cur += step
+            most = max(most, cur)
+        return most
+
     @property
     def nbytes(self) -> int:
         """Bytes of levels 1 and coarser."""

@@ -224,8 +224,16 @@ class MixSession:
             "displays": list(DISPLAYS), "folder": str(self.folder),
             "thumbnail": self.thumb_shape(),
             "compressed": (None if self.compressed is None
-                           else {"max_rank": int(self.compressed.kmax)}),
+                           else {"max_rank": int(self.compressed.kmax),
+                                 "slots": self._factor_slots()}),
         }
+
+    def _factor_slots(self) -> list[int]:
+        """Per level, the most slots the WebGL factors of a region can take (the page's upload
+        gate counts them: :meth:`factors`)."""
+        pyr = self.pyramid
+        assert isinstance(pyr, CompressedPyramid)
+        return [pyr.max_slots(lv) for lv in range(pyr.n_levels)]
 
     def thumb_shape(self) -> dict:
         k = next((i for i, (h, w) in enumerate(self.pyramid.shapes) if max(h, w) <= THUMB_SIZE),

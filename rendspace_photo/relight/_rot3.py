@@ -28,13 +28,12 @@ over the tiles. An output larger than the caches (:data:`STREAM_VALUES`) is writ
 non-temporal stores (``vmovntps``, 16 bytes each, fenced with ``sfence`` at the end of every call):
 an ordinary store first reads the line it writes, which on half storage adds a quarter to the
 bytes the kernel moves (a float32 output is an eighth of a 16-light half basis, read and written
-back); measured in one process at 16 × 4 MP half: 0.78–0.80 of the read bound with them against
-0.72–0.75 without for 3×3 weights, 0.90–0.92 against 0.81–0.82 for RGB triples, float32 within
-noise. The multiply-adds are ``llvm.fmuladd``: fused where the CPU has FMA (x86-64
-with FMA3, ARMv8), in light order, so on a given machine the sums do not depend on the group
-size. LLVM lowers the 8-lane vectors to what the CPU has, so nothing is built at install; on a
-CPU with 16 vector registers of 128 bits (SSE, NEON) the nine accumulators take two registers
-each and some spill to the stack — slower, still exact to the same rounding.
+back); the figures, with and without, are in docs/benchmarks.md. The multiply-adds are
+``llvm.fmuladd``: fused where the CPU has FMA (x86-64 with FMA3, ARMv8), in light order, so on
+a given machine the sums do not depend on the group size. LLVM lowers the 8-lane vectors to
+what the CPU has, so nothing is built at install; on a CPU with 16 vector registers of 128 bits
+(SSE, NEON) the nine accumulators take two registers each and some spill to the stack —
+slower, still exact to the same rounding.
 
 The kernel :func:`rgb3_kernel` lives here, next to the IR it calls, because numba's disk cache
 checks the source file of a cached kernel only: a kernel in another file would keep running

@@ -204,6 +204,9 @@ def test_the_webgl_factors_give_the_servers_mix_at_every_level(wide, tmp_path):
         for region in ([0, 0, w, h], [w // 3, h // 4, max(1, w // 2), max(1, h // 2)]):
             data, info = s.basis(level, region)
             assert info["compressed"] and info["k"] <= s.compressed.kmax
+            # the page's upload gate counts the level's slots: never fewer than a region needs
+            slots = s.describe()["compressed"]["slots"][level]
+            assert info["slots"] <= slots and (info["slots"] == slots or region != [0, 0, w, h])
             # as held: float16 pieces from level 1 on, the file's storage at level 0
             assert info["dtype"] == ("float16" if level or s.compressed.storage == "half"
                                      else "float32")
@@ -215,4 +218,7 @@ def test_the_webgl_factors_give_the_servers_mix_at_every_level(wide, tmp_path):
             np.testing.assert_allclose(got, ref, rtol=0, atol=1e-5 * np.abs(ref).max())
     h, w = s.pyramid.shapes[-1]
     assert s.basis(s.pyramid.n_levels - 1, [0, 0, w, h])[1]["slots"] > 1   # merged tiles
-    assert s.describe()["compressed"] == {"max_rank": s.compressed.kmax}
+    assert s.describe()["compressed"] == {
+        "max_rank": s.compressed.kmax,
+        "slots": [s.basis(lv, [0, 0, w, h])[1]["slots"]
+                  for lv, (h, w) in enumerate(s.pyramid.shapes)]}

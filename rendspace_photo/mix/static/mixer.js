@@ -443,8 +443,9 @@
     const time = async (fn) => { const t = []; for (let i = 0; i < 3; i++) { const t0 = performance.now(); await fn(); t.push(performance.now() - t0); } return t.sort((a, b) => a - b)[1]; };
     S.timing.server = await time(() => serverRender(look, g));
     let gpu = null;
-    const cmp = S.space.compressed;   // a compressed space uploads components (≤ float32), not N images
-    const bytes = (cmp ? 12 * cmp.max_rank : 6 * S.space.names.length) * g.region[2] * g.region[3];
+    // a compressed space uploads components (≤ float32), slots × rank layers, not N images
+    const cmp = S.space.compressed;
+    const bytes = (cmp ? 12 * cmp.max_rank * Math.max(1, cmp.slots[g.level]) : 6 * S.space.names.length) * g.region[2] * g.region[3];
     if (S.pathWanted !== "server" && bytes <= (512 << 20)) {
       try { if (GPU.usable(g)) { await GPU.upload(g); gpu = await time(() => GPU.render(look, g)); } } catch (e) { gpu = null; say(`WebGL2: ${e.message}`); }
     }
