@@ -125,6 +125,46 @@ def tile_activity(images: np.ndarray) -> np.ndarray:
     return act
 
 
+#: :func:`_weight_form` flags.
+_DIAGONAL, _SCALAR, _ALL_LIT = 1, 2, 4
+
+
+@nb.njit(cache=_CACHE)
+def _weight_form(Wt, live):
+    """What :func:`weighted_sum` needs to know of its ``(N, M, C)`` float64 weights, in one pass.
+
+    ``live[n]`` is set where light ``n``'s matrix has a non-zero entry. Returns ``-1`` if any
+    entry is not finite, else the flags :data:`_DIAGONAL` (``M == C`` and every off-diagonal
+    entry rounds to zero in float32), :data:`_SCALAR` (diagonal, and each light's diagonal
+    entries equal in float32) and :data:`_ALL_LIT` (every ``live``). A dozen numpy calls did this
+    in 20–40 µs, as long as BLAS takes for a 16-light 0.01 MP image (``rendspace bench``,
+    ``scalar 16×0.01MP``).
+    """
+    N, M, C = Wt.shape
+    diagonal = M == C
+    scalar = diagonal
+    all_lit = True
+    for n in range(N):
+        lit = False
+        d0 = np.float32(Wt[n, 0, 0]) if M and C else np.float32(0.0)
+        for m in range(M):
+            for c in range(C):
+                x = Wt[n, m, c]
+                if not np.isfinite(x):
+                    return -1
+                if x != 0.0:
+                    lit = True
+                x32 = np.float32(x)
+                if m != c and x32 != 0:
+                    diagonal = False
+                elif m == c and x32 != d0:
+                    scalar = False
+        live[n] = lit
+        all_lit = all_lit and lit
+    return (_DIAGONAL * diagonal + _SCALAR * (diagonal and scalar)
+            + _ALL_LIT * all_lit)
+
+
 @nb.njit(inline="always")
 def _start_block(acc, dst, g0):
     """A block's accumulator: zero for the first group of lights, else the sum so far."""
@@ -311,18 +351,20 @@ def weighted_sum(
     """
     B = _as_kernel_input(images)
     N, H, Wd, C = images.shape
-    Wt = np.asarray(weights, dtype=np.float64)
+    Wt = np.ascontiguousarray(weights, dtype=np.float64)
     if Wt.ndim != 3 or Wt.shape[0] != N or Wt.shape[2] != C:
         raise ShapeError("weights must be (N, M, C)", expected=(N, "M", C), actual=Wt.shape)
-    if not np.isfinite(Wt).all():
+    live = np.empty(N, np.bool_)
+    form = _weight_form(Wt, live)
+    if form < 0:
         raise ShapeError("weights must be finite", expected="finite", actual="NaN/Inf")
     M = Wt.shape[1]
-    tile, n_tiles = tile_layout(C, B.shape[1])
-    live = np.asarray(Wt.reshape(N, -1).any(axis=1))   # (N,) bool (the stubs allow a scalar)
+    tile, n_tiles = -1, -1
     if activity is None:
-        every = bool(live.all())          # every light everywhere: the map is built only if used
+        every = bool(form & _ALL_LIT)     # every light everywhere: the map is built only if used
         active = None
     else:
+        tile, n_tiles = tile_layout(C, B.shape[1])
         if activity.shape != (N, n_tiles):
             raise ShapeError("activity map does not match the basis", expected=(N, n_tiles),
                              actual=activity.shape)
@@ -334,21 +376,19 @@ def weighted_sum(
         raise ShapeError("out must be C-contiguous float32", expected=(H, Wd, M),
                          actual=(out.shape, str(out.dtype)))
     flat_out = out.reshape(-1)
-    W32 = Wt.astype(np.float32)
-    diagonal = False
-    if M == C:
-        d = W32.reshape(N, C * C)[:, ::C + 1]                       # (N, C) diagonals, a view
-        # off-diagonal all zero ⇔ the whole matrix has as many non-zeros as its diagonal
-        diagonal = np.count_nonzero(W32) == np.count_nonzero(d)
-        d = np.ascontiguousarray(d)
-    scalar = diagonal and bool((d == d[:, :1]).all())
+    diagonal, scalar = bool(form & _DIAGONAL), bool(form & _SCALAR)
     if scalar and B.dtype == np.float32 and every:
         # every light everywhere on float32: BLAS sgemv is the same read of the basis, and it
         # starts no thread pool for a small image (`rendspace bench`, scalar rows); as in the
         # numba kernels, an overflow is the caller's check
         with np.errstate(over="ignore", invalid="ignore"):
-            np.dot(np.ascontiguousarray(d[:, 0]), B, out=flat_out)
+            np.dot(Wt[:, 0, 0].astype(np.float32), B, out=flat_out)
         return out
+    if tile < 0:
+        tile, n_tiles = tile_layout(C, B.shape[1])
+    W32 = Wt.astype(np.float32)
+    if diagonal:
+        d = np.ascontiguousarray(W32.reshape(N, C * C)[:, ::C + 1])     # (N, C) diagonals
     if active is None:
         active = np.repeat(live[:, None], n_tiles, axis=1)
     stream = flat_out.size >= STREAM_VALUES   # larger than the caches: non-temporal stores

@@ -355,3 +355,58 @@ def test_streamed_stores_write_what_cached_ones_do(rng, dtype):
          np.empty(0, np.float32), _at(24, 0))
     asm = "".join(loop.inspect_asm().values())
     assert "movntps" in asm and "sfence" in asm
+
+
+def test_weight_form_is_what_the_numpy_checks_say(rng):
+    """The one-pass weight classification (finite, lit lights, diagonal and scalar in float32)
+    agrees with its numpy definition on matrices built to sit on each boundary: off-diagonal
+    entries that round to zero in float32 (diagonal) or not, diagonals equal only in float32,
+    dark lights, a NaN or an infinity anywhere, M ≠ C."""
+    from rendspace_photo.relight import kernel as K
+
+    def numpy_form(Wt):
+        if not np.isfinite(Wt).all():
+            return -1, None
+        N, M, C = Wt.shape
+        live = Wt.reshape(N, -1).any(axis=1)
+        W32 = Wt.astype(np.float32)
+        diagonal = scalar = False
+        if M == C:
+            d = W32.reshape(N, C * C)[:, ::C + 1]
+            diagonal = np.count_nonzero(W32) == np.count_nonzero(d)
+            scalar = diagonal and bool((d == d[:, :1]).all())
+        return (K._DIAGONAL * diagonal + K._SCALAR * scalar + K._ALL_LIT * bool(live.all()),
+                live)
+
+    cases = []
+    for N, M, C in ((5, 3, 3), (4, 4, 4), (3, 3, 31), (2, 1, 1)):
+        base = rng.uniform(0.5, 2, (N, M, C))
+        diag = np.zeros((N, M, C))
+        for i in range(min(M, C)):
+            diag[:, i, i] = base[:, i, i]
+        scalar = np.zeros((N, M, C))
+        for i in range(min(M, C)):
+            scalar[:, i, i] = base[:, 0, 0]
+        cases += [base, diag, scalar]
+        if N and M == C and M > 1:
+            tiny = scalar.copy()
+            tiny[0, 0, 1] = 1e-50                 # zero in float32: still diagonal
+            near = scalar.copy()
+            near[-1, 1, 1] = near[-1, 0, 0] * (1 + 1e-12)   # equal in float32: still scalar
+            off = scalar.copy()
+            off[-1, 1, 0] = 1e-3
+            dark = scalar.copy()
+            dark[0] = 0.0
+            cases += [tiny, near, off, dark]
+        if N:
+            for bad in (np.nan, np.inf, -np.inf):
+                b = base.copy()
+                b[-1, -1, -1] = bad
+                cases.append(b)
+    for Wt in cases:
+        live = np.ones(Wt.shape[0], np.bool_)
+        form = K._weight_form(np.ascontiguousarray(Wt), live)
+        want, want_live = numpy_form(Wt)
+        assert form == want, Wt.shape
+        if want >= 0:
+            np.testing.assert_array_equal(live, want_live)
