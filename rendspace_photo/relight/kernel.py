@@ -354,6 +354,8 @@ def weighted_sum(
     Wt = np.ascontiguousarray(weights, dtype=np.float64)
     if Wt.ndim != 3 or Wt.shape[0] != N or Wt.shape[2] != C:
         raise ShapeError("weights must be (N, M, C)", expected=(N, "M", C), actual=Wt.shape)
+    if not Wt.flags.writeable:
+        Wt = Wt.copy()                    # the one specialisation `rendspace warmup` compiles
     live = np.empty(N, np.bool_)
     form = _weight_form(Wt, live)
     if form < 0:
