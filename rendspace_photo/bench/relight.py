@@ -297,7 +297,7 @@ def _many_lights(cfg: BenchConfig, rng, say) -> list[dict]:
             if kind == "rgb":
                 w3 = diagonal_weights(w_rgb)
                 fn = lambda: _rgb3_kernel(flat, w3, 1, act, tile, N, out.reshape(-1),  # noqa: E731
-                                          out.size >= STREAM_VALUES)
+                                          int(out.size >= STREAM_VALUES))
             else:
                 w1 = np.ascontiguousarray(w_rgb[:, 0], np.float32)
                 fn = lambda: _scalar_kernel(flat, w1, act, tile, N, out.reshape(-1))  # noqa: E731

@@ -393,7 +393,7 @@ def weighted_sum(
         d = np.ascontiguousarray(W32.reshape(N, C * C)[:, ::C + 1])     # (N, C) diagonals
     if active is None:
         active = np.repeat(live[:, None], n_tiles, axis=1)
-    stream = flat_out.size >= STREAM_VALUES   # larger than the caches: non-temporal stores
+    stream = int(flat_out.size >= STREAM_VALUES)   # larger than the caches: non-temporal stores
     if scalar:
         # scalars: one register per light, tiles skipped (figures in `rendspace bench`)
         _scalar_kernel(B, np.ascontiguousarray(d[:, 0]), active, tile, _GROUP, flat_out)

@@ -234,7 +234,7 @@ def test_rotated_3x3_routes_every_band_pair(rng, dtype, N):
             want[..., r] = np.einsum("n,nhw->hw", Wt[:, r, c], B[..., c].astype(np.float64))
             o = np.full(flat.shape[1], np.nan, np.float32)   # the 3×3 loop, diagonal or not
             K._rgb3_kernel(flat, K.rotated_weights(Wt.reshape(N, 9)), 3, every, tile, K._GROUP, o,
-                           r == c)   # streamed stores on the diagonal pairs, cached off it
+                           int(r == c))   # streamed stores on the diagonal pairs, cached off it
             for out in (o.reshape(H, W, 3), weighted_sum(B, Wt)):
                 assert rel_err(out, want) < N * 2.0 ** -24, (r, c)
     act = np.ones((N, n_tiles), np.bool_)
