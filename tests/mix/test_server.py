@@ -97,11 +97,19 @@ def test_oversized_body_and_second_export(serve, plain_space_file):
 
 
 @pytest.mark.slow
+def _default_sigint():
+    # a shell's background job ignores SIGINT, and a child inherits that; Python installs its
+    # KeyboardInterrupt handler only where SIGINT is not ignored, so the server would never see
+    # the Ctrl-C this test sends (it hung when the suite ran under `cmd &`)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_cli_serves_on_loopback_and_stops_on_ctrl_c(plain_space_file, tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "rendspace_photo.cli", "mix", str(plain_space_file),
                           "--no-browser", "--port", "0", "--json", "--dir", str(tmp_path)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                         preexec_fn=_default_sigint)
     try:
         first = p.stdout.readline()
         url = json.loads(first)["url"]
