@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from .prepare import Prepared
 from .raw import libraw_messages
 from .spool import FrameSpool
 
+if TYPE_CHECKING:
+    from .inplace import FrameFiles
+
 __all__ = ["Decoded", "decode", "read_light"]
 
 
@@ -28,7 +32,7 @@ __all__ = ["Decoded", "decode", "read_light"]
 class Decoded:
     """The result of pass 1: the frames (in plan order) and their reports."""
 
-    spool: FrameSpool
+    spool: FrameSpool | FrameFiles  # FrameFiles: the frames read in place (:mod:`.inplace`)
     entries: list[dict]             # per light: files, exposure, clipping, merge report
     lit: list[int]                  # per light: pixels lit (the default alignment reference)
     units: list[str]                # what 1.0 means, per kind of frame

@@ -25,12 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatError, InputError, param
-from ..io.exr_parts import ExrPart, read_part_channels, read_parts
+from ..io.exr_parts import ExrPart, read_part_channels, read_part_rows, read_parts
 from .passes import Layer, classify, group_layers
 
 __all__ = ["LayerRef", "scan_exr", "light_layers", "frame_layer", "find_layer",
            "frame_canvas", "LayerReader", "read_layer", "describe_exr", "describe_file",
-           "safe_light_name", "is_exr"]
+           "safe_light_name", "is_exr", "Placement", "layer_placement", "read_layer_rows",
+           "apply_matrix"]
 
 
 @dataclass(frozen=True)
@@ -273,30 +274,101 @@ class LayerReader:
         return out
 
 
-def read_layer(path, ref: LayerRef, *, canvas=None, colour_space: str = "linear-srgb",
-               reader: LayerReader | None = None) -> tuple[np.ndarray, dict]:
-    """One layer's pixels on the canvas, in the working space.
+@dataclass(frozen=True)
+class Placement:
+    """How one layer's pixels become canvas rows in the working space (headers only)."""
 
-    Parameters
-    ----------
-    path : path-like
-    ref : LayerRef
-    canvas : (x0, y0, x1, y1), optional
-        Default the part's display window.
-    colour_space : str, optional
-        The working space the file's ``chromaticities`` are converted into.
-    reader : LayerReader, optional
-        Shares one read of a file among its layers (the ingest passes one).
+    path: str
+    ref: LayerRef
+    matrix: np.ndarray | None                  # (3, 3) float32, file primaries → working space
+    canvas: tuple[int, int, int, int]
+    data_window: tuple[int, int, int, int]
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        W, H = _size(self.canvas)
+        return (H, W, 3)
+
+    def file_rows(self, y0: int, y1: int) -> tuple[int, int]:
+        """The data-window scanlines (file coordinates) that canvas rows ``y0 … y1 − 1`` hold;
+        an empty range when none."""
+        a = max(self.data_window[1], self.canvas[1] + y0)
+        b = min(self.data_window[3], self.canvas[1] + y1)
+        return a, max(a, b)
+
+    def window_info(self, display_window) -> dict | None:
+        """The report's ``window`` entry: data and display windows, canvas, padded fraction,
+        cropped pixels; None when the data window is the canvas."""
+        canvas, dw = self.canvas, self.data_window
+        if dw == canvas:
+            return None
+        W, H = _size(canvas)
+        x0, y0 = max(dw[0], canvas[0]), max(dw[1], canvas[1])
+        x1, y1 = min(dw[2], canvas[2]), min(dw[3], canvas[3])
+        inside = (x1 - x0) * (y1 - y0) if x1 > x0 and y1 > y0 else 0
+        dwW, dwH = _size(dw)
+        return {"data": list(dw), "display": list(display_window), "canvas": list(canvas),
+                "padded_fraction": 1.0 - inside / float(W * H), "cropped_px": dwW * dwH - inside}
+
+    def to_working(self, data: np.ndarray) -> np.ndarray:
+        """The layer's channels ``(h, w, k)`` float32 → ``(h, w, 3)`` in the working space: a
+        lone Y repeated, the file's primaries converted. Per pixel, so rows give the values the
+        whole image gives."""
+        if len(self.ref.channels) == 1:
+            data = np.repeat(data, 3, axis=2)
+        if self.matrix is not None:
+            data = apply_matrix(data, self.matrix)
+        return data
+
+    def place(self, data: np.ndarray, y0: int, y1: int, out: np.ndarray) -> None:
+        """Write canvas rows ``y0 … y1 − 1`` into ``out`` ``(y1 − y0, W, 3)`` from ``data``, the
+        working-space pixels of :meth:`file_rows` (zeros where the part has no data)."""
+        canvas, dw = self.canvas, self.data_window
+        a, b = self.file_rows(y0, y1)
+        x0, x1 = max(dw[0], canvas[0]), min(dw[2], canvas[2])
+        if dw == canvas:
+            out[...] = data
+            return
+        out[...] = 0
+        if b > a and x1 > x0:
+            out[a - canvas[1] - y0:b - canvas[1] - y0, x0 - canvas[0]:x1 - canvas[0]] = \
+                data[:, x0 - dw[0]:x1 - dw[0]]
+
+
+def apply_matrix(data: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """``data`` ``(..., 3)`` float32 through a 3×3 ``matrix`` (``out = M · rgb`` per pixel), in
+    float32, each value ``(r·M₀ + g·M₁) + b·M₂`` whatever the array's size (a BLAS product may
+    round a pixel differently in blocks than in the whole image)."""
+    m = np.asarray(matrix, np.float32)
+    out = np.empty(data.shape, np.float32)
+    r, g, b = data[..., 0], data[..., 1], data[..., 2]
+    tmp = np.empty(r.shape, np.float32)
+    for i in range(3):
+        o = out[..., i]
+        np.multiply(r, m[i, 0], out=o)
+        np.multiply(g, m[i, 1], out=tmp)
+        o += tmp
+        np.multiply(b, m[i, 2], out=tmp)
+        o += tmp
+    return out
+
+
+def layer_placement(path, ref: LayerRef, *, canvas=None, colour_space: str = "linear-srgb",
+                    reader: LayerReader | None = None) -> tuple[Placement, dict]:
+    """Where and how one layer lands on the canvas, and its report (no pixels are read).
 
     Returns
     -------
-    image : (H, W, 3) ndarray of float32
-        Linear; zeros where the part has no data.
+    placement : Placement
     info : dict
-        ``format``, ``pixel_type``, the layer (``layer``, ``part``, ``channels``), ``window``
-        (data and display windows, canvas, padded fraction, cropped pixels) when the data window
-        is not the canvas, ``chromaticities`` (the file's, and whether they were converted),
-        ``luminance`` for a Y layer.
+        :func:`read_layer`'s ``info``.
+
+    Raises
+    ------
+    FormatError
+        A deep file.
+    InputError
+        Chromaticities with a colour space that has no primaries.
     """
     reader = reader or LayerReader()
     parts = reader.parts(path)
@@ -317,30 +389,79 @@ def read_layer(path, ref: LayerRef, *, canvas=None, colour_space: str = "linear-
         info["chromaticities"] = {"file": list(part.chromaticities),
                                   "converted": matrix is not None,
                                   "to": colour_space}
-    data = reader.channels(path, ref)
     if len(ref.channels) == 1:
-        data = np.repeat(data, 3, axis=2)
         info["luminance"] = "Y → R = G = B (achromatic)"
-    if matrix is not None:
-        data = (data.reshape(-1, 3) @ matrix.T.astype(np.float32)).reshape(data.shape)
-    canvas = tuple(canvas) if canvas is not None else part.display_window
-    dw = part.data_window
-    if dw == canvas:
+    pl = Placement(str(path), ref, None if matrix is None else np.asarray(matrix, np.float32),
+                   tuple(canvas) if canvas is not None else part.display_window,
+                   part.data_window)
+    window = pl.window_info(part.display_window)
+    if window is not None:
+        info["window"] = window
+    return pl, info
+
+
+def read_layer(path, ref: LayerRef, *, canvas=None, colour_space: str = "linear-srgb",
+               reader: LayerReader | None = None) -> tuple[np.ndarray, dict]:
+    """One layer's pixels on the canvas, in the working space.
+
+    Parameters
+    ----------
+    path : path-like
+    ref : LayerRef
+    canvas : (x0, y0, x1, y1), optional
+        Default the part's display window.
+    colour_space : str, optional
+        The working space the file's ``chromaticities`` are converted into.
+    reader : LayerReader, optional
+        Shares one read of a file among its layers (the ingest passes one).
+
+    Returns
+    -------
+    image : (H, W, 3) ndarray of float32
+        Linear; zeros where the part has no data. Its rows are what :func:`read_layer_rows`
+        gives, value for value.
+    info : dict
+        ``format``, ``pixel_type``, the layer (``layer``, ``part``, ``channels``), ``window``
+        (data and display windows, canvas, padded fraction, cropped pixels) when the data window
+        is not the canvas, ``chromaticities`` (the file's, and whether they were converted),
+        ``luminance`` for a Y layer.
+    """
+    reader = reader or LayerReader()
+    pl, info = layer_placement(path, ref, canvas=canvas, colour_space=colour_space,
+                               reader=reader)
+    data = pl.to_working(reader.channels(path, ref))
+    if pl.data_window == pl.canvas:
         return np.ascontiguousarray(data, np.float32), info
-    W, H = _size(canvas)
-    out = np.zeros((H, W, 3), np.float32)
-    x0, y0 = max(dw[0], canvas[0]), max(dw[1], canvas[1])
-    x1, y1 = min(dw[2], canvas[2]), min(dw[3], canvas[3])
-    inside = 0
-    if x1 > x0 and y1 > y0:
-        out[y0 - canvas[1]:y1 - canvas[1], x0 - canvas[0]:x1 - canvas[0]] = \
-            data[y0 - dw[1]:y1 - dw[1], x0 - dw[0]:x1 - dw[0]]
-        inside = (x1 - x0) * (y1 - y0)
-    dwW, dwH = _size(dw)
-    info["window"] = {"data": list(dw), "display": list(part.display_window),
-                      "canvas": list(canvas), "padded_fraction": 1.0 - inside / float(W * H),
-                      "cropped_px": dwW * dwH - inside}
+    H = pl.shape[0]
+    out = np.empty(pl.shape, np.float32)
+    a, b = pl.file_rows(0, H)
+    pl.place(data[a - pl.data_window[1]:b - pl.data_window[1]], 0, H, out)
     return out, info
+
+
+def read_layer_rows(pl: Placement, y0: int, y1: int, *, data=None) -> np.ndarray:
+    """Canvas rows ``y0 … y1 − 1`` of a layer, ``(y1 − y0, W, 3)`` float32: ``read_layer(…)[0]
+    [y0:y1]`` value for value, reading only those rows of the file.
+
+    Parameters
+    ----------
+    pl : Placement
+        From :func:`layer_placement`.
+    y0, y1 : int
+        Canvas rows.
+    data : (b − a, w, k) ndarray, optional
+        The layer's channels over :meth:`Placement.file_rows` already read (a file part shared
+        by several layers is read once); else they are read here.
+    """
+    a, b = pl.file_rows(y0, y1)
+    out = np.empty((y1 - y0,) + pl.shape[1:], np.float32)
+    if b <= a:
+        out[...] = 0
+        return out
+    if data is None:
+        data = read_part_rows(pl.path, pl.ref.part, pl.ref.channels, a, b)
+    pl.place(pl.to_working(data), y0, y1, out)
+    return out
 
 
 def describe_file(path) -> dict:

@@ -40,10 +40,11 @@ from .manifest import IngestPlan
 from .prepare import Prepared, prepare
 from .raw import libraw_messages
 from .report import ambient_reports, lights_of, provenance, report
+from .spool import FrameSpool
 
 __all__ = ["ingest", "ingest_to_file", "ingest_files", "decode", "align", "subtract_ambient",
            "write_plan", "parse_light_args", "plan_from_args", "light_name_of", "STAGES",
-           "FRAMES_HELD"]
+           "FRAMES_HELD", "IN_PLACE_BLOCK"]
 
 #: The timed stages of an ingest, in order (``report["seconds"]``): ``stack`` is the in-memory
 #: result's pass 3, ``write`` the file's.
@@ -53,6 +54,10 @@ STAGES = ("metadata", "decode", "normalise", "merge", "align", "subtract", "stac
 #: moving frame, their lighting-robust images, ECC's float copies, the warped frame and its
 #: mask: 10.8 frames traced by tracemalloc, tests/ingest/test_stream.py).
 FRAMES_HELD = {"decode": 3, "align": 11}
+#: Float32 bytes of a block of frames read in place at most: blocks small enough that reading
+#: one overlaps OpenEXR compressing the one before, large enough that the per-block costs
+#: (opening each file, a thread per step) stay small.
+IN_PLACE_BLOCK = 64 << 20
 
 def align(prep: Prepared, dec: Decoded, *, secs: dict, progress=None) -> str:
     """Pass 2: align every light to the reference light, resampling the significant motions
@@ -66,6 +71,7 @@ def align(prep: Prepared, dec: Decoded, *, secs: dict, progress=None) -> str:
         from .align import apply_alignment, estimate_alignment
 
         align_ref = plan.reference or names[int(np.argmax(dec.lit))]
+        assert isinstance(dec.spool, FrameSpool)    # frames read in place are never aligned
         r = names.index(align_ref)
         ref_img = dec.spool.get(r)
         dec.entries[r]["alignment"] = {"reference": True}
@@ -185,6 +191,7 @@ def ingest(plan: IngestPlan, *, allow_nonfinite: bool = False,
     with dec.spool:
         align_ref = align(prep, dec, secs=secs, progress=progress)
         t = time.perf_counter()
+        assert isinstance(dec.spool, FrameSpool)
         stack = dec.spool.stack               # (N, H, W, C) float32, the frames in place
         tally: dict = {}
         subtract_ambient(stack, prep.plan, tally)
@@ -211,20 +218,29 @@ class _ShapeOnly:
         raise RuntimeError("the space is being written")
 
 
-def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half") -> dict:
+def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half",
+               in_place: int | None = None) -> dict:
     """How an ingest of ``n`` frames of ``shape`` ``(H, W, C)`` uses ``budget`` bytes.
+
+    Parameters
+    ----------
+    in_place : int, optional
+        The frames are read in place (:mod:`.inplace`): no frame is held, and a block read
+        holds this many bytes beside the block (:meth:`.inplace.FrameFiles.read_overhead`).
 
     Returns
     -------
     dict
         ``frame_bytes``; ``held`` (bytes held besides the row blocks: :data:`FRAMES_HELD`
-        frames of the largest pass, OpenEXR's line buffers); ``exr_threads`` (OpenEXR's
-        compression threads: as many as the budget affords, up to one per core); ``spool``
-        (``'memory'`` when every frame fits beside them in half the budget, else ``'file'``);
-        ``rows`` (rows per block of pass 3: whole
-        32-row PIZ chunks when they fit); ``row_bytes`` (a one-row block: the stacked float32
-        rows, their finiteness mask, their interleaved half copy and the previous block's, in
-        flight).
+        frames of the largest pass, or the in-place read's overhead, and OpenEXR's line
+        buffers); ``exr_threads`` (OpenEXR's compression threads: as many as the budget
+        affords, up to one per core); ``spool`` (``'in place'`` for frames read from their
+        files, ``'memory'`` when every frame fits beside them in half the budget, else
+        ``'file'``); ``rows`` (rows per block of pass 3: whole 32-row PIZ chunks when they
+        fit; in place at most :data:`IN_PLACE_BLOCK` bytes of float32, so that reading a block
+        overlaps compressing the one before); ``row_bytes`` (a one-row block: the stacked
+        float32 rows, their finiteness mask, their interleaved half copy and the previous
+        block's, in flight).
     """
     from ..blocks import PIZ_ROWS
     from ..budget import require
@@ -232,10 +248,13 @@ def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half"
 
     H, W, C = shape
     frame = H * W * C * 4
-    held = frame * max(FRAMES_HELD["decode"], FRAMES_HELD["align"] if align else 0)
-    in_memory = held + n * frame <= budget // 2
-    if in_memory:
-        held += n * frame
+    if in_place is not None:
+        held, in_memory = int(in_place), False
+    else:
+        held = frame * max(FRAMES_HELD["decode"], FRAMES_HELD["align"] if align else 0)
+        in_memory = held + n * frame <= budget // 2
+        if in_memory:
+            held += n * frame
     # per value of a block: the stacked float32 rows, the finiteness mask, the interleaved
     # half copy and the previous block's, still being compressed
     row = n * W * C * (4 + 1 + 2 + 2)
@@ -250,14 +269,17 @@ def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half"
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
                    held_name="the frames held", advice=advice)
     rows = max(1, left // row)
+    if in_place is not None:
+        rows = min(rows, max(PIZ_ROWS, IN_PLACE_BLOCK // (n * W * C * 4)))
     rows = H if rows >= H else (rows // PIZ_ROWS * PIZ_ROWS if rows >= PIZ_ROWS else rows)
-    return {"frame_bytes": frame, "held": held, "spool": "memory" if in_memory else "file",
+    spool = "in place" if in_place is not None else "memory" if in_memory else "file"
+    return {"frame_bytes": frame, "held": held, "spool": spool,
             "rows": rows, "row_bytes": row, "exr_threads": threads}
 
 
 def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool = False,
-                   allow_nonfinite: bool = False, progress=None,
-                   scratch=None) -> tuple[RenderingSpace, dict]:
+                   allow_nonfinite: bool = False, progress=None, scratch=None,
+                   in_place: bool | None = None) -> tuple[RenderingSpace, dict]:
     """Run the ingest pipeline of ``plan`` straight into the space file ``path``, within the
     memory budget (:mod:`rendspace_photo.budget`).
 
@@ -281,6 +303,11 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     scratch : path-like, optional
         Directory of the scratch file (default: the output's directory, which must hold the
         space anyway; the scratch holds ``N·H·W·12`` bytes, and is deleted at the end).
+    in_place : bool, optional
+        Read the frames from their files block by block (:mod:`.inplace`: no frame held, no
+        scratch file, the decode overlapping the write). Default: whenever the plan allows it
+        (every light one EXR frame, no alignment); False: through the spool; True: refuse a plan
+        that does not allow it.
 
     Returns
     -------
@@ -311,17 +338,32 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     prep = _start(plan, secs)
     plan = prep.plan
     n = len(plan.lights)
+    from .inplace import FrameFiles, readable_in_place, scan
+
+    direct = readable_in_place(prep)
+    if in_place and not direct:
+        raise InputError("frames can be read in place only when every light is one EXR frame "
+                         "and alignment is off")
+    direct = direct and in_place is not False
     hint = _shape_hint(prep)
     mem = None
-    if hint is not None:     # refuse before decoding when even the frames cannot fit
-        mem = write_plan(n, hint, budget=budget, align=plan.align != "off", storage=storage)
-    directory = scratch if scratch is not None else (out.parent if str(out.parent) else ".")
-    dec = decode(prep, secs=secs, progress=progress,
-                 spool_dir=None if mem is not None and mem["spool"] == "memory" else directory)
+    if direct:
+        dec = scan(prep, secs=secs, progress=progress)
+    else:
+        if hint is not None:     # refuse before decoding when even the frames cannot fit
+            mem = write_plan(n, hint, budget=budget, align=plan.align != "off",
+                             storage=storage)
+        directory = scratch if scratch is not None else (out.parent if str(out.parent)
+                                                         else ".")
+        dec = decode(prep, secs=secs, progress=progress,
+                     spool_dir=None if mem is not None and mem["spool"] == "memory"
+                     else directory)
     with dec.spool:
         H, W, C = dec.spool.shape
         mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off",
-                         storage=storage)
+                         storage=storage,
+                         in_place=(dec.spool.read_overhead()
+                                   if isinstance(dec.spool, FrameFiles) else None))
         align_ref = align(prep, dec, secs=secs, progress=progress)
         names = [li.name for li in plan.lights]
         shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=lights_of(prep, dec),
@@ -337,6 +379,8 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
                 y1 = min(H, y0 + rows)
                 t = time.perf_counter()
                 block = dec.spool.block(y0, y1)
+                if direct:                  # the frames' reads are timed as the decode
+                    t = time.perf_counter()
                 subtract_ambient(block, plan, tally)
                 secs["subtract"] += time.perf_counter() - t
                 t = time.perf_counter()

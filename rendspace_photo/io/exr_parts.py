@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import FormatError
 from .oiio_files import open_input
 
-__all__ = ["ExrPart", "read_parts", "read_part_channels"]
+__all__ = ["ExrPart", "read_parts", "read_part_channels", "read_part_rows"]
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,28 @@ def read_parts(path) -> list[ExrPart]:
     return parts
 
 
+def _channel_range(p: Path, part: int, spec, channels) -> tuple[list[int], int, int]:
+    if spec.deep:
+        raise FormatError(f"{str(p)!r} part {part} is a deep image: flatten it first")
+    names = list(spec.channelnames)
+    missing = [c for c in channels if c not in names]
+    if missing:
+        raise FormatError(f"{str(p)!r} part {part} has no channel(s) {', '.join(missing)}")
+    idx = [names.index(c) for c in channels]
+    return idx, min(idx), max(idx) + 1
+
+
+def _select(data: np.ndarray, idx: list[int], lo: int, hi: int) -> np.ndarray:
+    if idx == list(range(lo, hi)):
+        return data                       # the range itself, in order: no copy
+    return np.ascontiguousarray(data[:, :, [i - lo for i in idx]])
+
+
+def _corrupt(p: Path, err: str) -> FormatError:
+    return FormatError(f"{str(p)!r} is corrupt or truncated: "
+                       f"{(err or 'no pixels').splitlines()[0]}")
+
+
 def read_part_channels(path, part: int, channels) -> np.ndarray:
     """The pixels of named channels of one part over its data window, ``(h, w, k)`` float32.
 
@@ -110,22 +132,45 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
         if not inp.seek_subimage(part, 0):
             raise FormatError(f"{str(p)!r} has no part {part}")
         spec = inp.spec()
-        if spec.deep:
-            raise FormatError(f"{str(p)!r} part {part} is a deep image: flatten it first")
-        names = list(spec.channelnames)
-        missing = [c for c in channels if c not in names]
-        if missing:
-            raise FormatError(f"{str(p)!r} part {part} has no channel(s) {', '.join(missing)}")
-        idx = [names.index(c) for c in channels]
-        lo, hi = min(idx), max(idx) + 1
+        idx, lo, hi = _channel_range(p, part, spec, channels)
         data = inp.read_image(part, 0, lo, hi, "float")
         err = inp.geterror()
         if data is None or err:
-            raise FormatError(f"{str(p)!r} is corrupt or truncated: "
-                              f"{(err or 'no pixels').splitlines()[0]}")
+            raise _corrupt(p, err)
     finally:
         inp.close()
-    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, hi - lo)
-    if idx == list(range(lo, hi)):
-        return data                       # the range itself, in order: no copy
-    return np.ascontiguousarray(data[:, :, [i - lo for i in idx]])
+    return _select(np.asarray(data, np.float32).reshape(spec.height, spec.width, hi - lo),
+                   idx, lo, hi)
+
+
+def read_part_rows(path, part: int, channels, y0: int, y1: int) -> np.ndarray:
+    """Scanlines ``y0 … y1 − 1`` (file coordinates, inside the part's data window) of named
+    channels of one part, ``(y1 − y0, w, k)`` float32: the rows of :func:`read_part_channels`'s
+    image, value for value, read without the rest of the part.
+
+    OpenEXR decodes whole chunks (32 scanlines for PIZ), so a range of whole chunks decodes each
+    once; the file is opened for the call and closed after it (nothing held between blocks).
+
+    Raises
+    ------
+    FormatError
+        As :func:`read_part_channels`, and a range outside the data window.
+    """
+    p = Path(path)
+    inp = open_input(p, streamed=True)
+    try:
+        if not inp.seek_subimage(part, 0):
+            raise FormatError(f"{str(p)!r} has no part {part}")
+        spec = inp.spec()
+        if not spec.y <= y0 < y1 <= spec.y + spec.height:
+            raise FormatError(f"{str(p)!r} part {part}: rows {y0}…{y1} outside its data window "
+                              f"({spec.y}…{spec.y + spec.height})")
+        idx, lo, hi = _channel_range(p, part, spec, channels)
+        data = inp.read_scanlines(part, 0, int(y0), int(y1), 0, lo, hi, "float")
+        err = inp.geterror()
+        if data is None or err:
+            raise _corrupt(p, err)
+    finally:
+        inp.close()
+    return _select(np.asarray(data, np.float32).reshape(y1 - y0, spec.width, hi - lo),
+                   idx, lo, hi)

@@ -67,19 +67,23 @@ def _same_file(a, b):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("align, budget", [
-    ("off", BUDGET), ("translation", FRAMES_HELD["align"] * FRAME + LINES + 2 * MiB)])
+@pytest.mark.parametrize("align, budget, in_place", [
+    ("off", BUDGET, False), ("off", BUDGET, None),
+    ("translation", FRAMES_HELD["align"] * FRAME + LINES + 2 * MiB, None)])
 def test_streamed_ingest_equals_the_in_memory_one_within_the_budget(captures, tmp_path, align,
-                                                                    budget):
+                                                                    budget, in_place):
+    """Through the scratch spool, and with the frames read in place (EXR frames, no
+    alignment: the default then)."""
     d, args = captures
     kw = dict(align=align, ambient=["l00"], subtract_ambient=True)
     space, rep = ingest(plan_from_args(args, **kw))
     save_space(space, tmp_path / "mem.exr")
     assert N * FRAME > 1.8 * budget   # the set is several times the budget (3.8× without align)
     with memory_limit(budget):
-        (streamed, srep), peak = traced_peak(lambda: ingest_to_file(plan_from_args(args, **kw),
-                                                                tmp_path / "stream.exr"))
-    assert srep["memory"]["spool"] == "file" and srep["memory"]["rows"] < H
+        (streamed, srep), peak = traced_peak(lambda: ingest_to_file(
+            plan_from_args(args, **kw), tmp_path / "stream.exr", in_place=in_place))
+    spool = "in place" if align == "off" and in_place is None else "file"
+    assert srep["memory"]["spool"] == spool and srep["memory"]["rows"] < H
     assert peak < budget + SLACK, (peak, budget)
     _same_file(tmp_path / "mem.exr", tmp_path / "stream.exr")
     assert streamed.n_lights == N and streamed.basis.__class__.__name__ == "LazyBasis"
@@ -113,7 +117,8 @@ def test_the_peak_grows_with_the_budget_not_the_set(captures, tmp_path):
 
 def test_a_set_that_fits_is_spooled_in_memory(captures, tmp_path):
     d, args = captures
-    _, rep = ingest_to_file(plan_from_args(args[:4], align="off"), tmp_path / "s.exr")
+    _, rep = ingest_to_file(plan_from_args(args[:4], align="off"), tmp_path / "s.exr",
+                            in_place=False)
     assert rep["memory"]["spool"] == "memory" and rep["memory"]["rows"] == H
     assert rep["seconds"]["write"] > 0
 
