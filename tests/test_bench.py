@@ -199,7 +199,8 @@ def test_scale_rows(result):
     rows = {r["method"]: r for r in result["rows"] if r["bench"] == "scale"
             and "skipped" not in r}     # the ingest is left out, with a row, on a full disk
     assert {"info in memory", "info streamed", "relight in memory", "relight streamed",
-            "decode, OpenImageIO alone", "ingest streamed (rendspace ingest)"} <= set(rows)
+            "decode, OpenImageIO alone",
+            "ingest streamed (rendspace ingest, frames read in place)"} <= set(rows)
     for r in rows.values():
         assert r["seconds"] > 0 and r["peak_rss_mib"] >= r["base_rss_mib"] > 0
         if r["method"].endswith("in memory") or r["method"].startswith("decode"):
@@ -207,9 +208,12 @@ def test_scale_rows(result):
         else:
             assert r["max_rel_error"] <= 5 * 2.0 ** -24, r
     assert rows["info streamed"]["max_rel_error"] == 0
-    ingest = rows["ingest streamed (rendspace ingest)"]
+    ingest = rows["ingest streamed (rendspace ingest, frames read in place)"]
     assert ingest["max_rel_error"] == 0 and ingest["frames_mib"] > 0   # the same half values
     assert ingest["condition_rel_diff"] <= 1e-9    # float64 Gram sums in another order × κ
+    spooled = rows.get("ingest through the scratch spool (before)")
+    if spooled is not None:                        # the disk held its spool
+        assert spooled["max_rel_error"] == 0 and spooled["condition_rel_diff"] <= 1e-9
 
 
 def test_scale_basis_does_not_depend_on_its_blocks():

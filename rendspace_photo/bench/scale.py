@@ -35,9 +35,10 @@ after an eviction.
 
 Ingest: :func:`write_frames` writes one half PIZ EXR frame per light of the same values, the
 ``decode`` job reads them whole with OpenImageIO alone (the decode bound) and the ``ingest`` job
-runs ``rendspace ingest`` on them within the budget; the ingested space's ``info`` must equal the
-bench space's (``max_rel_error``). Left out when the disk cannot hold the frames, the ingest's
-scratch spool and its output (a row says so).
+runs ``rendspace ingest`` on them within the budget (the frames read in place), and the
+``ingest-spooled`` job the same ingest through the scratch spool (the path before); the ingested
+space's ``info`` must equal the bench space's (``max_rel_error``). Left out when the disk cannot
+hold the frames and the output, or (the spooled row) the scratch spool (a row says so).
 
 Row keys beyond the harness's: ``peak_rss_mib``, ``base_rss_mib``, ``budget_mib``,
 ``basis_mib`` (the half basis in memory), ``file_mib``, ``page_cache``, ``scheduler``;
@@ -137,6 +138,8 @@ def run_job(path, job: str, *, lazy: bool, budget=None, scheduler=None) -> np.nd
         return decode_frames(path)
     if job == "ingest":
         return ingest_frames(path, Path(path).parent / "ingested.exr", budget)
+    if job == "ingest-spooled":
+        return ingest_frames(path, Path(path).parent / "ingested.exr", budget, in_place=False)
     with memory_limit(budget), use_scheduler(scheduler):
         space = load_space(path, lazy=lazy)
         N = space.n_lights
@@ -293,12 +296,21 @@ def decode_frames(folder) -> np.ndarray:
     return np.array(maxima)
 
 
-def ingest_frames(folder, output, budget) -> np.ndarray:
+def ingest_frames(folder, output, budget, *, in_place: bool | None = None) -> np.ndarray:
     """``rendspace ingest folder/*.exr -o output --memory budget`` in this process (the command
-    a user runs: streamed, the Gram matrix accumulated on the way). Returns ``[exit status]``."""
+    a user runs: streamed, the frames read in place, the Gram matrix accumulated on the way).
+    Returns ``[exit status]``. ``in_place=False``: the same ingest through the scratch spool
+    (what ``rendspace ingest`` ran before the frames were read in place), through the API."""
     from ..cli.main import main
 
     frames = [f"{p.stem}={p}" for p in sorted(Path(folder).glob("*.exr"))]
+    if in_place is False:
+        from ..budget import memory_limit, parse_memory
+        from ..ingest import ingest_to_file, plan_from_args
+
+        with memory_limit(parse_memory(budget)):
+            ingest_to_file(plan_from_args(frames), output, force=True, in_place=False)
+        return np.array([0])
     status = main(["ingest", *frames, "-o", str(output), "--force"]
                   + (["--memory", budget] if budget else []))
     if status:
@@ -426,23 +438,26 @@ def _ingest_rows(cfg: BenchConfig, d: Path, common: dict, info_ref, say) -> list
     and ``info`` of the ingested space against ``info_ref`` (the bench space's): the lights'
     maxima (``max_rel_error``) and the condition number (``condition_rel_diff``: from the
     stored cross-band Gram against a Gram pass, so equal to its rounding times the condition).
+    Then ``ingest-spooled``, the same ingest through the scratch spool (the path before the
+    frames were read in place), when the disk holds the spool.
 
-    Left out, with a row saying so, when the disk cannot hold the frames, the ingest's scratch
-    spool (``N·H·W·12`` bytes: the frames wait there, float32, when the budget cannot hold
-    them) and the ingested space: measured against :func:`shutil.disk_usage` first."""
+    Left out, with a row saying so, when the disk cannot hold the frames and the ingested space
+    (and the spooled row when it cannot also hold the scratch spool, ``N·H·W·12`` bytes):
+    measured against :func:`shutil.disk_usage` first."""
     import shutil
 
     MiB = 1 << 20
     H, W = _size(cfg)
     N = cfg.lights
-    need = 2 * int(common["file_mib"] * MiB) + N * H * W * 12 + (1 << 30)
+    need = 2 * int(common["file_mib"] * MiB) + (1 << 30)
+    spool = N * H * W * 12
     free = shutil.disk_usage(d).free
     if free < need:
         say(f"  scale ingest: left out ({need / 2**30:.1f} GiB of disk needed, "
             f"{free / 2**30:.1f} free)")
         return [dict(common, method="ingest streamed", scheduler="local", seconds=None,
                      max_rel_error=None, skipped=f"needs {need / 2**30:.1f} GiB of disk "
-                     f"(frames, scratch spool, output), {free / 2**30:.1f} GiB free")]
+                     f"(frames, output), {free / 2**30:.1f} GiB free")]
     frames = d / "frames"
     frames.mkdir()
     say(f"  scale: writing {N} half EXR frames of {H * W / 1e6:.2f} MP")
@@ -450,12 +465,19 @@ def _ingest_rows(cfg: BenchConfig, d: Path, common: dict, info_ref, say) -> list
     frames_mib = sum(f.stat().st_size for f in frames.iterdir()) / MiB
     budget = ingest_budget(N, H, W)
     rows = []
-    for job, lazy in (("decode", False), ("ingest", True)):
+    jobs = [("decode", False), ("ingest", True)]
+    if shutil.disk_usage(d).free >= need - int(common["file_mib"] * MiB) + spool:
+        jobs.append(("ingest-spooled", True))
+    else:
+        rows.append(dict(common, method="ingest through the scratch spool (before)",
+                         scheduler="local", seconds=None, max_rel_error=None,
+                         skipped=f"its spool needs {spool / 2**30:.1f} GiB of disk more"))
+    for job, lazy in jobs:
         say(f"  scale {job} {common['case']}")
         out = d / f"{job}.npy"
         r = _child(frames, job, lazy, f"{budget // MiB}M" if lazy else None, out)
         err = cond = None
-        if job == "ingest":
+        if job != "decode":
             ingested = d / "ingested.exr"
             _child(ingested, "info", True, f"{budget // MiB}M", d / "info_ingested.npy")
             got = np.load(d / "info_ingested.npy")
@@ -464,8 +486,10 @@ def _ingest_rows(cfg: BenchConfig, d: Path, common: dict, info_ref, say) -> list
                     float(np.max(np.abs(info_ref[:-1]))) or 1.0)
                 cond = abs(float(got[-1] - info_ref[-1])) / abs(float(info_ref[-1]))
             ingested.unlink()
-        rows.append(dict(common, method=("decode, OpenImageIO alone" if job == "decode" else
-                                         "ingest streamed (rendspace ingest)"),
+        rows.append(dict(common, method={
+            "decode": "decode, OpenImageIO alone",
+            "ingest": "ingest streamed (rendspace ingest, frames read in place)",
+            "ingest-spooled": "ingest through the scratch spool (before)"}[job],
                          scheduler="local", seconds=r["seconds"], max_rel_error=err,
                          peak_rss_mib=r["peak_rss"] / MiB, base_rss_mib=r["base_rss"] / MiB,
                          budget_mib=budget / MiB if lazy else None, frames_mib=frames_mib,

@@ -8,6 +8,10 @@ from pathlib import Path
 from ..errors import InputError, collect_warnings
 from .common import emit, one_line, parse_vector, UsageError
 
+#: ``--compression``'s choices: :data:`rendspace_photo.io.writer.COMPRESSIONS`, spelt out so that
+#: building the parser imports no writer (tests/test_cli.py checks they agree).
+COMPRESSION_CHOICES = ("piz", "zip", "zips", "rle", "none", "zstd")
+
 __all__ = ["add_parser", "run"]
 
 
@@ -124,7 +128,7 @@ def run(args) -> int:
         space, report = ingest_to_file(plan, args.output,
                                        storage="float" if args.float else "half",
                                        force=args.force, allow_nonfinite=args.allow_nonfinite,
-                                       progress=bar)
+                                       progress=bar, compression=args.compression)
     rep = report["write"]
     nonfinite = rep.pop("nonfinite_replaced")
     for w in warned:
@@ -206,6 +210,10 @@ def add_parser(sub, parents) -> None:
                    help="EXR layers to leave out (globs)")
     s.add_argument("--manifest", metavar="M.toml", help="read the lights from a TOML manifest")
     s.add_argument("--float", action="store_true", help="store float32 (default half)")
+    s.add_argument("--compression", default="piz", choices=COMPRESSION_CHOICES,
+                   help="the space file's lossless compression (default piz, the smallest file "
+                        "every OpenEXR reads; zstd reads twice as fast but needs OpenEXR 3.5+; "
+                        "rle and none write fastest, at 1.4-2x the size)")
     s.add_argument("--ambient", action="append", metavar="NAME", help="mark an ambient frame")
     s.add_argument("--subtract-ambient", action="store_true",
                    help="subtract the ambient frame from every light frame")

@@ -279,7 +279,8 @@ def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half"
 
 def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool = False,
                    allow_nonfinite: bool = False, progress=None, scratch=None,
-                   in_place: bool | None = None) -> tuple[RenderingSpace, dict]:
+                   in_place: bool | None = None,
+                   compression: str = "piz") -> tuple[RenderingSpace, dict]:
     """Run the ingest pipeline of ``plan`` straight into the space file ``path``, within the
     memory budget (:mod:`rendspace_photo.budget`).
 
@@ -308,6 +309,11 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
         scratch file, the decode overlapping the write). Default: whenever the plan allows it
         (every light one EXR frame, no alignment); False: through the spool; True: refuse a plan
         that does not allow it.
+    compression : str, optional
+        The space file's lossless compression (:data:`~rendspace_photo.io.writer.COMPRESSIONS`):
+        ``'piz'`` (default: the smallest file every OpenEXR reads), ``'zstd'`` (OpenEXR 3.5 or
+        later only; reads about twice as fast as PIZ), ``'rle'`` or ``'none'`` (the fastest to
+        write, 1.4–2× the file), ``'zip'``, ``'zips'``. Measured in docs/benchmarks.md.
 
     Returns
     -------
@@ -326,10 +332,11 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     from ..budget import current_budget
     from ..io.atomic import check_output
     from ..io.store import gram_fits, header, load_space
-    from ..io.writer import STORAGES, SpaceWriter
+    from ..io.writer import STORAGES, SpaceWriter, check_compression
 
     if storage not in STORAGES:
         raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
+    check_compression(compression)
     out = check_output(path, force=force)
     if out.suffix.lower() != ".exr":
         raise InputError(f"a rendering space is stored as .exr, got {str(out)!r}")
@@ -373,8 +380,8 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
         rows = mem["rows"]
         with SpaceWriter(out, meta=header(shell, storage), shape=(n, H, W, C), storage=storage,
                          force=force, gram=gram_fits(n * C, budget=budget),
-                         allow_nonfinite=allow_nonfinite,
-                         threads=mem["exr_threads"]) as writer:
+                         allow_nonfinite=allow_nonfinite, threads=mem["exr_threads"],
+                         compression=compression) as writer:
             for y0 in range(0, H, rows):
                 y1 = min(H, y0 + rows)
                 t = time.perf_counter()

@@ -37,10 +37,11 @@ from .oiio_files import _oiio, open_input
 __all__ = ["LazyBasis", "CHUNK_ROWS", "DECODE_FACTOR", "MAX_THREADS", "COMPILED_MIN_VALUES"]
 
 #: Scanlines per chunk of each OpenEXR compression (OpenEXR's "Reading and Writing Image Files":
-#: none, RLE and ZIPS one line; ZIP and PXR24 16; PIZ, B44(A) and DWAA 32; DWAB 256). Another
-#: name is taken as the largest.
-CHUNK_ROWS = {"none": 1, "rle": 1, "zips": 1, "zip": 16, "pxr24": 16, "piz": 32, "b44": 32,
-              "b44a": 32, "dwaa": 32, "dwab": 256}
+#: none, RLE and ZIPS one line; ZIP and PXR24 16; PIZ, B44(A) and DWAA 32; DWAB 256; ZSTD, new in
+#: OpenEXR 3.5, one: counted from a file's offset table here). Another name is taken as the
+#: largest.
+CHUNK_ROWS = {"none": 1, "rle": 1, "zips": 1, "zstd": 1, "zip": 16, "pxr24": 16, "piz": 32,
+              "b44": 32, "b44a": 32, "dwaa": 32, "dwab": 256}
 #: Peak memory of decoding one chunk, in units of its decoded bytes (every channel of the file):
 #: 2.8 measured for PIZ (the compressed buffer, the wavelet buffer, the decoded lines); rounded
 #: up.

@@ -32,7 +32,8 @@ from .atomic import atomic_output
 from .oiio_files import oiio as _oiio
 
 __all__ = ["SpaceWriter", "HEADER_KEY", "GRAM_PART", "BASIS_PART", "STORAGES", "EXR_THREADS",
-           "COMPRESSIONS", "exr_buffer_bytes"]
+           "COMPRESSIONS", "NEEDS_OPENEXR", "exr_buffer_bytes", "check_compression",
+           "openexr_version"]
 
 #: The string header attribute holding the space's JSON (:func:`rendspace_photo.io.store.header`).
 HEADER_KEY = "rendspace/space"
@@ -43,9 +44,36 @@ STORAGES = ("half", "float")
 #: OpenEXR's lossless compressions a space may be stored with: PIZ (the default), ZIP (16
 #: lines a chunk), ZIPS and RLE (one line) and none — whose reads cost no decoding, for a
 #: space read from a disk faster than PIZ decodes (about 0.3 GB/s of half values on this 2-core VM).
-COMPRESSIONS = ("piz", "zip", "zips", "rle", "none")
+COMPRESSIONS = ("piz", "zip", "zips", "rle", "none", "zstd")
+#: Compressions only some OpenEXR versions read and write: ``zstd`` (Zstandard with a byte
+#: shuffle, one line a chunk) since OpenEXR 3.5 (2025); older readers (Nuke, Blender and
+#: oiiotool built on OpenEXR ≤ 3.4) cannot open such a file, so it is never the default.
+NEEDS_OPENEXR = {"zstd": (3, 5)}
 #: OpenEXR's compression threads by default (one per core).
 EXR_THREADS = os.cpu_count() or 1
+
+
+def openexr_version() -> tuple[int, ...]:
+    """The version of the OpenEXR library OpenImageIO was built with (``(3, 5, 2)``), from its
+    ``library_list``; ``()`` when it does not say."""
+    import re
+
+    listing = str(_oiio().get_string_attribute("library_list"))
+    m = re.search(r"openexr:OpenEXR (\d+)\.(\d+)(?:\.(\d+))?", listing)
+    return tuple(int(g) for g in m.groups() if g is not None) if m else ()
+
+
+def check_compression(compression: str) -> None:
+    """Refuse a compression that is lossy, unknown, or that this OpenEXR cannot write (one
+    :data:`NEEDS_OPENEXR` names: OpenImageIO would silently write another one instead)."""
+    if compression not in COMPRESSIONS:
+        raise InputError(f"unknown or lossy compression {compression!r}; valid: "
+                         f"{', '.join(COMPRESSIONS)}")
+    need = NEEDS_OPENEXR.get(compression)
+    if need is not None and openexr_version() < need:
+        have = ".".join(map(str, openexr_version())) or "unknown"
+        raise InputError(f"compression {compression!r} needs OpenEXR "
+                         f"{'.'.join(map(str, need))} or later; OpenImageIO here has {have}")
 
 
 def exr_buffer_bytes(threads: int, chunk_bytes: int) -> int:
@@ -102,9 +130,7 @@ class SpaceWriter:
                  threads: int | None = None, compression: str = "piz"):
         if storage not in STORAGES:
             raise InputError(f"unknown storage {storage!r}; valid: {', '.join(STORAGES)}")
-        if compression not in COMPRESSIONS:
-            raise InputError(f"unknown or lossy compression {compression!r}; valid: "
-                             f"{', '.join(COMPRESSIONS)}")
+        check_compression(compression)
         self.compression = compression
         self.path = Path(path)
         if self.path.suffix.lower() != ".exr":

@@ -179,3 +179,45 @@ def test_exposures_are_normalised_as_the_spool_path_does(tmp_path, rng):
     assert rin["memory"]["spool"] == "in place" and len(set(scales)) == 3
     assert rin["lights"] == rsp["lights"]
     _same(tmp_path / "in.exr", tmp_path / "sp.exr")
+
+
+def test_every_lossless_compression_stores_the_same_space(scene, tmp_path, cli):
+    """`--compression`: each is lossless (the same values as PIZ), is what the file says, and
+    reads back through the lazy basis; zstd is refused on an OpenEXR older than 3.5; the CLI's
+    choices are the writer's."""
+    import OpenImageIO as oiio
+
+    from rendspace_photo.cli.ingest import COMPRESSION_CHOICES
+    from rendspace_photo.io import writer
+
+    d, args = scene
+    assert COMPRESSION_CHOICES == writer.COMPRESSIONS
+    ref = None
+    for comp in writer.COMPRESSIONS:
+        if writer.openexr_version() < writer.NEEDS_OPENEXR.get(comp, ()):
+            continue                     # an OpenImageIO built on an older OpenEXR
+        out = tmp_path / f"{comp}.exr"
+        res = cli("ingest", *args[1:4], "-o", out, "--compression", comp)
+        assert res.code == 0, res.err
+        inp = oiio.ImageInput.open(str(out))
+        assert inp.spec().get_string_attribute("compression") == comp
+        inp.close()
+        lazy = load_space(out)
+        rows = lazy.basis.read_rows(40, 90)
+        space = load_space(out, lazy=False)
+        np.testing.assert_array_equal(rows, space.images[:, 40:90])
+        if ref is None:
+            ref = space.images
+        np.testing.assert_array_equal(space.images, ref)
+    res = cli("ingest", *args[1:3], "-o", tmp_path / "x.exr", "--compression", "dwaa")
+    assert res.code == 2 and "invalid choice" in res.err and not (tmp_path / "x.exr").exists()
+
+
+def test_zstd_needs_openexr_3_5(scene, tmp_path, monkeypatch):
+    from rendspace_photo.io import writer
+
+    d, args = scene
+    monkeypatch.setattr(writer, "openexr_version", lambda: (3, 4, 3))
+    with pytest.raises(InputError, match=r"'zstd' needs OpenEXR 3\.5 or later; .* has 3\.4\.3"):
+        ingest_to_file(plan_from_args(args[1:3]), tmp_path / "z.exr", compression="zstd")
+    assert not list(tmp_path.iterdir())
