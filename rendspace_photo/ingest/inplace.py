@@ -61,12 +61,18 @@ class FrameFiles:
         Seconds per stage; the reads are added to ``decode``.
     workers : int, optional
         Steps read side by side (default :data:`READ_WORKERS`).
+    half : list of bool, optional
+        Per light, whether its channels are stored as half. When every light's are, and nothing
+        changes a value (no exposure scale, no primaries to convert), blocks are float16: the
+        stored values as they are, with no conversion to float32 and back (:attr:`dtype`).
+        The caller passes it only when float16 blocks serve (half storage, no ambient to
+        subtract).
     """
 
     in_memory = False
 
     def __init__(self, placements: list[Placement], scales: list[float], *, secs=None,
-                 workers: int = READ_WORKERS):
+                 workers: int = READ_WORKERS, half=None):
         shapes = {pl.shape for pl in placements}
         if len(shapes) != 1:
             raise ShapeError("frames on different canvases cannot be read in place",
@@ -77,6 +83,10 @@ class FrameFiles:
         self.scales = [float(s) for s in scales]
         self.secs = secs
         self.workers = max(1, int(workers))
+        as_is = half is not None and all(half) and all(
+            sc == 1.0 for sc in self.scales) and all(pl.matrix is None for pl in placements)
+        #: the blocks' dtype: float16 when the stored half values pass through unchanged
+        self.dtype = np.dtype(np.float16 if as_is else np.float32)
         # (file, part) → its lights, the channel range read once for all of them, its step
         groups: dict[tuple[str, int], list[int]] = {}
         for i, pl in enumerate(placements):
@@ -109,7 +119,8 @@ class FrameFiles:
         from ..io.exr_parts import read_part_rows
 
         path, part, members, span, _ = group
-        data = read_part_rows(path, part, span, a, b)
+        data = read_part_rows(path, part, span, a, b,
+                              pixel="half" if self.dtype == np.float16 else "float")
         for i in members:
             pl = self.placements[i]
             mine = (data if span == list(pl.ref.channels)
@@ -121,10 +132,10 @@ class FrameFiles:
                 np.multiply(view, np.float32(self.scales[i]), out=view)
 
     def block(self, y0: int, y1: int) -> np.ndarray:
-        """Rows ``y0 … y1 − 1`` of every frame, ``(n, y1 − y0, W, C)`` float32 (a new array:
-        pass 3 subtracts in place); values as :func:`.decode.read_light` gives them."""
+        """Rows ``y0 … y1 − 1`` of every frame, ``(n, y1 − y0, W, C)`` of :attr:`dtype` (a new
+        array: pass 3 subtracts in place); values as :func:`.decode.read_light` gives them."""
         t = time.perf_counter()
-        out = np.empty((self.n, y1 - y0) + self.shape[1:], np.float32)
+        out = np.empty((self.n, y1 - y0) + self.shape[1:], self.dtype)
         steps = []
         for g in self.groups:
             pl, step = self.placements[g[2][0]], g[4]
@@ -174,9 +185,10 @@ def _part_header(path: str, part: int) -> tuple[tuple[str, ...], str]:
         inp.close()
 
 
-def scan(prep: Prepared, *, secs: dict, progress=None) -> Decoded:
+def scan(prep: Prepared, *, secs: dict, progress=None, half_blocks: bool = False) -> Decoded:
     """Pass 1 for frames read in place: each light's report from the headers (layer, windows,
-    primaries, exposure), and :class:`FrameFiles` as its spool. Reads no pixel."""
+    primaries, exposure), and :class:`FrameFiles` as its spool. Reads no pixel.
+    ``half_blocks``: float16 blocks serve pass 3 (:class:`FrameFiles`'s ``half``)."""
     plan = prep.plan
     reader = LayerReader()
     placements: list[Placement] = []
@@ -205,4 +217,6 @@ def scan(prep: Prepared, *, secs: dict, progress=None) -> Decoded:
     if len(units) > 1:
         warn("the frames do not share one unit (" + "; ".join(units) + "): weights between "
              "lights of different kinds are relative to different references")
-    return Decoded(FrameFiles(placements, scales, secs=secs), entries, [0] * n, units)
+    half = [f["pixel_type"] == "half" for f in files] if half_blocks else None
+    return Decoded(FrameFiles(placements, scales, secs=secs, half=half), entries, [0] * n,
+                   units)

@@ -355,7 +355,8 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     hint = _shape_hint(prep)
     mem = None
     if direct:
-        dec = scan(prep, secs=secs, progress=progress)
+        dec = scan(prep, secs=secs, progress=progress,
+                   half_blocks=storage == "half" and not plan.subtract_ambient)
     else:
         if hint is not None:     # refuse before decoding when even the frames cannot fit
             mem = write_plan(n, hint, budget=budget, align=plan.align != "off",
@@ -398,6 +399,8 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
     rep = report(prep, dec, align_ref, secs)
     rep["write"] = writer.report()
     rep["memory"] = {**(mem or {}), "budget": budget}
+    if isinstance(dec.spool, FrameFiles):
+        rep["memory"]["read_as"] = str(dec.spool.dtype)
     return load_space(out, allow_nonfinite=allow_nonfinite), rep
 
 

@@ -143,10 +143,12 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
                    idx, lo, hi)
 
 
-def read_part_rows(path, part: int, channels, y0: int, y1: int) -> np.ndarray:
+def read_part_rows(path, part: int, channels, y0: int, y1: int, *,
+                   pixel: str = "float") -> np.ndarray:
     """Scanlines ``y0 … y1 − 1`` (file coordinates, inside the part's data window) of named
-    channels of one part, ``(y1 − y0, w, k)`` float32: the rows of :func:`read_part_channels`'s
-    image, value for value, read without the rest of the part.
+    channels of one part, ``(y1 − y0, w, k)`` float32 (``pixel='half'``: float16, for channels
+    stored as half, which converts nothing): the rows of :func:`read_part_channels`'s image,
+    value for value, read without the rest of the part.
 
     OpenEXR decodes whole chunks (32 scanlines for PIZ), so a range of whole chunks decodes each
     once; the file is opened for the call and closed after it (nothing held between blocks).
@@ -166,11 +168,11 @@ def read_part_rows(path, part: int, channels, y0: int, y1: int) -> np.ndarray:
             raise FormatError(f"{str(p)!r} part {part}: rows {y0}…{y1} outside its data window "
                               f"({spec.y}…{spec.y + spec.height})")
         idx, lo, hi = _channel_range(p, part, spec, channels)
-        data = inp.read_scanlines(part, 0, int(y0), int(y1), 0, lo, hi, "float")
+        data = inp.read_scanlines(part, 0, int(y0), int(y1), 0, lo, hi, pixel)
         err = inp.geterror()
         if data is None or err:
             raise _corrupt(p, err)
     finally:
         inp.close()
-    return _select(np.asarray(data, np.float32).reshape(y1 - y0, spec.width, hi - lo),
-                   idx, lo, hi)
+    dtype = np.float16 if pixel == "half" else np.float32
+    return _select(np.asarray(data, dtype).reshape(y1 - y0, spec.width, hi - lo), idx, lo, hi)

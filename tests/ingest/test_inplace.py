@@ -221,3 +221,31 @@ def test_zstd_needs_openexr_3_5(scene, tmp_path, monkeypatch):
     with pytest.raises(InputError, match=r"'zstd' needs OpenEXR 3\.5 or later; .* has 3\.4\.3"):
         ingest_to_file(plan_from_args(args[1:3]), tmp_path / "z.exr", compression="zstd")
     assert not list(tmp_path.iterdir())
+
+
+def test_half_frames_pass_through_as_stored(tmp_path, rng):
+    """Half frames that nothing rescales are read as float16 and written as they are: the same
+    file as through float32 (half → float32 → half is exact), subnormals, the half maximum and
+    negative values included; float storage or an ambient to subtract read float32."""
+    args = []
+    for k in range(3):
+        img = rng.uniform(-0.5, 4, (H, W, 3)).astype(np.float32)
+        img[0, :4, 0] = [6e-8, 3e-5, 65504.0, -0.0]
+        write_exr(tmp_path / f"h{k}.exr", img, pixel="half")
+        args.append(f"h{k}={tmp_path / f'h{k}.exr'}")
+    with memory_limit(2 * MiB):
+        _, rin = ingest_to_file(plan_from_args(args), tmp_path / "in.exr")
+        _, rsp = ingest_to_file(plan_from_args(args), tmp_path / "sp.exr", in_place=False)
+        _, rfl = ingest_to_file(plan_from_args(args), tmp_path / "fl.exr", storage="float")
+        _, ram = ingest_to_file(plan_from_args(args, ambient=["h0"], subtract_ambient=True),
+                                tmp_path / "am.exr")
+    assert rin["memory"]["read_as"] == "float16" and rin["memory"]["rows"] < H
+    assert rfl["memory"]["read_as"] == ram["memory"]["read_as"] == "float32"
+    drop = {"path"}
+    assert ({k: v for k, v in rin["write"].items() if k not in drop}
+            == {k: v for k, v in rsp["write"].items() if k not in drop})
+    assert rin["lights"] == rsp["lights"]
+    space = _same(tmp_path / "in.exr", tmp_path / "sp.exr")
+    assert space.images[:, 0, 2, 0].tolist() == [65504.0] * 3
+    np.testing.assert_array_equal(load_space(tmp_path / "fl.exr", lazy=False).images,
+                                  space.images)
