@@ -238,7 +238,10 @@ class SpaceWriter:
             self._add_stats(st)
         elif self.storage == "half":
             inter = np.ascontiguousarray(np.moveaxis(block, 0, 2).reshape(rows, W, N * C))
-            self._add_stats({"max_abs": float(np.abs(block).max(initial=0.0))})
+            # the largest magnitude from the bits (finite halves order as their magnitude bits;
+            # numpy's float16 arithmetic is emulated, 10× slower)
+            top = (block.view(np.uint16) & np.uint16(0x7FFF)).max(initial=0)
+            self._add_stats({"max_abs": float(np.array(top, np.uint16).view(np.float16))})
         else:
             inter = np.ascontiguousarray(np.moveaxis(block.astype(np.float32, copy=False), 0, 2)
                                          .reshape(rows, W, N * C))
@@ -262,6 +265,10 @@ class SpaceWriter:
             raise OSError(f"cannot write {str(self.path)!r}: {self._out.geterror()}")
 
     def _finite(self, block: np.ndarray) -> np.ndarray:
+        if block.dtype == np.float16:   # NaN/Inf: every exponent bit set (integer test, fast)
+            exp = np.uint16(0x7C00)
+            if not np.any((block.view(np.uint16) & exp) == exp):
+                return block
         finite = np.isfinite(block)
         bad = int(block.size - np.count_nonzero(finite))
         if not bad:

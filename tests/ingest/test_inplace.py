@@ -10,7 +10,7 @@ import pytest
 from helpers import write_exr
 from rendspace_photo._fixtures.renderer_exr import Part, write_parts, write_renderer_exr
 from rendspace_photo.budget import memory_limit
-from rendspace_photo.errors import FormatError, InputError
+from rendspace_photo.errors import FormatError, InputError, NonFiniteError
 from rendspace_photo.ingest import ingest, ingest_to_file, plan_from_args
 from rendspace_photo.ingest import spool as spool_mod
 from rendspace_photo.ingest.layers import (LayerRef, apply_matrix, layer_placement,
@@ -249,3 +249,31 @@ def test_half_frames_pass_through_as_stored(tmp_path, rng):
     assert space.images[:, 0, 2, 0].tolist() == [65504.0] * 3
     np.testing.assert_array_equal(load_space(tmp_path / "fl.exr", lazy=False).images,
                                   space.images)
+
+
+def test_non_finite_half_frames_are_refused_or_counted(tmp_path, rng):
+    """NaN and ±Inf stored in a half frame read as float16: refused with nothing written, or
+    replaced by 0 and counted, as the float32 path does."""
+    img = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    img[H - 1, 3, 0], img[7, 9, 2], img[50, 0, 1] = np.nan, np.inf, -np.inf
+    write_exr(tmp_path / "bad.exr", img, pixel="half")
+    write_exr(tmp_path / "ok.exr", rng.uniform(0, 1, (H, W, 3)), pixel="half")
+    inf = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    inf[5, 5, 1] = np.inf
+    write_exr(tmp_path / "inf.exr", inf, pixel="half")
+    args = [f"ok={tmp_path / 'ok.exr'}", f"bad={tmp_path / 'bad.exr'}"]
+    out = tmp_path / "s.exr"
+    with memory_limit(2 * MiB), pytest.raises(NonFiniteError, match=r"3 NaN/Inf .*bad: 3"):
+        ingest_to_file(plan_from_args(args), out)
+    with memory_limit(2 * MiB), pytest.raises(NonFiniteError, match=r"1 NaN/Inf .*inf: 1"):
+        ingest_to_file(plan_from_args(args[:1] + [f"inf={tmp_path / 'inf.exr'}"]), out)
+    assert not out.exists() and not list(tmp_path.glob(".rs-*"))
+    with memory_limit(2 * MiB):
+        sp, rep = ingest_to_file(plan_from_args(args), out, allow_nonfinite=True)
+        _, ref = ingest_to_file(plan_from_args(args), tmp_path / "r.exr", allow_nonfinite=True,
+                                in_place=False)
+    assert rep["memory"]["read_as"] == "float16" and rep["write"]["nonfinite_replaced"] == 3
+    assert ref["write"]["nonfinite_replaced"] == 3
+    got = load_space(out, lazy=False).images
+    assert got[1, H - 1, 3, 0] == got[1, 7, 9, 2] == got[1, 50, 0, 1] == 0
+    np.testing.assert_array_equal(got, load_space(tmp_path / "r.exr", lazy=False).images)
