@@ -266,8 +266,11 @@ def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half"
     held += exr_buffer_bytes(threads, chunk)
     advice = "ingest at half size (a quarter of the pixels)" + (
         f", or without alignment (it holds {FRAMES_HELD['align']} frames)" if align else "")
+    if in_place is not None:     # no frame is held: what grows is every light's row
+        advice = "ingest fewer lights into one space"
     left = require(f"ingest of {n} frames × {W}×{H}", held, row, budget=budget,
-                   held_name="the frames held", advice=advice)
+                   held_name="the frames held" if in_place is None else
+                   "the reads in flight and OpenEXR's buffers", advice=advice)
     rows = max(1, left // row)
     if in_place is not None:
         rows = min(rows, max(PIZ_ROWS, IN_PLACE_BLOCK // (n * W * C * 4)))

@@ -277,3 +277,18 @@ def test_non_finite_half_frames_are_refused_or_counted(tmp_path, rng):
     got = load_space(out, lazy=False).images
     assert got[1, H - 1, 3, 0] == got[1, 7, 9, 2] == got[1, 50, 0, 1] == 0
     np.testing.assert_array_equal(got, load_space(tmp_path / "r.exr", lazy=False).images)
+
+
+def test_a_budget_too_small_is_refused_before_any_pixel(scene, tmp_path, monkeypatch):
+    """Read in place, the budget is checked from the headers: one clear error, nothing read or
+    written, and the advice is not about frames held."""
+    from rendspace_photo.ingest import inplace
+
+    d, args = scene
+    monkeypatch.setattr(inplace.FrameFiles, "block", lambda *a, **k: pytest.fail("read"))
+    with memory_limit(1 << 20), pytest.raises(InputError) as err:
+        ingest_to_file(plan_from_args(args), tmp_path / "s.exr")
+    msg = str(err.value)
+    assert "memory budget is 1.0 MiB" in msg and "reads in flight" in msg
+    assert "fewer lights" in msg and "half size" not in msg
+    assert not list(tmp_path.iterdir())
