@@ -124,7 +124,7 @@ class CrossGramSum:
         self.k = int(k)
         self.chunk = max(64, CHUNK_VALUES // self.k)
         self.F = np.zeros((self.k, self.k))
-        self._pending: list[np.ndarray] = []
+        self._buf: np.ndarray | None = None   # the chunk being filled, float64, made once
         self._have = 0
 
     def add(self, rows: np.ndarray) -> None:
@@ -133,25 +133,22 @@ class CrossGramSum:
             self._add(rows.reshape(-1, self.k))
 
     def _add(self, rows: np.ndarray) -> None:
+        if self._buf is None:
+            self._buf = np.empty((self.chunk, self.k))
         while rows.shape[0]:
             take = min(self.chunk - self._have, rows.shape[0])
-            if self._have == 0 and take == self.chunk:
-                self._chunk(rows[:take])
-            else:
-                self._pending.append(np.array(rows[:take], np.float64))
-                self._have += take
-                if self._have == self.chunk:
-                    self._flush()
+            self._buf[self._have:self._have + take] = rows[:take]
+            self._have += take
+            if self._have == self.chunk:
+                self._flush()
             rows = rows[take:]
 
-    def _chunk(self, A) -> None:
-        A = np.asarray(A, np.float64)
-        self.F += A.T @ A
-
     def _flush(self) -> None:
-        if self._pending:
-            self._chunk(np.concatenate(self._pending))
-        self._pending, self._have = [], 0
+        if self._have:
+            assert self._buf is not None
+            A = self._buf[:self._have]
+            self.F += A.T @ A
+        self._have = 0
 
     def result(self) -> np.ndarray:
         """``F`` ``(k, k)`` float64 of every row added."""

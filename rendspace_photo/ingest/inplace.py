@@ -7,8 +7,8 @@ and kept: pass 3 reads the rows of each block from the files themselves
 range once per block for all its lights, and normalises them there (placement on the canvas,
 the file's primaries, the exposure). So an ingest of EXR frames holds no frame at all, writes no
 scratch file (the spool of a 100 × 45 MP set would be 54 GB of float32), decodes every chunk
-once (blocks of whole 32-row PIZ chunks), and decodes block ``k + 1`` while OpenEXR compresses
-block ``k`` (:class:`~rendspace_photo.io.writer.SpaceWriter`'s thread). Every value is computed
+once where blocks hold whole chunks (a frame whose data window starts on the canvas's 32-row
+grid), and decodes block ``k + 1`` while OpenEXR compresses block ``k`` (:class:`~rendspace_photo.io.writer.SpaceWriter`'s thread). Every value is computed
 as :func:`.decode.read_light` computes it from the whole frame, so the space file is the same,
 bit for bit (``tests/ingest/test_inplace.py``).
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ShapeError, warn
+from ..errors import FormatError, ShapeError, warn
 from ..io.lazy import CHUNK_ROWS, DECODE_FACTOR, MIN_READ_ROWS
 from .decode import Decoded, _unit
 from .layers import LayerReader, Placement, layer_placement
@@ -34,13 +34,18 @@ READ_WORKERS = max(1, min(4, os.cpu_count() or 1))
 
 
 def readable_in_place(prep: Prepared) -> bool:
-    """Whether the ingest of ``prep`` can read its frames in place: every light one EXR frame
-    (its layer and canvas known from the headers) and no alignment."""
+    """Whether the ingest of ``prep`` can read its frames in place: every light one scanline
+    EXR frame (its layer and canvas known from the headers; a tiled part is read whole, through
+    the spool) and no alignment."""
     plan = prep.plan
     if plan.align != "off" and len(plan.lights) > 1:
         return False
-    return all(len(li.files) == 1 and (li.name, str(li.files[0])) in prep.exr_refs
-               for li in plan.lights)
+    if not all(len(li.files) == 1 and (li.name, str(li.files[0])) in prep.exr_refs
+               for li in plan.lights):
+        return False
+    parts = {(str(li.files[0]), prep.exr_refs[(li.name, str(li.files[0]))].part)
+             for li in plan.lights}
+    return not any(_part_header(path, part)[2] for path, part in parts)
 
 
 class FrameFiles:
@@ -94,21 +99,27 @@ class FrameFiles:
         self.groups = []
         self._overhead = 0
         W = self.shape[1]
+        self.step_rows = 1
         for (path, part), members in groups.items():
-            names, comp = _part_header(path, part)
+            names, comp, tiled = _part_header(path, part)
+            if tiled:
+                raise FormatError(f"{path!r} part {part} is tiled: it is read through the spool")
             span = sorted({c for i in members for c in placements[i].ref.channels},
                           key=names.index)
             step = max(MIN_READ_ROWS, CHUNK_ROWS.get(comp, max(CHUNK_ROWS.values())))
+            self.step_rows = max(self.step_rows, step)
             self.groups.append((path, part, members, span, step))
             dw = placements[members[0]].data_window
             w = max(W, dw[2] - dw[0])
+            read = names.index(span[-1]) - names.index(span[0]) + 1   # the range OpenEXR gives
             self._overhead = max(self._overhead, step * w * 4 * (
-                DECODE_FACTOR * len(names) + len(span) + 3 * self.shape[2]))
+                DECODE_FACTOR * len(names) + read + len(span) + 3 * self.shape[2]))
 
     def step_overhead(self) -> int:
         """Bytes one step in flight holds beside the block: :data:`~..io.lazy.DECODE_FACTOR` ×
-        a chunk of every channel of the widest part, its channel range as float32, and the
-        working-space copies of one light's rows."""
+        a chunk of every channel of the widest part, the channel range read as float32 and the
+        lights' channels selected from it, and the working-space copies of one light's rows.
+        :attr:`step_rows` is the tallest step (a block of fewer rows decodes chunks again)."""
         return self._overhead
 
     def read_overhead(self) -> int:
@@ -120,7 +131,8 @@ class FrameFiles:
 
         path, part, members, span, _ = group
         data = read_part_rows(path, part, span, a, b,
-                              pixel="half" if self.dtype == np.float16 else "float")
+                              pixel="half" if self.dtype == np.float16 else "float",
+                              window=self.placements[members[0]].data_window)
         for i in members:
             pl = self.placements[i]
             mine = (data if span == list(pl.ref.channels)
@@ -151,8 +163,14 @@ class FrameFiles:
         if self.workers > 1 and len(steps) > 1:
             with ThreadPoolExecutor(min(self.workers, len(steps)),
                                     thread_name_prefix="rendspace-frames") as pool:
-                for f in [pool.submit(self._step, g, s0, s1, y0, out) for g, s0, s1 in steps]:
-                    f.result()
+                futures = [pool.submit(self._step, g, s0, s1, y0, out) for g, s0, s1 in steps]
+                try:
+                    for f in futures:
+                        f.result()
+                except BaseException:
+                    for f in futures:       # a failed step: the others queued need not run
+                        f.cancel()
+                    raise
         else:
             for g, s0, s1 in steps:
                 self._step(g, s0, s1, y0, out)
@@ -170,9 +188,8 @@ class FrameFiles:
         self.close()
 
 
-def _part_header(path: str, part: int) -> tuple[tuple[str, ...], str]:
-    """A part's channel names and compression, from its header."""
-    from ..errors import FormatError
+def _part_header(path: str, part: int) -> tuple[tuple[str, ...], str, bool]:
+    """A part's channel names, compression and whether it is tiled, from its header."""
     from ..io.oiio_files import open_input
 
     inp = open_input(Path(path), streamed=True)
@@ -180,7 +197,8 @@ def _part_header(path: str, part: int) -> tuple[tuple[str, ...], str]:
         if not inp.seek_subimage(part, 0):
             raise FormatError(f"{path!r} has no part {part}")
         spec = inp.spec()
-        return tuple(spec.channelnames), str(spec.get_string_attribute("compression") or "")
+        return (tuple(spec.channelnames), str(spec.get_string_attribute("compression") or ""),
+                int(spec.tile_width) > 0)
     finally:
         inp.close()
 

@@ -274,7 +274,7 @@ class LayerReader:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Placement:
     """How one layer's pixels become canvas rows in the working space (headers only)."""
 

@@ -352,15 +352,29 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
 
     direct = readable_in_place(prep)
     if in_place and not direct:
-        raise InputError("frames can be read in place only when every light is one EXR frame "
-                         "and alignment is off")
+        raise InputError("frames can be read in place only when every light is one scanline "
+                         "EXR frame and alignment is off")
     direct = direct and in_place is not False
     hint = _shape_hint(prep)
     mem = None
     if direct:
-        dec = scan(prep, secs=secs, progress=progress,
-                   half_blocks=storage == "half" and not plan.subtract_ambient)
-    else:
+        dec = scan(prep, secs=secs, half_blocks=storage == "half" and not plan.subtract_ambient)
+        assert isinstance(dec.spool, FrameFiles)
+        try:
+            mem = write_plan(n, dec.spool.shape, budget=budget, align=False, storage=storage,
+                             in_place=dec.spool.read_overhead())
+        except InputError:
+            if in_place:
+                raise
+        # a part of many channels or tall chunks can need more than the spool: blocks must hold
+        # whole steps, else the spool (a few frames) is the better way
+        if not in_place and (mem is None or mem["rows"] < min(dec.spool.shape[0],
+                                                              dec.spool.step_rows)):
+            direct, mem = False, None
+        elif progress is not None:
+            for k, li in enumerate(plan.lights):
+                progress(k + 1, n, f"{li.name}: headers read (its frame is read in place)")
+    if not direct:
         if hint is not None:     # refuse before decoding when even the frames cannot fit
             mem = write_plan(n, hint, budget=budget, align=plan.align != "off",
                              storage=storage)

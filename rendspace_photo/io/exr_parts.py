@@ -144,11 +144,13 @@ def read_part_channels(path, part: int, channels) -> np.ndarray:
 
 
 def read_part_rows(path, part: int, channels, y0: int, y1: int, *,
-                   pixel: str = "float") -> np.ndarray:
+                   pixel: str = "float", window=None) -> np.ndarray:
     """Scanlines ``y0 … y1 − 1`` (file coordinates, inside the part's data window) of named
     channels of one part, ``(y1 − y0, w, k)`` float32 (``pixel='half'``: float16, for channels
     stored as half, which converts nothing): the rows of :func:`read_part_channels`'s image,
-    value for value, read without the rest of the part.
+    value for value, read without the rest of the part. ``window``: the data window
+    ``(x0, y0, x1, y1)`` the caller read from the header before (a file changed since is
+    refused).
 
     OpenEXR decodes whole chunks (32 scanlines for PIZ), so a range of whole chunks decodes each
     once; the file is opened for the call and closed after it (nothing held between blocks).
@@ -164,6 +166,11 @@ def read_part_rows(path, part: int, channels, y0: int, y1: int, *,
         if not inp.seek_subimage(part, 0):
             raise FormatError(f"{str(p)!r} has no part {part}")
         spec = inp.spec()
+        if window is not None and _window(spec.x, spec.y, spec.width, spec.height) != \
+                tuple(window):
+            raise FormatError(f"{str(p)!r} part {part} changed since its header was read "
+                              f"(data window {_window(spec.x, spec.y, spec.width, spec.height)}"
+                              f", was {tuple(window)})")
         if not spec.y <= y0 < y1 <= spec.y + spec.height:
             raise FormatError(f"{str(p)!r} part {part}: rows {y0}…{y1} outside its data window "
                               f"({spec.y}…{spec.y + spec.height})")

@@ -58,7 +58,7 @@ def _same(a, b):
     return sa
 
 
-@pytest.mark.parametrize("budget", [6 * MiB, 64 * MiB])
+@pytest.mark.parametrize("budget", [8 * MiB, 64 * MiB])
 def test_in_place_writes_what_the_spool_and_the_memory_path_write(scene, tmp_path, budget):
     d, args = scene
     kw = dict(ambient=["amb"], subtract_ambient=True)
@@ -66,7 +66,7 @@ def test_in_place_writes_what_the_spool_and_the_memory_path_write(scene, tmp_pat
         _, rin = ingest_to_file(plan_from_args(args, **kw), tmp_path / "in.exr")
         _, rsp = ingest_to_file(plan_from_args(args, **kw), tmp_path / "sp.exr", in_place=False)
     assert rin["memory"]["spool"] == "in place" and rsp["memory"]["spool"] != "in place"
-    if budget == 6 * MiB:
+    if budget == 8 * MiB:
         assert rin["memory"]["rows"] < H                 # several blocks
     space = _same(tmp_path / "in.exr", tmp_path / "sp.exr")
     assert space.n_lights == 10
@@ -125,13 +125,15 @@ def test_in_place_holds_no_frame_and_no_scratch_file(scene, tmp_path, monkeypatc
         raise AssertionError("a spool was made")
 
     monkeypatch.setattr(spool_mod.FrameSpool, "__init__", no_spool)
-    many = [f"l{k:02d}={d / 'half.exr'}" for k in range(48)]
-    budget = 4 * MiB
-    assert len(many) * H * W * 3 * 4 > 2.5 * budget
+    tall = (640, 64, 3)                                  # blocks of whole chunks, several
+    write_exr(tmp_path / "tall.exr", np.random.default_rng(5).uniform(0, 1, tall), pixel="half")
+    many = [f"l{k:02d}={tmp_path / 'tall.exr'}" for k in range(48)]
+    budget = 8 * MiB
+    assert len(many) * np.prod(tall) * 4 > 2.5 * budget
     with memory_limit(budget):
         (space, rep), peak = traced_peak(lambda: ingest_to_file(plan_from_args(many),
                                                                 tmp_path / "s.exr"))
-    assert rep["memory"]["spool"] == "in place" and rep["memory"]["rows"] < H
+    assert rep["memory"]["spool"] == "in place" and 32 <= rep["memory"]["rows"] < tall[0]
     assert peak < budget + MiB, peak / MiB
     assert space.n_lights == 48 and not list(tmp_path.glob(".rs-*"))
 
@@ -280,15 +282,65 @@ def test_non_finite_half_frames_are_refused_or_counted(tmp_path, rng):
 
 
 def test_a_budget_too_small_is_refused_before_any_pixel(scene, tmp_path, monkeypatch):
-    """Read in place, the budget is checked from the headers: one clear error, nothing read or
-    written, and the advice is not about frames held."""
+    """The budget is checked from the headers: one clear error, nothing read or written. By
+    default the spool's plan is the last word (it holds less for a part of many channels);
+    asked to read in place, the error names what that holds."""
+    from rendspace_photo.ingest import decode as decode_mod
     from rendspace_photo.ingest import inplace
 
     d, args = scene
     monkeypatch.setattr(inplace.FrameFiles, "block", lambda *a, **k: pytest.fail("read"))
-    with memory_limit(1 << 20), pytest.raises(InputError) as err:
+    monkeypatch.setattr(decode_mod, "read_light", lambda *a, **k: pytest.fail("decoded"))
+    with memory_limit(1 << 20), pytest.raises(InputError, match="the frames held"):
         ingest_to_file(plan_from_args(args), tmp_path / "s.exr")
+    with memory_limit(1 << 20), pytest.raises(InputError) as err:
+        ingest_to_file(plan_from_args(args), tmp_path / "s.exr", in_place=True)
     msg = str(err.value)
     assert "memory budget is 1.0 MiB" in msg and "reads in flight" in msg
     assert "fewer lights" in msg and "half size" not in msg
     assert not list(tmp_path.iterdir())
+
+
+def test_tiled_frames_and_wide_parts_go_through_the_spool(tmp_path, rng):
+    """A tiled frame cannot be read by scanlines; a part of many channels would need more for
+    its reads in flight than the spool's frames: both take the spool by default, and give the
+    in-memory ingest's space."""
+    import OpenImageIO as oiio
+
+    img = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    spec = oiio.ImageSpec(W, H, 3, oiio.FLOAT)
+    spec.tile_width = spec.tile_height = 64
+    out = oiio.ImageOutput.create(str(tmp_path / "tiled.exr"))
+    assert out.open(str(tmp_path / "tiled.exr"), spec) and out.write_image(img)
+    out.close()
+    write_exr(tmp_path / "plain.exr", rng.uniform(0, 1, (H, W, 3)))
+    chans = ["Key.R", "Key.G", "Key.B"] + [f"Z{k:02d}" for k in range(40)]
+    write_parts(tmp_path / "wide.exr", [Part(chans, rng.uniform(0, 1, (H, W, 43))
+                                              .astype(np.float32))])
+    cases = [([f"t={tmp_path / 'tiled.exr'}", f"p={tmp_path / 'plain.exr'}"], 64 * MiB),
+             ([str(tmp_path / "wide.exr"), f"p={tmp_path / 'plain.exr'}"], 3 * MiB)]
+    for k, (args, budget) in enumerate(cases):
+        with memory_limit(budget):
+            _, rep = ingest_to_file(plan_from_args(args), tmp_path / f"s{k}.exr")
+            with pytest.raises(InputError):
+                ingest_to_file(plan_from_args(args), tmp_path / f"x{k}.exr", in_place=True)
+        assert rep["memory"]["spool"] in ("memory", "file")
+        mem, _ = ingest(plan_from_args(args))
+        save_space(mem, tmp_path / f"m{k}.exr")
+        _same(tmp_path / f"s{k}.exr", tmp_path / f"m{k}.exr")
+    assert not list(tmp_path.glob("x*.exr"))
+
+
+def test_a_frame_changed_after_its_header_was_read_is_refused(tmp_path, rng):
+    from rendspace_photo.ingest.inplace import scan
+    from rendspace_photo.ingest.prepare import prepare
+
+    for k in range(2):
+        write_exr(tmp_path / f"f{k}.exr", rng.uniform(0, 1, (H, W, 3)))
+    dec = scan(prepare(plan_from_args([f"f{k}={tmp_path / f'f{k}.exr'}" for k in range(2)])),
+               secs={"decode": 0.0})
+    write_parts(tmp_path / "f1.exr", [Part(list("RGB"), rng.uniform(0, 1, (H - 8, W, 3))
+                                           .astype(np.float32), origin=(0, 8),
+                                           display=(W, H))])
+    with pytest.raises(FormatError, match="f1.exr.* changed since its header was read"):
+        dec.spool.block(0, 64)
