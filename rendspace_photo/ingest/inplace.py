@@ -8,9 +8,12 @@ range once per block for all its lights, and normalises them there (placement on
 the file's primaries, the exposure). So an ingest of EXR frames holds no frame at all, writes no
 scratch file (the spool of a 100 × 45 MP set would be 54 GB of float32), decodes every chunk
 once where blocks hold whole chunks (a frame whose data window starts on the canvas's 32-row
-grid), and decodes block ``k + 1`` while OpenEXR compresses block ``k`` (:class:`~rendspace_photo.io.writer.SpaceWriter`'s thread). Every value is computed
-as :func:`.decode.read_light` computes it from the whole frame, so the space file is the same,
-bit for bit (``tests/ingest/test_inplace.py``).
+grid), and decodes block ``k + 1`` while OpenEXR compresses block ``k``
+(:class:`~rendspace_photo.io.writer.SpaceWriter`'s thread). Every value is computed as
+:func:`.decode.read_light` computes it from the whole frame, so the space file holds the same
+values, bit for bit (``tests/ingest/test_inplace.py``). Tiled frames, and parts whose reads in
+flight would leave the budget no block of whole steps, take the spool
+(:func:`~.pipeline.ingest_to_file` decides from the headers).
 """
 from __future__ import annotations
 
