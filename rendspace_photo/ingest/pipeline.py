@@ -258,10 +258,12 @@ def write_plan(n: int, shape, *, budget: int, align: bool, storage: str = "half"
     # per value of a block: the stacked float32 rows, the finiteness mask, the interleaved
     # half copy and the previous block's, still being compressed
     row = n * W * C * (4 + 1 + 2 + 2)
-    # OpenEXR's line buffers: as many compression threads as the budget affords
+    # OpenEXR's line buffers: as many compression threads as the budget affords (read in
+    # place, beside a block of one whole 32-row step: fewer rows would decode chunks again)
     chunk = PIZ_ROWS * W * n * C * (2 if storage == "half" else 4)
     threads = EXR_THREADS
-    while threads > 0 and held + exr_buffer_bytes(threads, chunk) + row > budget:
+    least = row * (min(H, PIZ_ROWS) if in_place is not None else 1)
+    while threads > 0 and held + exr_buffer_bytes(threads, chunk) + least > budget:
         threads -= 1
     held += exr_buffer_bytes(threads, chunk)
     advice = "ingest at half size (a quarter of the pixels)" + (

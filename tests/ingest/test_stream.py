@@ -68,7 +68,7 @@ def _same_file(a, b):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("align, budget, in_place", [
-    ("off", BUDGET, False), ("off", BUDGET, None),
+    ("off", BUDGET, False), ("off", 18 * MiB, None),     # in place: blocks of 32 whole rows
     ("translation", FRAMES_HELD["align"] * FRAME + LINES + 2 * MiB, None)])
 def test_streamed_ingest_equals_the_in_memory_one_within_the_budget(captures, tmp_path, align,
                                                                     budget, in_place):
