@@ -9,7 +9,7 @@ from ..errors import InputError, collect_warnings
 from .common import emit, one_line, parse_vector, UsageError
 
 #: ``--compression``'s choices: :data:`rendspace_photo.io.writer.COMPRESSIONS`, spelt out so that
-#: building the parser imports no writer (tests/test_cli.py checks they agree).
+#: building the parser imports no writer (tests/ingest/test_inplace.py checks they agree).
 COMPRESSION_CHOICES = ("piz", "zip", "zips", "rle", "none", "zstd")
 
 __all__ = ["add_parser", "run"]

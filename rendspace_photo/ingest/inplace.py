@@ -13,7 +13,7 @@ grid), and decodes block ``k + 1`` while OpenEXR compresses block ``k``
 :func:`.decode.read_light` computes it from the whole frame, so the space file holds the same
 values, bit for bit (``tests/ingest/test_inplace.py``). Tiled frames, and parts whose reads in
 flight would leave the budget no block of whole steps, take the spool
-(:func:`~.pipeline.ingest_to_file` decides from the headers).
+(:func:`~.pipeline.ingest_to_file` decides from the headers :func:`scan` read).
 """
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatError, ShapeError, warn
+from ..errors import ShapeError, warn
 from ..io.lazy import CHUNK_ROWS, DECODE_FACTOR, MIN_READ_ROWS
 from .decode import Decoded, _unit
 from .layers import LayerReader, Placement, layer_placement
@@ -37,18 +37,14 @@ READ_WORKERS = max(1, min(4, os.cpu_count() or 1))
 
 
 def readable_in_place(prep: Prepared) -> bool:
-    """Whether the ingest of ``prep`` can read its frames in place: every light one scanline
-    EXR frame (its layer and canvas known from the headers; a tiled part is read whole, through
-    the spool) and no alignment."""
+    """Whether the plan of ``prep`` lets its frames be read in place: every light one EXR frame
+    (its layer and canvas known from the headers) and no alignment. A tiled part cannot be read
+    by scanlines either: :attr:`FrameFiles.tiled` says so once :func:`scan` has the headers."""
     plan = prep.plan
     if plan.align != "off" and len(plan.lights) > 1:
         return False
-    if not all(len(li.files) == 1 and (li.name, str(li.files[0])) in prep.exr_refs
-               for li in plan.lights):
-        return False
-    parts = {(str(li.files[0]), prep.exr_refs[(li.name, str(li.files[0]))].part)
-             for li in plan.lights}
-    return not any(_part_header(path, part)[2] for path, part in parts)
+    return all(len(li.files) == 1 and (li.name, str(li.files[0])) in prep.exr_refs
+               for li in plan.lights)
 
 
 class FrameFiles:
@@ -103,16 +99,18 @@ class FrameFiles:
         self._overhead = 0
         W = self.shape[1]
         self.step_rows = 1
+        #: a part is stored in tiles: it cannot be read by scanlines (the spool reads it whole)
+        self.tiled = any(pl.part.tiled for pl in placements)
         for (path, part), members in groups.items():
-            names, comp, tiled = _part_header(path, part)
-            if tiled:
-                raise FormatError(f"{path!r} part {part} is tiled: it is read through the spool")
+            header = placements[members[0]].part
+            names = header.channels
             span = sorted({c for i in members for c in placements[i].ref.channels},
                           key=names.index)
-            step = max(MIN_READ_ROWS, CHUNK_ROWS.get(comp, max(CHUNK_ROWS.values())))
+            step = max(MIN_READ_ROWS,
+                       CHUNK_ROWS.get(header.compression, max(CHUNK_ROWS.values())))
             self.step_rows = max(self.step_rows, step)
             self.groups.append((path, part, members, span, step))
-            dw = placements[members[0]].data_window
+            dw = header.data_window
             w = max(W, dw[2] - dw[0])
             read = names.index(span[-1]) - names.index(span[0]) + 1   # the range OpenEXR gives
             self._overhead = max(self._overhead, step * w * 4 * (
@@ -189,21 +187,6 @@ class FrameFiles:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _part_header(path: str, part: int) -> tuple[tuple[str, ...], str, bool]:
-    """A part's channel names, compression and whether it is tiled, from its header."""
-    from ..io.oiio_files import open_input
-
-    inp = open_input(Path(path), streamed=True)
-    try:
-        if not inp.seek_subimage(part, 0):
-            raise FormatError(f"{path!r} has no part {part}")
-        spec = inp.spec()
-        return (tuple(spec.channelnames), str(spec.get_string_attribute("compression") or ""),
-                int(spec.tile_width) > 0)
-    finally:
-        inp.close()
 
 
 def scan(prep: Prepared, *, secs: dict, progress=None, half_blocks: bool = False) -> Decoded:

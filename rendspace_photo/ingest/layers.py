@@ -280,9 +280,13 @@ class Placement:
 
     path: str
     ref: LayerRef
+    part: ExrPart                              # the header of the layer's part
     matrix: np.ndarray | None                  # (3, 3) float32, file primaries → working space
     canvas: tuple[int, int, int, int]
-    data_window: tuple[int, int, int, int]
+
+    @property
+    def data_window(self) -> tuple[int, int, int, int]:
+        return self.part.data_window
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -391,9 +395,9 @@ def layer_placement(path, ref: LayerRef, *, canvas=None, colour_space: str = "li
                                   "to": colour_space}
     if len(ref.channels) == 1:
         info["luminance"] = "Y → R = G = B (achromatic)"
-    pl = Placement(str(path), ref, None if matrix is None else np.asarray(matrix, np.float32),
-                   tuple(canvas) if canvas is not None else part.display_window,
-                   part.data_window)
+    pl = Placement(str(path), ref, part,
+                   None if matrix is None else np.asarray(matrix, np.float32),
+                   tuple(canvas) if canvas is not None else part.display_window)
     window = pl.window_info(part.display_window)
     if window is not None:
         info["window"] = window

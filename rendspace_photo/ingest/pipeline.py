@@ -354,22 +354,25 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
 
     direct = readable_in_place(prep)
     if in_place and not direct:
-        raise InputError("frames can be read in place only when every light is one scanline "
-                         "EXR frame and alignment is off")
+        raise InputError("frames can be read in place only when every light is one EXR frame "
+                         "and alignment is off")
     direct = direct and in_place is not False
     hint = _shape_hint(prep)
     mem = None
     if direct:
         dec = scan(prep, secs=secs, half_blocks=storage == "half" and not plan.subtract_ambient)
         assert isinstance(dec.spool, FrameFiles)
-        try:
-            mem = write_plan(n, dec.spool.shape, budget=budget, align=False, storage=storage,
-                             in_place=dec.spool.read_overhead())
-        except InputError:
-            if in_place:
-                raise
-        # a part of many channels or tall chunks can need more than the spool: blocks must hold
-        # whole steps, else the spool (a few frames) is the better way
+        if dec.spool.tiled and in_place:
+            raise InputError("frames can be read in place only by scanlines: a frame is tiled")
+        if not dec.spool.tiled:
+            try:
+                mem = write_plan(n, dec.spool.shape, budget=budget, align=False,
+                                 storage=storage, in_place=dec.spool.read_overhead())
+            except InputError:
+                if in_place:
+                    raise
+        # a tiled part, or one of many channels or tall chunks, which can need more than the
+        # spool: blocks must hold whole steps, else the spool (a few frames) is the better way
         if not in_place and (mem is None or mem["rows"] < min(dec.spool.shape[0],
                                                               dec.spool.step_rows)):
             direct, mem = False, None
@@ -387,10 +390,10 @@ def ingest_to_file(plan: IngestPlan, path, *, storage: str = "half", force: bool
                      else directory)
     with dec.spool:
         H, W, C = dec.spool.shape
-        mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off",
-                         storage=storage,
-                         in_place=(dec.spool.read_overhead()
-                                   if isinstance(dec.spool, FrameFiles) else None))
+        if not direct:           # from the decoded size (read in place: planned above)
+            mem = write_plan(n, (H, W, C), budget=budget, align=plan.align != "off",
+                             storage=storage)
+        assert mem is not None
         align_ref = align(prep, dec, secs=secs, progress=progress)
         names = [li.name for li in plan.lights]
         shell = RenderingSpace(_ShapeOnly((n, H, W, C)), names, lights=lights_of(prep, dec),

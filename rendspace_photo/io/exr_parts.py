@@ -36,6 +36,8 @@ class ExrPart:
     deep: bool
     chromaticities: tuple[float, ...] | None  # Rx Ry Gx Gy Bx By Wx Wy, or None
     cryptomatte_names: tuple[str, ...] = field(default=())  # cryptomatte/<key>/name values
+    compression: str = ""                   # the ``compression`` attribute ("piz", "zip", …)
+    tiled: bool = False                     # stored in tiles, not scanlines
 
     def to_json(self) -> dict:
         return {"index": self.index, "name": self.name, "channels": list(self.channels),
@@ -82,7 +84,9 @@ def read_parts(path) -> list[ExrPart]:
                                        spec.full_height),
                 deep=bool(spec.deep),
                 chromaticities=None if chroma is None else tuple(float(v) for v in chroma),
-                cryptomatte_names=crypto))
+                cryptomatte_names=crypto,
+                compression=str(spec.get_string_attribute("compression") or ""),
+                tiled=int(spec.tile_width) > 0))
             i += 1
         inp.geterror()      # seeking past the last part leaves a message; it is not an error
     finally:
